@@ -13,11 +13,12 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
+from enum import IntEnum
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["CueingAlgorithm", "PlatformDemand", "initial_pose_array"]
+__all__ = ["CueingAlgorithm", "Phase", "PlatformDemand", "initial_pose_array"]
 
 
 def _zeros6() -> NDArray[np.float64]:
@@ -41,6 +42,19 @@ def initial_pose_array(initial_pose: ArrayLike | None) -> NDArray[np.float64]:
     return pose0
 
 
+class Phase(IntEnum):
+    """Cueing phase of the miscue-reduction strategy (Salisbury & Limebeer section 5).
+
+    ``ONSET``: the algorithm tracks the car's cue (the baseline behaviour). ``MISCUE``: the
+    false-cue phase after the platform has spent its velocity, in which the algorithm brings
+    the platform back to its prepositioning target with as small a false cue as it can.
+    The value is the Cueing FMU's ``phase`` output.
+    """
+
+    ONSET = 0
+    MISCUE = 1
+
+
 @dataclass
 class PlatformDemand:
     """6-DOF platform demand: pose [m, rad], pose rate [m/s, rad/s], pose acceleration."""
@@ -60,6 +74,35 @@ class CueingAlgorithm(ABC):
         if not (dt > 0.0 and np.isfinite(dt)):
             raise ValueError(f"dt: got {dt!r}, expected a finite sample time > 0 s")
         self.dt = float(dt)
+
+    #: Phases :meth:`set_phase` accepts; an algorithm without a miscue strategy has only
+    #: ``ONSET`` (its baseline behaviour).
+    phases: tuple[Phase, ...] = (Phase.ONSET,)
+
+    @property
+    def phase(self) -> Phase:
+        """The current phase (``ONSET`` until :meth:`set_phase` changes it)."""
+        return getattr(self, "_phase", Phase.ONSET)
+
+    def set_phase(self, phase: Phase) -> None:
+        """Switch to ``phase`` from the next :meth:`step` on (no-op if already in it).
+
+        Algorithms with a miscue strategy override :meth:`_enter_phase` to do the switch
+        (bumpless transfer); :meth:`reset` returns to ``ONSET``.
+        """
+        phase = Phase(phase)
+        if phase not in self.phases:
+            raise ValueError(
+                f"phase: got {phase.name}, expected one of {[p.name for p in self.phases]} "
+                f"for the {self.name or type(self).__name__} algorithm"
+            )
+        if phase != self.phase:
+            self._enter_phase(phase)
+            self._phase = phase
+
+    def _enter_phase(self, phase: Phase) -> None:
+        """Hook called by :meth:`set_phase` before the phase changes to ``phase``."""
+        return None
 
     @abstractmethod
     def reset(self) -> None:
