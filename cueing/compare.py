@@ -4,19 +4,31 @@ run through the FMU chain on one scenario, with one table and one Figure-1 style
 What each method is in the comparison (the choices are deliberate; see the report in
 ``comparison.md`` and ``tests/test_compare.py`` for what they give):
 
-``classical``, ``lqg``
+``classical``
+    The documented default tuning from the neutral pose, with tilt coordination off
+    (:data:`COMPARISON_SETTINGS`): the study is the paper's, in the longitudinal freedom
+    (surge only, section 4), so that every run is inside the NOC's feasible set and eq. (12)
+    compares like with like. With tilt (the library default) the classical washout's
+    cost is lower than the surge-only NOC's (893.1 against 907.7 (m/s^2)^2 s measured): the
+    pitch gives a sustained perceived force no surge motion can, which says that the NOC
+    optimum is over the surge freedom, not that it is beaten.
+``lqg``
     The documented default tuning, from the neutral pose (the LQG defaults are tuned there;
     prepositioned at the front, the default LQG overshoots the front stroke limit by its
     +0.034 m forward excursion, so it would need retuning, which the paper did by trial and
     error).
 ``mpc``
-    The documented defaults (40 ms sample time, 1.2 s / 0.8 s horizons) with the constant
-    reference of eq. (5), prepositioned at 0.95 of the front excursion
-    (:func:`cueing.algorithms.mpc.prepositioned_pose`). The constant hold is what the cueing
-    FMU can do causally (a preview of the future car motion needs the track pre-processing
-    the paper lists as future work). The paper's 20 ms horizon is not used: at 0.33 m/s
-    the platform needs about 0.1 s to stop within the acceleration limit, so a 20 ms
-    horizon cannot see the stroke end in time and the stroke constraint becomes infeasible.
+    The constant reference of eq. (5) (causal, what the FMU can do), prepositioned at 0.95
+    of the front excursion (:func:`cueing.algorithms.mpc.prepositioned_pose`), with the
+    control horizon equal to the prediction horizon as in the paper (section 4.3), both 10
+    samples of 40 ms (0.4 s). The paper's 20 ms is not used: at 0.33 m/s the platform
+    needs about 0.1 s to stop within the acceleration limit, so a 20 ms horizon cannot see
+    the stroke end in time and the stroke constraint becomes infeasible. The library
+    default (1.2 s / 0.8 s, the horizon of the speed benchmark) is the paper's compromise
+    the other way: with the input zero beyond ``Hu`` (eq. 9) the plan must be slow at
+    ``Hu`` to coast within the stroke, and a long horizon spreads the onset (section 4.3:
+    "a longer prediction horizon ... will necessarily also affect the onset cue - making
+    it weaker"); it uses 60 % of the rearward excursion, 0.4 s / 0.4 s uses 96 %.
 ``noc``
     Solved first for the scenario's vehicle motion (:func:`noc_motion`) with
     :func:`comparison_noc_parameters`, written as a trajectory file and replayed through
@@ -65,6 +77,7 @@ __all__ = [
     "COLUMNS",
     "COMPARISON_ALGORITHMS",
     "COMPARISON_FILES",
+    "COMPARISON_SETTINGS",
     "NOC_LIMIT_MARGINS",
     "Comparison",
     "braking_onset",
@@ -89,6 +102,14 @@ COST_SAMPLE_TIME = 0.01
 #: with 0.2 % margins: 1354 active samples, the braking adding up to 28 mm heave and 1.3 deg
 #: pitch). The NOC is the best achievable cue *through our safety envelope*.
 NOC_LIMIT_MARGINS: tuple[float, float, float] = (1e-4, 0.02, 0.12)
+#: Cueing FMU parameters of each method in the comparison (module docstring), on top of
+#: the scenario's ``[cueing]`` table.
+COMPARISON_SETTINGS: dict[str, dict[str, Any]] = {
+    "classical": {"classical.enable_tilt": False},
+    "lqg": {},
+    "mpc": {"mpc.n_prediction": 10, "mpc.n_control": 10},
+    "noc": {},
+}
 #: Start/end of the comparison's NOC as a fraction of the single-axis excursions [-].
 NOC_PREPOSITION_FRACTION = 0.999
 #: |f_x| above which the car is braking, for the braking onset [m/s^2].
@@ -351,12 +372,9 @@ def run_comparison(
             f"(m/s^2)^2 s, wrote {out / 'noc_trajectory.npz'}"
         )
 
-    extra: dict[str, dict[str, Any]] = {
-        "classical": {},
-        "lqg": {},
-        "mpc": {"initial_pose.surge": float(prepositioned_pose(hexapod)[0])},
-        "noc": {"noc.trajectory_file": str((out / "noc_trajectory.npz").resolve())},
-    }
+    extra: dict[str, dict[str, Any]] = {a: dict(v) for a, v in COMPARISON_SETTINGS.items()}
+    extra["mpc"]["initial_pose.surge"] = float(prepositioned_pose(hexapod)[0])
+    extra["noc"]["noc.trajectory_file"] = str((out / "noc_trajectory.npz").resolve())
     runs: dict[str, Any] = {}
     rows: list[dict[str, Any]] = []
     for algorithm in algorithms:

@@ -214,6 +214,14 @@ class NOCParameters:
     switch_sharpness : float
         ``k`` of eq. (18) [1/s]; ``w`` is 0.03 (0.97) at ``10/k`` after (before) the switch.
         Default 50.
+    reference_gain : float
+        Scale ``k_ref`` on the car's specific force before its perception model [-], >= 0:
+        the reference of eq. (12) is ``k_ref a_hat_car`` (a linear otolith model perceives
+        ``k_ref f`` as ``k_ref a_hat(f)``). Default 1 (the unscaled car cue). A scale below
+        one is the usual motion-cueing practice when the car's cue is far beyond the
+        platform (F1 braking: -23 m/s^2 perceived against about 3 m/s^2 of platform
+        acceleration); it makes the quadratic cost weigh the false cue against the onset
+        in proportion to what the platform can deliver.
     tolerance : float
         IPOPT ``tol`` (scaled NLP optimality) [-]. Default 1e-8.
     constraint_tolerance : float
@@ -233,6 +241,7 @@ class NOCParameters:
     error_weight: float = 10.0
     switch_time: float = 1.5
     switch_sharpness: float = 50.0
+    reference_gain: float = 1.0
     tolerance: float = 1e-8
     constraint_tolerance: float = 1e-6
     max_iter: int = 500
@@ -255,6 +264,14 @@ class NOCParameters:
             ("constraint_tolerance", "[m, m/s, m/s^2]"),
         ):
             positive(name, unit)
+        kr = self.reference_gain
+        if (
+            not (isinstance(kr, (int, float)) and not isinstance(kr, bool) and math.isfinite(kr))
+            or kr < 0.0
+        ):
+            raise ValueError(
+                f"NOCParameters.reference_gain: got {kr!r}, expected a finite number >= 0 [-]"
+            )
         f = self.preposition_fraction
         if not (isinstance(f, (int, float)) and not isinstance(f, bool) and 0.0 <= f < 1.0):
             raise ValueError(
@@ -844,7 +861,7 @@ def solve_noc(
 
     # Reference perception (car driver), surge channel.
     f_hat, _ = perceived(t, m.specific_force, m.angular_velocity, vestibular)
-    ref = np.ascontiguousarray(f_hat[:, 0])
+    ref = np.ascontiguousarray(params.reference_gain * f_hat[:, 0])
 
     # Boundary positions.
     lim = hexa.limits

@@ -12,7 +12,8 @@ import pytest
 from test_compare import _comparison  # shared, cached comparison
 
 from cueing.algorithms import make_algorithm, parameter_table
-from cueing.algorithms.mpc import MPCCueing, prepositioned_pose
+from cueing.algorithms.mpc import MPCCueing, MPCParameters, prepositioned_pose
+from cueing.compare import COMPARISON_SETTINGS
 from cueing.cosim import CosimError, CoSimulation
 from cueing.hexapod import default_hexapod
 from cueing.safety import SafetyLayer
@@ -28,7 +29,12 @@ def _library(algorithm: str, runs) -> np.ndarray:
     f = np.column_stack([r[f"car.specific_force.{a}"] for a in "xyz"])
     w = np.column_stack([r[f"car.angular_velocity.{a}"] for a in "xyz"])
     if algorithm == "mpc":
-        alg = MPCCueing(0.001, initial_pose=prepositioned_pose(default_hexapod()))
+        hp, hu = (COMPARISON_SETTINGS["mpc"][f"mpc.{k}"] for k in ("n_prediction", "n_control"))
+        alg = MPCCueing(
+            0.001,
+            params=MPCParameters(n_prediction=hp, n_control=hu),
+            initial_pose=prepositioned_pose(default_hexapod()),
+        )
     elif algorithm == "noc":
         path = runs.runs["noc"].scenario.parameters["Cueing"]["noc.trajectory_file"]
         alg = make_algorithm("noc", 0.001, {"trajectory_file": path})

@@ -16,7 +16,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cueing.compare import COLUMNS, COMPARISON_FILES, NOC_LIMIT_MARGINS, Comparison, run_comparison
+from cueing.compare import (
+    COLUMNS,
+    COMPARISON_FILES,
+    COMPARISON_SETTINGS,
+    NOC_LIMIT_MARGINS,
+    Comparison,
+    run_comparison,
+)
 from cueing.hexapod import default_hexapod
 from cueing.scenario import load_scenario
 
@@ -51,23 +58,21 @@ def test_outputs_written(comparison) -> None:
 
 
 # (a) cost and constraints
-def test_noc_cost_not_above_lqg_and_mpc(comparison) -> None:
+@pytest.mark.parametrize("algorithm", ["classical", "lqg", "mpc"])
+def test_noc_cost_not_above_any_other_method(comparison, algorithm) -> None:
+    """Eq. (12) of every run on the same 100 Hz grid; all runs are surge-only (the
+    comparison's classical washout has tilt off, COMPARISON_SETTINGS), i.e. inside the
+    NOC's feasible set. Measured: NOC 907.7, MPC 918.1, classical 923.7, LQG 923.9."""
     cmp, _ = comparison
     noc = cmp.row("noc")["noc_cost"]
-    for a in ("lqg", "mpc"):
-        assert noc <= cmp.row(a)["noc_cost"], a
+    assert noc <= cmp.row(algorithm)["noc_cost"]
+    assert cmp.runs[algorithm].metrics["peak"]["pitch_deg"] < 0.01  # surge only
     # the chain evaluation of the NOC run agrees with the solver's own cost (0.2 %)
     assert noc == pytest.approx(cmp.noc.tracking_cost, rel=2e-3)
 
 
-def test_classical_beats_the_surge_only_noc_by_tilt(comparison) -> None:
-    """Not a paper finding: the classical washout's tilt coordination (pitch) gives a
-    sustained perceived force that the surge-only NOC (the paper's 1-DOF problem) cannot;
-    its trajectory is outside the NOC's feasible set, so its cost may be lower, and is."""
-    cmp, _ = comparison
-    assert cmp.row("classical")["noc_cost"] < cmp.row("noc")["noc_cost"]
-    assert cmp.runs["classical"].metrics["peak"]["pitch_deg"] > 5.0
-    assert cmp.runs["noc"].metrics["peak"]["pitch_deg"] < 0.01  # FK round-off only
+def test_comparison_classical_has_tilt_off() -> None:
+    assert COMPARISON_SETTINGS["classical"] == {"classical.enable_tilt": False}
 
 
 # (e) and (a): no actuator limit violation
@@ -115,39 +120,55 @@ def test_lqg_false_cue_follows_onset_at_once(comparison) -> None:
     assert fx[k_sign] < -3.0 * G  # the car still brakes hard (measured -3.9 g)
 
 
+def _slowing_miscue(run, window) -> tuple[float, float]:
+    """Peak forward acceleration demand while the platform moves rearward (the "miscue to
+    slow the platform" of section 4.1) inside ``window`` (a mask), and its time."""
+    r = run.result
+    a, v, t = r["demand.acceleration.surge"], r["demand.velocity.surge"], r["time"]
+    slowing = window & (a > 0.0) & (v < 0.0)
+    if not slowing.any():
+        return 0.0, math.nan
+    k = int(np.argmax(np.where(slowing, a, -np.inf)))
+    return float(a[k]), float(t[k])
+
+
 def test_false_cue_magnitude_lqg_versus_noc(comparison) -> None:
-    """The paper: the LQG miscue "is of a higher magnitude than the NOC". Not here. During
-    hard braking (car |f_x| above half its peak) the wrong-way cab cue is 0.53 m/s^2 for the
-    LQG and 0.58 m/s^2 for the NOC, which is solved inside the safety layer's envelope
-    (NOC_LIMIT_MARGINS: 98 % leg speed, 88 % leg acceleration); with 0.2 % margins it was
-    0.46, below the LQG, but then the safety layer braked the replay. Over the whole run the
-    NOC's is far larger (it stops hard at the rear limit during the brake release and tops
-    up at the front during the onset, where eq. (12) makes a false cue cheap). The NOC's
-    replay is not altered by the safety layer."""
+    """The paper (section 4.2): the LQG miscue "immediately follows the onset cue and is of
+    a higher magnitude than the NOC", whose "miscue to slow the platform is delayed until
+    the braking acceleration has decreased in magnitude" (4.1). Measured on the demands (as
+    the paper's Figure 1): during hard braking (car |f_x| above half its peak, 1.07-2.51 s)
+    the LQG slows the platform with 0.53 m/s^2 at 1.61 s, the NOC with 0.32 m/s^2 (the
+    tail of its 20 ms top-up at the onset, 1.10 s); the NOC's real slowing comes at the
+    brake release, 2.06 m/s^2 at 3.17 s with the car at 0.42 of its peak, and 3.03 m/s^2
+    at the rear stop (3.92 s, car at rest). On the cab specific force (servo response
+    included) the top-up pulse rings to 0.58 m/s^2 in the hard-braking window, above the
+    LQG's 0.53: the NOC's false cues are short and placed where eq. (12) makes them
+    cheap, not small everywhere (see peak_false_cue_cab in the table)."""
     cmp, _ = comparison
-
-    def hard_false_cue(run) -> float:
-        r = run.result
-        fx, cab = r["car.specific_force.x"], r["cab.specific_force.x"]
-        hard = fx < 0.5 * fx.min()
-        return float(np.max(np.where(hard & (cab > 0.0), cab, 0.0)))
-
-    lqg, noc = hard_false_cue(cmp.runs["lqg"]), hard_false_cue(cmp.runs["noc"])
-    assert 0.4 < lqg < noc < 0.8  # measured 0.53 and 0.58 m/s^2
-    assert cmp.row("noc")["peak_false_cue_cab"] > 2.0 * cmp.row("lqg")["peak_false_cue_cab"]
+    fx = cmp.runs["noc"].result["car.specific_force.x"]
+    hard = fx < 0.5 * fx.min()
+    lqg, t_lqg = _slowing_miscue(cmp.runs["lqg"], hard)
+    noc, _ = _slowing_miscue(cmp.runs["noc"], hard)
+    assert 0.4 < lqg < 0.7 and t_lqg < 1.8  # 0.53 m/s^2 at 1.61 s
+    assert noc < 0.75 * lqg  # 0.32 m/s^2
+    # the NOC's slowing is deferred until the braking has decreased
+    whole = np.ones_like(hard)
+    peak, t_peak = _slowing_miscue(cmp.runs["noc"], whole & ~hard)
+    assert peak > 3.0 * lqg and t_peak > 3.0
     assert cmp.runs["noc"].metrics["safety"]["active_samples"] == 0
 
 
 # (d) MPC stroke use
-def test_mpc_with_constant_reference_does_not_use_full_stroke(comparison) -> None:
-    """The comparison's MPC has the constant reference of eq. (5) (causal, what the FMU can
-    do): it uses only about 60 % of the rearward excursion; the preview MPC uses 99 %
-    (tests/test_mpc.py). The velocity limit is reached in both."""
+def test_mpc_uses_nearly_the_full_stroke(comparison) -> None:
+    """The comparison's MPC (constant reference of eq. (5), Hp = Hu = 0.4 s) uses 96 % of
+    the rearward excursion from its prepositioned start and reaches the velocity limit; the
+    library default horizons (1.2 s / 0.8 s) use 60 % (tests/test_mpc.py)."""
     cmp, _ = comparison
     r = cmp.runs["mpc"].result
     s = r["demand.pose.surge"]
     rear = default_hexapod().single_axis_excursion(0, -1)
     used = (s[0] - s.min()) / (s[0] - rear)
-    assert 0.4 < used < 0.8
+    assert 0.9 < used <= 1.0  # measured 0.963
     assert cmp.row("mpc")["velocity_utilisation_demand"] > 0.95
+    assert cmp.row("mpc")["stroke_utilisation_demand"] > 0.9
     assert not math.isnan(cmp.row("mpc")["correlation"])

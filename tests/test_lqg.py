@@ -290,3 +290,20 @@ def test_scipy_lsim_agrees_on_braking(braking, braking_run) -> None:
     _, y, _ = scipy.signal.lsim(sys, braking.specific_force[:, 0], braking.time)
     for k, arr in enumerate((pose[:, 0], vel[:, 0], acc[:, 0])):
         assert np.max(np.abs(arr - y[:, k])) < 0.01 * np.max(np.abs(y[:, k]))
+
+
+def test_reference_gain_scales_the_demand_exactly(braking) -> None:
+    # the design is linear and the gain multiplies the input: the demand of k f with gain 1
+    # equals the demand of f with gain k (to round-off), per axis
+    f, w = braking.specific_force[:2000], braking.angular_velocity[:2000]
+    scaled = LQGCueing(DT, LQGParameters(surge_reference_gain=0.25, heave_reference_gain=0.5))
+    pose, vel, acc = scaled.simulate(f, w)
+    g = np.array([0.25, 1.0, 0.5])
+    rest = np.array([0.0, 0.0, STANDARD_GRAVITY])
+    f_k = rest + g * (f - rest)
+    ref_pose, ref_vel, ref_acc = LQGCueing(DT).simulate(f_k, w)
+    for got, want in ((pose, ref_pose), (vel, ref_vel), (acc, ref_acc)):
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-14)
+    assert np.ptp(acc[:, 0]) > 0.1
+    with pytest.raises(ValueError, match=r"^sway_reference_gain: got -0.1, expected"):
+        LQGParameters(sway_reference_gain=-0.1)

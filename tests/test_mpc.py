@@ -369,3 +369,23 @@ def test_at_rest_stays_at_initial_pose(hexapod):
     pose, _vel, acc = alg.simulate(f, np.zeros((200, 3)))
     np.testing.assert_allclose(pose, np.tile(alg.initial_pose, (200, 1)), atol=1e-6)
     np.testing.assert_allclose(acc, 0.0, atol=1e-3)
+
+
+def test_horizon_length_trades_onset_against_stroke(manoeuvre, hexapod):
+    """Section 4.3: "a longer prediction horizon ... will necessarily also affect the onset
+    cue - making it weaker". With the constant reference and the input zero beyond Hu
+    (eq. 9), Hp = Hu = 0.4 s (the comparison's MPC) gives a stronger onset and uses more of
+    the rearward excursion than the default 1.2 s / 0.8 s (measured 96 % and 60 %)."""
+    rear = hexapod.single_axis_excursion(0, -1)
+    out = {}
+    for name, params in (
+        ("short", MPCParameters(n_prediction=10, n_control=10)),
+        ("long", MPCParameters()),
+    ):
+        _alg, pose, _vel, acc = _run(manoeuvre, hexapod, preview=False, params=params)
+        s = pose[:, 0]
+        onset = (manoeuvre.time >= 1.0) & (manoeuvre.time < 1.5)
+        out[name] = ((s[0] - s.min()) / (s[0] - rear), float(acc[onset, 0].min()))
+    (used_s, onset_s), (used_l, onset_l) = out["short"], out["long"]
+    assert used_s > 0.9 and used_l < 0.7
+    assert onset_s < onset_l < 0.0  # stronger (more negative) onset with the short horizon

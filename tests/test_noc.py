@@ -437,3 +437,21 @@ def test_parameters_validation() -> None:
         NOCParameters(preposition_fraction=1.0)
     with pytest.raises(ValueError, match="sample_time"):
         NOCParameters(sample_time=0.0)
+
+
+def test_reference_gain_scales_the_reference(short: VehicleMotion, small: NOCResult) -> None:
+    # the reference is k times the car driver's perception (linear otolith); the optimum of
+    # the scaled problem differs, but never costs more than doing nothing, int (k ref)^2
+    k = 0.25
+    r = solve_noc(short, params=NOCParameters(end_condition="free", reference_gain=k))
+    np.testing.assert_allclose(r.perceived_reference, k * small.perceived_reference, rtol=1e-12)
+    t = r.time
+    idle = float(
+        np.sum(
+            np.diff(t) * 0.5 * (r.perceived_reference[1:] ** 2 + r.perceived_reference[:-1] ** 2)
+        )
+    )
+    assert r.tracking_cost < idle
+    for bad in (-0.1, math.nan, math.inf, True):
+        with pytest.raises(ValueError, match="reference_gain: got"):
+            NOCParameters(reference_gain=bad)  # type: ignore[arg-type]

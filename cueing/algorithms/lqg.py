@@ -182,6 +182,11 @@ class LQGParameters:
     surge_shaping_omega, sway_shaping_omega, heave_shaping_omega : float
         Break frequency of the first-order shaping filter of the car specific force
         [rad/s], >= 0.
+    surge_reference_gain, sway_reference_gain, heave_reference_gain : float
+        Scale ``k_ref`` on the car's specific force (less gravity) before the filter [-],
+        >= 0: the filter tracks the perception of ``k_ref f_car``. The design is linear, so
+        with unchanged weights the demand scales with ``k_ref``; a smaller scale needs
+        smaller ``R1``/``R3``/``R5`` to use the same workspace. Default 1.
     """  # noqa: E501
 
     surge_acceleration_weight: float = 0.003
@@ -202,6 +207,9 @@ class LQGParameters:
     heave_error_weight: float = 1.0
     heave_displacement_integral_weight: float = 1.0
     heave_shaping_omega: float = 300.0
+    surge_reference_gain: float = 1.0
+    sway_reference_gain: float = 1.0
+    heave_reference_gain: float = 1.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -214,6 +222,8 @@ class LQGParameters:
                 ok, expected = math.isfinite(v) and v > 0.0, "a finite weight > 0"
             elif name.endswith("_shaping_omega"):
                 ok, expected = math.isfinite(v) and v >= 0.0, "a finite frequency >= 0 rad/s"
+            elif name.endswith("_reference_gain"):
+                ok, expected = math.isfinite(v) and v >= 0.0, "a finite scale >= 0"
             else:
                 ok, expected = math.isfinite(v) and v >= 0.0, "a finite weight >= 0"
             if not ok:
@@ -490,6 +500,10 @@ class LQGCueing(CueingAlgorithm):
         self._B: FloatArray = np.ascontiguousarray(block_diag(*Bs))
         self._C: FloatArray = np.ascontiguousarray(block_diag(*Cs))
         self._D: FloatArray = np.ascontiguousarray(block_diag(*Ds))
+        p = self.params
+        self._reference_gain: FloatArray = np.array(
+            [getattr(p, f"{axis}_reference_gain") for axis in _TRANSLATIONAL_AXES], dtype=float
+        )
 
     def design(self, axis: str) -> LQGDesign:
         """The continuous design of one translational axis (gains, Riccati solution)."""
@@ -556,7 +570,7 @@ class LQGCueing(CueingAlgorithm):
         f = np.asarray(specific_force, dtype=float)
         if f.shape != (3,):
             raise ValueError(f"specific_force: got shape {f.shape}, expected (3,)")
-        u = np.array([f[0], f[1], f[2] - STANDARD_GRAVITY])
+        u = self._reference_gain * np.array([f[0], f[1], f[2] - STANDARD_GRAVITY])
         z = self._z
         y = self._C @ z + self._D @ u
         self._z = self._A @ z + self._B @ u
