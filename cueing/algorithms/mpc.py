@@ -144,7 +144,7 @@ from scipy.linalg import expm
 
 from ..hexapod import Hexapod, default_hexapod
 from ..vestibular import REID_NAHON_1985, otolith_ss
-from .base import CueingAlgorithm, PlatformDemand, initial_pose_array
+from .base import CueingAlgorithm, Phase, PlatformDemand, initial_pose_array
 
 __all__ = [
     "DAQP_STATUS",
@@ -224,6 +224,13 @@ class MPCParameters:
     n_control : int
         Control horizon ``Hu`` in MPC samples [-], 1 <= ``Hu`` <= ``Hp``; the input is zero
         beyond it (eq. 9).
+    n_prediction_miscue : int
+        Prediction horizon in the miscue phase (section 5.2) [-], >= 1: after the platform
+        has reached its velocity limit (:mod:`cueing.phases`), a longer horizon sees the
+        stroke end earlier and slows the platform with a smaller false cue.
+    n_control_miscue : int
+        Control horizon in the miscue phase [-], 1 <= ``n_control_miscue`` <=
+        ``n_prediction_miscue``.
     perception_weight : float
         Weight ``w_e`` on the squared perceived specific-force error [1] (the cost is in
         (m/s^2)^2), > 0.
@@ -255,6 +262,8 @@ class MPCParameters:
     sample_time: float = 0.04
     n_prediction: int = 30
     n_control: int = 20
+    n_prediction_miscue: int = 40
+    n_control_miscue: int = 40
     perception_weight: float = 1.0
     velocity_weight: float = 0.01
     displacement_weight: float = 0.01
@@ -290,11 +299,11 @@ class MPCParameters:
                 ok, expected = v >= 0.0, ">= 0"
             if not ok:
                 raise ValueError(f"{name}: got {value!r}, expected {expected}")
-        if self.n_control > self.n_prediction:
-            raise ValueError(
-                f"n_control: got {self.n_control!r}, expected <= n_prediction "
-                f"({self.n_prediction!r})"
-            )
+        for hu, hp in (("n_control", "n_prediction"), ("n_control_miscue", "n_prediction_miscue")):
+            if getattr(self, hu) > getattr(self, hp):
+                raise ValueError(
+                    f"{hu}: got {getattr(self, hu)!r}, expected <= {hp} ({getattr(self, hp)!r})"
+                )
 
 
 def prepositioned_pose(
@@ -717,7 +726,20 @@ class MPCCueing(CueingAlgorithm):
         self.last_status = "not solved"
         self.fallback_active = False
         self.last_solution: FloatArray | None = None
+        self._phase = Phase.ONSET
         self._qp()
+
+    #: Onset and miscue phases: the miscue phase plans with its own horizons (section 5.2).
+    phases = (Phase.ONSET, Phase.MISCUE)
+
+    def _enter_phase(self, phase: Phase) -> None:
+        """Horizon switching (section 5.2): the phase's horizon pair from the next MPC
+        sample on (:meth:`set_horizons`; the last plan carries over as warm start)."""
+        p = self.params
+        if phase == Phase.MISCUE:
+            self.set_horizons(p.n_prediction_miscue, p.n_control_miscue)
+        else:
+            self.set_horizons(p.n_prediction, p.n_control)
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
