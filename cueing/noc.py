@@ -88,7 +88,7 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 
-from .algorithms.base import CueingAlgorithm, PlatformDemand
+from .algorithms.base import CueingAlgorithm, Phase, PlatformDemand
 from .fileio import atomic_write
 from .hexapod import Hexapod, default_hexapod
 from .vehicle import VehicleMotion, resample
@@ -1165,6 +1165,28 @@ class NOCReplay(CueingAlgorithm):
     def reset(self) -> None:
         """Rewind to the first sample (the prepositioned start pose, at rest)."""
         self._sample = 0
+
+    @property
+    def switch_time(self) -> float | None:
+        """The switch of eq. (18) on the motion's time axis [s] if the trajectory was solved
+        with the switched cost, else ``None``."""
+        p = self.result.parameters
+        if p.get("cost") != "switched":
+            return None
+        return float(p["switch_time"])
+
+    @property
+    def phase(self) -> Phase:
+        """``MISCUE`` from the switch time of a switched-cost trajectory on (the switch is
+        built into its cost, eq. 17-18; :meth:`set_phase` cannot move it), else ``ONSET``."""
+        ts = self.switch_time
+        if ts is not None and self._t0 + self._sample * self.dt >= ts:
+            return Phase.MISCUE
+        return Phase.ONSET
+
+    def set_phase(self, phase: Phase) -> None:
+        """Ignored: a replay's phase is fixed by its cost (:attr:`phase`)."""
+        Phase(phase)
 
     def demand_at(self, t: float) -> PlatformDemand:
         """Demand at time `t` [s] after the first sample (no state change)."""

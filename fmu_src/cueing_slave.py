@@ -45,6 +45,7 @@ from pythonfmu.default_experiment import DefaultExperiment
 import cueing.algorithms as algorithms
 import cueing.hexapod as hexapod
 import cueing.noc as _noc  # noqa: F401  (imported now, see below)
+import cueing.phases as phases
 from cueing.safety import SafetyLayer
 
 # make_algorithm("noc") imports cueing.noc lazily, but the FMU's resources folder is on
@@ -91,6 +92,52 @@ class Cueing(CueingSlave):
             "for stopping (braking headroom)",
             0.1,
         )
+        self.add_string_parameter(
+            "phase.rule",
+            "Miscue-reduction phase switching (cueing.phases): one of "
+            f"{list(phases.PHASE_RULES)}; 'none' is the baseline algorithm",
+            "none",
+        )
+        self.add_string_parameter(
+            "phase.switch_times",
+            "Rule 'time': switch times [s], comma-separated, alternately onset->miscue->onset",
+            "",
+        )
+        self.add_string_parameter(
+            "phase.switch_distances",
+            "Rule 'distance': lap distances [m] of the switches, comma-separated (restart "
+            "on every lap)",
+            "",
+        )
+        defaults = phases.PhaseSchedule()
+        for name, unit, text in (
+            ("velocity_fraction", "1", "Rule 'velocity': leg-speed fraction that ends the onset"),
+            ("rest_fraction", "1", "Rule 'velocity': leg-speed fraction counted as at rest"),
+            ("onset_threshold", "m/s2", "Rule 'velocity': car specific force counted as a cue"),
+            ("min_dwell", "s", "Rule 'velocity': shortest time in a phase"),
+        ):
+            self.add_parameter(f"phase.{name}", unit, text, getattr(defaults, name))
+        self.lap_distance = 0.0
+        self.add_real(
+            "car.lap_distance",
+            Fmi2Causality.input,
+            "m",
+            "Lap distance (for phase.rule = 'distance')",
+            getter=lambda: self.lap_distance,
+            setter=lambda v: setattr(self, "lap_distance", float(v)),
+        )
+        self.phase = 0
+        self.add_int_output(
+            "phase",
+            "Cueing phase of this sample: 0 onset, 1 miscue (cueing.algorithms.base.Phase)",
+            lambda: self.phase,
+        )
+        self.add_int_output(
+            "phase.switch_count",
+            "Phase switches so far",
+            lambda: 0 if self.switcher is None else len(self.switcher.switches),
+        )
+        self.switcher: phases.PhaseSwitcher | None = None
         self.f = np.array([0.0, 0.0, 9.80665])
         self.w = np.zeros(3)
         self.algorithm = None
@@ -168,13 +215,43 @@ class Cueing(CueingSlave):
             )
         except ValueError as exc:
             raise ParameterError(f"parameter {name}.{exc}") from exc
+        self.switcher = self._phase_switcher(name, platform)
         start = np.asarray(getattr(self.algorithm, "initial_pose", pose0), dtype=float)
         try:
             self.layer = SafetyLayer(platform, self.dt, margin=margin, initial_pose=start)
         except ValueError as exc:
             source = "noc.trajectory_file" if name == "noc" else "initial_pose.*"
             raise ParameterError(f"parameter {source}: safety layer: {exc}") from exc
-        self.out = self.layer.step(self.algorithm.step(self.f, self.w))
+        self.sample()
+
+    def _phase_switcher(self, name: str, platform: hexapod.Hexapod) -> phases.PhaseSwitcher:
+        rule = self.params["phase.rule"]
+        self.require("phase.rule", rule in phases.PHASE_RULES, f"one of {list(phases.PHASE_RULES)}")
+        try:
+            schedule = phases.PhaseSchedule(
+                rule=rule,
+                switch_times=phases.parse_points(self.params["phase.switch_times"], "switch_times"),
+                switch_distances=phases.parse_points(
+                    self.params["phase.switch_distances"], "switch_distances"
+                ),
+                **{
+                    k: self.params[f"phase.{k}"]
+                    for k in ("velocity_fraction", "rest_fraction", "onset_threshold", "min_dwell")
+                },
+            )
+        except ValueError as exc:
+            raise ParameterError(f"parameter phase.{exc}") from exc
+        assert self.algorithm is not None
+        if rule != "none" and algorithms.Phase.MISCUE not in self.algorithm.phases:
+            raise ParameterError(
+                f"parameter phase.rule: got {rule!r}, but the {name} algorithm has no miscue "
+                "phase (expected 'none'"
+                + (", the NOC's switch is in its trajectory file's cost)" if name == "noc" else ")")
+            )
+        return phases.PhaseSwitcher(schedule, platform)
 
     def sample(self) -> None:
-        self.out = self.layer.step(self.algorithm.step(self.f, self.w))
+        alg = self.algorithm
+        self.phase = int(alg.phase)
+        self.out = self.layer.step(alg.step(self.f, self.w))
+        alg.set_phase(self.switcher.update(self.time, self.f, self.out, self.lap_distance))

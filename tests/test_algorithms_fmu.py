@@ -63,7 +63,8 @@ def test_units_of_the_new_parameters() -> None:
     assert units["surge_shaping_omega"] == "rad/s"
     units = {p.name: p.unit for p in parameter_table("mpc")}
     assert units == {
-        "sample_time": "s", "n_prediction": "1", "n_control": "1", "perception_weight": "1",
+        "sample_time": "s", "n_prediction": "1", "n_control": "1", "n_prediction_miscue": "1",
+        "n_control_miscue": "1", "perception_weight": "1",
         "velocity_weight": "1/s2", "displacement_weight": "1/s4", "input_weight": "1",
         "input_rate_weight": "1", "reference_gain": "1", "leg_length_margin": "m",
         "velocity_limit_fraction": "1", "acceleration_limit_fraction": "1",
@@ -83,6 +84,15 @@ def test_units_of_the_new_parameters() -> None:
             "noc.trajectory_file",
         ),
         ({"algorithm": "noc"}, "noc.trajectory_file"),
+        ({"phase.rule": "sometimes"}, "phase.rule"),
+        ({"phase.rule": "time"}, "phase.switch_times"),
+        ({"phase.rule": "time", "phase.switch_times": "2, 1"}, "phase.switch_times"),
+        ({"phase.rule": "time", "phase.switch_times": "1.5"}, "phase.rule"),  # classical
+        (
+            {"algorithm": "mpc", "phase.rule": "velocity", "phase.velocity_fraction": 1.5},
+            "phase.velocity_fraction",
+        ),
+        ({"algorithm": "mpc", "mpc.n_control_miscue": 50}, "mpc.n_control_miscue"),
     ],
 )
 def test_bad_parameters_are_named(fmus, parameters, named) -> None:

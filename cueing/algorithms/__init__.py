@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING, Any
 
 from numpy.typing import ArrayLike
 
-from .base import CueingAlgorithm, PlatformDemand
+from .base import CueingAlgorithm, Phase, PlatformDemand
 from .classical import ClassicalWashout, ClassicalWashoutParameters
 from .lqg import LQGCueing, LQGParameters
 from .mpc import MPCCueing, MPCParameters
@@ -42,6 +42,7 @@ __all__ = [
     "CueingAlgorithm",
     "NOCReplayParameters",
     "ParameterInfo",
+    "Phase",
     "PlatformDemand",
     "make_algorithm",
     "parameter_table",

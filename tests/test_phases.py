@@ -1,0 +1,160 @@
+"""Phase switching (cueing.phases) and its use by the MPC (horizon switching) and the Cueing
+FMU (``phase.*`` parameters, ``phase`` output)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_fmus import Instance
+
+from cueing.algorithms import Phase, make_algorithm
+from cueing.algorithms.mpc import MPCCueing, MPCParameters, prepositioned_pose
+from cueing.hexapod import default_hexapod
+from cueing.phases import PhaseSchedule, PhaseSwitcher, parse_points, run_phased
+from cueing.safety import SafetyLayer
+from cueing.vehicle import braking_manoeuvre
+
+DT = 1e-3
+G = 9.80665
+DOFS = ("surge", "sway", "heave", "roll", "pitch", "yaw")
+DEMANDS = [f"demand.{k}.{d}" for k in ("pose", "velocity", "acceleration") for d in DOFS]
+
+
+@pytest.fixture(scope="module")
+def hexapod():
+    return default_hexapod()
+
+
+@pytest.fixture(scope="module")
+def braking():
+    return braking_manoeuvre(dt=DT)
+
+
+class _Recorder(MPCCueing):
+    """An MPC that records the horizons it plans with at every sample."""
+
+    def step(self, f, w):  # type: ignore[override]
+        self.horizons.append((self.n_prediction, self.n_control))
+        return super().step(f, w)
+
+
+def test_time_rule_alternates_at_the_given_times(hexapod, braking) -> None:
+    alg = make_algorithm("mpc", DT, {}, initial_pose=prepositioned_pose(hexapod))
+    sw = PhaseSwitcher(PhaseSchedule(rule="time", switch_times=(1.5, 4.0)))
+    t = braking.time[:5000]
+    *_, phase = run_phased(
+        alg, sw, t, braking.specific_force[:5000], braking.angular_velocity[:5000]
+    )
+    # decided at the sample at the switch time, effective from the next sample
+    k1, k2 = np.searchsorted(t, 1.5), np.searchsorted(t, 4.0)
+    assert np.all(phase[: k1 + 1] == Phase.ONSET)
+    assert np.all(phase[k1 + 1 : k2 + 1] == Phase.MISCUE)
+    assert np.all(phase[k2 + 1 :] == Phase.ONSET)
+    assert [p for _, p in sw.switches] == [Phase.MISCUE, Phase.ONSET]
+
+
+def test_distance_rule_restarts_every_lap() -> None:
+    sw = PhaseSwitcher(PhaseSchedule(rule="distance", switch_distances=(100.0, 300.0)))
+    d = np.concatenate([np.arange(0.0, 500.0, 10.0)] * 2)  # two laps of 500 m
+    demand = make_algorithm("classical", DT).step(np.array([0, 0, G]), np.zeros(3))
+    phases = [sw.update(0.01 * k, np.array([0, 0, G]), demand, float(x)) for k, x in enumerate(d)]
+    phases = np.array(phases)
+    lap = d.size // 2
+    for start in (0, lap):
+        x = d[start : start + lap]
+        p = phases[start : start + lap]
+        assert np.all(p[(x >= 100.0) & (x < 300.0)] == Phase.MISCUE)
+        assert np.all(p[(x < 100.0) | (x >= 300.0)] == Phase.ONSET)
+    assert len(sw.switches) == 4
+
+
+def test_velocity_rule_switches_at_the_velocity_limit(hexapod, braking) -> None:
+    """Onset -> miscue at the first sample at which a leg reaches 95 % of its velocity limit
+    while the car brakes; back to onset only once the platform is at rest and the braking
+    is over (not while the braking merely fades)."""
+    p = MPCParameters(n_prediction=10, n_control=10, n_prediction_miscue=25, n_control_miscue=25)
+    alg = _Recorder(DT, p, initial_pose=prepositioned_pose(hexapod), hexapod=hexapod)
+    alg.horizons = []
+    sw = PhaseSwitcher(PhaseSchedule(rule="velocity"), hexapod)
+    pose, vel, _acc, phase = run_phased(
+        alg, sw, braking.time, braking.specific_force, braking.angular_velocity
+    )
+    use = np.max(np.abs(hexapod.leg_velocities(pose, vel)), axis=1) / hexapod.limits.max_velocity
+    k_sw = int(np.argmax(use >= 0.95))
+    assert phase[k_sw] == Phase.ONSET and phase[k_sw + 1] == Phase.MISCUE
+    assert 1.1 < braking.time[k_sw] < 1.4  # measured 1.234 s
+    (_t1, p1), (t2, p2) = sw.switches  # one miscue phase in the manoeuvre
+    assert p1 == Phase.MISCUE and p2 == Phase.ONSET
+    k2 = int(np.searchsorted(braking.time, t2))
+    assert abs(braking.specific_force[k2, 0]) < 1.0 and use[k2] <= 0.02
+    # the MPC planned with the miscue horizons exactly in the miscue phase
+    hor = np.array(alg.horizons)
+    assert np.all(hor[phase == Phase.MISCUE] == (25, 25))
+    assert np.all(hor[phase == Phase.ONSET] == (10, 10))
+    alg.reset()
+    assert alg.phase == Phase.ONSET and (alg.n_prediction, alg.n_control) == (10, 10)
+
+
+def test_schedule_validation() -> None:
+    with pytest.raises(ValueError, match="rule: got 'soon'"):
+        PhaseSchedule(rule="soon")
+    with pytest.raises(ValueError, match="switch_times: got none"):
+        PhaseSchedule(rule="time")
+    with pytest.raises(ValueError, match="switch_distances: got"):
+        PhaseSchedule(rule="distance", switch_distances=(5.0, 5.0))
+    with pytest.raises(ValueError, match=r"velocity_fraction: got 0\.0"):
+        PhaseSchedule(velocity_fraction=0.0)
+    with pytest.raises(ValueError, match=r"rest_fraction: got 0\.99"):
+        PhaseSchedule(rest_fraction=0.99)
+    with pytest.raises(ValueError, match="hexapod: got None"):
+        PhaseSwitcher(PhaseSchedule(rule="velocity"))
+    assert parse_points(" 1.5, 4;7 ", "switch_times") == (1.5, 4.0, 7.0)
+    assert parse_points("", "switch_times") == ()
+    with pytest.raises(ValueError, match=r"^switch_times: got 'a, 2'"):
+        parse_points("a, 2", "switch_times")
+    with pytest.raises(ValueError, match="phase: got MISCUE"):
+        make_algorithm("classical", DT).set_phase(Phase.MISCUE)
+
+
+def test_cueing_fmu_phase_output_is_the_library_composition(fmus: dict[str, Path], braking) -> None:
+    """The FMU with mpc + phase.rule = velocity gives the library's run_phased composition
+    (algorithm -> safety layer -> switcher) to round-off, and outputs the phase."""
+    n = 2500
+    f, w, t = braking.specific_force[: n + 1], braking.angular_velocity[: n + 1], braking.time
+    hx = default_hexapod()
+    pose0 = prepositioned_pose(hx)
+    inst = Instance(fmus["Cueing"], "phased")
+    try:
+        inst.set_named(
+            {
+                "algorithm": "mpc",
+                "mpc.n_prediction": 10,
+                "mpc.n_control": 10,
+                "mpc.n_prediction_miscue": 25,
+                "mpc.n_control_miscue": 25,
+                "phase.rule": "velocity",
+                "initial_pose.surge": float(pose0[0]),
+            }
+        )
+        inst.set_named({f"car.specific_force.{a}": f[0, i] for i, a in enumerate("xyz")})
+        inst.init()
+        got, phase = [], []
+        for k in range(n + 1):
+            if k > 0:
+                inst.set_named({f"car.specific_force.{a}": f[k, i] for i, a in enumerate("xyz")})
+                inst.fmu.doStep((k - 1) * DT, DT)
+            got.append(inst.get(*DEMANDS))
+            phase.append(inst.fmu.getInteger([inst.vr["phase"]])[0])
+        n_switch = inst.fmu.getInteger([inst.vr["phase.switch_count"]])[0]
+    finally:
+        inst.free()
+    p = MPCParameters(n_prediction=10, n_control=10, n_prediction_miscue=25, n_control_miscue=25)
+    alg = MPCCueing(DT, p, initial_pose=pose0, hexapod=hx)
+    layer = SafetyLayer(hx, DT, initial_pose=alg.initial_pose)
+    sw = PhaseSwitcher(PhaseSchedule(rule="velocity"), hx)
+    q, qd, qdd, want_phase = run_phased(alg, sw, t[: n + 1], f, w, layer=layer)
+    np.testing.assert_allclose(np.array(got), np.hstack([q, qd, qdd]), rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(np.array(phase), want_phase)
+    assert n_switch == len(sw.switches) == 1 and np.any(want_phase == Phase.MISCUE)
