@@ -122,7 +122,12 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     try:
         scenario = load_scenario(args.scenario)
         cmp = run_comparison(
-            scenario, args.out, fmu_dir=args.fmu_dir, progress=not args.quiet, log=log
+            scenario,
+            args.out,
+            fmu_dir=args.fmu_dir,
+            progress=not args.quiet,
+            log=log,
+            strategy=args.strategy,
         )
     except (ScenarioError, TelemetryError, CosimError, NOCSolverError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -202,6 +207,13 @@ def main(argv: list[str] | None = None) -> int:
     cmp.add_argument("--out", type=Path, required=True, help="output folder")
     cmp.add_argument("--fmu-dir", type=Path, help="use these built FMUs instead of building")
     cmp.add_argument("--quiet", action="store_true", help="no progress output")
+    cmp.add_argument(
+        "--strategy",
+        choices=("baseline", "switched", "both"),
+        default="both",
+        help="section 4 baseline runs, section 5 miscue-reduction (switched) runs, or both "
+        "(default)",
+    )
     cmp.set_defaults(func=_cmd_compare)
 
     val = sub.add_parser(

@@ -79,6 +79,8 @@ __all__ = [
     "COMPARISON_FILES",
     "COMPARISON_SETTINGS",
     "NOC_LIMIT_MARGINS",
+    "STRATEGIES",
+    "SWITCHED_SETTINGS",
     "Comparison",
     "braking_onset",
     "comparison_noc_parameters",
@@ -86,10 +88,26 @@ __all__ = [
     "perceived_cost",
     "run_comparison",
     "solve_scenario_noc",
+    "switched_algorithms",
 ]
 
 COMPARISON_ALGORITHMS: tuple[str, ...] = ("classical", "lqg", "mpc", "noc")
-COMPARISON_FILES: tuple[str, ...] = ("comparison.csv", "comparison.md", "comparison.png")
+#: Files of a study; ``comparison.png`` (Figure 1 style, baseline runs) needs the baseline
+#: strategy, ``comparison_switched.png`` (Figure 5 style) the switched one.
+COMPARISON_FILES: tuple[str, ...] = (
+    "comparison.csv",
+    "comparison.md",
+    "comparison.png",
+    "comparison_switched.png",
+)
+#: ``strategy`` choices of :func:`run_comparison`.
+STRATEGIES: tuple[str, ...] = ("baseline", "switched", "both")
+#: Length of the onset window after the braking onset for ``onset_rms_error`` [s].
+ONSET_WINDOW = 0.5
+#: Switch time of the switched NOC (eq. 18) after the braking onset [s]: 1.5 s on the
+#: default braking, after the onset cue (the causal methods switch at the velocity limit,
+#: 1.23 s for the MPC).
+NOC_SWITCH_DELAY = 0.5
 #: NOC solve grid step and the grid all runs' costs are evaluated on [s].
 COST_SAMPLE_TIME = 0.01
 #: Margins of the NOC solve inside the platform's limits: (stroke [m] at each end, velocity
@@ -110,6 +128,15 @@ COMPARISON_SETTINGS: dict[str, dict[str, Any]] = {
     "mpc": {"mpc.n_prediction": 10, "mpc.n_control": 10},
     "noc": {},
 }
+#: Extra Cueing FMU parameters of the switched strategy (section 5), per causal method:
+#: phase switching at the velocity limit (cueing.phases), and the method's miscue setting
+#: (MPC: longer horizons for the miscue phase, 1.0 s instead of 0.4 s). The switched NOC
+#: is a different solve (cost eq. 17-18, :data:`NOC_SWITCH_DELAY`).
+SWITCHED_SETTINGS: dict[str, dict[str, Any]] = {
+    "lqg": {"phase.rule": "velocity"},
+    "mpc": {"phase.rule": "velocity", "mpc.n_prediction_miscue": 25, "mpc.n_control_miscue": 25},
+    "noc": {},
+}
 #: Start/end of the comparison's NOC as a fraction of the single-axis excursions [-].
 NOC_PREPOSITION_FRACTION = 0.999
 #: |f_x| above which the car is braking, for the braking onset [m/s^2].
@@ -118,6 +145,7 @@ ONSET_THRESHOLD = 0.1
 #: Table columns: name -> (unit, description).
 COLUMNS: dict[str, tuple[str, str]] = {
     "algorithm": ("", "cueing algorithm"),
+    "strategy": ("", "baseline, or switched (miscue reduction, section 5)"),
     "rms_perceived_error": ("m/s2", "RMS perceived surge specific-force error"),
     "peak_perceived_error": ("m/s2", "peak perceived surge specific-force error"),
     "correlation": ("1", "correlation of perceived surge, simulator vs car"),
@@ -133,6 +161,11 @@ COLUMNS: dict[str, tuple[str, str]] = {
     "acceleration_utilisation_achieved": ("1", "max leg acceleration use, achieved"),
     "n_limit_violations": ("1", "(leg, limit) pairs exceeded by the demand"),
     "noc_cost": ("(m/s2)2 s", "eq. (12) of the run, 100 Hz grid"),
+    "onset_rms_error": ("m/s2", "RMS perceived surge error over the first 0.5 s of braking"),
+    "peak_miscue": ("m/s2", "peak surge acceleration demand that slows the platform"),
+    "surge_range_used": ("1", "surge travel of the demand over the surge envelope"),
+    "first_switch_time": ("s", "first onset -> miscue switch (phase output)"),
+    "miscue_lower_bound": ("m/s2", "v^2/(2d) at the first switch: speed v, stroke d left"),
 }
 
 
@@ -142,11 +175,18 @@ class Comparison:
 
     rows: list[dict[str, Any]]
     runs: dict[str, Any]  # algorithm -> cueing.runner.RunResult
-    noc: Any  # cueing.noc.NOCResult
+    noc: Any  # cueing.noc.NOCResult (baseline)
     files: dict[str, Path] = field(default_factory=dict)
+    noc_switched: Any = None  # cueing.noc.NOCResult of the switched cost
 
-    def row(self, algorithm: str) -> dict[str, Any]:
-        return next(r for r in self.rows if r["algorithm"] == algorithm)
+    def row(self, algorithm: str, strategy: str = "baseline") -> dict[str, Any]:
+        return next(
+            r for r in self.rows if r["algorithm"] == algorithm and r["strategy"] == strategy
+        )
+
+    def run(self, algorithm: str, strategy: str = "baseline") -> Any:
+        """The run (:class:`cueing.runner.RunResult`) of one algorithm and strategy."""
+        return self.runs[_label(algorithm, strategy)]
 
 
 # ------------------------------------------------------------------ NOC preparation
@@ -261,12 +301,72 @@ def perceived_cost(result: NDArray[np.void], sample_time: float = COST_SAMPLE_TI
     return float(sample_time * (e2.sum() - 0.5 * (e2[0] + e2[-1])))
 
 
-def _row(algorithm: str, metrics: dict[str, Any], result: NDArray[np.void]) -> dict[str, Any]:
+def _label(algorithm: str, strategy: str) -> str:
+    """Key of a run in :attr:`Comparison.runs` and its output subfolder."""
+    return algorithm if strategy == "baseline" else f"{algorithm}-{strategy}"
+
+
+def switched_algorithms() -> tuple[str, ...]:
+    """Comparison methods with a switched strategy: the causal ones whose algorithm has a
+    miscue phase (:attr:`cueing.algorithms.base.CueingAlgorithm.phases`), and the NOC."""
+    from .algorithms import ALGORITHMS, Phase
+
+    out = [a for a in ("lqg", "mpc") if Phase.MISCUE in ALGORITHMS[a][0].phases]
+    return (*out, "noc")
+
+
+def miscue_metrics(result: NDArray[np.void], hexapod: Any, onset: float) -> dict[str, float]:
+    """The miscue-reduction columns of one run (:data:`COLUMNS`).
+
+    ``onset_rms_error``: RMS of the perceived surge error over ``[onset, onset +
+    ONSET_WINDOW)``; ``peak_miscue``: largest surge acceleration demand opposing the demand
+    velocity (the platform being slowed, section 4.1); ``surge_range_used``: surge travel
+    of the demand over the single-axis surge envelope; ``first_switch_time``: first sample
+    computed in the miscue phase (``phase`` output), NaN if none; ``miscue_lower_bound``:
+    ``v^2 / (2 d)`` with the demand speed ``v`` and the stroke ``d`` left before the
+    single-axis surge excursion in the direction of motion at that sample: the smallest
+    constant deceleration that stops the platform inside the stroke.
+    """
+    t = np.asarray(result["time"], dtype=float)
+    e = result["car.perceived_specific_force.x"] - result["sim.perceived_specific_force.x"]
+    win = (t >= onset) & (t < onset + ONSET_WINDOW)
+    a = np.asarray(result["demand.acceleration.surge"], dtype=float)
+    v = np.asarray(result["demand.velocity.surge"], dtype=float)
+    x = np.asarray(result["demand.pose.surge"], dtype=float)
+    slowing = a * v < 0.0
+    env = hexapod.single_axis_envelope()
+    lo, hi = float(env[0, 0]), float(env[0, 1])
+    out = {
+        "onset_rms_error": float(np.sqrt(np.mean(np.square(e[win])))) if win.any() else math.nan,
+        "peak_miscue": float(np.max(np.abs(a[slowing]))) if slowing.any() else 0.0,
+        "surge_range_used": float((x.max() - x.min()) / (hi - lo)),
+        "first_switch_time": math.nan,
+        "miscue_lower_bound": math.nan,
+    }
+    if "phase" in (result.dtype.names or ()):
+        miscue = np.flatnonzero(np.asarray(result["phase"]) == 1)
+        if miscue.size:
+            k = int(miscue[0])
+            out["first_switch_time"] = float(t[k])
+            d = (hi - x[k]) if v[k] > 0.0 else (x[k] - lo)
+            out["miscue_lower_bound"] = float(v[k] ** 2 / (2.0 * d)) if d > 0.0 else math.inf
+    return out
+
+
+def _row(
+    algorithm: str,
+    strategy: str,
+    metrics: dict[str, Any],
+    result: NDArray[np.void],
+    hexapod: Any,
+    onset: float,
+) -> dict[str, Any]:
     p = metrics["axes"]["perceived_specific_force.x"]
     cab = metrics["axes"]["specific_force.x"]
     ud, ua = metrics["utilisation_demand"], metrics["utilisation_achieved"]
     row: dict[str, Any] = {
         "algorithm": algorithm,
+        "strategy": strategy,
         "rms_perceived_error": p["rms_error"],
         "peak_perceived_error": p["peak_error"],
         "correlation": p["correlation"],
@@ -276,6 +376,7 @@ def _row(algorithm: str, metrics: dict[str, Any], result: NDArray[np.void]) -> d
         "false_cue_duration": p["false_cue_duration"],
         "n_limit_violations": int(metrics["n_limit_violations"]),
         "noc_cost": perceived_cost(result),
+        **miscue_metrics(result, hexapod, onset),
     }
     for k in ("stroke", "velocity", "acceleration"):
         row[f"{k}_utilisation_demand"] = ud[k]
@@ -330,17 +431,24 @@ def run_comparison(
     algorithms: Sequence[str] = COMPARISON_ALGORITHMS,
     noc_result: Any = None,
     log: Callable[[str], None] | None = None,
+    strategy: str = "baseline",
 ) -> Comparison:
     """Run the comparison study and write its outputs into ``out_dir``.
 
-    Writes ``<algorithm>/results.csv`` and ``<algorithm>/metrics.json`` per run,
-    ``noc_trajectory.npz`` (when ``noc`` is compared), and ``comparison.csv``,
-    ``comparison.md``, ``comparison.png``. The three comparison files are removed at the
-    start and staged in a hidden folder, moved into place only when every run has
-    succeeded, so a failed study never leaves a table that looks complete.
+    ``strategy``: ``"baseline"`` (section 4: each method as it is), ``"switched"`` (section
+    5: the miscue-reduction strategy of each method that has one, :func:`switched_algorithms`)
+    or ``"both"``; the table has one row per (algorithm, strategy).
 
-    ``noc_result``: a solved :class:`cueing.noc.NOCResult` for this scenario to reuse
-    (otherwise it is solved with :func:`comparison_noc_parameters`).
+    Writes ``<algorithm>[-switched]/results.csv`` and ``metrics.json`` per run,
+    ``noc_trajectory.npz`` / ``noc_switched_trajectory.npz`` (when ``noc`` is compared), and
+    ``comparison.csv``, ``comparison.md``, ``comparison.png`` (baseline runs, Figure 1
+    style) and ``comparison_switched.png`` (switched runs over their baselines, dotted, with
+    the switch times, Figure 5 style). The comparison files are removed at the start and
+    staged in a hidden folder, moved into place only when every run has succeeded, so a
+    failed study never leaves a table that looks complete.
+
+    ``noc_result``: a solved baseline :class:`cueing.noc.NOCResult` for this scenario to
+    reuse (otherwise it is solved with :func:`comparison_noc_parameters`).
     """
     from .algorithms.mpc import prepositioned_pose
     from .hexapod import hexapod_from_parameters
@@ -351,6 +459,17 @@ def run_comparison(
     unknown = [a for a in algorithms if a not in COMPARISON_ALGORITHMS]
     if unknown:
         raise ValueError(f"algorithms: got {unknown}, expected any of {COMPARISON_ALGORITHMS}")
+    if strategy not in STRATEGIES:
+        raise ValueError(f"strategy: got {strategy!r}, expected one of {STRATEGIES}")
+    strategies = ("baseline", "switched") if strategy == "both" else (strategy,)
+    plan = [(a, "baseline") for a in algorithms if "baseline" in strategies]
+    if "switched" in strategies:
+        plan += [(a, "switched") for a in algorithms if a in switched_algorithms()]
+        if not any(st == "switched" for _, st in plan):
+            raise ValueError(
+                f"algorithms: got {list(algorithms)}, none has a switched strategy "
+                f"(expected any of {switched_algorithms()})"
+            )
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     for name in COMPARISON_FILES:
@@ -359,34 +478,57 @@ def run_comparison(
         hexapod = hexapod_from_parameters(scenario.hexapod_parameters)
     except ValueError as exc:
         raise ScenarioError(f"{scenario.path}: [hexapod] {exc}") from exc
+    motion = noc_motion(scenario)
+    onset = braking_onset(motion)
 
-    noc = None
-    if "noc" in algorithms:
-        if noc_result is None:
-            say("solving the NOC problem ...")
-            noc_result = solve_scenario_noc(scenario, progress=progress)
-        noc = noc_result
-        noc.save(out / "noc_trajectory.npz")
+    nocs: dict[str, Any] = {}
+    files_of = {"baseline": "noc_trajectory.npz", "switched": "noc_switched_trajectory.npz"}
+    for st in strategies:
+        if ("noc", st) not in plan:
+            continue
+        if st == "baseline" and noc_result is not None:
+            result = noc_result
+        else:
+            params = comparison_noc_parameters(motion)
+            if st == "switched":
+                params = dataclasses.replace(
+                    params, cost="switched", switch_time=onset + NOC_SWITCH_DELAY
+                )
+            say(f"solving the {st} NOC problem ...")
+            result = solve_scenario_noc(scenario, params, progress=progress)
+        result.save(out / files_of[st])
+        nocs[st] = result
         say(
-            f"NOC: {noc.status}, {noc.iterations} iterations, cost {noc.tracking_cost:.4g} "
-            f"(m/s^2)^2 s, wrote {out / 'noc_trajectory.npz'}"
+            f"NOC ({st}): {result.status}, {result.iterations} iterations, tracking cost "
+            f"{result.tracking_cost:.4g} (m/s^2)^2 s, wrote {out / files_of[st]}"
         )
 
-    extra: dict[str, dict[str, Any]] = {a: dict(v) for a, v in COMPARISON_SETTINGS.items()}
-    extra["mpc"]["initial_pose.surge"] = float(prepositioned_pose(hexapod)[0])
-    extra["noc"]["noc.trajectory_file"] = str((out / "noc_trajectory.npz").resolve())
     runs: dict[str, Any] = {}
     rows: list[dict[str, Any]] = []
-    for algorithm in algorithms:
-        scn = _scenario_for(scenario, algorithm, extra[algorithm])
-        run = run_scenario(scn, out / algorithm, fmu_dir=fmu_dir, progress=progress, plot=False)
-        runs[algorithm] = run
-        rows.append(_row(algorithm, run.metrics, run.result))
-        say(f"{algorithm}: done in {run.wall_time:.1f} s")
+    for algorithm, st in plan:
+        extra = dict(COMPARISON_SETTINGS[algorithm])
+        if st == "switched":
+            extra.update(SWITCHED_SETTINGS[algorithm])
+        if algorithm == "mpc":
+            extra["initial_pose.surge"] = float(prepositioned_pose(hexapod)[0])
+        if algorithm == "noc":
+            extra["noc.trajectory_file"] = str((out / files_of[st]).resolve())
+        label = _label(algorithm, st)
+        scn = _scenario_for(scenario, algorithm, extra)
+        scn = dataclasses.replace(scn, name=f"{scenario.name}-{label}")
+        run = run_scenario(scn, out / label, fmu_dir=fmu_dir, progress=progress, plot=False)
+        runs[label] = run
+        rows.append(_row(algorithm, st, run.metrics, run.result, hexapod, onset))
+        say(f"{label}: done in {run.wall_time:.1f} s")
 
     env = hexapod.single_axis_envelope()
     vel = hexapod.single_axis_velocity_limits()
     acc = hexapod.single_axis_acceleration_limits()
+    limits = {
+        "displacement": (float(env[0, 0]), float(env[0, 1])),
+        "velocity": (-float(vel[0]), float(vel[0])),
+        "acceleration": (-float(acc[0]), float(acc[0])),
+    }
     stage = Path(tempfile.mkdtemp(prefix=".compare-", dir=out))
     files: dict[str, Path] = {}
     try:
@@ -394,20 +536,37 @@ def run_comparison(
         (stage / "comparison.md").write_text(
             markdown_table(rows, f"Cueing comparison: {scenario.name}")
         )
-        figure1(
-            {a: r.result for a, r in runs.items()},
-            stage / "comparison.png",
-            limits={
-                "displacement": (float(env[0, 0]), float(env[0, 1])),
-                "velocity": (-float(vel[0]), float(vel[0])),
-                "acceleration": (-float(acc[0]), float(acc[0])),
-            },
-            title=f"{scenario.name}: {', '.join(algorithms)} (limits at neutral, dotted red)",
-        )
-        for name in COMPARISON_FILES:
+        written = ["comparison.csv", "comparison.md"]
+        base = [a for a, st in plan if st == "baseline"]
+        if base:
+            figure1(
+                {a: runs[a].result for a in base},
+                stage / "comparison.png",
+                limits=limits,
+                title=f"{scenario.name}: {', '.join(base)} (limits at neutral, dotted red)",
+            )
+            written.append("comparison.png")
+        switched = [a for a, st in plan if st == "switched"]
+        if switched:
+            first = {
+                r["algorithm"]: r["first_switch_time"] for r in rows if r["strategy"] == "switched"
+            }
+            figure1(
+                {a: runs[_label(a, "switched")].result for a in switched},
+                stage / "comparison_switched.png",
+                limits=limits,
+                title=(
+                    f"{scenario.name}: improved miscues (switched strategy; baseline dotted, "
+                    "first switch dashed)"
+                ),
+                baselines={a: runs[a].result for a in switched if a in runs},
+                switches={a: [first[a]] for a in switched if math.isfinite(first[a])},
+            )
+            written.append("comparison_switched.png")
+        for name in written:
             os.replace(stage / name, out / name)
             files[name] = out / name
     finally:
         with contextlib.suppress(OSError):
             shutil.rmtree(stage)
-    return Comparison(rows, runs, noc, files)
+    return Comparison(rows, runs, nocs.get("baseline"), files, nocs.get("switched"))

@@ -25,11 +25,16 @@ def figure1(
     dof: str = "surge",
     limits: AxisLimits | None = None,
     title: str = "",
+    baselines: Mapping[str, NDArray[np.void]] | None = None,
+    switches: Mapping[str, Sequence[float]] | None = None,
 ) -> Path:
     """Write a PNG: one column of panels, every run in ``runs`` overlaid.
 
     ``runs`` maps a label (e.g. the algorithm) to a result array of
-    :meth:`cueing.cosim.CoSimulation.run`. The file is written atomically.
+    :meth:`cueing.cosim.CoSimulation.run`. ``baselines`` (same labels, optional) are drawn
+    thin and dotted in the run's colour (the paper's Figure 5: improved miscues against the
+    baseline); ``switches`` maps labels to phase-switch times [s], drawn as dashed vertical
+    lines in the run's colour. The file is written atomically.
     """
     import matplotlib
 
@@ -51,6 +56,12 @@ def figure1(
         t = r["time"]
         for ax, (_, name, _) in zip(axes[:3], panels, strict=False):
             ax.plot(t, r[name], color=c, label=label)
+            if baselines and label in baselines:
+                b = baselines[label]
+                ax.plot(b["time"], b[name], color=c, ls=":", lw=1.0, label=f"{label} (baseline)")
+        for ts in (switches or {}).get(label, ()):
+            for ax in axes:
+                ax.axvline(ts, color=c, ls="--", lw=0.8)
         axes[3].plot(
             t, r[f"sim.perceived_specific_force.{axis}"], color=c, label=f"simulator ({label})"
         )

@@ -23,6 +23,7 @@ from cueing.compare import (
     NOC_LIMIT_MARGINS,
     Comparison,
     run_comparison,
+    switched_algorithms,
 )
 from cueing.hexapod import default_hexapod
 from cueing.scenario import load_scenario
@@ -35,7 +36,8 @@ G = 9.80665
 def _comparison(fmu_dir: str) -> tuple[Comparison, Path]:
     out = Path(tempfile.mkdtemp(prefix="compare-"))
     scenario = load_scenario(ROOT / "scenarios" / "braking.toml")
-    return run_comparison(scenario, out, fmu_dir=Path(fmu_dir), progress=False), out
+    cmp = run_comparison(scenario, out, fmu_dir=Path(fmu_dir), progress=False, strategy="both")
+    return cmp, out
 
 
 @pytest.fixture(scope="session")
@@ -49,11 +51,15 @@ def test_outputs_written(comparison) -> None:
         assert (out / name).is_file() and (out / name).stat().st_size > 0
     assert not list(out.glob(".compare-*"))
     rows = list(csv.DictReader((out / "comparison.csv").open()))
-    assert [r["algorithm"] for r in rows] == ["classical", "lqg", "mpc", "noc"]
+    switched = list(switched_algorithms())
+    assert [(r["algorithm"], r["strategy"]) for r in rows] == [
+        *((a, "baseline") for a in ("classical", "lqg", "mpc", "noc")),
+        *((a, "switched") for a in switched),
+    ]
     assert list(rows[0]) == list(COLUMNS)
     md = (out / "comparison.md").read_text()
-    assert md.count("\n| ") == 5  # header + 4 runs
-    for a in ("classical", "lqg", "mpc", "noc"):
+    assert md.count("\n| ") == 1 + len(rows)  # header + runs
+    for a in ("classical", "lqg", "mpc", "noc", *(f"{a}-switched" for a in switched)):
         assert (out / a / "results.csv").is_file() and (out / a / "metrics.json").is_file()
 
 
@@ -172,3 +178,70 @@ def test_mpc_uses_nearly_the_full_stroke(comparison) -> None:
     assert cmp.row("mpc")["velocity_utilisation_demand"] > 0.95
     assert cmp.row("mpc")["stroke_utilisation_demand"] > 0.9
     assert not math.isnan(cmp.row("mpc")["correlation"])
+
+
+# ------------------------------------------------------------------ issue 4: switched strategy
+@pytest.mark.parametrize("algorithm", ["mpc", "noc"])
+def test_switched_strategy_lowers_the_miscue_and_keeps_the_onset(comparison, algorithm) -> None:
+    """Section 5 on the default braking, each method against its own baseline: smaller
+    peak miscue (measured MPC 1.99 -> 1.44, NOC 3.03 -> 0.48 m/s^2), onset RMS error over
+    the first 0.5 s of braking within 10 % (MPC 10.89 -> 10.89, NOC 11.17 -> 10.89 m/s^2),
+    no limit violation."""
+    cmp, _ = comparison
+    base, sw = cmp.row(algorithm), cmp.row(algorithm, "switched")
+    assert sw["peak_miscue"] < 0.8 * base["peak_miscue"]
+    assert sw["onset_rms_error"] <= 1.1 * base["onset_rms_error"]
+    assert sw["n_limit_violations"] == 0
+    assert cmp.run(algorithm, "switched").metrics["end_stop_hits"] == 0
+    assert math.isnan(base["first_switch_time"]) and math.isfinite(sw["first_switch_time"])
+
+
+def test_switched_workspace_use(comparison) -> None:
+    """The issue asks that the switched strategy use more of the workspace. The NOC uses
+    all of it in both (surge travel 0.9995 of the envelope, front to rear limit: it cannot
+    use more). The MPC with the constant reference of eq. (5) uses less (0.94 -> 0.68):
+    its longer miscue horizon slows the platform early, the effect the paper notes
+    ("if the prediction horizon is too long during the miscue phase then the platform will
+    not fully utilise the workspace"); 20 samples use more stroke but give a larger miscue
+    (library runs: 0.80 of the rear excursion and 2.8 m/s^2)."""
+    cmp, _ = comparison
+    noc_b, noc_s = (
+        cmp.row("noc")["surge_range_used"],
+        cmp.row("noc", "switched")["surge_range_used"],
+    )
+    assert noc_s >= noc_b - 1e-3 and noc_s > 0.99
+    mpc_b, mpc_s = (
+        cmp.row("mpc")["surge_range_used"],
+        cmp.row("mpc", "switched")["surge_range_used"],
+    )
+    assert 0.6 < mpc_s < mpc_b
+
+
+def test_switched_noc_false_cue_against_the_kinematic_bound(comparison) -> None:
+    """The paper's switched NOC has a false cue of about 2 m/s^2; ours is 0.48 m/s^2 (peak
+    deceleration of the rearward platform). The smallest constant deceleration that stops
+    the platform inside the stroke from its state at the switch (1.5 s: 0.35 m/s, 0.39 m of
+    stroke left) is v^2/(2d) = 0.156 m/s^2; the optimum spends 3.0 times that, because it
+    also has to end at rest at the rear and its cost weighs the acceleration, not its
+    peak."""
+    cmp, _ = comparison
+    row = cmp.row("noc", "switched")
+    assert row["peak_miscue"] <= 2.0
+    t_s = cmp.noc_switched.parameters["switch_time"]  # braking onset (1.005 s) + 0.5 s
+    assert row["first_switch_time"] == pytest.approx(t_s, abs=1.5e-3)
+    bound = row["miscue_lower_bound"]
+    assert 0.1 < bound < row["peak_miscue"] < 4.0 * bound
+    # the bound from the NOC solution itself (100 Hz grid) agrees with the chain's
+    r = cmp.noc_switched
+    k = int(np.argmin(np.abs(r.time - t_s)))
+    rear = default_hexapod().single_axis_excursion(0, -1)
+    assert r.velocity[k, 0] ** 2 / (2 * (r.pose[k, 0] - rear)) == pytest.approx(bound, rel=0.02)
+    assert r.parameters["cost"] == "switched"
+
+
+def test_comparison_switched_figure_and_phase_output(comparison) -> None:
+    cmp, out = comparison
+    assert (out / "comparison_switched.png").stat().st_size > 10_000
+    phase = cmp.run("mpc", "switched").result["phase"]
+    assert set(np.unique(phase)) == {0, 1}
+    assert np.all(cmp.run("mpc").result["phase"] == 0)
