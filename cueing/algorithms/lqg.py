@@ -110,7 +110,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from dataclasses import dataclass, fields
+from dataclasses import astuple, dataclass, fields
 
 import control
 import numpy as np
@@ -120,7 +120,8 @@ from scipy.linalg import block_diag
 
 from ..frames import STANDARD_GRAVITY
 from ..vestibular import REID_NAHON_1985, OtolithParameters, VestibularParameters, otolith_ss
-from .base import CueingAlgorithm, PlatformDemand, initial_pose_array
+from .base import CueingAlgorithm, Phase, PlatformDemand, initial_pose_array
+from .bumpless import BumplessDesign, design_bumpless
 
 __all__ = [
     "LQGCueing",
@@ -133,6 +134,8 @@ FloatArray = NDArray[np.float64]
 
 _TRANSLATIONAL_AXES = ("surge", "sway", "heave")
 _ROTATIONAL_AXES = ("roll", "pitch", "yaw")
+#: Values of :attr:`LQGParameters.strategy`.
+STRATEGIES = ("baseline", "switched")
 _WEIGHTS = (
     "acceleration_weight",
     "velocity_weight",
@@ -182,6 +185,25 @@ class LQGParameters:
     surge_shaping_omega, sway_shaping_omega, heave_shaping_omega : float
         Break frequency of the first-order shaping filter of the car specific force
         [rad/s], >= 0.
+    strategy : str
+        Miscue strategy: "baseline" (one LQG filter) or "switched" (two-filter LQG of
+        Salisbury & Limebeer 5.3: the algorithm accepts Phase.MISCUE, see LQGCueing).
+    miscue_position_gain : float
+        K1 of the miscue controller (paper equation 19), a = -K1 s - K2 v about initial_pose [1/s2],
+        > 0; default 0.81 (natural frequency 0.9 rad/s).
+    miscue_velocity_gain : float
+        K2 of the miscue controller [1/s], > 0; default 1.8 (critically damped with K1).
+    miscue_release_omega : float
+        Natural frequency of the critically damped release of the miscue controller's
+        bumpless bias (Figure 3's compensator) after the switch [rad/s], > 0.
+    bumpless : bool
+        Bumpless transfer on (True) or off (False: a hard switch between the filters).
+    bumpless_lambda : float
+        Lambda, weight of the tracking error in the H-infinity design of Gm (paper equation 21) [-].
+    bumpless_beta : float
+        Beta, weight of Gm's output in the H-infinity design (paper equation 21) [-].
+    bumpless_band_low_omega, bumpless_band_high_omega : float
+        Band of the error weight of the H-infinity design of Gm [rad/s].
     """  # noqa: E501
 
     surge_acceleration_weight: float = 0.003
@@ -202,15 +224,32 @@ class LQGParameters:
     heave_error_weight: float = 1.0
     heave_displacement_integral_weight: float = 1.0
     heave_shaping_omega: float = 300.0
+    strategy: str = "baseline"
+    miscue_position_gain: float = 0.81
+    miscue_velocity_gain: float = 1.8
+    miscue_release_omega: float = 8.0
+    bumpless: bool = True
+    bumpless_lambda: float = 1.0
+    bumpless_beta: float = 1e-5
+    bumpless_band_low_omega: float = 1.0
+    bumpless_band_high_omega: float = 30.0
 
     def __post_init__(self) -> None:
+        if self.strategy not in STRATEGIES:
+            raise ValueError(f"strategy: got {self.strategy!r}, expected one of {STRATEGIES}")
+        if not isinstance(self.bumpless, bool):
+            raise ValueError(f"bumpless: got {self.bumpless!r}, expected True or False")
         for f in fields(self):
             name = f.name
+            if name in ("strategy", "bumpless"):
+                continue
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, numbers.Real):
                 raise ValueError(f"{name}: got {value!r}, expected a real number")
             v = float(value)
-            if name.endswith("_acceleration_weight"):
+            if name.startswith(("miscue_", "bumpless_")):
+                ok, expected = math.isfinite(v) and v > 0.0, "a finite value > 0"
+            elif name.endswith("_acceleration_weight"):
                 ok, expected = math.isfinite(v) and v > 0.0, "a finite weight > 0"
             elif name.endswith("_shaping_omega"):
                 ok, expected = math.isfinite(v) and v >= 0.0, "a finite frequency >= 0 rad/s"
@@ -227,6 +266,17 @@ class LQGParameters:
                     f"{r3!r}, {r5!r}, expected at least one > 0 (else the platform position "
                     "is not penalised and the closed loop has a pole at 0)"
                 )
+            if self.strategy == "switched" and not r5 > 0.0:
+                raise ValueError(
+                    f"{axis}_displacement_integral_weight: got {r5!r}, expected > 0 for the "
+                    "switched strategy (the bumpless return to the LQG filter sets its "
+                    "displacement-integral state)"
+                )
+        if self.bumpless_band_high_omega <= self.bumpless_band_low_omega:
+            raise ValueError(
+                f"bumpless_band_high_omega: got {self.bumpless_band_high_omega!r}, expected "
+                f"> bumpless_band_low_omega ({self.bumpless_band_low_omega!r})"
+            )
 
     def axis_weights(self, axis: str) -> tuple[float, float, float, float, float, float]:
         """``(R1, R2, R3, R4, R5, shaping_omega)`` of one translational axis."""
@@ -400,6 +450,16 @@ def lqg_design(
     return LQGDesign(A, B, G, Q, R1, no, P_cc, P_ce, K, poles, filt)
 
 
+def _zoh(A: FloatArray, B: FloatArray, dt: float) -> tuple[FloatArray, FloatArray]:
+    """Exact zero-order-hold discretisation of ``x' = A x + B u``."""
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n] = A * dt
+    M[:n, n:] = B * dt
+    E = scipy.linalg.expm(M)
+    return E[:n, :n], E[:n, n:]
+
+
 class LQGCueing(CueingAlgorithm):
     """LQG optimal cueing (Sivan et al. 1982; Reid & Nahon 1985), surge, sway and heave.
 
@@ -471,6 +531,11 @@ class LQGCueing(CueingAlgorithm):
                 f"whose Nyquist frequency exceeds the fastest filter pole {fastest:.4g} rad/s"
             )
         self._build_matrices()
+        self._switched = params.strategy == "switched"
+        self.phases = (Phase.ONSET, Phase.MISCUE) if self._switched else (Phase.ONSET,)
+        self._bumpless: dict[str, BumplessDesign] = {}
+        if self._switched:
+            self._build_switched(otoliths)
         self.reset()
 
     # ------------------------------------------------------------------ construction
@@ -541,9 +606,201 @@ class LQGCueing(CueingAlgorithm):
         )  # fmt: skip
 
     # ------------------------------------------------------------------ stepping
+    def bumpless_design(self, axis: str) -> BumplessDesign:
+        """The H-infinity bumpless-transfer filter ``Gm`` of one axis (switched strategy)."""
+        if axis not in _TRANSLATIONAL_AXES:
+            raise ValueError(f"axis: got {axis!r}, expected one of {_TRANSLATIONAL_AXES}")
+        if not self._switched:
+            raise ValueError(
+                f"strategy: got {self.params.strategy!r}, expected 'switched' (the baseline "
+                "strategy has no bumpless-transfer filter)"
+            )
+        return self._bumpless[axis]
+
+    def _build_switched(self, otoliths: tuple[OtolithParameters, ...]) -> None:
+        """Bumpless designs and the two discrete systems of the switched strategy.
+
+        Per axis the state is ``X = [z_F (n_F), x_G (n_G), m (4)]``: the LQG filter, the
+        H-infinity filter ``Gm`` and the miscue controller ``m = [s, v, b, b']`` (platform
+        displacement from ``initial_pose`` [m] and velocity [m/s], bumpless bias [m/s^2] and
+        its rate). Outputs per axis ``[s, v, a]`` of the demand and ``[s_F, v_F, a_F]`` of
+        the LQG filter. Each phase is one LTI system with the car input held over a sample,
+        discretised exactly (zero-order hold).
+        """
+        p = self.params
+        k1, k2, wr = p.miscue_position_gain, p.miscue_velocity_gain, p.miscue_release_omega
+        use_gm = p.bumpless
+        names = "bumpless_lambda, bumpless_beta, bumpless_band_low_omega, bumpless_band_high_omega"
+        mats: dict[str, list[list[FloatArray]]] = {"on": [[], [], [], []], "mi": [[], [], [], []]}
+        self._axis_slices: list[tuple[int, int, int, int]] = []  # (start, n_F, n_G, no)
+        start = 0
+        for axis, oto in zip(_TRANSLATIONAL_AXES, otoliths, strict=True):
+            d = self._designs[axis]
+            F = d.filter
+            AF, BF, CF, DF = (np.asarray(m, dtype=float) for m in (F.A, F.B, F.C, F.D))
+            if use_gm:
+                w = self.params.axis_weights(axis)
+                oto_values = tuple(float(v) for v in astuple(oto))
+                names_axis = f"{axis}_*_weight, {axis}_shaping_omega, {names}"
+                gm = design_bumpless(
+                    self.filter_ss(axis), p.bumpless_lambda, p.bumpless_beta,
+                    p.bumpless_band_low_omega, p.bumpless_band_high_omega,
+                    key_inputs=(*w, *oto_values), parameter_names=names_axis,
+                )  # fmt: skip
+                self._bumpless[axis] = gm
+                AG, BG, CG, DG = gm.A, gm.B, gm.C, gm.D
+            else:
+                AG, BG, CG, DG = (
+                    np.zeros((0, 0)),
+                    np.zeros((0, 1)),
+                    np.zeros((1, 0)),
+                    np.zeros((1, 1)),
+                )
+            nF, nG = AF.shape[0], AG.shape[0]
+            n = nF + nG + 4
+            iF, iG, iM = slice(0, nF), slice(nF, nF + nG), slice(nF + nG, n)
+            ca, da = CF[2:3], float(DF[2, 0])
+            # miscue controller: s' = v, v' = a_M = -k1 s - k2 v + b, b'' = -2 wr b' - wr^2 b
+            AM = np.array(
+                [[0.0, 1.0, 0.0, 0.0], [-k1, -k2, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0],
+                 [0.0, 0.0, -wr * wr, -2.0 * wr]]
+            )  # fmt: skip
+            cM = AM[1:2]  # a_M = cM m
+            # onset: F active, a_sim = a_F, Gm input 0, u = CG x_G; m frozen
+            A = np.zeros((n, n))
+            B = np.zeros((n, 1))
+            A[iF, iF] = AF
+            A[iF, iG] = BF @ CG
+            A[iG, iG] = AG
+            B[iF] = BF
+            C = np.zeros((6, n))
+            D = np.zeros((6, 1))
+            C[0:3, iF] = CF
+            C[0:3, iG] = DF @ CG
+            D[0:3] = DF
+            C[3:6] = C[0:3]
+            D[3:6] = D[0:3]
+            for lst, m in zip(mats["on"], (*_zoh(A, B, self.dt), C, D), strict=True):
+                lst.append(m)
+            # miscue: M active; y = a_F - a_M, u = CG x_G + DG y, a_F = ca z + da (f + u)
+            g = 1.0 / (1.0 - float(DG[0, 0]) * da)
+            # u = g (CG x_G + DG ca z + DG da f - DG cM m)
+            Ux = np.zeros((1, n))
+            Ux[:, iG] = g * CG
+            Ux[:, iF] = g * float(DG[0, 0]) * ca
+            Ux[:, iM] = -g * float(DG[0, 0]) * cM
+            Uf = g * float(DG[0, 0]) * da
+            # y = ca z + da (f + u) - cM m
+            Yx = da * Ux
+            Yx[:, iF] += ca
+            Yx[:, iM] -= cM
+            Yf = da * (1.0 + Uf)
+            A = np.zeros((n, n))
+            B = np.zeros((n, 1))
+            A[iF] = BF @ Ux
+            A[iF, iF] += AF
+            B[iF] = BF * (1.0 + Uf)
+            A[iG] = BG @ Yx
+            A[iG, iG] += AG
+            B[iG] = BG * Yf
+            A[iM, iM] = AM
+            C = np.zeros((6, n))
+            D = np.zeros((6, 1))
+            C[0, iM.start] = 1.0
+            C[1, iM.start + 1] = 1.0
+            C[2, iM] = cM[0]
+            C[3:6, iF] = CF
+            C[3:6] += DF @ Ux
+            D[3:6] = DF * (1.0 + Uf)
+            for lst, m in zip(mats["mi"], (*_zoh(A, B, self.dt), C, D), strict=True):
+                lst.append(m)
+            self._axis_slices.append((start, nF, nG, d.n_otolith))
+            start += n
+        self._sw: dict[str, tuple[FloatArray, ...]] = {
+            key: tuple(np.ascontiguousarray(block_diag(*parts)) for parts in lists)
+            for key, lists in mats.items()
+        }
+        self._cont = [
+            (np.asarray(self._designs[a].filter.A, dtype=float),
+             np.asarray(self._designs[a].filter.B, dtype=float),
+             np.asarray(self._designs[a].filter.C, dtype=float)[2],
+             float(np.asarray(self._designs[a].filter.D, dtype=float)[2, 0]))
+            for a in _TRANSLATIONAL_AXES
+        ]  # fmt: skip
+        self._bumpless_cg = [
+            self._bumpless[a].C[0] if use_gm else np.zeros(0) for a in _TRANSLATIONAL_AXES
+        ]
+
+    def _enter_phase(self, phase: Phase) -> None:
+        """Remember the switch; :meth:`step` does it with the next sample's input."""
+        self._pending: Phase | None = phase
+
+    def _transfer(self, phase: Phase, u: FloatArray) -> None:
+        """Bumpless transfer of every axis into ``phase`` at the current sample.
+
+        ``u`` is the filter input of this sample (``[f_x, f_y, f_z - g]``). Records the
+        mismatches the compensation removed in :attr:`last_transfer`.
+        """
+        p = self.params
+        k1, k2 = p.miscue_position_gain, p.miscue_velocity_gain
+        X = self._x
+        record: dict[str, list[float]] = {"ds": [], "dv": [], "da": [], "dsigma": []}
+        for k, (start, nF, nG, no) in enumerate(self._axis_slices):
+            AF, BF, ca, da = self._cont[k]
+            z = X[start : start + nF]
+            xg = X[start + nF : start + nF + nG]
+            m = X[start + nF + nG : start + nF + nG + 4]
+            iv, i_s, i_sig = 2 * no, 2 * no + 1, 2 * no + 2
+            ug = float(self._bumpless_cg[k] @ xg) if nG else 0.0
+            uin = u[k] + ug
+            a_f = float(ca @ z) + da * uin
+            if phase == Phase.MISCUE:
+                # the controller takes over the platform where it is
+                s, v = float(z[i_s]), float(z[iv])
+                pd = -k1 * s - k2 * v
+                if p.bumpless:
+                    jerk = float(ca @ (AF @ z + BF[:, 0] * uin))
+                    b, bdot = a_f - pd, jerk + k1 * v + k2 * a_f
+                else:
+                    b, bdot = 0.0, 0.0
+                m[:] = (s, v, b, bdot)
+                xg[:] = 0.0
+                record["ds"].append(0.0)
+                record["dv"].append(0.0)
+                record["da"].append(pd + b - a_f)
+                record["dsigma"].append(0.0)
+            else:
+                s_m, v_m = float(m[0]), float(m[1])
+                a_m = -k1 * s_m - k2 * v_m + float(m[2])
+                record["ds"].append(float(z[i_s]) - s_m)
+                record["dv"].append(float(z[iv]) - v_m)
+                record["da"].append(a_f - a_m)
+                if p.bumpless:
+                    # continue the demand with its last increment
+                    a_m = 2.0 * self._a_hist[k, 1] - self._a_hist[k, 0]
+                    # the filter's platform model takes the platform's state; its
+                    # displacement-integral state absorbs the acceleration mismatch
+                    z[iv], z[i_s] = v_m, s_m
+                    a_f = float(ca @ z) + da * uin
+                    dsig = (a_m - a_f) / float(ca[i_sig])
+                    z[i_sig] += dsig
+                    record["dsigma"].append(dsig)
+                else:
+                    record["dsigma"].append(0.0)
+        self.last_transfer: dict[str, FloatArray] = {key: np.array(v) for key, v in record.items()}
+
     def reset(self) -> None:
-        """Return to the initial state: at ``initial_pose``, at rest, filters empty."""
+        """Return to the initial state: at ``initial_pose``, at rest, filters empty, ONSET."""
         self._z: FloatArray = np.zeros(self._A.shape[0])
+        self._phase = Phase.ONSET
+        self._pending = None
+        self._ran_phase = Phase.ONSET
+        if self._switched:
+            self._x: FloatArray = np.zeros(self._sw["on"][0].shape[0])
+            self.last_transfer = {}
+            self._a_hist: FloatArray = np.zeros((3, 2))  # demand acceleration at k-2, k-1
+            #: LQG filter outputs ``[s, v, a]`` per axis (rows) at the last sample.
+            self.filter_output: FloatArray = np.zeros((3, 3))
 
     def _advance(
         self,
@@ -557,9 +814,24 @@ class LQGCueing(CueingAlgorithm):
         if f.shape != (3,):
             raise ValueError(f"specific_force: got shape {f.shape}, expected (3,)")
         u = np.array([f[0], f[1], f[2] - STANDARD_GRAVITY])
-        z = self._z
-        y = self._C @ z + self._D @ u
-        self._z = self._A @ z + self._B @ u
+        if self._switched:
+            if self._pending is not None:
+                if self._pending != self._ran_phase:
+                    self._transfer(self._pending, u)
+                self._pending = None
+            self._ran_phase = self._phase
+            A, B, C, D = self._sw["mi" if self._phase == Phase.MISCUE else "on"]
+            x = self._x
+            yy = C @ x + D @ u
+            self._x = A @ x + B @ u
+            self.filter_output = yy.reshape(3, 6)[:, 3:6].copy()
+            y = yy.reshape(3, 6)[:, 0:3].ravel()
+            self._a_hist[:, 0] = self._a_hist[:, 1]
+            self._a_hist[:, 1] = y[2:9:3]
+        else:
+            z = self._z
+            y = self._C @ z + self._D @ u
+            self._z = self._A @ z + self._B @ u
         pose[0:3] = self.initial_pose[0:3] + y[0:9:3]
         velocity[0:3] = y[1:9:3]
         acceleration[0:3] = y[2:9:3]
