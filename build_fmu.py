@@ -108,6 +108,20 @@ def _rewrite_imports(source: str, names: dict[str, str]) -> str:
     return source
 
 
+def _write_bumpless_designs(folder: Path) -> None:
+    """Store the switched LQG's H-infinity designs (default parameters) with the library.
+
+    ``hinfsyn`` needs slycot, which must not be loaded inside an FMU; the designs are
+    synthesised here, in the build process, and the FMU reads them from the file.
+    """
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    from cueing.algorithms import bumpless
+    from cueing.algorithms.lqg import precompute_bumpless_designs
+
+    bumpless.write_cache(precompute_bumpless_designs(), folder / bumpless.CACHE_FILE.name)
+
+
 def build_one(spec: FmuSpec, out: Path = DEFAULT_OUT) -> Path:
     """Build and validate one FMU; return the path of the ``.fmu`` file."""
     from fmpy.validation import validate_fmu
@@ -127,6 +141,8 @@ def build_one(spec: FmuSpec, out: Path = DEFAULT_OUT) -> Path:
             LIBRARY, stage / lib_name, ignore=shutil.ignore_patterns(*_LIBRARY_EXCLUDE, "*.pyc")
         )
         shutil.copy2(FMU_SRC / "fmu_common.py", stage / f"{common_name}.py")
+        if spec.model == "Cueing":
+            _write_bumpless_designs(stage / lib_name / "algorithms")
         slave_src = (FMU_SRC / spec.source).read_text()
         slave_src = _rewrite_imports(slave_src, {"cueing": lib_name, "fmu_common": common_name})
         script = stage / f"{slave_name}.py"

@@ -52,6 +52,10 @@ from cueing.safety import SafetyLayer
 
 hold_module_namespace(globals())  # pythonfmu 0.7 refcount bug, see fmu_common
 
+# Never run hinfsyn (slycot) in the FMU: the switched LQG's H-infinity designs come from the
+# file build_fmu.py stores with the library (a non-default design is a ParameterError).
+algorithms.bumpless.SYNTHESIS_ALLOWED = False
+
 _UNITS_OF_POSE = dof_units("pose")
 
 

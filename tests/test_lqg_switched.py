@@ -274,7 +274,9 @@ def test_repeated_cycles_and_reset(braking, switched) -> None:
     assert a.phase == Phase.ONSET
     ref = copy.deepcopy(switched)
     ref.reset()
-    np.testing.assert_array_equal(a.simulate(f[:300], w[:300])[0], ref.simulate(f[:300], w[:300])[0])
+    np.testing.assert_array_equal(
+        a.simulate(f[:300], w[:300])[0], ref.simulate(f[:300], w[:300])[0]
+    )
 
 
 def test_baseline_strategy_has_no_miscue_phase() -> None:
@@ -308,7 +310,7 @@ def test_bad_parameters_name_the_field(field: str, value: object) -> None:
 
 
 def test_switched_needs_displacement_integral() -> None:
-    with pytest.raises(ValueError, match="^surge_displacement_integral_weight: got 0.0"):
+    with pytest.raises(ValueError, match=r"^surge_displacement_integral_weight: got 0\.0"):
         LQGParameters(strategy="switched", surge_displacement_integral_weight=0.0)
 
 
@@ -325,5 +327,15 @@ def test_cache_roundtrip_and_no_synthesis_error(tmp_path, monkeypatch, switched)
     # as inside the FMU: cached designs only, no hinfsyn; defaults are served from memory
     monkeypatch.setattr(bumpless, "SYNTHESIS_ALLOWED", False)
     make_algorithm("lqg", DT, {"strategy": "switched"})
-    with pytest.raises(ValueError, match=r"bumpless_lambda.*not precomputed"):
+    # a value read back from a 16-digit text form finds the same design
+    make_algorithm(
+        "lqg",
+        DT,
+        {
+            "strategy": "switched",
+            "miscue_position_gain": 0.81,
+            "bumpless_beta": 1e-05 * (1.0 + 1e-15),
+        },
+    )
+    with pytest.raises(ValueError, match=r"^bumpless_lambda: the H-infinity .* not precomputed"):
         make_algorithm("lqg", DT, {"strategy": "switched", "bumpless_lambda": 2.0})

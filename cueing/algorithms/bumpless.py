@@ -76,7 +76,6 @@ SYNTHESIS_ALLOWED = True
 
 _U_WEIGHT_RATIO = 100.0
 _MEMORY: dict[str, BumplessDesign] = {}
-_FILE_LOADED: set[str] = set()
 
 
 class BumplessDesignUnavailableError(ValueError):
@@ -168,7 +167,9 @@ def generalized_plant(
 
 
 def _key(inputs: tuple[Any, ...]) -> str:
-    return repr(tuple(float(v) for v in inputs))
+    # 12 significant digits: a value that went through a 16-digit text form (e.g. a
+    # modelDescription start value, 0.81 -> "0.8100000000000001") keeps its key
+    return "(" + ", ".join(format(float(v), ".12g") for v in inputs) + ")"
 
 
 def load_cache(path: Path = CACHE_FILE) -> dict[str, BumplessDesign]:
@@ -236,17 +237,12 @@ def design_bumpless(
     key = _key((*key_inputs, lam, beta, omega_low, omega_high))
     if key in _MEMORY:
         return _MEMORY[key]
-    if str(CACHE_FILE) not in _FILE_LOADED:
-        _FILE_LOADED.add(str(CACHE_FILE))
-        _MEMORY.update(load_cache(CACHE_FILE))
-        if key in _MEMORY:
-            return _MEMORY[key]
     if not SYNTHESIS_ALLOWED:
         raise BumplessDesignUnavailableError(
             f"{parameter_names}: the H-infinity bumpless-transfer design for these values is "
             "not precomputed here (this FMU holds the designs for its default parameters and "
             "cannot run hinfsyn); keep the defaults, or run the switched LQG with the library "
-            "(cueing.algorithms) in a normal Python process"
+            f"(cueing.algorithms) in a normal Python process"
         )
     P = generalized_plant(F, lam, beta, omega_low, omega_high)
     try:
@@ -267,3 +263,8 @@ def design_bumpless(
         )
     _MEMORY[key] = design
     return design
+
+
+# Read now, while this module loads: inside an FMU the library's folder may be gone later (a
+# host that deletes the unpacked FMU after a run keeps the imported module for the next one).
+_MEMORY.update(load_cache(CACHE_FILE))

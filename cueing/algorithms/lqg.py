@@ -108,6 +108,7 @@ Discretisation
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import numbers
 from dataclasses import astuple, dataclass, fields
@@ -128,6 +129,7 @@ __all__ = [
     "LQGDesign",
     "LQGParameters",
     "lqg_design",
+    "precompute_bumpless_designs",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -450,6 +452,21 @@ def lqg_design(
     return LQGDesign(A, B, G, Q, R1, no, P_cc, P_ce, K, poles, filt)
 
 
+_DEFAULTS = LQGParameters()
+
+
+def precompute_bumpless_designs(params: LQGParameters | None = None) -> list[BumplessDesign]:
+    """The H-infinity designs ``Gm`` of the switched strategy for ``params`` (defaults if
+    omitted), one per distinct axis design: what ``build_fmu.py`` stores in the Cueing FMU
+    (:func:`cueing.algorithms.bumpless.write_cache`). Runs ``hinfsyn`` (slycot): call it
+    from a normal Python process, never inside an FMU.
+    """
+    p = dataclasses.replace(params or _DEFAULTS, strategy="switched", bumpless=True)
+    algo = LQGCueing(0.001, p)
+    designs = {algo.bumpless_design(a).key: algo.bumpless_design(a) for a in _TRANSLATIONAL_AXES}
+    return list(designs.values())
+
+
 def _zoh(A: FloatArray, B: FloatArray, dt: float) -> tuple[FloatArray, FloatArray]:
     """Exact zero-order-hold discretisation of ``x' = A x + B u``."""
     n, m = B.shape
@@ -641,7 +658,12 @@ class LQGCueing(CueingAlgorithm):
             if use_gm:
                 w = self.params.axis_weights(axis)
                 oto_values = tuple(float(v) for v in astuple(oto))
-                names_axis = f"{axis}_*_weight, {axis}_shaping_omega, {names}"
+                # name the inputs of the design that differ from the defaults (inside the
+                # FMU only the defaults' designs are available)
+                inputs = [f"{axis}_{n}" for n in (*_WEIGHTS, "shaping_omega")]
+                inputs += [n.strip() for n in names.split(",")]
+                changed = [n for n in inputs if getattr(p, n) != getattr(_DEFAULTS, n)]
+                names_axis = ", ".join(changed) if changed else ", ".join(inputs)
                 gm = design_bumpless(
                     self.filter_ss(axis), p.bumpless_lambda, p.bumpless_beta,
                     p.bumpless_band_low_omega, p.bumpless_band_high_omega,
