@@ -96,6 +96,30 @@ Prepositioning
     hexapod's single-axis velocity limit depends on the pose (about 0.49 m/s at neutral,
     0.33 m/s at +0.2 m surge for :func:`cueing.hexapod.default_hexapod`).
 
+Switched strategy (``strategy="switched"``, Salisbury & Limebeer 5.3)
+    Two filters: the LQG filter ``F`` for the onset (``Phase.ONSET``) and, in
+    ``Phase.MISCUE``, the miscue controller of eq. (19), ``a = -K1 s - K2 v + b`` about
+    ``initial_pose`` (the prepositioning target: the LQG filter washes out to it too, so a
+    different target would be undone after the next switch), with ``s, v`` its own integrals.
+    Bumpless transfer (``bumpless=True``):
+
+    * onset -> miscue: the controller starts from the filter's ``s, v``; its bias ``b`` (the
+      role of Figure 3's velocity-tracking term ``K2 K (v_out - v_LQG)`` of eq. 20) starts at
+      ``a_F - (-K1 s - K2 v)`` with the filter's jerk, and is released by a critically
+      damped second order (``miscue_release_omega``). Eq. (20) with a finite ``K`` only
+      makes the controller's *velocity* follow; its term vanishes once the controller is
+      active, which leaves the acceleration jump: the bias is that term kept and released.
+    * while the controller is active the inactive LQG filter is fed ``f + u``, ``u = Gm
+      (a_F - a)``, with the H-infinity filter ``Gm`` of :mod:`.bumpless` (eq. 21-25), so its
+      output follows the demand.
+    * miscue -> onset: the filter's platform states (``v, s``) take the demand's values (its
+      acceleration tracking leaves their integrals a few cm off) and its displacement-
+      integral state ``sigma`` is set so that its acceleration continues the demand's last
+      increment (the integrator reset of PI bumpless transfer); ``Gm``'s state decays.
+
+    Each phase is one LTI system (filter, ``Gm``, controller) discretised exactly by ZOH.
+    Until the first switch the demand is the baseline's (to rounding).
+
 Discretisation
     Each axis filter is discretised with ``control.c2d(F, dt, method="zoh")``: the
     zero-order hold is exact for inputs held over each sample, which is what a co-simulation
