@@ -133,7 +133,8 @@ COMPARISON_SETTINGS: dict[str, dict[str, Any]] = {
 #: (MPC: longer horizons for the miscue phase, 1.0 s instead of 0.4 s). The switched NOC
 #: is a different solve (cost eq. 17-18, :data:`NOC_SWITCH_DELAY`).
 SWITCHED_SETTINGS: dict[str, dict[str, Any]] = {
-    "lqg": {"phase.rule": "velocity"},
+    # the default LQG peaks at 0.88 of the leg speed: "reached" is 0.85 of it for the LQG
+    "lqg": {"lqg.strategy": "switched", "phase.rule": "velocity", "phase.velocity_fraction": 0.85},
     "mpc": {"phase.rule": "velocity", "mpc.n_prediction_miscue": 25, "mpc.n_control_miscue": 25},
     "noc": {},
 }
@@ -307,12 +308,9 @@ def _label(algorithm: str, strategy: str) -> str:
 
 
 def switched_algorithms() -> tuple[str, ...]:
-    """Comparison methods with a switched strategy: the causal ones whose algorithm has a
-    miscue phase (:attr:`cueing.algorithms.base.CueingAlgorithm.phases`), and the NOC."""
-    from .algorithms import ALGORITHMS, Phase
-
-    out = [a for a in ("lqg", "mpc") if Phase.MISCUE in ALGORITHMS[a][0].phases]
-    return (*out, "noc")
+    """Comparison methods with a switched strategy (:data:`SWITCHED_SETTINGS`): the LQG's
+    two filters, the MPC's horizon switching and the NOC's switched cost."""
+    return tuple(SWITCHED_SETTINGS)
 
 
 def miscue_metrics(result: NDArray[np.void], hexapod: Any, onset: float) -> dict[str, float]:
