@@ -14,10 +14,17 @@ For each FMU this script
    interpreter per process) without one importing the other's modules;
 2. writes ``resources/requirements.txt`` from the project's dependencies (what
    ``pythonfmu deploy`` installs on a user's machine) and ``resources/build_hash.txt``;
-3. builds with pythonfmu (``canGetAndSetFMUstate`` and ``canSerializeFMUstate`` on: our
+3. writes ``resources/python_env.json``: the Python version, prefix and site-packages of
+   the environment running this script, which the slaves put on ``sys.path`` when the
+   FMU's interpreter is not already running in a virtual environment (a C/C++ host);
+4. builds with pythonfmu (``canGetAndSetFMUstate`` and ``canSerializeFMUstate`` on: our
    slaves save their whole state) — the slave base class adds the units, ``InitialUnknowns``
    and log categories that pythonfmu leaves out;
-4. checks the result with ``fmpy.validation.validate_fmu`` and refuses an FMU with any
+5. replaces the linux64 binary by a small C shim (``fmu_src/shim/fmi2_shim.c``, compiled
+   with the system C compiler) that loads libpython with global symbol scope, then
+   pythonfmu's binary (kept as ``binaries/linux64/<model>.pythonfmu.so``), and forwards
+   the FMI calls: the FMU then runs in any host, not only in a Python process;
+6. checks the result with ``fmpy.validation.validate_fmu`` and refuses an FMU with any
    message; the file appears in the output folder only when it is complete and valid.
 """
 
@@ -25,10 +32,14 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import json
 import os
 import re
 import shutil
+import site
+import subprocess
 import sys
+import sysconfig
 import tempfile
 import zipfile
 from dataclasses import dataclass
@@ -37,6 +48,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent
 FMU_SRC = ROOT / "fmu_src"
 LIBRARY = ROOT / "cueing"
+SHIM_SOURCE = FMU_SRC / "shim" / "fmi2_shim.c"
 DEFAULT_OUT = ROOT / "build" / "fmu"
 
 # Library modules an FMU never needs (they import fmpy, matplotlib or the CLI).
@@ -70,6 +82,7 @@ def source_hash(spec: FmuSpec) -> str:
     """Hash of everything that goes into one FMU (slave, common module, library)."""
     h = hashlib.sha256()
     files = [FMU_SRC / spec.source, FMU_SRC / "fmu_common.py", ROOT / "pyproject.toml"]
+    files.append(SHIM_SOURCE)
     files += sorted(p for p in LIBRARY.rglob("*.py") if "__pycache__" not in p.parts)
     for path in files:
         h.update(str(path.relative_to(ROOT)).encode())
@@ -99,6 +112,110 @@ def _requirements() -> str:
     deps = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["dependencies"]
     keep = [d for d in deps if re.split(r"[<>=!~;\[ ]", d, maxsplit=1)[0] in _RUNTIME_DEPENDENCIES]
     return "\n".join(keep) + "\n"
+
+
+def python_environment() -> dict[str, object]:
+    """The running interpreter's environment, as recorded in ``resources/python_env.json``."""
+    include_system = True
+    if sys.prefix != sys.base_prefix:  # a virtual environment: read its pyvenv.cfg
+        include_system = False
+        cfg = Path(sys.prefix) / "pyvenv.cfg"
+        if cfg.is_file():
+            for line in cfg.read_text(encoding="utf-8").splitlines():
+                key, _, value = line.partition("=")
+                if key.strip() == "include-system-site-packages":
+                    include_system = value.strip().lower() == "true"
+    return {
+        "python": f"{sys.version_info.major}.{sys.version_info.minor}",
+        "prefix": sys.prefix,
+        "site_packages": [p for p in site.getsitepackages() if os.path.isdir(p)],
+        "include_system_site_packages": include_system,
+        "libpython": libpython_path(),
+    }
+
+
+def libpython_path() -> str:
+    """Absolute path of the running interpreter's shared libpython ("" if it has none)."""
+    libdir = sysconfig.get_config_var("LIBDIR") or ""
+    for name in (sysconfig.get_config_var("INSTSONAME"), sysconfig.get_config_var("LDLIBRARY")):
+        if name and ".so" in name:
+            path = Path(libdir) / name
+            if path.is_file():
+                return str(path)
+    return ""
+
+
+def c_compiler() -> str | None:
+    """The system C compiler: ``$CC``, else ``cc`` or ``gcc`` on the PATH."""
+    cc = os.environ.get("CC")
+    if cc:
+        return cc
+    return shutil.which("cc") or shutil.which("gcc")
+
+
+def fmi2_headers() -> Path:
+    """Folder of the FMI 2.0 headers (``fmi2Functions.h`` ...), as shipped with fmpy."""
+    import fmpy
+
+    path = Path(fmpy.__file__).parent / "c-code"
+    if not (path / "fmi2Functions.h").is_file():
+        raise BuildError(f"FMI 2.0 headers not found in {path} (fmpy installation)")
+    return path
+
+
+def compile_shim(model: str, dest: Path) -> None:
+    """Compile the FMI 2 shim for ``model`` into ``dest`` (see fmu_src/shim/fmi2_shim.c)."""
+    cc = c_compiler()
+    if cc is None:
+        raise BuildError(
+            "no C compiler found (set CC or install gcc): it builds the FMU binary shim "
+            "that makes the FMUs load in non-Python hosts"
+        )
+    soname = sysconfig.get_config_var("INSTSONAME") or ""
+    cmd = [
+        cc,
+        "-std=c99",
+        "-O2",
+        "-Wall",
+        "-shared",
+        "-fPIC",
+        "-fvisibility=hidden",
+        f"-I{fmi2_headers()}",
+        f'-DSHIM_REAL_BINARY="{model}.pythonfmu.so"',
+        f'-DSHIM_LIBPYTHON="{libpython_path()}"',
+        f'-DSHIM_LIBPYTHON_SONAME="{soname}"',
+        "-o",
+        str(dest),
+        str(SHIM_SOURCE),
+        "-ldl",
+        "-lpthread",
+    ]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise BuildError(f"{model}: compiling the FMI shim failed:\n{' '.join(cmd)}\n{proc.stderr}")
+
+
+def install_shim(fmu: Path, model: str, workdir: Path) -> None:
+    """Rename pythonfmu's linux64 binary in ``fmu`` and put the compiled shim in its place."""
+    binary = f"binaries/linux64/{model}.so"
+    real = f"binaries/linux64/{model}.pythonfmu.so"
+    shim = workdir / f"{model}.shim.so"
+    compile_shim(model, shim)
+    rewritten = fmu.with_suffix(".shim.fmu")
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(rewritten, "w", zipfile.ZIP_DEFLATED) as dst:
+        names = src.namelist()
+        if binary not in names:
+            raise BuildError(f"{model}: pythonfmu wrote no {binary}")
+        for info in src.infolist():
+            data = src.read(info)
+            if info.filename == binary:
+                info.filename = real
+            dst.writestr(info, data)
+        info = zipfile.ZipInfo(binary, date_time=src.getinfo(binary).date_time)
+        info.external_attr = 0o755 << 16
+        info.compress_type = zipfile.ZIP_DEFLATED
+        dst.writestr(info, shim.read_bytes())
+    os.replace(rewritten, fmu)
 
 
 def _rewrite_imports(source: str, names: dict[str, str]) -> str:
@@ -133,6 +250,7 @@ def build_one(spec: FmuSpec, out: Path = DEFAULT_OUT) -> Path:
         script.write_text(slave_src)
         (stage / "requirements.txt").write_text(_requirements())
         (stage / "build_hash.txt").write_text(digest + "\n")
+        (stage / "python_env.json").write_text(json.dumps(python_environment(), indent=2) + "\n")
 
         staged_fmu = Path(tmp) / f"{spec.model}.fmu"
         sys.path.insert(0, str(stage))
@@ -145,6 +263,7 @@ def build_one(spec: FmuSpec, out: Path = DEFAULT_OUT) -> Path:
                     stage / f"{common_name}.py",
                     stage / "requirements.txt",
                     stage / "build_hash.txt",
+                    stage / "python_env.json",
                 ],
                 canGetAndSetFMUstate=True,
                 canSerializeFMUstate=True,
@@ -156,6 +275,7 @@ def build_one(spec: FmuSpec, out: Path = DEFAULT_OUT) -> Path:
             for mod in [m for m in sys.modules if suffix in m]:
                 del sys.modules[mod]
 
+        install_shim(staged_fmu, spec.model, Path(tmp))
         problems = validate_fmu(str(staged_fmu))
         if problems:
             raise BuildError(f"{spec.model}: validate_fmu reported: " + "; ".join(problems))

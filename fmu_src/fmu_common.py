@@ -35,6 +35,71 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Intege
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 
+def use_build_environment(resources: str | None = None) -> list[str]:
+    """Put the site-packages of the environment that built this FMU on ``sys.path``.
+
+    In a non-Python host the interpreter is started by the FMU (pythonfmu's
+    ``Py_Initialize``) from the *base* Python installation and does not see the virtual
+    environment holding numpy, scipy, ... . ``build_fmu.py`` records that environment in
+    ``resources/python_env.json``; here, before anything but the standard library is
+    imported, its site-packages go in front of the base installation's, and the base
+    installation's own (and the user's) site-packages are removed when the environment
+    excluded them (``include-system-site-packages = false``): the interpreter then sees
+    the same packages as the build environment. ``CUEING_FMU_PYTHON_ENV`` (optional) names
+    another environment (its prefix) to use instead.
+
+    A host interpreter that runs in a virtual environment (fmpy, libcosimpy, ...) is left
+    alone: its environment is the one the user chose. Returns the entries added.
+    """
+    import json
+    import os
+    import site
+    import sysconfig
+    from pathlib import Path
+
+    env_file = Path(resources or Path(__file__).resolve().parent) / "python_env.json"
+    if not env_file.is_file() or sys.prefix != sys.base_prefix:
+        return []  # not inside a built FMU, or the host runs in a virtual environment
+    recorded = json.loads(env_file.read_text(encoding="utf-8"))
+    running = f"{sys.version_info.major}.{sys.version_info.minor}"
+    if recorded["python"] != running:
+        raise ImportError(
+            f"this FMU was built with Python {recorded['python']} but runs in Python {running} "
+            f"({sys.base_prefix}); install Python {recorded['python']} (see the README, "
+            "'Using the FMUs from C/C++ hosts')"
+        )
+    override = os.environ.get("CUEING_FMU_PYTHON_ENV")
+    if override:
+        prefix = override
+        scheme_vars = {"base": override, "platbase": override}
+        wanted = list(
+            dict.fromkeys(sysconfig.get_path(k, vars=scheme_vars) for k in ("purelib", "platlib"))
+        )
+        keep_system = True
+    else:
+        prefix = recorded["prefix"]
+        wanted = list(recorded["site_packages"])
+        keep_system = bool(recorded["include_system_site_packages"])
+    if os.path.realpath(prefix) == os.path.realpath(sys.prefix):
+        return []  # the FMU runs in the interpreter of its own environment
+    wanted = [p for p in wanted if os.path.isdir(p)]
+    own = set(site.getsitepackages()) | {site.getusersitepackages()}
+    before = list(sys.path)
+    for path in wanted:
+        site.addsitedir(path)  # appends it and what its .pth files name
+    added = [p for p in sys.path if p not in before]
+    rest = [p for p in before if keep_system or p not in own]
+    first_site = next((i for i, p in enumerate(rest) if p in own), len(rest))
+    sys.path[:] = rest[:first_site] + added + rest[first_site:]
+    import importlib
+
+    importlib.invalidate_caches()
+    return added
+
+
+use_build_environment()
+
+
 def _import_control_without_slycot() -> None:
     """Import python-control inside the FMU without loading slycot.
 

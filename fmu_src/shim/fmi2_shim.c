@@ -1,0 +1,426 @@
+/*
+ * FMI 2.0 co-simulation shim: the binary binaries/linux64/<model>.so of our FMUs.
+ *
+ * pythonfmu's binary (shipped next to this one as SHIM_REAL_BINARY) is not linked to
+ * libpython: it expects the Python C API in the host's global symbol scope, which only a
+ * Python host provides. This shim makes the FMU load in any host:
+ *
+ *   1. on the first fmi2Instantiate it looks for the Python C API in the global scope
+ *      (dlsym(RTLD_DEFAULT, "Py_IsInitialized")); a Python host (fmpy, libcosimpy, ...)
+ *      already has it and nothing is loaded, so there is never a second interpreter;
+ *   2. otherwise it dlopen()s libpython with RTLD_NOW | RTLD_GLOBAL: first the library of
+ *      the interpreter that built the FMU (SHIM_LIBPYTHON, recorded by build_fmu.py),
+ *      then its soname (SHIM_LIBPYTHON_SONAME) through the normal library search path, or
+ *      the file named by the optional environment variable CUEING_FMU_LIBPYTHON.
+ *      Global scope matters: C extension modules (math, numpy, ...) resolve PyFloat_Type
+ *      and friends from it;
+ *   3. it dlopen()s pythonfmu's binary (RTLD_NOW | RTLD_LOCAL, by absolute path next to
+ *      this file) and forwards every FMI 2 function to it.
+ *
+ * Instances are wrapped: the shim passes its own logger to pythonfmu, which formats the
+ * message once and forwards it to the host's logger, and watches the log for the marker
+ * category SHIM_PARAMETER_CATEGORY: pythonfmu turns every Python exception into fmi2Fatal,
+ * but a call that failed because of a bad parameter (the slave logged a message in that
+ * category) returns fmi2Error, which is what FMI 2.0 prescribes for an error confined to
+ * one instance.
+ *
+ * Neither library is ever dlclose()d: unloading pythonfmu's binary while its interpreter
+ * state lives corrupts the heap.
+ */
+#define _GNU_SOURCE
+#include <dlfcn.h>
+#include <pthread.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+
+#ifndef SHIM_REAL_BINARY
+#error "build with -DSHIM_REAL_BINARY=\"<file name of pythonfmu's binary>\""
+#endif
+#ifndef SHIM_LIBPYTHON
+#define SHIM_LIBPYTHON ""
+#endif
+#ifndef SHIM_LIBPYTHON_SONAME
+#define SHIM_LIBPYTHON_SONAME ""
+#endif
+#define SHIM_PARAMETER_CATEGORY "logParameterError"
+
+/* ------------------------------------------------------------------ the real binary */
+typedef struct {
+    fmi2SetDebugLoggingTYPE *setDebugLogging;
+    fmi2InstantiateTYPE *instantiate;
+    fmi2FreeInstanceTYPE *freeInstance;
+    fmi2SetupExperimentTYPE *setupExperiment;
+    fmi2EnterInitializationModeTYPE *enterInitializationMode;
+    fmi2ExitInitializationModeTYPE *exitInitializationMode;
+    fmi2TerminateTYPE *terminate;
+    fmi2ResetTYPE *reset;
+    fmi2GetRealTYPE *getReal;
+    fmi2GetIntegerTYPE *getInteger;
+    fmi2GetBooleanTYPE *getBoolean;
+    fmi2GetStringTYPE *getString;
+    fmi2SetRealTYPE *setReal;
+    fmi2SetIntegerTYPE *setInteger;
+    fmi2SetBooleanTYPE *setBoolean;
+    fmi2SetStringTYPE *setString;
+    fmi2GetFMUstateTYPE *getFMUstate;
+    fmi2SetFMUstateTYPE *setFMUstate;
+    fmi2FreeFMUstateTYPE *freeFMUstate;
+    fmi2SerializedFMUstateSizeTYPE *serializedFMUstateSize;
+    fmi2SerializeFMUstateTYPE *serializeFMUstate;
+    fmi2DeSerializeFMUstateTYPE *deSerializeFMUstate;
+    fmi2GetDirectionalDerivativeTYPE *getDirectionalDerivative;
+    fmi2SetRealInputDerivativesTYPE *setRealInputDerivatives;
+    fmi2GetRealOutputDerivativesTYPE *getRealOutputDerivatives;
+    fmi2DoStepTYPE *doStep;
+    fmi2CancelStepTYPE *cancelStep;
+    fmi2GetStatusTYPE *getStatus;
+    fmi2GetRealStatusTYPE *getRealStatus;
+    fmi2GetIntegerStatusTYPE *getIntegerStatus;
+    fmi2GetBooleanStatusTYPE *getBooleanStatus;
+    fmi2GetStringStatusTYPE *getStringStatus;
+} RealApi;
+
+static RealApi api;
+static pthread_once_t load_once = PTHREAD_ONCE_INIT;
+static char load_error[2048]; /* empty when loading succeeded */
+
+static void set_error(const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(load_error, sizeof load_error, fmt, ap);
+    va_end(ap);
+}
+
+/* Directory of this shared object (with trailing '/'), or "" if unknown. */
+static void own_directory(char *out, size_t size)
+{
+    Dl_info info;
+    out[0] = '\0';
+    if (dladdr((void *)&own_directory, &info) && info.dli_fname) {
+        const char *slash = strrchr(info.dli_fname, '/');
+        if (slash) {
+            size_t n = (size_t)(slash - info.dli_fname) + 1;
+            if (n < size) {
+                memcpy(out, info.dli_fname, n);
+                out[n] = '\0';
+            }
+        }
+    }
+}
+
+static int load_libpython(void)
+{
+    const char *candidates[3];
+    char tried[1500] = "";
+    int n = 0;
+    const char *env = getenv("CUEING_FMU_LIBPYTHON");
+
+    if (dlsym(RTLD_DEFAULT, "Py_IsInitialized"))
+        return 1; /* a Python host, or a host that loaded libpython globally */
+    if (env && *env)
+        candidates[n++] = env;
+    if (*SHIM_LIBPYTHON)
+        candidates[n++] = SHIM_LIBPYTHON;
+    if (*SHIM_LIBPYTHON_SONAME)
+        candidates[n++] = SHIM_LIBPYTHON_SONAME;
+    for (int i = 0; i < n; i++) {
+        if (dlopen(candidates[i], RTLD_NOW | RTLD_GLOBAL))
+            return 1;
+        size_t used = strlen(tried);
+        snprintf(tried + used, sizeof tried - used, "%s%s (%s)", used ? "; " : "",
+                 candidates[i], dlerror());
+    }
+    set_error("cannot load libpython: tried %s. Install the Python that built this FMU "
+              "(%s) or point CUEING_FMU_LIBPYTHON at a compatible libpython",
+              n ? tried : "nothing", *SHIM_LIBPYTHON ? SHIM_LIBPYTHON : SHIM_LIBPYTHON_SONAME);
+    return 0;
+}
+
+#define RESOLVE(field, name)                                                           \
+    do {                                                                               \
+        *(void **)(&api.field) = dlsym(handle, name);                                  \
+        if (!api.field) {                                                              \
+            set_error("%s: missing symbol %s", path, name);                            \
+            return;                                                                    \
+        }                                                                              \
+    } while (0)
+
+static void load(void)
+{
+    char path[4096];
+    void *handle;
+
+    if (!load_libpython())
+        return;
+    own_directory(path, sizeof path);
+    if (strlen(path) + strlen(SHIM_REAL_BINARY) + 1 > sizeof path) {
+        set_error("path of the FMU binary is too long");
+        return;
+    }
+    strcat(path, SHIM_REAL_BINARY);
+    handle = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (!handle) {
+        set_error("cannot load pythonfmu's binary: %s", dlerror());
+        return;
+    }
+    RESOLVE(setDebugLogging, "fmi2SetDebugLogging");
+    RESOLVE(instantiate, "fmi2Instantiate");
+    RESOLVE(freeInstance, "fmi2FreeInstance");
+    RESOLVE(setupExperiment, "fmi2SetupExperiment");
+    RESOLVE(enterInitializationMode, "fmi2EnterInitializationMode");
+    RESOLVE(exitInitializationMode, "fmi2ExitInitializationMode");
+    RESOLVE(terminate, "fmi2Terminate");
+    RESOLVE(reset, "fmi2Reset");
+    RESOLVE(getReal, "fmi2GetReal");
+    RESOLVE(getInteger, "fmi2GetInteger");
+    RESOLVE(getBoolean, "fmi2GetBoolean");
+    RESOLVE(getString, "fmi2GetString");
+    RESOLVE(setReal, "fmi2SetReal");
+    RESOLVE(setInteger, "fmi2SetInteger");
+    RESOLVE(setBoolean, "fmi2SetBoolean");
+    RESOLVE(setString, "fmi2SetString");
+    RESOLVE(getFMUstate, "fmi2GetFMUstate");
+    RESOLVE(setFMUstate, "fmi2SetFMUstate");
+    RESOLVE(freeFMUstate, "fmi2FreeFMUstate");
+    RESOLVE(serializedFMUstateSize, "fmi2SerializedFMUstateSize");
+    RESOLVE(serializeFMUstate, "fmi2SerializeFMUstate");
+    RESOLVE(deSerializeFMUstate, "fmi2DeSerializeFMUstate");
+    RESOLVE(getDirectionalDerivative, "fmi2GetDirectionalDerivative");
+    RESOLVE(setRealInputDerivatives, "fmi2SetRealInputDerivatives");
+    RESOLVE(getRealOutputDerivatives, "fmi2GetRealOutputDerivatives");
+    RESOLVE(doStep, "fmi2DoStep");
+    RESOLVE(cancelStep, "fmi2CancelStep");
+    RESOLVE(getStatus, "fmi2GetStatus");
+    RESOLVE(getRealStatus, "fmi2GetRealStatus");
+    RESOLVE(getIntegerStatus, "fmi2GetIntegerStatus");
+    RESOLVE(getBooleanStatus, "fmi2GetBooleanStatus");
+    RESOLVE(getStringStatus, "fmi2GetStringStatus");
+    load_error[0] = '\0';
+}
+
+/* ------------------------------------------------------------------ instances */
+typedef struct {
+    fmi2Component real;             /* pythonfmu's instance */
+    fmi2CallbackFunctions host;     /* the host's callbacks (copy) */
+    fmi2CallbackFunctions mine;     /* what pythonfmu gets: our logger, host's memory */
+    char *instance_name;
+    int parameter_error;            /* marker category logged during the current call */
+} Shim;
+
+/* pythonfmu's logger calls arrive here: format once, note the marker, pass on. */
+static void shim_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status,
+                        fmi2String category, fmi2String message, ...)
+{
+    Shim *s = (Shim *)env;
+    char text[8192], escaped[16384];
+    size_t j = 0;
+    va_list ap;
+
+    if (category && strcmp(category, SHIM_PARAMETER_CATEGORY) == 0)
+        s->parameter_error = 1;
+    if (!s->host.logger)
+        return;
+    va_start(ap, message);
+    vsnprintf(text, sizeof text, message ? message : "", ap);
+    va_end(ap);
+    /* The host's logger treats the message as a printf format: escape '%'. */
+    for (size_t i = 0; text[i] && j + 2 < sizeof escaped; i++) {
+        if (text[i] == '%')
+            escaped[j++] = '%';
+        escaped[j++] = text[i];
+    }
+    escaped[j] = '\0';
+    s->host.logger(s->host.componentEnvironment, instance, status, category, escaped);
+}
+
+static fmi2Status mapped(Shim *s, fmi2Status status)
+{
+    int parameter_error = s->parameter_error;
+    s->parameter_error = 0;
+    if (status == fmi2Fatal && parameter_error)
+        return fmi2Error;
+    return status;
+}
+
+#define SHIM(c) ((Shim *)(c))
+#define BEGIN(c) (SHIM(c)->parameter_error = 0)
+
+/* ------------------------------------------------------------------ FMI 2 functions */
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation,
+                              const fmi2CallbackFunctions *functions, fmi2Boolean visible,
+                              fmi2Boolean loggingOn)
+{
+    Shim *s;
+
+    pthread_once(&load_once, load);
+    if (!functions)
+        return NULL;
+    if (load_error[0] || !api.instantiate) {
+        if (functions->logger)
+            functions->logger(functions->componentEnvironment, instanceName, fmi2Fatal,
+                              "logStatusFatal", "%s", load_error[0] ? load_error : "not loaded");
+        return NULL;
+    }
+    s = (Shim *)calloc(1, sizeof *s);
+    if (!s)
+        return NULL;
+    s->host = *functions;
+    s->mine = *functions;
+    s->mine.logger = shim_logger;
+    s->mine.componentEnvironment = s;
+    s->instance_name = strdup(instanceName ? instanceName : "");
+    s->real = api.instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, &s->mine,
+                              visible, loggingOn);
+    if (!s->real) {
+        free(s->instance_name);
+        free(s);
+        return NULL;
+    }
+    return s;
+}
+
+void fmi2FreeInstance(fmi2Component c)
+{
+    if (!c)
+        return;
+    api.freeInstance(SHIM(c)->real);
+    free(SHIM(c)->instance_name);
+    free(c);
+}
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
+                               const fmi2String categories[])
+{
+    BEGIN(c);
+    return mapped(SHIM(c), api.setDebugLogging(SHIM(c)->real, loggingOn, nCategories, categories));
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
+                               fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime)
+{
+    BEGIN(c);
+    return mapped(SHIM(c), api.setupExperiment(SHIM(c)->real, toleranceDefined, tolerance,
+                                               startTime, stopTimeDefined, stopTime));
+}
+
+#define FORWARD0(name, field)                                                          \
+    fmi2Status name(fmi2Component c)                                                   \
+    {                                                                                  \
+        BEGIN(c);                                                                      \
+        return mapped(SHIM(c), api.field(SHIM(c)->real));                              \
+    }
+
+FORWARD0(fmi2EnterInitializationMode, enterInitializationMode)
+FORWARD0(fmi2ExitInitializationMode, exitInitializationMode)
+FORWARD0(fmi2Terminate, terminate)
+FORWARD0(fmi2Reset, reset)
+FORWARD0(fmi2CancelStep, cancelStep)
+
+#define FORWARD_VALUES(name, field, type)                                              \
+    fmi2Status name(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, type value[]) \
+    {                                                                                  \
+        BEGIN(c);                                                                      \
+        return mapped(SHIM(c), api.field(SHIM(c)->real, vr, nvr, value));              \
+    }
+
+FORWARD_VALUES(fmi2GetReal, getReal, fmi2Real)
+FORWARD_VALUES(fmi2GetInteger, getInteger, fmi2Integer)
+FORWARD_VALUES(fmi2GetBoolean, getBoolean, fmi2Boolean)
+FORWARD_VALUES(fmi2GetString, getString, fmi2String)
+FORWARD_VALUES(fmi2SetReal, setReal, const fmi2Real)
+FORWARD_VALUES(fmi2SetInteger, setInteger, const fmi2Integer)
+FORWARD_VALUES(fmi2SetBoolean, setBoolean, const fmi2Boolean)
+FORWARD_VALUES(fmi2SetString, setString, const fmi2String)
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state)
+{
+    BEGIN(c);
+    return mapped(SHIM(c), api.getFMUstate(SHIM(c)->real, state));
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state)
+{
+    BEGIN(c);
+    return mapped(SHIM(c), api.setFMUstate(SHIM(c)->real, state));
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state)
+{
+    BEGIN(c);
+    return mapped(SHIM(c), api.freeFMUstate(SHIM(c)->real, state));
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size)
+{
+    BEGIN(c);
+    return mapped(SHIM(c), api.serializedFMUstateSize(SHIM(c)->real, state, size));
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[],
+                                 size_t size)
+{
+    BEGIN(c);
+    return mapped(SHIM(c), api.serializeFMUstate(SHIM(c)->real, state, bytes, size));
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size,
+                                   fmi2FMUstate *state)
+{
+    BEGIN(c);
+    return mapped(SHIM(c), api.deSerializeFMUstate(SHIM(c)->real, bytes, size, state));
+}
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown[],
+                                        size_t nUnknown, const fmi2ValueReference vKnown[],
+                                        size_t nKnown, const fmi2Real dvKnown[],
+                                        fmi2Real dvUnknown[])
+{
+    BEGIN(c);
+    return mapped(SHIM(c), api.getDirectionalDerivative(SHIM(c)->real, vUnknown, nUnknown,
+                                                        vKnown, nKnown, dvKnown, dvUnknown));
+}
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                       size_t nvr, const fmi2Integer order[],
+                                       const fmi2Real value[])
+{
+    BEGIN(c);
+    return mapped(SHIM(c), api.setRealInputDerivatives(SHIM(c)->real, vr, nvr, order, value));
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                        size_t nvr, const fmi2Integer order[], fmi2Real value[])
+{
+    BEGIN(c);
+    return mapped(SHIM(c), api.getRealOutputDerivatives(SHIM(c)->real, vr, nvr, order, value));
+}
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
+                      fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint)
+{
+    BEGIN(c);
+    return mapped(SHIM(c), api.doStep(SHIM(c)->real, currentCommunicationPoint,
+                                      communicationStepSize, noSetFMUStatePriorToCurrentPoint));
+}
+
+#define FORWARD_STATUS(name, field, type)                                              \
+    fmi2Status name(fmi2Component c, const fmi2StatusKind s, type *value)              \
+    {                                                                                  \
+        BEGIN(c);                                                                      \
+        return mapped(SHIM(c), api.field(SHIM(c)->real, s, value));                    \
+    }
+
+FORWARD_STATUS(fmi2GetStatus, getStatus, fmi2Status)
+FORWARD_STATUS(fmi2GetRealStatus, getRealStatus, fmi2Real)
+FORWARD_STATUS(fmi2GetIntegerStatus, getIntegerStatus, fmi2Integer)
+FORWARD_STATUS(fmi2GetBooleanStatus, getBooleanStatus, fmi2Boolean)
+FORWARD_STATUS(fmi2GetStringStatus, getStringStatus, fmi2String)

@@ -1,0 +1,220 @@
+"""The FMU chain in a plain C host: no Python process, no environment variables.
+
+``tests/c_host/fmi2_host.c`` is a minimal FMI 2.0 co-simulation master in C. It is
+compiled here with the system C compiler and run with an *empty* environment (no
+``PYTHONPATH``, ``PYTHONHOME``, ``VIRTUAL_ENV``, ``LD_LIBRARY_PATH``, not even ``PATH``),
+so everything the FMUs need comes from the FMUs themselves: the shim binary loads libpython
+with global symbol scope, pythonfmu's interpreter starts from the base installation and the
+slaves put the build environment's site-packages on ``sys.path``
+(``fmu_common.use_build_environment``).
+
+The C host reads a description of the chain of ``scenarios/braking.toml`` written here from
+:class:`cueing.cosim.CoSimulation` itself (the same connections, stepping order,
+parameter values and value references as our fmpy master, with the same Gauss-Seidel
+semantics), writes every output to CSV with ``%.17g`` and is compared with
+``CoSimulation.run()`` on the same FMUs. The two masters evaluate the same floating-point
+expressions for the communication points (``start + k * h``) and pass the same doubles, and
+the FMUs' Python code is the same, so the expected difference is zero; the issue's bound
+1e-12 is asserted (absolute, on outputs of order 1..100 in SI units).
+
+The test covers the first 1.5 s (braking onset at 1.0 s, peak deceleration about 1.15 s) so
+that it stays a few seconds. Run the whole default scenario by hand with
+``python tests/test_c_host.py`` (prints the largest difference).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import zipfile
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+HOST_SOURCE = ROOT / "tests" / "c_host" / "fmi2_host.c"
+STOP = 1.5  # [s]
+TOLERANCE = 1e-12  # issue 5, "matches fmpy within 1e-12"
+
+_KIND = {"Real": "R", "Integer": "I", "Boolean": "B", "String": "S"}
+
+
+def _value_text(kind: str, value: Any) -> str:
+    if kind == "R":
+        return repr(float(value))  # shortest round-trip form: strtod reads it exactly
+    if kind == "I":
+        return str(int(value))
+    if kind == "B":
+        return "1" if value else "0"
+    return str(value)
+
+
+def write_description(sim: Any, unzipdirs: Mapping[str, Path], path: Path) -> None:
+    """The C host's description of ``sim`` (a :class:`cueing.cosim.CoSimulation`)."""
+    names = sim.output_names()
+    slot = {n: i for i, n in enumerate(names)}
+    lines = [f"time {sim.start_time!r} {sim.step_size!r} {sim.n_steps}"]
+    for name in sim.order:
+        md = sim.instances[name].model_description
+        lines.append(f"fmu {name} {unzipdirs[name]} {md.coSimulation.modelIdentifier} {md.guid}")
+    for name, values in sim.parameters.items():
+        inst = sim.instances[name]
+        for pname, value in values.items():
+            var = inst.parameters[pname]
+            kind = _KIND[var.type]
+            lines.append(f"param {name} {kind} {var.valueReference} {_value_text(kind, value)}")
+    fed = {(c.target, c.variable) for c in sim.connections}
+    for name in sim.order:
+        inst = sim.instances[name]
+        for n, v in inst.inputs.items():
+            if (name, n) in fed and v.type == "Real":
+                lines.append(f"input {name} {v.valueReference} {slot[n]}")
+        for n, v in inst.outputs.items():
+            lines.append(f"output {name} {_KIND[v.type]} {v.valueReference} {slot[n]}")
+    lines += [f"column {i} {n}" for i, n in enumerate(names)]
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+
+def compile_host(out: Path) -> Path:
+    """Compile the C host into ``out`` with the system C compiler (as build_fmu.py finds it)."""
+    sys.path.insert(0, str(ROOT))
+    try:
+        import build_fmu
+    finally:
+        sys.path.remove(str(ROOT))
+    cc = build_fmu.c_compiler()
+    if cc is None:
+        pytest.skip("no C compiler (cc/gcc or $CC): cannot build the C host")
+    exe = out / "fmi2_host"
+    cmd = [
+        cc,
+        "-std=c99",
+        "-O2",
+        "-Wall",
+        "-Werror",
+        "-ffp-contract=off",  # the same roundings as Python for start + k*h
+        f"-I{build_fmu.fmi2_headers()}",
+        "-o",
+        str(exe),
+        str(HOST_SOURCE),
+        "-ldl",
+    ]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    assert proc.returncode == 0, f"{' '.join(cmd)}\n{proc.stderr}"
+    return exe
+
+
+def scenario_simulation(fmus: Mapping[str, Path], stop: float | None) -> Any:
+    """CoSimulation of the default scenario (stop time ``stop``, or the scenario's own)."""
+    from fmpy import read_model_description
+
+    from cueing.cosim import CoSimulation
+    from cueing.scenario import load_scenario
+
+    scenario = load_scenario(ROOT / "scenarios" / "braking.toml")
+    if stop is None:
+        stop = scenario.stop_time
+    if stop is None:
+        stop = read_model_description(str(fmus["Vehicle"])).defaultExperiment.stopTime
+    return CoSimulation(
+        dict(fmus),
+        parameters={k: v for k, v in scenario.parameters.items() if v},
+        step_size=scenario.step_size,
+        stop_time=float(stop),
+        start_time=scenario.start_time,
+    )
+
+
+def run_c_host(
+    exe: Path, sim: Any, fmus: Mapping[str, Path], work: Path
+) -> subprocess.CompletedProcess[str]:
+    """Unzip the FMUs, describe ``sim`` and run the C host with an empty environment."""
+    unzipdirs = {}
+    for name, fmu in fmus.items():
+        d = work / name
+        shutil.rmtree(d, ignore_errors=True)
+        with zipfile.ZipFile(fmu) as z:
+            z.extractall(d)
+        for so in (d / "binaries" / "linux64").glob("*.so"):
+            so.chmod(0o755)
+        unzipdirs[name] = d
+    description = work / "chain.txt"
+    write_description(sim, unzipdirs, description)
+    return subprocess.run(
+        [str(exe), str(description), str(work / "result.csv")],
+        env={},  # what `env -i` gives: no PYTHONPATH, PYTHONHOME, VIRTUAL_ENV, PATH, ...
+        cwd=work,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+
+
+def read_c_result(path: Path) -> tuple[list[str], np.ndarray]:
+    with path.open(encoding="utf-8") as f:
+        header = [h.strip('"') for h in f.readline().strip().split(",")]
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return header, data
+
+
+def max_difference(names: list[str], data: np.ndarray, reference: np.ndarray) -> tuple[float, str]:
+    worst, where = 0.0, ""
+    for i, n in enumerate(names):
+        d = float(np.max(np.abs(data[:, i] - reference[n].astype(float))))
+        if d > worst or not where:
+            worst, where = d, n
+    return worst, where
+
+
+def test_c_host_matches_fmpy(fmus: dict[str, Path], tmp_path: Path) -> None:
+    exe = compile_host(tmp_path)
+    sim = scenario_simulation(fmus, STOP)
+    proc = run_c_host(exe, sim, fmus, tmp_path)
+    assert proc.returncode == 0, f"C host failed ({proc.returncode}):\n{proc.stderr[-4000:]}"
+    names, data = read_c_result(tmp_path / "result.csv")
+    reference = sim.run()
+    assert names == list(reference.dtype.names)
+    assert data.shape == (sim.n_steps + 1, len(names))
+    # Not a trivial comparison: the run has motion in it.
+    assert np.max(np.abs(reference["car.specific_force.x"])) > 10.0
+    assert np.max(np.abs(reference["platform.pose.surge"])) > 1e-3
+    worst, where = max_difference(names, data, reference)
+    assert worst <= TOLERANCE, f"C host vs fmpy: max |difference| {worst:g} in {where}"
+
+
+def main() -> int:
+    """Whole default scenario by hand: build FMUs, run the C host and fmpy, compare."""
+    import tempfile
+
+    sys.path.insert(0, str(ROOT))
+    import build_fmu
+
+    stop = float(sys.argv[1]) if len(sys.argv) > 1 else None
+    with tempfile.TemporaryDirectory(prefix="c_host_") as tmp:
+        work = Path(tmp)
+        paths = build_fmu.build_all(work / "fmu", quiet=True)
+        fmus = {p.stem: p for p in paths}
+        exe = compile_host(work)
+        sim = scenario_simulation(fmus, stop)
+        proc = run_c_host(exe, sim, fmus, work)
+        if proc.returncode != 0:
+            print(proc.stderr, file=sys.stderr)
+            return 1
+        names, data = read_c_result(work / "result.csv")
+        reference = sim.run()
+        worst, where = max_difference(names, data, reference)
+        print(
+            f"{sim.n_steps} steps to t={sim.stop_time} s, {len(names)} columns: "
+            f"max |C host - fmpy| = {worst:g} (in {where})"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    os.chdir(ROOT)
+    sys.exit(main())
