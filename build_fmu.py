@@ -131,6 +131,7 @@ def python_environment() -> dict[str, object]:
         "site_packages": [p for p in site.getsitepackages() if os.path.isdir(p)],
         "include_system_site_packages": include_system,
         "libpython": libpython_path(),
+        "base_executable": base_executable(),
     }
 
 
@@ -143,6 +144,11 @@ def libpython_path() -> str:
             if path.is_file():
                 return str(path)
     return ""
+
+
+def base_executable() -> str:
+    """The base interpreter of the running (virtual) environment, as an absolute path."""
+    return str(getattr(sys, "_base_executable", "") or sys.executable)
 
 
 def c_compiler() -> str | None:
@@ -172,6 +178,12 @@ def compile_shim(model: str, dest: Path) -> None:
             "that makes the FMUs load in non-Python hosts"
         )
     soname = sysconfig.get_config_var("INSTSONAME") or ""
+    if not libpython_path():
+        print(
+            f"warning: {sys.executable} has no shared libpython: {model}.fmu will run in "
+            "Python hosts only (a C/C++ host needs a libpython to load)",
+            file=sys.stderr,
+        )
     cmd = [
         cc,
         "-std=c99",
@@ -184,6 +196,7 @@ def compile_shim(model: str, dest: Path) -> None:
         f'-DSHIM_REAL_BINARY="{model}.pythonfmu.so"',
         f'-DSHIM_LIBPYTHON="{libpython_path()}"',
         f'-DSHIM_LIBPYTHON_SONAME="{soname}"',
+        f'-DSHIM_PYTHON_EXECUTABLE="{base_executable()}"',
         "-o",
         str(dest),
         str(SHIM_SOURCE),

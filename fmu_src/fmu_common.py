@@ -83,6 +83,8 @@ def use_build_environment(resources: str | None = None) -> list[str]:
     if os.path.realpath(prefix) == os.path.realpath(sys.prefix):
         return []  # the FMU runs in the interpreter of its own environment
     wanted = [p for p in wanted if os.path.isdir(p)]
+    if not wanted:
+        return []  # another machine: the packages must be in this interpreter's own paths
     own = set(site.getsitepackages()) | {site.getusersitepackages()}
     before = list(sys.path)
     for path in wanted:
@@ -155,6 +157,12 @@ class ParameterError(ValueError):
     """A parameter value outside its allowed range (reported at initialisation)."""
 
 
+#: Log category of ParameterError messages. pythonfmu turns the exception into fmi2Fatal;
+#: the FMU's binary shim (fmu_src/shim/fmi2_shim.c) sees a message in this category during
+#: the failing call and returns fmi2Error instead (an error of this instance only).
+PARAMETER_ERROR_CATEGORY = "logParameterError"
+
+
 def hold_module_namespace(namespace: dict[str, Any]) -> None:
     """Work around a pythonfmu 0.7 bug: call at the top level of every slave module.
 
@@ -192,6 +200,7 @@ class CueingSlave(Fmi2Slave):
         "logStatusDiscard": "Messages with fmi2Discard status.",
         "logStatusError": "Messages with fmi2Error status (bad parameters, exceptions).",
         "logStatusFatal": "Messages with fmi2Fatal status.",
+        PARAMETER_ERROR_CATEGORY: "A parameter outside its allowed range (status fmi2Error).",
         "logAll": "All messages.",
     }
     #: Attributes that are FMI plumbing, not model state (never saved in FMU state).
@@ -383,7 +392,7 @@ class CueingSlave(Fmi2Slave):
             self.initialise()
             self.initialised = True
         except ParameterError as exc:
-            self.log(f"{self.instance_name}: {exc}", Fmi2Status.error)
+            self.log(f"{self.instance_name}: {exc}", Fmi2Status.error, PARAMETER_ERROR_CATEGORY)
             _balance_pythonfmu_refcounts(self)
             raise
         except Exception:

@@ -131,18 +131,17 @@ def scenario_simulation(fmus: Mapping[str, Path], stop: float | None) -> Any:
 
 
 def run_c_host(
-    exe: Path, sim: Any, fmus: Mapping[str, Path], work: Path
+    exe: Path, sim: Any, fmus: Mapping[str, Path], work: Path, drop_environment: bool = False
 ) -> subprocess.CompletedProcess[str]:
-    """Unzip the FMUs, describe ``sim`` and run the C host with an empty environment."""
+    """Unzip the FMUs, describe ``sim`` and run the C host with an empty environment
+    (``drop_environment``: without the FMUs' record of their build environment)."""
     unzipdirs = {}
     for name, fmu in fmus.items():
         d = work / name
         shutil.rmtree(d, ignore_errors=True)
-        with zipfile.ZipFile(fmu) as z:
-            z.extractall(d)
-        for so in (d / "binaries" / "linux64").glob("*.so"):
-            so.chmod(0o755)
-        unzipdirs[name] = d
+        unzipdirs[name] = _unzip(fmu, d)
+        if drop_environment:
+            (d / "resources" / "python_env.json").unlink()
     description = work / "chain.txt"
     write_description(sim, unzipdirs, description)
     return subprocess.run(
@@ -185,6 +184,60 @@ def test_c_host_matches_fmpy(fmus: dict[str, Path], tmp_path: Path) -> None:
     assert np.max(np.abs(reference["platform.pose.surge"])) > 1e-3
     worst, where = max_difference(names, data, reference)
     assert worst <= TOLERANCE, f"C host vs fmpy: max |difference| {worst:g} in {where}"
+
+
+def _unzip(fmu: Path, dest: Path) -> Path:
+    with zipfile.ZipFile(fmu) as z:
+        z.extractall(dest)
+    for so in (dest / "binaries" / "linux64").glob("*.so"):
+        so.chmod(0o755)
+    return dest
+
+
+def test_bad_parameter_gives_fmi2_error_in_c_host(fmus: dict[str, Path], tmp_path: Path) -> None:
+    """A bad parameter fails exitInitializationMode with fmi2Error (3), not fmi2Fatal (4),
+    and the host's logger receives the message naming the parameter and the allowed range."""
+    from cueing.cosim import CoSimulation
+
+    exe = compile_host(tmp_path)
+    one = {"Hexapod": fmus["Hexapod"]}
+    sim = CoSimulation(one, parameters={"Hexapod": {"dt": -1e-3}}, step_size=1e-3, stop_time=0.01)
+    proc = run_c_host(exe, sim, one, tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    assert "FAILED Hexapod fmi2ExitInitializationMode status=3" in proc.stderr, proc.stderr
+    assert "parameter dt: got -0.001, expected a finite value > 0" in proc.stderr, proc.stderr
+
+
+def test_without_the_recorded_environment_the_c_host_fails(
+    fmus: dict[str, Path], tmp_path: Path
+) -> None:
+    """Negative control: without ``resources/python_env.json`` the interpreter started in
+    the C host sees only the base installation, which (here) lacks python-control."""
+    import sysconfig
+
+    base_purelib = sysconfig.get_path("purelib", vars={"base": sys.base_prefix})
+    if any((Path(base_purelib) / m).exists() for m in ("control", "casadi")):
+        pytest.skip(f"the base installation {sys.base_prefix} has the FMUs' dependencies")
+    from cueing.cosim import CoSimulation
+
+    exe = compile_host(tmp_path)
+    one = {"Cueing": fmus["Cueing"]}
+    sim = CoSimulation(one, step_size=1e-3, stop_time=0.01)
+    proc = run_c_host(exe, sim, one, tmp_path, drop_environment=True)
+    assert proc.returncode == 2, proc.stderr
+    assert "FAILED Cueing fmi2Instantiate" in proc.stderr, proc.stderr
+    assert "No module named" in proc.stderr, proc.stderr
+
+
+def test_python_host_does_not_load_a_second_libpython(fmus: dict[str, Path]) -> None:
+    """In a Python host (fmpy, in this process) the shim uses the running interpreter:
+    exactly one libpython is mapped after the FMUs ran."""
+    from cueing.cosim import CoSimulation
+
+    CoSimulation(dict(fmus), step_size=1e-3, stop_time=0.002).run()
+    maps = Path("/proc/self/maps").read_text()
+    libs = {line.split()[-1] for line in maps.splitlines() if "libpython" in line.split()[-1]}
+    assert len({os.path.realpath(p) for p in libs}) <= 1, libs
 
 
 def main() -> int:

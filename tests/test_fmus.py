@@ -242,7 +242,7 @@ def test_bad_parameter_is_reported_with_its_name(instance, fmu, values, needle) 
     inst.fmu.enterInitializationMode()
     with pytest.raises(FMICallException) as err:
         inst.fmu.exitInitializationMode()
-    assert "status 3" in str(err.value) or "status 4" in str(err.value)
+    assert "status 3" in str(err.value), err.value  # fmi2Error (the shim maps pythonfmu's Fatal)
     logged = " ".join(m for s, m in inst.messages if s >= 3)
     assert needle in logged, inst.messages
 

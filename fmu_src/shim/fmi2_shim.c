@@ -14,7 +14,10 @@
  *      the file named by the optional environment variable CUEING_FMU_LIBPYTHON.
  *      Global scope matters: C extension modules (math, numpy, ...) resolve PyFloat_Type
  *      and friends from it;
- *   3. it dlopen()s pythonfmu's binary (RTLD_NOW | RTLD_LOCAL, by absolute path next to
+ *   3. it starts the interpreter if nobody has (Py_InitializeEx(0): no signal handlers;
+ *      program name SHIM_PYTHON_EXECUTABLE, the base interpreter of the build environment)
+ *      and never finalises it, so pythonfmu's binary finds it running and leaves it alone;
+ *   4. it dlopen()s pythonfmu's binary (RTLD_NOW | RTLD_LOCAL, by absolute path next to
  *      this file) and forwards every FMI 2 function to it.
  *
  * Instances are wrapped: the shim passes its own logger to pythonfmu, which formats the
@@ -34,6 +37,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <wchar.h>
 
 #include "fmi2Functions.h"
 
@@ -42,6 +46,9 @@
 #endif
 #ifndef SHIM_LIBPYTHON
 #define SHIM_LIBPYTHON ""
+#endif
+#ifndef SHIM_PYTHON_EXECUTABLE
+#define SHIM_PYTHON_EXECUTABLE ""
 #endif
 #ifndef SHIM_LIBPYTHON_SONAME
 #define SHIM_LIBPYTHON_SONAME ""
@@ -113,6 +120,36 @@ static void own_directory(char *out, size_t size)
     }
 }
 
+/* Start the interpreter unless the host runs one: without signal handlers (the host's
+ * SIGINT stays the host's), and never finalised. pythonfmu would start it itself and
+ * call Py_Finalize from its library destructor at exit, which after a slave exception
+ * crashes the host in the garbage collector (heap corruption, about one exit in five). */
+static int start_interpreter(void)
+{
+    int (*is_initialized)(void) = (int (*)(void))dlsym(RTLD_DEFAULT, "Py_IsInitialized");
+    void (*initialize_ex)(int) = (void (*)(int))dlsym(RTLD_DEFAULT, "Py_InitializeEx");
+    void *(*save_thread)(void) = (void *(*)(void))dlsym(RTLD_DEFAULT, "PyEval_SaveThread");
+
+    if (!is_initialized || !initialize_ex || !save_thread) {
+        set_error("libpython lacks Py_IsInitialized, Py_InitializeEx or PyEval_SaveThread");
+        return 0;
+    }
+    if (!is_initialized()) {
+        /* An absolute program name: Python derives its prefix (stdlib) from it, never from
+         * a "python3" found on the host's PATH; if the file is missing the prefix compiled
+         * into libpython is used. */
+        void (*set_program_name)(const wchar_t *) =
+            (void (*)(const wchar_t *))dlsym(RTLD_DEFAULT, "Py_SetProgramName");
+        static wchar_t program[1024];
+        if (set_program_name && *SHIM_PYTHON_EXECUTABLE &&
+            mbstowcs(program, SHIM_PYTHON_EXECUTABLE, 1023) != (size_t)-1)
+            set_program_name(program);
+        initialize_ex(0);
+        save_thread(); /* release the GIL: pythonfmu takes it with PyGILState_Ensure */
+    }
+    return 1;
+}
+
 static int load_libpython(void)
 {
     const char *candidates[3];
@@ -121,7 +158,7 @@ static int load_libpython(void)
     const char *env = getenv("CUEING_FMU_LIBPYTHON");
 
     if (dlsym(RTLD_DEFAULT, "Py_IsInitialized"))
-        return 1; /* a Python host, or a host that loaded libpython globally */
+        return start_interpreter(); /* a Python host, or one that has libpython global */
     if (env && *env)
         candidates[n++] = env;
     if (*SHIM_LIBPYTHON)
@@ -130,7 +167,7 @@ static int load_libpython(void)
         candidates[n++] = SHIM_LIBPYTHON_SONAME;
     for (int i = 0; i < n; i++) {
         if (dlopen(candidates[i], RTLD_NOW | RTLD_GLOBAL))
-            return 1;
+            return start_interpreter();
         size_t used = strlen(tried);
         snprintf(tried + used, sizeof tried - used, "%s%s (%s)", used ? "; " : "",
                  candidates[i], dlerror());
@@ -223,6 +260,8 @@ static void shim_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2S
 
     if (category && strcmp(category, SHIM_PARAMETER_CATEGORY) == 0)
         s->parameter_error = 1;
+    else if (status == fmi2Fatal && s->parameter_error)
+        status = fmi2Error; /* pythonfmu's report of the same exception */
     if (!s->host.logger)
         return;
     va_start(ap, message);
