@@ -24,6 +24,7 @@ that it stays a few seconds. Run the whole default scenario by hand with
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
@@ -131,22 +132,36 @@ def scenario_simulation(fmus: Mapping[str, Path], stop: float | None) -> Any:
 
 
 def run_c_host(
-    exe: Path, sim: Any, fmus: Mapping[str, Path], work: Path, drop_environment: bool = False
+    exe: Path,
+    sim: Any,
+    fmus: Mapping[str, Path],
+    work: Path,
+    drop_environment: bool = False,
+    move_environment: bool = False,
+    env: Mapping[str, str] | None = None,
 ) -> subprocess.CompletedProcess[str]:
-    """Unzip the FMUs, describe ``sim`` and run the C host with an empty environment
-    (``drop_environment``: without the FMUs' record of their build environment)."""
+    """Unzip the FMUs, describe ``sim`` and run the C host with an empty environment (or
+    ``env``). ``drop_environment``: without the FMUs' record of their build environment;
+    ``move_environment``: with a record naming an environment that does not exist (as on
+    another machine)."""
     unzipdirs = {}
     for name, fmu in fmus.items():
         d = work / name
         shutil.rmtree(d, ignore_errors=True)
         unzipdirs[name] = _unzip(fmu, d)
+        record = d / "resources" / "python_env.json"
         if drop_environment:
-            (d / "resources" / "python_env.json").unlink()
+            record.unlink()
+        if move_environment:
+            data = json.loads(record.read_text(encoding="utf-8"))
+            data["prefix"] = str(work / "elsewhere")
+            data["site_packages"] = [str(work / "elsewhere" / "site-packages")]
+            record.write_text(json.dumps(data), encoding="utf-8")
     description = work / "chain.txt"
     write_description(sim, unzipdirs, description)
     return subprocess.run(
         [str(exe), str(description), str(work / "result.csv")],
-        env={},  # what `env -i` gives: no PYTHONPATH, PYTHONHOME, VIRTUAL_ENV, PATH, ...
+        env=dict(env or {}),  # {} is `env -i`: no PYTHONPATH, PYTHONHOME, VIRTUAL_ENV, PATH
         cwd=work,
         capture_output=True,
         text=True,
@@ -227,6 +242,31 @@ def test_without_the_recorded_environment_the_c_host_fails(
     assert proc.returncode == 2, proc.stderr
     assert "FAILED Cueing fmi2Instantiate" in proc.stderr, proc.stderr
     assert "No module named" in proc.stderr, proc.stderr
+
+
+def test_environment_named_by_the_user_on_another_machine(
+    fmus: dict[str, Path], tmp_path: Path
+) -> None:
+    """The recorded environment is missing (another machine): the FMU fails with the base
+    installation alone, and runs once ``CUEING_FMU_PYTHON_ENV`` names an environment."""
+    import sysconfig
+
+    from cueing.cosim import CoSimulation
+
+    base_purelib = sysconfig.get_path("purelib", vars={"base": sys.base_prefix})
+    if any((Path(base_purelib) / m).exists() for m in ("control", "casadi")):
+        pytest.skip(f"the base installation {sys.base_prefix} has the FMUs' dependencies")
+    exe = compile_host(tmp_path)
+    one = {"Cueing": fmus["Cueing"]}
+    sim = CoSimulation(one, step_size=1e-3, stop_time=0.01)
+    proc = run_c_host(exe, sim, one, tmp_path, move_environment=True)
+    assert proc.returncode == 2 and "No module named" in proc.stderr, proc.stderr
+    env = {"CUEING_FMU_PYTHON_ENV": sys.prefix}  # the environment running the tests
+    proc = run_c_host(exe, sim, one, tmp_path, move_environment=True, env=env)
+    assert proc.returncode == 0, proc.stderr
+    names, data = read_c_result(tmp_path / "result.csv")
+    worst, where = max_difference(names, data, sim.run())
+    assert worst <= TOLERANCE, f"max |difference| {worst:g} in {where}"
 
 
 def test_python_host_does_not_load_a_second_libpython(fmus: dict[str, Path]) -> None:
