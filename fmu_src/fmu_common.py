@@ -38,9 +38,9 @@ from pythonfmu.enums import Fmi2Initial, Fmi2Status
 def use_build_environment(resources: str | None = None) -> list[str]:
     """Put the site-packages of the environment that built this FMU on ``sys.path``.
 
-    In a non-Python host the interpreter is started by the FMU (pythonfmu's
-    ``Py_Initialize``) from the *base* Python installation and does not see the virtual
-    environment holding numpy, scipy, ... . ``build_fmu.py`` records that environment in
+    In a non-Python host the interpreter is started by the FMU's binary shim
+    (``fmu_src/shim/fmi2_shim.c``) from the *base* Python installation and does not see the
+    virtual environment holding numpy, scipy, ... . ``build_fmu.py`` records that environment in
     ``resources/python_env.json``; here, before anything but the standard library is
     imported, its site-packages go in front of the base installation's, and the base
     installation's own (and the user's) site-packages are removed when the environment
@@ -82,9 +82,12 @@ def use_build_environment(resources: str | None = None) -> list[str]:
         keep_system = bool(recorded["include_system_site_packages"])
     if os.path.realpath(prefix) == os.path.realpath(sys.prefix):
         return []  # the FMU runs in the interpreter of its own environment
-    wanted = [p for p in wanted if os.path.isdir(p)]
+    missing = [p for p in wanted if not os.path.isdir(p)]
+    wanted = [p for p in wanted if p not in missing and p not in sys.path]
     if not wanted:
-        return []  # another machine: the packages must be in this interpreter's own paths
+        # Done by an earlier FMU (its .pth files must not run twice), or another machine
+        # without that environment: then the packages must be on this interpreter's paths.
+        return []
     own = set(site.getsitepackages()) | {site.getusersitepackages()}
     before = list(sys.path)
     for path in wanted:
