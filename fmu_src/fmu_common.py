@@ -35,6 +35,76 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Intege
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 
+def use_build_environment(resources: str | None = None) -> list[str]:
+    """Put the site-packages of the environment that built this FMU on ``sys.path``.
+
+    In a non-Python host the interpreter is started by the FMU's binary shim
+    (``fmu_src/shim/fmi2_shim.c``) from the *base* Python installation and does not see the
+    virtual environment holding numpy, scipy, ... . ``build_fmu.py`` records that environment in
+    ``resources/python_env.json``; here, before anything but the standard library is
+    imported, its site-packages go in front of the base installation's, and the base
+    installation's own (and the user's) site-packages are removed when the environment
+    excluded them (``include-system-site-packages = false``): the interpreter then sees
+    the same packages as the build environment. ``CUEING_FMU_PYTHON_ENV`` (optional) names
+    another environment (its prefix) to use instead.
+
+    A host interpreter that runs in a virtual environment (fmpy, libcosimpy, ...) is left
+    alone: its environment is the one the user chose. Returns the entries added.
+    """
+    import json
+    import os
+    import site
+    import sysconfig
+    from pathlib import Path
+
+    env_file = Path(resources or Path(__file__).resolve().parent) / "python_env.json"
+    if not env_file.is_file() or sys.prefix != sys.base_prefix:
+        return []  # not inside a built FMU, or the host runs in a virtual environment
+    recorded = json.loads(env_file.read_text(encoding="utf-8"))
+    running = f"{sys.version_info.major}.{sys.version_info.minor}"
+    if recorded["python"] != running:
+        raise ImportError(
+            f"this FMU was built with Python {recorded['python']} but runs in Python {running} "
+            f"({sys.base_prefix}); install Python {recorded['python']} (see the README, "
+            "'Using the FMUs from C/C++ hosts')"
+        )
+    override = os.environ.get("CUEING_FMU_PYTHON_ENV")
+    if override:
+        prefix = override
+        scheme_vars = {"base": override, "platbase": override}
+        wanted = list(
+            dict.fromkeys(sysconfig.get_path(k, vars=scheme_vars) for k in ("purelib", "platlib"))
+        )
+        keep_system = True
+    else:
+        prefix = recorded["prefix"]
+        wanted = list(recorded["site_packages"])
+        keep_system = bool(recorded["include_system_site_packages"])
+    if os.path.realpath(prefix) == os.path.realpath(sys.prefix):
+        return []  # the FMU runs in the interpreter of its own environment
+    missing = [p for p in wanted if not os.path.isdir(p)]
+    wanted = [p for p in wanted if p not in missing and p not in sys.path]
+    if not wanted:
+        # Done by an earlier FMU (its .pth files must not run twice), or another machine
+        # without that environment: then the packages must be on this interpreter's paths.
+        return []
+    own = set(site.getsitepackages()) | {site.getusersitepackages()}
+    before = list(sys.path)
+    for path in wanted:
+        site.addsitedir(path)  # appends it and what its .pth files name
+    added = [p for p in sys.path if p not in before]
+    rest = [p for p in before if keep_system or p not in own]
+    first_site = next((i for i, p in enumerate(rest) if p in own), len(rest))
+    sys.path[:] = rest[:first_site] + added + rest[first_site:]
+    import importlib
+
+    importlib.invalidate_caches()
+    return added
+
+
+use_build_environment()
+
+
 def _import_control_without_slycot() -> None:
     """Import python-control inside the FMU without loading slycot.
 
@@ -90,6 +160,12 @@ class ParameterError(ValueError):
     """A parameter value outside its allowed range (reported at initialisation)."""
 
 
+#: Log category of ParameterError messages. pythonfmu turns the exception into fmi2Fatal;
+#: the FMU's binary shim (fmu_src/shim/fmi2_shim.c) sees a message in this category during
+#: the failing call and returns fmi2Error instead (an error of this instance only).
+PARAMETER_ERROR_CATEGORY = "logParameterError"
+
+
 def hold_module_namespace(namespace: dict[str, Any]) -> None:
     """Work around a pythonfmu 0.7 bug: call at the top level of every slave module.
 
@@ -127,6 +203,7 @@ class CueingSlave(Fmi2Slave):
         "logStatusDiscard": "Messages with fmi2Discard status.",
         "logStatusError": "Messages with fmi2Error status (bad parameters, exceptions).",
         "logStatusFatal": "Messages with fmi2Fatal status.",
+        PARAMETER_ERROR_CATEGORY: "A parameter outside its allowed range (status fmi2Error).",
         "logAll": "All messages.",
     }
     #: Attributes that are FMI plumbing, not model state (never saved in FMU state).
@@ -318,7 +395,7 @@ class CueingSlave(Fmi2Slave):
             self.initialise()
             self.initialised = True
         except ParameterError as exc:
-            self.log(f"{self.instance_name}: {exc}", Fmi2Status.error)
+            self.log(f"{self.instance_name}: {exc}", Fmi2Status.error, PARAMETER_ERROR_CATEGORY)
             _balance_pythonfmu_refcounts(self)
             raise
         except Exception:
