@@ -262,7 +262,7 @@ def solve_scenario_noc(scenario: Scenario, params: Any = None, progress: bool = 
         )
     motion = noc_motion(scenario)
     if params is None:
-        params = comparison_noc_parameters(motion)
+        params = dataclasses.replace(comparison_noc_parameters(motion), **scenario.noc)
     try:
         hexapod = hexapod_from_parameters(scenario.hexapod_parameters)
         lim = hexapod.limits
@@ -487,7 +487,7 @@ def run_comparison(
         if st == "baseline" and noc_result is not None:
             result = noc_result
         else:
-            params = comparison_noc_parameters(motion)
+            params = dataclasses.replace(comparison_noc_parameters(motion), **scenario.noc)
             if st == "switched":
                 params = dataclasses.replace(
                     params, cost="switched", switch_time=onset + NOC_SWITCH_DELAY

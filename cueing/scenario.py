@@ -19,6 +19,9 @@ A scenario names the run's timing and the parameters of each FMU of the chain::
 
     [hexapod]                        # parameters of the Hexapod FMU
     [platform]                       # parameters of the Platform FMU
+    [noc]                            # the NOC problem of `cueing noc` / `cueing compare`:
+    cost = "switched"                # any cueing.noc.NOCParameters field, over the
+    switch_time = 1.5                # comparison formulation (compare.comparison_noc_parameters)
     [checks]
     constraints = true               # `cueing run --check` fails on a limit violation
 
@@ -69,6 +72,8 @@ class Scenario:
     description: str = ""
     parameters: dict[str, dict[str, Any]] = field(default_factory=dict)
     check_constraints: bool = True
+    #: ``[noc]`` table: NOCParameters fields overriding the comparison formulation.
+    noc: dict[str, Any] = field(default_factory=dict)
 
     @property
     def hexapod_parameters(self) -> dict[str, float]:
@@ -127,7 +132,7 @@ def load_scenario(path: str | Path) -> Scenario:
     except UnicodeDecodeError as exc:
         raise ScenarioError(f"{path}: not a UTF-8 text file: {exc}") from exc
 
-    known = {"scenario", "checks", *FMU_SECTIONS}
+    known = {"scenario", "checks", "noc", *FMU_SECTIONS}
     for key in data:
         if key not in known:
             raise _err(path, f"[{key}]", f"unknown table, expected one of {sorted(known)}")
@@ -218,7 +223,10 @@ def load_scenario(path: str | Path) -> Scenario:
             path, "[checks] constraints", f"got {check_constraints!r}, expected true or false"
         )
 
+    noc = _noc_table(path, data.get("noc", {}))
+
     return Scenario(
+        noc=noc,
         name=name,
         path=path,
         step_size=step,
@@ -228,3 +236,24 @@ def load_scenario(path: str | Path) -> Scenario:
         parameters=parameters,
         check_constraints=check_constraints,
     )
+
+
+def _noc_table(path: Path, table: Any) -> dict[str, Any]:
+    """The ``[noc]`` table, checked against :class:`cueing.noc.NOCParameters` (names and
+    values; a value error names the key)."""
+    import dataclasses
+
+    from .noc import NOCParameters
+
+    if not isinstance(table, dict):
+        raise _err(path, "[noc]", f"got {table!r}, expected a table")
+    fields = {f.name for f in dataclasses.fields(NOCParameters)}
+    for key in table:
+        if key not in fields:
+            raise _err(path, f"[noc] {key}", f"unknown key, expected one of {sorted(fields)}")
+    try:
+        NOCParameters(**table)
+    except (TypeError, ValueError) as exc:
+        key = next((k for k in table if k in str(exc)), "")
+        raise _err(path, f"[noc] {key}".rstrip(), str(exc)) from exc
+    return dict(table)

@@ -181,15 +181,17 @@ def test_mpc_uses_nearly_the_full_stroke(comparison) -> None:
 
 
 # ------------------------------------------------------------------ issue 4: switched strategy
-@pytest.mark.parametrize("algorithm", ["mpc", "noc"])
-def test_switched_strategy_lowers_the_miscue_and_keeps_the_onset(comparison, algorithm) -> None:
+@pytest.mark.parametrize(("algorithm", "factor"), [("lqg", 0.95), ("mpc", 0.8), ("noc", 0.2)])
+def test_switched_strategy_lowers_the_miscue_and_keeps_the_onset(
+    comparison, algorithm, factor
+) -> None:
     """Section 5 on the default braking, each method against its own baseline: smaller
-    peak miscue (measured MPC 1.99 -> 1.44, NOC 3.03 -> 0.48 m/s^2), onset RMS error over
-    the first 0.5 s of braking within 10 % (MPC 10.89 -> 10.89, NOC 11.17 -> 10.89 m/s^2),
-    no limit violation."""
+    peak miscue (measured library runs: LQG 0.53 -> 0.47, MPC 1.99 -> 1.44, NOC 3.03 ->
+    0.48 m/s^2), onset RMS error over the first 0.5 s of braking within 10 % (MPC 10.89 ->
+    10.89, NOC 11.17 -> 10.89 m/s^2), no limit violation."""
     cmp, _ = comparison
     base, sw = cmp.row(algorithm), cmp.row(algorithm, "switched")
-    assert sw["peak_miscue"] < 0.8 * base["peak_miscue"]
+    assert sw["peak_miscue"] < factor * base["peak_miscue"]
     assert sw["onset_rms_error"] <= 1.1 * base["onset_rms_error"]
     assert sw["n_limit_violations"] == 0
     assert cmp.run(algorithm, "switched").metrics["end_stop_hits"] == 0

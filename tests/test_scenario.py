@@ -97,3 +97,35 @@ def test_telemetry_path_is_resolved_relative_to_the_scenario(tmp_path: Path) -> 
     )
     s = load_scenario(p)
     assert s.telemetry_file == (tmp_path / "data" / "lap.csv").resolve()
+
+
+def test_noc_table(tmp_path) -> None:
+    from cueing.compare import comparison_noc_parameters, noc_motion
+
+    f = tmp_path / "s.toml"
+    f.write_text('[scenario]\nname = "x"\n[noc]\ncost = "switched"\nswitch_time = 1.7\n')
+    scn = load_scenario(f)
+    assert scn.noc == {"cost": "switched", "switch_time": 1.7}
+    base = comparison_noc_parameters(noc_motion(scn))
+    assert base.cost == "tracking"  # the table is applied by solve_scenario_noc
+    f.write_text('[scenario]\nname = "x"\n[noc]\nswitch_tme = 1.7\n')
+    with pytest.raises(ScenarioError, match=r"\[noc\] switch_tme: unknown key"):
+        load_scenario(f)
+    f.write_text('[scenario]\nname = "x"\n[noc]\nreference_gain = -1.0\n')
+    with pytest.raises(
+        ScenarioError, match=r"\[noc\] reference_gain: NOCParameters.reference_gain"
+    ):
+        load_scenario(f)
+
+
+def test_noc_table_reaches_the_solver(tmp_path, monkeypatch) -> None:
+    import cueing.noc
+    from cueing.compare import solve_scenario_noc
+
+    seen = {}
+    monkeypatch.setattr(cueing.noc, "solve_noc", lambda m, h, p, progress: seen.setdefault("p", p))
+    f = tmp_path / "s.toml"
+    f.write_text('[scenario]\nname = "x"\n[noc]\ncost = "switched"\nswitch_time = 1.7\n')
+    solve_scenario_noc(load_scenario(f))
+    p = seen["p"]
+    assert (p.cost, p.switch_time, p.end_condition) == ("switched", 1.7, "rear_at_rest")
