@@ -164,7 +164,7 @@ COLUMNS: dict[str, tuple[str, str]] = {
     "noc_cost": ("(m/s2)2 s", "eq. (12) of the run, 100 Hz grid"),
     "onset_rms_error": ("m/s2", "RMS perceived surge error over the first 0.5 s of braking"),
     "peak_miscue": ("m/s2", "peak surge acceleration demand that slows the platform"),
-    "surge_range_used": ("1", "surge travel of the demand over the surge envelope"),
+    "excursion_used": ("1", "largest surge excursion from the start over the stroke left"),
     "first_switch_time": ("s", "first onset -> miscue switch (phase output)"),
     "miscue_lower_bound": ("m/s2", "v^2/(2d) at the first switch: speed v, stroke d left"),
 }
@@ -318,8 +318,10 @@ def miscue_metrics(result: NDArray[np.void], hexapod: Any, onset: float) -> dict
 
     ``onset_rms_error``: RMS of the perceived surge error over ``[onset, onset +
     ONSET_WINDOW)``; ``peak_miscue``: largest surge acceleration demand opposing the demand
-    velocity (the platform being slowed, section 4.1); ``surge_range_used``: surge travel
-    of the demand over the single-axis surge envelope; ``first_switch_time``: first sample
+    velocity (the platform being slowed, section 4.1); ``excursion_used``: the largest
+    surge excursion of the demand from its start, over the single-axis surge stroke left
+    from the start in that direction (1: the cue took the platform to the end of the
+    workspace); ``first_switch_time``: first sample
     computed in the miscue phase (``phase`` output), NaN if none; ``miscue_lower_bound``:
     ``v^2 / (2 d)`` with the demand speed ``v`` and the stroke ``d`` left before the
     single-axis surge excursion in the direction of motion at that sample: the smallest
@@ -337,7 +339,7 @@ def miscue_metrics(result: NDArray[np.void], hexapod: Any, onset: float) -> dict
     out = {
         "onset_rms_error": float(np.sqrt(np.mean(np.square(e[win])))) if win.any() else math.nan,
         "peak_miscue": float(np.max(np.abs(a[slowing]))) if slowing.any() else 0.0,
-        "surge_range_used": float((x.max() - x.min()) / (hi - lo)),
+        "excursion_used": _excursion_used(x, lo, hi),
         "first_switch_time": math.nan,
         "miscue_lower_bound": math.nan,
     }
@@ -349,6 +351,13 @@ def miscue_metrics(result: NDArray[np.void], hexapod: Any, onset: float) -> dict
             d = (hi - x[k]) if v[k] > 0.0 else (x[k] - lo)
             out["miscue_lower_bound"] = float(v[k] ** 2 / (2.0 * d)) if d > 0.0 else math.inf
     return out
+
+
+def _excursion_used(x: NDArray[np.float64], lo: float, hi: float) -> float:
+    k = int(np.argmax(np.abs(x - x[0])))
+    dx = float(x[k] - x[0])
+    room = (hi - float(x[0])) if dx > 0.0 else (float(x[0]) - lo)
+    return abs(dx) / room if room > 0.0 else math.nan
 
 
 def _row(

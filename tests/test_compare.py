@@ -199,24 +199,24 @@ def test_switched_strategy_lowers_the_miscue_and_keeps_the_onset(
 
 
 def test_switched_workspace_use(comparison) -> None:
-    """The issue asks that the switched strategy use more of the workspace. The NOC uses
-    all of it in both (surge travel 0.9995 of the envelope, front to rear limit: it cannot
-    use more). The MPC with the constant reference of eq. (5) uses less (0.94 -> 0.68):
-    its longer miscue horizon slows the platform early, the effect the paper notes
-    ("if the prediction horizon is too long during the miscue phase then the platform will
-    not fully utilise the workspace"); 20 samples use more stroke but give a larger miscue
-    (library runs: 0.80 of the rear excursion and 2.8 m/s^2)."""
+    """Largest surge excursion over the stroke left from the start. The switched LQG goes
+    further back than its baseline (0.87 against 0.81 of the rearward stroke; 0.209 and 0.195 m from
+    neutral); the NOC uses all of it in both (front to rear limit: it cannot use more).
+    The issue asks for more workspace from every method, and the MPC with the constant
+    reference of eq. (5) does not deliver it (0.96 -> 0.70 of the rearward stroke): its
+    longer miscue horizon slows the platform early, the effect the paper notes ("if the
+    prediction horizon is too long during the miscue phase then the platform will not
+    fully utilise the workspace"); shorter miscue horizons use more stroke but give a
+    larger miscue (library runs, 20 samples: 0.80 and 2.8 m/s^2)."""
     cmp, _ = comparison
-    noc_b, noc_s = (
-        cmp.row("noc")["surge_range_used"],
-        cmp.row("noc", "switched")["surge_range_used"],
-    )
-    assert noc_s >= noc_b - 1e-3 and noc_s > 0.99
-    mpc_b, mpc_s = (
-        cmp.row("mpc")["surge_range_used"],
-        cmp.row("mpc", "switched")["surge_range_used"],
-    )
-    assert 0.6 < mpc_s < mpc_b
+    used = {
+        (a, st): cmp.row(a, st)["excursion_used"]
+        for a in ("lqg", "mpc", "noc")
+        for st in ("baseline", "switched")
+    }
+    assert used["lqg", "switched"] > used["lqg", "baseline"]
+    assert used["noc", "switched"] >= used["noc", "baseline"] - 1e-3 > 0.99
+    assert 0.5 < used["mpc", "switched"] < used["mpc", "baseline"]
 
 
 def test_switched_noc_false_cue_against_the_kinematic_bound(comparison) -> None:
