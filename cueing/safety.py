@@ -132,14 +132,25 @@ layer switches to braking); anything about the servo beyond the demand it is giv
 from __future__ import annotations
 
 import math
+from enum import IntEnum
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .algorithms.base import PlatformDemand
+from .algorithms.base import CueingAlgorithm, PlatformDemand
+from .frames import STANDARD_GRAVITY
 from .hexapod import Hexapod
 
-__all__ = ["LIMIT_KINDS", "SafetyLayer"]
+__all__ = [
+    "LIMIT_KINDS",
+    "MAX_ANGULAR_VELOCITY",
+    "MAX_SPECIFIC_FORCE",
+    "RETURN_BANDWIDTH",
+    "FaultCode",
+    "SafeCueing",
+    "SafetyLayer",
+    "check_car_motion",
+]
 
 FloatArray = NDArray[np.float64]
 #: (ok, leg lengths, leg velocities J qd, finite-difference leg velocities, J, J_dot q_dot).
@@ -313,6 +324,7 @@ class SafetyLayer:
             )
         self._q = q
         self._qd = np.zeros(6)
+        self._qdd = np.zeros(6)  # pose acceleration of the last emitted sample
         self._l = legs
         self._v = np.zeros(6)
         self._w = np.zeros(6)  # finite-difference leg velocity of the last step
@@ -467,7 +479,7 @@ class SafetyLayer:
         parts: _Parts,
     ) -> PlatformDemand:
         _, legs, v, w, J, c = parts
-        self._q, self._qd = q, qd
+        self._q, self._qd, self._qdd = q, qd, qdd
         self._l, self._v, self._w, self._J, self._c = legs, v, w, J, c
         return PlatformDemand(pose=q.copy(), velocity=qd.copy(), acceleration=qdd.copy())
 
@@ -516,6 +528,45 @@ class SafetyLayer:
         self.active, self.fault, self.consistent = True, False, True
         self.last_scale = 0.0
         return self._emit_brake()
+
+    def return_step(
+        self, pose: NDArray[np.float64] | None = None, bandwidth: float = 0.5
+    ) -> PlatformDemand:
+        """Emit one sample of a smooth return to rest at ``pose`` (the fault response).
+
+        The reference is the triple-pole (critically damped, third-order) path from the
+        last emitted state ``(q, qd, qdd)`` to rest at ``q*``: with ``w = 2 pi f_r``,
+
+            jerk = -w^3 (q - q*) - 3 w^2 qd - 3 w qdd,   qdd' = qdd + jerk dt,
+
+        integrated with the layer's semi-implicit scheme, so the demand is consistent with
+        the tracked state and passes :meth:`step` unchanged unless it would break a limit
+        (then it is limited like any demand). The acceleration is continuous at the start
+        (the jerk is bounded), the pose converges without the 4 Hz tracking transient of an
+        inconsistent demand; from 0.3 m away the error is below 1 mm after about
+        ``10 / w`` (3.2 s at 0.5 Hz).
+
+        Parameters
+        ----------
+        pose : array_like, shape (6,), optional
+            Target pose at rest [m, rad]; default neutral (zeros).
+        bandwidth : float, optional
+            Return bandwidth ``f_r`` [Hz], finite and > 0. Default 0.5 Hz.
+
+        Returns
+        -------
+        PlatformDemand
+            The emitted demand (as from :meth:`step`).
+        """
+        if not (isinstance(bandwidth, int | float) and math.isfinite(bandwidth) and bandwidth > 0):
+            raise ValueError(f"bandwidth: got {bandwidth!r}, expected a finite value > 0 Hz")
+        target = np.zeros(6) if pose is None else np.asarray(pose, dtype=float)
+        w = 2.0 * math.pi * float(bandwidth)
+        dt = self.dt
+        jerk = -(w**3) * (self._q - target) - 3.0 * w * w * self._qd - 3.0 * w * self._qdd
+        qdd = self._qdd + jerk * dt
+        qd = self._qd + qdd * dt
+        return self.step(PlatformDemand(pose=self._q + qd * dt, velocity=qd, acceleration=qdd))
 
     def step(self, demand: PlatformDemand) -> PlatformDemand:
         """Limit one sample of the algorithm's demand.
@@ -666,3 +717,243 @@ class SafetyLayer:
         )
         np.maximum(self.max_deviation, np.abs(self.last_deviation), out=self.max_deviation)
         return chosen
+
+
+# ---------------------------------------------------------------------------- fault mode
+class FaultCode(IntEnum):
+    """Why :class:`SafeCueing` entered its fault mode (the cueing FMU's ``fault.code``).
+
+    ``NONE`` (0) no fault; ``NONFINITE_INPUT`` (1) NaN or inf in the car specific force or
+    angular velocity; ``SPECIFIC_FORCE_RANGE`` (2) ``|f|`` above the plausible bound;
+    ``ANGULAR_VELOCITY_RANGE`` (3) ``|w|`` above the plausible bound; ``NONFINITE_DEMAND``
+    (4) the algorithm's demand was NaN or inf; ``KINEMATICS`` (5) the safety layer's
+    kinematics failed (singular Jacobian).
+    """
+
+    NONE = 0
+    NONFINITE_INPUT = 1
+    SPECIFIC_FORCE_RANGE = 2
+    ANGULAR_VELOCITY_RANGE = 3
+    NONFINITE_DEMAND = 4
+    KINEMATICS = 5
+
+
+#: Default bound on the car specific force magnitude ``|f|`` [m/s^2]: 20 g. F1 cars
+#: sustain about 5-6.5 g in braking and cornering (the default braking manoeuvre of
+#: :mod:`cueing.vehicle` peaks at 4.5 g) and kerb strikes give short vertical peaks of the
+#: order of 10 g, which must still be cued (the property tests feed 10 g spikes); twice
+#: that is a crash impact or a broken signal, not a motion any platform can or should cue
+#: (a hexapod renders about +-1 g).
+MAX_SPECIFIC_FORCE: float = 20.0 * STANDARD_GRAVITY
+#: Default bound on the car angular velocity magnitude ``|w|`` [rad/s]: 10 rad/s
+#: (573 deg/s). The yaw rate of a car is its lateral acceleration over its speed, ``a / v``:
+#: 6 g at 15 m/s (the tightest F1 hairpin) is 3.9 rad/s, and a spin rarely exceeds that;
+#: 10 rad/s is 2.5 times it. A faster rotation is a crash (roll-over) or a broken signal,
+#: e.g. an angular velocity sent in deg/s (any rate above 10 deg/s is then flagged).
+MAX_ANGULAR_VELOCITY: float = 10.0
+#: Default bandwidth of the return to neutral in fault mode [Hz] (:meth:`SafetyLayer.
+#: return_step`): a triple pole at 0.5 Hz starts with a jerk of about 9 m/s^3 per 0.3 m
+#: of offset and settles to 1 mm in about 3 s.
+RETURN_BANDWIDTH: float = 0.5
+
+
+def check_car_motion(
+    specific_force: NDArray[np.float64],
+    angular_velocity: NDArray[np.float64],
+    max_specific_force: float = MAX_SPECIFIC_FORCE,
+    max_angular_velocity: float = MAX_ANGULAR_VELOCITY,
+) -> tuple[FaultCode, str]:
+    """Check one sample of the car motion (the cueing input).
+
+    Returns
+    -------
+    (FaultCode, str)
+        ``(FaultCode.NONE, "")`` for a finite, plausible sample; otherwise the code and a
+        message naming the input and its value.
+    """
+    f = np.asarray(specific_force, dtype=float)
+    w = np.asarray(angular_velocity, dtype=float)
+    if not (np.isfinite(f).all() and np.isfinite(w).all()):
+        return FaultCode.NONFINITE_INPUT, (
+            f"non-finite input: specific_force = {f.tolist()!r} m/s^2, "
+            f"angular_velocity = {w.tolist()!r} rad/s"
+        )
+    nf = math.sqrt(float(f @ f))
+    if nf > max_specific_force:
+        return FaultCode.SPECIFIC_FORCE_RANGE, (
+            f"implausible input: |specific_force| = {nf:.6g} m/s^2 "
+            f"({nf / STANDARD_GRAVITY:.3g} g) > {max_specific_force:.6g} m/s^2, "
+            f"specific_force = {f.tolist()!r}"
+        )
+    nw = math.sqrt(float(w @ w))
+    if nw > max_angular_velocity:
+        return FaultCode.ANGULAR_VELOCITY_RANGE, (
+            f"implausible input: |angular_velocity| = {nw:.6g} rad/s > "
+            f"{max_angular_velocity:.6g} rad/s, angular_velocity = {w.tolist()!r}"
+        )
+    return FaultCode.NONE, ""
+
+
+class SafeCueing:
+    """A cueing algorithm behind its input check and the safety layer, with a fault mode.
+
+    Each :meth:`step` checks the car motion (:func:`check_car_motion`), steps the algorithm
+    and passes its demand through ``layer``. The first of these failures enters the
+    *fault mode*: a non-finite or implausible input (the algorithm is then not stepped,
+    so its state is never poisoned), a non-finite algorithm demand, or a kinematics failure
+    of the layer. In fault mode every sample is :meth:`SafetyLayer.return_step` to rest at
+    ``neutral_pose`` (smooth, inside every leg limit, checked by the layer like any
+    demand); the algorithm is no longer stepped.
+
+    The fault mode *latches* until :meth:`reset`: a platform that carries a person must not
+    restart cueing by itself after a protective stop (valid input after garbage says
+    nothing about the source being healthy again, and an intermittent fault would otherwise
+    shake the platform between cueing and returning). The first fault's code, sample and
+    message are kept; later bad samples are only counted.
+
+    Parameters
+    ----------
+    algorithm : CueingAlgorithm
+        The cueing algorithm (stepped with the car motion).
+    layer : SafetyLayer
+        Its safety layer, at rest at the algorithm's initial pose.
+    max_specific_force : float, optional
+        Bound on ``|f|`` [m/s^2], > 1 g. Default :data:`MAX_SPECIFIC_FORCE` (20 g).
+    max_angular_velocity : float, optional
+        Bound on ``|w|`` [rad/s], > 0. Default :data:`MAX_ANGULAR_VELOCITY` (10 rad/s).
+    return_bandwidth : float, optional
+        Bandwidth of the return to neutral [Hz], > 0. Default :data:`RETURN_BANDWIDTH`.
+    neutral_pose : array_like, shape (6,), optional
+        Where the fault mode parks the platform [m, rad]; default neutral (zeros).
+
+    Attributes
+    ----------
+    fault : FaultCode
+        ``NONE`` until the fault mode is entered, then the first fault's code.
+    fault_message : str
+        The first fault's message (empty without a fault).
+    fault_step : int
+        Index of the sample (0 = the first :meth:`step`) that entered the fault mode, -1
+        without a fault.
+    fault_entered : bool
+        The last :meth:`step` entered the fault mode (the one sample to log and report).
+    n_steps, n_fault_steps : int
+        Samples stepped, of which in fault mode.
+    n_bad_inputs : int
+        Samples whose car motion failed :func:`check_car_motion` (also after the first).
+    """
+
+    def __init__(
+        self,
+        algorithm: CueingAlgorithm,
+        layer: SafetyLayer,
+        max_specific_force: float = MAX_SPECIFIC_FORCE,
+        max_angular_velocity: float = MAX_ANGULAR_VELOCITY,
+        return_bandwidth: float = RETURN_BANDWIDTH,
+        neutral_pose: NDArray[np.float64] | None = None,
+    ) -> None:
+        if not isinstance(algorithm, CueingAlgorithm):
+            raise ValueError(
+                f"algorithm: got {type(algorithm).__name__}, expected a CueingAlgorithm"
+            )
+        if not isinstance(layer, SafetyLayer):
+            raise ValueError(f"layer: got {type(layer).__name__}, expected a SafetyLayer")
+        checks = (
+            ("max_specific_force", max_specific_force, STANDARD_GRAVITY, "m/s^2 (> 1 g)"),
+            ("max_angular_velocity", max_angular_velocity, 0.0, "rad/s"),
+            ("return_bandwidth", return_bandwidth, 0.0, "Hz"),
+        )
+        for name, value, low, unit in checks:
+            if not (
+                isinstance(value, int | float)
+                and not isinstance(value, bool)
+                and math.isfinite(value)
+                and value > low
+            ):
+                raise ValueError(f"{name}: got {value!r}, expected a finite value > {low:g} {unit}")
+        neutral = np.zeros(6) if neutral_pose is None else np.array(neutral_pose, dtype=float)
+        if neutral.shape != (6,) or not np.isfinite(neutral).all():
+            raise ValueError(f"neutral_pose: got {neutral_pose!r}, expected 6 finite numbers")
+        self.algorithm = algorithm
+        self.layer = layer
+        self.max_specific_force = float(max_specific_force)
+        self.max_angular_velocity = float(max_angular_velocity)
+        self.return_bandwidth = float(return_bandwidth)
+        self.neutral_pose = neutral
+        self._clear()
+
+    def _clear(self) -> None:
+        self.fault = FaultCode.NONE
+        self.fault_message = ""
+        self.fault_step = -1
+        self.fault_entered = False
+        self.n_steps = 0
+        self.n_fault_steps = 0
+        self.n_bad_inputs = 0
+
+    def reset(self) -> None:
+        """Leave the fault mode: algorithm and layer back to their initial state."""
+        self.algorithm.reset()
+        self.layer.reset(getattr(self.algorithm, "initial_pose", None))
+        self._clear()
+
+    def _enter(self, code: FaultCode, message: str) -> None:
+        self.fault = code
+        self.fault_step = self.n_steps
+        self.fault_entered = True
+        self.fault_message = (
+            f"fault {int(code)} ({code.name}) at sample {self.n_steps}: {message}; latched: "
+            f"returning to the neutral pose at {self.return_bandwidth:g} Hz until reset"
+        )
+
+    def step(
+        self, specific_force: NDArray[np.float64], angular_velocity: NDArray[np.float64]
+    ) -> PlatformDemand:
+        """One sample: the limited demand, or the return to neutral in fault mode.
+
+        Parameters
+        ----------
+        specific_force : ndarray, shape (3,)
+            Car specific force [m/s^2].
+        angular_velocity : ndarray, shape (3,)
+            Car angular velocity [rad/s].
+
+        Returns
+        -------
+        PlatformDemand
+            The demand the layer emitted (inside every leg limit).
+        """
+        self.fault_entered = False
+        code, message = check_car_motion(
+            specific_force, angular_velocity, self.max_specific_force, self.max_angular_velocity
+        )
+        if code != FaultCode.NONE:
+            self.n_bad_inputs += 1
+        if self.fault == FaultCode.NONE:
+            if code != FaultCode.NONE:
+                self._enter(code, message)
+            else:
+                demand = self.algorithm.step(specific_force, angular_velocity)
+                finite = bool(
+                    np.isfinite(demand.pose).all()
+                    and np.isfinite(demand.velocity).all()
+                    and np.isfinite(demand.acceleration).all()
+                )
+                if finite:
+                    out = self.layer.step(demand)
+                    if not self.layer.fault:
+                        self.n_steps += 1
+                        return out
+                    # the layer braked this sample; from the next on, return to neutral
+                    self._enter(FaultCode.KINEMATICS, "safety layer kinematics failed")
+                    self.n_steps += 1
+                    self.n_fault_steps += 1
+                    return out
+                self._enter(
+                    FaultCode.NONFINITE_DEMAND,
+                    f"{self.algorithm.name or type(self.algorithm).__name__} demand not finite "
+                    f"(pose {np.asarray(demand.pose).tolist()!r})",
+                )
+        self.n_steps += 1
+        self.n_fault_steps += 1
+        return self.layer.return_step(self.neutral_pose, self.return_bandwidth)

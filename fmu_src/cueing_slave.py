@@ -14,7 +14,16 @@ velocity and acceleration limits and can always stop. The layer cannot be switch
 demand drives a platform that carries a person (study an algorithm's raw demand with the
 library, :func:`cueing.algorithms.make_algorithm`). Its activity is reported by the
 ``safety.*`` outputs. Thin slave: the algorithms are in :mod:`cueing.algorithms`, the layer
-in :mod:`cueing.safety`.
+and the fault mode in :mod:`cueing.safety`.
+
+Fault mode (:class:`cueing.safety.SafeCueing`): a non-finite car input, ``|f|`` above
+``fault.max_specific_force`` (20 g) or ``|w|`` above ``fault.max_angular_velocity``
+(10 rad/s), or a non-finite algorithm demand, is never passed on. The FMU latches into its
+fault mode (``fault.active``, cause in ``fault.code``): the demand returns smoothly to the
+neutral pose (triple pole at ``fault.return_bandwidth``) inside the leg limits; one message
+is logged and the ``doStep`` in which the fault started returns fmi2Discard (later steps
+return fmi2OK and keep returning to, then holding, neutral). Only ``fmi2Reset`` or a new
+instance leaves the fault mode.
 """
 
 from __future__ import annotations
@@ -45,7 +54,14 @@ from pythonfmu.default_experiment import DefaultExperiment
 import cueing.algorithms as algorithms
 import cueing.hexapod as hexapod
 import cueing.noc as _noc  # noqa: F401  (imported now, see below)
-from cueing.safety import SafetyLayer
+from cueing.safety import (
+    MAX_ANGULAR_VELOCITY,
+    MAX_SPECIFIC_FORCE,
+    RETURN_BANDWIDTH,
+    FaultCode,
+    SafeCueing,
+    SafetyLayer,
+)
 
 # make_algorithm("noc") imports cueing.noc lazily, but the FMU's resources folder is on
 # sys.path only while this module loads: it is imported above for that reason.
@@ -91,6 +107,25 @@ class Cueing(CueingSlave):
             "for stopping (braking headroom)",
             0.1,
         )
+        self.add_parameter(
+            "fault.max_specific_force",
+            "m/s2",
+            "Fault mode: |car specific force| above this (> 1 g) is implausible (default 20 g)",
+            MAX_SPECIFIC_FORCE,
+        )
+        self.add_parameter(
+            "fault.max_angular_velocity",
+            "rad/s",
+            "Fault mode: |car angular velocity| above this (> 0) is implausible",
+            MAX_ANGULAR_VELOCITY,
+        )
+        self.add_parameter(
+            "fault.return_bandwidth",
+            "Hz",
+            "Fault mode: bandwidth (> 0) of the smooth return to the neutral pose",
+            RETURN_BANDWIDTH,
+        )
+        self.chain: SafeCueing | None = None
         self.f = np.array([0.0, 0.0, 9.80665])
         self.w = np.zeros(3)
         self.algorithm = None
@@ -119,7 +154,8 @@ class Cueing(CueingSlave):
         )
         self.add_bool_output(
             "safety.fault",
-            "The algorithm's demand at this sample was non-finite: the platform is braked",
+            "The safety layer braked at this sample because its kinematics failed (a non-finite "
+            "demand never reaches it: see fault.active)",
             lambda: self.layer is not None and self.layer.fault,
         )
         self.add_int_output(
@@ -131,6 +167,19 @@ class Cueing(CueingSlave):
             "safety.fault_count",
             "Samples so far (initialisation sample included) with safety.fault",
             lambda: 0 if self.layer is None else self.layer.n_fault_steps,
+        )
+        self.add_bool_output(
+            "fault.active",
+            "Fault mode (latched until reset): the input or the algorithm failed, the "
+            "platform returns smoothly to the neutral pose within the leg limits",
+            lambda: self.chain is not None and self.chain.fault != FaultCode.NONE,
+        )
+        self.add_int_output(
+            "fault.code",
+            "Cause of the fault mode: 0 none, 1 non-finite input, 2 |specific force| too "
+            "large, 3 |angular velocity| too large, 4 non-finite algorithm demand, "
+            "5 safety-layer kinematics failure",
+            lambda: 0 if self.chain is None else int(self.chain.fault),
         )
         self.add_real(
             "safety.max_leg_correction",
@@ -174,7 +223,18 @@ class Cueing(CueingSlave):
         except ValueError as exc:
             source = "noc.trajectory_file" if name == "noc" else "initial_pose.*"
             raise ParameterError(f"parameter {source}: safety layer: {exc}") from exc
-        self.out = self.layer.step(self.algorithm.step(self.f, self.w))
+        fault_args = {
+            name: self.params[f"fault.{name}"]
+            for name in ("max_specific_force", "max_angular_velocity", "return_bandwidth")
+        }
+        try:
+            self.chain = SafeCueing(self.algorithm, self.layer, **fault_args)
+        except ValueError as exc:
+            raise ParameterError(f"parameter fault.{exc}") from exc
+        self.sample()
 
     def sample(self) -> None:
-        self.out = self.layer.step(self.algorithm.step(self.f, self.w))
+        chain = self.chain
+        self.out = chain.step(self.f, self.w)
+        if chain.fault_entered:
+            self.report_fault(chain.fault_message)

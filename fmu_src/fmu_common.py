@@ -143,6 +143,7 @@ class CueingSlave(Fmi2Slave):
         self.time = 0.0  # = start_time + n_steps * dt (integer sample count, not summed h)
         self.n_steps = 0
         self.initialised = False
+        self._discard_step = False  # see report_fault
         self.add_parameter(
             "dt", "s", "Internal sample time; the communication step must be a multiple", 0.001
         )
@@ -294,6 +295,19 @@ class CueingSlave(Fmi2Slave):
                 f"parameter {name}: got {self.params.get(name)!r}, expected {expected}"
             )
 
+    def report_fault(self, message: str) -> None:
+        """Log ``message`` (status fmi2Discard) and make this ``doStep`` return fmi2Discard.
+
+        For a slave entering a fault mode in :meth:`sample`: pythonfmu 0.7 maps a
+        ``do_step`` returning False to fmi2Discard (the only status other than fmi2OK it can
+        return without an exception, which would be fmi2Fatal). The step is still computed
+        to its end (the outputs are the fault response at ``t + h``); pythonfmu reports
+        ``fmi2LastSuccessfulTime`` = ``t``. Called during initialisation, the first
+        ``doStep`` returns fmi2Discard. Call it once per fault, not per sample.
+        """
+        self.log(f"{self.instance_name}: t={self.time!r} s: {message}", Fmi2Status.discard)
+        self._discard_step = True
+
     def require_positive(self, *names: str) -> None:
         for name in names:
             value = self.params[name]
@@ -346,7 +360,8 @@ class CueingSlave(Fmi2Slave):
                 # how a master represents or accumulates its communication points.
                 self.time = self.start_time + self.n_steps * self.dt
                 self.sample()
-            return True
+            discard, self._discard_step = self._discard_step, False
+            return not discard
         except Exception:
             self.log(
                 f"{self.instance_name}: exception in doStep at t={current_time!r} s:\n"

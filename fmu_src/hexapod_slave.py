@@ -1,6 +1,22 @@
 """Hexapod FMU: 6-DOF pose demand -> six leg demands, limit utilisation and violation flag.
 
 Thin slave: the kinematics are :class:`cueing.hexapod.Hexapod`.
+
+Bad demands are never passed on (``leg_demand_fault_code``, per sample):
+
+* 1, non-finite: a NaN or inf in the pose demand (or leg demands that come out non-finite)
+  -> the leg length demands hold their last valid values, leg velocity and acceleration
+  demands are zero;
+* 2, unreachable: a leg length outside the stroke ``[min_length, max_length]`` -> that leg's
+  length demand is clamped to the end of its stroke, its velocity and acceleration demands
+  are zero (the leg is held at the end instead of being driven into its end stop).
+
+Velocity and acceleration demands beyond the limits are passed on and flagged only
+(``limit_violation``; the servo limits them physically, and the Cueing FMU's safety layer
+keeps them inside). The utilisation outputs and ``limit_violation`` describe the demand as
+received (a non-finite demand counts as a violation). The first sample with a fault of each
+code logs one message and makes that ``doStep`` return fmi2Discard; later ones are counted
+in ``leg_demand_fault_count``.
 """
 
 from __future__ import annotations
@@ -47,6 +63,9 @@ class Hexapod(CueingSlave):
         self.utilisation = np.zeros((3, 6))
         self.violation = False
         self.violation_count = 0
+        self.fault_code = 0
+        self.fault_count = 0
+        self.fault_logged: set[int] = set()
         self.add_vector_inputs(demand("pose"), self.pose, dof_units("pose"), "Pose demand")
         self.add_vector_inputs(
             demand("velocity"), self.pose_rate, dof_units("velocity"), "Pose rate demand"
@@ -72,7 +91,26 @@ class Hexapod(CueingSlave):
                 f"Fraction of the leg {what} limit used by the demand (>1: violation)",
             )
         self.add_bool_output(
-            "limit_violation", "True while any leg demand exceeds a limit", lambda: self.violation
+            "limit_violation",
+            "True while the demand as received exceeds a leg limit (or is not finite)",
+            lambda: self.violation,
+        )
+        self.add_bool_output(
+            "leg_demand_fault",
+            "The pose demand was not finite or not reachable: leg demands held or clamped "
+            "to the stroke (see leg_demand_fault_code)",
+            lambda: self.fault_code != 0,
+        )
+        self.add_int_output(
+            "leg_demand_fault_code",
+            "0 none, 1 non-finite demand (leg demands held), 2 a leg outside the stroke "
+            "(clamped to it, that leg's rate and acceleration demands zero)",
+            lambda: self.fault_code,
+        )
+        self.add_int_output(
+            "leg_demand_fault_count",
+            "Samples so far with leg_demand_fault",
+            lambda: self.fault_count,
         )
         self.add_int_output(
             "limit_violation_count",
@@ -85,18 +123,66 @@ class Hexapod(CueingSlave):
             self.model = hexapod.hexapod_from_parameters(hexapod_parameter_values(self))
         except ValueError as exc:
             raise ParameterError(f"parameter hexapod.{exc}") from exc
+        self.length = self.model.neutral_leg_lengths.copy()
         self._evaluate()
         self.violation_count = int(self.violation)
+        self.fault_count = int(self.fault_code != 0)
 
     def _evaluate(self) -> None:
         m = self.model
-        self.length = m.leg_lengths(self.pose)
-        self.velocity = m.leg_velocities(self.pose, self.pose_rate)
-        self.acceleration = m.leg_accelerations(self.pose, self.pose_rate, self.pose_acc)
-        u = m.limit_utilisation(self.length, self.velocity, self.acceleration)
-        self.utilisation = np.vstack([u.stroke, u.velocity, u.acceleration])
-        self.violation = bool(np.any(self.utilisation > 1.0 + 1e-9))
+        lim = m.limits
+        code, message = 0, ""
+        with np.errstate(all="ignore"):
+            finite = bool(
+                np.isfinite(self.pose).all()
+                and np.isfinite(self.pose_rate).all()
+                and np.isfinite(self.pose_acc).all()
+            )
+            if finite:
+                length = m.leg_lengths(self.pose)
+                velocity = m.leg_velocities(self.pose, self.pose_rate)
+                acceleration = m.leg_accelerations(self.pose, self.pose_rate, self.pose_acc)
+                finite = bool(
+                    np.isfinite(length).all()
+                    and np.isfinite(velocity).all()
+                    and np.isfinite(acceleration).all()
+                )
+        if not finite:
+            code = 1
+            message = (
+                f"fault 1: non-finite pose demand {self.pose.tolist()!r} (rate "
+                f"{self.pose_rate.tolist()!r}, acceleration {self.pose_acc.tolist()!r}): leg "
+                "length demands held, leg rate and acceleration demands zero"
+            )
+            length, velocity, acceleration = self.length, np.zeros(6), np.zeros(6)
+            self.violation = True
+        else:
+            u = m.limit_utilisation(length, velocity, acceleration)
+            self.utilisation = np.vstack([u.stroke, u.velocity, u.acceleration])
+            self.violation = bool(np.any(self.utilisation > 1.0 + 1e-9))
+            outside = (length < lim.min_length) | (length > lim.max_length)
+            if outside.any():
+                code = 2
+                legs = (np.flatnonzero(outside) + 1).tolist()
+                message = (
+                    f"fault 2: pose demand {self.pose.tolist()!r} outside the workspace: leg(s) "
+                    f"{legs} length {length[outside].round(6).tolist()} m outside the stroke "
+                    f"[{lim.min_length!r}, {lim.max_length!r}] m; clamped to the stroke, "
+                    "their rate and acceleration demands zero"
+                )
+                length = np.clip(length, lim.min_length, lim.max_length)
+                velocity = np.where(outside, 0.0, velocity)
+                acceleration = np.where(outside, 0.0, acceleration)
+        self.length, self.velocity, self.acceleration = length, velocity, acceleration
+        if not finite:
+            u = m.limit_utilisation(length, velocity, acceleration)
+            self.utilisation = np.vstack([u.stroke, u.velocity, u.acceleration])
+        self.fault_code = code
+        if code and code not in self.fault_logged:
+            self.fault_logged.add(code)
+            self.report_fault(message + " (logged once per code; see leg_demand_fault_count)")
 
     def sample(self) -> None:
         self._evaluate()
         self.violation_count += int(self.violation)
+        self.fault_count += int(self.fault_code != 0)

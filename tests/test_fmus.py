@@ -201,9 +201,12 @@ def test_hexapod_inverse_kinematics_and_limit_flag(instance) -> None:
     lengths = inst.get(*[f"leg_length_demand[{i}]" for i in range(1, 7)])
     np.testing.assert_allclose(lengths, default_hexapod().leg_lengths(pose), atol=1e-14)
     assert not inst.fmu.getBoolean([inst.vr["limit_violation"]])[0]
-    # a surge far beyond the envelope raises the flag and a stroke utilisation > 1
+    # a surge far beyond the envelope raises the flag and a stroke utilisation > 1 (and
+    # enters the FMU's fault mode: fmi2Discard, legs clamped, see tests/test_fault_mode.py)
     inst.set(demand__pose__surge=0.6)
-    inst.fmu.doStep(0.0, 1e-3)
+    with pytest.raises(FMICallException) as err:
+        inst.fmu.doStep(0.0, 1e-3)
+    assert err.value.status == 2
     assert inst.fmu.getBoolean([inst.vr["limit_violation"]])[0]
     util = inst.get(*[f"leg_stroke_utilisation[{i}]" for i in range(1, 7)])
     assert util.max() > 1.0
