@@ -7,8 +7,8 @@
     Precompute the NOC trajectory for the scenario's vehicle motion and platform (the
     formulation of :func:`cueing.compare.comparison_noc_parameters`) and write it
     atomically (default ``results/<name>/noc_trajectory.npz``); replay it with
-    ``[cueing] algorithm = "noc"`` and ``noc.trajectory_file``. Exit 2 (and no file) if
-    the solver does not converge.
+    ``[cueing] algorithm = "noc"`` and ``noc.trajectory_file``. Exit 2 (and no file: a stale one
+    at the output path is removed) if the solver does not converge, with IPOPT's status.
 ``cueing compare [SCENARIO] --out DIR``
     Classical, LQG, MPC and NOC on one scenario through the FMU chain: ``comparison.csv``,
     ``comparison.md``, ``comparison.png`` and one subfolder per run. Exit 2 on an error.
@@ -95,7 +95,11 @@ def _cmd_noc(args: argparse.Namespace) -> int:
         out.parent.mkdir(parents=True, exist_ok=True)
         result.save(out)
     except NOCSolverError as exc:
-        print(f"error: {exc}; no trajectory written", file=sys.stderr)
+        stale = ""
+        if out.is_file():  # from an earlier run: must not pass for this scenario's result
+            out.unlink()
+            stale = f"; removed the stale {out}"
+        print(f"error: {exc}; no trajectory written{stale}", file=sys.stderr)
         return 2
     except (ScenarioError, TelemetryError, OSError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -61,7 +61,7 @@ def test_units_of_the_new_parameters() -> None:
         "velocity_weight": "1/s2", "displacement_weight": "1/s4", "input_weight": "1",
         "input_rate_weight": "1", "reference_gain": "1", "leg_length_margin": "m",
         "velocity_limit_fraction": "1", "acceleration_limit_fraction": "1",
-        "n_max_solver_iterations": "1", "solver_tolerance": "1",
+        "n_max_solver_iterations": "1", "solver_tolerance": "1", "max_solve_time": "s",
     }  # fmt: skip
 
 

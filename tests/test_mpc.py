@@ -306,6 +306,74 @@ def test_infeasible_qp_is_reported_not_swallowed(hexapod, solver):
     assert alg.last_status == "primal infeasible"
 
 
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_fallback_from_a_disturbed_state_checks_the_shifted_plan(hexapod, solver):
+    """-0.7 m/s at mid-stroke: the previous plan shifted was feasible for the previous
+    state only; it is rejected and the brake applied (decelerating, within the leg
+    acceleration limits), and MPC + safety layer stay inside every leg limit."""
+    alg = MPCCueing(DT, hexapod=hexapod, solver=solver)
+    rest = np.tile([0.0, 0.0, 9.80665], (2001, 1))
+    alg.simulate(rest[:200], np.zeros((200, 3)))
+    assert alg._plan is not None and alg.last_fallback == "none"
+    plan_next = float(alg._plan[1])
+    alg._v = -0.7
+    a_lo, a_hi = alg._accel_limits_now()
+    d = alg.step(rest[200], np.zeros(3))  # an MPC sample: infeasible QP
+    assert alg.last_status == "primal infeasible" and alg.fallback_active
+    assert alg.last_fallback == "brake" and alg.fallback_counts == {"shifted plan": 0, "brake": 1}
+    # brake: -v/T = +17.5 m/s^2, clipped to the acceleration limit, not the plan's input
+    assert d.acceleration[0] == pytest.approx(min(a_hi, 0.7 / alg.params.sample_time))
+    assert d.acceleration[0] > 1.0 and d.acceleration[0] != pytest.approx(plan_next)
+    assert a_lo <= d.acceleration[0] <= a_hi
+    # from there (brake, then solved plans again): the speed only decreases, to 2 mm/s after
+    # 1.8 s; the only limit ever exceeded is the leg velocity, only while the
+    # disturbance's own speed is above it
+    out = [d] + [alg.step(r, np.zeros(3)) for r in rest[201:2001]]
+    pose = np.array([o.pose for o in out])
+    vel = np.array([o.velocity for o in out])
+    acc = np.array([o.acceleration for o in out])
+    speed = np.abs(vel[:, 0])
+    assert np.all(np.diff(speed) <= 1e-12) and speed[-1] < 0.005
+    k_stop = speed.size
+    ln, ld, ldd = _leg_utilisation(hexapod, pose, vel, acc)
+    viol = hexapod.violations(ln, ld, ldd)
+    assert {v.limit for v in viol} == {"velocity"}
+    fast = np.flatnonzero(np.abs(hexapod.leg_velocities(pose, vel)).max(axis=1) > 0.2576034333)
+    assert max(v.sample for v in viol) <= fast.max() < k_stop
+    assert alg.solver_failures < 10  # solves succeed again once the speed is feasible
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_fallback_uses_the_shifted_plan_when_it_is_still_feasible(hexapod, solver, monkeypatch):
+    """A solver failure from an undisturbed state: the shifted plan satisfies the current
+    constraints and is applied (its first input), counted as the 'shifted plan' fallback."""
+    alg = MPCCueing(DT, hexapod=hexapod, solver=solver)
+    f = np.tile([0.0, 0.0, 9.80665], (201, 1))
+    f[:, 0] = -20.0  # braking from the start: a non-trivial plan
+    alg.simulate(f[:200], np.zeros((200, 3)))
+    expected = float(alg._plan[1])
+    kind = "_solve_daqp" if solver == "daqp" else "_solve_osqp"
+    monkeypatch.setattr(alg, kind, lambda *args: ("maximum iterations reached", None, None))
+    d = alg.step(f[200], np.zeros(3))
+    assert alg.last_fallback == "shifted plan" and alg.solver_failures == 1
+    assert d.acceleration[0] == pytest.approx(expected, abs=1e-12)
+
+
+def test_time_budget_exceeded_is_a_failure_with_fallback(hexapod):
+    """max_solve_time = 1 ns: every update is over budget, reported with the time, and the
+    platform is braked (here: kept at rest); 0 (default) means no budget."""
+    assert MPCParameters().max_solve_time == 0.0
+    alg = MPCCueing(DT, MPCParameters(max_solve_time=1e-9), hexapod=hexapod)
+    f = np.tile([-20.0, 0.0, 9.80665], (400, 1))
+    _p, v, a = alg.simulate(f, np.zeros((400, 3)))
+    assert alg.solver_failures == 10  # every MPC sample (400 / 40)
+    assert alg.last_status.startswith("time budget exceeded (")
+    assert "max_solve_time 1e-06 ms" in alg.last_status
+    assert alg.last_fallback == "brake" and not np.any(a) and not np.any(v)
+    with pytest.raises(ValueError, match="max_solve_time"):
+        MPCParameters(max_solve_time=-1.0)
+
+
 @pytest.mark.parametrize(("solver", "n_iter"), [("osqp", 25), ("daqp", 2)])
 def test_iteration_limited_solver_sets_flag_and_stays_safe(manoeuvre, hexapod, solver, n_iter):
     # DAQP needs 2 active-set iterations per warm-started solve in the median and up to
@@ -313,7 +381,9 @@ def test_iteration_limited_solver_sets_flag_and_stays_safe(manoeuvre, hexapod, s
     params = MPCParameters(n_max_solver_iterations=n_iter)
     alg, pose, vel, acc = _run(manoeuvre, hexapod, preview=True, params=params, solver=solver)
     assert alg.solver_failures > 0
-    assert "maximum iterations" in alg.last_status
+    failed = [k for k in alg.failure_counts if "maximum iterations" in k]
+    assert failed and sum(alg.failure_counts.values()) == alg.solver_failures
+    assert sum(alg.fallback_counts.values()) == alg.solver_failures
     _check_safe(hexapod, pose, vel, acc)
     # the platform ends (near) at rest rather than drifting
     assert abs(vel[-1, 0]) < 0.35

@@ -112,11 +112,15 @@ Solver
       :data:`DAQP_STATUS`), or inconsistent bounds (a lower bound above an upper one, e.g.
       after a horizon change while moving fast): a failure. :attr:`MPCCueing.solver_failures`
       is incremented, :attr:`MPCCueing.last_status` records the status and the safe fallback
-      is applied for that sample: the next input of the last accepted plan (the plan the
-      previous solve proved feasible, shifted), while it lasts; after that a brake-to-rest
-      acceleration ``-v / T`` clipped to the per-leg acceleration limits at the current
-      pose. The applied acceleration is always clipped to the per-leg acceleration limits
-      at the current pose and velocity.
+      is applied for that sample: the last accepted plan shifted by one sample, *if* it
+      satisfies every constraint of the current problem (it was proved feasible for the
+      previous state only; after a disturbance, e.g. -0.7 m/s at mid-stroke, it is not);
+      otherwise a brake-to-rest acceleration ``-v / T`` clipped to the per-leg acceleration
+      limits at the current pose (:attr:`MPCCueing.last_fallback`,
+      :attr:`MPCCueing.fallback_counts`). The applied acceleration is always clipped to the
+      per-leg acceleration limits at the current pose and velocity.
+    * ``max_solve_time`` (off by default): an update over the wall-time budget is a
+      failure too (status ``"time budget exceeded (...)"``), with the same fallback.
 
 Other axes
     Sway, heave, roll, pitch and yaw are held at ``initial_pose`` (zero rate and
@@ -250,6 +254,12 @@ class MPCParameters:
     solver_tolerance : float
         OSQP absolute and relative tolerance [-], > 0. Not used by DAQP (exact active-set
         solution to its primal tolerance 1e-6).
+    max_solve_time : float
+        Wall-time budget of one MPC update [s], >= 0; 0 (default) disables it. An update
+        that takes longer counts as a failed solve (status ``"time budget exceeded"``) and
+        the fallback is applied for that sample. Off by default because it makes results
+        depend on the machine's load; for a real-time deployment set it below
+        ``sample_time`` (e.g. 5 ms: DAQP needs well under 1 ms on the default problem).
     """
 
     sample_time: float = 0.04
@@ -266,6 +276,7 @@ class MPCParameters:
     acceleration_limit_fraction: float = 0.95
     n_max_solver_iterations: int = 4000
     solver_tolerance: float = 1e-4
+    max_solve_time: float = 0.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -489,6 +500,12 @@ class MPCCueing(CueingAlgorithm):
         before the first.
     fallback_active : bool
         Whether the acceleration applied now comes from the fallback.
+    last_fallback : str
+        The last fallback applied: ``"shifted plan"``, ``"brake"`` or ``"none"`` (never).
+    fallback_counts : dict of str to int
+        MPC samples per fallback kind (``"shifted plan"``, ``"brake"``).
+    failure_counts : dict of str to int
+        MPC samples per failure status (the keys are :attr:`last_status` strings).
     """
 
     name = "mpc"
@@ -716,6 +733,9 @@ class MPCCueing(CueingAlgorithm):
         self.inaccurate_solves = 0
         self.last_status = "not solved"
         self.fallback_active = False
+        self.last_fallback = "none"
+        self.fallback_counts = {"shifted plan": 0, "brake": 0}
+        self.failure_counts: dict[str, int] = {}
         self.last_solution: FloatArray | None = None
         self._qp()
 
@@ -859,6 +879,7 @@ class MPCCueing(CueingAlgorithm):
         result: dict[str, Any] = {
             "P": qp.hessian, "q": q, "A": qp.a_dense, "l": lower, "u": upper, "x0": x0,
             "x": None, "y": None, "s": None, "v": None, "accepted": False,
+            "free_s": ps, "free_v": pv,
         }  # fmt: skip
         if np.any(lower > upper):
             status = "bounds infeasible"
@@ -868,6 +889,14 @@ class MPCCueing(CueingAlgorithm):
                 status, sol, y = self._solve_daqp(qp, q, lower, upper)
             else:
                 status, sol, y = self._solve_osqp(qp, q, lower, upper)
+            elapsed = time.perf_counter() - t0
+            budget = self.params.max_solve_time
+            if sol is not None and budget > 0.0 and elapsed > budget:
+                status = (
+                    f"time budget exceeded ({elapsed * 1e3:.3g} ms > max_solve_time "
+                    f"{budget * 1e3:.3g} ms, solver: {status})"
+                )
+                sol = None
             if sol is not None and y is not None:
                 result["x"] = sol
                 result["y"] = y
@@ -982,23 +1011,60 @@ class MPCCueing(CueingAlgorithm):
             self.fallback_active = False
         else:
             self.solver_failures += 1
+            self.failure_counts[res["status"]] = self.failure_counts.get(res["status"], 0) + 1
             self.fallback_active = True
             self._plan_y = None
-            if self._plan is not None and self._plan_pos + 1 < self._plan.size:
-                # previous plan shifted: feasible for the previous problem
-                self._plan_pos += 1
-                a = float(self._plan[self._plan_pos])
-                if self._plan_s is not None and self._plan_v is not None:
-                    self._plan_s = self._plan_s[1:]
-                    self._plan_v = self._plan_v[1:]
+            shifted = self._shifted_plan_if_feasible(res)
+            if shifted is not None:
+                # the previous plan shifted, checked against *this* problem's constraints
+                # (it was proved feasible for the previous state only)
+                self._plan, self._plan_pos = shifted, 0
+                qp = self._qp()
+                self._plan_s = res["free_s"] + qp.gam_s @ shifted
+                self._plan_v = res["free_v"] + qp.gam_v @ shifted
+                a = float(shifted[0])
+                self.last_fallback = "shifted plan"
             else:
                 # brake to rest within one sample, within the leg acceleration limits
                 self._plan = None
                 self._plan_s = self._plan_v = None
                 a = -self._v / self._T
+                self.last_fallback = "brake"
+            self.fallback_counts[self.last_fallback] += 1
         if a_lo <= a_hi:
             a = min(a_hi, max(a_lo, a))
         self._a = a
+
+    def _shifted_plan_if_feasible(self, res: dict[str, Any]) -> FloatArray | None:
+        """The last accepted plan shifted by one sample if it satisfies every constraint
+        of the failed problem ``res`` (current state and bounds) to
+        :data:`INACCURATE_ACCEPT_TOL`; None otherwise or without a plan.
+
+        The input freed at the end of the control horizon is padded with zero (coast) or,
+        if that fails, with the input that brings the predicted velocity to rest over its
+        sample (within its bounds): the one extra sample of the horizon is often what
+        breaks the stroke rows when the plan ends moving.
+        """
+        if self._plan is None or self._plan_pos + 1 >= self._plan.size:
+            return None
+        a_mat, lower, upper = res["A"], res["l"], res["u"]
+        if np.any(lower > upper):
+            return None
+        hu = a_mat.shape[1]
+        x = np.zeros(hu)
+        rest = self._plan[self._plan_pos + 1 :]
+        m = min(hu, rest.size)
+        x[:m] = rest[:m]
+        if _max_violation(a_mat @ x, lower, upper) <= INACCURATE_ACCEPT_TOL:
+            return x
+        if m < hu:
+            qp = self._qp()
+            # velocity at sample hu - 1 (row of the v block: hu + k - 1 for sample k)
+            v_before = float(res["free_v"][hu - 2] + qp.gam_v[hu - 2] @ x) if hu >= 2 else self._v
+            x[hu - 1] = min(upper[hu - 1], max(lower[hu - 1], -v_before / self._T))
+            if _max_violation(a_mat @ x, lower, upper) <= INACCURATE_ACCEPT_TOL:
+                return x
+        return None
 
     # ------------------------------------------------------------------ stepping
     def _advance(self, fx: float) -> tuple[float, float, float]:
