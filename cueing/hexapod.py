@@ -1028,7 +1028,18 @@ def _hexapod_from_parameters(params: dict[str, float]) -> Hexapod:
         params["max_velocity"],
         params["max_acceleration"],
     )
-    return Hexapod(geometry, limits)
+    try:
+        return Hexapod(geometry, limits)
+    except ValueError as exc:
+        if not str(exc).startswith("limits: neutral length"):
+            raise
+        # name the parameters (not the constructor argument): the neutral pose is
+        # unreachable with this geometry and stroke
+        raise ValueError(
+            f"neutral_height (with min_length, max_length and the joint radii): "
+            f"{str(exc).removeprefix('limits: ')}; expected a geometry whose neutral leg "
+            "lengths lie strictly inside the stroke (an unreachable neutral pose)"
+        ) from None
 
 
 #: Names accepted by :func:`hexapod_from_parameters` (semi-regular geometry and limits).

@@ -195,7 +195,20 @@ class Cueing(CueingSlave):
         self.require(
             "algorithm", name in algorithms.ALGORITHMS, f"one of {sorted(algorithms.ALGORITHMS)}"
         )
+        # Every algorithm's tuning is range-checked, not only the selected one's (a bad
+        # value must not wait for the day its algorithm is selected).
+        for other in algorithms.ALGORITHMS:
+            values = {
+                p.name: self.params[f"{other}.{p.name}"] for p in algorithms.parameter_table(other)
+            }
+            try:
+                algorithms.ALGORITHMS[other][1](**values)
+            except ValueError as exc:
+                raise ParameterError(f"parameter {other}.{exc}") from exc
         tuning = {p.name: self.params[f"{name}.{p.name}"] for p in algorithms.parameter_table(name)}
+        for d in DOF_NAMES:
+            value = self.params[f"initial_pose.{d}"]
+            self.require(f"initial_pose.{d}", math.isfinite(value), "a finite value")
         pose0 = np.array([self.params[f"initial_pose.{d}"] for d in DOF_NAMES])
         margin = self.params["safety.margin"]
         self.require("safety.margin", 0.0 < margin <= 0.5, "a fraction in (0, 0.5]")
@@ -221,8 +234,13 @@ class Cueing(CueingSlave):
         try:
             self.layer = SafetyLayer(platform, self.dt, margin=margin, initial_pose=start)
         except ValueError as exc:
-            source = "noc.trajectory_file" if name == "noc" else "initial_pose.*"
-            raise ParameterError(f"parameter {source}: safety layer: {exc}") from exc
+            moved = [f"initial_pose.{d}" for d, q in zip(DOF_NAMES, pose0, strict=True) if q]
+            source = (
+                "noc.trajectory_file" if name == "noc" else ", ".join(moved or ["initial_pose"])
+            )
+            raise ParameterError(
+                f"parameter {source}: {exc}; expected a start pose inside the leg stroke"
+            ) from exc
         fault_args = {
             name: self.params[f"fault.{name}"]
             for name in ("max_specific_force", "max_angular_velocity", "return_bandwidth")

@@ -147,6 +147,9 @@ class Platform(CueingSlave):
             hx = hexapod.hexapod_from_parameters(hexapod_parameter_values(self))
         except ValueError as exc:
             raise ParameterError(f"parameter hexapod.{exc}") from exc
+        for a in AXES:
+            value = self.params[f"head_offset.{a}"]
+            self.require(f"head_offset.{a}", bool(np.isfinite(value)), "a finite value [m]")
         try:
             servo = platform.ServoParameters(
                 bandwidth=self.params["servo.bandwidth"],

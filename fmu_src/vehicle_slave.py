@@ -101,15 +101,16 @@ class Vehicle(CueingSlave):
     def initialise(self) -> None:
         source = self.params["source"]
         self.require("source", source in _SOURCES, f"one of {list(_SOURCES)}")
+        # braking.* are range-checked whatever the source
+        kwargs = {
+            f.name: self.params[f"braking.{f.name}"]
+            for f in dataclasses.fields(vehicle.BrakingManoeuvre)
+        }
+        try:
+            params = vehicle.BrakingManoeuvre(**kwargs)
+        except ValueError as exc:
+            raise ParameterError(f"parameter braking.{exc}") from exc
         if source == "braking":
-            kwargs = {
-                f.name: self.params[f"braking.{f.name}"]
-                for f in dataclasses.fields(vehicle.BrakingManoeuvre)
-            }
-            try:
-                params = vehicle.BrakingManoeuvre(**kwargs)
-            except ValueError as exc:
-                raise ParameterError(f"parameter braking.{exc}") from exc
             self.motion = vehicle.braking_manoeuvre(params, dt=self.dt)
         else:
             path = self.params["telemetry_file"]
