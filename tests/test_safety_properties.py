@@ -1,0 +1,191 @@
+"""Property and soak tests of algorithm + safety layer + fault mode (issue 6, item 5).
+
+Library level (:class:`cueing.safety.SafeCueing`, which the Cueing FMU runs): random and
+adversarial *car* motion -- steps, chirps, noise, spikes up to 10 g, implausible 30 g
+spikes, NaN/inf mixed in -- through the classical washout, the LQG and the MPC. Asserted
+for every sample: no leg limit exceeded (stroke, velocity and acceleration, analytic and
+finite-difference, and the stopping condition; checked with the public Hexapod methods by
+``tests/test_safety.py::limit_violations``), every output finite; and after the input
+returns to rest (4 s), the platform is back at rest at its neutral pose (``RECOVERY_TOL``:
+1 mm for the classical washout and the MPC, 1 cm for the LQG, whose washout is slower):
+the algorithm's own washout, or the fault mode's return (triple pole at 0.5 Hz: 0.1 mm
+left of a 0.3 m offset after 4 s).
+
+The MPC runs with washout weights (``displacement_weight = velocity_weight = 5``): its
+default tuning (0.01 each, chosen for the braking cue) washes out by design slowly -- 0.17
+m from neutral 12 s after 0.8 s of 3 g noise -- and is covered for limits and finiteness by
+the soak test. NOC replay is a fixed trajectory (no input), not tested here.
+
+Counts of inputs tried and samples checked are printed by the last test.
+"""
+
+from __future__ import annotations
+
+import itertools
+import tracemalloc
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from test_safety import limit_violations
+
+from cueing.algorithms import make_algorithm
+from cueing.frames import STANDARD_GRAVITY
+from cueing.hexapod import default_hexapod
+from cueing.safety import FaultCode, SafeCueing, SafetyLayer
+from cueing.vehicle import BrakingManoeuvre, braking_manoeuvre
+
+DT = 1e-3
+G = STANDARD_GRAVITY
+SEG = 300  # samples per input segment
+REST = 4000  # samples of rest input after the segments
+TUNING = {"classical": {}, "lqg": {}, "mpc": {"displacement_weight": 5.0, "velocity_weight": 5.0}}
+#: After 4 s of rest input: back at the neutral pose and at rest to [m, rad, m/s, rad/s].
+#: The LQG's washout (default weights) has a slow, lightly damped mode: after a 5 g step
+#: held 0.6 s it overshoots to 8 mm at 4 s, still returning (the classical washout and the
+#: MPC with washout weights are within 1 mm; the fault mode's return within 0.1 mm).
+RECOVERY_TOL = {"classical": 1e-3, "lqg": 1e-2, "mpc": 1e-3}
+KINDS = st.sampled_from(["step", "chirp", "noise", "spike", "nonfinite", "absurd"])
+STATS: dict[str, int] = {"sequences": 0, "samples": 0, "violations": 0, "faults": 0}
+
+
+def car_sequence(kinds: list[str], amps: list[float], seed: int):
+    """Car specific force / angular velocity (N, 3) from segments, then REST at rest."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(SEG) * DT
+    F, W = [], []
+    for kind, amp in zip(kinds, amps, strict=True):
+        d = rng.normal(size=3)
+        d /= np.linalg.norm(d)
+        e = rng.normal(size=3)
+        e /= np.linalg.norm(e)
+        f = np.tile([0.0, 0.0, G], (SEG, 1))
+        w = np.zeros((SEG, 3))
+        if kind == "step":  # up to 5 g and 2 rad/s, held
+            f += 5.0 * G * amp * d
+            w += 2.0 * amp * e
+        elif kind == "chirp":  # 0.1 -> 20 Hz
+            s = np.sin(2 * np.pi * (0.1 * t + 0.5 * 19.9 * t**2 / t[-1]))[:, None]
+            f += 5.0 * G * amp * s * d
+            w += 2.0 * amp * s * e
+        elif kind == "noise":
+            f += 3.0 * G * amp * rng.normal(size=(SEG, 3))
+            w += 1.0 * amp * rng.normal(size=(SEG, 3))
+        elif kind == "spike":  # kerb strikes: 10 g for 5-20 ms, both signs
+            for k in rng.integers(0, SEG - 20, size=4):
+                f[k : k + rng.integers(5, 21)] += 10.0 * G * rng.choice([-1, 1]) * d
+        elif kind == "nonfinite":  # NaN / inf in 2 % of the values
+            f += 2.0 * G * amp * rng.normal(size=(SEG, 3))
+            mask = rng.random((SEG, 3)) < 0.02
+            mask[rng.integers(0, SEG), rng.integers(0, 3)] = True
+            f[mask] = rng.choice([np.nan, np.inf, -np.inf], size=int(mask.sum()))
+        else:  # "absurd": one 30 g spike (a crash or a broken signal)
+            k = rng.integers(0, SEG - 5)
+            f[k : k + 5] += 30.0 * G * d
+        F.append(f)
+        W.append(w)
+    F.append(np.tile([0.0, 0.0, G], (REST, 1)))
+    W.append(np.zeros((REST, 3)))
+    return np.vstack(F), np.vstack(W)
+
+
+def run_chain(algorithm: str, f: np.ndarray, w: np.ndarray):
+    alg = make_algorithm(algorithm, DT, TUNING[algorithm])
+    layer = SafetyLayer(default_hexapod(), DT, initial_pose=alg.initial_pose)
+    chain = SafeCueing(alg, layer)
+    return chain, [chain.step(f[k], w[k]) for k in range(len(f))]
+
+
+@pytest.mark.parametrize("algorithm", ["classical", "lqg", "mpc"])
+@settings(
+    max_examples=5,
+    derandomize=True,
+    deadline=None,
+    database=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
+)
+@given(
+    kinds=st.lists(KINDS, min_size=2, max_size=2),
+    amps=st.lists(st.floats(0.1, 1.0), min_size=2, max_size=2),
+    seed=st.integers(0, 2**31 - 1),
+)
+def test_any_car_input_stays_in_the_limits_and_recovers(algorithm, kinds, amps, seed) -> None:
+    f, w = car_sequence(kinds, amps, seed)
+    chain, out = run_chain(algorithm, f, w)
+    n_viol = limit_violations(out, chain.layer)
+    STATS["sequences"] += 1
+    STATS["samples"] += len(out)
+    STATS["violations"] += n_viol
+    bad = {"nonfinite", "absurd"} & set(kinds)
+    STATS["faults"] += int(chain.fault != FaultCode.NONE)
+    assert n_viol == 0
+    assert chain.layer.n_guarantee_breaches == 0
+    assert (chain.fault != FaultCode.NONE) == bool(bad), (chain.fault, chain.fault_message)
+    last = out[-1]  # neutral = the initial pose here
+    residual = max(float(np.abs(last.pose).max()), float(np.abs(last.velocity).max()))
+    key = f"max_residual_{algorithm}_um"
+    STATS[key] = max(STATS.get(key, 0), round(residual * 1e6))
+    assert residual < RECOVERY_TOL[algorithm], (residual, last)
+
+
+@pytest.mark.parametrize("algorithm", ["classical", "lqg", "mpc"])
+def test_soak_repeated_braking_no_drift_no_memory_growth(algorithm) -> None:
+    """Four braking manoeuvres back to back (300 -> 80 km/h at 4.5 g, 3.5 s, then 2 s of
+    rest; default tunings), no limit exceeded, no fault.
+
+    Drift: the pose at the end of each rest converges instead of creeping. The classical
+    washout is back at the same rest pose every time (to 1e-6); the LQG and the MPC have
+    not finished washing out after 2 s (measured: LQG 34, 55, 68, 75 mm; MPC 72, 65,
+    63, 62 mm from neutral), so successive rest poses approach a periodic steady state
+    geometrically: each change is at most 0.75 times the previous one, and all stay
+    within a quarter of the surge stroke.
+
+    Memory: traced (tracemalloc) over the last two manoeuvres, the memory still allocated
+    after the 4th is less than 64 kB above that after the 3rd (the MPC's solve-time ring
+    buffer keeps 138 floats per manoeuvre, about 4 kB, up to its 200 000 entries).
+    """
+    motion = braking_manoeuvre(BrakingManoeuvre(cruise_time=0.5, hold_time=0.5), dt=DT)
+    rest = round(2.0 / DT)
+    f = np.vstack([motion.specific_force, np.tile([0.0, 0.0, G], (rest, 1))])
+    w = np.vstack([motion.angular_velocity, np.zeros((rest, 3))])
+    alg = make_algorithm(algorithm, DT)
+    layer = SafetyLayer(default_hexapod(), DT, initial_pose=alg.initial_pose)
+    chain = SafeCueing(alg, layer)
+    rest_poses, memory, n_viol = [], [], 0
+    l_prev, w_prev = None, None
+    try:
+        for i in range(4):
+            if i == 2:
+                tracemalloc.start(1)
+            out = [chain.step(f[k], w[k]) for k in range(len(f))]
+            if i >= 2:
+                memory.append(tracemalloc.get_traced_memory()[0])
+            n_viol += limit_violations(out, layer, l_prev, w_prev)
+            hx = layer.hexapod
+            l_prev = hx.leg_lengths(out[-1].pose)
+            w_prev = (l_prev - hx.leg_lengths(out[-2].pose)) / DT
+            rest_poses.append(out[-1].pose.copy())
+    finally:
+        tracemalloc.stop()
+    STATS["soak_samples"] = STATS.get("soak_samples", 0) + 4 * len(f)
+    STATS["violations"] += n_viol
+    assert n_viol == 0 and chain.fault == FaultCode.NONE
+    assert layer.n_guarantee_breaches == 0
+    change = [float(np.abs(b - a).max()) for a, b in itertools.pairwise(rest_poses)]
+    STATS[f"soak_rest_pose_change_{algorithm}_um"] = round(change[-1] * 1e6)
+    if algorithm == "classical":
+        assert max(change[1:]) < 1e-6, change
+    else:
+        assert all(b <= 0.75 * a for a, b in itertools.pairwise(change)), change
+    assert max(float(np.abs(p).max()) for p in rest_poses) < 0.25 * 0.48, rest_poses
+    assert memory[1] - memory[0] < 64_000, memory
+
+
+def test_report_number_of_inputs(capsys) -> None:
+    """Runs last (file order); prints what was tried."""
+    if STATS["sequences"] == 0:
+        pytest.skip("property tests not run in this session")
+    with capsys.disabled():
+        print(f"\nalgorithm + safety layer property inputs: {STATS}")
+    assert STATS["violations"] == 0
