@@ -773,19 +773,22 @@ def check_car_motion(
     """
     f = np.asarray(specific_force, dtype=float)
     w = np.asarray(angular_velocity, dtype=float)
-    if not (np.isfinite(f).all() and np.isfinite(w).all()):
+    f2, w2 = float(f @ f), float(w @ w)  # NaN or inf if an entry is (the fast path)
+    if not (math.isfinite(f2) and math.isfinite(w2)) and not (
+        np.isfinite(f).all() and np.isfinite(w).all()  # else: finite, squares overflowed
+    ):
         return FaultCode.NONFINITE_INPUT, (
             f"non-finite input: specific_force = {f.tolist()!r} m/s^2, "
             f"angular_velocity = {w.tolist()!r} rad/s"
         )
-    nf = math.sqrt(float(f @ f))
+    nf = math.sqrt(f2)
     if nf > max_specific_force:
         return FaultCode.SPECIFIC_FORCE_RANGE, (
             f"implausible input: |specific_force| = {nf:.6g} m/s^2 "
             f"({nf / STANDARD_GRAVITY:.3g} g) > {max_specific_force:.6g} m/s^2, "
             f"specific_force = {f.tolist()!r}"
         )
-    nw = math.sqrt(float(w @ w))
+    nw = math.sqrt(w2)
     if nw > max_angular_velocity:
         return FaultCode.ANGULAR_VELOCITY_RANGE, (
             f"implausible input: |angular_velocity| = {nw:.6g} rad/s > "
@@ -934,11 +937,9 @@ class SafeCueing:
                 self._enter(code, message)
             else:
                 demand = self.algorithm.step(specific_force, angular_velocity)
-                finite = bool(
-                    np.isfinite(demand.pose).all()
-                    and np.isfinite(demand.velocity).all()
-                    and np.isfinite(demand.acceleration).all()
-                )
+                # one float sum is NaN/inf if any entry is (or, harmlessly, on overflow)
+                total = demand.pose.sum() + demand.velocity.sum() + demand.acceleration.sum()
+                finite = math.isfinite(float(total))
                 if finite:
                     out = self.layer.step(demand)
                     if not self.layer.fault:

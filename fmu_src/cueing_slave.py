@@ -110,13 +110,13 @@ class Cueing(CueingSlave):
         self.add_parameter(
             "fault.max_specific_force",
             "m/s2",
-            "Fault mode: |car specific force| above this (> 1 g) is implausible (default 20 g)",
+            "Fault mode: a car specific force magnitude above this (> 1 g) is implausible",
             MAX_SPECIFIC_FORCE,
         )
         self.add_parameter(
             "fault.max_angular_velocity",
             "rad/s",
-            "Fault mode: |car angular velocity| above this (> 0) is implausible",
+            "Fault mode: a car angular velocity magnitude above this (> 0) is implausible",
             MAX_ANGULAR_VELOCITY,
         )
         self.add_parameter(
@@ -176,8 +176,8 @@ class Cueing(CueingSlave):
         )
         self.add_int_output(
             "fault.code",
-            "Cause of the fault mode: 0 none, 1 non-finite input, 2 |specific force| too "
-            "large, 3 |angular velocity| too large, 4 non-finite algorithm demand, "
+            "Cause of the fault mode: 0 none, 1 non-finite input, 2 specific force magnitude "
+            "too large, 3 angular velocity magnitude too large, 4 non-finite algorithm demand, "
             "5 safety-layer kinematics failure",
             lambda: 0 if self.chain is None else int(self.chain.fault),
         )
