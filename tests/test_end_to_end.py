@@ -93,11 +93,14 @@ def test_cli_run_with_check_exits_zero(fmu_dir: Path, tmp_path: Path, capsys) ->
 def test_cli_check_fails_on_a_violation(fmu_dir: Path, tmp_path: Path, capsys) -> None:
     """A hexapod model whose limits are tighter than the cue needs: exit code 1. The Cueing
     FMU's safety layer keeps the demand inside the limits it is given, so the violation
-    needs a mismatch: the Cueing FMU is told a faster platform than the checked one."""
+    needs a mismatch: the Cueing FMU is told a faster platform than the checked one.
+    (0.4 m/s: at 0.5 m/s the layer breaches its own stroke guarantee on this run, see
+    tests/test_safety_properties.py::test_known_breach_at_twice_the_default_leg_speed, and
+    the Hexapod FMU's fault mode stops the run instead.)"""
     scenario = tmp_path / "tight.toml"
     scenario.write_text(
         "[scenario]\nname='tight'\nstop_time=2.0\n"
-        "[cueing]\nclassical.surge_gain=0.5\nhexapod.max_velocity=0.5\n"
+        "[cueing]\nclassical.surge_gain=0.5\nhexapod.max_velocity=0.4\n"
         "[hexapod]\nmax_velocity=0.05\n"
     )
     code = main(

@@ -182,6 +182,29 @@ def test_soak_repeated_braking_no_drift_no_memory_growth(algorithm) -> None:
     assert memory[1] - memory[0] < 64_000, memory
 
 
+@pytest.mark.xfail(strict=True, reason="known SafetyLayer breach, reported to the lead")
+def test_known_breach_at_twice_the_default_leg_speed() -> None:
+    """Found by this work (not fixed here): with ``max_velocity = 0.5`` m/s (twice the
+    default platform's 0.26 m/s) the classical washout at ``surge_gain = 0.5`` on the default
+    braking drives the layer into braking candidates that fail its exact verification
+    (466 ``n_guarantee_breaches`` in 2 s) and the emitted leg length exceeds the stroke by
+    1.1 mm (heave jumps 24 mm in one sample at t = 1.552 s). At 0.3 and 0.4 m/s: no breach.
+    The Hexapod FMU's fault mode catches the overrun (code 2, clamped)."""
+    from cueing.hexapod import hexapod_from_parameters
+
+    hx = hexapod_from_parameters({"max_velocity": 0.5})
+    motion = braking_manoeuvre(dt=DT)
+    alg = make_algorithm("classical", DT, {"surge_gain": 0.5})
+    layer = SafetyLayer(hx, DT, initial_pose=alg.initial_pose)
+    longest = max(
+        float(
+            hx.leg_lengths(layer.step(alg.step(motion.specific_force[k], np.zeros(3))).pose).max()
+        )
+        for k in range(2001)
+    )
+    assert layer.n_guarantee_breaches == 0 and longest <= hx.limits.max_length
+
+
 def test_report_number_of_inputs(capsys) -> None:
     """Runs last (file order); prints what was tried."""
     if STATS["sequences"] == 0:
