@@ -12,6 +12,9 @@
 ``cueing compare [SCENARIO] --out DIR``
     Classical, LQG, MPC and NOC on one scenario through the FMU chain: ``comparison.csv``,
     ``comparison.md``, ``comparison.png`` and one subfolder per run. Exit 2 on an error.
+``cueing ssp [SCENARIO] [--out FILE] [--stop-time T]``
+    Write the scenario's FMU chain as an SSP 1.0 archive for other masters (fmpy's SSP
+    runner, libcosim; see :mod:`cueing.ssp`), default ``results/<name>/<name>.ssp``.
 ``cueing build [--force]``
     Build (or rebuild) the FMUs into ``build/fmu``.
 """
@@ -138,6 +141,25 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_ssp(args: argparse.Namespace) -> int:
+    from .cosim import CosimError
+    from .runner import ensure_fmus
+    from .scenario import ScenarioError, load_scenario
+    from .ssp import SSPError, write_ssp
+    from .vehicle import TelemetryError
+
+    try:
+        scenario = load_scenario(args.scenario)
+        out = args.out or Path("results") / scenario.name / f"{scenario.name}.ssp"
+        fmus = ensure_fmus(args.fmu_dir, quiet=True)
+        write_ssp(scenario, fmus, out, stop_time=args.stop_time)
+    except (ScenarioError, TelemetryError, CosimError, SSPError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {out}")
+    return 0
+
+
 def _cmd_build(args: argparse.Namespace) -> int:
     from .runner import _build_module, default_fmu_dir
 
@@ -228,6 +250,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     val.add_argument("--verbose", action="store_true", help="print passing signals too")
     val.set_defaults(func=_cmd_validate)
+
+    ssp = sub.add_parser("ssp", help="write the scenario's FMU chain as an .ssp archive")
+    ssp.add_argument("scenario", nargs="?", type=Path, default=DEFAULT_SCENARIO)
+    ssp.add_argument("--out", type=Path, help="the .ssp file (default results/<name>/<name>.ssp)")
+    ssp.add_argument("--stop-time", type=float, help="DefaultExperiment stop time [s]")
+    ssp.add_argument("--fmu-dir", type=Path, help="use these built FMUs instead of building")
+    ssp.set_defaults(func=_cmd_ssp)
 
     build = sub.add_parser("build", help="build the FMUs")
     build.add_argument("--out", type=Path, help="output folder (default build/fmu)")

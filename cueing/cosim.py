@@ -9,6 +9,14 @@ master sets each FMU's inputs from the outputs already computed for ``t_k`` and 
 ``doStep(t_k, h)``; outputs are read after the step, so a chain vehicle -> cueing -> hexapod
 -> platform has no communication delay. Communication points are ``t_k = start + k*h``.
 
+Two other masters' semantics can be selected to compare results with them
+(``coupling=``, see ``tests/test_ssp.py``): ``"jacobi"`` is libcosim's fixed-step
+algorithm: connected inputs are not set during initialisation (an FMU leaves
+initialisation with its inputs' start values), then every FMU steps from the outputs of
+``t_k`` and they are transferred after all steps (one step of delay per connection);
+``"jacobi-zero-start"`` is fmpy's SSP runner (``fmpy.ssp.simulation.simulate_ssp``): the
+same, but every connection starts at 0.0, so connected inputs are 0.0 in the first step.
+
 Every FMI status above ``fmi2Warning`` raises :class:`CosimError`, which names the FMU, the
 call and the messages the FMU logged; all instances are freed in ``finally``.
 """
@@ -26,7 +34,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["CoSimulation", "Connection", "CosimError", "LogMessage"]
+__all__ = ["COUPLINGS", "CoSimulation", "Connection", "CosimError", "LogMessage"]
+
+#: Coupling semantics of :class:`CoSimulation` (see the module docstring).
+COUPLINGS = ("gauss-seidel", "jacobi", "jacobi-zero-start")
 
 
 class CosimError(RuntimeError):
@@ -84,6 +95,8 @@ class CoSimulation:
         End time [s]; the run has ``round((stop - start) / h)`` steps.
     start_time
         Start time [s].
+    coupling
+        One of :data:`COUPLINGS`; the default ``"gauss-seidel"`` is our master's.
     """
 
     def __init__(
@@ -93,9 +106,13 @@ class CoSimulation:
         step_size: float = 1e-3,
         stop_time: float = 1.0,
         start_time: float = 0.0,
+        coupling: str = "gauss-seidel",
     ) -> None:
         from fmpy import read_model_description
 
+        if coupling not in COUPLINGS:
+            raise CosimError(f"coupling: got {coupling!r}, expected one of {list(COUPLINGS)}")
+        self.coupling = coupling
         if not (math.isfinite(step_size) and step_size > 0):
             raise CosimError(f"step_size: got {step_size!r}, expected a finite value > 0 s")
         if not (math.isfinite(stop_time) and stop_time > start_time):
@@ -268,9 +285,12 @@ class CoSimulation:
                 self._call(inst, "enterInitializationMode", inst.fmu.enterInitializationMode)
             self._plan(slot)
             # Initialisation: propagate inputs in order, then leave initialisation mode.
+            jacobi = self.coupling != "gauss-seidel"
+            zero_start = self.coupling == "jacobi-zero-start"
             for name in self.order:
                 inst = self.instances[name]
-                self._set_inputs(inst, row)
+                if not jacobi:
+                    self._set_inputs(inst, row)
                 self._call(inst, "exitInitializationMode", inst.fmu.exitInitializationMode)
                 self._get_outputs(inst, row)
             row[0] = self.start_time
@@ -278,9 +298,13 @@ class CoSimulation:
             h = self.step_size
             for k in range(self.n_steps):
                 t = self.start_time + k * h
+                # Jacobi: every FMU's inputs come from the outputs at t_k (or 0.0 at k = 0)
+                src = row
+                if jacobi:
+                    src = np.zeros_like(row) if zero_start and k == 0 else row.copy()
                 for name in self.order:
                     inst = self.instances[name]
-                    self._set_inputs(inst, row)
+                    self._set_inputs(inst, src)
                     self._call(inst, f"doStep(t={t:.6g})", inst.fmu.doStep, t, h)
                     self._get_outputs(inst, row)
                 row[0] = self.start_time + (k + 1) * h
