@@ -55,6 +55,7 @@ __all__ = [
     "fmpy_parameter_set",
     "read_default_experiment",
     "simulate_ssp_fmpy",
+    "system_structure",
     "write_ssp",
 ]
 
