@@ -60,6 +60,7 @@ class Platform(CueingSlave):
             )
         hx = hexapod.default_hexapod()
         self.length_d = hx.neutral_leg_lengths.copy()
+        self._length_start = self.length_d.copy()  # the inputs' start values (default platform)
         self.velocity_d = np.zeros(6)
         self.acceleration_d = np.zeros(6)
         self.model = platform.MotionSystem(hx, self.dt, servo)
@@ -160,6 +161,11 @@ class Platform(CueingSlave):
         except ValueError as exc:
             raise ParameterError(f"parameter servo.{exc}") from exc
         lengths = self.length_d.copy()
+        if np.array_equal(lengths, self._length_start):
+            # Inputs not set before initialisation (e.g. SSP readers, which leave connected
+            # inputs at their start values, the default platform's neutral legs): start at
+            # this platform's own neutral pose, not the default geometry's.
+            lengths = hx.neutral_leg_lengths.copy()
         lim = hx.limits
         if np.any(lengths < lim.min_length) or np.any(lengths > lim.max_length):
             raise ParameterError(

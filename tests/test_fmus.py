@@ -226,6 +226,23 @@ def test_platform_at_rest_feels_gravity(instance) -> None:
     np.testing.assert_allclose(pose, 0.0, atol=1e-12)
 
 
+def test_platform_with_unset_inputs_starts_at_its_own_neutral(instance) -> None:
+    """SSP readers leave connected inputs at their start values (the default platform's
+    neutral legs) through initialisation; a platform of another geometry must still start
+    at its own neutral pose (found with fmpy's SSP runner and libcosim: 6.7 mm low)."""
+    from cueing.hexapod import hexapod_from_parameters
+
+    inst = instance("Platform")
+    inst.set_named({"hexapod.neutral_height": 0.32})
+    inst.init()
+    legs = hexapod_from_parameters({"neutral_height": 0.32}).neutral_leg_lengths
+    inst.set_named({f"leg_length_demand[{i + 1}]": float(v) for i, v in enumerate(legs)})
+    for k in range(20):
+        inst.fmu.doStep(k * 1e-3, 1e-3)
+    pose = inst.get(*[f"platform.pose.{d}" for d in ("surge", "sway", "heave")])
+    np.testing.assert_allclose(pose, 0.0, atol=1e-9)
+
+
 # ---------------------------------------------------------------------------- errors
 @pytest.mark.parametrize(
     ("fmu", "values", "needle"),
