@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import base64
 import ctypes
+import io
 import math
 import pickle
 import sys
@@ -190,6 +191,32 @@ def _balance_pythonfmu_refcounts(slave: Fmi2Slave) -> None:
     """
     for obj in (type(slave), slave, slave.log_queue):
         ctypes.pythonapi.Py_IncRef(ctypes.py_object(obj))
+
+
+def _rebuild_state_space(a: Any, b: Any, c: Any, d: Any, dt: Any) -> Any:
+    import control
+
+    return control.StateSpace(a, b, c, d, dt)
+
+
+class _StatePickler(pickle.Pickler):
+    """Pickler of a slave's state: python-control's ``StateSpace`` holds two lambdas
+    (``updfcn``, ``outfcn``) that pickle refuses; it is rebuilt from its matrices by its
+    constructor (which makes those lambdas anew) and then given the rest of its attributes
+    as they were."""
+
+    def reducer_override(self, obj: Any) -> Any:
+        control = sys.modules.get("control")
+        if control is not None and type(obj) is control.StateSpace:
+            rest = {k: v for k, v in obj.__dict__.items() if k not in ("updfcn", "outfcn")}
+            return _rebuild_state_space, (obj.A, obj.B, obj.C, obj.D, obj.dt), rest
+        return NotImplemented
+
+
+def _dump_state(state: dict[str, Any]) -> bytes:
+    buffer = io.BytesIO()
+    _StatePickler(buffer, protocol=pickle.HIGHEST_PROTOCOL).dump(state)
+    return buffer.getvalue()
 
 
 class CueingSlave(Fmi2Slave):
@@ -443,21 +470,37 @@ class CueingSlave(Fmi2Slave):
 
     # ------------------------------------------------------------------ FMU state
     def _get_fmu_state(self) -> dict[str, Any]:
-        state = {k: v for k, v in self.__dict__.items() if k not in self._NOT_STATE}
-        return {"__pickle__": base64.b64encode(pickle.dumps(state)).decode("ascii")}
+        try:
+            state = {k: v for k, v in self.__dict__.items() if k not in self._NOT_STATE}
+            return {"__pickle__": base64.b64encode(_dump_state(state)).decode("ascii")}
+        except Exception:
+            self._log_exception("fmi2GetFMUstate")
+            raise
 
     def _set_fmu_state(self, state: dict[str, Any]) -> None:
-        restored = pickle.loads(base64.b64decode(state["__pickle__"]))
-        # Update in place: the registered getters/setters close over these objects.
-        for key, value in restored.items():
-            current = self.__dict__.get(key)
-            if isinstance(current, dict) and isinstance(value, dict):
-                current.clear()
-                current.update(value)
-            elif hasattr(current, "__setitem__") and hasattr(current, "shape"):
-                current[...] = value
-            else:
-                setattr(self, key, value)
+        try:
+            restored = pickle.loads(base64.b64decode(state["__pickle__"]))
+            # Update in place: the registered getters/setters close over these objects.
+            for key, value in restored.items():
+                current = self.__dict__.get(key)
+                if isinstance(current, dict) and isinstance(value, dict):
+                    current.clear()
+                    current.update(value)
+                elif hasattr(current, "__setitem__") and hasattr(current, "shape"):
+                    current[...] = value
+                else:
+                    setattr(self, key, value)
+        except Exception:
+            self._log_exception("fmi2SetFMUstate")
+            raise
+
+    def _log_exception(self, where: str) -> None:
+        """Log the exception being handled with its traceback (before it reaches pythonfmu)."""
+        self.log(
+            f"{self.instance_name}: exception in {where}:\n" + traceback.format_exc(),
+            Fmi2Status.error,
+        )
+        _balance_pythonfmu_refcounts(self)
 
     # ------------------------------------------------------------------ modelDescription
     def to_xml(self, model_options: dict[str, str] | None = None) -> Element:

@@ -90,8 +90,10 @@ Solver
         DAQP (dual active-set, for small dense MPC QPs). The workspace is set up once per
         horizon pair (Cholesky factor of the constant Hessian and the transformed constraint
         matrix); each solve updates ``q, l, u`` and is warm-started from the previous
-        solve's active set (DAQP's working set is kept between solves; after a failed solve
-        the next one starts cold). An exact active-set solution (primal tolerance 1e-6,
+        solve's active set (the constraints with a non-zero multiplier, passed to DAQP
+        explicitly, so that the warm start is part of the algorithm's state and a copied or
+        unpickled MPC repeats the same solves bit for bit; after a failed solve the next
+        one starts cold). An exact active-set solution (primal tolerance 1e-6,
         DAQP's default; ``solver_tolerance`` is not used), typically 2 iterations and at most
         about 20 on the default braking manoeuvre, where OSQP needs 400-1250 when the
         velocity or stroke limits are active. Iteration limit ``n_max_solver_iterations``.
@@ -401,6 +403,7 @@ class _QPData:
         self.solver: Any = None
         self.kind = ""  # "osqp" or "daqp": the kind of ``solver``
         self.daqp_cold = True  # the next DAQP solve starts from an empty active set
+        self.daqp_sense: NDArray[np.intc] | None = None  # else: the working set to start from
 
     def build_solver(self, p: MPCParameters, kind: str) -> Any:
         self.kind = kind
@@ -444,8 +447,7 @@ class _QPData:
                 f"DAQP setup failed (exit flag {flag}: {DAQP_STATUS.get(flag, 'unknown')})"
             )
         model.settings = {"iter_limit": int(p.n_max_solver_iterations)}
-        self.solver = model
-        self.daqp_cold = True
+        self.solver = model  # a rebuilt (unpickled) solver keeps daqp_cold and daqp_sense
         return model
 
 
@@ -727,6 +729,8 @@ class MPCCueing(CueingAlgorithm):
         self.fallback_active = False
         self.last_solution: FloatArray | None = None
         self._phase = Phase.ONSET
+        for qp in getattr(self, "_qp_cache", {}).values():
+            qp.daqp_cold, qp.daqp_sense = True, None  # as a new MPC: no warm start
         self._qp()
 
     #: Onset and miscue phases: the miscue phase plans with its own horizons (section 5.2).
@@ -743,13 +747,17 @@ class MPCCueing(CueingAlgorithm):
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
-        # OSQP and DAQP objects cannot be copied or pickled: drop them, rebuilt on demand
+        # OSQP and DAQP objects cannot be copied or pickled: drop them, rebuilt on demand.
+        # DAQP's warm start (daqp_sense) is kept: the copy repeats the same solves. OSQP's
+        # internal iterates and adapted rho are lost: a copy's solves differ within the
+        # solver tolerance.
         cache = {}
         for key, qp in self._qp_cache.items():
             clone = object.__new__(_QPData)
             clone.__dict__.update(qp.__dict__)
             clone.solver = None
-            clone.daqp_cold = True
+            if qp.kind != "daqp":
+                clone.daqp_cold = True
             cache[key] = clone
         state["_qp_cache"] = cache
         return state
@@ -939,10 +947,10 @@ class MPCCueing(CueingAlgorithm):
         ``sense``; a cold start passes an all-inactive ``sense``.
         """
         model = qp.solver
-        if qp.daqp_cold:
-            flag = model.update(f=q, bupper=upper, blower=lower, sense=qp.cold_sense)
-        else:
-            flag = model.update(f=q, bupper=upper, blower=lower)
+        # The working set always passed explicitly (never DAQP's internal one): a solve
+        # depends only on data that is part of the MPC's (picklable) state.
+        sense = qp.cold_sense if qp.daqp_cold or qp.daqp_sense is None else qp.daqp_sense
+        flag = model.update(f=q, bupper=upper, blower=lower, sense=sense)
         if flag < 0:
             qp.daqp_cold = True
             return f"daqp update failed (exit flag {flag})", None, None
@@ -957,7 +965,10 @@ class MPCCueing(CueingAlgorithm):
         qp.daqp_cold = not ok
         if not ok:
             return status, None, None
-        return status, sol, np.array(info["lam"], dtype=float)
+        lam = np.array(info["lam"], dtype=float)
+        # warm start of the next solve: active (1) upper, active and lower (1 | 2) lower
+        qp.daqp_sense = np.where(lam > 0.0, 1, np.where(lam < 0.0, 3, 0)).astype(np.intc)
+        return status, sol, lam
 
     def _warm_start(self, hu: int, ncon: int) -> tuple[FloatArray, FloatArray] | None:
         if self._plan is None:
