@@ -20,6 +20,7 @@ objects themselves, so a restored run repeats the same floating-point operations
 
 from __future__ import annotations
 
+import ast
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -29,6 +30,7 @@ from typing import Any
 import numpy as np
 import pytest
 from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Slave,
     calloc,
@@ -397,3 +399,214 @@ def test_reset_returns_to_the_initial_state(slave, cases, name: str) -> None:
     reference = fresh.run(case.inputs, 0, case.k1)
     np.testing.assert_array_equal(after_reset, reference)
     case.check(a, after_reset[case.k0 :])
+
+
+# ---------------------------------------------------------------------------- one process
+CHAIN = ("Vehicle", "Cueing", "Hexapod", "Platform")
+CHAIN_PARAMS: dict[str, dict[str, Any]] = {
+    "Vehicle": {"braking.cruise_time": 0.1},
+    "Cueing": {
+        "algorithm": "lqg",
+        "lqg.strategy": "switched",
+        "phase.rule": "time",
+        "phase.switch_times": "0.25, 0.4",
+    },
+}
+
+
+def _chain_step(chain: list[Slave], k: int, detour: bool = False) -> list[np.ndarray]:
+    """One communication step of the chain (each FMU fed by the outputs of the one before
+    after its step); a detour adds 3 m/s^2 to the car's surge specific force."""
+    values: dict[str, float] = {}
+    rows = []
+    for s in chain:
+        inputs = {n: values[n] for n in s.inputs if n in values}
+        if detour and "car.specific_force.x" in inputs:
+            inputs["car.specific_force.x"] += 3.0
+        s.set(inputs)
+        s.fmu.doStep(k * DT, DT)
+        row = s.outputs()
+        values.update(zip(s.output_names, row.tolist(), strict=True))
+        rows.append(row)
+    return rows
+
+
+def test_all_fmus_in_one_process_with_state_calls_interleaved(slave) -> None:
+    """Two chains of the four FMUs side by side (two instances of each FMU in the process).
+    Chain B takes the state of its FMUs, runs detours with wrong inputs, restores (some
+    FMUs from serialised bytes), takes states it never uses: both chains agree exactly."""
+    a = [slave(n, f"a.{n}") for n in CHAIN]
+    b = [slave(n, f"b.{n}") for n in CHAIN]
+    for s in a + b:
+        s.init(CHAIN_PARAMS.get(s.md.modelName, {}))
+    n = 600
+    rec_a, rec_b = [], []
+    for k in range(n):
+        if k in (120, 260, 410):
+            states = [s.fmu.getFMUstate() for s in b]
+            for j in range(25):
+                _chain_step(b, k + j, detour=True)
+            for i, (s, st) in enumerate(zip(b, states, strict=True)):
+                if i % 2:  # Cueing and Platform: through the serialised form
+                    blob = s.fmu.serializeFMUstate(st)
+                    s.fmu.setFMUstate(s.fmu.deSerializeFMUstate(bytes(blob)))
+                else:
+                    s.fmu.setFMUstate(st)
+                s.fmu.freeFMUstate(st)
+        if k % 50 == 7:
+            for s in b:  # a state taken and dropped changes nothing
+                s.fmu.freeFMUstate(s.fmu.getFMUstate())
+        rec_a.append(_chain_step(a, k))
+        rec_b.append(_chain_step(b, k))
+    for i, name in enumerate(CHAIN):
+        ra = np.array([r[i] for r in rec_a])
+        rb = np.array([r[i] for r in rec_b])
+        np.testing.assert_array_equal(rb, ra, err_msg=name)
+    cueing = a[1]
+    phase = cueing.output(np.array([r[1] for r in rec_a]), "phase")
+    assert set(phase.tolist()) == {0.0, 1.0}
+    perceived = a[3].output(np.array([r[3] for r in rec_a]), "sim.perceived_specific_force.x")
+    assert np.ptp(perceived) > 0.1  # the platform moved: the chain is connected
+
+
+# ---------------------------------------------------------------------------- logging
+def _declared_in_source() -> set[str]:
+    """Keys of ``CueingSlave.log_categories`` in fmu_src/fmu_common.py (read, not imported:
+    importing it would change how python-control is loaded in this process)."""
+    tree = ast.parse((ROOT / "fmu_src" / "fmu_common.py").read_text(encoding="utf-8"))
+    constants = {
+        t.id: node.value.value
+        for node in tree.body
+        if isinstance(node, ast.Assign) and isinstance(node.value, ast.Constant)
+        for t in node.targets
+        if isinstance(t, ast.Name)
+    }
+    for node in ast.walk(tree):
+        if isinstance(node, ast.AnnAssign) and getattr(node.target, "id", "") == "log_categories":
+            assert isinstance(node.value, ast.Dict)
+            return {
+                k.value if isinstance(k, ast.Constant) else constants[k.id]  # type: ignore[union-attr]
+                for k in node.value.keys
+            }
+    raise AssertionError("CueingSlave.log_categories not found")
+
+
+def _categories_logged_in_source() -> set[str]:
+    """The category of every ``.log(...)`` call in the slaves' sources: the explicit one, or
+    the one pythonfmu derives from the status (``logStatus<Status>``, else ``logAll``)."""
+    found: set[str] = set()
+    for path in sorted((ROOT / "fmu_src").glob("*.py")):
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        constants = {
+            t.id: node.value.value
+            for node in tree.body
+            if isinstance(node, ast.Assign) and isinstance(node.value, ast.Constant)
+            for t in node.targets
+            if isinstance(t, ast.Name)
+        }
+        for node in ast.walk(tree):
+            if not (
+                isinstance(node, ast.Call)
+                and isinstance(node.func, ast.Attribute)
+                and node.func.attr == "log"
+            ):
+                continue
+            args = list(node.args) + [None] * 3
+            kw = {k.arg: k.value for k in node.keywords}
+            category = kw.get("category", args[2])
+            status = kw.get("status", args[1])
+            where = f"{path.name}:{node.lineno}"
+            if category is not None:
+                if isinstance(category, ast.Constant):
+                    found.add(category.value)
+                else:
+                    assert isinstance(category, ast.Name), where
+                    found.add(constants.get(category.id, f"<unresolved {category.id}>"))
+                continue
+            assert isinstance(status, ast.Attribute), f"{where}: status not Fmi2Status.<x>"
+            found.add(f"logStatus{status.attr.capitalize()}")
+    return found
+
+
+def test_log_categories_are_declared_in_every_model_description(fmus) -> None:
+    declared_src = _declared_in_source()
+    used = _categories_logged_in_source()
+    assert used, "no log calls found"
+    assert used <= declared_src, used - declared_src  # no fallback to logAll
+    for name, path in fmus.items():
+        md = read_model_description(str(path))
+        declared = [c.name for c in md.logCategories]
+        assert set(declared) == declared_src, name
+        assert all(c.description for c in md.logCategories), name
+
+
+def test_logged_categories_at_run_time_are_declared(slave, fmus) -> None:
+    """The categories the host actually receives (bad parameter, bad step, exception)."""
+    declared = {c.name for c in read_model_description(str(fmus["Cueing"])).logCategories}
+    bad = slave("Cueing", "bad")
+    bad.set({"classical.surge_omega_n": -1.0})
+    bad.fmu.enterInitializationMode()
+    with pytest.raises(FMICallException):
+        bad.fmu.exitInitializationMode()
+    step = slave("Vehicle", "step")
+    step.init()
+    with pytest.raises(FMICallException):
+        step.fmu.doStep(0.0, 1.5e-3)
+    nan = slave("Hexapod", "nan")
+    nan.init()
+    nan.set({"demand.pose.surge": float("nan")})
+    with pytest.raises(FMICallException):
+        nan.fmu.doStep(0.0, DT)
+    for s in (bad, step, nan):
+        assert s.log
+        for _status, category, message in s.log:
+            if category == "":
+                # pythonfmu's own report of an exception that left the slave (its C++
+                # layer logs it without a category); our message with the traceback came first
+                assert message.startswith("Fatal py exception encountered"), message
+                assert any(c in declared for _, c, _ in s.log)
+                continue
+            assert category in declared, (category, message)
+
+
+def test_exception_inside_a_slave_is_logged_with_its_traceback(slave) -> None:
+    """A non-finite pose demand makes the library's inverse kinematics raise ValueError in
+    doStep: the host gets the traceback and a failed status, and carries on (another
+    instance of the same FMU keeps running; a new one can be made)."""
+    ok = slave("Hexapod", "ok")
+    ok.init()
+    bad = slave("Hexapod", "bad")
+    bad.init()
+    bad.set({"demand.pose.surge": float("nan")})
+    with pytest.raises(FMICallException) as err:
+        bad.fmu.doStep(0.0, DT)
+    status = int(str(err.value).split("status ")[1][0])
+    assert status in (3, 4)  # fmi2Error or fmi2Fatal
+    text = "\n".join(m for s, _, m in bad.log if s >= 3)
+    assert "exception in doStep at t=0.0 s" in text
+    assert "Traceback (most recent call last)" in text
+    assert "ValueError" in text and "non-finite" in text and "hexapod.py" in text
+    assert not ok.log  # nothing reached the other instance's logger
+
+    pose = np.array([0.05, 0.0, 0.02, 0.0, 0.01, 0.0])
+    names = ("surge", "sway", "heave", "roll", "pitch", "yaw")
+    new = slave("Hexapod", "new")
+    new.init()
+    for s in (ok, new):
+        s.set({f"demand.pose.{d}": pose[i] for i, d in enumerate(names)})
+        s.fmu.doStep(DT, DT)
+        got = np.array(s.fmu.getReal([s.vr[f"leg_length_demand[{i}]"] for i in range(1, 7)]))
+        np.testing.assert_allclose(got, _HX.leg_lengths(pose), rtol=0, atol=1e-14)
+
+
+def test_exception_during_initialisation_is_logged_with_its_traceback(slave) -> None:
+    """A non-finite initial leg length demand passes the stroke check and fails in the
+    library's forward kinematics: an exception (not a ParameterError) at initialisation."""
+    s = slave("Platform", "nan")
+    s.set({"leg_length_demand[1]": float("nan")})
+    s.fmu.enterInitializationMode()
+    with pytest.raises(FMICallException):
+        s.fmu.exitInitializationMode()
+    text = "\n".join(m for st, _, m in s.log if st >= 3)
+    assert "exception during initialisation" in text, s.log
+    assert "Traceback (most recent call last)" in text
