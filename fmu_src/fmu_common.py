@@ -409,11 +409,83 @@ class CueingSlave(Fmi2Slave):
             self.require(name, math.isfinite(value) and value >= 0.0, "a finite value >= 0")
 
     # ------------------------------------------------------------------ FMI calls
-    def setup_experiment(
-        self, start_time: float, stop_time: float | None, tolerance: float | None
+    # Every FMI call into a slave logs an exception with its traceback (and balances
+    # pythonfmu's reference counts, see _balance_pythonfmu_refcounts) before pythonfmu
+    # turns it into fmi2Fatal: a bad call from the host (e.g. an unknown value reference)
+    # does not crash the host later.
+    def _guarded(self, where: str, call: Callable[..., Any], *args: Any) -> Any:
+        try:
+            return call(*args)
+        except Exception:
+            self._log_exception(where)
+            raise
+
+    def _check_references(self, vrs: Sequence[int]) -> None:
+        unknown = [int(vr) for vr in vrs if vr not in self.vars]
+        if unknown:
+            raise KeyError(
+                f"value reference(s) {unknown} are not variables of this FMU "
+                f"(valid: 0..{max(self.vars)}, see its modelDescription)"
+            )
+
+    def _get(self, where: str, getter: Callable[[list[int]], list[Any]], vrs: list[int]) -> Any:
+        def call() -> list[Any]:
+            self._check_references(vrs)
+            return getter(vrs)
+
+        return self._guarded(where, call)
+
+    def _set(
+        self,
+        where: str,
+        setter: Callable[[list[int], list[Any]], None],
+        vrs: list[int],
+        values: list[Any],
     ) -> None:
-        self.start_time = float(start_time)
-        self.time = self.start_time
+        def call() -> None:
+            self._check_references(vrs)
+            setter(vrs, values)
+
+        self._guarded(where, call)
+
+    def get_real(self, vrs: list[int]) -> list[float]:
+        return self._get("fmi2GetReal", super().get_real, vrs)
+
+    def get_integer(self, vrs: list[int]) -> list[int]:
+        return self._get("fmi2GetInteger", super().get_integer, vrs)
+
+    def get_boolean(self, vrs: list[int]) -> list[bool]:
+        return self._get("fmi2GetBoolean", super().get_boolean, vrs)
+
+    def get_string(self, vrs: list[int]) -> list[str]:
+        return self._get("fmi2GetString", super().get_string, vrs)
+
+    def set_real(self, vrs: list[int], values: list[float]) -> None:
+        self._set("fmi2SetReal", super().set_real, vrs, values)
+
+    def set_integer(self, vrs: list[int], values: list[int]) -> None:
+        self._set("fmi2SetInteger", super().set_integer, vrs, values)
+
+    def set_boolean(self, vrs: list[int], values: list[bool]) -> None:
+        self._set("fmi2SetBoolean", super().set_boolean, vrs, values)
+
+    def set_string(self, vrs: list[int], values: list[str]) -> None:
+        self._set("fmi2SetString", super().set_string, vrs, values)
+
+    def enter_initialization_mode(self) -> None:
+        self._guarded("fmi2EnterInitializationMode", super().enter_initialization_mode)
+
+    def terminate(self) -> None:
+        self._guarded("fmi2Terminate", super().terminate)
+
+    def setup_experiment(
+        self, start_time: float, stop_time: float | None = None, tolerance: float | None = None
+    ) -> None:
+        def call() -> None:
+            self.start_time = float(start_time)
+            self.time = self.start_time
+
+        self._guarded("fmi2SetupExperiment", call)
 
     def exit_initialization_mode(self) -> None:
         try:

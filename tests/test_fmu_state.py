@@ -610,3 +610,54 @@ def test_exception_during_initialisation_is_logged_with_its_traceback(slave) -> 
     text = "\n".join(m for st, _, m in s.log if st >= 3)
     assert "exception during initialisation" in text, s.log
     assert "Traceback (most recent call last)" in text
+
+
+_BAD_CALLS = """
+import sys
+sys.path.insert(0, {tests!r})
+from pathlib import Path
+from test_fmu_state import Slave
+s = Slave(Path({fmu!r}), "a")
+s.init()
+calls = (
+    lambda: s.fmu.setReal([99999], [1.0]),
+    lambda: s.fmu.getReal([99999]),
+    lambda: s.fmu.setString([s.vr["demand.pose.surge"]], ["x"]),
+)
+for call in calls:
+    try:
+        call()
+    except Exception as exc:
+        print("failed:", exc)
+for status, category, message in s.log:
+    print(status, category, message)
+s.free()
+other = Slave(Path({fmu!r}), "b")
+other.init()
+for k in range(100):
+    other.fmu.doStep(k * 1e-3, 1e-3)
+other.free()
+import gc
+gc.collect()
+print("host carried on")
+"""
+
+
+def test_bad_calls_from_the_host_are_logged_and_do_not_crash_it(fmus) -> None:
+    """An unknown value reference or a value of the wrong type: each call fails with its
+    traceback logged; the host process carries on and exits cleanly (before fmu_common
+    guarded these calls, pythonfmu's reference-count bug crashed it at exit)."""
+    import subprocess
+    import sys
+
+    script = _BAD_CALLS.format(tests=str(ROOT / "tests"), fmu=str(fmus["Hexapod"]))
+    done = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=300
+    )
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    out = done.stdout
+    assert out.count("failed:") == 3 and "host carried on" in out
+    assert "exception in fmi2SetReal" in out and "exception in fmi2GetReal" in out
+    assert "value reference(s) [99999] are not variables of this FMU" in out
+    assert "exception in fmi2SetString" in out and "is not of type String" in out
+    assert out.count("Traceback (most recent call last)") == 3
