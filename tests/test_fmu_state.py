@@ -661,3 +661,26 @@ def test_bad_calls_from_the_host_are_logged_and_do_not_crash_it(fmus) -> None:
     assert "value reference(s) [99999] are not variables of this FMU" in out
     assert "exception in fmi2SetString" in out and "is not of type String" in out
     assert out.count("Traceback (most recent call last)") == 3
+
+
+def test_library_mpc_copy_and_reset_repeat_the_same_solves() -> None:
+    """The root of the MPC's FMU state: a pickled copy taken with leg limits active (a
+    non-empty DAQP warm start) repeats the same demands bit for bit, and after ``reset`` the
+    MPC repeats a new one's."""
+    import pickle
+
+    from cueing.algorithms import make_algorithm
+
+    motion = braking_manoeuvre(BrakingManoeuvre(cruise_time=0.2), dt=DT)
+    f, w = motion.specific_force, motion.angular_velocity
+    tuning = {"n_prediction": 10, "n_control": 10}
+    mpc = make_algorithm("mpc", DT, tuning, initial_pose=np.zeros(6))
+    first = [mpc.step(f[k], w[k]).acceleration for k in range(550)]
+    copy = pickle.loads(pickle.dumps(mpc))
+    ahead = np.array([mpc.step(f[k], w[k]).acceleration for k in range(550, 850)])
+    again = np.array([copy.step(f[k], w[k]).acceleration for k in range(550, 850)])
+    np.testing.assert_array_equal(again, ahead)
+    assert np.ptp(ahead[:, 0]) > 0.5
+    mpc.reset()
+    restarted = np.array([mpc.step(f[k], w[k]).acceleration for k in range(300)])
+    np.testing.assert_array_equal(restarted, np.array(first[:300]))

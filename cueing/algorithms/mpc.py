@@ -943,8 +943,10 @@ class MPCCueing(CueingAlgorithm):
     ) -> tuple[str, FloatArray | None, FloatArray | None]:
         """DAQP solve: (status, plan, duals), plan and duals None unless accepted.
 
-        Warm start: DAQP keeps its working set between solves when ``update`` is given no
-        ``sense``; a cold start passes an all-inactive ``sense``.
+        Warm start: the working set of the last accepted solve (``qp.daqp_sense``, from its
+        multipliers) is passed as ``sense``, a cold start passes an all-inactive one. DAQP's
+        own kept working set is never used: it is not part of the picklable state, and a
+        restored copy would solve differently (in the last bits).
         """
         model = qp.solver
         # The working set always passed explicitly (never DAQP's internal one): a solve
