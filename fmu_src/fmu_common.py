@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import base64
 import ctypes
+import io
 import math
 import pickle
 import sys
@@ -190,6 +191,32 @@ def _balance_pythonfmu_refcounts(slave: Fmi2Slave) -> None:
     """
     for obj in (type(slave), slave, slave.log_queue):
         ctypes.pythonapi.Py_IncRef(ctypes.py_object(obj))
+
+
+def _rebuild_state_space(a: Any, b: Any, c: Any, d: Any, dt: Any) -> Any:
+    import control
+
+    return control.StateSpace(a, b, c, d, dt)
+
+
+class _StatePickler(pickle.Pickler):
+    """Pickler of a slave's state: python-control's ``StateSpace`` holds two lambdas
+    (``updfcn``, ``outfcn``) that pickle refuses; it is rebuilt from its matrices by its
+    constructor (which makes those lambdas anew) and then given the rest of its attributes
+    as they were."""
+
+    def reducer_override(self, obj: Any) -> Any:
+        control = sys.modules.get("control")
+        if control is not None and type(obj) is control.StateSpace:
+            rest = {k: v for k, v in obj.__dict__.items() if k not in ("updfcn", "outfcn")}
+            return _rebuild_state_space, (obj.A, obj.B, obj.C, obj.D, obj.dt), rest
+        return NotImplemented
+
+
+def _dump_state(state: dict[str, Any]) -> bytes:
+    buffer = io.BytesIO()
+    _StatePickler(buffer, protocol=pickle.HIGHEST_PROTOCOL).dump(state)
+    return buffer.getvalue()
 
 
 class CueingSlave(Fmi2Slave):
@@ -396,11 +423,83 @@ class CueingSlave(Fmi2Slave):
             self.require(name, math.isfinite(value) and value >= 0.0, "a finite value >= 0")
 
     # ------------------------------------------------------------------ FMI calls
-    def setup_experiment(
-        self, start_time: float, stop_time: float | None, tolerance: float | None
+    # Every FMI call into a slave logs an exception with its traceback (and balances
+    # pythonfmu's reference counts, see _balance_pythonfmu_refcounts) before pythonfmu
+    # turns it into fmi2Fatal: a bad call from the host (e.g. an unknown value reference)
+    # does not crash the host later.
+    def _guarded(self, where: str, call: Callable[..., Any], *args: Any) -> Any:
+        try:
+            return call(*args)
+        except Exception:
+            self._log_exception(where)
+            raise
+
+    def _check_references(self, vrs: Sequence[int]) -> None:
+        unknown = [int(vr) for vr in vrs if vr not in self.vars]
+        if unknown:
+            raise KeyError(
+                f"value reference(s) {unknown} are not variables of this FMU "
+                f"(valid: 0..{max(self.vars)}, see its modelDescription)"
+            )
+
+    def _get(self, where: str, getter: Callable[[list[int]], list[Any]], vrs: list[int]) -> Any:
+        def call() -> list[Any]:
+            self._check_references(vrs)
+            return getter(vrs)
+
+        return self._guarded(where, call)
+
+    def _set(
+        self,
+        where: str,
+        setter: Callable[[list[int], list[Any]], None],
+        vrs: list[int],
+        values: list[Any],
     ) -> None:
-        self.start_time = float(start_time)
-        self.time = self.start_time
+        def call() -> None:
+            self._check_references(vrs)
+            setter(vrs, values)
+
+        self._guarded(where, call)
+
+    def get_real(self, vrs: list[int]) -> list[float]:
+        return self._get("fmi2GetReal", super().get_real, vrs)
+
+    def get_integer(self, vrs: list[int]) -> list[int]:
+        return self._get("fmi2GetInteger", super().get_integer, vrs)
+
+    def get_boolean(self, vrs: list[int]) -> list[bool]:
+        return self._get("fmi2GetBoolean", super().get_boolean, vrs)
+
+    def get_string(self, vrs: list[int]) -> list[str]:
+        return self._get("fmi2GetString", super().get_string, vrs)
+
+    def set_real(self, vrs: list[int], values: list[float]) -> None:
+        self._set("fmi2SetReal", super().set_real, vrs, values)
+
+    def set_integer(self, vrs: list[int], values: list[int]) -> None:
+        self._set("fmi2SetInteger", super().set_integer, vrs, values)
+
+    def set_boolean(self, vrs: list[int], values: list[bool]) -> None:
+        self._set("fmi2SetBoolean", super().set_boolean, vrs, values)
+
+    def set_string(self, vrs: list[int], values: list[str]) -> None:
+        self._set("fmi2SetString", super().set_string, vrs, values)
+
+    def enter_initialization_mode(self) -> None:
+        self._guarded("fmi2EnterInitializationMode", super().enter_initialization_mode)
+
+    def terminate(self) -> None:
+        self._guarded("fmi2Terminate", super().terminate)
+
+    def setup_experiment(
+        self, start_time: float, stop_time: float | None = None, tolerance: float | None = None
+    ) -> None:
+        def call() -> None:
+            self.start_time = float(start_time)
+            self.time = self.start_time
+
+        self._guarded("fmi2SetupExperiment", call)
 
     def exit_initialization_mode(self) -> None:
         try:
@@ -458,21 +557,37 @@ class CueingSlave(Fmi2Slave):
 
     # ------------------------------------------------------------------ FMU state
     def _get_fmu_state(self) -> dict[str, Any]:
-        state = {k: v for k, v in self.__dict__.items() if k not in self._NOT_STATE}
-        return {"__pickle__": base64.b64encode(pickle.dumps(state)).decode("ascii")}
+        try:
+            state = {k: v for k, v in self.__dict__.items() if k not in self._NOT_STATE}
+            return {"__pickle__": base64.b64encode(_dump_state(state)).decode("ascii")}
+        except Exception:
+            self._log_exception("fmi2GetFMUstate")
+            raise
 
     def _set_fmu_state(self, state: dict[str, Any]) -> None:
-        restored = pickle.loads(base64.b64decode(state["__pickle__"]))
-        # Update in place: the registered getters/setters close over these objects.
-        for key, value in restored.items():
-            current = self.__dict__.get(key)
-            if isinstance(current, dict) and isinstance(value, dict):
-                current.clear()
-                current.update(value)
-            elif hasattr(current, "__setitem__") and hasattr(current, "shape"):
-                current[...] = value
-            else:
-                setattr(self, key, value)
+        try:
+            restored = pickle.loads(base64.b64decode(state["__pickle__"]))
+            # Update in place: the registered getters/setters close over these objects.
+            for key, value in restored.items():
+                current = self.__dict__.get(key)
+                if isinstance(current, dict) and isinstance(value, dict):
+                    current.clear()
+                    current.update(value)
+                elif hasattr(current, "__setitem__") and hasattr(current, "shape"):
+                    current[...] = value
+                else:
+                    setattr(self, key, value)
+        except Exception:
+            self._log_exception("fmi2SetFMUstate")
+            raise
+
+    def _log_exception(self, where: str) -> None:
+        """Log the exception being handled with its traceback (before it reaches pythonfmu)."""
+        self.log(
+            f"{self.instance_name}: exception in {where}:\n" + traceback.format_exc(),
+            Fmi2Status.error,
+        )
+        _balance_pythonfmu_refcounts(self)
 
     # ------------------------------------------------------------------ modelDescription
     def to_xml(self, model_options: dict[str, str] | None = None) -> Element:

@@ -1,0 +1,686 @@
+"""FMU state (issue 5, item 3) and logging (item 6) of every FMU, through fmpy's low-level
+FMI 2 calls.
+
+* Roll back and replay: ``fmi2GetFMUstate`` at sample k0, run, ``fmi2SetFMUstate``, run the
+  same inputs again: the outputs are bit-identical. The serialised state restores in a new
+  instance (started with *default* parameters and run elsewhere first, so nothing but the
+  restored state can make it agree). Every FMU, every cueing algorithm, with the phase
+  switching, the switched LQG's miscue controller, the MPC's warm start and horizon switch
+  and the NOC replay position inside the replayed window.
+* ``fmi2Reset`` returns to the state after instantiation (start values of the parameters
+  included): re-initialised, the outputs equal a fresh instance's bit for bit.
+* Two chains Vehicle -> Cueing -> Hexapod -> Platform in one process, one of them with
+  state get/set/serialise and detours with wrong inputs interleaved: both equal bit for bit.
+* Every log category the slaves use is declared in the modelDescription; a Python exception
+  inside a slave reaches the host's logger with its traceback and the host carries on.
+
+Bit-identical (``assert_array_equal``) is the right tolerance: the state is the slave's
+objects themselves, so a restored run repeats the same floating-point operations.
+"""
+
+from __future__ import annotations
+
+import ast
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (
+    FMU2Slave,
+    calloc,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    free,
+)
+
+from cueing.hexapod import default_hexapod
+from cueing.noc import NOCParameters, solve_noc
+from cueing.vehicle import BrakingManoeuvre, braking_manoeuvre, write_telemetry_csv
+
+ROOT = Path(__file__).resolve().parent.parent
+DT = 1e-3
+G = 9.80665
+#: 1.1 s manoeuvre, 150 -> 120 km/h, braking from 0.2 s (tests/test_noc.py ``short``).
+SHORT = BrakingManoeuvre(
+    initial_speed=150 / 3.6, final_speed=120 / 3.6, cruise_time=0.2, hold_time=0.3
+)
+_UNZIPPED: dict[Path, str] = {}
+
+
+class Slave:
+    """One FMU instance driven through the FMI 2 co-simulation calls, log captured."""
+
+    def __init__(self, path: Path, name: str) -> None:
+        self.md = read_model_description(str(path))
+        if path not in _UNZIPPED:  # one extraction per FMU: instances share the binary
+            _UNZIPPED[path] = extract(str(path))
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.types = {v.name: v.type for v in self.md.modelVariables}
+        self.inputs = [v.name for v in self.md.modelVariables if v.causality == "input"]
+        outputs = [v for v in self.md.modelVariables if v.causality == "output"]
+        self.out_real = [v.valueReference for v in outputs if v.type == "Real"]
+        self.out_int = [v.valueReference for v in outputs if v.type == "Integer"]
+        self.out_bool = [v.valueReference for v in outputs if v.type == "Boolean"]
+        self.output_names = [v.name for v in outputs if v.type == "Real"] + [
+            v.name for t in ("Integer", "Boolean") for v in outputs if v.type == t
+        ]
+        self.log: list[tuple[int, str, str]] = []  # (status, category, message)
+
+        def logger(env: Any, inst: bytes, status: int, cat: bytes, msg: bytes) -> None:
+            self.log.append((int(status), (cat or b"").decode(), msg.decode(errors="replace")))
+
+        self.callbacks = fmi2CallbackFunctions()
+        self.callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self.fmu = FMU2Slave(
+            guid=self.md.guid,
+            unzipDirectory=_UNZIPPED[path],
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName=name,
+        )
+        self.fmu.instantiate(callbacks=self.callbacks, loggingOn=True)
+        self.fmu.setupExperiment(startTime=0.0)
+
+    def set(self, values: dict[str, Any]) -> None:
+        for name, value in values.items():
+            vr, kind = [self.vr[name]], self.types[name]
+            if kind == "Real":
+                self.fmu.setReal(vr, [float(value)])
+            elif kind == "Integer":
+                self.fmu.setInteger(vr, [int(value)])
+            elif kind == "Boolean":
+                self.fmu.setBoolean(vr, [bool(value)])
+            else:
+                self.fmu.setString(vr, [str(value)])
+
+    def init(self, params: dict[str, Any] | None = None) -> None:
+        self.set(params or {})
+        self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+
+    def outputs(self) -> np.ndarray:
+        """All outputs (Real, then Integer, then Boolean) as one float64 vector."""
+        f = self.fmu
+        values = list(f.getReal(self.out_real)) if self.out_real else []
+        values += list(f.getInteger(self.out_int)) if self.out_int else []
+        values += [float(b) for b in f.getBoolean(self.out_bool)] if self.out_bool else []
+        return np.array(values, dtype=float)
+
+    def output(self, record: np.ndarray, name: str) -> np.ndarray:
+        return record[:, self.output_names.index(name)]
+
+    def run(self, inputs: Callable[[int], dict[str, float]], k0: int, k1: int) -> np.ndarray:
+        """Steps k0 -> k1 (sample k+1's input set before the step from t_k); outputs per step."""
+        rows = []
+        for k in range(k0, k1):
+            self.set(inputs(k + 1))
+            self.fmu.doStep(k * DT, DT)
+            rows.append(self.outputs())
+        return np.array(rows)
+
+    def free(self) -> None:
+        # fmi2FreeInstance only: never unload a pythonfmu binary (see tests/test_fmus.py)
+        self.fmu.fmi2FreeInstance(self.fmu.component)
+
+
+@pytest.fixture
+def slave(fmus: dict[str, Path]):
+    created: list[Slave] = []
+
+    def make(fmu: str, name: str = "inst") -> Slave:
+        s = Slave(fmus[fmu], name)
+        created.append(s)
+        return s
+
+    yield make
+    for s in created:
+        try:
+            s.free()
+        except Exception:
+            continue
+
+
+# ---------------------------------------------------------------------------- inputs
+def _no_inputs(k: int) -> dict[str, float]:
+    return {}
+
+
+@dataclass
+class Case:
+    fmu: str
+    params: dict[str, Any]
+    inputs: Callable[[int], dict[str, float]]
+    k0: int  # the state is taken after k0 steps
+    k1: int  # ... and the replayed window ends at k1
+    check: Callable[[Slave, np.ndarray], None] = field(default=lambda s, r: None)
+
+
+def _car_inputs(manoeuvre: BrakingManoeuvre = SHORT) -> Callable[[int], dict[str, float]]:
+    motion = braking_manoeuvre(manoeuvre, dt=DT)
+    f, w, d = motion.specific_force, motion.angular_velocity, motion.lap_distance
+    n = len(motion.time) - 1
+
+    def inputs(k: int) -> dict[str, float]:
+        k = min(k, n)
+        values = {f"car.specific_force.{a}": f[k, i] for i, a in enumerate("xyz")}
+        values.update({f"car.angular_velocity.{a}": w[k, i] for i, a in enumerate("xyz")})
+        values["car.lap_distance"] = d[k]
+        return values
+
+    return inputs
+
+
+def _pose_inputs(k: int) -> dict[str, float]:
+    """A surge sine of 0.55 m (beyond the stroke at its peaks), small other axes."""
+    t = k * DT
+    w = 2 * math.pi * 2.0
+    amp = np.array([0.55, 0.05, 0.03, 0.02, 0.02, 0.03])
+    phase = np.arange(6) * 0.4
+    pose = amp * np.sin(w * t + phase)
+    rate = amp * w * np.cos(w * t + phase)
+    acc = -amp * w * w * np.sin(w * t + phase)
+    names = ("surge", "sway", "heave", "roll", "pitch", "yaw")
+    values = {f"demand.pose.{d}": pose[i] for i, d in enumerate(names)}
+    values.update({f"demand.velocity.{d}": rate[i] for i, d in enumerate(names)})
+    values.update({f"demand.acceleration.{d}": acc[i] for i, d in enumerate(names)})
+    return values
+
+
+_HX = default_hexapod()
+
+
+def _leg_inputs(k: int) -> dict[str, float]:
+    """Leg demands of a 0.2 m, 1.5 Hz surge sine: the servos and perception move."""
+    t = k * DT
+    w = 2 * math.pi * 1.5
+    pose = np.zeros(6)
+    rate = np.zeros(6)
+    acc = np.zeros(6)
+    pose[0], rate[0], acc[0] = 0.2 * math.sin(w * t), 0.2 * w * math.cos(w * t), 0.0
+    acc[0] = -0.2 * w * w * math.sin(w * t)
+    length = _HX.leg_lengths(pose)
+    vel = _HX.leg_velocities(pose, rate)
+    accel = _HX.leg_accelerations(pose, rate, acc)
+    values = {f"leg_length_demand[{i + 1}]": length[i] for i in range(6)}
+    values.update({f"leg_velocity_demand[{i + 1}]": vel[i] for i in range(6)})
+    values.update({f"leg_acceleration_demand[{i + 1}]": accel[i] for i in range(6)})
+    return values
+
+
+def _moves(name: str) -> Callable[[Slave, np.ndarray], None]:
+    def check(s: Slave, record: np.ndarray) -> None:
+        assert np.ptp(s.output(record, name)) > 0.0, f"{name} constant in the window"
+
+    return check
+
+
+def _phases_switch(s: Slave, record: np.ndarray) -> None:
+    """The replayed window holds a switch into the miscue phase and one back."""
+    phase = s.output(record, "phase")
+    assert set(phase.tolist()) == {0.0, 1.0}, "no phase switch in the window"
+    assert np.ptp(s.output(record, "demand.acceleration.surge")) > 0.5
+
+
+MPC = {
+    "algorithm": "mpc", "phase.rule": "velocity", "mpc.n_prediction": 10, "mpc.n_control": 10,
+    "mpc.n_prediction_miscue": 25, "mpc.n_control_miscue": 25,
+}  # fmt: skip
+
+
+def _in_miscue(s: Slave, record: np.ndarray) -> None:
+    assert np.all(s.output(record, "phase") == 1.0)
+    assert np.ptp(s.output(record, "demand.acceleration.surge")) > 0.5
+
+
+@pytest.fixture(scope="module")
+def noc_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A NOC trajectory of the 1.1 s manoeuvre (solved in about a second)."""
+    motion = braking_manoeuvre(SHORT, dt=0.01)
+    result = solve_noc(motion, params=NOCParameters(end_condition="free"))
+    return result.save(tmp_path_factory.mktemp("noc") / "short.npz")
+
+
+@pytest.fixture(scope="module")
+def telemetry_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("telemetry") / "short.csv"
+    write_telemetry_csv(braking_manoeuvre(SHORT, dt=0.005), path)
+    return path
+
+
+def _cases(noc_file: Path, telemetry_file: Path) -> dict[str, Case]:
+    car = _car_inputs()
+    return {
+        "vehicle-braking": Case(
+            "Vehicle",
+            {"braking.cruise_time": 0.05},
+            _no_inputs,
+            40,
+            300,
+            _moves("car.specific_force.x"),
+        ),
+        "vehicle-telemetry": Case(
+            "Vehicle",
+            {"source": "telemetry", "telemetry_file": str(telemetry_file)},
+            _no_inputs,
+            150,
+            450,
+            _moves("car.specific_force.x"),
+        ),
+        "hexapod": Case("Hexapod", {}, _pose_inputs, 60, 400, _moves("limit_violation_count")),
+        "platform": Case(
+            "Platform", {}, _leg_inputs, 60, 400, _moves("sim.perceived_specific_force.x")
+        ),
+        "cueing-classical": Case("Cueing", {}, car, 250, 600, _moves("demand.acceleration.surge")),
+        "cueing-lqg": Case(
+            "Cueing", {"algorithm": "lqg"}, car, 250, 600, _moves("demand.acceleration.surge")
+        ),
+        # state taken in the miscue phase (miscue controller and bumpless bias active);
+        # the window switches back to onset and into miscue again
+        "cueing-lqg-switched": Case(
+            "Cueing",
+            {
+                "algorithm": "lqg",
+                "lqg.strategy": "switched",
+                "phase.rule": "time",
+                "phase.switch_times": "0.3, 0.45, 0.6",
+            },
+            car,
+            350,
+            700,
+            _phases_switch,
+        ),
+        # the window holds a switch into the miscue phase (other horizons, by the
+        # velocity rule, at 0.555 s) and back (0.762 s)
+        "cueing-mpc": Case("Cueing", MPC, car, 260, 800, _phases_switch),
+        # the default 4.5 g braking from 0.2 s, state taken in the miscue phase (entered at
+        # 0.473 s) with leg limits active: a non-empty DAQP working set to warm-start from
+        "cueing-mpc-limits": Case(
+            "Cueing",
+            MPC,
+            _car_inputs(BrakingManoeuvre(cruise_time=0.2)),
+            550,
+            950,
+            _in_miscue,
+        ),
+        "cueing-noc": Case(
+            "Cueing",
+            {"algorithm": "noc", "noc.trajectory_file": str(noc_file)},
+            car,
+            300,
+            700,
+            _moves("demand.acceleration.surge"),
+        ),
+    }
+
+
+CASES = (
+    "vehicle-braking", "vehicle-telemetry", "hexapod", "platform", "cueing-classical",
+    "cueing-lqg", "cueing-lqg-switched", "cueing-mpc", "cueing-mpc-limits", "cueing-noc",
+)  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def cases(noc_file: Path, telemetry_file: Path) -> dict[str, Case]:
+    return _cases(noc_file, telemetry_file)
+
+
+# ---------------------------------------------------------------------------- state
+@pytest.mark.parametrize("name", CASES)
+def test_roll_back_replays_and_serialised_state_restores_in_a_new_instance(
+    slave, cases, name: str
+) -> None:
+    case = cases[name]
+    a = slave(case.fmu, "a")
+    a.init(case.params)
+    a.run(case.inputs, 0, case.k0)
+    state = a.fmu.getFMUstate()
+    first = a.run(case.inputs, case.k0, case.k1)
+    case.check(a, first)
+    a.fmu.setFMUstate(state)
+    second = a.run(case.inputs, case.k0, case.k1)
+    np.testing.assert_array_equal(second, first)
+
+    # a second roll back to the same state (the state survives being set)
+    a.fmu.setFMUstate(state)
+    again = a.run(case.inputs, case.k0, case.k0 + 50)
+    np.testing.assert_array_equal(again, first[:50])
+
+    blob = a.fmu.serializeFMUstate(state)
+    a.fmu.freeFMUstate(state)
+    b = slave(case.fmu, "b")  # default parameters, run with other inputs first
+    b.init()
+    b.run(lambda k: {n: 0.5 for n in b.inputs if b.types[n] == "Real"} if b.inputs else {}, 0, 7)
+    b.fmu.setFMUstate(b.fmu.deSerializeFMUstate(bytes(blob)))
+    third = b.run(case.inputs, case.k0, case.k1)
+    np.testing.assert_array_equal(third, first)
+
+
+@pytest.mark.parametrize(
+    "name", ["vehicle-telemetry", "hexapod", "platform", "cueing-lqg-switched"]
+)
+def test_reset_returns_to_the_initial_state(slave, cases, name: str) -> None:
+    case = cases[name]
+    md_params = {
+        v.name: v.start for v in slave(case.fmu, "probe").md.modelVariables
+        if v.causality == "parameter"
+    }  # fmt: skip
+    a = slave(case.fmu, "a")
+    a.init(case.params)
+    a.run(case.inputs, 0, case.k0)
+    a.fmu.reset()
+    # back to the state after instantiation: parameters at their start values
+    for pname in case.params:
+        vr = [a.vr[pname]]
+        kind = a.types[pname]
+        got = {
+            "Real": a.fmu.getReal, "Integer": a.fmu.getInteger, "Boolean": a.fmu.getBoolean,
+            "String": a.fmu.getString,
+        }[kind](vr)[0]  # fmt: skip
+        start = md_params[pname]
+        if kind == "String":
+            text = got.decode() if isinstance(got, bytes) else got
+            assert text == (start or ""), pname
+        else:
+            assert float(got) == float(start), pname
+    a.fmu.setupExperiment(startTime=0.0)
+    a.init(case.params)
+    after_reset = a.run(case.inputs, 0, case.k1)
+    fresh = slave(case.fmu, "fresh")
+    fresh.init(case.params)
+    reference = fresh.run(case.inputs, 0, case.k1)
+    np.testing.assert_array_equal(after_reset, reference)
+    case.check(a, after_reset[case.k0 :])
+
+
+# ---------------------------------------------------------------------------- one process
+CHAIN = ("Vehicle", "Cueing", "Hexapod", "Platform")
+CHAIN_PARAMS: dict[str, dict[str, Any]] = {
+    "Vehicle": {"braking.cruise_time": 0.1},
+    "Cueing": {
+        "algorithm": "lqg",
+        "lqg.strategy": "switched",
+        "phase.rule": "time",
+        "phase.switch_times": "0.25, 0.4",
+    },
+}
+
+
+def _chain_step(chain: list[Slave], k: int, detour: bool = False) -> list[np.ndarray]:
+    """One communication step of the chain (each FMU fed by the outputs of the one before
+    after its step); a detour adds 3 m/s^2 to the car's surge specific force."""
+    values: dict[str, float] = {}
+    rows = []
+    for s in chain:
+        inputs = {n: values[n] for n in s.inputs if n in values}
+        if detour and "car.specific_force.x" in inputs:
+            inputs["car.specific_force.x"] += 3.0
+        s.set(inputs)
+        s.fmu.doStep(k * DT, DT)
+        row = s.outputs()
+        values.update(zip(s.output_names, row.tolist(), strict=True))
+        rows.append(row)
+    return rows
+
+
+def test_all_fmus_in_one_process_with_state_calls_interleaved(slave) -> None:
+    """Two chains of the four FMUs side by side (two instances of each FMU in the process).
+    Chain B takes the state of its FMUs, runs detours with wrong inputs, restores (some
+    FMUs from serialised bytes), takes states it never uses: both chains agree exactly."""
+    a = [slave(n, f"a.{n}") for n in CHAIN]
+    b = [slave(n, f"b.{n}") for n in CHAIN]
+    for s in a + b:
+        s.init(CHAIN_PARAMS.get(s.md.modelName, {}))
+    n = 600
+    rec_a, rec_b = [], []
+    for k in range(n):
+        if k in (120, 260, 410):
+            states = [s.fmu.getFMUstate() for s in b]
+            for j in range(25):
+                _chain_step(b, k + j, detour=True)
+            for i, (s, st) in enumerate(zip(b, states, strict=True)):
+                if i % 2:  # Cueing and Platform: through the serialised form
+                    blob = s.fmu.serializeFMUstate(st)
+                    s.fmu.setFMUstate(s.fmu.deSerializeFMUstate(bytes(blob)))
+                else:
+                    s.fmu.setFMUstate(st)
+                s.fmu.freeFMUstate(st)
+        if k % 50 == 7:
+            for s in b:  # a state taken and dropped changes nothing
+                s.fmu.freeFMUstate(s.fmu.getFMUstate())
+        rec_a.append(_chain_step(a, k))
+        rec_b.append(_chain_step(b, k))
+    for i, name in enumerate(CHAIN):
+        ra = np.array([r[i] for r in rec_a])
+        rb = np.array([r[i] for r in rec_b])
+        np.testing.assert_array_equal(rb, ra, err_msg=name)
+    cueing = a[1]
+    phase = cueing.output(np.array([r[1] for r in rec_a]), "phase")
+    assert set(phase.tolist()) == {0.0, 1.0}
+    perceived = a[3].output(np.array([r[3] for r in rec_a]), "sim.perceived_specific_force.x")
+    assert np.ptp(perceived) > 0.1  # the platform moved: the chain is connected
+
+
+# ---------------------------------------------------------------------------- logging
+def _declared_in_source() -> set[str]:
+    """Keys of ``CueingSlave.log_categories`` in fmu_src/fmu_common.py (read, not imported:
+    importing it would change how python-control is loaded in this process)."""
+    tree = ast.parse((ROOT / "fmu_src" / "fmu_common.py").read_text(encoding="utf-8"))
+    constants = {
+        t.id: node.value.value
+        for node in tree.body
+        if isinstance(node, ast.Assign) and isinstance(node.value, ast.Constant)
+        for t in node.targets
+        if isinstance(t, ast.Name)
+    }
+    for node in ast.walk(tree):
+        if isinstance(node, ast.AnnAssign) and getattr(node.target, "id", "") == "log_categories":
+            assert isinstance(node.value, ast.Dict)
+            return {
+                k.value if isinstance(k, ast.Constant) else constants[k.id]  # type: ignore[union-attr]
+                for k in node.value.keys
+            }
+    raise AssertionError("CueingSlave.log_categories not found")
+
+
+def _categories_logged_in_source() -> set[str]:
+    """The category of every ``.log(...)`` call in the slaves' sources: the explicit one, or
+    the one pythonfmu derives from the status (``logStatus<Status>``, else ``logAll``)."""
+    found: set[str] = set()
+    for path in sorted((ROOT / "fmu_src").glob("*.py")):
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        constants = {
+            t.id: node.value.value
+            for node in tree.body
+            if isinstance(node, ast.Assign) and isinstance(node.value, ast.Constant)
+            for t in node.targets
+            if isinstance(t, ast.Name)
+        }
+        for node in ast.walk(tree):
+            if not (
+                isinstance(node, ast.Call)
+                and isinstance(node.func, ast.Attribute)
+                and node.func.attr == "log"
+            ):
+                continue
+            args = list(node.args) + [None] * 3
+            kw = {k.arg: k.value for k in node.keywords}
+            category = kw.get("category", args[2])
+            status = kw.get("status", args[1])
+            where = f"{path.name}:{node.lineno}"
+            if category is not None:
+                if isinstance(category, ast.Constant):
+                    found.add(category.value)
+                else:
+                    assert isinstance(category, ast.Name), where
+                    found.add(constants.get(category.id, f"<unresolved {category.id}>"))
+                continue
+            assert isinstance(status, ast.Attribute), f"{where}: status not Fmi2Status.<x>"
+            found.add(f"logStatus{status.attr.capitalize()}")
+    return found
+
+
+def test_log_categories_are_declared_in_every_model_description(fmus) -> None:
+    declared_src = _declared_in_source()
+    used = _categories_logged_in_source()
+    assert used, "no log calls found"
+    assert used <= declared_src, used - declared_src  # no fallback to logAll
+    for name, path in fmus.items():
+        md = read_model_description(str(path))
+        declared = [c.name for c in md.logCategories]
+        assert set(declared) == declared_src, name
+        assert all(c.description for c in md.logCategories), name
+
+
+def test_logged_categories_at_run_time_are_declared(slave, fmus) -> None:
+    """The categories the host actually receives (bad parameter, bad step, exception)."""
+    declared = {c.name for c in read_model_description(str(fmus["Cueing"])).logCategories}
+    bad = slave("Cueing", "bad")
+    bad.set({"classical.surge_omega_n": -1.0})
+    bad.fmu.enterInitializationMode()
+    with pytest.raises(FMICallException):
+        bad.fmu.exitInitializationMode()
+    step = slave("Vehicle", "step")
+    step.init()
+    with pytest.raises(FMICallException):
+        step.fmu.doStep(0.0, 1.5e-3)
+    nan = slave("Hexapod", "nan")
+    nan.init()
+    nan.set({"demand.pose.surge": float("nan")})
+    with pytest.raises(FMICallException):
+        nan.fmu.doStep(0.0, DT)
+    for s in (bad, step, nan):
+        assert s.log
+        for _status, category, message in s.log:
+            if category == "":
+                # pythonfmu's own report of an exception that left the slave (its C++
+                # layer logs it without a category); our message with the traceback came first
+                assert message.startswith("Fatal py exception encountered"), message
+                assert any(c in declared for _, c, _ in s.log)
+                continue
+            assert category in declared, (category, message)
+
+
+def test_exception_inside_a_slave_is_logged_with_its_traceback(slave) -> None:
+    """A non-finite pose demand makes the library's inverse kinematics raise ValueError in
+    doStep: the host gets the traceback and a failed status, and carries on (another
+    instance of the same FMU keeps running; a new one can be made)."""
+    ok = slave("Hexapod", "ok")
+    ok.init()
+    bad = slave("Hexapod", "bad")
+    bad.init()
+    bad.set({"demand.pose.surge": float("nan")})
+    with pytest.raises(FMICallException) as err:
+        bad.fmu.doStep(0.0, DT)
+    status = int(str(err.value).split("status ")[1][0])
+    assert status in (3, 4)  # fmi2Error or fmi2Fatal
+    text = "\n".join(m for s, _, m in bad.log if s >= 3)
+    assert "exception in doStep at t=0.0 s" in text
+    assert "Traceback (most recent call last)" in text
+    assert "ValueError" in text and "non-finite" in text and "hexapod.py" in text
+    assert not ok.log  # nothing reached the other instance's logger
+
+    pose = np.array([0.05, 0.0, 0.02, 0.0, 0.01, 0.0])
+    names = ("surge", "sway", "heave", "roll", "pitch", "yaw")
+    new = slave("Hexapod", "new")
+    new.init()
+    for s in (ok, new):
+        s.set({f"demand.pose.{d}": pose[i] for i, d in enumerate(names)})
+        s.fmu.doStep(DT, DT)
+        got = np.array(s.fmu.getReal([s.vr[f"leg_length_demand[{i}]"] for i in range(1, 7)]))
+        np.testing.assert_allclose(got, _HX.leg_lengths(pose), rtol=0, atol=1e-14)
+
+
+def test_exception_during_initialisation_is_logged_with_its_traceback(slave) -> None:
+    """A non-finite initial leg length demand passes the stroke check and fails in the
+    library's forward kinematics: an exception (not a ParameterError) at initialisation."""
+    s = slave("Platform", "nan")
+    s.set({"leg_length_demand[1]": float("nan")})
+    s.fmu.enterInitializationMode()
+    with pytest.raises(FMICallException):
+        s.fmu.exitInitializationMode()
+    text = "\n".join(m for st, _, m in s.log if st >= 3)
+    assert "exception during initialisation" in text, s.log
+    assert "Traceback (most recent call last)" in text
+
+
+_BAD_CALLS = """
+import sys
+sys.path.insert(0, {tests!r})
+from pathlib import Path
+from test_fmu_state import Slave
+s = Slave(Path({fmu!r}), "a")
+s.init()
+calls = (
+    lambda: s.fmu.setReal([99999], [1.0]),
+    lambda: s.fmu.getReal([99999]),
+    lambda: s.fmu.setString([s.vr["demand.pose.surge"]], ["x"]),
+)
+for call in calls:
+    try:
+        call()
+    except Exception as exc:
+        print("failed:", exc)
+for status, category, message in s.log:
+    print(status, category, message)
+s.free()
+other = Slave(Path({fmu!r}), "b")
+other.init()
+for k in range(100):
+    other.fmu.doStep(k * 1e-3, 1e-3)
+other.free()
+import gc
+gc.collect()
+print("host carried on")
+"""
+
+
+def test_bad_calls_from_the_host_are_logged_and_do_not_crash_it(fmus) -> None:
+    """An unknown value reference or a value of the wrong type: each call fails with its
+    traceback logged; the host process carries on and exits cleanly (before fmu_common
+    guarded these calls, pythonfmu's reference-count bug crashed it at exit)."""
+    import subprocess
+    import sys
+
+    script = _BAD_CALLS.format(tests=str(ROOT / "tests"), fmu=str(fmus["Hexapod"]))
+    done = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=300
+    )
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    out = done.stdout
+    assert out.count("failed:") == 3 and "host carried on" in out
+    assert "exception in fmi2SetReal" in out and "exception in fmi2GetReal" in out
+    assert "value reference(s) [99999] are not variables of this FMU" in out
+    assert "exception in fmi2SetString" in out and "is not of type String" in out
+    assert out.count("Traceback (most recent call last)") == 3
+
+
+def test_library_mpc_copy_and_reset_repeat_the_same_solves() -> None:
+    """The root of the MPC's FMU state: a pickled copy taken with leg limits active (a
+    non-empty DAQP warm start) repeats the same demands bit for bit, and after ``reset`` the
+    MPC repeats a new one's."""
+    import pickle
+
+    from cueing.algorithms import make_algorithm
+
+    motion = braking_manoeuvre(BrakingManoeuvre(cruise_time=0.2), dt=DT)
+    f, w = motion.specific_force, motion.angular_velocity
+    tuning = {"n_prediction": 10, "n_control": 10}
+    mpc = make_algorithm("mpc", DT, tuning, initial_pose=np.zeros(6))
+    first = [mpc.step(f[k], w[k]).acceleration for k in range(550)]
+    copy = pickle.loads(pickle.dumps(mpc))
+    ahead = np.array([mpc.step(f[k], w[k]).acceleration for k in range(550, 850)])
+    again = np.array([copy.step(f[k], w[k]).acceleration for k in range(550, 850)])
+    np.testing.assert_array_equal(again, ahead)
+    assert np.ptp(ahead[:, 0]) > 0.5
+    mpc.reset()
+    restarted = np.array([mpc.step(f[k], w[k]).acceleration for k in range(300)])
+    np.testing.assert_array_equal(restarted, np.array(first[:300]))
