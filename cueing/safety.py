@@ -100,18 +100,26 @@ with ``a_s = a_stop`` and brake deceleration ``a_b = a_brake = (1 - margin/2) a_
 symmetry) with ``v'^2 + 2 a_s dt v' = v^2 - 2 (a_b - a_s) v dt - a_b (2 a_s - a_b) dt^2
 <= 2 a_s D - 2 (a_b - a_s) v dt``, i.e. ``S`` holds at the next sample with a slack
 *first order* in ``dt``. (ii) Repeating it, each leg decelerates monotonically (never
-reverses) and is at rest after ``ceil(|v| / (a_b dt))`` steps, having travelled ``dt sum_j
-max(v - j a_b dt, 0) <= v^2 / (2 a_b) < v^2 / (2 a_s) <= d``: inside the stroke. (iii) The
-legs are independent actuators; a leg-space trajectory inside the stroke is a platform
-motion wherever the forward kinematics is regular, which is assumed for the stroke box
-(true for the default platform; not checked: a singular ``J`` is caught and treated as a
-fault). (iv) The exact emitted state differs from the leg model by ``O(dt^2 |qd| |a|
-|dJ/dq|)`` in velocity and ``O(dt^3)`` in length -- *second* order -- so for a small enough
-``dt`` the brake passes the exact verification with the first-order slack of (i); it is
-verified every step, not assumed. Should even the brakes fail, the ``a_brake`` brake is
-emitted anyway and counted in ``n_guarantee_breaches`` (never silent; the property tests
-found none). Inductively, ``S`` holds at every emitted sample, hence the stopping
-guarantee.
+reverses) and is at rest after ``ceil(|v| / (a_b dt))`` steps, having travelled ``dt
+sum_j max(v - j a_b dt, 0) <= v^2 / (2 a_b) < v^2 / (2 a_s) <= d``: inside the stroke.
+(iii) The legs are independent actuators; a leg-space trajectory inside the stroke is a
+platform motion wherever the forward kinematics is regular, which is assumed for the
+stroke box -- and is *false* for the default platform: ``det J`` changes sign between the
+poses ``(surge, heave, pitch) = (-0.2754 m, -0.120 m, 0.0905 rad)`` and ``(.., -0.130 m,
+..)`` with every leg inside the stroke (``sigma_min(J) = 1.2e-5`` at heave -0.1249 m
+against 0.75 at neutral; ``tests/test_safety_properties.py::
+test_default_stroke_box_contains_a_singular_pose``). Not checked: an exactly singular
+``J`` is caught and treated as a fault, an ill-conditioned one is not. (iv) The exact
+emitted state differs from the leg model by ``O(dt^2 |qd| |a| |dJ/dq|)`` in velocity and
+``O(dt^3)`` in length -- *second* order -- so for a small enough ``dt`` the brake passes
+the exact verification with the first-order slack of (i); it is verified every step, not
+assumed. Should even the brakes fail, the ``a_brake`` brake is emitted anyway and counted
+in ``n_guarantee_breaches`` (never silent). (iv) fails near a singular pose, where ``|a|
+= |J^-1 (lam - c)|`` and ``|qd| = |J^-1 v|`` grow without bound for bounded leg motion: a
+known breach (issue 6 item 1, strict xfail
+``test_known_breach_at_twice_the_default_leg_speed``) is the layer, pushed into the
+stroke by a demand beyond it, sliding along the stroke boundary into the singular pose
+above. Inductively, ``S`` holds at every emitted sample, hence the stopping guarantee.
 
 Non-finite demands
 ------------------
@@ -123,7 +131,10 @@ braked state; with ``latch_faults=True`` the layer keeps braking (and then holds
 
 Not guaranteed
 --------------
-Singularity-freedom of the stroke box (see (iii)); that the emitted pose follows an
+Singularity-freedom of the stroke box (see (iii): not true for the default platform;
+the layer does not keep the pose away from singular poses, so a demand that pushes it
+along the stroke boundary into one breaks the guarantee, counted in
+``n_guarantee_breaches``); that the emitted pose follows an
 inconsistent demand exactly (it is tracked with the lag above); motion smoothness (jerk
 is not limited: the acceleration may jump by up to ``2 a_max`` between samples when the
 layer switches to braking); anything about the servo beyond the demand it is given.

@@ -182,14 +182,62 @@ def test_soak_repeated_braking_no_drift_no_memory_growth(algorithm) -> None:
     assert memory[1] - memory[0] < 64_000, memory
 
 
+def test_default_stroke_box_contains_a_singular_pose() -> None:
+    """The assumption (iii) of the layer's stopping argument (the forward kinematics is
+    regular inside the stroke box) is false for the default platform: ``det J`` has the
+    sign of the neutral pose at heave -0.120 m and the opposite sign at -0.130 m (surge
+    -0.2754 m, pitch 0.0905 rad), with every leg inside the stroke, by at least 0.8 mm, at
+    11 poses along that segment; by continuity ``J`` is singular at a pose inside the stroke
+    (``sigma_min = 1.2e-5`` at heave -0.1249 m). This is where the breach below happens."""
+    hx = default_hexapod()
+    lim = hx.limits
+    neutral_sign = np.sign(np.linalg.det(hx.jacobian(np.zeros(6))))
+    heave = np.linspace(-0.120, -0.130, 11)
+    poses = np.array([[-0.2754, 0.0, h, 0.0, 0.0905, 0.0] for h in heave])
+    legs = hx.leg_lengths(poses)
+    assert legs.min() > lim.min_length + 8e-4 and legs.max() < lim.max_length - 8e-4
+    dets = np.linalg.det(hx.jacobian(poses))
+    assert np.sign(dets[0]) == neutral_sign and np.sign(dets[-1]) == -neutral_sign
+
+
 @pytest.mark.xfail(strict=True, reason="known SafetyLayer breach, reported to the lead")
 def test_known_breach_at_twice_the_default_leg_speed() -> None:
-    """Found by this work (not fixed here): with ``max_velocity = 0.5`` m/s (twice the
+    """Known breach (issue 6 item 1, not fixed): with ``max_velocity = 0.5`` m/s (twice the
     default platform's 0.26 m/s) the classical washout at ``surge_gain = 0.5`` on the default
-    braking drives the layer into braking candidates that fail its exact verification
-    (466 ``n_guarantee_breaches`` in 2 s) and the emitted leg length exceeds the stroke by
-    1.1 mm (heave jumps 24 mm in one sample at t = 1.552 s). At 0.3 and 0.4 m/s: no breach.
-    The Hexapod FMU's fault mode catches the overrun (code 2, clamped)."""
+    braking gives 466 ``n_guarantee_breaches`` in 2 s, an emitted leg 1.1 mm beyond the
+    stroke and a 24 mm heave jump in one sample at t = 1.552 s. The Hexapod FMU's fault mode
+    catches the overrun (code 2, clamped).
+
+    Root cause (instrumented): the demand surges beyond the stroke (demanded surge -0.39 m,
+    heave 0); from t = 1.22 s the legs 1 and 4 ride their velocity and then stopping limits,
+    the common factor is ``s = 0`` (any share of the reference leaves a leg's interval) and
+    the layer emits only its brake-to-coast anchor. That leg-space motion is not a pure
+    surge: the pose drifts in heave and pitch (heave -0.11 m, pitch 0.08 rad by 1.53 s while
+    the demand has neither) along the stroke boundary into the singular pose of
+    ``test_default_stroke_box_contains_a_singular_pose`` (-0.2754 m, -0.1249 m, 0.0905
+    rad). ``cond J`` rises from 2.8 to 55 at the first breach (t = 1.535 s; 1374 at 1.551
+    s); there the legs are slow (|w| <= 0.10 m/s) but the pose rate is large (heave -1.29
+    m/s, pitch 1.64 rad/s, along the weak singular vector), ``c = J_dot q_dot`` is 14.6
+    m/s^2 on legs 0 and 5 (4.8 ``a_max``), and the leg brake needs a pose acceleration
+    ``J^-1 (lam_b - c)`` of -101 m/s^2 heave and 170 rad/s^2 pitch. The one-step model error
+    of (iv), ``dt |qd| |a| |dJ/dq|``, is then 0.3 m/s^2, beyond the ``margin/2 a_max`` =
+    0.15 m/s^2 slack: both brakes (``a_brake`` and ``a_max``) fail only the *analytic*
+    acceleration check on legs 0 and 5 (by 0.30 and 0.21 m/s^2; stroke, velocities,
+    finite-difference acceleration and stopping all pass). The failed ``a_brake`` brake is
+    emitted anyway; the state moves on to still worse conditioning, and at 1.552 s the
+    frozen-J brake (pose acceleration -2.2e4 m/s^2 heave, at ``cond J`` = 1374) jumps 24 mm
+    in heave and past the stroke. The finite-difference/analytic leg velocity difference is
+    7 mm/s there, not the cause. Grid on the full braking (6466 samples), breaches for
+    ``max_velocity`` x ``surge_gain``: 0.45 x 0.5: 4891; 0.5 x 0.5/0.7/1.0: 4931/4924/1; 0.6
+    x 0.5/0.7/1.0: ~4980 each; none at 0.26, 0.3, 0.4 (0.4 x 0.5 reaches ``cond J`` = 56)
+    or with ``surge_gain`` 0.3. Tried and not sufficient: per-leg clipping of the reference
+    and a pose-space least-squares projection instead of the scaling (both keep pushing
+    towards the unreachable demand along the stroke boundary: breaches at 0.26 m/s with
+    gain 1.0), and rejecting candidates whose first-order predicted stopping pose has
+    ``sigma_min(J)`` below 0.1 of neutral (too late: the stop pose of the leg brake is
+    itself near the singular one). A fix needs a singularity-avoidance constraint with its
+    own stopping condition (e.g. ``sigma_min(J)`` at the exact forward-kinematics stop pose
+    of the leg brake), not a smaller dt."""
     from cueing.hexapod import hexapod_from_parameters
 
     hx = hexapod_from_parameters({"max_velocity": 0.5})
