@@ -406,8 +406,9 @@ def test_libcosim_ssp_equals_our_runner_delayed_one_step_per_connection(
     runner) does not set during initialisation, so they hold their modelDescription start
     values, the neutral leg lengths of the *default* geometry (0.2469 m), while our master
     passes the Hexapod's neutral legs of the scenario's geometry (0.2525 m with
-    ``neutral_height = 0.32``): libcosim's platform starts 6.7 mm low and settles within
-    the servo's time constant. With the default geometry (tests/test_libcosim.py) the two
+    ``neutral_height = 0.32``): the Platform then starts at its own neutral pose (it started
+    6.7 mm low before that fix), but its first samples see other inputs. With the default
+    geometry (tests/test_libcosim.py) the two
     coincide. The Platform's libcosim run is checked exactly against our master at
     libcosim's semantics in the test above.
     """
@@ -428,7 +429,10 @@ def test_libcosim_ssp_equals_our_runner_delayed_one_step_per_connection(
     # the Platform's initial-state difference described above, measured
     start = lc["platform.pose.heave"][0]
     assert ref["platform.pose.heave"][0] == 0.0
-    assert start == pytest.approx(0.3133326524 - 0.32, abs=1e-4)  # default - scenario height
+    # starts at its own neutral pose although libcosim leaves its leg inputs at their start
+    # values through initialisation (fixed in platform_slave; it was 6.7 mm low: the default
+    # minus the scenario's neutral height)
+    assert start == pytest.approx(0.0, abs=1e-12)
 
 
 def test_the_bound_parameters_take_effect(libcosim_result, fmpy_result, fmus):
