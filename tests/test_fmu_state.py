@@ -180,10 +180,11 @@ def _car_inputs(manoeuvre: BrakingManoeuvre = SHORT) -> Callable[[int], dict[str
 
 
 def _pose_inputs(k: int) -> dict[str, float]:
-    """A surge sine of 0.55 m (beyond the stroke at its peaks), small other axes."""
+    """A surge sine of 0.2 m at 2 Hz (inside the stroke, far beyond the leg speed limit:
+    limit violations counted; beyond the stroke the fault mode clamps), small other axes."""
     t = k * DT
     w = 2 * math.pi * 2.0
-    amp = np.array([0.55, 0.05, 0.03, 0.02, 0.02, 0.03])
+    amp = np.array([0.2, 0.05, 0.03, 0.02, 0.02, 0.03])
     phase = np.arange(6) * 0.4
     pose = amp * np.sin(w * t + phase)
     rate = amp * w * np.cos(w * t + phase)
@@ -358,7 +359,7 @@ def test_roll_back_replays_and_serialised_state_restores_in_a_new_instance(
     a.fmu.freeFMUstate(state)
     b = slave(case.fmu, "b")  # default parameters, run with other inputs first
     b.init()
-    b.run(lambda k: {n: 0.5 for n in b.inputs if b.types[n] == "Real"} if b.inputs else {}, 0, 7)
+    b.run(lambda k: {n: 0.01 for n in b.inputs if b.types[n] == "Real"} if b.inputs else {}, 0, 7)
     b.fmu.setFMUstate(b.fmu.deSerializeFMUstate(bytes(blob)))
     third = b.run(case.inputs, case.k0, case.k1)
     np.testing.assert_array_equal(third, first)
@@ -570,14 +571,15 @@ def test_logged_categories_at_run_time_are_declared(slave, fmus) -> None:
 
 
 def test_exception_inside_a_slave_is_logged_with_its_traceback(slave) -> None:
-    """A non-finite pose demand makes the library's inverse kinematics raise ValueError in
-    doStep: the host gets the traceback and a failed status, and carries on (another
-    instance of the same FMU keeps running; a new one can be made)."""
-    ok = slave("Hexapod", "ok")
+    """A non-finite leg demand makes the Platform's forward kinematics raise ValueError in
+    doStep (the Platform stand-in has no fault mode; the Hexapod FMU's catches non-finite
+    poses, tests/test_fault_mode.py): the host gets the traceback and a failed status, and
+    carries on (another instance of the same FMU keeps running; a new one can be made)."""
+    ok = slave("Platform", "ok")
     ok.init()
-    bad = slave("Hexapod", "bad")
+    bad = slave("Platform", "bad")
     bad.init()
-    bad.set({"demand.pose.surge": float("nan")})
+    bad.set({"leg_length_demand[1]": float("nan")})
     with pytest.raises(FMICallException) as err:
         bad.fmu.doStep(0.0, DT)
     status = int(str(err.value).split("status ")[1][0])
@@ -585,18 +587,17 @@ def test_exception_inside_a_slave_is_logged_with_its_traceback(slave) -> None:
     text = "\n".join(m for s, _, m in bad.log if s >= 3)
     assert "exception in doStep at t=0.0 s" in text
     assert "Traceback (most recent call last)" in text
-    assert "ValueError" in text and "non-finite" in text and "hexapod.py" in text
+    assert "ValueError" in text and "non-finite" in text and "forward_kinematics" in text
     assert not ok.log  # nothing reached the other instance's logger
 
-    pose = np.array([0.05, 0.0, 0.02, 0.0, 0.01, 0.0])
-    names = ("surge", "sway", "heave", "roll", "pitch", "yaw")
-    new = slave("Hexapod", "new")
+    new = slave("Platform", "new")
     new.init()
+    legs = _HX.neutral_leg_lengths
     for s in (ok, new):
-        s.set({f"demand.pose.{d}": pose[i] for i, d in enumerate(names)})
+        s.set({f"leg_length_demand[{i + 1}]": float(v) for i, v in enumerate(legs)})
         s.fmu.doStep(DT, DT)
-        got = np.array(s.fmu.getReal([s.vr[f"leg_length_demand[{i}]"] for i in range(1, 7)]))
-        np.testing.assert_allclose(got, _HX.leg_lengths(pose), rtol=0, atol=1e-14)
+        got = np.array(s.fmu.getReal([s.vr[f"platform.pose.{d}"] for d in ("surge", "heave")]))
+        np.testing.assert_allclose(got, 0.0, atol=1e-12)
 
 
 def test_exception_during_initialisation_is_logged_with_its_traceback(slave) -> None:
