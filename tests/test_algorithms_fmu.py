@@ -69,6 +69,7 @@ def test_units_of_the_new_parameters() -> None:
         "input_rate_weight": "1", "reference_gain": "1", "leg_length_margin": "m",
         "velocity_limit_fraction": "1", "acceleration_limit_fraction": "1",
         "n_max_solver_iterations": "1", "solver_tolerance": "1", "max_solve_time": "s",
+        "solver": "",
     }  # fmt: skip
 
 
@@ -93,6 +94,7 @@ def test_units_of_the_new_parameters() -> None:
             "phase.velocity_fraction",
         ),
         ({"algorithm": "mpc", "mpc.n_control_miscue": 50}, "mpc.n_control_miscue"),
+        ({"algorithm": "mpc", "mpc.solver": "cplex"}, "mpc.solver"),
     ],
 )
 def test_bad_parameters_are_named(fmus, parameters, named) -> None:
@@ -108,3 +110,38 @@ def test_corrupt_trajectory_file_is_named(fmus, tmp_path: Path) -> None:
     with pytest.raises(CosimError) as err:
         CoSimulation(fmus, parameters={"Cueing": params}, stop_time=0.01).run()
     assert "parameter noc.trajectory_file" in str(err.value) and "bad.npz" in str(err.value)
+
+
+@pytest.mark.parametrize("solver", ["daqp", "osqp"])
+def test_mpc_solver_is_an_fmu_parameter(fmus, solver) -> None:
+    """``mpc.solver`` selects the QP solver inside the Cueing FMU: its demand equals the
+    library MPC with that solver (safety layer included) over the braking onset."""
+    from test_fmus import Instance
+
+    from cueing.vehicle import braking_manoeuvre
+
+    n = 1400
+    motion = braking_manoeuvre(dt=0.001)
+    f = motion.specific_force[: n + 1]
+    hx = default_hexapod()
+    pose0 = prepositioned_pose(hx)
+    inst = Instance(fmus["Cueing"], f"mpc-{solver}")
+    try:
+        inst.set_named(
+            {"algorithm": "mpc", "mpc.solver": solver, "initial_pose.surge": float(pose0[0])}
+        )
+        inst.set_named({f"car.specific_force.{a}": f[0, i] for i, a in enumerate("xyz")})
+        inst.init()
+        got = [inst.get("demand.acceleration.surge")[0]]
+        for k in range(1, n + 1):
+            inst.set_named({f"car.specific_force.{a}": f[k, i] for i, a in enumerate("xyz")})
+            inst.fmu.doStep((k - 1) * 0.001, 0.001)
+            got.append(inst.get("demand.acceleration.surge")[0])
+    finally:
+        inst.free()
+    alg = MPCCueing(0.001, params=MPCParameters(solver=solver), initial_pose=pose0)
+    assert alg.solver == solver
+    layer = SafetyLayer(hx, 0.001, initial_pose=alg.initial_pose)
+    want = [layer.step(alg.step(f[k], np.zeros(3))).acceleration[0] for k in range(n + 1)]
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+    assert min(want) < -1.0  # the onset is in the window

@@ -107,6 +107,7 @@ _UNIT_BY_SUFFIX: tuple[tuple[str, str], ...] = (
     ("_margin", "m"),
     ("_tolerance", "1"),
     ("_file", ""),
+    ("_solver", ""),
     ("_gain", "1"),
     ("_zeta", "1"),
     ("_order", "1"),

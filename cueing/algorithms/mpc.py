@@ -84,7 +84,7 @@ Solver
     Condensed (input-only) QP with ``Hu`` variables and ``Hu + 2 Hp`` constraint rows (the
     ``Hu`` input rows are simple bounds), the Hessian and constraint matrix fixed per horizon
     pair, only ``q``, ``l``, ``u`` changing from solve to solve. Two solvers (the
-    ``solver`` argument of :class:`MPCCueing`, not a tuning parameter):
+    ``solver`` field of :class:`MPCParameters`, the cueing FMU's ``mpc.solver``):
 
     ``"daqp"`` (default)
         DAQP (dual active-set, for small dense MPC QPs). The workspace is set up once per
@@ -168,7 +168,7 @@ FloatArray = NDArray[np.float64]
 #: result [-] (times ``1 + |bound|``).
 INACCURATE_ACCEPT_TOL = 1e-3
 
-#: QP solvers :class:`MPCCueing` accepts (its ``solver`` argument); the first is the default.
+#: QP solvers :class:`MPCParameters` accepts (its ``solver`` field); the first is the default.
 SOLVERS: tuple[str, ...] = ("daqp", "osqp")
 
 #: DAQP exit flag -> status string (:attr:`MPCCueing.last_status`); only 1 is accepted.
@@ -269,6 +269,10 @@ class MPCParameters:
         the fallback is applied for that sample. Off by default because it makes results
         depend on the machine's load; for a real-time deployment set it below
         ``sample_time`` (e.g. 5 ms: DAQP needs well under 1 ms on the default problem).
+    solver : str
+        QP solver, ``"daqp"`` (default: dual active set, exact, per-step p99 0.16 ms on the
+        default problem) or ``"osqp"`` (ADMM, ``solver_tolerance``, p99 0.76 ms); see the
+        module notes, "Solver".
     """
 
     sample_time: float = 0.04
@@ -288,11 +292,16 @@ class MPCParameters:
     n_max_solver_iterations: int = 4000
     solver_tolerance: float = 1e-4
     max_solve_time: float = 0.0
+    solver: str = "daqp"
 
     def __post_init__(self) -> None:
+        if self.solver not in SOLVERS:
+            raise ValueError(f"solver: got {self.solver!r}, expected one of {list(SOLVERS)}")
         for f in fields(self):
             name = f.name
             value = getattr(self, name)
+            if name == "solver":
+                continue
             if name.startswith("n_"):
                 if isinstance(value, bool) or not isinstance(value, numbers.Integral):
                     raise ValueError(f"{name}: got {value!r}, expected an integer >= 1")
@@ -480,10 +489,9 @@ class MPCCueing(CueingAlgorithm):
         workspace for braking, as the paper's NOC and LQG results do.
     hexapod : Hexapod, optional
         Platform whose actuator limits constrain the plan; the default hexapod if omitted.
-    solver : {"daqp", "osqp"}
-        QP solver (module notes, "Solver"); ``"daqp"`` by default. A constructor argument,
-        not a field of :class:`MPCParameters`, so not (yet) a parameter of the cueing FMU,
-        which uses the default.
+    solver : {"daqp", "osqp"}, optional
+        QP solver (module notes, "Solver"); overrides ``params.solver`` (the cueing FMU's
+        ``mpc.solver``) when given.
 
     Attributes
     ----------
@@ -527,16 +535,18 @@ class MPCCueing(CueingAlgorithm):
         params: MPCParameters | None = None,
         initial_pose: ArrayLike | None = None,
         hexapod: Hexapod | None = None,
-        solver: str = SOLVERS[0],
+        solver: str | None = None,
     ) -> None:
         super().__init__(dt)
-        if solver not in SOLVERS:
-            raise ValueError(f"solver: got {solver!r}, expected one of {list(SOLVERS)}")
-        self.solver = solver
         if params is None:
             params = MPCParameters()
         if not isinstance(params, MPCParameters):
             raise ValueError(f"params: got {type(params).__name__}, expected MPCParameters")
+        if solver is None:
+            solver = params.solver
+        if solver not in SOLVERS:
+            raise ValueError(f"solver: got {solver!r}, expected one of {list(SOLVERS)}")
+        self.solver = solver
         self.params = params
         n_sub = round(params.sample_time / self.dt)
         if n_sub < 1 or abs(n_sub * self.dt - params.sample_time) > 1e-9 * params.sample_time:
