@@ -31,15 +31,7 @@ import numpy as np
 import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (
-    FMU2Slave,
-    calloc,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-    free,
-)
+from test_fmus import Instance
 
 from cueing.hexapod import default_hexapod
 from cueing.noc import NOCParameters, solve_noc
@@ -55,57 +47,30 @@ SHORT = BrakingManoeuvre(
 _UNZIPPED: dict[Path, str] = {}
 
 
-class Slave:
-    """One FMU instance driven through the FMI 2 co-simulation calls, log captured."""
+class Slave(Instance):
+    """:class:`test_fmus.Instance` with one extraction per FMU, ``set`` taking a dict of
+    names, all outputs recorded per step."""
 
     def __init__(self, path: Path, name: str) -> None:
-        self.md = read_model_description(str(path))
         if path not in _UNZIPPED:  # one extraction per FMU: instances share the binary
             _UNZIPPED[path] = extract(str(path))
-        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        self.types = {v.name: v.type for v in self.md.modelVariables}
-        self.inputs = [v.name for v in self.md.modelVariables if v.causality == "input"]
-        outputs = [v for v in self.md.modelVariables if v.causality == "output"]
+        super().__init__(path, name, unzip=_UNZIPPED[path])
+        variables = self.md.modelVariables
+        self.inputs = [v.name for v in variables if v.causality == "input"]
+        outputs = [v for v in variables if v.causality == "output"]
         self.out_real = [v.valueReference for v in outputs if v.type == "Real"]
         self.out_int = [v.valueReference for v in outputs if v.type == "Integer"]
         self.out_bool = [v.valueReference for v in outputs if v.type == "Boolean"]
         self.output_names = [v.name for v in outputs if v.type == "Real"] + [
             v.name for t in ("Integer", "Boolean") for v in outputs if v.type == t
         ]
-        self.log: list[tuple[int, str, str]] = []  # (status, category, message)
 
-        def logger(env: Any, inst: bytes, status: int, cat: bytes, msg: bytes) -> None:
-            self.log.append((int(status), (cat or b"").decode(), msg.decode(errors="replace")))
+    def set(self, values: dict[str, Any]) -> None:  # type: ignore[override]  # dict, not **kw
+        self.set_named({n: (str(v) if self.types[n] == "String" else v) for n, v in values.items()})
 
-        self.callbacks = fmi2CallbackFunctions()
-        self.callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        self.fmu = FMU2Slave(
-            guid=self.md.guid,
-            unzipDirectory=_UNZIPPED[path],
-            modelIdentifier=self.md.coSimulation.modelIdentifier,
-            instanceName=name,
-        )
-        self.fmu.instantiate(callbacks=self.callbacks, loggingOn=True)
-        self.fmu.setupExperiment(startTime=0.0)
-
-    def set(self, values: dict[str, Any]) -> None:
-        for name, value in values.items():
-            vr, kind = [self.vr[name]], self.types[name]
-            if kind == "Real":
-                self.fmu.setReal(vr, [float(value)])
-            elif kind == "Integer":
-                self.fmu.setInteger(vr, [int(value)])
-            elif kind == "Boolean":
-                self.fmu.setBoolean(vr, [bool(value)])
-            else:
-                self.fmu.setString(vr, [str(value)])
-
-    def init(self, params: dict[str, Any] | None = None) -> None:
+    def init(self, params: dict[str, Any] | None = None) -> None:  # type: ignore[override]
         self.set(params or {})
-        self.fmu.enterInitializationMode()
-        self.fmu.exitInitializationMode()
+        super().init()
 
     def outputs(self) -> np.ndarray:
         """All outputs (Real, then Integer, then Boolean) as one float64 vector."""
@@ -126,10 +91,6 @@ class Slave:
             self.fmu.doStep(k * DT, DT)
             rows.append(self.outputs())
         return np.array(rows)
-
-    def free(self) -> None:
-        # fmi2FreeInstance only: never unload a pythonfmu binary (see tests/test_fmus.py)
-        self.fmu.fmi2FreeInstance(self.fmu.component)
 
 
 @pytest.fixture

@@ -29,19 +29,26 @@ NAMES = ("Vehicle", "Cueing", "Hexapod", "Platform")
 
 
 class Instance:
-    """One FMU instance driven through the FMI 2 co-simulation calls, logging captured."""
+    """One FMU instance driven through the FMI 2 co-simulation calls, logging captured.
 
-    def __init__(self, path: Path, name: str = "inst") -> None:
+    ``unzip``: an extraction of the FMU to share (instances of one FMU share its binary);
+    by default the FMU is extracted for this instance.
+    """
+
+    def __init__(self, path: Path, name: str = "inst", unzip: str | None = None) -> None:
         from fmpy.fmi2 import calloc, free
 
         self.md = read_model_description(str(path))
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.types = {v.name: v.type for v in self.md.modelVariables}
-        self.unzip = extract(str(path))
-        self.messages: list[tuple[int, str]] = []
+        self.unzip = unzip or extract(str(path))
+        self.messages: list[tuple[int, str]] = []  # (status, message)
+        self.log: list[tuple[int, str, str]] = []  # (status, category, message)
 
         def logger(env: Any, inst: bytes, status: int, cat: bytes, msg: bytes) -> None:
-            self.messages.append((int(status), msg.decode(errors="replace")))
+            text = msg.decode(errors="replace")
+            self.messages.append((int(status), text))
+            self.log.append((int(status), (cat or b"").decode(), text))
 
         self.callbacks = fmi2CallbackFunctions()
         self.callbacks.logger = fmi2CallbackLoggerTYPE(logger)
@@ -57,8 +64,10 @@ class Instance:
         self.fmu.setupExperiment(startTime=0.0)
 
     def set(self, **values: Any) -> None:
-        for key, value in values.items():
-            name = key.replace("__", ".")
+        self.set_named({key.replace("__", "."): value for key, value in values.items()})
+
+    def set_named(self, values: dict[str, Any]) -> None:
+        for name, value in values.items():
             vr = [self.vr[name]]
             kind = self.types[name]
             if kind == "Real":
@@ -69,9 +78,6 @@ class Instance:
                 self.fmu.setBoolean(vr, [bool(value)])
             else:
                 self.fmu.setString(vr, [value])
-
-    def set_named(self, values: dict[str, Any]) -> None:
-        self.set(**{k.replace(".", "__"): v for k, v in values.items()})
 
     def init(self) -> None:
         self.fmu.enterInitializationMode()
