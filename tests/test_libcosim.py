@@ -144,11 +144,20 @@ def run_libcosim(
         for pname, value in values.items():
             _set_initial(execution, index[name], by_name[pname], value)
 
+    return observe_outputs(execution, index, mds, n_steps)
+
+
+def observe_outputs(
+    execution: CosimExecution, index: Mapping[str, int], mds: Mapping[str, Any], n_steps: int
+) -> dict[str, np.ndarray]:
+    """Observe every Real/Integer output of the FMUs ``index`` names (instance -> slave
+    index, ``mds`` their model descriptions), run ``n_steps`` steps and return ``time`` and
+    each output at steps 0..n."""
     observer = CosimObserver.create_time_series()
     assert execution.add_observer(observer)
     observed = [
         (name, v)
-        for name in ORDER
+        for name in index
         for v in mds[name].modelVariables
         if v.causality == "output" and v.type in ("Real", "Integer")
     ]

@@ -139,12 +139,10 @@ def run_libcosim_ssp(ssp: Path, log: Path) -> dict[str, np.ndarray]:
     """Load the .ssp in libcosim with its DefaultExperiment step; all Real/Integer outputs."""
     pytest.importorskip("libcosimpy", reason="libcosimpy is a test extra")
     from fmpy import read_model_description
-    from libcosimpy.CosimEnums import CosimVariableType
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-    from libcosimpy.CosimObserver import CosimObserver
+    from test_libcosim import observe_outputs
 
-    types = {"Real": CosimVariableType.REAL, "Integer": CosimVariableType.INTEGER}
     with zipfile.ZipFile(ssp) as zf:
         mds = {n: read_model_description(io.BytesIO(zf.read(f"resources/{n}.fmu"))) for n in ORDER}
     log_output_level(CosimLogLevel.WARNING)
@@ -152,33 +150,10 @@ def run_libcosim_ssp(ssp: Path, log: Path) -> dict[str, np.ndarray]:
         execution = CosimExecution.from_ssp_file(str(ssp))  # step from the OSP annotation
         assert execution.num_slaves() == len(ORDER)
         index = {n: execution.slave_index_from_instance_name(n) for n in ORDER}
-        observer = CosimObserver.create_time_series()
-        assert execution.add_observer(observer)
-        observed = [
-            (n, v)
-            for n in ORDER
-            for v in mds[n].modelVariables
-            if v.causality == "output" and v.type in types
-        ]
-        for n, v in observed:
-            assert observer.start_time_series(index[n], v.valueReference, types[v.type])
-        assert execution.step(N_STEPS), "libcosim execution failed"
-        assert execution.status().current_time == N_STEPS * 1_000_000
-        result: dict[str, np.ndarray] = {}
-        for n, v in observed:
-            read = (
-                observer.time_series_real_samples
-                if v.type == "Real"
-                else observer.time_series_integer_samples
-            )
-            # libcosimpy 0.0.6 trims a read that includes step 0 (see test_libcosim.py)
-            _, s0, x0 = read(index[n], v.valueReference, from_step=0, sample_count=2)
-            _, s, x = read(index[n], v.valueReference, from_step=1, sample_count=N_STEPS)
-            assert list(s0) == [0] and list(s) == list(range(1, N_STEPS + 1)), v.name
-            result[v.name] = np.array(x0 + x, dtype=float)
+        result = observe_outputs(execution, index, mds, N_STEPS)
         # Free the execution (it unloads the FMU binaries) while this interpreter is
         # fully alive: left to interpreter shutdown, the unload corrupts the heap.
-        del execution, observer
+        del execution
     return result
 
 
