@@ -38,3 +38,24 @@ def fmu_dir(tmp_path_factory: pytest.TempPathFactory, build_module) -> Path:
 @pytest.fixture(scope="session")
 def fmus(fmu_dir: Path) -> dict[str, Path]:
     return {name: fmu_dir / f"{name}.fmu" for name in ("Vehicle", "Cueing", "Hexapod", "Platform")}
+
+
+@pytest.fixture
+def instance(fmus: dict[str, Path]):
+    """``instance(model, instance_name="inst")``: a :class:`test_fmus.Instance` of one of
+    the session's FMUs, freed (fmi2FreeInstance) at the end of the test."""
+    from test_fmus import Instance
+
+    created: list[Instance] = []
+
+    def make(name: str, instance_name: str = "inst") -> Instance:
+        inst = Instance(fmus[name], instance_name)
+        created.append(inst)
+        return inst
+
+    yield make
+    for inst in created:
+        try:
+            inst.free()
+        except Exception:
+            continue

@@ -10,8 +10,6 @@ limits with the public Hexapod methods (tolerances of tests/test_safety.py).
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
@@ -49,20 +47,6 @@ BAD_INPUTS = [
     ([0.0, 0.0, G], [0.0, 0.0, 12.0], FaultCode.ANGULAR_VELOCITY_RANGE, "|angular_velocity|"),
 ]
 BAD_IDS = ["nan_force", "inf_rate", "25g", "12rad_s"]
-
-
-@pytest.fixture
-def make(fmus: dict[str, Path]):
-    created: list[Instance] = []
-
-    def _make(model: str, name: str = "inst") -> Instance:
-        inst = Instance(fmus[model], name)
-        created.append(inst)
-        return inst
-
-    yield _make
-    for inst in created:
-        inst.free()
 
 
 def _set_input(inst: Instance, f, w) -> None:
@@ -139,11 +123,11 @@ def test_library_nonfinite_algorithm_demand_enters_fault_mode() -> None:
 
 # ------------------------------------------------------------------ Cueing FMU
 @pytest.mark.parametrize(("f", "w", "code", "words"), BAD_INPUTS, ids=BAD_IDS)
-def test_cueing_fmu_fault_mode(make, f, w, code, words) -> None:
+def test_cueing_fmu_fault_mode(instance, f, w, code, words) -> None:
     """fmi2Discard once, one message, fault outputs, and the library's return to neutral."""
     motion = braking_manoeuvre(dt=DT)
     k0, n_after = 2300, 300
-    inst = make("Cueing")
+    inst = instance("Cueing")
     _set_input(inst, motion.specific_force[0], motion.angular_velocity[0])
     inst.init()
     lib = _library()
@@ -175,8 +159,8 @@ def test_cueing_fmu_fault_mode(make, f, w, code, words) -> None:
     assert limit_violations(want, lib.layer) == 0
 
 
-def test_cueing_fmu_fault_at_initialisation_discards_the_first_step(make) -> None:
-    inst = make("Cueing")
+def test_cueing_fmu_fault_at_initialisation_discards_the_first_step(instance) -> None:
+    inst = instance("Cueing")
     _set_input(inst, [0.0, 0.0, np.nan], [0.0, 0.0, 0.0])
     inst.init()  # fmi2OK: initialisation itself succeeded, in fault mode
     assert _fault(inst) == (True, 1)
@@ -189,9 +173,9 @@ def test_cueing_fmu_fault_at_initialisation_discards_the_first_step(make) -> Non
     np.testing.assert_allclose(inst.get(*POSE), 0.0, atol=1e-12)
 
 
-def test_cueing_fmu_reset_leaves_the_fault_mode(make) -> None:
+def test_cueing_fmu_reset_leaves_the_fault_mode(instance) -> None:
     """fmi2Reset re-creates the slave (pythonfmu): the fault is cleared."""
-    inst = make("Cueing")
+    inst = instance("Cueing")
     inst.init()
     _set_input(inst, [np.inf, 0.0, G], [0.0, 0.0, 0.0])
     with pytest.raises(FMICallException):
@@ -205,8 +189,8 @@ def test_cueing_fmu_reset_leaves_the_fault_mode(make) -> None:
     assert _fault(inst) == (False, 0)
 
 
-def test_cueing_fmu_ten_g_spike_is_cued_not_a_fault(make) -> None:
-    inst = make("Cueing")
+def test_cueing_fmu_ten_g_spike_is_cued_not_a_fault(instance) -> None:
+    inst = instance("Cueing")
     inst.init()
     for k in range(50):
         f = [10 * G, 0.0, G] if 10 <= k < 30 else [0.0, 0.0, G]
@@ -224,9 +208,9 @@ def _hexapod_outputs(inst: Instance) -> tuple[np.ndarray, np.ndarray, np.ndarray
     )  # type: ignore[return-value]
 
 
-def test_hexapod_fmu_nonfinite_demand_holds_the_legs(make) -> None:
+def test_hexapod_fmu_nonfinite_demand_holds_the_legs(instance) -> None:
     hx = default_hexapod()
-    inst = make("Hexapod")
+    inst = instance("Hexapod")
     pose = np.array([0.05, 0.0, 0.02, 0.0, 0.03, 0.0])
     inst.set_named(dict(zip(POSE, pose, strict=True)))
     inst.set_named(dict(zip(RATE, [0.1] * 6, strict=True)))
@@ -254,10 +238,10 @@ def test_hexapod_fmu_nonfinite_demand_holds_the_legs(make) -> None:
     assert inst.fmu.getInteger([inst.vr["leg_demand_fault_code"]])[0] == 0
 
 
-def test_hexapod_fmu_unreachable_pose_is_clamped_to_the_stroke(make) -> None:
+def test_hexapod_fmu_unreachable_pose_is_clamped_to_the_stroke(instance) -> None:
     hx = default_hexapod()
     lim = hx.limits
-    inst = make("Hexapod")
+    inst = instance("Hexapod")
     inst.init()
     pose = np.array([0.35, 0.0, 0.0, 0.0, 0.0, 0.0])  # beyond the front: 4 legs outside
     inst.set_named(dict(zip(POSE, pose, strict=True)))

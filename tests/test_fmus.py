@@ -93,23 +93,6 @@ class Instance:
         self.fmu.fmi2FreeInstance(self.fmu.component)
 
 
-@pytest.fixture
-def instance(fmus: dict[str, Path]):
-    created: list[Instance] = []
-
-    def make(name: str, instance_name: str = "inst") -> Instance:
-        inst = Instance(fmus[name], instance_name)
-        created.append(inst)
-        return inst
-
-    yield make
-    for inst in created:
-        try:
-            inst.free()
-        except Exception:
-            continue
-
-
 # ---------------------------------------------------------------------------- contract
 @pytest.mark.parametrize("name", NAMES)
 def test_validate_fmu_is_empty(fmus: dict[str, Path], name: str) -> None:

@@ -6,7 +6,6 @@ of the FMU state; the ``safety`` section of metrics.json."""
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -24,20 +23,6 @@ DT = 1e-3
 DOFS = ("surge", "sway", "heave", "roll", "pitch", "yaw")
 DEMANDS = [f"demand.{k}.{d}" for k in ("pose", "velocity", "acceleration") for d in DOFS]
 AGGRESSIVE = {"surge_gain": 1.0}  # classical washout with the car's full surge force
-
-
-@pytest.fixture
-def cueing_fmu(fmus: dict[str, Path]):
-    created: list[Instance] = []
-
-    def make(name: str = "inst") -> Instance:
-        inst = Instance(fmus["Cueing"], name)
-        created.append(inst)
-        return inst
-
-    yield make
-    for inst in created:
-        inst.free()
 
 
 def _safety(inst: Instance) -> tuple[bool, bool, int, int, float]:
@@ -62,12 +47,12 @@ def _leg_violations(legs, rates, accs, t):
 
 
 @pytest.mark.parametrize("tuning", [{}, AGGRESSIVE], ids=["default", "aggressive"])
-def test_cueing_fmu_is_the_library_composition(cueing_fmu, tuning) -> None:
+def test_cueing_fmu_is_the_library_composition(instance, tuning) -> None:
     """Demand and safety outputs equal the library's algorithm -> layer, over braking."""
     n = 1600
     motion = braking_manoeuvre(dt=DT)
     f, w = motion.specific_force[: n + 1], motion.angular_velocity[: n + 1]
-    inst = cueing_fmu()
+    inst = instance("Cueing")
     inst.set_named({f"classical.{k}": v for k, v in tuning.items()})
     inst.set_named({f"car.specific_force.{a}": f[0, i] for i, a in enumerate("xyz")})
     inst.set_named({f"car.angular_velocity.{a}": w[0, i] for i, a in enumerate("xyz")})
@@ -140,8 +125,8 @@ def test_aggressive_tuning_reaches_the_hexapod_inside_the_leg_limits(fmus) -> No
     assert np.all(np.diff(r["safety.max_leg_correction"]) >= 0.0)
 
 
-def test_roll_back_with_the_layer_active_replays_bit_identically(cueing_fmu) -> None:
-    inst = cueing_fmu()
+def test_roll_back_with_the_layer_active_replays_bit_identically(instance) -> None:
+    inst = instance("Cueing")
     inst.set_named({"classical.surge_gain": 1.0, "car.specific_force.x": -45.0})
     inst.init()
     for k in range(100):
