@@ -130,12 +130,20 @@ COMPARISON_SETTINGS: dict[str, dict[str, Any]] = {
 }
 #: Extra Cueing FMU parameters of the switched strategy (section 5), per causal method:
 #: phase switching at the velocity limit (cueing.phases), and the method's miscue setting
-#: (MPC: longer horizons for the miscue phase, 1.0 s instead of 0.4 s). The switched NOC
+#: (MPC: longer horizons for the miscue phase, 1.0 s instead of 0.4 s, and the
+#: acceleration cost of the switched NOC's second phase: with the paper's unchanged cost
+#: the 1.0 s horizon stops the platform mid-stroke, see cueing.algorithms.mpc, "Miscue
+#: phase"). The switched NOC
 #: is a different solve (cost eq. 17-18, :data:`NOC_SWITCH_DELAY`).
 SWITCHED_SETTINGS: dict[str, dict[str, Any]] = {
     # the default LQG peaks at 0.88 of the leg speed: "reached" is 0.85 of it for the LQG
     "lqg": {"lqg.strategy": "switched", "phase.rule": "velocity", "phase.velocity_fraction": 0.85},
-    "mpc": {"phase.rule": "velocity", "mpc.n_prediction_miscue": 25, "mpc.n_control_miscue": 25},
+    "mpc": {
+        "phase.rule": "velocity",
+        "mpc.n_prediction_miscue": 25,
+        "mpc.n_control_miscue": 25,
+        "mpc.miscue_cost": "acceleration",
+    },
     "noc": {},
 }
 #: Start/end of the comparison's NOC as a fraction of the single-axis excursions [-].

@@ -69,7 +69,7 @@ def test_units_of_the_new_parameters() -> None:
         "input_rate_weight": "1", "reference_gain": "1", "leg_length_margin": "m",
         "velocity_limit_fraction": "1", "acceleration_limit_fraction": "1",
         "n_max_solver_iterations": "1", "solver_tolerance": "1", "max_solve_time": "s",
-        "solver": "",
+        "solver": "", "miscue_cost": "",
     }  # fmt: skip
 
 

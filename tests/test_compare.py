@@ -186,9 +186,11 @@ def test_switched_strategy_lowers_the_miscue_and_keeps_the_onset(
     comparison, algorithm, factor
 ) -> None:
     """Section 5 on the default braking, each method against its own baseline: smaller
-    peak miscue (measured library runs: LQG 0.53 -> 0.47, MPC 1.99 -> 1.44, NOC 3.03 ->
-    0.48 m/s^2), onset RMS error over the first 0.5 s of braking within 10 % (MPC 10.89 ->
-    10.89, NOC 11.17 -> 10.89 m/s^2), no limit violation."""
+    peak miscue (measured: LQG 0.53 -> 0.47, MPC 1.99 -> 1.23, NOC 3.03 -> 0.48 m/s^2; the
+    switched MPC's peak is its washout back to the front at 5.9 s, its slowing during the
+    braking peaks at 0.23 m/s^2), onset RMS error over the first 0.5 s of braking within
+    10 % (LQG 10.91 -> 10.91, MPC 10.89 -> 10.91, NOC 11.17 -> 10.89 m/s^2), no limit
+    violation."""
     cmp, _ = comparison
     base, sw = cmp.row(algorithm), cmp.row(algorithm, "switched")
     assert sw["peak_miscue"] < factor * base["peak_miscue"]
@@ -200,14 +202,14 @@ def test_switched_strategy_lowers_the_miscue_and_keeps_the_onset(
 
 def test_switched_workspace_use(comparison) -> None:
     """Largest surge excursion over the stroke left from the start. The switched LQG goes
-    further back than its baseline (0.87 against 0.81 of the rearward stroke; 0.209 and 0.195 m from
-    neutral); the NOC uses all of it in both (front to rear limit: it cannot use more).
-    The issue asks for more workspace from every method, and the MPC with the constant
-    reference of eq. (5) does not deliver it (0.96 -> 0.70 of the rearward stroke): its
-    longer miscue horizon slows the platform early, the effect the paper notes ("if the
+    further back than its baseline (0.87 against 0.81 of the rearward stroke; 0.209 and
+    0.195 m from neutral); the NOC uses all of it in both (front to rear limit: it cannot
+    use more); the switched MPC 0.99 against 0.96 (the baseline reaches its 0.96 only
+    after the braking, 0.86 during it; the switched MPC 0.96 during it). The switched MPC
+    needs the acceleration cost in its miscue phase for this: with the paper's unchanged
+    cost its 1.0 s miscue horizon stops the platform mid-stroke (0.70, measured; "if the
     prediction horizon is too long during the miscue phase then the platform will not
-    fully utilise the workspace"); shorter miscue horizons use more stroke but give a
-    larger miscue (library runs, 20 samples: 0.80 and 2.8 m/s^2)."""
+    fully utilise the workspace"; tests/test_phases.py)."""
     cmp, _ = comparison
     used = {
         (a, st): cmp.row(a, st)["excursion_used"]
@@ -216,7 +218,7 @@ def test_switched_workspace_use(comparison) -> None:
     }
     assert used["lqg", "switched"] > used["lqg", "baseline"]
     assert used["noc", "switched"] >= used["noc", "baseline"] - 1e-3 > 0.99
-    assert 0.5 < used["mpc", "switched"] < used["mpc", "baseline"]
+    assert used["mpc", "switched"] > used["mpc", "baseline"] > 0.9
 
 
 def test_switched_noc_false_cue_against_the_kinematic_bound(comparison) -> None:

@@ -421,6 +421,8 @@ def test_deepcopy_is_a_snapshot(manoeuvre, hexapod, solver):
         ("velocity_limit_fraction", 1.5),
         ("n_prediction", 0),
         ("sample_time", -0.04),
+        ("miscue_cost", "jerk"),
+        ("n_control_miscue", 41),
     ],
 )
 def test_bad_parameters_raise_naming_the_field(field, value):

@@ -158,3 +158,84 @@ def test_cueing_fmu_phase_output_is_the_library_composition(fmus: dict[str, Path
     np.testing.assert_allclose(np.array(got), np.hstack([q, qd, qdd]), rtol=0, atol=1e-12)
     np.testing.assert_array_equal(np.array(phase), want_phase)
     assert n_switch == len(sw.switches) == 1 and np.any(want_phase == Phase.MISCUE)
+
+
+def test_acceleration_miscue_cost_is_the_switched_noc_second_phase(hexapod) -> None:
+    """``miscue_cost = "acceleration"``: in the miscue phase the QP is eq. (17) after the
+    switch, sum u_j^2 + (u_j - u_{j-1})^2 (built here independently: Hessian I + D'D, linear
+    term -u_{-1} on the first input, no reference or state term), with the same constraint
+    rows; the onset phase keeps the perception cost."""
+    p = MPCParameters(
+        n_prediction=10, n_control=10, n_prediction_miscue=25, n_control_miscue=20,
+        miscue_cost="acceleration",
+    )  # fmt: skip
+    alg = MPCCueing(DT, p, initial_pose=prepositioned_pose(hexapod), hexapod=hexapod)
+    f = np.array([-30.0, 0.0, G])
+    for _ in range(200):  # brake for 0.2 s: non-zero state, reference and last input
+        alg.step(f, np.zeros(3))
+    onset = alg.solve_qp()
+    alg.set_phase(Phase.MISCUE)
+    alg.step(f, np.zeros(3))
+    res = alg.solve_qp()
+    hu = 20
+    d = np.eye(hu) - np.eye(hu, k=-1)
+    np.testing.assert_allclose(res["P"], np.eye(hu) + d.T @ d, rtol=0, atol=1e-12)
+    q = np.zeros(hu)
+    q[0] = -alg._a
+    np.testing.assert_allclose(res["q"], q, rtol=0, atol=1e-12)
+    assert alg._a != 0.0 and res["accepted"]
+    assert res["A"].shape == (hu + 2 * 25, hu)  # the constraint rows of the 25/20 problem
+    # before and after, the onset phase's QP is the perception cost: another Hessian, and
+    # a state/reference term on every input (not only the first)
+    d10 = np.eye(10) - np.eye(10, k=-1)
+    alg.set_phase(Phase.ONSET)
+    alg.step(f, np.zeros(3))
+    back = alg.solve_qp()
+    for r in (onset, back):
+        assert r["P"].shape == (10, 10) and np.abs(r["P"] - np.eye(10) - d10.T @ d10).max() > 0.1
+        assert np.abs(r["q"][1:]).min() > 1e-3
+
+
+def test_acceleration_miscue_cost_slows_the_platform_over_the_stroke(hexapod, braking) -> None:
+    """Default braking from the front, onset 0.4 s horizons, switched at the velocity limit
+    to 1.0 s horizons. The paper's miscue (cost unchanged, horizons only) stops the platform
+    early: 0.54 of the rear stroke used during the braking, peak slowing demand 1.17 m/s^2
+    (measured). With the acceleration cost it uses 0.96 of it and the peak is 0.23 m/s^2;
+    it cannot be below the kinematic bound v^2/(2d) at the switch (0.097 m/s^2: the
+    smallest constant deceleration that stops in the stroke left), and it is within 3x of
+    it. The onset (first 0.5 s of braking) changes by < 3 % in RMS perceived error."""
+    rear = hexapod.single_axis_envelope()[0, 0]
+    pose0 = prepositioned_pose(hexapod)
+    t, f, w = braking.time, braking.specific_force, braking.angular_velocity
+    braking_end = int(np.flatnonzero(np.abs(f[:, 0]) > 1.0)[-1])
+    onset = int(np.flatnonzero(np.abs(f[:, 0]) > 0.1)[0])
+    out = {}
+    for cost in ("perception", "acceleration"):
+        p = MPCParameters(
+            n_prediction=10, n_control=10, n_prediction_miscue=25, n_control_miscue=25,
+            miscue_cost=cost,
+        )  # fmt: skip
+        alg = MPCCueing(DT, p, initial_pose=pose0, hexapod=hexapod)
+        sw = PhaseSwitcher(PhaseSchedule(rule="velocity"), hexapod)
+        pose, vel, acc, phase = run_phased(alg, sw, t, f, w)
+        x, v, a = pose[:braking_end, 0], vel[:braking_end, 0], acc[:braking_end, 0]
+        k = int(np.argmax(phase == Phase.MISCUE))
+        e = alg.perceived_error(f, acc)[onset : onset + 500]
+        out[cost] = {
+            "used": (x[0] - x.min()) / (x[0] - rear),
+            "peak": float(np.max(np.abs(a[a * v < 0.0]))),
+            "bound": vel[k, 0] ** 2 / (2.0 * (pose[k, 0] - rear)),
+            "onset_rms": float(np.sqrt(np.mean(e**2))),
+            "violations": hexapod.violations(
+                hexapod.leg_lengths(pose),
+                hexapod.leg_velocities(pose, vel),
+                hexapod.leg_accelerations(pose, vel, acc),
+            ),
+        }
+    base, accel = out["perception"], out["acceleration"]
+    assert base["used"] < 0.6 and base["peak"] > 1.0
+    assert accel["used"] > 0.93
+    assert accel["bound"] <= accel["peak"] < 3.0 * accel["bound"]
+    assert accel["peak"] < 0.25 * base["peak"]
+    assert accel["onset_rms"] < 1.03 * base["onset_rms"]
+    assert base["violations"] == [] and accel["violations"] == []

@@ -108,6 +108,7 @@ _UNIT_BY_SUFFIX: tuple[tuple[str, str], ...] = (
     ("_tolerance", "1"),
     ("_file", ""),
     ("_solver", ""),
+    ("_cost", ""),
     ("_gain", "1"),
     ("_zeta", "1"),
     ("_order", "1"),

@@ -80,6 +80,43 @@ Constraints (eq. 6-8): actuator limits through the leg kinematics
     The tables of ``l_i, g_i, c_i`` along surge are computed once from the exact
     kinematics on a 0.5 mm grid and interpolated linearly.
 
+Miscue phase (section 5, :mod:`cueing.phases`)
+    The MPC has an onset and a miscue phase (:meth:`~cueing.algorithms.base.
+    CueingAlgorithm.set_phase`; typically switched when a leg reaches its speed limit, the
+    ``velocity`` rule). In the miscue phase the plan uses ``n_prediction_miscue`` /
+    ``n_control_miscue`` and the cost ``miscue_cost``:
+
+    ``"perception"`` (default)
+        The paper's section 5.2: the cost is the one above, only the horizons change (a
+        longer prediction horizon sees the stroke end earlier and slows the platform
+        with a smaller false cue).
+    ``"acceleration"``
+        The second phase of the switched NOC cost (eq. 17, after the switch the perception
+        error is ignored and the platform acceleration minimised), over the horizon::
+
+            J = sum_{j=0..Hu-1} [ u_j^2 + (u_j - u_{j-1})^2 ]
+
+        subject to the same constraints (``u_{-1}`` the acceleration applied at the
+        switch, so the change term also smooths the transfer). The platform coasts at its
+        velocity limit and is slowed only as much as the stroke ahead needs.
+
+    Why both. With the constant reference of eq. (5) the car's braking cue is held over
+    the whole horizon, so a perception cost keeps asking for deceleration the platform
+    cannot sustain; a long miscue horizon then stops the platform early, mid-stroke
+    (measured on the default braking from the front, onset 0.4 s / miscue 1.0 s
+    horizons: the platform stops 0.54 of the way to the rear during the braking, with a
+    peak slowing demand of 1.17 m/s^2), the effect the paper notes ("if the prediction
+    horizon is too long during the miscue phase then the platform will not fully
+    utilise the workspace"), and shorter miscue horizons give larger miscues (2.8 m/s^2 at
+    0.8 s). With ``"acceleration"`` and the same horizons the platform, switched at 1.235 s
+    at 0.30 m/s with 0.47 m of stroke behind it, slows over 2.7 s and stops 5 mm before
+    the rear end of the single-axis stroke (0.96 of the way) with a peak of 0.23 m/s^2
+    (the kinematic bound ``v^2 / (2 d)`` at the switch is 0.097 m/s^2), and the onset RMS
+    error is 1.6 % above the baseline's (``cueing.compare``,
+    ``tests/test_phases.py``). The paper considered and set aside this reformulation ("at
+    first it seems sensible to make adjustments to the MPC cost function to minimise only
+    acceleration"); here it is the option that uses the workspace.
+
 Solver
     Condensed (input-only) QP with ``Hu`` variables and ``Hu + 2 Hp`` constraint rows (the
     ``Hu`` input rows are simple bounds), the Hessian and constraint matrix fixed per horizon
@@ -155,6 +192,7 @@ from .base import CueingAlgorithm, Phase, PlatformDemand, initial_pose_array
 __all__ = [
     "DAQP_STATUS",
     "INACCURATE_ACCEPT_TOL",
+    "MISCUE_COSTS",
     "SOLVERS",
     "MPCCueing",
     "MPCParameters",
@@ -170,6 +208,10 @@ INACCURATE_ACCEPT_TOL = 1e-3
 
 #: QP solvers :class:`MPCParameters` accepts (its ``solver`` field); the first is the default.
 SOLVERS: tuple[str, ...] = ("daqp", "osqp")
+
+#: Costs of the miscue phase (:class:`MPCParameters` ``miscue_cost``); the first is the
+#: default. See the module notes, "Miscue phase".
+MISCUE_COSTS: tuple[str, ...] = ("perception", "acceleration")
 
 #: DAQP exit flag -> status string (:attr:`MPCCueing.last_status`); only 1 is accepted.
 #: Flag 2 (optimal with relaxed soft constraints) cannot occur (no soft constraints) and is
@@ -269,6 +311,11 @@ class MPCParameters:
         the fallback is applied for that sample. Off by default because it makes results
         depend on the machine's load; for a real-time deployment set it below
         ``sample_time`` (e.g. 5 ms: DAQP needs well under 1 ms on the default problem).
+    miscue_cost : str
+        Cost of the miscue phase, ``"perception"`` (default: the paper's section 5.2, the
+        cost is unchanged and only the horizons switch) or ``"acceleration"`` (the switched
+        NOC's second phase, eq. 17: the platform acceleration and its change only); see the
+        module notes, "Miscue phase".
     solver : str
         QP solver, ``"daqp"`` (default: dual active set, exact, per-step p99 0.16 ms on the
         default problem) or ``"osqp"`` (ADMM, ``solver_tolerance``, p99 0.76 ms); see the
@@ -293,14 +340,19 @@ class MPCParameters:
     solver_tolerance: float = 1e-4
     max_solve_time: float = 0.0
     solver: str = "daqp"
+    miscue_cost: str = "perception"
 
     def __post_init__(self) -> None:
         if self.solver not in SOLVERS:
             raise ValueError(f"solver: got {self.solver!r}, expected one of {list(SOLVERS)}")
+        if self.miscue_cost not in MISCUE_COSTS:
+            raise ValueError(
+                f"miscue_cost: got {self.miscue_cost!r}, expected one of {list(MISCUE_COSTS)}"
+            )
         for f in fields(self):
             name = f.name
             value = getattr(self, name)
-            if name == "solver":
+            if name in ("solver", "miscue_cost"):
                 continue
             if name.startswith("n_"):
                 if isinstance(value, bool) or not isinstance(value, numbers.Integral):
@@ -377,7 +429,7 @@ def _zoh(a: FloatArray, b: FloatArray, t: float) -> tuple[FloatArray, FloatArray
 class _QPData:
     """Condensed matrices for one pair of horizons and the solver object built from them."""
 
-    def __init__(self, owner: MPCCueing, hp: int, hu: int) -> None:
+    def __init__(self, owner: MPCCueing, hp: int, hu: int, cost: str = "perception") -> None:
         p = owner.params
         ad, bd = owner._Ad, owner._Bd
         nx = ad.shape[0]
@@ -398,8 +450,11 @@ class _QPData:
         self.gam_p = np.einsum("i,kij->kj", c_p, gam)
         self.phi_v, self.gam_v = phi[:, 2, :], gam[:, 2, :]
         self.phi_s, self.gam_s = phi[:, 3, :], gam[:, 3, :]
-        we, wv, ws = p.perception_weight, p.velocity_weight, p.displacement_weight
-        wu, wdu = p.input_weight, p.input_rate_weight
+        if cost == "acceleration":  # miscue phase, eq. (17) after the switch: a^2 only
+            we, wv, ws, wu, wdu = 0.0, 0.0, 0.0, 1.0, 1.0
+        else:
+            we, wv, ws = p.perception_weight, p.velocity_weight, p.displacement_weight
+            wu, wdu = p.input_weight, p.input_rate_weight
         d = np.eye(hu) - np.eye(hu, k=-1)  # (u_j - u_{j-1}), u_{-1} enters the linear term
         h = (
             we * self.gam_p.T @ self.gam_p
@@ -419,7 +474,7 @@ class _QPData:
         self.q_uprev = np.zeros(hu)
         self.q_uprev[0] = -wdu  # times u_{-1}
         self.a_dense = np.vstack((np.eye(hu), self.gam_v, self.gam_s))
-        self.hp, self.hu = hp, hu
+        self.hp, self.hu, self.cost = hp, hu, cost
         self.solver: Any = None
         self.kind = ""  # "osqp" or "daqp": the kind of ``solver``
         self.daqp_cold = True  # the next DAQP solve starts from an empty active set
@@ -570,7 +625,7 @@ class MPCCueing(CueingAlgorithm):
             )
         self._build_models()
         self._build_leg_tables()
-        self._qp_cache: dict[tuple[int, int], _QPData] = {}
+        self._qp_cache: dict[tuple[int, int, str], _QPData] = {}
         self._preview: tuple[FloatArray, FloatArray] | None = None
         self._ref_maps: dict[int, tuple[FloatArray, FloatArray]] = {}
         self.reset()
@@ -652,7 +707,7 @@ class MPCCueing(CueingAlgorithm):
         return row[:, 0:6], row[:, 6:12], row[:, 12:18]
 
     def _qp(self) -> _QPData:
-        key = (self.n_prediction, self.n_control)
+        key = (self.n_prediction, self.n_control, self._cost)
         qp = self._qp_cache.get(key)
         if qp is None:
             qp = _QPData(self, *key)
@@ -738,6 +793,7 @@ class MPCCueing(CueingAlgorithm):
         p = self.params
         self.n_prediction = p.n_prediction
         self.n_control = p.n_control
+        self._cost = "perception"  # the cost of the current phase (MISCUE_COSTS)
         self._k = 0  # loop steps since reset
         self._s = float(self.initial_pose[0])
         self._v = 0.0
@@ -771,8 +827,10 @@ class MPCCueing(CueingAlgorithm):
         sample on (:meth:`set_horizons`; the last plan carries over as warm start)."""
         p = self.params
         if phase == Phase.MISCUE:
+            self._cost = p.miscue_cost
             self.set_horizons(p.n_prediction_miscue, p.n_control_miscue)
         else:
+            self._cost = "perception"
             self.set_horizons(p.n_prediction, p.n_control)
 
     def __getstate__(self) -> dict[str, Any]:
