@@ -118,9 +118,13 @@ def test_schedule_validation() -> None:
         make_algorithm("classical", DT).set_phase(Phase.MISCUE)
 
 
-def test_cueing_fmu_phase_output_is_the_library_composition(fmus: dict[str, Path], braking) -> None:
+@pytest.mark.parametrize("miscue_cost", ["perception", "acceleration"])
+def test_cueing_fmu_phase_output_is_the_library_composition(
+    fmus: dict[str, Path], braking, miscue_cost: str
+) -> None:
     """The FMU with mpc + phase.rule = velocity gives the library's run_phased composition
-    (algorithm -> safety layer -> switcher) to round-off, and outputs the phase."""
+    (algorithm -> safety layer -> switcher) to round-off, and outputs the phase; with
+    either miscue cost."""
     n = 2500
     f, w, t = braking.specific_force[: n + 1], braking.angular_velocity[: n + 1], braking.time
     hx = default_hexapod()
@@ -134,6 +138,7 @@ def test_cueing_fmu_phase_output_is_the_library_composition(fmus: dict[str, Path
                 "mpc.n_control": 10,
                 "mpc.n_prediction_miscue": 25,
                 "mpc.n_control_miscue": 25,
+                "mpc.miscue_cost": miscue_cost,
                 "phase.rule": "velocity",
                 "initial_pose.surge": float(pose0[0]),
             }
@@ -150,7 +155,10 @@ def test_cueing_fmu_phase_output_is_the_library_composition(fmus: dict[str, Path
         n_switch = inst.fmu.getInteger([inst.vr["phase.switch_count"]])[0]
     finally:
         inst.free()
-    p = MPCParameters(n_prediction=10, n_control=10, n_prediction_miscue=25, n_control_miscue=25)
+    p = MPCParameters(
+        n_prediction=10, n_control=10, n_prediction_miscue=25, n_control_miscue=25,
+        miscue_cost=miscue_cost,
+    )  # fmt: skip
     alg = MPCCueing(DT, p, initial_pose=pose0, hexapod=hx)
     layer = SafetyLayer(hx, DT, initial_pose=alg.initial_pose)
     sw = PhaseSwitcher(PhaseSchedule(rule="velocity"), hx)
