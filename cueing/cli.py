@@ -78,10 +78,19 @@ def _cmd_run(args: argparse.Namespace) -> int:
                 f"{v.worst_value:.4g} at t={v.worst_time:.3f} s (limit {v.limit_value:.4g}), "
                 f"{v.n_samples} samples"
             )
-        if args.check and scenario.check_constraints:
-            return 1
     else:
         print("  no actuator limit violation")
+    faults = m["faults"]
+    for d in faults["fmi_discards"]:
+        print(
+            f"fault: FMU {d['fmu']} entered its fault mode at t={d['time']:.6g} s "
+            f"(fmi2Discard; the run went on and recorded the fault response): {d['message']}",
+            file=sys.stderr,
+        )
+    if faults["fmi_discards"]:
+        return 3
+    if run.violations and args.check and scenario.check_constraints:
+        return 1
     return 0
 
 

@@ -532,6 +532,12 @@ def run_comparison(
         scn = _scenario_for(scenario, algorithm, extra)
         scn = dataclasses.replace(scn, name=f"{scenario.name}-{label}")
         run = run_scenario(scn, out / label, fmu_dir=fmu_dir, progress=progress, plot=False)
+        if run.metrics["faults"]["fmi_discards"]:
+            d = run.metrics["faults"]["fmi_discards"][0]
+            raise ScenarioError(
+                f"comparison run {label} entered a fault mode at t = {d['time']:.6g} s "
+                f"(FMU {d['fmu']}: {d['message']}): no comparison from a faulted run"
+            )
         runs[label] = run
         rows.append(_row(algorithm, st, run.metrics, run.result, hexapod, onset))
         say(f"{label}: done in {run.wall_time:.1f} s")

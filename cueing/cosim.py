@@ -18,7 +18,12 @@ initialisation with its inputs' start values), then every FMU steps from the out
 same, but every connection starts at 0.0, so connected inputs are 0.0 in the first step.
 
 Every FMI status above ``fmi2Warning`` raises :class:`CosimError`, which names the FMU, the
-call and the messages the FMU logged; all instances are freed in ``finally``.
+call and the messages the FMU logged; all instances are freed in ``finally``. One
+exception, on request (``continue_on_discard=True``): an ``fmi2Discard`` from ``doStep``
+is recorded in :attr:`CoSimulation.discards` (time, FMU, the messages it logged in that
+call) and the run goes on. That is only right for FMUs whose Discard means "computed to
+the end of the step, but something is wrong" -- ours, which return it on the step that
+enters a fault mode (README, "Safety") -- not for FMUs that stop short of the step end.
 """
 
 from __future__ import annotations
@@ -34,7 +39,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["COUPLINGS", "CoSimulation", "Connection", "CosimError", "LogMessage"]
+__all__ = ["COUPLINGS", "CoSimulation", "Connection", "CosimError", "Discard", "LogMessage"]
 
 #: Coupling semantics of :class:`CoSimulation` (see the module docstring).
 COUPLINGS = ("gauss-seidel", "jacobi", "jacobi-zero-start")
@@ -50,6 +55,15 @@ class LogMessage:
     status: int
     category: str
     message: str
+
+
+@dataclass(frozen=True)
+class Discard:
+    """An ``fmi2Discard`` of ``doStep`` that the master went on from."""
+
+    time: float  # start of the step [s]
+    instance: str
+    message: str  # what the FMU logged during the call
 
 
 @dataclass(frozen=True)
@@ -97,6 +111,9 @@ class CoSimulation:
         Start time [s].
     coupling
         One of :data:`COUPLINGS`; the default ``"gauss-seidel"`` is our master's.
+    continue_on_discard
+        Go on after an ``fmi2Discard`` of ``doStep`` (recorded in :attr:`discards`) instead
+        of raising :class:`CosimError` (module docstring).
     """
 
     def __init__(
@@ -107,8 +124,12 @@ class CoSimulation:
         stop_time: float = 1.0,
         start_time: float = 0.0,
         coupling: str = "gauss-seidel",
+        continue_on_discard: bool = False,
     ) -> None:
         from fmpy import read_model_description
+
+        self.continue_on_discard = bool(continue_on_discard)
+        self.discards: list[Discard] = []
 
         if coupling not in COUPLINGS:
             raise CosimError(f"coupling: got {coupling!r}, expected one of {list(COUPLINGS)}")
@@ -221,7 +242,8 @@ class CoSimulation:
         return ("; FMU log: " + " | ".join(msgs)) if msgs else ""
 
     def _call(self, inst: _Instance, what: str, fn: Callable[..., Any], *args: Any) -> Any:
-        """The one choke point for FMI calls: any status above Warning raises CosimError."""
+        """The one choke point for FMI calls: any status above Warning raises CosimError
+        (except a Discard of ``doStep`` with ``continue_on_discard``, see :meth:`_do_step`)."""
         from fmpy.fmi1 import FMICallException
 
         try:
@@ -231,11 +253,27 @@ class CoSimulation:
                 f"FMU {inst.name}: {what} failed: {exc}{self._messages(inst.name)}"
             ) from exc
 
+    def _do_step(self, inst: _Instance, t: float, h: float) -> None:
+        from fmpy.fmi1 import FMICallException
+
+        n_log = len(self.log)
+        try:
+            inst.fmu.doStep(t, h)
+        except FMICallException as exc:
+            if exc.status == 2 and self.continue_on_discard:  # fmi2Discard
+                new = [m.message for m in self.log[n_log:] if m.instance == inst.name]
+                self.discards.append(Discard(t, inst.name, " | ".join(new)))
+                return
+            raise CosimError(
+                f"FMU {inst.name}: doStep(t={t:.6g}) failed: {exc}{self._messages(inst.name)}"
+            ) from exc
+
     def run(self, progress: Callable[[int, int], None] | None = None) -> NDArray[np.void]:
         """Run the co-simulation and return a structured array (``time`` + all outputs).
 
         ``progress(k, n)`` is called every 100 steps and at the end.
         """
+        self.discards = []
         from fmpy import extract
         from fmpy.fmi2 import (
             FMU2Slave,
@@ -305,7 +343,7 @@ class CoSimulation:
                 for name in self.order:
                     inst = self.instances[name]
                     self._set_inputs(inst, src)
-                    self._call(inst, f"doStep(t={t:.6g})", inst.fmu.doStep, t, h)
+                    self._do_step(inst, t, h)
                     self._get_outputs(inst, row)
                 row[0] = self.start_time + (k + 1) * h
                 data[k + 1] = row

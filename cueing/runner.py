@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .cosim import CosimError, CoSimulation
+from .cosim import CosimError, CoSimulation, Discard
 from .metrics import LimitViolation, axis_metrics, check_limits
 from .scenario import Scenario, ScenarioError
 
@@ -33,6 +33,7 @@ __all__ = [
     "car_perception",
     "default_fmu_dir",
     "ensure_fmus",
+    "fault_metrics",
     "run_scenario",
     "safety_metrics",
 ]
@@ -210,6 +211,34 @@ def safety_metrics(result: NDArray[np.void]) -> dict[str, Any] | None:
     }
 
 
+def fault_metrics(result: NDArray[np.void], discards: list[Discard]) -> dict[str, Any]:
+    """The fault modes a run entered (README, "Safety").
+
+    ``fmi_discards``: every ``fmi2Discard`` of ``doStep`` the master went on from (time,
+    FMU, its message: the step that entered a fault mode); ``cueing_fault_code`` and
+    ``cueing_fault_time``: the Cueing FMU's ``fault.code`` at the end and the first recorded
+    time with ``fault.active`` (None if none); ``hexapod_fault_samples``: the Hexapod FMU's
+    ``leg_demand_fault_count`` at the end (samples with a non-finite or unreachable pose
+    demand). Missing outputs give None.
+    """
+    names = result.dtype.names or ()
+    out: dict[str, Any] = {
+        "fmi_discards": [
+            {"time": d.time, "fmu": d.instance, "message": d.message} for d in discards
+        ],
+        "cueing_fault_code": None,
+        "cueing_fault_time": None,
+        "hexapod_fault_samples": None,
+    }
+    if "fault.code" in names and "fault.active" in names:
+        out["cueing_fault_code"] = int(result["fault.code"][-1])
+        active = np.flatnonzero(result["fault.active"])
+        out["cueing_fault_time"] = float(result["time"][active[0]]) if active.size else None
+    if "leg_demand_fault_count" in names:
+        out["hexapod_fault_samples"] = int(result["leg_demand_fault_count"][-1])
+    return out
+
+
 def _add_car_perception(result: NDArray[np.void]) -> NDArray[np.void]:
     pf, pw = car_perception(result)
     extra = [(f"car.perceived_specific_force.{a}", "f8") for a in "xyz"]
@@ -280,6 +309,7 @@ def run_scenario(
         step_size=scenario.step_size,
         stop_time=stop,
         start_time=scenario.start_time,
+        continue_on_discard=True,  # our FMUs' Discard: a fault mode entered, step computed
     )
     bar = None
     callback = None
@@ -299,6 +329,7 @@ def run_scenario(
             bar.close()
     result = _add_car_perception(result)
     metrics, violations = compute_metrics(result, scenario.hexapod_parameters)
+    metrics["faults"] = fault_metrics(result, sim.discards)
     wall = _time.perf_counter() - t_start
     metrics["scenario"] = {
         "name": scenario.name,

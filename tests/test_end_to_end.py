@@ -18,6 +18,7 @@ from cueing.scenario import load_scenario
 from cueing.vehicle import TelemetryError, braking_manoeuvre, write_telemetry_csv
 
 ROOT = Path(__file__).resolve().parent.parent
+DOFS = ("surge", "sway", "heave", "roll", "pitch", "yaw")
 
 
 @pytest.fixture(scope="module")
@@ -181,3 +182,42 @@ def test_bad_telemetry_column_is_named(fmu_dir: Path, tmp_path: Path) -> None:
     with pytest.raises(TelemetryError) as err:
         run_scenario(load_scenario(scenario), tmp_path / "o", fmu_dir=fmu_dir, progress=False)
     assert "bad.csv" in str(err.value)
+
+
+def test_fault_mode_run_goes_on_records_the_return_and_exits_3(
+    fmu_dir: Path, fmus, tmp_path: Path, capsys
+) -> None:
+    """A Cueing FMU told that more than 2 g is absurd (``fault.max_specific_force``) enters
+    its fault mode at the braking onset. ``cueing run`` records the Discard, steps on to the
+    stop time, writes all files with the fault response (the demand back at neutral, inside
+    the limits) and exits 3 naming the FMU and the fault; metrics.json lists it. Our master
+    without ``continue_on_discard`` stops with an error naming the same message."""
+    scenario = tmp_path / "fault.toml"
+    scenario.write_text(
+        "[scenario]\nname='fault'\nstop_time=5.0\n[cueing]\nfault.max_specific_force=19.6133\n"
+    )
+    out = tmp_path / "o"
+    code = main(["run", str(scenario), "--out", str(out), "--fmu-dir", str(fmu_dir), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 3
+    assert "FMU Cueing entered its fault mode" in err and "specific_force" in err
+    assert all((out / n).is_file() for n in OUTPUT_FILES)
+    metrics = json.loads((out / "metrics.json").read_text())
+    faults = metrics["faults"]
+    assert [d["fmu"] for d in faults["fmi_discards"]] == ["Cueing"]
+    t_fault = faults["fmi_discards"][0]["time"]
+    assert 1.0 < t_fault < 1.2  # the braking onset is at 1.0 s; 2 g is passed ~10 ms later
+    assert faults["cueing_fault_code"] == 2  # specific force too large
+    assert faults["cueing_fault_time"] == pytest.approx(t_fault + 1e-3, abs=1.5e-3)
+    assert faults["hexapod_fault_samples"] == 0
+    assert metrics["n_limit_violations"] == 0
+    r = read_csv(str(out / "results.csv"))
+    assert r["time"][-1] == pytest.approx(5.0)
+    assert np.all(r["fault.active"][r["time"] > t_fault + 2e-3] == 1)
+    neutral = np.array([r[f"demand.pose.{d}"][0] for d in DOFS])
+    end = np.array([r[f"demand.pose.{d}"][-1] for d in DOFS])
+    assert np.abs(end - neutral).max() < 1e-3
+    with pytest.raises(CosimError, match="doStep.*discard.*specific_force"):
+        CoSimulation(
+            fmus, parameters={"Cueing": {"fault.max_specific_force": 19.6133}}, stop_time=1.5
+        ).run()
