@@ -217,7 +217,7 @@ def test_fault_mode_run_goes_on_records_the_return_and_exits_3(
     neutral = np.array([r[f"demand.pose.{d}"][0] for d in DOFS])
     end = np.array([r[f"demand.pose.{d}"][-1] for d in DOFS])
     assert np.abs(end - neutral).max() < 1e-3
-    with pytest.raises(CosimError, match="doStep.*discard.*specific_force"):
+    with pytest.raises(CosimError, match=r"doStep.*discard.*specific_force"):
         CoSimulation(
             fmus, parameters={"Cueing": {"fault.max_specific_force": 19.6133}}, stop_time=1.5
         ).run()
