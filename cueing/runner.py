@@ -296,6 +296,13 @@ def run_scenario(
         motion = load_telemetry_csv(scenario.telemetry_file)
         if stop is None:
             stop = float(motion.time[-1])
+    setup = scenario.lap_setup()
+    if stop is None and setup is not None:
+        from .lap import speed_profile
+
+        track, car, count = setup
+        n = math.floor(count * speed_profile(track, car).lap_time / scenario.step_size)
+        stop = scenario.start_time + n * scenario.step_size  # the laps' last sample
     fmus = ensure_fmus(fmu_dir, quiet=not progress)
     if stop is None:
         de = read_model_description(str(fmus["Vehicle"])).defaultExperiment

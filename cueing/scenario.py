@@ -11,8 +11,11 @@ A scenario names the run's timing and the parameters of each FMU of the chain::
     start_time = 0.0                 # [s], default 0
 
     [vehicle]                        # parameters of the Vehicle FMU, by FMU name
-    source = "braking"               # "braking" (built-in manoeuvre) or "telemetry"
+    source = "braking"               # "braking" (built-in manoeuvre), "lap" or "telemetry"
     telemetry_file = "laps/x.csv"    # for source = "telemetry"; relative to this file
+    lap.track_file = "track.toml"    # for source = "lap" (cueing.lap.load_track); relative
+                                     # to this file; default: the built-in track
+    lap.count = 3                    # flying laps; stop_time default: their duration
 
     [cueing]                         # parameters of the Cueing FMU
     algorithm = "classical"
@@ -53,7 +56,7 @@ FMU_SECTIONS: dict[str, str] = {
 }
 _SCENARIO_KEYS = {"name", "description", "step_size", "stop_time", "start_time"}
 _CHECK_KEYS = {"constraints"}
-_VEHICLE_SOURCES = ("braking", "telemetry")
+_VEHICLE_SOURCES = ("braking", "lap", "telemetry")
 
 
 class ScenarioError(ValueError):
@@ -90,6 +93,14 @@ class Scenario:
         value = self.parameters.get("Vehicle", {}).get("telemetry_file")
         return Path(value) if value else None
 
+    def lap_setup(self) -> tuple[Any, Any, int] | None:
+        """``(track, car, count)`` of a ``source = "lap"`` scenario (:mod:`cueing.lap`), the
+        Vehicle FMU's inputs to :func:`cueing.lap.lap_motion`; None for other sources."""
+        v = self.parameters.get("Vehicle", {})
+        if v.get("source") != "lap":
+            return None
+        return _lap_setup(self.path or Path("<scenario>"), v)
+
 
 def _flatten(table: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     """``{"a": {"b": 1}}`` -> ``{"a.b": 1}`` (TOML dotted keys are FMU variable names)."""
@@ -101,6 +112,28 @@ def _flatten(table: dict[str, Any], prefix: str = "") -> dict[str, Any]:
         else:
             out[name] = value
     return out
+
+
+def _lap_setup(path: Path, vehicle: dict[str, Any]) -> tuple[Any, Any, int]:
+    from dataclasses import fields
+
+    from .lap import LapCar, TrackError, default_track, load_track
+
+    names = {f.name for f in fields(LapCar)}
+    kwargs = {k[4:]: v for k, v in vehicle.items() if k.startswith("lap.") and k[4:] in names}
+    try:
+        car = LapCar(**kwargs)
+    except ValueError as exc:
+        raise _err(path, "[vehicle] lap." + str(exc).split(":")[0], str(exc)) from exc
+    count = vehicle.get("lap.count", 1)
+    if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+        raise _err(path, "[vehicle] lap.count", f"got {count!r}, expected an integer >= 1")
+    tf = vehicle.get("lap.track_file", "")
+    try:
+        track = load_track(tf) if tf else default_track()
+    except TrackError as exc:
+        raise _err(path, "[vehicle] lap.track_file", str(exc)) from exc
+    return track, car, count
 
 
 def _err(path: Path | str, where: str, msg: str) -> ScenarioError:
@@ -199,6 +232,17 @@ def load_scenario(path: str | Path) -> Scenario:
         if not tpath.is_file():
             raise _err(path, "[vehicle] telemetry_file", f"file {tpath} not found")
         vehicle["telemetry_file"] = str(tpath)
+    if source == "lap":
+        tf = vehicle.get("lap.track_file")
+        if tf is not None:
+            if not isinstance(tf, str):
+                raise _err(path, "[vehicle] lap.track_file", f"got {tf!r}, expected a path")
+            if tf:
+                tpath = (path.parent / tf).resolve()
+                if not tpath.is_file():
+                    raise _err(path, "[vehicle] lap.track_file", f"file {tpath} not found")
+                vehicle["lap.track_file"] = str(tpath)
+        _lap_setup(path, vehicle)  # the track and car errors now, naming the file and key
 
     cueing = parameters["Cueing"]
     noc_file = cueing.get("noc.trajectory_file")

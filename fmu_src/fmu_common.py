@@ -150,6 +150,7 @@ UNITS: dict[str, dict[str, int]] = {
     "1/s2": {"s": -2},
     "1/s4": {"s": -4},
     "1/s6": {"s": -6},
+    "W": {"kg": 1, "m": 2, "s": -3},
 }
 
 DOF_NAMES: tuple[str, ...] = ("surge", "sway", "heave", "roll", "pitch", "yaw")

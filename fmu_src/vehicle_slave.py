@@ -1,8 +1,9 @@
 """Vehicle FMU (stand-in): the car's motion at the driver's head.
 
-Plays the built-in braking manoeuvre (:func:`cueing.vehicle.braking_manoeuvre`) or replays
-a telemetry CSV (:func:`cueing.vehicle.load_telemetry_csv`). Thin slave: all physics is in
-:mod:`cueing.vehicle`.
+Plays the built-in braking manoeuvre (:func:`cueing.vehicle.braking_manoeuvre`), flying
+laps of a track (:func:`cueing.lap.lap_motion`) or replays a telemetry CSV
+(:func:`cueing.vehicle.load_telemetry_csv`). Thin slave: all physics is in
+:mod:`cueing.vehicle` and :mod:`cueing.lap`.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from fmu_common import (
 )
 from pythonfmu.default_experiment import DefaultExperiment
 
+import cueing.lap as lap
 import cueing.vehicle as vehicle
 
 # Units of the BrakingManoeuvre fields exposed as FMU parameters "braking.<field>".
@@ -42,16 +44,28 @@ _BRAKING_UNITS = {
     "brake_release_time": "s",
     "hold_time": "s",
 }
-_SOURCES = ("braking", "telemetry")
+_SOURCES = ("braking", "lap", "telemetry")
+# Units of the LapCar fields exposed as FMU parameters "lap.<field>".
+_LAP_UNITS = {
+    **{k: _BRAKING_UNITS[k] for k in ("mass", "air_density", "drag_area", "downforce_area")},
+    "friction_coefficient": "1",
+    "power": "W",
+    "smoothing_frequency": "Hz",
+}
 
 
 class Vehicle(CueingSlave):
-    description = "Stand-in vehicle: built-in F1 braking manoeuvre or telemetry CSV replay"
+    description = (
+        "Stand-in vehicle: built-in F1 braking manoeuvre, flying laps of a track, or "
+        "telemetry CSV replay"
+    )
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=10.0, step_size=0.001)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.add_string_parameter("source", "Motion source: 'braking' or 'telemetry'", "braking")
+        self.add_string_parameter(
+            "source", "Motion source: 'braking', 'lap' or 'telemetry'", "braking"
+        )
         self.add_string_parameter(
             "telemetry_file", "Telemetry CSV (absolute path) for source='telemetry'", ""
         )
@@ -62,6 +76,20 @@ class Vehicle(CueingSlave):
                 _BRAKING_UNITS[f.name],
                 f"Braking manoeuvre: {f.name.replace('_', ' ')}",
                 getattr(defaults, f.name),
+            )
+        self.add_string_parameter(
+            "lap.track_file",
+            "Track TOML (absolute path) for source='lap'; empty: the built-in track",
+            "",
+        )
+        self.add_int_parameter("lap.count", "Number of consecutive flying laps", 1)
+        lap_defaults = lap.LapCar()
+        for f in dataclasses.fields(lap.LapCar):
+            self.add_parameter(
+                f"lap.{f.name}",
+                _LAP_UNITS[f.name],
+                f"Lap car: {f.name.replace('_', ' ')}",
+                getattr(lap_defaults, f.name),
             )
         self.motion = None
         self.f = np.array([0.0, 0.0, 9.80665])
@@ -110,8 +138,18 @@ class Vehicle(CueingSlave):
             params = vehicle.BrakingManoeuvre(**kwargs)
         except ValueError as exc:
             raise ParameterError(f"parameter braking.{exc}") from exc
+        car = self._lap_car()  # lap.* are range-checked whatever the source
+        count = self.params["lap.count"]
+        self.require("lap.count", count >= 1, "an integer >= 1")
         if source == "braking":
             self.motion = vehicle.braking_manoeuvre(params, dt=self.dt)
+        elif source == "lap":
+            path = self.params["lap.track_file"]
+            try:
+                track = lap.load_track(path) if path else lap.default_track()
+            except lap.TrackError as exc:
+                raise ParameterError(f"parameter lap.track_file: {exc}") from exc
+            self.motion = lap.lap_motion(track, car, laps=int(count), dt=self.dt)
         else:
             path = self.params["telemetry_file"]
             self.require("telemetry_file", bool(path), "a CSV file path for source='telemetry'")
@@ -120,6 +158,13 @@ class Vehicle(CueingSlave):
             except (OSError, ValueError) as exc:
                 raise ParameterError(f"parameter telemetry_file: {exc}") from exc
         self._sample()
+
+    def _lap_car(self) -> lap.LapCar:
+        kwargs = {f.name: self.params[f"lap.{f.name}"] for f in dataclasses.fields(lap.LapCar)}
+        try:
+            return lap.LapCar(**kwargs)
+        except ValueError as exc:
+            raise ParameterError(f"parameter lap.{exc}") from exc
 
     def _sample(self) -> None:
         self.f, self.w, self.distance, self.speed = self.motion.sample(self.time)

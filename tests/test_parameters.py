@@ -26,6 +26,7 @@ STATS: dict[str, int] = {}
 #: Parameters a bad value of which is only read in another mode: set with the mode.
 CONTEXT = {
     "telemetry_file": {"source": "telemetry"},
+    "lap.track_file": {"source": "lap"},
     "noc.trajectory_file": {"algorithm": "noc"},
 }
 #: Booleans have no bad value (none of our FMUs has one today; counted if one appears).

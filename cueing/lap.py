@@ -1,0 +1,454 @@
+"""Full laps: a quasi-steady-state lap of a point-mass F1 car over a track.
+
+A track is a sequence of straights and constant-radius corners (its curvature along the
+lap distance; positions are not needed). The car is the point mass of
+:class:`cueing.vehicle.BrakingManoeuvre` (mass, drag and downforce areas, tyre friction)
+with an engine power limit. The lap is the classical quasi-steady-state (QSS) lap-time
+simulation (e.g. Brayshaw & Harrison 2005, "A quasi steady state approach to race car lap
+simulation in order to understand the effects of racing line and centre of gravity
+location", Proc. IMechE D 219(6); the method of OptimumLap and of most F1 teams' first
+lap-time tools):
+
+1. Apex speed at every point: the steady speed at which the tyre grip holds the car on
+   the curvature ``kappa`` and overcomes the drag: ``(m v^2 kappa)^2 + D^2 = (mu N)^2``
+   with ``N = m g + L``, ``L = 0.5 rho ClA v^2``, ``D = 0.5 rho CdA v^2``, i.e. ``v^2 = mu
+   m g / (sqrt((m kappa)^2 + (0.5 rho CdA)^2) - 0.5 mu rho ClA)`` (unbounded if the
+   denominator is not positive: downforce grows as fast as the need).
+2. Forward pass (acceleration): ``m dv/dt = min(P / v, F_grip) - D``, with ``F_grip =
+   mu N sqrt(1 - (a_y / a_y,max)^2)`` the grip left by the lateral acceleration ``a_y = v^2
+   kappa`` (friction circle, isotropic ``mu``), ``N = m g + L``, ``D = 0.5 rho CdA v^2``;
+   ``v`` capped by the apex speed.
+3. Backward pass (braking): ``m dv/dt = -(F_grip + D)`` integrated backwards from each
+   apex, the brakes at the grip limit (as the braking manoeuvre's full braking).
+4. The speed is the smaller of the two; the lap is periodic (a flying lap): solved over
+   three copies of the track, the middle one kept.
+
+The steps use ``v^2`` as the state over ``ds`` (``d(v^2)/ds = 2 a``, exact for constant
+``a`` over the step). The QSS profile has acceleration steps where the car switches from
+braking to cornering to accelerating (infinite jerk: a real driver needs 0.1-0.2 s to
+build brake pressure, :class:`~cueing.vehicle.BrakingManoeuvre` ``brake_rise_time``), so
+the time histories are low-pass filtered (zero phase, second-order Butterworth applied
+forwards and backwards, ``smoothing_frequency``), periodically extended so the lap joins
+itself. The specific force at the driver's head is that of the point mass on a level
+road: ``f = [dv/dt, v^2 kappa, g]`` in vehicle axes (x forward, y left, z up; a left turn
+has ``kappa > 0``), the angular velocity ``[0, 0, v kappa]`` (yaw rate); no pitch, roll,
+heave, kerbs or gear shifts.
+
+:func:`braking_switch_distances` pre-processes a lap into a phase schedule for the
+miscue-reduction strategies (paper, section 6: "additional pre-processing of the track to
+estimate when the respective filters or horizons should be used"): the lap distances at
+which each braking zone's onset cue is over, and where the zone ends, for
+``phase.rule = "distance"``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import signal
+
+from .frames import STANDARD_GRAVITY
+from .vehicle import BrakingManoeuvre, VehicleMotion
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = [
+    "LapCar",
+    "LapProfile",
+    "Track",
+    "TrackError",
+    "TrackSegment",
+    "braking_switch_distances",
+    "default_track",
+    "lap_motion",
+    "load_track",
+    "speed_profile",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: Distance step of the QSS passes [m].
+PROFILE_STEP = 0.5
+
+
+class TrackError(ValueError):
+    """A track that cannot be used; the message names the file, segment and key."""
+
+
+@dataclass(frozen=True)
+class TrackSegment:
+    """A straight (``curvature`` 0) or a constant-radius corner of a track.
+
+    Attributes
+    ----------
+    length : float
+        Length along the racing line [m], > 0.
+    curvature : float
+        ``1 / radius`` [1/m]; > 0 turning left, < 0 turning right, 0 straight.
+    """
+
+    length: float
+    curvature: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.length) and self.length > 0.0):
+            raise TrackError(f"length: got {self.length!r}, expected a finite value > 0 m")
+        if not math.isfinite(self.curvature):
+            raise TrackError(f"curvature: got {self.curvature!r}, expected a finite value")
+
+
+@dataclass(frozen=True)
+class Track:
+    """A closed track as its curvature along the lap distance."""
+
+    name: str
+    segments: tuple[TrackSegment, ...]
+
+    def __post_init__(self) -> None:
+        if not self.segments:
+            raise TrackError(f"track {self.name!r}: no segments")
+
+    @property
+    def length(self) -> float:
+        """Lap length [m]."""
+        return float(sum(s.length for s in self.segments))
+
+    @property
+    def heading_change(self) -> float:
+        """Net heading change over a lap [rad] (+-2 pi for a closed, non-crossing track)."""
+        return float(sum(s.length * s.curvature for s in self.segments))
+
+    def curvature(self, distance: FloatArray) -> FloatArray:
+        """Curvature [1/m] at lap distances [m] (taken modulo the lap length)."""
+        ends = np.cumsum([s.length for s in self.segments])
+        kappa = np.array([s.curvature for s in self.segments])
+        d = np.mod(np.asarray(distance, dtype=float), ends[-1])
+        idx = np.minimum(np.searchsorted(ends, d, side="right"), len(ends) - 1)
+        out: FloatArray = kappa[idx]
+        return out
+
+
+def default_track() -> Track:
+    """A fictional 5.3 km circuit ("Cueing Park"): a 1 km main straight into an 18 m
+    hairpin, a 45 m chicane, a 250 m sweeper, medium corners and a long 120 m right-hander
+    onto the final straight; heading closes to one turn. Its laps at the default car: about
+    5-6 g braking from about 320 km/h, up to 5 g cornering (tests/test_lap.py)."""
+    s, c = _straight, _corner
+    return Track(
+        "Cueing Park",
+        (
+            s(1000.0), c(18.0, 170.0, "right"), s(180.0), c(45.0, 70.0, "left"), s(120.0),
+            c(45.0, 75.0, "right"), s(650.0), c(250.0, 80.0, "right"), s(300.0),
+            c(90.0, 110.0, "left"), s(250.0), c(60.0, 90.0, "right"), s(500.0),
+            c(140.0, 60.0, "right"), s(200.0), c(30.0, 95.0, "left"), s(400.0),
+            c(120.0, 160.0, "right"), s(350.0),
+        ),
+    )  # fmt: skip
+
+
+def _straight(length: float) -> TrackSegment:
+    return TrackSegment(length, 0.0)
+
+
+def _corner(radius: float, angle_deg: float, turn: str) -> TrackSegment:
+    sign = 1.0 if turn == "left" else -1.0
+    return TrackSegment(radius * math.radians(angle_deg), sign / radius)
+
+
+def load_track(path: str | os.PathLike[str]) -> Track:
+    """Read a track TOML file::
+
+        name = "My circuit"          # optional, default: the file name
+        [[segment]]
+        length = 1000.0              # a straight [m]
+        [[segment]]
+        radius = 18.0                # a corner: radius [m], > 0
+        angle = 170.0                # turned angle [deg], > 0
+        turn = "right"               # "left" or "right"
+
+    Raises :class:`TrackError` naming the file, the segment (1-based) and the key.
+    """
+    p = Path(path)
+    try:
+        with p.open("rb") as fh:
+            data = tomllib.load(fh)
+    except OSError as exc:
+        raise TrackError(f"{p}: cannot read track file: {exc}") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise TrackError(f"{p}: not valid TOML: {exc}") from exc
+    extra = set(data) - {"name", "segment"}
+    if extra:
+        raise TrackError(f"{p}: unknown key(s) {sorted(extra)}, expected 'name', 'segment'")
+    name = data.get("name", p.stem)
+    if not isinstance(name, str):
+        raise TrackError(f"{p}: name: got {name!r}, expected a string")
+    raw = data.get("segment")
+    if not isinstance(raw, list) or not raw:
+        raise TrackError(f"{p}: no [[segment]] tables")
+    segments = []
+    for i, seg in enumerate(raw, start=1):
+        where = f"{p}: segment {i}"
+        if not isinstance(seg, dict):
+            raise TrackError(f"{where}: expected a table")
+        keys = set(seg)
+        if keys == {"length"}:
+            segments.append(_track_segment(where, "length", seg["length"], None, None))
+        elif keys == {"radius", "angle", "turn"}:
+            turn = seg["turn"]
+            if turn not in ("left", "right"):
+                raise TrackError(f"{where}: turn: got {turn!r}, expected 'left' or 'right'")
+            segments.append(_track_segment(where, "radius", seg["radius"], seg["angle"], turn))
+        else:
+            raise TrackError(
+                f"{where}: keys {sorted(keys)}, expected either 'length' (a straight) or "
+                "'radius', 'angle' and 'turn' (a corner)"
+            )
+    return Track(name, tuple(segments))
+
+
+def _track_segment(where: str, key: str, value: Any, angle: Any, turn: str | None) -> TrackSegment:
+    for k, v in ((key, value), ("angle", angle)):
+        if k == "angle" and turn is None:
+            continue
+        if (
+            isinstance(v, bool)
+            or not isinstance(v, int | float)
+            or not (math.isfinite(v) and v > 0.0)
+        ):
+            unit = "deg" if k == "angle" else "m"
+            raise TrackError(f"{where}: {k}: got {v!r}, expected a finite value > 0 {unit}")
+    if turn is None:
+        return _straight(float(value))
+    return _corner(float(value), float(angle), turn)
+
+
+_CAR_DEFAULTS = BrakingManoeuvre()
+
+
+@dataclass(frozen=True)
+class LapCar:
+    """The lap's car: the point mass of :class:`~cueing.vehicle.BrakingManoeuvre` (same
+    defaults, one place for them) with an engine power limit.
+
+    Attributes
+    ----------
+    mass, air_density, drag_area, downforce_area, friction_coefficient : float
+        As :class:`~cueing.vehicle.BrakingManoeuvre` [kg, kg/m^3, m^2, m^2, -];
+        ``friction_coefficient`` applies in every direction (friction circle).
+    power : float
+        Power at the wheels [W], > 0. Default 735 kW (about 1000 hp: a 2022-2025 F1 power
+        unit with full electrical deployment; our assumption, no deployment limits).
+    smoothing_frequency : float
+        Cut-off of the zero-phase low-pass filter of the QSS time histories [Hz], > 0.
+        Default 3 Hz: a 0.15 s step response, the braking manoeuvre's brake rise time.
+    """
+
+    mass: float = _CAR_DEFAULTS.mass
+    air_density: float = _CAR_DEFAULTS.air_density
+    drag_area: float = _CAR_DEFAULTS.drag_area
+    downforce_area: float = _CAR_DEFAULTS.downforce_area
+    friction_coefficient: float = _CAR_DEFAULTS.friction_coefficient
+    power: float = 735e3
+    smoothing_frequency: float = 3.0
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            non_negative = f.name in ("drag_area", "downforce_area")
+            ok = (
+                not isinstance(v, bool)
+                and isinstance(v, int | float)
+                and math.isfinite(v)
+                and (v >= 0.0 if non_negative else v > 0.0)
+            )
+            if not ok:
+                op = ">=" if non_negative else ">"
+                raise ValueError(f"{f.name}: got {v!r}, expected a finite value {op} 0")
+
+    def _aero(self) -> tuple[float, float]:
+        """Downforce and drag per v^2 [N s^2/m^2]."""
+        q = 0.5 * self.air_density
+        return q * self.downforce_area, q * self.drag_area
+
+    def apex_speed(self, curvature: FloatArray) -> FloatArray:
+        """Steady cornering speed on a curvature, the grip holding the car and overcoming
+        the drag (module docstring) [m/s]; inf where the grip never runs out."""
+        kl, kd = self._aero()
+        m, mu = self.mass, self.friction_coefficient
+        den = np.hypot(m * np.asarray(curvature, dtype=float), kd) - mu * kl
+        safe = np.where(den > 0.0, den, 1.0)
+        v2 = np.where(den > 0.0, mu * m * STANDARD_GRAVITY / safe, np.inf)
+        out: FloatArray = np.sqrt(v2)
+        return out
+
+    def top_speed(self) -> float:
+        """Straight-line speed at which the power equals the drag power [m/s]."""
+        _, kd = self._aero()
+        return math.inf if kd == 0.0 else float((self.power / kd) ** (1.0 / 3.0))
+
+
+@dataclass(frozen=True)
+class LapProfile:
+    """The QSS solution on the distance grid of one lap.
+
+    Attributes
+    ----------
+    distance, speed, time : ndarray, shape (N + 1,)
+        Lap distance [m] from 0 to the lap length, speed [m/s], time from the start [s].
+    acceleration : ndarray, shape (N,)
+        Longitudinal acceleration over each step [m/s^2].
+    curvature : ndarray, shape (N,)
+        Curvature of each step [1/m].
+    """
+
+    distance: FloatArray
+    speed: FloatArray
+    time: FloatArray
+    acceleration: FloatArray
+    curvature: FloatArray
+
+    @property
+    def lap_time(self) -> float:
+        """[s]"""
+        return float(self.time[-1])
+
+
+def speed_profile(
+    track: Track, car: LapCar | None = None, step: float = PROFILE_STEP
+) -> LapProfile:
+    """The QSS speed profile of a flying lap (module docstring), on a ``step`` grid."""
+    car = LapCar() if car is None else car
+    if not (math.isfinite(step) and step > 0.0):
+        raise ValueError(f"step: got {step!r}, expected a finite value > 0 m")
+    length = track.length
+    n = max(1, round(length / step))
+    ds = length / n
+    mid = (np.arange(3 * n, dtype=float) + 0.5) * ds  # three laps, step midpoints
+    kappa = track.curvature(mid)
+    v_apex = np.minimum(car.apex_speed(kappa), car.top_speed())
+    kl, kd = car._aero()
+    m, mu, g, power = car.mass, car.friction_coefficient, STANDARD_GRAVITY, car.power
+
+    def grip_left(v2: float, k: float) -> float:
+        """Longitudinal grip force left by the lateral acceleration [N]."""
+        n_force = mu * (m * g + kl * v2)
+        lat = m * v2 * abs(k)
+        return math.sqrt(max(n_force * n_force - lat * lat, 0.0))
+
+    cap2 = np.minimum(v_apex, 1e9) ** 2  # per step, finite
+    # forward (acceleration) pass over the three laps, starting at the first apex speed
+    fwd = np.empty(3 * n + 1)
+    fwd[0] = cap2[0]
+    for i in range(3 * n):
+        v2 = fwd[i]
+        v = math.sqrt(v2)
+        drive = grip_left(v2, kappa[i]) if v == 0.0 else min(power / v, grip_left(v2, kappa[i]))
+        a = (drive - kd * v2) / m
+        nxt = max(v2 + 2.0 * a * ds, 0.0)
+        fwd[i + 1] = min(nxt, cap2[i], cap2[i + 1] if i + 1 < 3 * n else cap2[i])
+    # backward (braking) pass
+    bwd = np.empty(3 * n + 1)
+    bwd[-1] = fwd[-1]
+    for i in range(3 * n - 1, -1, -1):
+        v2 = bwd[i + 1]
+        a = (grip_left(v2, kappa[i]) + kd * v2) / m
+        bwd[i] = min(v2 + 2.0 * a * ds, cap2[i], cap2[i - 1] if i > 0 else cap2[i])
+    v2 = np.minimum(fwd, bwd)[n : 2 * n + 1]
+    speed = np.sqrt(v2)
+    acc = np.diff(v2) / (2.0 * ds)
+    dt = 2.0 * ds / (speed[:-1] + speed[1:])
+    time = np.concatenate(([0.0], np.cumsum(dt)))
+    grid = np.arange(n + 1, dtype=float) * ds
+    return LapProfile(grid, speed, time, acc, kappa[n : 2 * n])
+
+
+def lap_motion(
+    track: Track | None = None,
+    car: LapCar | None = None,
+    laps: int = 1,
+    dt: float = 0.001,
+) -> VehicleMotion:
+    """Car motion of ``laps`` consecutive flying laps, sampled at ``t = k dt``.
+
+    Returns
+    -------
+    VehicleMotion
+        ``f = [dv/dt, v^2 kappa, g]``, ``omega = [0, 0, v kappa]`` (module docstring),
+        ``lap_distance`` restarting from 0 at each lap, ``speed``; smoothed with
+        ``car.smoothing_frequency``. The last sample is at or before ``laps`` lap times.
+    """
+    track = default_track() if track is None else track
+    car = LapCar() if car is None else car
+    if isinstance(laps, bool) or not isinstance(laps, int) or laps < 1:
+        raise ValueError(f"laps: got {laps!r}, expected an integer >= 1")
+    if not (math.isfinite(dt) and dt > 0.0):
+        raise ValueError(f"dt: got {dt!r}, expected a finite sample time > 0 s")
+    prof = speed_profile(track, car)
+    t_lap = prof.lap_time
+    # laps + 2 periodic copies on the time grid; the filter's transients fall outside
+    n_lap = laps + 2
+    t = np.arange(math.floor(n_lap * t_lap / dt) + 1) * dt
+    tl = np.mod(t, t_lap)
+    v = np.interp(tl, prof.time, prof.speed)
+    d = np.interp(tl, prof.time, prof.distance)
+    kappa = track.curvature(d)
+    b, a = signal.butter(2, car.smoothing_frequency, fs=1.0 / dt)
+    v_f = signal.filtfilt(b, a, v)
+    k_f = signal.filtfilt(b, a, kappa)
+    keep = (t >= t_lap) & (t <= (laps + 1) * t_lap + 1e-12)
+    t_out = t[keep] - t[keep][0]
+    v_out = v_f[keep]
+    k_out = k_f[keep]
+    ax = np.gradient(v_f, dt)[keep]
+    dist = np.mod(d[keep], track.length)  # of the unsmoothed profile at the same time
+    f = np.column_stack((ax, v_out * v_out * k_out, np.full(t_out.size, STANDARD_GRAVITY)))
+    w = np.column_stack((np.zeros(t_out.size), np.zeros(t_out.size), v_out * k_out))
+    return VehicleMotion(t_out, f, w, dist, v_out)
+
+
+def braking_switch_distances(
+    motion: VehicleMotion,
+    lap_length: float,
+    onset_duration: float = 0.25,
+    threshold: float = 5.0,
+) -> tuple[float, ...]:
+    """A track phase schedule for ``phase.rule = "distance"`` from one lap's motion.
+
+    For each braking zone (``f_x < -threshold``, m/s^2): the lap distance ``onset_duration``
+    seconds after the zone starts (onset cue over: switch to the miscue phase) and the
+    distance at which the zone ends (back to onset). Zones shorter than ``onset_duration``
+    give no switch. Distances are from the first lap of ``motion``, increasing, in ``[0,
+    lap_length)``. Default 0.25 s: the MPC of the comparison reaches its velocity limit
+    0.23 s after the braking onset (``cueing.compare``).
+    """
+    for name, value in (("onset_duration", onset_duration), ("threshold", threshold)):
+        if not (math.isfinite(value) and value > 0.0):
+            raise ValueError(f"{name}: got {value!r}, expected a finite value > 0")
+    t, d = motion.time, motion.lap_distance
+    first = np.flatnonzero(np.diff(d) < -0.5 * lap_length)
+    end = int(first[0]) + 1 if first.size else t.size
+    braking = motion.specific_force[:end, 0] < -threshold
+    edges = np.diff(braking.astype(np.int8))
+    starts = [int(k) for k in np.flatnonzero(edges == 1) + 1]
+    stops = [int(k) for k in np.flatnonzero(edges == -1) + 1]
+    if braking[0]:
+        starts.insert(0, 0)
+    if braking[-1]:
+        stops.append(end - 1)
+    out: list[float] = []
+    for k0, k1 in zip(starts, stops, strict=True):
+        ks = int(np.searchsorted(t, t[k0] + onset_duration))
+        if ks >= k1:
+            continue
+        out += [float(d[ks]), float(d[k1])]
+    return tuple(out)
