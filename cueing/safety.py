@@ -498,6 +498,25 @@ class SafetyLayer:
         qd = self._qd + qdd * self.dt
         return self._q + qd * self.dt, qd
 
+    def _pose_brake_rate(self, lo: FloatArray, hi: FloatArray) -> float | None:
+        """Smallest ``kappa`` in [0, 1/dt] with ``c - kappa J qd`` inside [lo, hi], or None."""
+        v, c = self._v, self._c
+        k_lo, k_hi = 0.0, 1.0 / self.dt
+        with np.errstate(divide="ignore", invalid="ignore"):
+            b1 = (c - lo) / v  # v > 0: kappa <= b1 ; v < 0: kappa >= b1
+            b2 = (c - hi) / v  # v > 0: kappa >= b2 ; v < 0: kappa <= b2
+        pos, neg = v > 0.0, v < 0.0
+        zero = ~(pos | neg)
+        if np.any(zero & ((c < lo) | (c > hi))):
+            return None
+        if pos.any():
+            k_hi = min(k_hi, float(b1[pos].min()))
+            k_lo = max(k_lo, float(b2[pos].max()))
+        if neg.any():
+            k_hi = min(k_hi, float(b2[neg].min()))
+            k_lo = max(k_lo, float(b1[neg].max()))
+        return k_lo if k_lo <= k_hi else None
+
     def _pose_acc(self, leg_acc: FloatArray) -> FloatArray:
         return np.asarray(np.linalg.solve(self._J, leg_acc - self._c), dtype=float)
 
@@ -685,26 +704,37 @@ class SafetyLayer:
             self.active = True
             self.n_fault_steps += 1
             return self._emit_brake()
+        # Candidates (s, t, anchor pose acceleration).
+        candidates: list[tuple[float, float, FloatArray]] = []
         if within:
-            t, s = 1.0, 1.0
+            candidates.append((1.0, 1.0, np.zeros(6)))
         else:
+            kappa = self._pose_brake_rate(lo, hi)
+            if kappa is not None:
+                # pose-space anchor: decelerate along the pose's own rate
+                lam_p = c - kappa * self._v
+                a_p = -kappa * self._qd
+                s_p = reach(lam_p, lam_ref)
+                candidates.append((s_p, -1.0, a_p))
+                if s_p > 0.0:
+                    candidates.append((0.5 * s_p, -1.0, a_p))
+                candidates.append((0.0, -1.0, a_p))
             t = reach(lam_b, c)
             lam_a = lam_b + t * (c - lam_b)
             s = reach(lam_a, lam_ref)
-        a_anchor = (1.0 - t) * a_b
-        candidates = [(s, t)]
-        if s > 0.0:
-            candidates += [(0.5 * s, t), (0.0, t)]
-        if t > 0.0:
-            candidates += [(0.0, 0.5 * t)]
+            a_anchor = (1.0 - t) * a_b
+            candidates.append((s, t, a_anchor))
+            if s > 0.0:
+                candidates += [(0.5 * s, t, a_anchor), (0.0, t, a_anchor)]
+            if t > 0.0:
+                candidates += [(0.0, 0.5 * t, (1.0 - 0.5 * t) * a_b)]
         self.active = not within
         if not within:
             self.limit_counts["acceleration"] += hit_acc
             self.limit_counts["velocity"] += hit_vel
             self.limit_counts["stroke"] += hit_str
         chosen: PlatformDemand | None = None
-        for k, (sk, tk) in enumerate(candidates):
-            anchor = (1.0 - tk) * a_b if tk != t else a_anchor
+        for k, (sk, _tk, anchor) in enumerate(candidates):
             qdd = anchor + sk * (a_ref - anchor)
             q, qd = self._integrate(qdd)
             parts = self._evaluate(q, qd, qdd)
