@@ -181,6 +181,11 @@ _P2 = np.eye(3)[:, [2, 0, 1]]
 
 #: Distance kept from the end stops by the planner [m] (absorbs round-off of the exact IK).
 _PLAN_LENGTH_MARGIN = 1e-6
+#: ``sigma_check_stop = _STOP_CHECK_FACTOR * sigma_min`` (see "Singular poses").
+_STOP_CHECK_FACTOR = 2.5
+#: Newton iterations and leg-length tolerance [m] of the stop-pose forward kinematics.
+_FK_MAX_ITER = 8
+_FK_TOL = 1e-9
 
 
 class SafetyLayer:
@@ -250,6 +255,7 @@ class SafetyLayer:
         consistency_tol: float = 1e-9,
         latch_faults: bool = False,
         initial_pose: NDArray[np.float64] | None = None,
+        singularity_margin: float = 0.2,
     ) -> None:
         if not isinstance(hexapod, Hexapod):
             raise ValueError(f"hexapod: got {type(hexapod).__name__}, expected a Hexapod")
@@ -282,6 +288,14 @@ class SafetyLayer:
             )
         if not isinstance(latch_faults, bool):
             raise ValueError(f"latch_faults: got {latch_faults!r}, expected a bool")
+        if not (
+            isinstance(singularity_margin, int | float)
+            and not isinstance(singularity_margin, bool)
+            and 0.0 <= singularity_margin < 1.0
+        ):
+            raise ValueError(
+                f"singularity_margin: got {singularity_margin!r}, expected a fraction in [0, 1)"
+            )
         self.hexapod = hexapod
         self.dt = float(dt)
         self.margin = float(margin)
@@ -305,6 +319,19 @@ class SafetyLayer:
         p = math.exp(-2.0 * math.pi * self.tracking_bandwidth * self.dt)
         self._kq = (1.0 - p) ** 2 / self.dt**2
         self._kv = 2.0 * p * (1.0 - p) / self.dt
+        self.singularity_margin = float(singularity_margin)
+        _, J0, _ = self._kinematics(np.zeros(6), np.zeros(6))
+        sigma0 = float(np.linalg.svd(J0, compute_uv=False)[-1])
+        #: Smallest singular value of J allowed at an ordinary emitted pose and at the
+        #: stop pose of its leg brake [m/m, m/rad] (``singularity_margin`` x neutral's).
+        self.sigma_min = self.singularity_margin * sigma0
+        #: Smallest singular value of J accepted for a brake sample (hysteresis) [-].
+        self.sigma_brake = 0.5 * self.sigma_min
+        #: Below this sigma_min(J) of a candidate, the stop pose of its leg brake is
+        #: checked with the exact forward kinematics (see "Singular poses").
+        self.sigma_check_stop = _STOP_CHECK_FACTOR * self.sigma_min
+        self._sig_ref_J = J0
+        self._sig_ref = sigma0
         self._reset(initial_pose, "initial_pose")
 
     # ------------------------------------------------------------------ state
@@ -351,6 +378,9 @@ class SafetyLayer:
         self.n_inconsistent_steps = 0
         self.n_backoffs = 0
         self.n_guarantee_breaches = 0
+        self.n_singularity_steps = 0
+        self._sing_hit = False
+        self._check_stop = False  # stop pose checked at every sigma (set while limiting)
         self.limit_counts: dict[str, NDArray[np.int64]] = {
             k: np.zeros(6, dtype=np.int64) for k in LIMIT_KINDS
         }
@@ -405,6 +435,7 @@ class SafetyLayer:
             "n_inconsistent_steps": self.n_inconsistent_steps,
             "n_backoffs": self.n_backoffs,
             "n_guarantee_breaches": self.n_guarantee_breaches,
+            "n_singularity_steps": self.n_singularity_steps,
             "limit_counts": {k: v.copy() for k, v in self.limit_counts.items()},
             "max_correction": self.max_correction.copy(),
             "max_leg_correction": self.max_leg_correction,
@@ -459,8 +490,15 @@ class SafetyLayer:
         c = (u * Ldd).sum(axis=1) + ((Ld * Ld).sum(axis=1) - ld * ld) / legs
         return legs, J, c
 
-    def _evaluate(self, q: FloatArray, qd: FloatArray, qdd: FloatArray) -> _Parts:
-        """Exact checks of a candidate sample; returns (ok, l, v, w, J, c)."""
+    def _evaluate(
+        self, q: FloatArray, qd: FloatArray, qdd: FloatArray, brake: bool = False
+    ) -> _Parts:
+        """Exact checks of a candidate sample; returns (ok, l, v, w, J, c).
+
+        Besides the leg limits: ``sigma_min(J) >= sigma_brake`` for a brake sample, and for
+        any other sample ``sigma_min(J) >= sigma_min`` and, when ``sigma_min(J) <
+        sigma_check_stop``, the same at the stop pose of its leg brake (``_stop_regular``).
+        """
         if not (np.isfinite(q).all() and np.isfinite(qd).all() and np.isfinite(qdd).all()):
             z = np.full(6, np.nan)
             return False, z, z, z, np.full((6, 6), np.nan), z
@@ -480,7 +518,67 @@ class SafetyLayer:
             and np.abs(fd_acc).max() <= am
             and (2.0 * self.a_stop * d - w * w).min() >= 0.0
         )
+        if ok and self.sigma_min > 0.0:
+            ok = self._regular(q, legs, w, J, brake)
         return ok, legs, v, w, J, c
+
+    def _sigma(self, J: FloatArray, level: float) -> float:
+        """``sigma_min(J)``, or a certified lower bound of it when that is >= ``level``.
+
+        Weyl's inequality ``sigma_min(J) >= sigma_min(J_ref) - ||J - J_ref||_2`` and
+        ``||.||_2 <= ||.||_F`` with the last exactly decomposed ``J_ref``: one 6x6
+        difference per call; the SVD only runs when the bound is below ``level`` (then
+        ``J`` becomes the new reference).
+        """
+        dJ = J - self._sig_ref_J
+        bound = self._sig_ref - math.sqrt(float(np.einsum("ij,ij->", dJ, dJ)))
+        if bound >= level:
+            return bound
+        sig = float(np.linalg.svd(J, compute_uv=False)[-1])
+        self._sig_ref_J, self._sig_ref = J, sig
+        return sig
+
+    def _regular(
+        self, q: FloatArray, legs: FloatArray, w: FloatArray, J: FloatArray, brake: bool
+    ) -> bool:
+        """The singularity-distance constraint of a candidate (see "Singular poses")."""
+        if brake:
+            return self._sigma(J, self.sigma_brake) >= self.sigma_brake
+        sig = self._sigma(J, self.sigma_check_stop)
+        if sig >= self.sigma_check_stop and not (self._check_stop and w.any()):
+            return True
+        ok = sig >= self.sigma_min and self._stop_regular(q, legs, w, J)
+        self._sing_hit = self._sing_hit or not ok
+        return ok
+
+    def _stop_regular(self, q: FloatArray, legs: FloatArray, w: FloatArray, J: FloatArray) -> bool:
+        """Exact stop pose of the leg brake from ``(legs, w)`` regular (sigma >= sigma_min).
+
+        The leg-model brake from leg velocity ``w`` stops after ``n = floor(|w| / (a_b
+        dt))`` steps of ``-a_b dt`` and one to zero, having moved ``dt (n |w| - a_b dt n
+        (n + 1) / 2)``; the stop pose is the Newton forward kinematics of those lengths
+        from ``q`` (the branch connected to ``q``), ``_FK_MAX_ITER`` iterations to
+        ``_FK_TOL``; no convergence counts as singular.
+        """
+        a_dt = self.a_brake * self.dt
+        speed = np.abs(w)
+        n = np.floor(speed / a_dt)
+        target = legs + np.sign(w) * self.dt * (n * speed - a_dt * n * (n + 1.0) * 0.5)
+        zero = np.zeros(6)
+        res = legs - target
+        x = q
+        Jx = J
+        for _ in range(_FK_MAX_ITER):
+            try:
+                x = x - np.linalg.solve(Jx, res)
+            except np.linalg.LinAlgError:
+                return False
+            lx, Jx, _ = self._kinematics(x, zero)
+            res = lx - target
+            if float(np.abs(res).max()) <= _FK_TOL:
+                sig = float(np.linalg.svd(Jx, compute_uv=False)[-1])
+                return sig >= self.sigma_min
+        return False
 
     def _commit(
         self,
@@ -529,7 +627,7 @@ class SafetyLayer:
             except np.linalg.LinAlgError:
                 continue
             q, qd = self._integrate(qdd)
-            parts = self._evaluate(q, qd, qdd)
+            parts = self._evaluate(q, qd, qdd, brake=True)
             if parts[0]:
                 return self._commit(q, qd, qdd, parts)
             self.n_backoffs += 1
@@ -541,7 +639,8 @@ class SafetyLayer:
         # Kinematics unusable (singular J): hold the last pose at rest.
         q = self._q.copy()
         zero = np.zeros(6)
-        return self._commit(q, zero, -self._qd / self.dt, self._evaluate(q, zero, zero))
+        parts = self._evaluate(q, zero, zero, brake=True)
+        return self._commit(q, zero, -self._qd / self.dt, parts)
 
     # ------------------------------------------------------------------ step
     def brake_step(self) -> PlatformDemand:
@@ -625,6 +724,7 @@ class SafetyLayer:
             if arr.shape != (6,):
                 raise ValueError(f"demand.{name}: got shape {arr.shape}, expected (6,)")
         self.n_steps += 1
+        self._sing_hit = False
         finite = bool(np.all(np.isfinite(q_d)) and np.all(np.isfinite(qd_d)))
         finite = finite and bool(np.all(np.isfinite(qdd_d)))
         if not finite or self._latched:
@@ -656,9 +756,10 @@ class SafetyLayer:
 
         out = self._limit(qdd_d + self._kq * e_q + self._kv * e_v, q_d, qdd_d)
         # A consistent demand that failed its own check is a limit intervention too.
-        self.active = self.active or self.consistent
+        self.active = self.active or self.consistent or self._sing_hit
         if self.active:
             self.n_active_steps += 1
+        self.n_singularity_steps += int(self._sing_hit)
         return out
 
     def _limit(self, a_ref: FloatArray, q_d: FloatArray, qdd_d: FloatArray) -> PlatformDemand:
@@ -734,6 +835,7 @@ class SafetyLayer:
             self.limit_counts["velocity"] += hit_vel
             self.limit_counts["stroke"] += hit_str
         chosen: PlatformDemand | None = None
+        self._check_stop = True
         for k, (sk, _tk, anchor) in enumerate(candidates):
             qdd = anchor + sk * (a_ref - anchor)
             q, qd = self._integrate(qdd)
@@ -745,6 +847,7 @@ class SafetyLayer:
                 self.last_scale = sk
                 break
             self.n_backoffs += 1
+        self._check_stop = False
         if chosen is None:
             self.active = True
             self.last_scale = 0.0

@@ -200,57 +200,166 @@ def test_default_stroke_box_contains_a_singular_pose() -> None:
     assert np.sign(dets[0]) == neutral_sign and np.sign(dets[-1]) == -neutral_sign
 
 
-@pytest.mark.xfail(strict=True, reason="known SafetyLayer breach, reported to the lead")
-def test_known_breach_at_twice_the_default_leg_speed() -> None:
-    """Known breach (issue 6 item 1, not fixed): with ``max_velocity = 0.5`` m/s (twice the
-    default platform's 0.26 m/s) the classical washout at ``surge_gain = 0.5`` on the default
-    braking gives 466 ``n_guarantee_breaches`` in 2 s, an emitted leg 1.1 mm beyond the
-    stroke and a 24 mm heave jump in one sample at t = 1.552 s. The Hexapod FMU's fault mode
-    catches the overrun (code 2, clamped).
-
-    Root cause (instrumented): the demand surges beyond the stroke (demanded surge -0.39 m,
-    heave 0); from t = 1.22 s the legs 1 and 4 ride their velocity and then stopping limits,
-    the common factor is ``s = 0`` (any share of the reference leaves a leg's interval) and
-    the layer emits only its brake-to-coast anchor. That leg-space motion is not a pure
-    surge: the pose drifts in heave and pitch (heave -0.11 m, pitch 0.08 rad by 1.53 s while
-    the demand has neither) along the stroke boundary into the singular pose of
-    ``test_default_stroke_box_contains_a_singular_pose`` (-0.2754 m, -0.1249 m, 0.0905
-    rad). ``cond J`` rises from 2.8 to 55 at the first breach (t = 1.535 s; 1374 at 1.551
-    s); there the legs are slow (|w| <= 0.10 m/s) but the pose rate is large (heave -1.29
-    m/s, pitch 1.64 rad/s, along the weak singular vector), ``c = J_dot q_dot`` is 14.6
-    m/s^2 on legs 0 and 5 (4.8 ``a_max``), and the leg brake needs a pose acceleration
-    ``J^-1 (lam_b - c)`` of -101 m/s^2 heave and 170 rad/s^2 pitch. The one-step model error
-    of (iv), ``dt |qd| |a| |dJ/dq|``, is then 0.3 m/s^2, beyond the ``margin/2 a_max`` =
-    0.15 m/s^2 slack: both brakes (``a_brake`` and ``a_max``) fail only the *analytic*
-    acceleration check on legs 0 and 5 (by 0.30 and 0.21 m/s^2; stroke, velocities,
-    finite-difference acceleration and stopping all pass). The failed ``a_brake`` brake is
-    emitted anyway; the state moves on to still worse conditioning, and at 1.552 s the
-    frozen-J brake (pose acceleration -2.2e4 m/s^2 heave, at ``cond J`` = 1374) jumps 24 mm
-    in heave and past the stroke. The finite-difference/analytic leg velocity difference is
-    7 mm/s there, not the cause. Grid on the full braking (6466 samples), breaches for
-    ``max_velocity`` x ``surge_gain``: 0.45 x 0.5: 4891; 0.5 x 0.5/0.7/1.0: 4931/4924/1; 0.6
-    x 0.5/0.7/1.0: ~4980 each; none at 0.26, 0.3, 0.4 (0.4 x 0.5 reaches ``cond J`` = 56)
-    or with ``surge_gain`` 0.3. Tried and not sufficient: per-leg clipping of the reference
-    and a pose-space least-squares projection instead of the scaling (both keep pushing
-    towards the unreachable demand along the stroke boundary: breaches at 0.26 m/s with
-    gain 1.0), and rejecting candidates whose first-order predicted stopping pose has
-    ``sigma_min(J)`` below 0.1 of neutral (too late: the stop pose of the leg brake is
-    itself near the singular one). A fix needs a singularity-avoidance constraint with its
-    own stopping condition (e.g. ``sigma_min(J)`` at the exact forward-kinematics stop pose
-    of the leg brake), not a smaller dt."""
+def _fast_platform_run(algorithm: str, max_velocity: float, params: dict, n: int):
+    """Default braking through ``algorithm`` and a layer on the default platform with
+    ``max_velocity``; returns (layer, hexapod, poses, rates, accelerations)."""
     from cueing.hexapod import hexapod_from_parameters
 
-    hx = hexapod_from_parameters({"max_velocity": 0.5})
+    hx = hexapod_from_parameters({"max_velocity": max_velocity})
     motion = braking_manoeuvre(dt=DT)
-    alg = make_algorithm("classical", DT, {"surge_gain": 0.5})
+    alg = make_algorithm(algorithm, DT, params)
     layer = SafetyLayer(hx, DT, initial_pose=alg.initial_pose)
-    longest = max(
-        float(
-            hx.leg_lengths(layer.step(alg.step(motion.specific_force[k], np.zeros(3))).pose).max()
-        )
-        for k in range(2001)
+    out = [
+        layer.step(alg.step(motion.specific_force[k], motion.angular_velocity[k])) for k in range(n)
+    ]
+    P = np.array([o.pose for o in out])
+    V = np.array([o.velocity for o in out])
+    A = np.array([o.acceleration for o in out])
+    return layer, hx, P, V, A
+
+
+def test_fixed_breach_at_twice_the_default_leg_speed() -> None:
+    """Formerly a known breach (issue 6 item 1), fixed by the pose-space anchor and the
+    singularity-distance constraint of ``cueing.safety`` ("Singular poses").
+
+    Diagnosis (before the fix): with ``max_velocity = 0.5`` m/s (twice the default
+    platform's 0.26 m/s) the classical washout at ``surge_gain = 0.5`` on the default
+    braking gave 466 ``n_guarantee_breaches`` in 2 s, an emitted leg 1.1 mm beyond the
+    stroke and a 24 mm heave jump in one sample at t = 1.552 s. The demand surged beyond
+    the stroke (demanded surge -0.39 m, heave 0); from t = 1.22 s the legs 1 and 4 rode
+    their velocity and then stopping limits, the common factor was ``s = 0`` and the layer
+    emitted only its brake-to-coast anchor. That leg-space motion was not a pure surge: the
+    *leg* brake decelerates every leg at the same rate, so legs stop at different times and
+    the pose drifted in heave and pitch (heave -0.11 m, pitch 0.08 rad by 1.53 s while the
+    demand had neither) along the stroke boundary into the singular pose of
+    ``test_default_stroke_box_contains_a_singular_pose``. ``cond J`` rose from 2.8 to 55 at
+    the first breach (1374 at 1.551 s); the legs were slow but the pose fast along the weak
+    singular vector, ``J_dot q_dot`` was 4.8 ``a_max``, the one-step model error of (iv)
+    exceeded the ``margin/2 a_max`` slack, both brakes failed the analytic acceleration
+    check, and the frozen-J brake finally jumped 24 mm in heave past the stroke.
+
+    What fixed it: (1) when the reference is limited, the anchor is first the *pose-space*
+    brake ``-kappa q_dot`` (the smallest admissible ``kappa``: the pose keeps its direction,
+    no leg-space mixing, no drift into heave/pitch); the leg brake-to-coast anchor is only a
+    back-off. (2) Every ordinary sample keeps ``sigma_min(J) >= sigma_min`` and, near
+    singular poses or while limiting, so does the exact stop pose of its leg brake, so the
+    leg brake never has to act near a singular pose. Asserted here over the 2 s that
+    matter: no breach, no leg beyond the stroke, no leg limit exceeded, no heave at all
+    (the demand has none) and the pitch rate within 0.4 rad/s (demanded: 0.05 rad/s; the
+    rest is the 4 Hz tracking of the tilt the layer held back)."""
+    layer, hx, P, V, A = _fast_platform_run("classical", 0.5, {"surge_gain": 0.5}, 2001)
+    assert layer.n_guarantee_breaches == 0
+    assert limit_violations_for(hx, P, V, A, layer) == 0
+    assert np.abs(P[:, 2]).max() < 1e-9 and np.abs(V[:, 2]).max() < 1e-9
+    assert np.abs(V[:, 4]).max() < 0.4
+
+
+def limit_violations_for(hx, P, V, A, layer) -> int:
+    """``tests/test_safety.py::limit_violations`` for another platform's limits."""
+    lim = hx.limits
+    L = hx.leg_lengths(P)
+    LV = hx.leg_velocities(P, V)
+    LA = hx.leg_accelerations(P, V, A)
+    w = np.diff(np.vstack([hx.neutral_leg_lengths, L]), axis=0) / DT
+    fd = np.diff(np.vstack([np.zeros(6), w]), axis=0) / DT
+    d = np.where(w >= 0.0, lim.max_length - L, L - lim.min_length)
+    tol_l, tol_v, tol_a = 1e-12, 1e-9, 1e-6  # as in tests/test_safety.py
+    bad = (
+        (L - lim.min_length < -tol_l)
+        | (L - lim.max_length > tol_l)
+        | (np.abs(LV) > lim.max_velocity + tol_v)
+        | (np.abs(w) > lim.max_velocity + tol_v)
+        | (np.abs(LA) > lim.max_acceleration + tol_a)
+        | (np.abs(fd) > lim.max_acceleration + tol_a)
+        | (w**2 - 2.0 * layer.a_stop * d > 2.0 * lim.max_velocity * tol_v)
     )
-    assert layer.n_guarantee_breaches == 0 and longest <= hx.limits.max_length
+    return int(bad.sum())
+
+
+#: Grid of the breach diagnosis: platform leg speed [m/s] x classical surge gain [-].
+GRID_VMAX = (0.26, 0.3, 0.4, 0.45, 0.5, 0.6)
+GRID_GAIN = (0.3, 0.5, 0.7, 1.0)
+#: Samples per grid cell: the whole default braking (6466 samples, about 2.5 s per cell
+#: here). Not shortened: the layer limits from 1.04 s until up to 5.0 s (the washout's
+#: return also hits the limits; measured at 0.26 x 1.0), so a shorter window would skip
+#: part of what is tested.
+GRID_SAMPLES = 6466
+GRID_STATS: dict[str, float] = {"cells": 0, "samples": 0, "max_rate": 0.0, "max_acc": 0.0}
+
+
+@pytest.mark.parametrize("max_velocity", GRID_VMAX)
+@pytest.mark.parametrize("surge_gain", GRID_GAIN)
+def test_grid_fast_platform_no_breach(max_velocity, surge_gain) -> None:
+    """Zero breaches and zero leg-limit violations over the grid, bounded pose motion.
+
+    Before the fix (full braking, cells with breaches): 0.45 x 0.5: 4891; 0.5 x 0.5 /
+    0.7 / 1.0: 4931 / 4924 / 1; 0.6 x 0.5 / 0.7 / 1.0: about 4980 each; pose rates up to
+    24 m/s heave and 38 rad/s pitch. The bounds asserted here are what a braking cue
+    needs, not the measured maxima (1.0 m/s > surge rate 0.81 at 0.6 m/s; 7 m/s^2 >
+    surge acceleration 5.5; 0.5 rad/s and 10 rad/s^2 > pitch 0.45 and 8.9 from the
+    tracking of the tilt channel after the layer held it back). Heave (none demanded):
+    below 1 cm (measured 4.6 mm, only at 0.26 x 1.0 in the return phase after 3.7 s,
+    where the leg brake-to-coast back-off is used; 0 elsewhere; 0.16 m before the fix)."""
+    layer, hx, P, V, A = _fast_platform_run(
+        "classical", max_velocity, {"surge_gain": surge_gain}, GRID_SAMPLES
+    )
+    assert layer.n_guarantee_breaches == 0
+    assert limit_violations_for(hx, P, V, A, layer) == 0
+    assert np.abs(P[:, 2]).max() < 1e-2
+    assert np.abs(V[:, 0]).max() < 1.0 and np.abs(A[:, 0]).max() < 7.0
+    assert np.abs(V[:, 4]).max() < 0.5 and np.abs(A[:, 4]).max() < 10.0
+    GRID_STATS["cells"] += 1
+    GRID_STATS["samples"] += len(P)
+    GRID_STATS["max_rate"] = max(GRID_STATS["max_rate"], float(np.abs(V).max()))
+    GRID_STATS["max_acc"] = max(GRID_STATS["max_acc"], float(np.abs(A).max()))
+
+
+@pytest.mark.parametrize("algorithm", ["lqg", "mpc"])
+def test_lqg_mpc_on_the_fastest_platform(algorithm) -> None:
+    """The LQG and the MPC (default tunings) through the layer on the 0.6 m/s platform:
+    no breach, no leg limit exceeded (their demand stays within the default platform,
+    so the layer passes it through)."""
+    layer, hx, P, V, A = _fast_platform_run(algorithm, 0.6, {}, GRID_SAMPLES)
+    assert layer.n_guarantee_breaches == 0 and layer.n_singularity_steps == 0
+    assert limit_violations_for(hx, P, V, A, layer) == 0
+
+
+@pytest.mark.parametrize("duration", [1.0, 3.0])
+@pytest.mark.parametrize("max_velocity", [0.26, 0.5])
+def test_demand_straight_into_the_singular_pose_is_stopped(duration, max_velocity) -> None:
+    """A smooth, consistent demand (within every leg limit) from neutral to just past the
+    singular pose of ``test_default_stroke_box_contains_a_singular_pose`` in ``duration``:
+    before the fix the layer passed it through (``sigma_min(J)`` down to 1e-5: a platform
+    without stiffness along the weak direction). Now the emitted pose stops where
+    ``sigma_min(J)`` reaches the brake floor, without a breach, and the constraint is
+    reported (``n_singularity_steps``, ``active``). Measured pose motion while stopping:
+    up to 12 m/s^2 heave and 14 rad/s^2 pitch (the leg brake near ``sigma_min``)."""
+    from cueing.algorithms.base import PlatformDemand
+    from cueing.hexapod import hexapod_from_parameters
+
+    hx = hexapod_from_parameters({"max_velocity": max_velocity})
+    target = np.array([-0.2754, 0.0, -0.135, 0.0, 0.0905, 0.0])
+    n = round(duration / DT)
+    t = np.arange(1, n + 1) * DT
+    P = np.vstack(
+        [0.5 * (1 - np.cos(np.pi * t / duration))[:, None] * target, np.tile(target, (500, 1))]
+    )
+    V = np.diff(np.vstack([np.zeros(6), P]), axis=0) / DT
+    A = np.diff(np.vstack([np.zeros(6), V]), axis=0) / DT
+    assert np.linalg.svd(hx.jacobian(P), compute_uv=False)[:, -1].min() < 1e-3
+    layer = SafetyLayer(hx, DT)
+    out = [
+        layer.step(PlatformDemand(pose=p, velocity=v, acceleration=a))
+        for p, v, a in zip(P, V, A, strict=True)
+    ]
+    Q = np.array([o.pose for o in out])
+    Qd = np.array([o.velocity for o in out])
+    Qa = np.array([o.acceleration for o in out])
+    sig = np.linalg.svd(hx.jacobian(Q), compute_uv=False)[:, -1]
+    assert sig.min() >= layer.sigma_brake
+    assert layer.n_guarantee_breaches == 0 and layer.n_singularity_steps > 0
+    assert limit_violations_for(hx, Q, Qd, Qa, layer) == 0
+    assert np.abs(Qa).max() < 20.0
 
 
 def test_report_number_of_inputs(capsys) -> None:
@@ -259,4 +368,6 @@ def test_report_number_of_inputs(capsys) -> None:
         pytest.skip("property tests not run in this session")
     with capsys.disabled():
         print(f"\nalgorithm + safety layer property inputs: {STATS}")
+        if GRID_STATS["cells"]:
+            print(f"fast-platform grid: {GRID_STATS}")
     assert STATS["violations"] == 0
