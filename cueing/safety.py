@@ -75,15 +75,25 @@ the distance to the (end stop - 1 um) (it implies the stroke at the next sample,
 * coast ``lam_c = c`` (pose acceleration zero: the current pose rate is kept);
 * reference ``lam_ref = J a_ref + c``.
 
-The anchor is the point farthest from the brake towards the coast that is admissible,
-``lam_a = lam_b + t (lam_c - lam_b)``, and the emitted one ``lam = lam_a + s (lam_ref -
+The anchor is first the *pose-space brake* ``a_p = -kappa qd`` (leg acceleration ``c -
+kappa J qd``, affine in ``kappa``) with the smallest ``kappa`` in ``[0, 1/dt]`` that is
+admissible for every leg (an interval intersection, :meth:`SafetyLayer._pose_brake_rate`):
+the pose decelerates along its own rate, so limiting adds no pose motion in a freedom
+that is not already moving. Only if no such ``kappa`` exists (or its candidates fail the
+verification) is the anchor the point farthest from the leg brake towards the coast that
+is admissible, ``lam_a = lam_b + t (lam_c - lam_b)``. (The leg brake decelerates every
+leg at the same rate, so the legs stop at different times and the pose turns: riding the
+stroke boundary with it drifted the pose in heave and pitch into the singular pose of
+(iii) -- the former breach, ``tests/test_safety_properties.py::
+test_fixed_breach_at_twice_the_default_leg_speed``.) The emitted one is ``lam = lam_a + s (lam_ref -
 lam_a)`` with the largest admissible common factor ``s`` in [0, 1]. All three are affine
 images of pose accelerations, so in pose space ``a = (1 - t) a_b + s (a_ref - (1 - t)
 a_b)``: when coasting is admissible (``t = 1``) the emitted pose acceleration is the
 demanded one *scaled* (``s a_ref``, cue direction kept in 6-DOF); per-leg clipping, by
 contrast, would rotate it. The candidate is integrated in pose space and verified with
-the exact checks listed at the top; if it fails, the layer backs off along the same path
-(``s/2``, ``0``, ``t/2``, brake, then a brake at ``a_max``) and emits the first candidate
+the exact checks listed at the top and the singularity-distance constraint below; if it
+fails, the layer backs off along the same path (pose anchor ``s/2``, ``0``; leg anchor
+``s``, ``s/2``, ``0``, ``t/2``; brake, then a brake at ``a_max``) and emits the first candidate
 that passes. ``margin`` reserves ``margin/2 * a_max`` of acceleration headroom for the
 difference between this one-step linear leg model (``J``, ``c`` frozen at the previous
 sample) and the exact kinematics (the ``J_dot q_dot`` / coupling change over one step and
@@ -115,11 +125,56 @@ emitted state differs from the leg model by ``O(dt^2 |qd| |a| |dJ/dq|)`` in velo
 the exact verification with the first-order slack of (i); it is verified every step, not
 assumed. Should even the brakes fail, the ``a_brake`` brake is emitted anyway and counted
 in ``n_guarantee_breaches`` (never silent). (iv) fails near a singular pose, where ``|a|
-= |J^-1 (lam - c)|`` and ``|qd| = |J^-1 v|`` grow without bound for bounded leg motion: a
-known breach (issue 6 item 1, strict xfail
-``test_known_breach_at_twice_the_default_leg_speed``) is the layer, pushed into the
-stroke by a demand beyond it, sliding along the stroke boundary into the singular pose
-above. Inductively, ``S`` holds at every emitted sample, hence the stopping guarantee.
+= |J^-1 (lam - c)|`` and ``|qd| = |J^-1 v|`` grow without bound for bounded leg motion
+(the former breach: cond J 55 -> 1374, ``J_dot q_dot`` 4.8 ``a_max``); the
+singularity-distance constraint below keeps the brake away from there. Inductively,
+``S`` holds at every emitted sample, hence the stopping guarantee.
+
+Singular poses (singularity-distance constraint)
+------------------------------------------------
+Let ``sigma(q) = sigma_min(J(q))``, ``s_c = singularity_margin * sigma(0)`` (default 0.2
+of neutral: 0.149 on the default platform; ``sigma_min`` attribute) and ``q_stop(l, w)``
+the stop pose of the leg brake from leg state ``(l, w)``: the leg model's stop lengths
+(``floor(|w| / (a_b dt))`` steps of ``-a_b dt``, then zero) mapped by Newton forward
+kinematics from the current pose (the branch connected to it). Every *ordinary* emitted
+sample (pass-through or limited) satisfies
+
+    R1: sigma(q_k) >= s_c,        R2: sigma(q_stop(l_k, w_k)) >= s_c,
+
+and every *brake* sample the floor ``sigma(q_k) >= s_c / 2`` (``sigma_brake``; the
+hysteresis: the brake may cross the band that ordinary samples may not, so it is not
+rejected by the constraint the ordinary samples keep). A candidate failing R1/R2 is
+backed off like any other (``n_singularity_steps`` counts the steps, ``active`` is set).
+Why it keeps the guarantee: (v) the brake from ``(l, w)`` reaches the leg state ``(l',
+w')`` whose own brake is the remainder of the same leg sequence, so ``q_stop(l', w') =
+q_stop(l, w)`` in the leg model (in the exact kinematics up to the second-order model
+error of (iv)): R2 is inherited by the brake, and the brake ends at a pose where ``sigma
+>= s_c``. (vi) Between the start and the stop pose the brake must stay regular for the
+argument of (iii) and for the error bound of (iv), whose constants are then bounded:
+``|qd| <= |v| / (s_c/2)``, ``|a| <= |lam - c| / (s_c/2)``. That is checked only at the
+endpoints (R1, R2) and at every emitted brake sample (the floor, exact SVD), not proven
+along the path: **this step relies on a numerical margin** -- that ``sigma`` does not dip
+by more than ``s_c / 2`` between two regular endpoints of one braking path (at most
+``v_max^2 / (2 a_b)`` per leg: 12 mm at 0.26 m/s, 63 mm at 0.6 m/s). A Lipschitz bound
+would prove it but is useless here: ``||dJ/dq||`` reaches 13 over the stroke box, which
+would demand ``sigma >= 0.8``, above neutral's 0.75. A violation of the floor or of any
+limit on the brake is counted in ``n_guarantee_breaches`` as before. Measured: zero
+breaches and ``sigma >= s_c / 2`` on the fast-platform grid, on demands driven straight
+into the singular pose at 0.26 and 0.5 m/s and on the end-stop chases; with ``s_c`` at
+0.1 of neutral the pitch end-stop chase at 50 rad/s^2 did breach (cond J 29: the leg
+brake's model error near ``s_c`` exceeds the ``margin/2`` slack), hence 0.2.
+
+Cost: R1 uses Weyl's ``sigma(J) >= sigma(J_ref) - ||J - J_ref||_F`` against the last
+exactly decomposed ``J_ref`` (one 6x6 difference; the SVD only when the bound falls below
+the level needed, then ``J`` becomes ``J_ref``). R2 needs the forward kinematics (a few
+Newton steps of the layer's kinematics) and is evaluated only where it can matter: while
+limiting (every ordinary candidate of :meth:`SafetyLayer._limit`, legs moving) and on
+pass-through only when ``sigma(q_k) < sigma_check_stop = 2.5 s_c`` (0.37 on the default
+platform; the normal braking runs stay at ``sigma >= 0.36`` at the deepest surge, so
+the FK runs there only for a few samples). Skipping R2 on pass-through above
+``sigma_check_stop`` is part of the numerical margin: measured, a demand from neutral
+into the singular pose in 1 s at 0.5 m/s is stopped without breach with the gate at 2.5
+``s_c`` (at 0.1 of neutral a gate of 4 ``s_c`` was too late at that speed).
 
 Non-finite demands
 ------------------
@@ -131,10 +186,13 @@ braked state; with ``latch_faults=True`` the layer keeps braking (and then holds
 
 Not guaranteed
 --------------
-Singularity-freedom of the stroke box (see (iii): not true for the default platform;
-the layer does not keep the pose away from singular poses, so a demand that pushes it
-along the stroke boundary into one breaks the guarantee, counted in
-``n_guarantee_breaches``); that the emitted pose follows an
+Singularity-freedom of the stroke box (see (iii): not true for the default platform);
+the layer keeps ``sigma_min(J) >= s_c / 2`` instead, with the numerical margin of (vi):
+a demand that moves faster into a singular pose than measured there could still breach
+(counted in ``n_guarantee_breaches``, never silent). Near ``s_c`` the leg brake's pose
+acceleration is large (up to 12 m/s^2 heave, 14 rad/s^2 pitch when a demand is stopped
+before the singular pose): stopping a pose near a singular one in leg space is not
+gentle. That the emitted pose follows an
 inconsistent demand exactly (it is tracked with the lag above); motion smoothness (jerk
 is not limited: the acceleration may jump by up to ``2 a_max`` between samples when the
 layer switches to braking); anything about the servo beyond the demand it is given.
@@ -214,6 +272,10 @@ class SafetyLayer:
         Keep braking after a non-finite demand until :meth:`reset`. Default False.
     initial_pose : array_like, shape (6,), optional
         Pose at rest to start from [m, rad]; default neutral. Must be inside the stroke.
+    singularity_margin : float, optional
+        ``sigma_min(J)`` kept at ordinary samples and at their leg brake's stop pose, as a
+        fraction of the neutral pose's, in [0, 1) (0 switches the constraint off; see
+        "Singular poses"). Default 0.2.
 
     Attributes
     ----------
@@ -229,6 +291,9 @@ class SafetyLayer:
         Candidates rejected by the exact verification.
     n_guarantee_breaches : int
         Steps where even the brake failed the exact verification (expected 0).
+    n_singularity_steps : int
+        Steps where the singularity-distance constraint rejected a candidate (the
+        reference was limited to keep away from a singular pose; ``active`` is set).
     limit_counts : dict of str to ndarray of int, shape (6,)
         Per leg, steps where the reference would have broken that limit kind
         (:data:`LIMIT_KINDS`; "stroke" includes the stopping-distance condition).
@@ -835,7 +900,7 @@ class SafetyLayer:
             self.limit_counts["velocity"] += hit_vel
             self.limit_counts["stroke"] += hit_str
         chosen: PlatformDemand | None = None
-        self._check_stop = True
+        self._check_stop = not within  # R2 at every sigma only while limiting
         for k, (sk, _tk, anchor) in enumerate(candidates):
             qdd = anchor + sk * (a_ref - anchor)
             q, qd = self._integrate(qdd)
