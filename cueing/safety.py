@@ -75,15 +75,25 @@ the distance to the (end stop - 1 um) (it implies the stroke at the next sample,
 * coast ``lam_c = c`` (pose acceleration zero: the current pose rate is kept);
 * reference ``lam_ref = J a_ref + c``.
 
-The anchor is the point farthest from the brake towards the coast that is admissible,
-``lam_a = lam_b + t (lam_c - lam_b)``, and the emitted one ``lam = lam_a + s (lam_ref -
+The anchor is first the *pose-space brake* ``a_p = -kappa qd`` (leg acceleration ``c -
+kappa J qd``, affine in ``kappa``) with the smallest ``kappa`` in ``[0, 1/dt]`` that is
+admissible for every leg (an interval intersection, :meth:`SafetyLayer._pose_brake_rate`):
+the pose decelerates along its own rate, so limiting adds no pose motion in a freedom
+that is not already moving. Only if no such ``kappa`` exists (or its candidates fail the
+verification) is the anchor the point farthest from the leg brake towards the coast that
+is admissible, ``lam_a = lam_b + t (lam_c - lam_b)``. (The leg brake decelerates every
+leg at the same rate, so the legs stop at different times and the pose turns: riding the
+stroke boundary with it drifted the pose in heave and pitch into the singular pose of
+(iii) -- the former breach, ``tests/test_safety_properties.py::
+test_fixed_breach_at_twice_the_default_leg_speed``.) The emitted one is ``lam = lam_a + s (lam_ref -
 lam_a)`` with the largest admissible common factor ``s`` in [0, 1]. All three are affine
 images of pose accelerations, so in pose space ``a = (1 - t) a_b + s (a_ref - (1 - t)
 a_b)``: when coasting is admissible (``t = 1``) the emitted pose acceleration is the
 demanded one *scaled* (``s a_ref``, cue direction kept in 6-DOF); per-leg clipping, by
 contrast, would rotate it. The candidate is integrated in pose space and verified with
-the exact checks listed at the top; if it fails, the layer backs off along the same path
-(``s/2``, ``0``, ``t/2``, brake, then a brake at ``a_max``) and emits the first candidate
+the exact checks listed at the top and the singularity-distance constraint below; if it
+fails, the layer backs off along the same path (pose anchor ``s/2``, ``0``; leg anchor
+``s``, ``s/2``, ``0``, ``t/2``; brake, then a brake at ``a_max``) and emits the first candidate
 that passes. ``margin`` reserves ``margin/2 * a_max`` of acceleration headroom for the
 difference between this one-step linear leg model (``J``, ``c`` frozen at the previous
 sample) and the exact kinematics (the ``J_dot q_dot`` / coupling change over one step and
@@ -115,11 +125,56 @@ emitted state differs from the leg model by ``O(dt^2 |qd| |a| |dJ/dq|)`` in velo
 the exact verification with the first-order slack of (i); it is verified every step, not
 assumed. Should even the brakes fail, the ``a_brake`` brake is emitted anyway and counted
 in ``n_guarantee_breaches`` (never silent). (iv) fails near a singular pose, where ``|a|
-= |J^-1 (lam - c)|`` and ``|qd| = |J^-1 v|`` grow without bound for bounded leg motion: a
-known breach (issue 6 item 1, strict xfail
-``test_known_breach_at_twice_the_default_leg_speed``) is the layer, pushed into the
-stroke by a demand beyond it, sliding along the stroke boundary into the singular pose
-above. Inductively, ``S`` holds at every emitted sample, hence the stopping guarantee.
+= |J^-1 (lam - c)|`` and ``|qd| = |J^-1 v|`` grow without bound for bounded leg motion
+(the former breach: cond J 55 -> 1374, ``J_dot q_dot`` 4.8 ``a_max``); the
+singularity-distance constraint below keeps the brake away from there. Inductively,
+``S`` holds at every emitted sample, hence the stopping guarantee.
+
+Singular poses (singularity-distance constraint)
+------------------------------------------------
+Let ``sigma(q) = sigma_min(J(q))``, ``s_c = singularity_margin * sigma(0)`` (default 0.2
+of neutral: 0.149 on the default platform; ``sigma_min`` attribute) and ``q_stop(l, w)``
+the stop pose of the leg brake from leg state ``(l, w)``: the leg model's stop lengths
+(``floor(|w| / (a_b dt))`` steps of ``-a_b dt``, then zero) mapped by Newton forward
+kinematics from the current pose (the branch connected to it). Every *ordinary* emitted
+sample (pass-through or limited) satisfies
+
+    R1: sigma(q_k) >= s_c,        R2: sigma(q_stop(l_k, w_k)) >= s_c,
+
+and every *brake* sample the floor ``sigma(q_k) >= s_c / 2`` (``sigma_brake``; the
+hysteresis: the brake may cross the band that ordinary samples may not, so it is not
+rejected by the constraint the ordinary samples keep). A candidate failing R1/R2 is
+backed off like any other (``n_singularity_steps`` counts the steps, ``active`` is set).
+Why it keeps the guarantee: (v) the brake from ``(l, w)`` reaches the leg state ``(l',
+w')`` whose own brake is the remainder of the same leg sequence, so ``q_stop(l', w') =
+q_stop(l, w)`` in the leg model (in the exact kinematics up to the second-order model
+error of (iv)): R2 is inherited by the brake, and the brake ends at a pose where ``sigma
+>= s_c``. (vi) Between the start and the stop pose the brake must stay regular for the
+argument of (iii) and for the error bound of (iv), whose constants are then bounded:
+``|qd| <= |v| / (s_c/2)``, ``|a| <= |lam - c| / (s_c/2)``. That is checked only at the
+endpoints (R1, R2) and at every emitted brake sample (the floor, exact SVD), not proven
+along the path: **this step relies on a numerical margin** -- that ``sigma`` does not dip
+by more than ``s_c / 2`` between two regular endpoints of one braking path (at most
+``v_max^2 / (2 a_b)`` per leg: 12 mm at 0.26 m/s, 63 mm at 0.6 m/s). A Lipschitz bound
+would prove it but is useless here: ``||dJ/dq||`` reaches 13 over the stroke box, which
+would demand ``sigma >= 0.8``, above neutral's 0.75. A violation of the floor or of any
+limit on the brake is counted in ``n_guarantee_breaches`` as before. Measured: zero
+breaches and ``sigma >= s_c / 2`` on the fast-platform grid, on demands driven straight
+into the singular pose at 0.26 and 0.5 m/s and on the end-stop chases; with ``s_c`` at
+0.1 of neutral the pitch end-stop chase at 50 rad/s^2 did breach (cond J 29: the leg
+brake's model error near ``s_c`` exceeds the ``margin/2`` slack), hence 0.2.
+
+Cost: R1 uses Weyl's ``sigma(J) >= sigma(J_ref) - ||J - J_ref||_F`` against the last
+exactly decomposed ``J_ref`` (one 6x6 difference; the SVD only when the bound falls below
+the level needed, then ``J`` becomes ``J_ref``). R2 needs the forward kinematics (a few
+Newton steps of the layer's kinematics) and is evaluated only where it can matter: while
+limiting (every ordinary candidate of :meth:`SafetyLayer._limit`, legs moving) and on
+pass-through only when ``sigma(q_k) < sigma_check_stop = 2.5 s_c`` (0.37 on the default
+platform; the normal braking runs stay at ``sigma >= 0.36`` at the deepest surge, so
+the FK runs there only for a few samples). Skipping R2 on pass-through above
+``sigma_check_stop`` is part of the numerical margin: measured, a demand from neutral
+into the singular pose in 1 s at 0.5 m/s is stopped without breach with the gate at 2.5
+``s_c`` (at 0.1 of neutral a gate of 4 ``s_c`` was too late at that speed).
 
 Non-finite demands
 ------------------
@@ -131,10 +186,13 @@ braked state; with ``latch_faults=True`` the layer keeps braking (and then holds
 
 Not guaranteed
 --------------
-Singularity-freedom of the stroke box (see (iii): not true for the default platform;
-the layer does not keep the pose away from singular poses, so a demand that pushes it
-along the stroke boundary into one breaks the guarantee, counted in
-``n_guarantee_breaches``); that the emitted pose follows an
+Singularity-freedom of the stroke box (see (iii): not true for the default platform);
+the layer keeps ``sigma_min(J) >= s_c / 2`` instead, with the numerical margin of (vi):
+a demand that moves faster into a singular pose than measured there could still breach
+(counted in ``n_guarantee_breaches``, never silent). Near ``s_c`` the leg brake's pose
+acceleration is large (up to 12 m/s^2 heave, 14 rad/s^2 pitch when a demand is stopped
+before the singular pose): stopping a pose near a singular one in leg space is not
+gentle. That the emitted pose follows an
 inconsistent demand exactly (it is tracked with the lag above); motion smoothness (jerk
 is not limited: the acceleration may jump by up to ``2 a_max`` between samples when the
 layer switches to braking); anything about the servo beyond the demand it is given.
@@ -181,6 +239,11 @@ _P2 = np.eye(3)[:, [2, 0, 1]]
 
 #: Distance kept from the end stops by the planner [m] (absorbs round-off of the exact IK).
 _PLAN_LENGTH_MARGIN = 1e-6
+#: ``sigma_check_stop = _STOP_CHECK_FACTOR * sigma_min`` (see "Singular poses").
+_STOP_CHECK_FACTOR = 2.5
+#: Newton iterations and leg-length tolerance [m] of the stop-pose forward kinematics.
+_FK_MAX_ITER = 8
+_FK_TOL = 1e-9
 
 
 class SafetyLayer:
@@ -209,6 +272,10 @@ class SafetyLayer:
         Keep braking after a non-finite demand until :meth:`reset`. Default False.
     initial_pose : array_like, shape (6,), optional
         Pose at rest to start from [m, rad]; default neutral. Must be inside the stroke.
+    singularity_margin : float, optional
+        ``sigma_min(J)`` kept at ordinary samples and at their leg brake's stop pose, as a
+        fraction of the neutral pose's, in [0, 1) (0 switches the constraint off; see
+        "Singular poses"). Default 0.2.
 
     Attributes
     ----------
@@ -224,6 +291,9 @@ class SafetyLayer:
         Candidates rejected by the exact verification.
     n_guarantee_breaches : int
         Steps where even the brake failed the exact verification (expected 0).
+    n_singularity_steps : int
+        Steps where the singularity-distance constraint rejected a candidate (the
+        reference was limited to keep away from a singular pose; ``active`` is set).
     limit_counts : dict of str to ndarray of int, shape (6,)
         Per leg, steps where the reference would have broken that limit kind
         (:data:`LIMIT_KINDS`; "stroke" includes the stopping-distance condition).
@@ -250,6 +320,7 @@ class SafetyLayer:
         consistency_tol: float = 1e-9,
         latch_faults: bool = False,
         initial_pose: NDArray[np.float64] | None = None,
+        singularity_margin: float = 0.2,
     ) -> None:
         if not isinstance(hexapod, Hexapod):
             raise ValueError(f"hexapod: got {type(hexapod).__name__}, expected a Hexapod")
@@ -282,6 +353,14 @@ class SafetyLayer:
             )
         if not isinstance(latch_faults, bool):
             raise ValueError(f"latch_faults: got {latch_faults!r}, expected a bool")
+        if not (
+            isinstance(singularity_margin, int | float)
+            and not isinstance(singularity_margin, bool)
+            and 0.0 <= singularity_margin < 1.0
+        ):
+            raise ValueError(
+                f"singularity_margin: got {singularity_margin!r}, expected a fraction in [0, 1)"
+            )
         self.hexapod = hexapod
         self.dt = float(dt)
         self.margin = float(margin)
@@ -305,6 +384,19 @@ class SafetyLayer:
         p = math.exp(-2.0 * math.pi * self.tracking_bandwidth * self.dt)
         self._kq = (1.0 - p) ** 2 / self.dt**2
         self._kv = 2.0 * p * (1.0 - p) / self.dt
+        self.singularity_margin = float(singularity_margin)
+        _, J0, _ = self._kinematics(np.zeros(6), np.zeros(6))
+        sigma0 = float(np.linalg.svd(J0, compute_uv=False)[-1])
+        #: Smallest singular value of J allowed at an ordinary emitted pose and at the
+        #: stop pose of its leg brake [m/m, m/rad] (``singularity_margin`` x neutral's).
+        self.sigma_min = self.singularity_margin * sigma0
+        #: Smallest singular value of J accepted for a brake sample (hysteresis) [-].
+        self.sigma_brake = 0.5 * self.sigma_min
+        #: Below this sigma_min(J) of a candidate, the stop pose of its leg brake is
+        #: checked with the exact forward kinematics (see "Singular poses").
+        self.sigma_check_stop = _STOP_CHECK_FACTOR * self.sigma_min
+        self._sig_ref_J = J0
+        self._sig_ref = sigma0
         self._reset(initial_pose, "initial_pose")
 
     # ------------------------------------------------------------------ state
@@ -351,6 +443,9 @@ class SafetyLayer:
         self.n_inconsistent_steps = 0
         self.n_backoffs = 0
         self.n_guarantee_breaches = 0
+        self.n_singularity_steps = 0
+        self._sing_hit = False
+        self._check_stop = False  # stop pose checked at every sigma (set while limiting)
         self.limit_counts: dict[str, NDArray[np.int64]] = {
             k: np.zeros(6, dtype=np.int64) for k in LIMIT_KINDS
         }
@@ -405,6 +500,7 @@ class SafetyLayer:
             "n_inconsistent_steps": self.n_inconsistent_steps,
             "n_backoffs": self.n_backoffs,
             "n_guarantee_breaches": self.n_guarantee_breaches,
+            "n_singularity_steps": self.n_singularity_steps,
             "limit_counts": {k: v.copy() for k, v in self.limit_counts.items()},
             "max_correction": self.max_correction.copy(),
             "max_leg_correction": self.max_leg_correction,
@@ -459,8 +555,15 @@ class SafetyLayer:
         c = (u * Ldd).sum(axis=1) + ((Ld * Ld).sum(axis=1) - ld * ld) / legs
         return legs, J, c
 
-    def _evaluate(self, q: FloatArray, qd: FloatArray, qdd: FloatArray) -> _Parts:
-        """Exact checks of a candidate sample; returns (ok, l, v, w, J, c)."""
+    def _evaluate(
+        self, q: FloatArray, qd: FloatArray, qdd: FloatArray, brake: bool = False
+    ) -> _Parts:
+        """Exact checks of a candidate sample; returns (ok, l, v, w, J, c).
+
+        Besides the leg limits: ``sigma_min(J) >= sigma_brake`` for a brake sample, and for
+        any other sample ``sigma_min(J) >= sigma_min`` and, when ``sigma_min(J) <
+        sigma_check_stop``, the same at the stop pose of its leg brake (``_stop_regular``).
+        """
         if not (np.isfinite(q).all() and np.isfinite(qd).all() and np.isfinite(qdd).all()):
             z = np.full(6, np.nan)
             return False, z, z, z, np.full((6, 6), np.nan), z
@@ -480,7 +583,67 @@ class SafetyLayer:
             and np.abs(fd_acc).max() <= am
             and (2.0 * self.a_stop * d - w * w).min() >= 0.0
         )
+        if ok and self.sigma_min > 0.0:
+            ok = self._regular(q, legs, w, J, brake)
         return ok, legs, v, w, J, c
+
+    def _sigma(self, J: FloatArray, level: float) -> float:
+        """``sigma_min(J)``, or a certified lower bound of it when that is >= ``level``.
+
+        Weyl's inequality ``sigma_min(J) >= sigma_min(J_ref) - ||J - J_ref||_2`` and
+        ``||.||_2 <= ||.||_F`` with the last exactly decomposed ``J_ref``: one 6x6
+        difference per call; the SVD only runs when the bound is below ``level`` (then
+        ``J`` becomes the new reference).
+        """
+        dJ = J - self._sig_ref_J
+        bound = self._sig_ref - math.sqrt(float(np.einsum("ij,ij->", dJ, dJ)))
+        if bound >= level:
+            return bound
+        sig = float(np.linalg.svd(J, compute_uv=False)[-1])
+        self._sig_ref_J, self._sig_ref = J, sig
+        return sig
+
+    def _regular(
+        self, q: FloatArray, legs: FloatArray, w: FloatArray, J: FloatArray, brake: bool
+    ) -> bool:
+        """The singularity-distance constraint of a candidate (see "Singular poses")."""
+        if brake:
+            return self._sigma(J, self.sigma_brake) >= self.sigma_brake
+        sig = self._sigma(J, self.sigma_check_stop)
+        if sig >= self.sigma_check_stop and not (self._check_stop and w.any()):
+            return True
+        ok = sig >= self.sigma_min and self._stop_regular(q, legs, w, J)
+        self._sing_hit = self._sing_hit or not ok
+        return ok
+
+    def _stop_regular(self, q: FloatArray, legs: FloatArray, w: FloatArray, J: FloatArray) -> bool:
+        """Exact stop pose of the leg brake from ``(legs, w)`` regular (sigma >= sigma_min).
+
+        The leg-model brake from leg velocity ``w`` stops after ``n = floor(|w| / (a_b
+        dt))`` steps of ``-a_b dt`` and one to zero, having moved ``dt (n |w| - a_b dt n
+        (n + 1) / 2)``; the stop pose is the Newton forward kinematics of those lengths
+        from ``q`` (the branch connected to ``q``), ``_FK_MAX_ITER`` iterations to
+        ``_FK_TOL``; no convergence counts as singular.
+        """
+        a_dt = self.a_brake * self.dt
+        speed = np.abs(w)
+        n = np.floor(speed / a_dt)
+        target = legs + np.sign(w) * self.dt * (n * speed - a_dt * n * (n + 1.0) * 0.5)
+        zero = np.zeros(6)
+        res = legs - target
+        x = q
+        Jx = J
+        for _ in range(_FK_MAX_ITER):
+            try:
+                x = x - np.linalg.solve(Jx, res)
+            except np.linalg.LinAlgError:
+                return False
+            lx, Jx, _ = self._kinematics(x, zero)
+            res = lx - target
+            if float(np.abs(res).max()) <= _FK_TOL:
+                sig = float(np.linalg.svd(Jx, compute_uv=False)[-1])
+                return sig >= self.sigma_min
+        return False
 
     def _commit(
         self,
@@ -498,6 +661,25 @@ class SafetyLayer:
         qd = self._qd + qdd * self.dt
         return self._q + qd * self.dt, qd
 
+    def _pose_brake_rate(self, lo: FloatArray, hi: FloatArray) -> float | None:
+        """Smallest ``kappa`` in [0, 1/dt] with ``c - kappa J qd`` inside [lo, hi], or None."""
+        v, c = self._v, self._c
+        k_lo, k_hi = 0.0, 1.0 / self.dt
+        with np.errstate(divide="ignore", invalid="ignore"):
+            b1 = (c - lo) / v  # v > 0: kappa <= b1 ; v < 0: kappa >= b1
+            b2 = (c - hi) / v  # v > 0: kappa >= b2 ; v < 0: kappa <= b2
+        pos, neg = v > 0.0, v < 0.0
+        zero = ~(pos | neg)
+        if np.any(zero & ((c < lo) | (c > hi))):
+            return None
+        if pos.any():
+            k_hi = min(k_hi, float(b1[pos].min()))
+            k_lo = max(k_lo, float(b2[pos].max()))
+        if neg.any():
+            k_hi = min(k_hi, float(b2[neg].min()))
+            k_lo = max(k_lo, float(b1[neg].max()))
+        return k_lo if k_lo <= k_hi else None
+
     def _pose_acc(self, leg_acc: FloatArray) -> FloatArray:
         return np.asarray(np.linalg.solve(self._J, leg_acc - self._c), dtype=float)
 
@@ -510,7 +692,7 @@ class SafetyLayer:
             except np.linalg.LinAlgError:
                 continue
             q, qd = self._integrate(qdd)
-            parts = self._evaluate(q, qd, qdd)
+            parts = self._evaluate(q, qd, qdd, brake=True)
             if parts[0]:
                 return self._commit(q, qd, qdd, parts)
             self.n_backoffs += 1
@@ -522,7 +704,8 @@ class SafetyLayer:
         # Kinematics unusable (singular J): hold the last pose at rest.
         q = self._q.copy()
         zero = np.zeros(6)
-        return self._commit(q, zero, -self._qd / self.dt, self._evaluate(q, zero, zero))
+        parts = self._evaluate(q, zero, zero, brake=True)
+        return self._commit(q, zero, -self._qd / self.dt, parts)
 
     # ------------------------------------------------------------------ step
     def brake_step(self) -> PlatformDemand:
@@ -606,6 +789,7 @@ class SafetyLayer:
             if arr.shape != (6,):
                 raise ValueError(f"demand.{name}: got shape {arr.shape}, expected (6,)")
         self.n_steps += 1
+        self._sing_hit = False
         finite = bool(np.all(np.isfinite(q_d)) and np.all(np.isfinite(qd_d)))
         finite = finite and bool(np.all(np.isfinite(qdd_d)))
         if not finite or self._latched:
@@ -637,9 +821,10 @@ class SafetyLayer:
 
         out = self._limit(qdd_d + self._kq * e_q + self._kv * e_v, q_d, qdd_d)
         # A consistent demand that failed its own check is a limit intervention too.
-        self.active = self.active or self.consistent
+        self.active = self.active or self.consistent or self._sing_hit
         if self.active:
             self.n_active_steps += 1
+        self.n_singularity_steps += int(self._sing_hit)
         return out
 
     def _limit(self, a_ref: FloatArray, q_d: FloatArray, qdd_d: FloatArray) -> PlatformDemand:
@@ -685,26 +870,38 @@ class SafetyLayer:
             self.active = True
             self.n_fault_steps += 1
             return self._emit_brake()
+        # Candidates (s, t, anchor pose acceleration).
+        candidates: list[tuple[float, float, FloatArray]] = []
         if within:
-            t, s = 1.0, 1.0
+            candidates.append((1.0, 1.0, np.zeros(6)))
         else:
+            kappa = self._pose_brake_rate(lo, hi)
+            if kappa is not None:
+                # pose-space anchor: decelerate along the pose's own rate
+                lam_p = c - kappa * self._v
+                a_p = -kappa * self._qd
+                s_p = reach(lam_p, lam_ref)
+                candidates.append((s_p, -1.0, a_p))
+                if s_p > 0.0:
+                    candidates.append((0.5 * s_p, -1.0, a_p))
+                candidates.append((0.0, -1.0, a_p))
             t = reach(lam_b, c)
             lam_a = lam_b + t * (c - lam_b)
             s = reach(lam_a, lam_ref)
-        a_anchor = (1.0 - t) * a_b
-        candidates = [(s, t)]
-        if s > 0.0:
-            candidates += [(0.5 * s, t), (0.0, t)]
-        if t > 0.0:
-            candidates += [(0.0, 0.5 * t)]
+            a_anchor = (1.0 - t) * a_b
+            candidates.append((s, t, a_anchor))
+            if s > 0.0:
+                candidates += [(0.5 * s, t, a_anchor), (0.0, t, a_anchor)]
+            if t > 0.0:
+                candidates += [(0.0, 0.5 * t, (1.0 - 0.5 * t) * a_b)]
         self.active = not within
         if not within:
             self.limit_counts["acceleration"] += hit_acc
             self.limit_counts["velocity"] += hit_vel
             self.limit_counts["stroke"] += hit_str
         chosen: PlatformDemand | None = None
-        for k, (sk, tk) in enumerate(candidates):
-            anchor = (1.0 - tk) * a_b if tk != t else a_anchor
+        self._check_stop = not within  # R2 at every sigma only while limiting
+        for k, (sk, _tk, anchor) in enumerate(candidates):
             qdd = anchor + sk * (a_ref - anchor)
             q, qd = self._integrate(qdd)
             parts = self._evaluate(q, qd, qdd)
@@ -715,6 +912,7 @@ class SafetyLayer:
                 self.last_scale = sk
                 break
             self.n_backoffs += 1
+        self._check_stop = False
         if chosen is None:
             self.active = True
             self.last_scale = 0.0
