@@ -95,9 +95,8 @@ def test_cli_check_fails_on_a_violation(fmu_dir: Path, tmp_path: Path, capsys) -
     """A hexapod model whose limits are tighter than the cue needs: exit code 1. The Cueing
     FMU's safety layer keeps the demand inside the limits it is given, so the violation
     needs a mismatch: the Cueing FMU is told a faster platform than the checked one.
-    (0.4 m/s: at 0.5 m/s the layer breaches its own stroke guarantee on this run, see
-    tests/test_safety_properties.py::test_known_breach_at_twice_the_default_leg_speed, and
-    the Hexapod FMU's fault mode stops the run instead.)"""
+    (0.4 m/s and a checked limit of 0.05 m/s: the Cueing FMU's demand is then inside its
+    own limits and beyond the checked ones.)"""
     scenario = tmp_path / "tight.toml"
     scenario.write_text(
         "[scenario]\nname='tight'\nstop_time=2.0\n"

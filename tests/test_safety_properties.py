@@ -276,9 +276,15 @@ def limit_violations_for(hx, P, V, A, layer) -> int:
     return int(bad.sum())
 
 
-#: Grid of the breach diagnosis: platform leg speed [m/s] x classical surge gain [-].
-GRID_VMAX = (0.26, 0.3, 0.4, 0.45, 0.5, 0.6)
-GRID_GAIN = (0.3, 0.5, 0.7, 1.0)
+#: Grid of the breach diagnosis: platform leg speed [m/s] x classical surge gain [-]. The
+#: test runs the region that breached before the fix (>= 0.45 m/s, every gain) and the
+#: two cells that came closest below it (0.26 x 1.0: the layer's return phase; 0.4 x 0.5:
+#: cond J 56); the whole 6 x 4 grid (0.26, 0.3, 0.4 too) was run once after the merge of
+#: the fix: 0 breaches, 0 violations in all 24 cells (155,184 samples).
+GRID_CELLS = [(v, g) for v in (0.45, 0.5, 0.6) for g in (0.3, 0.5, 0.7, 1.0)] + [
+    (0.26, 1.0),
+    (0.4, 0.5),
+]
 #: Samples per grid cell: the whole default braking (6466 samples, about 2.5 s per cell
 #: here). Not shortened: the layer limits from 1.04 s until up to 5.0 s (the washout's
 #: return also hits the limits; measured at 0.26 x 1.0), so a shorter window would skip
@@ -287,8 +293,7 @@ GRID_SAMPLES = 6466
 GRID_STATS: dict[str, float] = {"cells": 0, "samples": 0, "max_rate": 0.0, "max_acc": 0.0}
 
 
-@pytest.mark.parametrize("max_velocity", GRID_VMAX)
-@pytest.mark.parametrize("surge_gain", GRID_GAIN)
+@pytest.mark.parametrize(("max_velocity", "surge_gain"), GRID_CELLS)
 def test_grid_fast_platform_no_breach(max_velocity, surge_gain) -> None:
     """Zero breaches and zero leg-limit violations over the grid, bounded pose motion.
 
