@@ -30,6 +30,7 @@ from .runner import REPO_ROOT
 __all__ = ["main"]
 
 DEFAULT_SCENARIO = REPO_ROOT / "scenarios" / "braking.toml"
+LAP_SCENARIO = REPO_ROOT / "scenarios" / "lap.toml"
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -219,6 +220,55 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
+def _cmd_lap(args: argparse.Namespace) -> int:
+    from .lap import braking_switch_distances, lap_motion, speed_profile
+    from .report import lap_figure
+    from .scenario import ScenarioError, load_scenario
+    from .vehicle import write_telemetry_csv
+
+    try:
+        scenario = load_scenario(args.scenario)
+        setup = scenario.lap_setup()
+        if setup is None:
+            raise ScenarioError(
+                f"{args.scenario}: [vehicle] source: got "
+                f"{scenario.parameters.get('Vehicle', {}).get('source', 'braking')!r}, "
+                "expected 'lap' for `cueing lap`"
+            )
+        track, car, count = setup
+        prof = speed_profile(track, car)
+        motion = lap_motion(track, car, laps=count, dt=scenario.step_size)
+        schedule = braking_switch_distances(motion, track.length, args.onset_duration)
+        out = args.out or Path("results") / scenario.name
+        out.mkdir(parents=True, exist_ok=True)
+        fig = lap_figure(motion, track.name, out / "lap.png", schedule)
+        written = [fig]
+        if args.csv:
+            write_telemetry_csv(motion, out / "lap_telemetry.csv")
+            written.append(out / "lap_telemetry.csv")
+    except (ScenarioError, OSError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    g = 9.80665
+    f = motion.specific_force
+    print(
+        f"track {track.name}: {track.length:.1f} m, {len(track.segments)} segments; "
+        f"lap {prof.lap_time:.3f} s x {count}"
+    )
+    print(
+        f"  speed {prof.speed.min() * 3.6:.1f}-{prof.speed.max() * 3.6:.1f} km/h; peak braking "
+        f"{-f[:, 0].min() / g:.2f} g, acceleration {f[:, 0].max() / g:.2f} g, lateral "
+        f"{abs(f[:, 1]).max() / g:.2f} g (smoothed at {car.smoothing_frequency:g} Hz)"
+    )
+    text = ", ".join(f"{x:.1f}" for x in schedule)
+    print(
+        f'  track schedule ({len(schedule) // 2} braking zones): phase.switch_distances = "{text}"'
+    )
+    for p in written:
+        print(f"  wrote {p}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="cueing", description="Motion cueing toolkit")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -270,6 +320,18 @@ def main(argv: list[str] | None = None) -> int:
     ssp.add_argument("--stop-time", type=float, help="DefaultExperiment stop time [s]")
     ssp.add_argument("--fmu-dir", type=Path, help="use these built FMUs instead of building")
     ssp.set_defaults(func=_cmd_ssp)
+
+    lp = sub.add_parser("lap", help="the lap of a source = 'lap' scenario: figures, schedule")
+    lp.add_argument("scenario", nargs="?", type=Path, default=LAP_SCENARIO)
+    lp.add_argument("--out", type=Path, help="output folder (default results/<name>)")
+    lp.add_argument("--csv", action="store_true", help="also write it as a telemetry CSV")
+    lp.add_argument(
+        "--onset-duration",
+        type=float,
+        default=0.25,
+        help="time into each braking zone of the miscue switch [s] (default 0.25)",
+    )
+    lp.set_defaults(func=_cmd_lap)
 
     build = sub.add_parser("build", help="build the FMUs")
     build.add_argument("--out", type=Path, help="output folder (default build/fmu)")

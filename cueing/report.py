@@ -6,13 +6,14 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .fileio import atomic_write
 
-__all__ = ["AxisLimits", "figure1"]
+__all__ = ["AxisLimits", "figure1", "lap_figure"]
 
 AxisLimits = Mapping[str, tuple[float, float]]  # "displacement", "velocity", "acceleration"
 
@@ -99,3 +100,58 @@ def figure1(
     finally:
         plt.close(fig)
     return path
+
+
+def lap_figure(
+    motion: Any, track_name: str, path: str | Path, schedule: Sequence[float] = ()
+) -> Path:
+    """Write a PNG of a lap (:func:`cueing.lap.lap_motion`): speed, longitudinal and
+    lateral acceleration over the lap distance (first lap), with the miscue phases of a
+    track schedule (``schedule``: :func:`cueing.lap.braking_switch_distances`) shaded, and
+    the g-g diagram. Written atomically."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    g = 9.80665
+    d = np.asarray(motion.lap_distance)
+    wrap = np.flatnonzero(np.diff(d) < 0.0)
+    end = int(wrap[0]) + 1 if wrap.size else d.size
+    d = d[:end]
+    fx = motion.specific_force[:end, 0] / g
+    fy = motion.specific_force[:end, 1] / g
+    fig = plt.figure(figsize=(11, 8))
+    grid = fig.add_gridspec(3, 2, width_ratios=(2.2, 1.0))
+    ax_v = fig.add_subplot(grid[0, 0])
+    ax_x = fig.add_subplot(grid[1, 0], sharex=ax_v)
+    ax_y = fig.add_subplot(grid[2, 0], sharex=ax_v)
+    ax_gg = fig.add_subplot(grid[:, 1])
+    ax_v.plot(d, motion.speed[:end] * 3.6)
+    ax_v.set_ylabel("speed [km/h]")
+    ax_x.plot(d, fx)
+    ax_x.set_ylabel("longitudinal [g]")
+    ax_y.plot(d, fy)
+    ax_y.set_ylabel("lateral [g]")
+    ax_y.set_xlabel("lap distance [m]")
+    for ax in (ax_v, ax_x, ax_y):
+        ax.grid(alpha=0.3)
+        for a, b in zip(schedule[::2], schedule[1::2], strict=False):
+            ax.axvspan(a, b, color="tab:red", alpha=0.15, lw=0)
+    ax_gg.plot(fy, fx, lw=0.8)
+    ax_gg.set_xlabel("lateral [g]")
+    ax_gg.set_ylabel("longitudinal [g]")
+    ax_gg.set_aspect("equal")
+    ax_gg.grid(alpha=0.3)
+    ax_gg.set_title("g-g diagram")
+    lap_time = float(motion.time[end - 1])
+    shaded = ", miscue phases of the track schedule shaded" if schedule else ""
+    fig.suptitle(f"{track_name}: lap {lap_time:.2f} s{shaded}")
+    fig.tight_layout()
+    p = Path(path)
+    try:
+        with atomic_write(p, "wb") as handle:
+            fig.savefig(handle, dpi=100, format="png")
+    finally:
+        plt.close(fig)
+    return p

@@ -292,3 +292,30 @@ def test_short_lap_scenario_through_the_chain(fmu_dir: Path, tmp_path: Path) -> 
     assert np.abs(r["demand.pose.sway"]).max() > 0.01 and np.abs(r["demand.pose.yaw"]).max() > 0
     assert run.metrics["n_limit_violations"] == 0
     assert run.metrics["faults"]["fmi_discards"] == []
+
+
+def test_cueing_lap_command_writes_the_figure_schedule_and_telemetry(
+    tmp_path: Path, capsys
+) -> None:
+    """`cueing lap`: the lap figure, the track schedule printed as a ready
+    ``phase.switch_distances`` value (equal to braking_switch_distances), and the lap as a
+    telemetry CSV that the telemetry reader accepts and that replays the same motion."""
+    from cueing.cli import main
+    from cueing.vehicle import load_telemetry_csv
+
+    code = main(["lap", str(ROOT / "scenarios" / "lap.toml"), "--out", str(tmp_path), "--csv"])
+    out = capsys.readouterr().out
+    assert code == 0
+    assert (tmp_path / "lap.png").stat().st_size > 20_000
+    m = lap_motion()
+    want = braking_switch_distances(m, default_track().length)
+    line = next(x for x in out.splitlines() if "phase.switch_distances" in x)
+    printed = tuple(float(v) for v in line.split('"')[1].split(","))
+    np.testing.assert_allclose(printed, want, atol=0.051)  # printed to 0.1 m
+    back = load_telemetry_csv(tmp_path / "lap_telemetry.csv")
+    np.testing.assert_allclose(back.specific_force, m.specific_force, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(back.lap_distance, m.lap_distance, rtol=0, atol=1e-6)
+    # a scenario of another source is refused, naming the key
+    code = main(["lap", str(ROOT / "scenarios" / "braking.toml"), "--out", str(tmp_path)])
+    assert code == 2
+    assert "[vehicle] source: got 'braking', expected 'lap'" in capsys.readouterr().err
