@@ -192,7 +192,8 @@ def compute_metrics(
 def safety_metrics(result: NDArray[np.void]) -> dict[str, Any] | None:
     """The Cueing FMU's safety-layer activity of a recorded run (None without its outputs).
 
-    ``active_samples`` and ``fault_samples`` are the FMU's counters at the end of the run
+    ``active_samples``, ``fault_samples`` and ``singularity_samples`` (the layer kept the
+    pose away from a singular pose) are the FMU's counters at the end of the run
     (every internal sample, the initialisation sample included, whatever the communication
     step), ``max_leg_correction`` [m/s^2] the largest change of a leg acceleration the
     layer made, ``first_active_time`` [s] the first recorded sample with ``safety.active``
@@ -207,6 +208,11 @@ def safety_metrics(result: NDArray[np.void]) -> dict[str, Any] | None:
         "active_samples": int(result["safety.active_count"][-1]),
         "fault_samples": int(result["safety.fault_count"][-1]),
         "max_leg_correction": float(result["safety.max_leg_correction"][-1]),
+        "singularity_samples": (
+            int(result["safety.singularity_count"][-1])
+            if "safety.singularity_count" in names
+            else None
+        ),
         "first_active_time": float(result["time"][active[0]]) if active.size else None,
     }
 

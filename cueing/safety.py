@@ -411,7 +411,8 @@ class SafetyLayer:
         Raises
         ------
         ValueError
-            If ``pose`` is not 6 finite numbers or a leg is outside the stroke.
+            If ``pose`` is not 6 finite numbers, a leg is outside the stroke or the pose is
+            nearer a singular pose than the layer allows (``sigma_min``).
         """
         self._reset(pose, "pose")
 
@@ -424,6 +425,13 @@ class SafetyLayer:
             raise ValueError(
                 f"{name}: leg lengths {legs.tolist()!r} m outside the stroke "
                 f"[{self._l_min!r}, {self._l_max!r}] m"
+            )
+        sigma = float(np.linalg.svd(J, compute_uv=False)[-1])
+        if sigma < self.sigma_min:
+            raise ValueError(
+                f"{name}: {q.tolist()!r} is near a singular pose (smallest singular value "
+                f"of the leg Jacobian {sigma:.3g}, below the layer's {self.sigma_min:.3g} = "
+                f"singularity_margin {self.singularity_margin:g} x neutral's)"
             )
         self._q = q
         self._qd = np.zeros(6)

@@ -112,6 +112,13 @@ class Cueing(CueingSlave):
             "for stopping (braking headroom)",
             0.1,
         )
+        self.add_parameter(
+            "safety.singularity_margin",
+            "1",
+            "Safety layer: smallest singular value of the leg Jacobian kept, as a fraction "
+            "in [0, 1) of neutral's (0: off)",
+            0.2,
+        )
         self.add_string_parameter(
             "phase.rule",
             "Miscue-reduction phase switching (cueing.phases): one of "
@@ -219,6 +226,12 @@ class Cueing(CueingSlave):
             "Samples so far (initialisation sample included) with safety.fault",
             lambda: 0 if self.layer is None else self.layer.n_fault_steps,
         )
+        self.add_int_output(
+            "safety.singularity_count",
+            "Samples so far at which the layer kept the pose away from a singular pose "
+            "(safety.singularity_margin; also counted in safety.active_count)",
+            lambda: 0 if self.layer is None else self.layer.n_singularity_steps,
+        )
         self.add_bool_output(
             "fault.active",
             "Fault mode (latched until reset): the input or the algorithm failed, the "
@@ -263,6 +276,8 @@ class Cueing(CueingSlave):
         pose0 = np.array([self.params[f"initial_pose.{d}"] for d in DOF_NAMES])
         margin = self.params["safety.margin"]
         self.require("safety.margin", 0.0 < margin <= 0.5, "a fraction in (0, 0.5]")
+        sing = self.params["safety.singularity_margin"]
+        self.require("safety.singularity_margin", 0.0 <= sing < 1.0, "a fraction in [0, 1)")
         for limit in ("max_velocity", "max_acceleration"):
             value = self.params[f"hexapod.{limit}"]
             self.require(
@@ -284,14 +299,17 @@ class Cueing(CueingSlave):
         self.switcher = self._phase_switcher(name, platform)
         start = np.asarray(getattr(self.algorithm, "initial_pose", pose0), dtype=float)
         try:
-            self.layer = SafetyLayer(platform, self.dt, margin=margin, initial_pose=start)
+            self.layer = SafetyLayer(
+                platform, self.dt, margin=margin, initial_pose=start, singularity_margin=sing
+            )
         except ValueError as exc:
             moved = [f"initial_pose.{d}" for d, q in zip(DOF_NAMES, pose0, strict=True) if q]
             source = (
                 "noc.trajectory_file" if name == "noc" else ", ".join(moved or ["initial_pose"])
             )
             raise ParameterError(
-                f"parameter {source}: {exc}; expected a start pose inside the leg stroke"
+                f"parameter {source}: {exc}; expected a start pose inside the leg stroke, "
+                "away from singular poses"
             ) from exc
         fault_args = {
             name: self.params[f"fault.{name}"]

@@ -25,11 +25,14 @@ DEMANDS = [f"demand.{k}.{d}" for k in ("pose", "velocity", "acceleration") for d
 AGGRESSIVE = {"surge_gain": 1.0}  # classical washout with the car's full surge force
 
 
-def _safety(inst: Instance) -> tuple[bool, bool, int, int, float]:
+def _safety(inst: Instance) -> tuple[bool, bool, int, int, int, float]:
     fmu, vr = inst.fmu, inst.vr
     active, fault = fmu.getBoolean([vr["safety.active"], vr["safety.fault"]])
-    n_active, n_fault = fmu.getInteger([vr["safety.active_count"], vr["safety.fault_count"]])
-    return bool(active), bool(fault), n_active, n_fault, inst.get("safety.max_leg_correction")[0]
+    n_active, n_fault, n_sing = fmu.getInteger(
+        [vr["safety.active_count"], vr["safety.fault_count"], vr["safety.singularity_count"]]
+    )
+    correction = inst.get("safety.max_leg_correction")[0]
+    return bool(active), bool(fault), n_active, n_fault, n_sing, correction
 
 
 def _leg_violations(legs, rates, accs, t):
@@ -46,19 +49,31 @@ def _leg_violations(legs, rates, accs, t):
     )
 
 
-@pytest.mark.parametrize("tuning", [{}, AGGRESSIVE], ids=["default", "aggressive"])
-def test_cueing_fmu_is_the_library_composition(instance, tuning) -> None:
-    """Demand and safety outputs equal the library's algorithm -> layer, over braking."""
+@pytest.mark.parametrize(
+    ("tuning", "max_velocity"),
+    [({}, None), (AGGRESSIVE, None), ({"surge_gain": 0.5}, 0.5)],
+    ids=["default", "aggressive", "fast-platform"],
+)
+def test_cueing_fmu_is_the_library_composition(instance, tuning, max_velocity) -> None:
+    """Demand and safety outputs (``safety.singularity_count`` too) equal the library's
+    algorithm -> layer, over braking, also on the 0.5 m/s platform that breached the
+    guarantee before the singular-pose fix (there the pose-space anchor alone keeps it
+    away: the singularity counter stays 0 in these 1.6 s)."""
+    from cueing.hexapod import hexapod_from_parameters
+
     n = 1600
     motion = braking_manoeuvre(dt=DT)
     f, w = motion.specific_force[: n + 1], motion.angular_velocity[: n + 1]
     inst = instance("Cueing")
     inst.set_named({f"classical.{k}": v for k, v in tuning.items()})
+    if max_velocity is not None:
+        inst.set_named({"hexapod.max_velocity": max_velocity})
+    hx = hexapod_from_parameters({} if max_velocity is None else {"max_velocity": max_velocity})
     inst.set_named({f"car.specific_force.{a}": f[0, i] for i, a in enumerate("xyz")})
     inst.set_named({f"car.angular_velocity.{a}": w[0, i] for i, a in enumerate("xyz")})
     inst.init()
     alg = make_algorithm("classical", DT, tuning)
-    layer = SafetyLayer(default_hexapod(), DT, initial_pose=alg.initial_pose)
+    layer = SafetyLayer(hx, DT, initial_pose=alg.initial_pose)
     got, want, n_active = [], [], 0
     for k in range(n + 1):
         if k > 0:
@@ -74,11 +89,13 @@ def test_cueing_fmu_is_the_library_composition(instance, tuning) -> None:
             layer.fault,
             layer.n_active_steps,
             layer.n_fault_steps,
+            layer.n_singularity_steps,
             layer.max_leg_correction,
         ), k
     np.testing.assert_allclose(np.array(got), np.array(want), rtol=0, atol=1e-12)
     assert layer.n_active_steps == n_active
     assert (n_active > 0) == bool(tuning)  # the default washout is never limited here
+    assert layer.n_guarantee_breaches == 0  # from 1.535 s on before the singular-pose fix
 
 
 def test_aggressive_tuning_reaches_the_hexapod_inside_the_leg_limits(fmus) -> None:
@@ -153,6 +170,16 @@ def test_roll_back_with_the_layer_active_replays_bit_identically(instance) -> No
         ({"safety.margin": 0.6}, "parameter safety.margin"),
         ({"hexapod.max_acceleration": float("inf")}, "parameter hexapod.max_acceleration"),
         ({"initial_pose.surge": 0.5}, "parameter initial_pose"),
+        ({"safety.singularity_margin": 1.0}, "parameter safety.singularity_margin"),
+        (  # inside the stroke, but at the singular pose of the default platform
+            {
+                "initial_pose.surge": -0.2754,
+                "initial_pose.heave": -0.125,
+                "initial_pose.pitch": 0.0905,
+            },
+            r"parameter initial_pose.surge, initial_pose.heave, initial_pose.pitch: .* near "
+            "a singular pose",
+        ),
     ],
 )
 def test_bad_safety_parameter_is_named(fmus, values, needle) -> None:
@@ -171,9 +198,11 @@ def test_default_braking_has_no_violation_and_reports_the_layer(fmu_dir, algorit
     assert set(safety) == {
         "active_samples",
         "fault_samples",
+        "singularity_samples",
         "max_leg_correction",
         "first_active_time",
     }
+    assert 0 <= safety["singularity_samples"] <= safety["active_samples"]
     assert safety["fault_samples"] == 0
     assert (safety["active_samples"] == 0) == (safety["first_active_time"] is None)
     assert (safety["active_samples"] == 0) == (safety["max_leg_correction"] == 0.0)

@@ -376,3 +376,19 @@ def test_report_number_of_inputs(capsys) -> None:
         if GRID_STATS["cells"]:
             print(f"fast-platform grid: {GRID_STATS}")
     assert STATS["violations"] == 0
+
+
+def test_layer_refuses_to_start_near_the_singular_pose() -> None:
+    """A start pose inside the stroke but at the singular pose (sigma_min(J) 1e-5, below
+    the layer's 0.149) is refused naming it; with ``singularity_margin = 0`` the old
+    behaviour (accepted) remains available."""
+    hx = default_hexapod()
+    singular = np.array([-0.2754, 0.0, -0.125, 0.0, 0.0905, 0.0])
+    legs = hx.leg_lengths(singular)
+    assert legs.min() > hx.limits.min_length and legs.max() < hx.limits.max_length
+    with pytest.raises(ValueError, match=r"^initial_pose: .* near a singular pose"):
+        SafetyLayer(hx, DT, initial_pose=singular)
+    layer = SafetyLayer(hx, DT)
+    with pytest.raises(ValueError, match=r"^pose: .* near a singular pose"):
+        layer.reset(singular)
+    SafetyLayer(hx, DT, initial_pose=singular, singularity_margin=0.0)
