@@ -245,9 +245,11 @@ def run_phased(
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.int8]]:
     """Run ``algorithm`` over an input history with ``switcher`` deciding its phase.
 
-    The Cueing FMU's composition, in the library: per sample ``demand = layer.step(
-    algorithm.step(f, w))`` (``layer`` optional, e.g. a :class:`cueing.safety.SafetyLayer`),
-    then ``algorithm.set_phase(switcher.update(t, f, demand, d))`` for the next sample.
+    With a ``layer`` (a :class:`cueing.safety.SafetyLayer`) this is the Cueing FMU's
+    composition exactly: :class:`cueing.safety.SafeCueing` with the switcher (input check,
+    algorithm, layer, fault mode, then the phase of the next sample). Without one, per
+    sample ``demand = algorithm.step(f, w)`` and ``algorithm.set_phase(switcher.update(t,
+    f, demand, d))``.
 
     Returns
     -------
@@ -268,11 +270,18 @@ def run_phased(
     d = np.zeros(n) if lap_distance is None else np.asarray(lap_distance, dtype=float)
     pose, vel, acc = np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6))
     phase = np.empty(n, dtype=np.int8)
+    if layer is not None:
+        from .safety import SafeCueing
+
+        chain = SafeCueing(algorithm, layer, switcher=switcher)
+        for k in range(n):
+            out = chain.step(f[k], w[k], float(t[k]), float(d[k]))
+            phase[k] = int(chain.phase)
+            pose[k], vel[k], acc[k] = out.pose, out.velocity, out.acceleration
+        return pose, vel, acc, phase
     for k in range(n):
         phase[k] = int(algorithm.phase)
         out = algorithm.step(f[k], w[k])
-        if layer is not None:
-            out = layer.step(out)
         pose[k], vel[k], acc[k] = out.pose, out.velocity, out.acceleration
         algorithm.set_phase(switcher.update(float(t[k]), f[k], out, float(d[k])))
     return pose, vel, acc, phase

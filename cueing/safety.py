@@ -209,6 +209,7 @@ from numpy.typing import NDArray
 from .algorithms.base import CueingAlgorithm, PlatformDemand
 from .frames import STANDARD_GRAVITY
 from .hexapod import Hexapod
+from .phases import PhaseSwitcher
 
 __all__ = [
     "LIMIT_KINDS",
@@ -1045,6 +1046,10 @@ class SafeCueing:
         Bandwidth of the return to neutral [Hz], > 0. Default :data:`RETURN_BANDWIDTH`.
     neutral_pose : array_like, shape (6,), optional
         Where the fault mode parks the platform [m, rad]; default neutral (zeros).
+    switcher : cueing.phases.PhaseSwitcher, optional
+        Phase switching (section 5): after each sample outside the fault mode the
+        switcher decides the algorithm's phase for the next one (``set_phase``); in fault
+        mode the phase is frozen. This is the Cueing FMU's whole per-sample composition.
 
     Attributes
     ----------
@@ -1061,6 +1066,8 @@ class SafeCueing:
         Samples stepped, of which in fault mode.
     n_bad_inputs : int
         Samples whose car motion failed :func:`check_car_motion` (also after the first).
+    phase : Phase
+        The algorithm's phase the last :meth:`step` was computed in.
     """
 
     def __init__(
@@ -1071,6 +1078,7 @@ class SafeCueing:
         max_angular_velocity: float = MAX_ANGULAR_VELOCITY,
         return_bandwidth: float = RETURN_BANDWIDTH,
         neutral_pose: NDArray[np.float64] | None = None,
+        switcher: PhaseSwitcher | None = None,
     ) -> None:
         if not isinstance(algorithm, CueingAlgorithm):
             raise ValueError(
@@ -1100,9 +1108,13 @@ class SafeCueing:
         self.max_angular_velocity = float(max_angular_velocity)
         self.return_bandwidth = float(return_bandwidth)
         self.neutral_pose = neutral
+        if switcher is not None and not isinstance(switcher, PhaseSwitcher):
+            raise ValueError(f"switcher: got {type(switcher).__name__}, expected PhaseSwitcher")
+        self.switcher = switcher
         self._clear()
 
     def _clear(self) -> None:
+        self.phase = self.algorithm.phase
         self.fault = FaultCode.NONE
         self.fault_message = ""
         self.fault_step = -1
@@ -1112,9 +1124,11 @@ class SafeCueing:
         self.n_bad_inputs = 0
 
     def reset(self) -> None:
-        """Leave the fault mode: algorithm and layer back to their initial state."""
+        """Leave the fault mode: algorithm, layer and switcher back to their initial state."""
         self.algorithm.reset()
         self.layer.reset(getattr(self.algorithm, "initial_pose", None))
+        if self.switcher is not None:
+            self.switcher.reset()
         self._clear()
 
     def _enter(self, code: FaultCode, message: str) -> None:
@@ -1127,9 +1141,14 @@ class SafeCueing:
         )
 
     def step(
-        self, specific_force: NDArray[np.float64], angular_velocity: NDArray[np.float64]
+        self,
+        specific_force: NDArray[np.float64],
+        angular_velocity: NDArray[np.float64],
+        time: float = 0.0,
+        lap_distance: float = 0.0,
     ) -> PlatformDemand:
-        """One sample: the limited demand, or the return to neutral in fault mode.
+        """One sample: the limited demand, or the return to neutral in fault mode; then,
+        outside the fault mode, the switcher's phase for the next sample.
 
         Parameters
         ----------
@@ -1137,12 +1156,26 @@ class SafeCueing:
             Car specific force [m/s^2].
         angular_velocity : ndarray, shape (3,)
             Car angular velocity [rad/s].
+        time : float
+            Time of the sample [s] (for the switcher).
+        lap_distance : float
+            Lap distance of the sample [m] (for the switcher).
 
         Returns
         -------
         PlatformDemand
             The demand the layer emitted (inside every leg limit).
         """
+        self.phase = self.algorithm.phase
+        out = self._step(specific_force, angular_velocity)
+        if self.switcher is not None and self.fault == FaultCode.NONE:
+            next_phase = self.switcher.update(time, specific_force, out, lap_distance)
+            self.algorithm.set_phase(next_phase)
+        return out
+
+    def _step(
+        self, specific_force: NDArray[np.float64], angular_velocity: NDArray[np.float64]
+    ) -> PlatformDemand:
         self.fault_entered = False
         code, message = check_car_motion(
             specific_force, angular_velocity, self.max_specific_force, self.max_angular_velocity

@@ -316,7 +316,9 @@ class Cueing(CueingSlave):
             for name in ("max_specific_force", "max_angular_velocity", "return_bandwidth")
         }
         try:
-            self.chain = SafeCueing(self.algorithm, self.layer, **fault_args)
+            self.chain = SafeCueing(
+                self.algorithm, self.layer, switcher=self.switcher, **fault_args
+            )
         except ValueError as exc:
             raise ParameterError(f"parameter fault.{exc}") from exc
         self.sample()
@@ -348,10 +350,8 @@ class Cueing(CueingSlave):
         return phases.PhaseSwitcher(schedule, platform)
 
     def sample(self) -> None:
-        chain, alg = self.chain, self.algorithm
-        self.phase = int(alg.phase)
-        self.out = chain.step(self.f, self.w)
-        if chain.fault_entered:
-            self.report_fault(chain.fault_message)
-        if not chain.fault:  # in fault mode the algorithm is not stepped (cueing.safety)
-            alg.set_phase(self.switcher.update(self.time, self.f, self.out, self.lap_distance))
+        # the library composition (cueing.safety.SafeCueing with its phase switcher)
+        self.out = self.chain.step(self.f, self.w, self.time, self.lap_distance)
+        self.phase = int(self.chain.phase)
+        if self.chain.fault_entered:
+            self.report_fault(self.chain.fault_message)

@@ -247,3 +247,55 @@ def test_acceleration_miscue_cost_slows_the_platform_over_the_stroke(hexapod, br
     assert accel["peak"] < 0.25 * base["peak"]
     assert accel["onset_rms"] < 1.03 * base["onset_rms"]
     assert base["violations"] == [] and accel["violations"] == []
+
+
+def test_cueing_fmu_equals_the_library_through_a_fault(fmus: dict[str, Path], braking) -> None:
+    """One composition in the library and the FMU (cueing.safety.SafeCueing with the
+    switcher): a NaN car input after the switch to the miscue phase enters the fault mode
+    in both, the phase freezes, and the return to neutral is the same to 1e-12."""
+    from fmpy.fmi1 import FMICallException
+
+    n, k_nan = 2500, 1500
+    f = braking.specific_force[: n + 1].copy()
+    w, t = braking.angular_velocity[: n + 1], braking.time
+    f[k_nan] = np.nan
+    hx = default_hexapod()
+    pose0 = prepositioned_pose(hx)
+    settings = {
+        "algorithm": "mpc", "mpc.n_prediction": 10, "mpc.n_control": 10,
+        "mpc.n_prediction_miscue": 25, "mpc.n_control_miscue": 25,
+        "mpc.miscue_cost": "acceleration", "phase.rule": "velocity",
+        "initial_pose.surge": float(pose0[0]),
+    }  # fmt: skip
+    inst = Instance(fmus["Cueing"], "fault")
+    statuses = []
+    try:
+        inst.set_named(settings)
+        inst.set_named({f"car.specific_force.{a}": f[0, i] for i, a in enumerate("xyz")})
+        inst.init()
+        got, phase = [], []
+        for k in range(n + 1):
+            if k > 0:
+                inst.set_named({f"car.specific_force.{a}": f[k, i] for i, a in enumerate("xyz")})
+                try:
+                    inst.fmu.doStep((k - 1) * DT, DT)
+                except FMICallException as exc:
+                    statuses.append((k, exc.status))
+            got.append(inst.get(*DEMANDS))
+            phase.append(inst.fmu.getInteger([inst.vr["phase"]])[0])
+        fault_code = inst.fmu.getInteger([inst.vr["fault.code"]])[0]
+    finally:
+        inst.free()
+    p = MPCParameters(
+        n_prediction=10, n_control=10, n_prediction_miscue=25, n_control_miscue=25,
+        miscue_cost="acceleration",
+    )  # fmt: skip
+    alg = MPCCueing(DT, p, initial_pose=pose0, hexapod=hx)
+    layer = SafetyLayer(hx, DT, initial_pose=alg.initial_pose)
+    sw = PhaseSwitcher(PhaseSchedule(rule="velocity"), hx)
+    q, qd, qdd, want_phase = run_phased(alg, sw, t[: n + 1], f, w, layer=layer)
+    assert statuses == [(k_nan, 2)] and fault_code == 1  # one Discard, non-finite input
+    np.testing.assert_allclose(np.array(got), np.hstack([q, qd, qdd]), rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(np.array(phase), want_phase)
+    assert want_phase[k_nan - 1] == Phase.MISCUE and np.all(want_phase[k_nan:] == Phase.MISCUE)
+    assert np.abs(qd[-1]).max() < np.abs(qd[k_nan]).max() + 1e-9  # returning, not cueing
