@@ -319,3 +319,39 @@ def test_cueing_lap_command_writes_the_figure_schedule_and_telemetry(
     code = main(["lap", str(ROOT / "scenarios" / "braking.toml"), "--out", str(tmp_path)])
     assert code == 2
     assert "[vehicle] source: got 'braking', expected 'lap'" in capsys.readouterr().err
+
+
+def test_switched_mpc_over_a_lap_with_the_track_schedule() -> None:
+    """The switched MPC (acceleration miscue cost) over a full lap of the built-in track,
+    its phases scheduled from the track (``distance`` rule, 8 braking zones): 16 switches,
+    no solver failure and no leg limit exceeded, with no safety layer behind it. The return
+    to the onset phase at a zone's end (moving at -0.42 m/s) used to give an onset plan
+    linearised about the miscue plan whose -5.8 m/s^2 grew the velocity-product term past
+    the actuator's limit (42 samples, 3.61 m/s^2 on a 3.06 m/s^2 leg); the MPC's
+    end-of-sample check (``MPCCueing.sample_limited``) cuts it now."""
+    from cueing.algorithms.mpc import MPCCueing, MPCParameters, prepositioned_pose
+    from cueing.hexapod import default_hexapod
+    from cueing.phases import PhaseSwitcher, run_phased
+
+    hx = default_hexapod()
+    track = default_track()
+    m = lap_motion(track)
+    schedule = braking_switch_distances(m, track.length)
+    p = MPCParameters(
+        n_prediction=10, n_control=10, n_prediction_miscue=25, n_control_miscue=25,
+        miscue_cost="acceleration",
+    )  # fmt: skip
+    alg = MPCCueing(1e-3, p, initial_pose=prepositioned_pose(hx), hexapod=hx)
+    sw = PhaseSwitcher(PhaseSchedule(rule="distance", switch_distances=schedule), hx)
+    pose, vel, acc, phase = run_phased(
+        alg, sw, m.time, m.specific_force, m.angular_velocity, m.lap_distance
+    )
+    assert len(sw.switches) == len(schedule) == 16
+    assert alg.solver_failures == 0 and alg.sample_limited >= 1
+    legs = hx.leg_lengths(pose)
+    assert (
+        hx.violations(legs, hx.leg_velocities(pose, vel), hx.leg_accelerations(pose, vel, acc))
+        == []
+    )
+    # the miscue phases are the braking zones' ends, 12 % of the lap
+    assert 0.08 < float(np.mean(phase == 1)) < 0.16

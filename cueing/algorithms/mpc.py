@@ -812,6 +812,7 @@ class MPCCueing(CueingAlgorithm):
         self.fallback_active = False
         self.last_fallback = "none"
         self.fallback_counts = {"shifted plan": 0, "brake": 0}
+        self.sample_limited = 0  # MPC samples whose input _limit_sample_acceleration cut
         self.failure_counts: dict[str, int] = {}
         self.last_solution: FloatArray | None = None
         self._phase = Phase.ONSET
@@ -877,11 +878,19 @@ class MPCCueing(CueingAlgorithm):
         return s_bar, v_bar
 
     def _bounds(
-        self, s_bar: FloatArray, v_bar: FloatArray
+        self, s_bar: FloatArray, v_bar: FloatArray, fractions: tuple[float, float] | None = None
     ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
-        """Per-leg bounds, intersected: (a_lo, a_hi) for k=0..hp-1 ends, v, s for 1..hp."""
+        """Per-leg bounds, intersected: (a_lo, a_hi) for k=0..hp-1 ends, v, s for 1..hp.
+
+        ``fractions``: (velocity, acceleration) fractions of the leg limits; default the
+        plan's ``velocity_limit_fraction``, ``acceleration_limit_fraction``."""
         p = self.params
         lim = self.hexapod.limits
+        f_v, f_a = (
+            (p.velocity_limit_fraction, p.acceleration_limit_fraction)
+            if fractions is None
+            else fractions
+        )
         _ln, g, c = self._legs_at(s_bar)
         eps = 1e-9
         pos = g > eps
@@ -891,9 +900,9 @@ class MPCCueing(CueingAlgorithm):
         s_lo = np.full(s_bar.shape, self._s_min)
         s_hi = np.full(s_bar.shape, self._s_max)
         # velocity (7)
-        vmax = p.velocity_limit_fraction * lim.max_velocity / np.abs(g).max(axis=1)
+        vmax = f_v * lim.max_velocity / np.abs(g).max(axis=1)
         # acceleration (6): g u + c v^2 in [-A, A]
-        amax = p.acceleration_limit_fraction * lim.max_acceleration
+        amax = f_a * lim.max_acceleration
         cv2 = c * (v_bar * v_bar)[:, None]
         q1 = (-amax - cv2) / safe_g
         q2 = (amax - cv2) / safe_g
@@ -1099,6 +1108,54 @@ class MPCCueing(CueingAlgorithm):
         a_lo, a_hi, *_ = self._bounds(np.array([s, s, s_end, s_end]), np.array([v, 0.0, v, 0.0]))
         return float(a_lo.max()), float(a_hi.min())
 
+    def _sample_feasible(self, a: float) -> bool:
+        """Whether holding ``a`` (which grows ``|v|``) over the coming sample keeps every
+        leg inside its actuator limits (not the plan's fractions of them): the
+        acceleration at the start and end poses with the end velocity (the larger
+        velocity-product term), the velocity at the exact end state."""
+        s, v, T = self._s, self._v, self._T
+        v_end = v + a * T
+        s_end = s + v * T + 0.5 * a * T * T
+        a_lo, a_hi, v_lo, v_hi, *_ = self._bounds(
+            np.array([s, s_end]), np.array([v_end, v_end]), fractions=(1.0, 1.0)
+        )
+        tol = 1e-9
+        return bool(
+            a_lo.max() - tol <= a <= a_hi.min() + tol and v_lo[1] - tol <= v_end <= v_hi[1] + tol
+        )
+
+    def _limit_sample_acceleration(self, a: float, a_lo: float, a_hi: float) -> float:
+        """The applied acceleration, inside the leg limits over the whole coming sample.
+
+        ``[a_lo, a_hi]`` (:meth:`_accel_limits_now`) is exact for accelerations that do not
+        increase ``|v|``. One that does (the plan jumped, e.g. after a phase switch: its
+        rows were linearised about the previous plan, which predicted another velocity)
+        grows the velocity-product term ``c v^2`` over the sample: measured on a lap, a
+        -5.8 m/s^2 onset plan from -0.42 m/s reached 3.61 m/s^2 on a 3.06 m/s^2 leg. Such an
+        ``a`` is checked against the actuator limits at the sample's exact end state (the
+        plan's fractions of them are what the QP aims at; a slight excess of a fraction is
+        left alone) and, if it fails, bisected towards the acceleration nearest zero in
+        ``[a_lo, a_hi]`` (which does not increase ``|v|`` unless that interval excludes
+        it), counted in :attr:`sample_limited`.
+        """
+        if a_lo > a_hi:
+            return a
+        a = min(a_hi, max(a_lo, a))
+        if a * self._v <= 0.0 or self._sample_feasible(a):
+            return a
+        safe = min(a_hi, max(a_lo, 0.0))
+        if not self._sample_feasible(safe):
+            return safe
+        lo_t, hi_t = 0.0, 1.0  # feasible, infeasible fraction of the way from safe to a
+        for _ in range(30):
+            mid = 0.5 * (lo_t + hi_t)
+            if self._sample_feasible(safe + mid * (a - safe)):
+                lo_t = mid
+            else:
+                hi_t = mid
+        self.sample_limited += 1
+        return safe + lo_t * (a - safe)
+
     def _mpc_update(self) -> None:
         """At an MPC sample: advance the driver model, solve, choose the acceleration."""
         if self._k > 0:
@@ -1134,9 +1191,7 @@ class MPCCueing(CueingAlgorithm):
                 a = -self._v / self._T
                 self.last_fallback = "brake"
             self.fallback_counts[self.last_fallback] += 1
-        if a_lo <= a_hi:
-            a = min(a_hi, max(a_lo, a))
-        self._a = a
+        self._a = self._limit_sample_acceleration(a, a_lo, a_hi)
 
     def _shifted_plan_if_feasible(self, res: dict[str, Any]) -> FloatArray | None:
         """The last accepted plan shifted by one sample if it satisfies every constraint
