@@ -21,7 +21,9 @@ Counts of inputs tried and samples checked are printed by the last test.
 
 from __future__ import annotations
 
+import gc
 import itertools
+import sys
 import tracemalloc
 
 import numpy as np
@@ -392,3 +394,53 @@ def test_layer_refuses_to_start_near_the_singular_pose() -> None:
     with pytest.raises(ValueError, match=r"^pose: .* near a singular pose"):
         layer.reset(singular)
     SafetyLayer(hx, DT, initial_pose=singular, singularity_margin=0.0)
+
+
+def test_soak_consecutive_laps_no_drift_no_memory_growth() -> None:
+    """Three consecutive flying laps of a small circuit (cueing.lap: 0.42 km, a 20 m
+    hairpin and a 50 m right-hander; about 3 g braking and 2 g lateral, so surge, sway,
+    roll/pitch tilt and yaw are all cued) through the classical washout, the layer and the
+    fault check: no leg limit exceeded, no fault, no breach; the demand at each lap start is
+    the same (periodic: the 2nd and 3rd lap starts agree to 1e-9 after a start transient of
+    7e-9), and the 3rd lap leaves fewer than 500 more Python memory blocks allocated than
+    the 2nd (``sys.getallocatedblocks``, after ``gc.collect``: tracemalloc made a lap 6x
+    slower). Before the rotational channel converted its
+    rates at its own attitude (cueing.algorithms.classical), the roll tilt coupled the
+    high-passed yaw rate into pitch: +0.044 rad per lap on a 1 km circuit."""
+    from cueing.lap import Track, TrackSegment, lap_motion
+
+    track = Track(
+        "mini",
+        (
+            TrackSegment(150.0), TrackSegment(np.pi * 20.0, -1 / 20.0),
+            TrackSegment(50.0), TrackSegment(np.pi * 50.0, -1 / 50.0),
+        ),
+    )  # fmt: skip
+    assert track.heading_change == pytest.approx(-2 * np.pi)
+    m = lap_motion(track, laps=1, dt=DT)
+    f, w = m.specific_force, m.angular_velocity
+    assert f[:, 0].min() < -2.5 * G and np.abs(f[:, 1]).max() > 1.8 * G
+    alg = make_algorithm("classical", DT)
+    layer = SafetyLayer(default_hexapod(), DT, initial_pose=alg.initial_pose)
+    chain = SafeCueing(alg, layer)
+    starts, n_viol = [], 0
+    l_prev, w_prev = None, None
+    blocks = []
+    for _ in range(3):
+        out = [chain.step(f[k], w[k]) for k in range(len(f))]
+        n_viol += limit_violations(out, layer, l_prev, w_prev)
+        hx = layer.hexapod
+        l_prev = hx.leg_lengths(out[-1].pose)
+        w_prev = (l_prev - hx.leg_lengths(out[-2].pose)) / DT
+        starts.append(np.concatenate([out[-1].pose, out[-1].velocity]))
+        del out  # the test's own record of the lap
+        gc.collect()
+        blocks.append(sys.getallocatedblocks())
+    STATS["soak_samples"] = STATS.get("soak_samples", 0) + 3 * len(f)
+    STATS["violations"] += n_viol
+    assert n_viol == 0 and chain.fault == FaultCode.NONE
+    assert layer.n_guarantee_breaches == 0
+    change = [float(np.abs(b - a).max()) for a, b in itertools.pairwise(starts)]
+    STATS["soak_lap_start_change_classical_um"] = round(change[-1] * 1e6)
+    assert change[0] < 1e-6 and change[1] < 1e-9, change  # the start transient, then none
+    assert blocks[2] - blocks[1] < 500, blocks

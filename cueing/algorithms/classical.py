@@ -41,10 +41,20 @@ Translational channels
 Rotational channels
     The scaled body angular velocity is high-pass filtered (``s / (s + omega_n)`` or
     ``s^2 / (s^2 + 2 zeta omega_n s + omega_n^2)``), converted to Euler-angle rates with
-    :func:`~cueing.frames.euler_rates_from_angular_velocity` at the current platform
-    attitude (high-pass part + tilt + initial pose), and integrated to Euler angles. A
-    first-order filter leaves a residual angle ``gain * omega / omega_n`` for a sustained
-    rate; the second order (default) returns to neutral.
+    :func:`~cueing.frames.euler_rates_from_angular_velocity` at the rotational channel's
+    own attitude (initial pose + high-pass part), and integrated to Euler angles; the tilt
+    is then added to roll and pitch. A first-order filter leaves a residual angle ``gain *
+    omega / omega_n`` for a sustained rate; the second order (default) returns to neutral.
+
+    Why not convert at the total attitude (tilt included), as a literal reading of Reid &
+    Nahon's ``T_s^-1(beta_s)`` would: with a roll tilt ``phi`` the Euler pitch rate gets
+    ``-sin(phi) r_hp`` from the high-passed yaw rate, and in a corner the tilt and the yaw
+    rate have a fixed sign relation, so the pitch ratchets every lap (measured on a 1 km
+    circuit, consecutive laps: the pitch at the lap start grew by 0.044 rad = 2.5 deg per
+    lap, without bound; ``tests/test_safety_properties.py``, lap soak). Converted at its
+    own attitude the channel's washout returns every angle to the initial pose; the
+    coupling left out is second order in the tilt (at most 15 deg) times the high-passed
+    rates.
 
 Tilt coordination (optional)
     The scaled specific force ``f_x``, ``f_y`` is low-pass filtered (2nd order) and turned
@@ -614,22 +624,23 @@ class ClassicalWashout(CueingAlgorithm):
             tilt_rate = np.zeros(2)
             tilt_acc = np.zeros(2)
 
-        # rotational: Euler rates at the current total attitude, midpoint integration
+        # rotational: Euler rates at the rotational channel's own attitude (initial pose +
+        # high-pass part, not the tilt: see the module notes), midpoint integration
         euler = self._euler_hp + pose0[3:6]
-        euler[0:2] += self._tilt
         rate_hp = euler_rates_from_angular_velocity(euler, y[9:12])
         acc_hp = (rate_hp - self._euler_rate_hp) / dt
         self._euler_rate_hp = rate_hp
         pose[3:6] = euler
+        pose[3:5] += self._tilt
         velocity[3:6] = rate_hp
         velocity[3:5] += tilt_rate
         acceleration[3:6] = acc_hp
         acceleration[3:5] += tilt_acc
         d_theta = y[12:15]
         if d_theta.any():
-            # midpoint attitude predicted with the current total Euler rate (O(dt^2) close
-            # to the true one, which keeps the update second-order accurate)
-            mid = euler + (0.5 * dt) * velocity[3:6]
+            # midpoint attitude predicted with the current Euler rate (O(dt^2) close to the
+            # true one, which keeps the update second-order accurate)
+            mid = euler + (0.5 * dt) * rate_hp
             self._euler_hp = self._euler_hp + euler_rates_from_angular_velocity(mid, d_theta)
 
     def step(
