@@ -158,7 +158,8 @@ def test_roll_back_with_the_layer_active_replays_bit_identically(instance) -> No
         return out
 
     first = replay()
-    assert first[-1][-3] > 0  # the layer has limited after the roll-back point
+    n_active = first[-1][len(DEMANDS) + 2]  # _safety: active, fault, n_active, ...
+    assert n_active > 0  # the layer has limited after the roll-back point
     inst.fmu.setFMUstate(state)
     assert replay() == first
 
