@@ -141,8 +141,8 @@ class Track:
 def default_track() -> Track:
     """A fictional 5.3 km circuit ("Cueing Park"): a 1 km main straight into an 18 m
     hairpin, a 45 m chicane, a 250 m sweeper, medium corners and a long 120 m right-hander
-    onto the final straight; heading closes to one turn. Its laps at the default car: about
-    5-6 g braking from about 320 km/h, up to 5 g cornering (tests/test_lap.py)."""
+    onto the final straight; heading closes to one turn. Its lap at the default car: 83.6 s,
+    up to 365 km/h, 6.2 g braking (5.7 g smoothed), 4.1 g cornering (tests/test_lap.py)."""
     s, c = _straight, _corner
     return Track(
         "Cueing Park",
@@ -364,6 +364,11 @@ def speed_profile(
         a = (grip_left(v2, kappa[i]) + kd * v2) / m
         bwd[i] = min(v2 + 2.0 * a * ds, cap2[i], cap2[i - 1] if i > 0 else cap2[i])
     v2 = np.minimum(fwd, bwd)[n : 2 * n + 1]
+    if not np.all(v2 < 1e16):  # the 1e9 m/s cap: nothing limits the speed
+        raise ValueError(
+            f"track {track.name!r}: the car's speed is unbounded (no corner limits it and "
+            f"drag_area = {car.drag_area!r} gives no top speed)"
+        )
     speed = np.sqrt(v2)
     acc = np.diff(v2) / (2.0 * ds)
     dt = 2.0 * ds / (speed[:-1] + speed[1:])
@@ -393,6 +398,11 @@ def lap_motion(
         raise ValueError(f"laps: got {laps!r}, expected an integer >= 1")
     if not (math.isfinite(dt) and dt > 0.0):
         raise ValueError(f"dt: got {dt!r}, expected a finite sample time > 0 s")
+    if not car.smoothing_frequency < 0.5 / dt:
+        raise ValueError(
+            f"smoothing_frequency: got {car.smoothing_frequency!r} Hz, expected below the "
+            f"Nyquist frequency {0.5 / dt:g} Hz of dt = {dt:g} s"
+        )
     prof = speed_profile(track, car)
     t_lap = prof.lap_time
     # laps + 2 periodic copies on the time grid; the filter's transients fall outside
@@ -429,7 +439,9 @@ def braking_switch_distances(
     distance at which the zone ends (back to onset). Zones shorter than ``onset_duration``
     give no switch. Distances are from the first lap of ``motion``, increasing, in ``[0,
     lap_length)``. Default 0.25 s: the MPC of the comparison reaches its velocity limit
-    0.23 s after the braking onset (``cueing.compare``).
+    0.23 s after the braking onset (``cueing.compare``). A zone across the start/finish
+    line: its part before the line gives the miscue switch only (the ``distance`` rule
+    returns to onset at each new lap), its part after the line nothing.
     """
     for name, value in (("onset_duration", onset_duration), ("threshold", threshold)):
         if not (math.isfinite(value) and value > 0.0):
@@ -442,13 +454,16 @@ def braking_switch_distances(
     starts = [int(k) for k in np.flatnonzero(edges == 1) + 1]
     stops = [int(k) for k in np.flatnonzero(edges == -1) + 1]
     if braking[0]:
-        starts.insert(0, 0)
-    if braking[-1]:
+        stops.pop(0)  # the rest of a zone that began before the line: no switch
+    across = bool(braking[-1])
+    if across:
         stops.append(end - 1)
     out: list[float] = []
-    for k0, k1 in zip(starts, stops, strict=True):
+    for i, (k0, k1) in enumerate(zip(starts, stops, strict=True)):
         ks = int(np.searchsorted(t, t[k0] + onset_duration))
         if ks >= k1:
             continue
-        out += [float(d[ks]), float(d[k1])]
+        out.append(float(d[ks]))
+        if not (across and i == len(starts) - 1):
+            out.append(float(d[k1]))
     return tuple(out)

@@ -307,8 +307,12 @@ def run_scenario(
         from .lap import speed_profile
 
         track, car, count = setup
-        n = math.floor(count * speed_profile(track, car).lap_time / scenario.step_size)
-        stop = scenario.start_time + n * scenario.step_size  # the laps' last sample
+        try:
+            lap_time = speed_profile(track, car).lap_time
+        except ValueError as exc:
+            raise ScenarioError(f"{scenario.path}: [vehicle] lap: {exc}") from exc
+        n = math.floor(count * lap_time / scenario.step_size)
+        stop = n * scenario.step_size  # absolute, as the laps start at t = 0 (cf. telemetry)
     fmus = ensure_fmus(fmu_dir, quiet=not progress)
     if stop is None:
         de = read_model_description(str(fmus["Vehicle"])).defaultExperiment

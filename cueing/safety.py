@@ -1144,7 +1144,7 @@ class SafeCueing:
         self,
         specific_force: NDArray[np.float64],
         angular_velocity: NDArray[np.float64],
-        time: float = 0.0,
+        time: float | None = None,
         lap_distance: float = 0.0,
     ) -> PlatformDemand:
         """One sample: the limited demand, or the return to neutral in fault mode; then,
@@ -1156,8 +1156,8 @@ class SafeCueing:
             Car specific force [m/s^2].
         angular_velocity : ndarray, shape (3,)
             Car angular velocity [rad/s].
-        time : float
-            Time of the sample [s] (for the switcher).
+        time : float, optional
+            Time of the sample [s]; required with a switcher (its rules need the clock).
         lap_distance : float
             Lap distance of the sample [m] (for the switcher).
 
@@ -1166,9 +1166,12 @@ class SafeCueing:
         PlatformDemand
             The demand the layer emitted (inside every leg limit).
         """
+        if self.switcher is not None and time is None:
+            raise ValueError("time: got None, a SafeCueing with a switcher needs the sample time")
         self.phase = self.algorithm.phase
         out = self._step(specific_force, angular_velocity)
         if self.switcher is not None and self.fault == FaultCode.NONE:
+            assert time is not None
             next_phase = self.switcher.update(time, specific_force, out, lap_distance)
             self.algorithm.set_phase(next_phase)
         return out

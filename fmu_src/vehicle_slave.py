@@ -149,7 +149,12 @@ class Vehicle(CueingSlave):
                 track = lap.load_track(path) if path else lap.default_track()
             except lap.TrackError as exc:
                 raise ParameterError(f"parameter lap.track_file: {exc}") from exc
-            self.motion = lap.lap_motion(track, car, laps=int(count), dt=self.dt)
+            try:
+                self.motion = lap.lap_motion(track, car, laps=int(count), dt=self.dt)
+            except ValueError as exc:  # a LapCar field against dt, or the track
+                msg = str(exc)
+                where = "lap.track_file: " if msg.startswith("track") else "lap."
+                raise ParameterError(f"parameter {where}{msg}") from exc
         else:
             path = self.params["telemetry_file"]
             self.require("telemetry_file", bool(path), "a CSV file path for source='telemetry'")

@@ -355,3 +355,50 @@ def test_switched_mpc_over_a_lap_with_the_track_schedule() -> None:
     )
     # the miscue phases are the braking zones' ends, 12 % of the lap
     assert 0.08 < float(np.mean(phase == 1)) < 0.16
+
+
+def test_lap_errors_name_the_field() -> None:
+    """A smoothing cut-off at or above the Nyquist frequency of dt, and a car whose speed
+    nothing limits (no corner, no drag), are named errors, not solver failures."""
+    with pytest.raises(ValueError, match=r"^smoothing_frequency: got 600\.0 Hz.*500 Hz"):
+        lap_motion(car=LapCar(smoothing_frequency=600.0), dt=1e-3)
+    straight = Track("drag strip", (TrackSegment(1000.0),))
+    with pytest.raises(ValueError, match=r"^track 'drag strip': the car's speed is unbounded"):
+        speed_profile(straight, LapCar(drag_area=0.0))
+
+
+def test_braking_zone_across_the_start_line() -> None:
+    """The built-in track started 50 m before its hairpin (inside the braking zone): the
+    zone's part before the line (the lap's end) gives its miscue switch and no return (the
+    distance rule returns to onset at each lap), its part after the line no switch; the
+    other zones are those of the built-in track, shifted by the new start."""
+    base = default_track().segments
+    first = TrackSegment(base[0].length - 50.0)
+    rotated = Track("rotated", (TrackSegment(50.0), *base[1:], first))
+    m = lap_motion(rotated)
+    assert m.specific_force[0, 0] < -5.0  # the lap starts braking
+    d = braking_switch_distances(m, rotated.length)
+    assert len(d) % 2 == 1  # the last zone's return is the lap restart
+    k = int(np.searchsorted(m.lap_distance[: len(m.time) - 1], d[-1]))
+    assert m.specific_force[k:-1, 0].max() < -5.0  # braking from the switch to the line
+    ref = braking_switch_distances(lap_motion(), default_track().length)
+    np.testing.assert_allclose(
+        np.array(d[:-1]), np.array(ref[2:]) + 50.0 - base[0].length, atol=0.5
+    )
+    PhaseSchedule(rule="distance", switch_distances=d)
+
+
+def test_vehicle_fmu_names_a_bad_lap_parameter(fmus: dict[str, Path]) -> None:
+    from fmpy.fmi1 import FMICallException
+
+    inst = Instance(fmus["Vehicle"], "badlap")
+    try:
+        inst.set_named({"source": "lap", "lap.smoothing_frequency": 600.0})
+        inst.fmu.enterInitializationMode()
+        with pytest.raises(FMICallException) as err:
+            inst.fmu.exitInitializationMode()
+        assert err.value.status == 3  # fmi2Error (the shim's mapping of a ParameterError)
+        logged = " ".join(m for s, m in inst.messages if s >= 3)
+        assert "parameter lap.smoothing_frequency: got 600.0 Hz" in logged
+    finally:
+        inst.free()

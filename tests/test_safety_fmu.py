@@ -96,6 +96,7 @@ def test_cueing_fmu_is_the_library_composition(instance, tuning, max_velocity) -
     assert layer.n_active_steps == n_active
     assert (n_active > 0) == bool(tuning)  # the default washout is never limited here
     assert layer.n_guarantee_breaches == 0  # from 1.535 s on before the singular-pose fix
+    assert layer.n_singularity_steps == 0
 
 
 def test_aggressive_tuning_reaches_the_hexapod_inside_the_leg_limits(fmus) -> None:

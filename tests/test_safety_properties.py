@@ -328,6 +328,7 @@ def test_lqg_mpc_on_the_fastest_platform(algorithm) -> None:
     so the layer passes it through)."""
     layer, hx, P, V, A = _fast_platform_run(algorithm, 0.6, {}, GRID_SAMPLES)
     assert layer.n_guarantee_breaches == 0 and layer.n_singularity_steps == 0
+    assert layer.n_active_steps == 0
     assert limit_violations_for(hx, P, V, A, layer) == 0
 
 
@@ -444,3 +445,15 @@ def test_soak_consecutive_laps_no_drift_no_memory_growth() -> None:
     STATS["soak_lap_start_change_classical_um"] = round(change[-1] * 1e6)
     assert change[0] < 1e-6 and change[1] < 1e-9, change  # the start transient, then none
     assert blocks[2] - blocks[1] < 500, blocks
+
+
+def test_safe_cueing_with_a_switcher_needs_the_time() -> None:
+    from cueing.phases import PhaseSchedule, PhaseSwitcher
+
+    alg = make_algorithm("lqg", DT, {"strategy": "switched"})
+    layer = SafetyLayer(default_hexapod(), DT)
+    sw = PhaseSwitcher(PhaseSchedule(rule="time", switch_times=(1.0,)))
+    chain = SafeCueing(alg, layer, switcher=sw)
+    with pytest.raises(ValueError, match=r"^time: got None"):
+        chain.step(np.array([0.0, 0.0, G]), np.zeros(3))
+    chain.step(np.array([0.0, 0.0, G]), np.zeros(3), 0.0)

@@ -112,8 +112,9 @@ Miscue phase (section 5, :mod:`cueing.phases`)
     at 0.30 m/s with 0.47 m of stroke behind it, slows over 2.7 s and stops 5 mm before
     the rear end of the single-axis stroke (0.96 of the way) with a peak of 0.23 m/s^2
     (the kinematic bound ``v^2 / (2 d)`` at the switch is 0.097 m/s^2), and the onset RMS
-    error is 1.6 % above the baseline's (``cueing.compare``,
-    ``tests/test_phases.py``). The paper considered and set aside this reformulation ("at
+    error is 1.6 % above that of the paper's miscue cost (library runs,
+    ``tests/test_phases.py``; in the FMU comparison against the unswitched baseline, 10.89
+    -> 10.91 m/s^2, ``cueing.compare``). The paper considered and set aside this reformulation ("at
     first it seems sensible to make adjustments to the MPC cost function to minimise only
     acceleration"); here it is the option that uses the workspace.
 
@@ -314,7 +315,8 @@ class MPCParameters:
     miscue_cost : str
         Cost of the miscue phase, ``"perception"`` (default: the paper's section 5.2, the
         cost is unchanged and only the horizons switch) or ``"acceleration"`` (the switched
-        NOC's second phase, eq. 17: the platform acceleration and its change only); see the
+        NOC's second phase, eq. 17: the platform acceleration and its change only, with unit
+        weights: ``input_weight`` and ``input_rate_weight`` are the onset phase's); see the
         module notes, "Miscue phase".
     solver : str
         QP solver, ``"daqp"`` (default: dual active set, exact, per-step p99 0.16 ms on the
@@ -580,6 +582,9 @@ class MPCCueing(CueingAlgorithm):
         MPC samples per fallback kind (``"shifted plan"``, ``"brake"``).
     failure_counts : dict of str to int
         MPC samples per failure status (the keys are :attr:`last_status` strings).
+    sample_limited : int
+        MPC samples whose applied acceleration was cut to keep the leg limits over the
+        whole sample (:meth:`_limit_sample_acceleration`).
     """
 
     name = "mpc"
@@ -1136,15 +1141,17 @@ class MPCCueing(CueingAlgorithm):
         plan's fractions of them are what the QP aims at; a slight excess of a fraction is
         left alone) and, if it fails, bisected towards the acceleration nearest zero in
         ``[a_lo, a_hi]`` (which does not increase ``|v|`` unless that interval excludes
-        it), counted in :attr:`sample_limited`.
+        it), counted in :attr:`sample_limited`. The stored plan is left as solved (the next
+        solve re-linearises from the state actually reached).
         """
         if a_lo > a_hi:
             return a
         a = min(a_hi, max(a_lo, a))
-        if a * self._v <= 0.0 or self._sample_feasible(a):
+        if abs(self._v + a * self._T) <= abs(self._v) or self._sample_feasible(a):
             return a
         safe = min(a_hi, max(a_lo, 0.0))
         if not self._sample_feasible(safe):
+            self.sample_limited += 1
             return safe
         lo_t, hi_t = 0.0, 1.0  # feasible, infeasible fraction of the way from safe to a
         for _ in range(30):
