@@ -22,6 +22,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -342,5 +343,17 @@ def main(argv: list[str] | None = None) -> int:
     return int(args.func(args))
 
 
+def entry() -> None:
+    """The ``cueing`` command: :func:`main`, then exit without interpreter finalisation.
+
+    An FMU run loads pythonfmu binaries into this process; their library destructors at
+    normal interpreter exit can corrupt the heap (README, "Known gaps"). The exit status
+    is main's; output is flushed first. Tests call :func:`main` directly."""
+    code = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

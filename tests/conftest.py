@@ -4,12 +4,14 @@
 from __future__ import annotations
 
 import importlib.util
+import os
 import sys
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
+_EXIT_STATUS = pytest.StashKey[int]()
 
 
 def _build_module():
@@ -59,3 +61,22 @@ def instance(fmus: dict[str, Path]):
             inst.free()
         except Exception:
             continue
+
+
+def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
+    session.config.stash[_EXIT_STATUS] = int(exitstatus)
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_unconfigure(config: pytest.Config) -> None:
+    """End the test process without interpreter finalisation (README, "Known gaps"): the
+    pythonfmu binaries loaded by the FMU tests stay in the process, and their library
+    destructors at exit tear down Python state of a still-finalising interpreter, which
+    now and then aborts with "corrupted double-linked list" *after* every test has passed
+    (seen twice in some 20 full runs). The exit status is pytest's."""
+    status = config.stash.get(_EXIT_STATUS, None)
+    if status is None:
+        return
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(status)
