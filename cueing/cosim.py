@@ -241,31 +241,30 @@ class CoSimulation:
         msgs = [m.message for m in self.log if m.instance == instance and m.status >= 2]
         return ("; FMU log: " + " | ".join(msgs)) if msgs else ""
 
-    def _call(self, inst: _Instance, what: str, fn: Callable[..., Any], *args: Any) -> Any:
-        """The one choke point for FMI calls: any status above Warning raises CosimError
-        (except a Discard of ``doStep`` with ``continue_on_discard``, see :meth:`_do_step`)."""
-        from fmpy.fmi1 import FMICallException
-
-        try:
-            return fn(*args)
-        except FMICallException as exc:
-            raise CosimError(
-                f"FMU {inst.name}: {what} failed: {exc}{self._messages(inst.name)}"
-            ) from exc
-
-    def _do_step(self, inst: _Instance, t: float, h: float) -> None:
+    def _call(
+        self,
+        inst: _Instance,
+        what: str,
+        fn: Callable[..., Any],
+        *args: Any,
+        discard_time: float | None = None,
+    ) -> Any:
+        """The one choke point for FMI calls: any status above Warning raises CosimError,
+        except an fmi2Discard of a ``doStep`` at ``discard_time`` with
+        ``continue_on_discard``: recorded in :attr:`discards` (with what the FMU logged
+        during the call), and the run goes on."""
         from fmpy.fmi1 import FMICallException
 
         n_log = len(self.log)
         try:
-            inst.fmu.doStep(t, h)
+            return fn(*args)
         except FMICallException as exc:
-            if exc.status == 2 and self.continue_on_discard:  # fmi2Discard
+            if exc.status == 2 and discard_time is not None and self.continue_on_discard:
                 new = [m.message for m in self.log[n_log:] if m.instance == inst.name]
-                self.discards.append(Discard(t, inst.name, " | ".join(new)))
-                return
+                self.discards.append(Discard(discard_time, inst.name, " | ".join(new)))
+                return None
             raise CosimError(
-                f"FMU {inst.name}: doStep(t={t:.6g}) failed: {exc}{self._messages(inst.name)}"
+                f"FMU {inst.name}: {what} failed: {exc}{self._messages(inst.name)}"
             ) from exc
 
     def run(self, progress: Callable[[int, int], None] | None = None) -> NDArray[np.void]:
@@ -343,7 +342,7 @@ class CoSimulation:
                 for name in self.order:
                     inst = self.instances[name]
                     self._set_inputs(inst, src)
-                    self._do_step(inst, t, h)
+                    self._call(inst, f"doStep(t={t:.6g})", inst.fmu.doStep, t, h, discard_time=t)
                     self._get_outputs(inst, row)
                 row[0] = self.start_time + (k + 1) * h
                 data[k + 1] = row

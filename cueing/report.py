@@ -92,14 +92,21 @@ def figure1(
     fig.suptitle(title or f"Platform {dof}: demand limits dotted red")
     fig.tight_layout()
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    return _save_png(fig, path, dpi=110)
+
+
+def _save_png(fig: Any, path: str | Path, dpi: int) -> Path:
+    """Write ``fig`` as a PNG atomically (creating the folder) and close it."""
+    import matplotlib.pyplot as plt
+
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
     try:
-        with atomic_write(path, "wb") as handle:
-            fig.savefig(handle, dpi=110, format="png")
+        with atomic_write(p, "wb") as handle:
+            fig.savefig(handle, dpi=dpi, format="png")
     finally:
         plt.close(fig)
-    return path
+    return p
 
 
 def lap_figure(
@@ -148,10 +155,4 @@ def lap_figure(
     shaded = ", miscue phases of the track schedule shaded" if schedule else ""
     fig.suptitle(f"{track_name}: lap {lap_time:.2f} s{shaded}")
     fig.tight_layout()
-    p = Path(path)
-    try:
-        with atomic_write(p, "wb") as handle:
-            fig.savefig(handle, dpi=100, format="png")
-    finally:
-        plt.close(fig)
-    return p
+    return _save_png(fig, path, dpi=100)

@@ -69,28 +69,14 @@ class Vehicle(CueingSlave):
         self.add_string_parameter(
             "telemetry_file", "Telemetry CSV (absolute path) for source='telemetry'", ""
         )
-        defaults = vehicle.BrakingManoeuvre()
-        for f in dataclasses.fields(vehicle.BrakingManoeuvre):
-            self.add_parameter(
-                f"braking.{f.name}",
-                _BRAKING_UNITS[f.name],
-                f"Braking manoeuvre: {f.name.replace('_', ' ')}",
-                getattr(defaults, f.name),
-            )
+        self._add_fields("braking", vehicle.BrakingManoeuvre, _BRAKING_UNITS, "Braking manoeuvre")
         self.add_string_parameter(
             "lap.track_file",
             "Track TOML (absolute path) for source='lap'; empty: the built-in track",
             "",
         )
         self.add_int_parameter("lap.count", "Number of consecutive flying laps", 1)
-        lap_defaults = lap.LapCar()
-        for f in dataclasses.fields(lap.LapCar):
-            self.add_parameter(
-                f"lap.{f.name}",
-                _LAP_UNITS[f.name],
-                f"Lap car: {f.name.replace('_', ' ')}",
-                getattr(lap_defaults, f.name),
-            )
+        self._add_fields("lap", lap.LapCar, _LAP_UNITS, "Lap car")
         self.motion = None
         self.f = np.array([0.0, 0.0, 9.80665])
         self.w = np.zeros(3)
@@ -118,6 +104,25 @@ class Vehicle(CueingSlave):
             "car.speed", Fmi2Causality.output, "m/s", "Car speed", getter=lambda: self.speed
         )
 
+    def _add_fields(self, prefix: str, cls: type, units: dict[str, str], label: str) -> None:
+        """One Real parameter ``<prefix>.<field>`` per field of the dataclass ``cls``."""
+        defaults = cls()
+        for f in dataclasses.fields(cls):
+            self.add_parameter(
+                f"{prefix}.{f.name}",
+                units[f.name],
+                f"{label}: {f.name.replace('_', ' ')}",
+                getattr(defaults, f.name),
+            )
+
+    def _from_fields(self, prefix: str, cls: type):
+        """``cls`` from the ``<prefix>.<field>`` parameters; its ValueError, named."""
+        kwargs = {f.name: self.params[f"{prefix}.{f.name}"] for f in dataclasses.fields(cls)}
+        try:
+            return cls(**kwargs)
+        except ValueError as exc:
+            raise ParameterError(f"parameter {prefix}.{exc}") from exc
+
     def to_xml(self, model_options=None):
         # Default experiment = the default braking manoeuvre's duration (computed at build).
         motion = vehicle.braking_manoeuvre(vehicle.BrakingManoeuvre(), dt=0.001)
@@ -130,15 +135,8 @@ class Vehicle(CueingSlave):
         source = self.params["source"]
         self.require("source", source in _SOURCES, f"one of {list(_SOURCES)}")
         # braking.* are range-checked whatever the source
-        kwargs = {
-            f.name: self.params[f"braking.{f.name}"]
-            for f in dataclasses.fields(vehicle.BrakingManoeuvre)
-        }
-        try:
-            params = vehicle.BrakingManoeuvre(**kwargs)
-        except ValueError as exc:
-            raise ParameterError(f"parameter braking.{exc}") from exc
-        car = self._lap_car()  # lap.* are range-checked whatever the source
+        params = self._from_fields("braking", vehicle.BrakingManoeuvre)
+        car = self._from_fields("lap", lap.LapCar)  # lap.* too, whatever the source
         count = self.params["lap.count"]
         self.require("lap.count", count >= 1, "an integer >= 1")
         if source == "braking":
@@ -163,13 +161,6 @@ class Vehicle(CueingSlave):
             except (OSError, ValueError) as exc:
                 raise ParameterError(f"parameter telemetry_file: {exc}") from exc
         self._sample()
-
-    def _lap_car(self) -> lap.LapCar:
-        kwargs = {f.name: self.params[f"lap.{f.name}"] for f in dataclasses.fields(lap.LapCar)}
-        try:
-            return lap.LapCar(**kwargs)
-        except ValueError as exc:
-            raise ParameterError(f"parameter lap.{exc}") from exc
 
     def _sample(self) -> None:
         self.f, self.w, self.distance, self.speed = self.motion.sample(self.time)

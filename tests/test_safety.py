@@ -67,6 +67,13 @@ def limit_violations(out: list[PlatformDemand], layer: SafetyLayer, l_prev=None,
     P = np.array([d.pose for d in out])
     V = np.array([d.velocity for d in out])
     A = np.array([d.acceleration for d in out])
+    return limit_violations_of(P, V, A, layer, l_prev, w_prev)
+
+
+def limit_violations_of(P, V, A, layer: SafetyLayer, l_prev=None, w_prev=None) -> int:
+    """:func:`limit_violations` of pose, rate and acceleration arrays (N, 6), against the
+    limits of the layer's own platform."""
+    HX, LIM = layer.hexapod, layer.hexapod.limits
     if not (np.isfinite(P).all() and np.isfinite(V).all() and np.isfinite(A).all()):
         return 10**9
     L = HX.leg_lengths(P)

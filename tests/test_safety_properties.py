@@ -30,7 +30,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from test_safety import limit_violations
+from test_safety import limit_violations, limit_violations_of
 
 from cueing.algorithms import make_algorithm
 from cueing.frames import STANDARD_GRAVITY
@@ -204,7 +204,7 @@ def test_default_stroke_box_contains_a_singular_pose() -> None:
 
 def _fast_platform_run(algorithm: str, max_velocity: float, params: dict, n: int):
     """Default braking through ``algorithm`` and a layer on the default platform with
-    ``max_velocity``; returns (layer, hexapod, poses, rates, accelerations)."""
+    ``max_velocity``; returns (layer, poses, rates, accelerations)."""
     from cueing.hexapod import hexapod_from_parameters
 
     hx = hexapod_from_parameters({"max_velocity": max_velocity})
@@ -217,7 +217,7 @@ def _fast_platform_run(algorithm: str, max_velocity: float, params: dict, n: int
     P = np.array([o.pose for o in out])
     V = np.array([o.velocity for o in out])
     A = np.array([o.acceleration for o in out])
-    return layer, hx, P, V, A
+    return layer, P, V, A
 
 
 def test_fixed_breach_at_twice_the_default_leg_speed() -> None:
@@ -249,33 +249,11 @@ def test_fixed_breach_at_twice_the_default_leg_speed() -> None:
     matter: no breach, no leg beyond the stroke, no leg limit exceeded, no heave at all
     (the demand has none) and the pitch rate within 0.4 rad/s (demanded: 0.05 rad/s; the
     rest is the 4 Hz tracking of the tilt the layer held back)."""
-    layer, hx, P, V, A = _fast_platform_run("classical", 0.5, {"surge_gain": 0.5}, 2001)
+    layer, P, V, A = _fast_platform_run("classical", 0.5, {"surge_gain": 0.5}, 2001)
     assert layer.n_guarantee_breaches == 0
-    assert limit_violations_for(hx, P, V, A, layer) == 0
+    assert limit_violations_of(P, V, A, layer) == 0
     assert np.abs(P[:, 2]).max() < 1e-9 and np.abs(V[:, 2]).max() < 1e-9
     assert np.abs(V[:, 4]).max() < 0.4
-
-
-def limit_violations_for(hx, P, V, A, layer) -> int:
-    """``tests/test_safety.py::limit_violations`` for another platform's limits."""
-    lim = hx.limits
-    L = hx.leg_lengths(P)
-    LV = hx.leg_velocities(P, V)
-    LA = hx.leg_accelerations(P, V, A)
-    w = np.diff(np.vstack([hx.neutral_leg_lengths, L]), axis=0) / DT
-    fd = np.diff(np.vstack([np.zeros(6), w]), axis=0) / DT
-    d = np.where(w >= 0.0, lim.max_length - L, L - lim.min_length)
-    tol_l, tol_v, tol_a = 1e-12, 1e-9, 1e-6  # as in tests/test_safety.py
-    bad = (
-        (L - lim.min_length < -tol_l)
-        | (L - lim.max_length > tol_l)
-        | (np.abs(LV) > lim.max_velocity + tol_v)
-        | (np.abs(w) > lim.max_velocity + tol_v)
-        | (np.abs(LA) > lim.max_acceleration + tol_a)
-        | (np.abs(fd) > lim.max_acceleration + tol_a)
-        | (w**2 - 2.0 * layer.a_stop * d > 2.0 * lim.max_velocity * tol_v)
-    )
-    return int(bad.sum())
 
 
 #: Grid of the breach diagnosis: platform leg speed [m/s] x classical surge gain [-]. The
@@ -307,11 +285,11 @@ def test_grid_fast_platform_no_breach(max_velocity, surge_gain) -> None:
     tracking of the tilt channel after the layer held it back). Heave (none demanded):
     below 1 cm (measured 4.6 mm, only at 0.26 x 1.0 in the return phase after 3.7 s,
     where the leg brake-to-coast back-off is used; 0 elsewhere; 0.16 m before the fix)."""
-    layer, hx, P, V, A = _fast_platform_run(
+    layer, P, V, A = _fast_platform_run(
         "classical", max_velocity, {"surge_gain": surge_gain}, GRID_SAMPLES
     )
     assert layer.n_guarantee_breaches == 0
-    assert limit_violations_for(hx, P, V, A, layer) == 0
+    assert limit_violations_of(P, V, A, layer) == 0
     assert np.abs(P[:, 2]).max() < 1e-2
     assert np.abs(V[:, 0]).max() < 1.0 and np.abs(A[:, 0]).max() < 7.0
     assert np.abs(V[:, 4]).max() < 0.5 and np.abs(A[:, 4]).max() < 10.0
@@ -326,10 +304,10 @@ def test_lqg_mpc_on_the_fastest_platform(algorithm) -> None:
     """The LQG and the MPC (default tunings) through the layer on the 0.6 m/s platform:
     no breach, no leg limit exceeded (their demand stays within the default platform,
     so the layer passes it through)."""
-    layer, hx, P, V, A = _fast_platform_run(algorithm, 0.6, {}, GRID_SAMPLES)
+    layer, P, V, A = _fast_platform_run(algorithm, 0.6, {}, GRID_SAMPLES)
     assert layer.n_guarantee_breaches == 0 and layer.n_singularity_steps == 0
     assert layer.n_active_steps == 0
-    assert limit_violations_for(hx, P, V, A, layer) == 0
+    assert limit_violations_of(P, V, A, layer) == 0
 
 
 @pytest.mark.parametrize("duration", [1.0, 3.0])
@@ -366,7 +344,7 @@ def test_demand_straight_into_the_singular_pose_is_stopped(duration, max_velocit
     sig = np.linalg.svd(hx.jacobian(Q), compute_uv=False)[:, -1]
     assert sig.min() >= layer.sigma_brake
     assert layer.n_guarantee_breaches == 0 and layer.n_singularity_steps > 0
-    assert limit_violations_for(hx, Q, Qd, Qa, layer) == 0
+    assert limit_violations_of(Q, Qd, Qa, layer) == 0
     assert np.abs(Qa).max() < 20.0
 
 
