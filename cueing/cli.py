@@ -83,13 +83,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
     else:
         print("  no actuator limit violation")
     faults = m["faults"]
-    for d in faults["fmi_discards"]:
-        print(
-            f"fault: FMU {d['fmu']} entered its fault mode at t={d['time']:.6g} s "
-            f"(fmi2Discard; the run went on and recorded the fault response): {d['message']}",
-            file=sys.stderr,
-        )
-    if faults["fmi_discards"]:
+    for kind in ("fmi_warnings", "fmi_discards"):
+        for d in faults.get(kind, []):
+            print(
+                f"fault: FMU {d['fmu']} entered its fault mode at t={d['time']:.6g} s "
+                f"(fmi2{'Warning' if kind == 'fmi_warnings' else 'Discard'}; the run went "
+                f"on and recorded the fault response): {d['message']}",
+                file=sys.stderr,
+            )
+    if faults["fmi_discards"] or faults.get("fmi_warnings"):
         return 3
     if run.violations and args.check and scenario.check_constraints:
         return 1

@@ -22,8 +22,10 @@ call and the messages the FMU logged; all instances are freed in ``finally``. On
 exception, on request (``continue_on_discard=True``): an ``fmi2Discard`` from ``doStep``
 is recorded in :attr:`CoSimulation.discards` (time, FMU, the messages it logged in that
 call) and the run goes on. That is only right for FMUs whose Discard means "computed to
-the end of the step, but something is wrong" -- ours, which return it on the step that
-enters a fault mode (README, "Safety") -- not for FMUs that stop short of the step end.
+the end of the step, but something is wrong", not for FMUs that stop short of the step end.
+An ``fmi2Warning`` of ``doStep`` or ``exitInitializationMode`` (our FMUs' status for the
+call that enters a fault mode, README "Safety") never stops the run; it is recorded in
+:attr:`CoSimulation.discards` too, with ``status`` 1.
 """
 
 from __future__ import annotations
@@ -59,11 +61,13 @@ class LogMessage:
 
 @dataclass(frozen=True)
 class Discard:
-    """An ``fmi2Discard`` of ``doStep`` that the master went on from."""
+    """An ``fmi2Discard`` (status 2) or ``fmi2Warning`` (status 1) of ``doStep`` (or a
+    Warning of ``exitInitializationMode``) that the master went on from."""
 
     time: float  # start of the step [s]
     instance: str
     message: str  # what the FMU logged during the call
+    status: int = 2
 
 
 @dataclass(frozen=True)
@@ -248,16 +252,23 @@ class CoSimulation:
         fn: Callable[..., Any],
         *args: Any,
         discard_time: float | None = None,
+        warning_time: float | None = None,
     ) -> Any:
         """The one choke point for FMI calls: any status above Warning raises CosimError,
         except an fmi2Discard of a ``doStep`` at ``discard_time`` with
         ``continue_on_discard``: recorded in :attr:`discards` (with what the FMU logged
-        during the call), and the run goes on."""
+        during the call), and the run goes on. An fmi2Warning of a call with ``warning_time``
+        (or ``discard_time``) is recorded there too (status 1)."""
         from fmpy.fmi1 import FMICallException
 
         n_log = len(self.log)
         try:
-            return fn(*args)
+            status = fn(*args)
+            when = discard_time if warning_time is None else warning_time
+            if status == 1 and when is not None:  # fmi2Warning: recorded, the run goes on
+                new = [m.message for m in self.log[n_log:] if m.instance == inst.name]
+                self.discards.append(Discard(when, inst.name, " | ".join(new), 1))
+            return status
         except FMICallException as exc:
             if exc.status == 2 and discard_time is not None and self.continue_on_discard:
                 new = [m.message for m in self.log[n_log:] if m.instance == inst.name]
@@ -328,7 +339,13 @@ class CoSimulation:
                 inst = self.instances[name]
                 if not jacobi:
                     self._set_inputs(inst, row)
-                self._call(inst, "exitInitializationMode", inst.fmu.exitInitializationMode)
+                self._call(
+                    inst,
+                    "exitInitializationMode",
+                    inst.fmu.fmi2ExitInitializationMode,  # returns the status (Warning)
+                    inst.fmu.component,
+                    warning_time=self.start_time,
+                )
                 self._get_outputs(inst, row)
             row[0] = self.start_time
             data[0] = row
@@ -342,7 +359,16 @@ class CoSimulation:
                 for name in self.order:
                     inst = self.instances[name]
                     self._set_inputs(inst, src)
-                    self._call(inst, f"doStep(t={t:.6g})", inst.fmu.doStep, t, h, discard_time=t)
+                    self._call(
+                        inst,
+                        f"doStep(t={t:.6g})",
+                        inst.fmu.fmi2DoStep,  # returns the status (Warning), unlike doStep
+                        inst.fmu.component,
+                        t,
+                        h,
+                        1,  # noSetFMUStatePriorToCurrentPoint
+                        discard_time=t,
+                    )
                     self._get_outputs(inst, row)
                 row[0] = self.start_time + (k + 1) * h
                 data[k + 1] = row

@@ -220,8 +220,10 @@ def safety_metrics(result: NDArray[np.void]) -> dict[str, Any] | None:
 def fault_metrics(result: NDArray[np.void], discards: list[Discard]) -> dict[str, Any]:
     """The fault modes a run entered (README, "Safety").
 
-    ``fmi_discards``: every ``fmi2Discard`` of ``doStep`` the master went on from (time,
-    FMU, its message: the step that entered a fault mode); ``cueing_fault_code`` and
+    ``fmi_warnings``: every ``fmi2Warning`` of ``doStep`` or ``exitInitializationMode``
+    (time, FMU, its message: the call that entered a fault mode, our FMUs' status for it);
+    ``fmi_discards``: every ``fmi2Discard`` of ``doStep`` the master went on from (same
+    fields; a third-party FMU's Discard); ``cueing_fault_code`` and
     ``cueing_fault_time``: the Cueing FMU's ``fault.code`` at the end and the first recorded
     time with ``fault.active`` (None if none); ``hexapod_fault_samples``: the Hexapod FMU's
     ``leg_demand_fault_count`` at the end (samples with a non-finite or unreachable pose
@@ -230,7 +232,14 @@ def fault_metrics(result: NDArray[np.void], discards: list[Discard]) -> dict[str
     names = result.dtype.names or ()
     out: dict[str, Any] = {
         "fmi_discards": [
-            {"time": d.time, "fmu": d.instance, "message": d.message} for d in discards
+            {"time": d.time, "fmu": d.instance, "message": d.message}
+            for d in discards
+            if d.status == 2
+        ],
+        "fmi_warnings": [
+            {"time": d.time, "fmu": d.instance, "message": d.message}
+            for d in discards
+            if d.status == 1
         ],
         "cueing_fault_code": None,
         "cueing_fault_time": None,

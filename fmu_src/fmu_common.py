@@ -158,6 +158,22 @@ AXES: tuple[str, ...] = ("x", "y", "z")
 N_LEGS = 6
 
 
+def _number(value: Any) -> str:
+    """A number as a user reads it in a message: ``0.2``, not ``np.float64(0.19999999999999996)``
+    (12 significant digits); other values as their ``repr``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) and not hasattr(
+        value, "__float__"
+    ):
+        return repr(value)
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        return repr(value)
+    if isinstance(value, int) or (hasattr(value, "dtype") and "int" in str(value.dtype)):
+        return str(int(value))
+    return f"{number:.12g}"
+
+
 class ParameterError(ValueError):
     """A parameter value outside its allowed range (reported at initialisation)."""
 
@@ -166,6 +182,11 @@ class ParameterError(ValueError):
 #: the FMU's binary shim (fmu_src/shim/fmi2_shim.c) sees a message in this category during
 #: the failing call and returns fmi2Error instead (an error of this instance only).
 PARAMETER_ERROR_CATEGORY = "logParameterError"
+
+#: Log category of a fault a slave handled while computing the whole call (fault mode
+#: entered, see CueingSlave.report_fault): the shim returns fmi2Warning for that call
+#: instead of fmi2OK (pythonfmu 0.7 cannot return fmi2Warning from Python).
+FAULT_WARNING_CATEGORY = "logFaultWarning"
 
 
 def hold_module_namespace(namespace: dict[str, Any]) -> None:
@@ -232,6 +253,8 @@ class CueingSlave(Fmi2Slave):
         "logStatusError": "Messages with fmi2Error status (bad parameters, exceptions).",
         "logStatusFatal": "Messages with fmi2Fatal status.",
         PARAMETER_ERROR_CATEGORY: "A parameter outside its allowed range (status fmi2Error).",
+        FAULT_WARNING_CATEGORY: "A fault mode entered; the call was computed in full "
+        "(status fmi2Warning).",
         "logAll": "All messages.",
     }
     #: Attributes that are FMI plumbing, not model state (never saved in FMU state).
@@ -248,7 +271,6 @@ class CueingSlave(Fmi2Slave):
         self.time = 0.0  # = start_time + n_steps * dt (integer sample count, not summed h)
         self.n_steps = 0
         self.initialised = False
-        self._discard_step = False  # see report_fault
         self.add_parameter(
             "dt", "s", "Internal sample time; the communication step must be a multiple", 0.001
         )
@@ -397,21 +419,28 @@ class CueingSlave(Fmi2Slave):
         """Raise :class:`ParameterError` naming ``name``, its value and the allowed range."""
         if not ok:
             raise ParameterError(
-                f"parameter {name}: got {self.params.get(name)!r}, expected {expected}"
+                f"parameter {name}: got {_number(self.params.get(name))}, expected {expected}"
             )
 
     def report_fault(self, message: str) -> None:
-        """Log ``message`` (status fmi2Discard) and make this ``doStep`` return fmi2Discard.
+        """Log ``message`` (status fmi2Warning) and make the current call return fmi2Warning.
 
-        For a slave entering a fault mode in :meth:`sample`: pythonfmu 0.7 maps a
-        ``do_step`` returning False to fmi2Discard (the only status other than fmi2OK it can
-        return without an exception, which would be fmi2Fatal). The step is still computed
-        to its end (the outputs are the fault response at ``t + h``); pythonfmu reports
-        ``fmi2LastSuccessfulTime`` = ``t``. Called during initialisation, the first
-        ``doStep`` returns fmi2Discard. Call it once per fault, not per sample.
+        For a slave entering a fault mode in :meth:`sample`: the call (``doStep``, or
+        ``exitInitializationMode`` when the fault is there at initialisation) is computed
+        in full: the outputs are the fault response at the end of the step, and every host
+        steps on (FMI 2.0: a problem the FMU handled while computing the whole step is
+        fmi2Warning with a logged message; fmi2Discard would tell the host the step was
+        not completed, and most hosts end the simulation on it). pythonfmu 0.7 returns
+        only fmi2OK from Python: the message's category :data:`FAULT_WARNING_CATEGORY`
+        tells the FMU's binary shim to return fmi2Warning (a host that loads pythonfmu's
+        binary without the shim, e.g. on win64, gets fmi2OK and the logged warning).
+        Call it once per fault, not per sample.
         """
-        self.log(f"{self.instance_name}: t={self.time!r} s: {message}", Fmi2Status.discard)
-        self._discard_step = True
+        self.log(
+            f"{self.instance_name}: t={_number(self.time)} s: {message}",
+            Fmi2Status.warning,
+            FAULT_WARNING_CATEGORY,
+        )
 
     def require_positive(self, *names: str) -> None:
         for name in names:
@@ -537,8 +566,7 @@ class CueingSlave(Fmi2Slave):
                 # how a master represents or accumulates its communication points.
                 self.time = self.start_time + self.n_steps * self.dt
                 self.sample()
-            discard, self._discard_step = self._discard_step, False
-            return not discard
+            return True
         except Exception:
             self.log(
                 f"{self.instance_name}: exception in doStep at t={current_time!r} s:\n"

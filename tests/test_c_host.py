@@ -42,6 +42,8 @@ HOST_SOURCE = ROOT / "tests" / "c_host" / "fmi2_host.c"
 STOP = 1.5  # [s]
 TOLERANCE = 1e-12  # issue 5, "matches fmpy within 1e-12"
 
+DOFS = ("surge", "sway", "heave", "roll", "pitch", "yaw")
+
 _KIND = {"Real": "R", "Integer": "I", "Boolean": "B", "String": "S"}
 
 
@@ -139,6 +141,7 @@ def run_c_host(
     drop_environment: bool = False,
     move_environment: bool = False,
     env: Mapping[str, str] | None = None,
+    extra_lines: list[str] | None = None,
 ) -> subprocess.CompletedProcess[str]:
     """Unzip the FMUs, describe ``sim`` and run the C host with an empty environment (or
     ``env``). ``drop_environment``: without the FMUs' record of their build environment;
@@ -159,6 +162,9 @@ def run_c_host(
             record.write_text(json.dumps(data), encoding="utf-8")
     description = work / "chain.txt"
     write_description(sim, unzipdirs, description)
+    if extra_lines:
+        with description.open("a", encoding="utf-8") as f:
+            f.write("\n".join(extra_lines) + "\n")
     return subprocess.run(
         [str(exe), str(description), str(work / "result.csv")],
         env=dict(env or {}),  # {} is `env -i`: no PYTHONPATH, PYTHONHOME, VIRTUAL_ENV, PATH
@@ -209,18 +215,62 @@ def _unzip(fmu: Path, dest: Path) -> Path:
     return dest
 
 
-def test_bad_parameter_gives_fmi2_error_in_c_host(fmus: dict[str, Path], tmp_path: Path) -> None:
+@pytest.mark.parametrize("logging", ["1", "0"], ids=["logging_on", "logging_off"])
+def test_bad_parameter_gives_fmi2_error_in_c_host(
+    fmus: dict[str, Path], tmp_path: Path, logging: str
+) -> None:
     """A bad parameter fails exitInitializationMode with fmi2Error (3), not fmi2Fatal (4),
-    and the host's logger receives the message naming the parameter and the allowed range."""
+    whether the host instantiates with logging on or off (the default of most hosts), and
+    the host's logger receives the message naming the parameter and the allowed range
+    (a message explaining an Error is passed on whatever the logging setting), without
+    pythonfmu's "Fatal py exception" report of the same exception."""
     from cueing.cosim import CoSimulation
 
     exe = compile_host(tmp_path)
     one = {"Hexapod": fmus["Hexapod"]}
     sim = CoSimulation(one, parameters={"Hexapod": {"dt": -1e-3}}, step_size=1e-3, stop_time=0.01)
-    proc = run_c_host(exe, sim, one, tmp_path)
+    proc = run_c_host(exe, sim, one, tmp_path, env={"FMI2_HOST_LOGGING": logging})
     assert proc.returncode == 2, proc.stderr
     assert "FAILED Hexapod fmi2ExitInitializationMode status=3" in proc.stderr, proc.stderr
     assert "parameter dt: got -0.001, expected a finite value > 0" in proc.stderr, proc.stderr
+    assert "Fatal py exception" not in proc.stderr and "status=4" not in proc.stderr
+
+
+@pytest.mark.parametrize("logging", ["1", "0"], ids=["logging_on", "logging_off"])
+def test_fault_burst_runs_to_the_stop_time_in_c_host(
+    fmus: dict[str, Path], tmp_path: Path, logging: str
+) -> None:
+    """A 50 ms NaN burst in ``car.specific_force.x`` (after 1 s of a 3 m/s² surge cue): the
+    Cueing FMU enters its fault mode, that doStep returns fmi2Warning (once), the C host
+    steps on to the stop time and the demand is back at neutral (triple pole at 0.5 Hz:
+    6 s after the fault the pose is within 1e-6 of it, see tests/test_fault_mode.py)."""
+    from cueing.cosim import CoSimulation
+
+    exe = compile_host(tmp_path)
+    one = {"Cueing": fmus["Cueing"]}
+    sim = CoSimulation(one, step_size=1e-3, stop_time=7.5)
+    vr = sim.instances["Cueing"].inputs["car.specific_force.x"].valueReference
+    n = sim.n_steps
+    lines = [
+        f"force Cueing {vr} 0 1000 3.0",
+        f"force Cueing {vr} 1000 1050 nan",
+        f"force Cueing {vr} 1050 {n} 3.0",
+    ]
+    proc = run_c_host(
+        exe, sim, one, tmp_path, env={"FMI2_HOST_LOGGING": logging}, extra_lines=lines
+    )
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    warnings = [ln for ln in proc.stderr.splitlines() if ln.startswith("WARNING")]
+    assert warnings == ["WARNING Cueing fmi2DoStep t=1"], proc.stderr[-4000:]
+    assert "non-finite input" in proc.stderr  # the fault's message, with logging off too
+    names, data = read_c_result(tmp_path / "result.csv")
+    col = {name: i for i, name in enumerate(names)}
+    assert data.shape[0] == n + 1 and data[-1, 0] == pytest.approx(7.5, abs=1e-12)
+    before = data[1000, [col[f"demand.pose.{d}"] for d in ("surge", "pitch")]]
+    assert np.abs(before).max() > 1e-3  # the platform was away from neutral at the fault
+    pose = data[-1, [col[f"demand.pose.{d}"] for d in DOFS]]
+    np.testing.assert_allclose(pose, 0.0, atol=1e-6)
+    assert data[-1, col["fault.code"]] == 1 and data[-1, col["fault.active"]] == 1
 
 
 def test_without_the_recorded_environment_the_c_host_fails(

@@ -187,10 +187,11 @@ def test_fault_mode_run_goes_on_records_the_return_and_exits_3(
     fmu_dir: Path, fmus, tmp_path: Path, capsys
 ) -> None:
     """A Cueing FMU told that more than 2 g is absurd (``fault.max_specific_force``) enters
-    its fault mode at the braking onset. ``cueing run`` records the Discard, steps on to the
-    stop time, writes all files with the fault response (the demand back at neutral, inside
-    the limits) and exits 3 naming the FMU and the fault; metrics.json lists it. Our master
-    without ``continue_on_discard`` stops with an error naming the same message."""
+    its fault mode at the braking onset. ``cueing run`` records the fmi2Warning, steps on to
+    the stop time, writes all files with the fault response (the demand back at neutral,
+    inside the limits) and exits 3 naming the FMU and the fault; metrics.json lists it. Our
+    master without ``continue_on_discard`` records it just the same (a Warning never stops
+    a run)."""
     scenario = tmp_path / "fault.toml"
     scenario.write_text(
         "[scenario]\nname='fault'\nstop_time=5.0\n[cueing]\nfault.max_specific_force=19.6133\n"
@@ -203,8 +204,9 @@ def test_fault_mode_run_goes_on_records_the_return_and_exits_3(
     assert all((out / n).is_file() for n in OUTPUT_FILES)
     metrics = json.loads((out / "metrics.json").read_text())
     faults = metrics["faults"]
-    assert [d["fmu"] for d in faults["fmi_discards"]] == ["Cueing"]
-    t_fault = faults["fmi_discards"][0]["time"]
+    assert faults["fmi_discards"] == []
+    assert [d["fmu"] for d in faults["fmi_warnings"]] == ["Cueing"]
+    t_fault = faults["fmi_warnings"][0]["time"]
     assert 1.0 < t_fault < 1.2  # the braking onset is at 1.0 s; 2 g is passed ~10 ms later
     assert faults["cueing_fault_code"] == 2  # specific force too large
     assert faults["cueing_fault_time"] == pytest.approx(t_fault + 1e-3, abs=1.5e-3)
@@ -216,7 +218,9 @@ def test_fault_mode_run_goes_on_records_the_return_and_exits_3(
     neutral = np.array([r[f"demand.pose.{d}"][0] for d in DOFS])
     end = np.array([r[f"demand.pose.{d}"][-1] for d in DOFS])
     assert np.abs(end - neutral).max() < 1e-3
-    with pytest.raises(CosimError, match=r"doStep.*discard.*specific_force"):
-        CoSimulation(
-            fmus, parameters={"Cueing": {"fault.max_specific_force": 19.6133}}, stop_time=1.5
-        ).run()
+    sim = CoSimulation(
+        fmus, parameters={"Cueing": {"fault.max_specific_force": 19.6133}}, stop_time=1.5
+    )
+    sim.run()
+    assert [(d.time, d.instance, d.status) for d in sim.discards] == [(t_fault, "Cueing", 1)]
+    assert "specific_force" in sim.discards[0].message

@@ -1,8 +1,9 @@
 """Fault modes of the Cueing and Hexapod FMUs (issue 6, item 2) and of their library
 composition :class:`cueing.safety.SafeCueing`.
 
-Every failure path asserts the FMI status (fmi2Discard = 2 on the doStep that enters the
-fault: pythonfmu 0.7 maps ``do_step`` returning False to it), the one logged message and
+Every failure path asserts the FMI status (fmi2Warning = 1 on the call that enters the
+fault: the step is computed in full, every host steps on; the FMU's binary shim returns
+it, see ``CueingSlave.report_fault``), the one logged message and
 the safe output. The Cueing FMU's fault response is compared with the library composition
 to 1e-12 (same float path, see tests/test_safety_fmu.py) and checked against the leg
 limits with the public Hexapod methods (tolerances of tests/test_safety.py).
@@ -12,7 +13,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from fmpy.fmi1 import FMICallException
 from test_fmus import Instance
 from test_safety import limit_violations
 
@@ -36,7 +36,7 @@ POSE = [f"demand.pose.{d}" for d in DOFS]
 RATE = [f"demand.velocity.{d}" for d in DOFS]
 ACC = [f"demand.acceleration.{d}" for d in DOFS]
 G = STANDARD_GRAVITY
-DISCARD = 2
+WARNING = 1
 REST_S = 6.0  # triple pole at 0.5 Hz: 1 mm from 0.3 m after ~3.2 s; 6 s leaves margin
 
 # (input f, input w, expected code, words of the message)
@@ -124,7 +124,7 @@ def test_library_nonfinite_algorithm_demand_enters_fault_mode() -> None:
 # ------------------------------------------------------------------ Cueing FMU
 @pytest.mark.parametrize(("f", "w", "code", "words"), BAD_INPUTS, ids=BAD_IDS)
 def test_cueing_fmu_fault_mode(instance, f, w, code, words) -> None:
-    """fmi2Discard once, one message, fault outputs, and the library's return to neutral."""
+    """fmi2Warning once, one message, fault outputs, and the library's return to neutral."""
     motion = braking_manoeuvre(dt=DT)
     k0, n_after = 2300, 300
     inst = instance("Cueing")
@@ -140,12 +140,7 @@ def test_cueing_fmu_fault_mode(instance, f, w, code, words) -> None:
             j = min(k, len(motion.time) - 1)
             fk, wk = motion.specific_force[j], motion.angular_velocity[j]
         _set_input(inst, fk, wk)
-        if k == k0:
-            with pytest.raises(FMICallException) as err:
-                inst.fmu.doStep((k - 1) * DT, DT)
-            assert err.value.status == DISCARD
-        else:
-            inst.fmu.doStep((k - 1) * DT, DT)
+        assert inst.step((k - 1) * DT, DT) == (WARNING if k == k0 else 0)
         want.append(lib.step(fk, wk))
         if k >= k0 - 1:
             got.append(inst.get(*POSE, *RATE, *ACC))
@@ -159,16 +154,16 @@ def test_cueing_fmu_fault_mode(instance, f, w, code, words) -> None:
     assert limit_violations(want, lib.layer) == 0
 
 
-def test_cueing_fmu_fault_at_initialisation_discards_the_first_step(instance) -> None:
+def test_cueing_fmu_fault_at_initialisation_is_a_warning_of_initialisation(instance) -> None:
     inst = instance("Cueing")
     _set_input(inst, [0.0, 0.0, np.nan], [0.0, 0.0, 0.0])
-    inst.init()  # fmi2OK: initialisation itself succeeded, in fault mode
+    inst.fmu.enterInitializationMode()
+    # initialisation is computed in full, in fault mode: fmi2Warning with its message
+    assert inst.fmu.fmi2ExitInitializationMode(inst.fmu.component) == WARNING
     assert _fault(inst) == (True, 1)
     _set_input(inst, [0.0, 0.0, G], [0.0, 0.0, 0.0])
-    with pytest.raises(FMICallException) as err:
-        inst.fmu.doStep(0.0, DT)
-    assert err.value.status == DISCARD
-    inst.fmu.doStep(DT, DT)  # fmi2OK afterwards
+    assert inst.step(0.0, DT) == 0
+    assert inst.step(DT, DT) == 0
     assert len([m for s, m in inst.messages if s >= 1]) == 1
     np.testing.assert_allclose(inst.get(*POSE), 0.0, atol=1e-12)
 
@@ -178,8 +173,7 @@ def test_cueing_fmu_reset_leaves_the_fault_mode(instance) -> None:
     inst = instance("Cueing")
     inst.init()
     _set_input(inst, [np.inf, 0.0, G], [0.0, 0.0, 0.0])
-    with pytest.raises(FMICallException):
-        inst.fmu.doStep(0.0, DT)
+    assert inst.step(0.0, DT) == WARNING
     assert _fault(inst) == (True, 1)
     inst.fmu.reset()
     inst.fmu.setupExperiment(startTime=0.0)
@@ -217,9 +211,7 @@ def test_hexapod_fmu_nonfinite_demand_holds_the_legs(instance) -> None:
     inst.init()
     held = hx.leg_lengths(pose)
     inst.set_named({"demand.pose.roll": np.nan})
-    with pytest.raises(FMICallException) as err:
-        inst.fmu.doStep(0.0, DT)
-    assert err.value.status == DISCARD
+    assert inst.step(0.0, DT) == WARNING
     length, rate, acc = _hexapod_outputs(inst)
     np.testing.assert_array_equal(length, held)
     assert not rate.any() and not acc.any()
@@ -246,9 +238,7 @@ def test_hexapod_fmu_unreachable_pose_is_clamped_to_the_stroke(instance) -> None
     pose = np.array([0.35, 0.0, 0.0, 0.0, 0.0, 0.0])  # beyond the front: 4 legs outside
     inst.set_named(dict(zip(POSE, pose, strict=True)))
     inst.set_named(dict(zip(RATE, [0.2, 0, 0, 0, 0, 0], strict=True)))
-    with pytest.raises(FMICallException) as err:
-        inst.fmu.doStep(0.0, DT)
-    assert err.value.status == DISCARD
+    assert inst.step(0.0, DT) == WARNING
     raw = hx.leg_lengths(pose)
     outside = (raw < lim.min_length) | (raw > lim.max_length)
     assert outside.any() and not outside.all()
@@ -263,3 +253,38 @@ def test_hexapod_fmu_unreachable_pose_is_clamped_to_the_stroke(instance) -> None
     assert util.max() > 1.0  # the utilisation reports the demand as received
     msgs = [m for s, m in inst.messages if s >= 1]
     assert len(msgs) == 1 and "outside the stroke" in msgs[0] and "clamped" in msgs[0]
+
+
+def test_fault_burst_runs_to_the_stop_time_in_fmpy_simulate_fmu(fmus) -> None:
+    """``fmpy.simulate_fmu`` alone (as a vendor tool drives an FMU, not our master): a 50 ms
+    NaN burst in ``car.specific_force.x`` after 1 s of a 3 m/s² surge cue. The fault's
+    doStep returns fmi2Warning with its one message; fmpy steps on to the stop time (a
+    Discard ended it at t = 1.001 s) and the demand is back at neutral."""
+    import fmpy
+
+    t = np.round(np.arange(0, 7501) * DT, 12)
+    signal = np.zeros(t.size, dtype=[("time", "f8"), ("car.specific_force.x", "f8")])
+    signal["time"] = t
+    signal["car.specific_force.x"] = np.where((t >= 1.0) & (t < 1.05), np.nan, 3.0)
+    log: list[tuple[int, str, str]] = []
+
+    def logger(env, instance, status, category, message) -> None:
+        log.append((int(status), category.decode(), message.decode()))
+
+    res = fmpy.simulate_fmu(
+        str(fmus["Cueing"]),
+        stop_time=7.5,
+        step_size=DT,
+        output_interval=DT,
+        input=signal,
+        output=[*POSE, "fault.code"],
+        logger=logger,
+    )
+    assert res["time"][-1] == pytest.approx(7.5)
+    k_fault = int(np.searchsorted(res["time"], 1.0))
+    assert np.abs([res[p][k_fault] for p in POSE]).max() > 1e-3  # away from neutral then
+    assert res["fault.code"][-1] == 1
+    np.testing.assert_allclose([res[p][-1] for p in POSE], 0.0, atol=1e-6)
+    faults = [entry for entry in log if entry[0] >= 1]
+    assert len(faults) == 1 and faults[0][:2] == (WARNING, "logFaultWarning"), log
+    assert "non-finite input" in faults[0][2]

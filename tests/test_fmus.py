@@ -83,6 +83,10 @@ class Instance:
         self.fmu.enterInitializationMode()
         self.fmu.exitInitializationMode()
 
+    def step(self, t: float, h: float) -> int:
+        """``fmi2DoStep(t, h)``; returns its status (fmpy's ``doStep`` drops a Warning)."""
+        return int(self.fmu.fmi2DoStep(self.fmu.component, t, h, 1))
+
     def get(self, *names: str) -> np.ndarray:
         return np.array(self.fmu.getReal([self.vr[n] for n in names]))
 
@@ -191,11 +195,9 @@ def test_hexapod_inverse_kinematics_and_limit_flag(instance) -> None:
     np.testing.assert_allclose(lengths, default_hexapod().leg_lengths(pose), atol=1e-14)
     assert not inst.fmu.getBoolean([inst.vr["limit_violation"]])[0]
     # a surge far beyond the envelope raises the flag and a stroke utilisation > 1 (and
-    # enters the FMU's fault mode: fmi2Discard, legs clamped, see tests/test_fault_mode.py)
+    # enters the FMU's fault mode: fmi2Warning, legs clamped, see tests/test_fault_mode.py)
     inst.set(demand__pose__surge=0.6)
-    with pytest.raises(FMICallException) as err:
-        inst.fmu.doStep(0.0, 1e-3)
-    assert err.value.status == 2
+    assert inst.step(0.0, 1e-3) == 1
     assert inst.fmu.getBoolean([inst.vr["limit_violation"]])[0]
     util = inst.get(*[f"leg_stroke_utilisation[{i}]" for i in range(1, 7)])
     assert util.max() > 1.0

@@ -65,6 +65,7 @@ STEP = 1e-3
 STOP = 1.5  # [s] braking onset at 1.0 s, peak deceleration ~1.15 s
 N_STEPS = round(STOP / STEP)
 ORDER = ("Vehicle", "Cueing", "Hexapod", "Platform")
+DOFS = ("surge", "sway", "heave", "roll", "pitch", "yaw")
 
 _TYPES = {
     "Real": CosimVariableType.REAL,
@@ -312,3 +313,37 @@ def test_delay_is_exactly_the_number_of_connections(libcosim_result, fmpy_result
     # (measured 3e-3 .. 4e-2), while the right shift matches to rounding (< 1e-9)
     assert wrong > 1e-3, errors
     assert errors[delay] < 1e-9, errors
+
+
+def test_fault_burst_runs_to_the_stop_time_in_libcosim(fmus: dict[str, Path]) -> None:
+    """A 50 ms NaN burst in ``car.specific_force.x`` (set by a libcosim override after 1 s
+    of a 3 m/s² surge cue): the Cueing FMU's doStep returns fmi2Warning, libcosim steps on
+    to the stop time (a Discard would have ended its execution) and the demand is back at
+    neutral (within 1e-6, 6 s after the fault: tests/test_fault_mode.py)."""
+    from libcosimpy.CosimManipulator import CosimManipulator
+
+    md = read_model_description(str(fmus["Cueing"]))
+    by_name = {v.name: v for v in md.modelVariables}
+    execution = CosimExecution.from_step_size(STEP_NS)
+    slave = CosimLocalSlave(fmu_path=str(fmus["Cueing"]), instance_name="Cueing")
+    index = execution.add_local_slave(slave)
+    assert index >= 0
+    fx = by_name["car.specific_force.x"].valueReference
+    _set_initial(execution, index, by_name["car.specific_force.x"], 3.0)
+    manipulator = CosimManipulator.create_override()
+    assert execution.add_manipulator(manipulator)
+    observer = CosimObserver.create_last_value()
+    assert execution.add_observer(observer)
+    pose_vrs = [by_name[f"demand.pose.{d}"].valueReference for d in DOFS]
+
+    assert execution.step(1000), "libcosim execution failed before the fault"
+    away = observer.last_real_values(index, pose_vrs)
+    assert max(abs(x) for x in away) > 1e-3  # the platform is away from neutral
+    assert manipulator.slave_real_values(index, [fx], [float("nan")])
+    assert execution.step(50), "libcosim stopped at the fault (fmi2Discard or worse)"
+    fault = observer.last_integer_values(index, [by_name["fault.code"].valueReference])
+    assert fault == [1]
+    assert manipulator.slave_real_values(index, [fx], [3.0])
+    assert execution.step(6450), "libcosim stopped after the fault"
+    assert execution.status().current_time == 7500 * STEP_NS
+    np.testing.assert_allclose(observer.last_real_values(index, pose_vrs), 0.0, atol=1e-6)

@@ -253,8 +253,6 @@ def test_cueing_fmu_equals_the_library_through_a_fault(fmus: dict[str, Path], br
     """One composition in the library and the FMU (cueing.safety.SafeCueing with the
     switcher): a NaN car input after the switch to the miscue phase enters the fault mode
     in both, the phase freezes, and the return to neutral is the same to 1e-12."""
-    from fmpy.fmi1 import FMICallException
-
     n, k_nan = 2500, 1500
     f = braking.specific_force[: n + 1].copy()
     w, t = braking.angular_velocity[: n + 1], braking.time
@@ -277,10 +275,9 @@ def test_cueing_fmu_equals_the_library_through_a_fault(fmus: dict[str, Path], br
         for k in range(n + 1):
             if k > 0:
                 inst.set_named({f"car.specific_force.{a}": f[k, i] for i, a in enumerate("xyz")})
-                try:
-                    inst.fmu.doStep((k - 1) * DT, DT)
-                except FMICallException as exc:
-                    statuses.append((k, exc.status))
+                status = inst.step((k - 1) * DT, DT)
+                if status:
+                    statuses.append((k, status))
             got.append(inst.get(*DEMANDS))
             phase.append(inst.fmu.getInteger([inst.vr["phase"]])[0])
         fault_code = inst.fmu.getInteger([inst.vr["fault.code"]])[0]
@@ -294,7 +291,7 @@ def test_cueing_fmu_equals_the_library_through_a_fault(fmus: dict[str, Path], br
     layer = SafetyLayer(hx, DT, initial_pose=alg.initial_pose)
     sw = PhaseSwitcher(PhaseSchedule(rule="velocity"), hx)
     q, qd, qdd, want_phase = run_phased(alg, sw, t[: n + 1], f, w, layer=layer)
-    assert statuses == [(k_nan, 2)] and fault_code == 1  # one Discard, non-finite input
+    assert statuses == [(k_nan, 1)] and fault_code == 1  # one Warning, non-finite input
     np.testing.assert_allclose(np.array(got), np.hstack([q, qd, qdd]), rtol=0, atol=1e-12)
     np.testing.assert_array_equal(np.array(phase), want_phase)
     assert want_phase[k_nan - 1] == Phase.MISCUE and np.all(want_phase[k_nan:] == Phase.MISCUE)

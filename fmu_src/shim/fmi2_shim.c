@@ -20,12 +20,31 @@
  *   4. it dlopen()s pythonfmu's binary (RTLD_NOW | RTLD_LOCAL, by absolute path next to
  *      this file) and forwards every FMI 2 function to it.
  *
- * Instances are wrapped: the shim passes its own logger to pythonfmu, which formats the
- * message once and forwards it to the host's logger, and watches the log for the marker
- * category SHIM_PARAMETER_CATEGORY: pythonfmu turns every Python exception into fmi2Fatal,
- * but a call that failed because of a bad parameter (the slave logged a message in that
- * category) returns fmi2Error, which is what FMI 2.0 prescribes for an error confined to
- * one instance.
+ * Instances are wrapped: the shim passes its own logger to pythonfmu and keeps every
+ * message of a call in a per-instance buffer; the buffer goes to the host's logger only
+ * after pythonfmu's call has returned. pythonfmu calls the logger while a slave exception
+ * is still pending in the interpreter (handle_py_exception drains the log queue before it
+ * fetches the exception); a Python host's logger (an fmpy ctypes callback) running then
+ * loses the message on Python 3.13 ("returned a result with an exception set"). After the
+ * call, no exception is pending and the GIL is free.
+ *
+ * pythonfmu always runs with logging on (its own logger drops every message when the host
+ * instantiates with loggingOn = fmi2False): the shim needs the messages to map the status
+ * of the call, whatever the host's setting. The host's setting is applied here instead:
+ * a message with status fmi2Warning or worse always reaches the host's logger (it
+ * explains the status the call returns); an fmi2OK message only with logging on and its
+ * category enabled (fmi2SetDebugLogging; no category list = all).
+ *
+ * Status mapping, from marker categories the slaves log in (fmu_src/fmu_common.py):
+ *   SHIM_PARAMETER_CATEGORY: pythonfmu turns every Python exception into fmi2Fatal, but a
+ *     call that failed because of a bad parameter returns fmi2Error, which is what FMI 2.0
+ *     prescribes for an error confined to one instance; pythonfmu's own "Fatal py
+ *     exception" report of that same exception is not passed on (the slave's message
+ *     names the parameter);
+ *   SHIM_WARNING_CATEGORY: the call computed everything it had to (e.g. a doStep that
+ *     entered the slave's fault mode and computed the fault response to the end of the
+ *     step) but something is wrong: fmi2OK becomes fmi2Warning. pythonfmu 0.7 can return
+ *     only fmi2OK, fmi2Discard or fmi2Fatal from Python.
  *
  * Neither library is ever dlclose()d: unloading pythonfmu's binary while its interpreter
  * state lives corrupts the heap.
@@ -54,6 +73,7 @@
 #define SHIM_LIBPYTHON_SONAME ""
 #endif
 #define SHIM_PARAMETER_CATEGORY "logParameterError"
+#define SHIM_WARNING_CATEGORY "logFaultWarning"
 
 /* ------------------------------------------------------------------ the real binary */
 typedef struct {
@@ -242,52 +262,127 @@ static void load(void)
 
 /* ------------------------------------------------------------------ instances */
 typedef struct {
+    fmi2Status status;
+    char *category;
+    char *text;
+} Message;
+
+typedef struct {
     fmi2Component real;             /* pythonfmu's instance */
     fmi2CallbackFunctions host;     /* the host's callbacks (copy) */
     fmi2CallbackFunctions mine;     /* what pythonfmu gets: our logger, host's memory */
     char *instance_name;
-    int parameter_error;            /* marker category logged during the current call */
+    int parameter_error;            /* marker categories logged during the current call */
+    int warning;
+    fmi2Boolean logging_on;         /* the host's logging setting */
+    size_t n_categories;            /* the host's categories (0: all) */
+    char **categories;
+    Message *messages;              /* buffered during the current call */
+    size_t n_messages, cap_messages;
 } Shim;
 
-/* pythonfmu's logger calls arrive here: format once, note the marker, pass on. */
+static char *copy_text(const char *text)
+{
+    size_t n = strlen(text ? text : "") + 1;
+    char *out = (char *)malloc(n);
+    if (out)
+        memcpy(out, text ? text : "", n);
+    return out;
+}
+
+/* pythonfmu's logger calls arrive here: format once, note the markers, buffer. */
 static void shim_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status,
                         fmi2String category, fmi2String message, ...)
 {
     Shim *s = (Shim *)env;
-    char text[8192], escaped[16384];
-    size_t j = 0;
+    char text[8192];
     va_list ap;
+    (void)instance;
 
     if (category && strcmp(category, SHIM_PARAMETER_CATEGORY) == 0)
         s->parameter_error = 1;
+    else if (category && strcmp(category, SHIM_WARNING_CATEGORY) == 0)
+        s->warning = 1;
     else if (status == fmi2Fatal && s->parameter_error)
-        status = fmi2Error; /* pythonfmu's report of the same exception */
-    if (!s->host.logger)
-        return;
+        return; /* pythonfmu's report of the parameter error the slave already named */
     va_start(ap, message);
     vsnprintf(text, sizeof text, message ? message : "", ap);
     va_end(ap);
-    /* The host's logger treats the message as a printf format: escape '%'. */
-    for (size_t i = 0; text[i] && j + 2 < sizeof escaped; i++) {
-        if (text[i] == '%')
-            escaped[j++] = '%';
-        escaped[j++] = text[i];
+    if (s->n_messages == s->cap_messages) {
+        size_t cap = s->cap_messages ? 2 * s->cap_messages : 8;
+        Message *grown = (Message *)realloc(s->messages, cap * sizeof *grown);
+        if (!grown)
+            return;
+        s->messages = grown;
+        s->cap_messages = cap;
     }
-    escaped[j] = '\0';
-    s->host.logger(s->host.componentEnvironment, instance, status, category, escaped);
+    s->messages[s->n_messages].status = status;
+    s->messages[s->n_messages].category = copy_text(category);
+    s->messages[s->n_messages].text = copy_text(text);
+    s->n_messages++;
+}
+
+static int category_enabled(const Shim *s, const char *category)
+{
+    if (!s->logging_on)
+        return 0;
+    if (s->n_categories == 0)
+        return 1;
+    for (size_t i = 0; i < s->n_categories; i++)
+        if (strcmp(s->categories[i], category) == 0 || strcmp(s->categories[i], "logAll") == 0)
+            return 1;
+    return 0;
+}
+
+/* Pass the buffered messages to the host (no Python frame of ours is active now). */
+static void flush_messages(Shim *s, fmi2String instance)
+{
+    char escaped[16384];
+    for (size_t m = 0; m < s->n_messages; m++) {
+        Message *msg = &s->messages[m];
+        if (s->host.logger && msg->text && msg->category &&
+            (msg->status != fmi2OK || category_enabled(s, msg->category))) {
+            size_t j = 0;
+            /* The host's logger treats the message as a printf format: escape '%'. */
+            for (size_t i = 0; msg->text[i] && j + 2 < sizeof escaped; i++) {
+                if (msg->text[i] == '%')
+                    escaped[j++] = '%';
+                escaped[j++] = msg->text[i];
+            }
+            escaped[j] = '\0';
+            s->host.logger(s->host.componentEnvironment, instance, msg->status, msg->category,
+                           escaped);
+        }
+        free(msg->category);
+        free(msg->text);
+    }
+    s->n_messages = 0;
 }
 
 static fmi2Status mapped(Shim *s, fmi2Status status)
 {
-    int parameter_error = s->parameter_error;
+    int parameter_error = s->parameter_error, warning = s->warning;
     s->parameter_error = 0;
+    s->warning = 0;
+    flush_messages(s, s->instance_name);
     if (status == fmi2Fatal && parameter_error)
         return fmi2Error;
+    if (status == fmi2OK && warning)
+        return fmi2Warning;
     return status;
 }
 
+static void free_categories(Shim *s)
+{
+    for (size_t i = 0; i < s->n_categories; i++)
+        free(s->categories[i]);
+    free(s->categories);
+    s->categories = NULL;
+    s->n_categories = 0;
+}
+
 #define SHIM(c) ((Shim *)(c))
-#define BEGIN(c) (SHIM(c)->parameter_error = 0)
+#define BEGIN(c) (SHIM(c)->parameter_error = 0, SHIM(c)->warning = 0)
 
 /* ------------------------------------------------------------------ FMI 2 functions */
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
@@ -317,9 +412,13 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     s->mine.logger = shim_logger;
     s->mine.componentEnvironment = s;
     s->instance_name = strdup(instanceName ? instanceName : "");
+    s->logging_on = loggingOn;
+    /* pythonfmu always logs: the host's setting is applied in flush_messages */
     s->real = api.instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, &s->mine,
-                              visible, loggingOn);
+                              visible, fmi2True);
+    flush_messages(s, s->instance_name);
     if (!s->real) {
+        free(s->messages);
         free(s->instance_name);
         free(s);
         return NULL;
@@ -332,6 +431,9 @@ void fmi2FreeInstance(fmi2Component c)
     if (!c)
         return;
     api.freeInstance(SHIM(c)->real);
+    flush_messages(SHIM(c), SHIM(c)->instance_name);
+    free_categories(SHIM(c));
+    free(SHIM(c)->messages);
     free(SHIM(c)->instance_name);
     free(c);
 }
@@ -339,8 +441,26 @@ void fmi2FreeInstance(fmi2Component c)
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
                                const fmi2String categories[])
 {
+    Shim *s = SHIM(c);
     BEGIN(c);
-    return mapped(SHIM(c), api.setDebugLogging(SHIM(c)->real, loggingOn, nCategories, categories));
+    /* Kept here, not passed on: pythonfmu must go on logging the marker categories. */
+    free_categories(s);
+    s->logging_on = loggingOn;
+    if (loggingOn && nCategories > 0 && categories) {
+        s->categories = (char **)calloc(nCategories, sizeof *s->categories);
+        if (!s->categories)
+            return fmi2Error;
+        for (size_t i = 0; i < nCategories; i++) {
+            s->categories[i] = copy_text(categories[i]);
+            if (!s->categories[i]) {
+                s->n_categories = i;
+                free_categories(s);
+                return fmi2Error;
+            }
+        }
+        s->n_categories = nCategories;
+    }
+    return fmi2OK;
 }
 
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,

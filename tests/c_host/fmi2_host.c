@@ -14,13 +14,20 @@
  *   input NAME VR SLOT                Real input of NAME fed from row[SLOT]
  *   output NAME R|I|B VR SLOT         output of NAME written to row[SLOT] after each call
  *   column SLOT LABEL                 CSV column (slot 0 is time)
+ *   force NAME VR FROM TO VALUE       Real input VR of NAME set to VALUE (strtod: "nan"
+ *                                     works) before doStep k for FROM <= k < TO, after
+ *                                     the connected inputs (a fault burst)
+ *
+ * The environment variable FMI2_HOST_LOGGING=0 instantiates with loggingOn = fmi2False
+ * (the default of most hosts); otherwise logging is on.
  *
  * Semantics are those of cueing/cosim.py: instantiate, set parameters, setup experiment,
  * enter initialisation for every FMU; then in order set inputs, exit initialisation and
  * read outputs; for every step k and every FMU in order: set inputs from the current row
  * (outputs already computed for this step upstream), doStep(t_k, STEP), read outputs.
  * Rows are written with %.17g (exact round trip of doubles). Any status above
- * fmi2Warning stops the run: exit code 2 and a line "FAILED <fmu> <call> status=<s>".
+ * fmi2Warning stops the run: exit code 2 and a line "FAILED <fmu> <call> status=<s>";
+ * an fmi2Warning is reported as "WARNING <fmu> <call> t=<t>" and the run goes on.
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
@@ -65,8 +72,9 @@ typedef struct {
 
 static Fmu fmus[MAX_FMUS];
 static int n_fmus;
-static Item params[MAX_ITEMS], inputs[MAX_ITEMS], outputs[MAX_ITEMS];
-static int n_params, n_inputs, n_outputs;
+static Item params[MAX_ITEMS], inputs[MAX_ITEMS], outputs[MAX_ITEMS], forces[MAX_ITEMS];
+static int n_params, n_inputs, n_outputs, n_forces;
+static long force_from[MAX_ITEMS], force_to[MAX_ITEMS];
 static char *labels[MAX_SLOTS];
 static int n_slots;
 static double row[MAX_SLOTS];
@@ -95,8 +103,12 @@ static void free_all(void)
     /* no dlclose: pythonfmu's binaries must stay loaded until the process exits */
 }
 
+static double current_time;
+
 static void check(fmi2Status s, int i, const char *call)
 {
+    if (s == fmi2Warning)
+        fprintf(stderr, "WARNING %s %s t=%.17g\n", fmus[i].name, call, current_time);
     if (s > fmi2Warning) {
         fprintf(stderr, "FAILED %s %s status=%d\n", fmus[i].name, call, (int)s);
         free_all();
@@ -219,6 +231,8 @@ int main(int argc, char **argv)
     double start = 0.0, step = 0.0;
     long n_steps = 0;
     fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
+    const char *logging = getenv("FMI2_HOST_LOGGING");
+    fmi2Boolean logging_on = (logging && strcmp(logging, "0") == 0) ? fmi2False : fmi2True;
 
     if (argc != 3)
         die("usage: %s DESCRIPTION RESULT.csv", argv[0]);
@@ -265,6 +279,14 @@ int main(int argc, char **argv)
             p->slot = slot;
             continue;
         }
+        if (sscanf(line, "force %127s %u %ld %ld %n", a, &vr, &force_from[n_forces],
+                   &force_to[n_forces], &off) == 4 && off > 0) {
+            Item *p = &forces[n_forces++];
+            p->fmu = find_fmu(a);
+            p->vr = vr;
+            snprintf(p->value, sizeof p->value, "%s", line + off);
+            continue;
+        }
         if (sscanf(line, "column %d %n", &slot, &off) == 1 && off > 0) {
             if (slot < 0 || slot >= MAX_SLOTS)
                 die("bad slot %d", slot);
@@ -279,6 +301,7 @@ int main(int argc, char **argv)
     fclose(in);
     if (n_fmus == 0 || step <= 0.0 || n_steps < 1)
         die("description lacks FMUs or a time line");
+    current_time = start;
 
     out = fopen(argv[2], "w");
     if (!out)
@@ -293,7 +316,7 @@ int main(int argc, char **argv)
         load(f);
         snprintf(uri, sizeof uri, "file://%s/resources", f->unzipdir);
         f->c = f->instantiate(f->name, fmi2CoSimulation, f->guid, uri, &callbacks, fmi2False,
-                              fmi2True);
+                              logging_on);
         if (!f->c) {
             fprintf(stderr, "FAILED %s fmi2Instantiate status=-1\n", f->name);
             free_all();
@@ -316,8 +339,14 @@ int main(int argc, char **argv)
     write_row(out);
     for (long k = 0; k < n_steps; k++) {
         double t = start + k * step;
+        current_time = t;
         for (int i = 0; i < n_fmus; i++) {
             set_inputs(i);
+            for (int j = 0; j < n_forces; j++)
+                if (forces[j].fmu == i && force_from[j] <= k && k < force_to[j]) {
+                    fmi2Real v = strtod(forces[j].value, NULL);
+                    check(fmus[i].setReal(fmus[i].c, &forces[j].vr, 1, &v), i, "fmi2SetReal");
+                }
             check(fmus[i].doStep(fmus[i].c, t, step, fmi2True), i, "fmi2DoStep");
             get_outputs(i);
         }
