@@ -21,7 +21,6 @@ interpreter without clashing.
 
 from __future__ import annotations
 
-import base64
 import ctypes
 import io
 import math
@@ -160,18 +159,14 @@ N_LEGS = 6
 
 def _number(value: Any) -> str:
     """A number as a user reads it in a message: ``0.2``, not ``np.float64(0.19999999999999996)``
-    (12 significant digits); other values as their ``repr``."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) and not hasattr(
-        value, "__float__"
-    ):
+    (12 significant digits); integers as integers, other values as their ``repr``."""
+    import numbers
+
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
         return repr(value)
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        return repr(value)
-    if isinstance(value, int) or (hasattr(value, "dtype") and "int" in str(value.dtype)):
+    if isinstance(value, numbers.Integral):
         return str(int(value))
-    return f"{number:.12g}"
+    return f"{float(value):.12g}"
 
 
 class ParameterError(ValueError):
@@ -235,10 +230,181 @@ class _StatePickler(pickle.Pickler):
         return NotImplemented
 
 
+# ---------------------------------------------------------------------- saved FMU state
+#: Saved FMU state: format name and version (docs/fmu-vendor.md, "Saved FMU state").
+STATE_FORMAT = "cueing-fmu-state"
+STATE_VERSION = 1
+_STATE_MAGIC = b"CUEING-FMU-STATE\n"
+#: Log category of a refused FMU state (fmi2SetFMUstate): the shim returns fmi2Error.
+STATE_ERROR_CATEGORY = "logStateError"
+#: This module's build: ``fmu_common_<model>_<source hash>`` in a built FMU (build_fmu.py),
+#: and the name of the vendored library package next to it.
+_BUILD = __name__.removeprefix("fmu_common").lstrip("_") or "source"
+_LIBRARY_PACKAGE = "cueing" + (f"_{_BUILD}" if _BUILD != "source" else "")
+
+
+class StateError(ValueError):
+    """A saved FMU state that is refused (never executed: see :class:`_StateUnpickler`)."""
+
+
+_ADMITTED: dict[tuple[str, str], Any] = {}
+
+
+def _admitted_globals() -> dict[tuple[str, str], Any]:
+    """The only callables and types outside our own library a saved state may name."""
+    if not _ADMITTED:
+        _ADMITTED.update(_find_admitted_globals())
+    return _ADMITTED
+
+
+def _find_admitted_globals() -> dict[tuple[str, str], Any]:
+    import collections
+    import copyreg
+
+    import numpy as np
+
+    admitted: dict[tuple[str, str], Any] = {
+        ("builtins", "slice"): slice,
+        ("builtins", "complex"): complex,
+        ("builtins", "set"): set,
+        ("builtins", "frozenset"): frozenset,
+        ("builtins", "bytearray"): bytearray,
+        ("builtins", "object"): object,
+        ("collections", "deque"): collections.deque,
+        ("collections", "OrderedDict"): collections.OrderedDict,
+        ("copyreg", "_reconstructor"): copyreg._reconstructor,  # type: ignore[attr-defined]
+        ("numpy", "ndarray"): np.ndarray,
+        ("numpy", "dtype"): np.dtype,
+        (__name__, "_rebuild_state_space"): _rebuild_state_space,
+    }
+    for core in ("numpy._core", "numpy.core"):  # numpy 2 / numpy 1 module names
+        for module, name in (("multiarray", "_reconstruct"), ("multiarray", "scalar")):
+            mod = sys.modules.get(f"{core}.{module}")
+            if mod is not None and hasattr(mod, name):
+                admitted[(f"{core}.{module}", name)] = getattr(mod, name)
+        numeric = sys.modules.get(f"{core}.numeric")
+        if numeric is not None and hasattr(numeric, "_frombuffer"):
+            admitted[(f"{core}.numeric", "_frombuffer")] = numeric._frombuffer
+    for name in dir(np):  # numpy's dtype classes (np.dtypes.Float64DType, ...) and scalars
+        obj = getattr(np, name, None)
+        if isinstance(obj, type) and issubclass(obj, np.generic):
+            admitted[("numpy", name)] = obj
+    dtypes = getattr(np, "dtypes", None)
+    for name in dir(dtypes) if dtypes is not None else ():
+        obj = getattr(dtypes, name)
+        if isinstance(obj, type) and issubclass(obj, np.dtype):
+            admitted[("numpy.dtypes", name)] = obj
+    return admitted
+
+
+class _StateUnpickler(pickle.Unpickler):
+    """Unpickler of a saved state that can name nothing but data types.
+
+    A pickle runs code by naming a callable (``find_class``) and calling it (REDUCE).
+    Here ``find_class`` admits only: the classes (types, never functions) defined in this
+    FMU's own library package (the vendored ``cueing`` of this build) and already imported
+    by the slave; numpy arrays, dtypes and scalars with numpy's own array reconstructors;
+    a few builtin containers; and the StateSpace rebuild above. Anything else (``os.system``,
+    ``builtins.eval``, another build's modules, ...) is refused before it is looked up.
+    """
+
+    def __init__(self, data: bytes) -> None:
+        super().__init__(io.BytesIO(data))
+        self._admitted = _admitted_globals()
+
+    def find_class(self, module: str, name: str) -> Any:
+        found = self._admitted.get((module, name))
+        if found is not None:
+            return found
+        if module == _LIBRARY_PACKAGE or module.startswith(_LIBRARY_PACKAGE + "."):
+            mod = sys.modules.get(module)  # imported by the slave: nothing is imported here
+            obj = getattr(mod, name, None) if mod is not None and "." not in name else None
+            if isinstance(obj, type) and obj.__module__ == module:
+                return obj
+        raise StateError(f"the state names {module}.{name}, which is not a type of this FMU")
+
+
 def _dump_state(state: dict[str, Any]) -> bytes:
     buffer = io.BytesIO()
     _StatePickler(buffer, protocol=pickle.HIGHEST_PROTOCOL).dump(state)
     return buffer.getvalue()
+
+
+def _state_header(model: str, payload: bytes) -> dict[str, Any]:
+    import hashlib
+
+    return {
+        "format": STATE_FORMAT,
+        "version": STATE_VERSION,
+        "model": model,
+        "build": _BUILD,
+        "size": len(payload),
+        "sha256": hashlib.sha256(payload).hexdigest(),
+    }
+
+
+def _state_to_bytes(state: Any) -> bytes:
+    import json
+
+    header = json.dumps(state["header"], sort_keys=True).encode("ascii")
+    return _STATE_MAGIC + header + b"\n" + state["payload"]
+
+
+def _state_from_bytes(data: bytes) -> dict[str, Any]:
+    """Split a serialised state; never raises (pythonfmu's fmi2DeSerializeFMUstate cannot
+    log): a malformed one comes back as ``{"refused": reason}`` for ``_set_fmu_state``."""
+    import json
+
+    data = bytes(data)
+    if not data.startswith(_STATE_MAGIC):
+        return {"refused": f"not a {STATE_FORMAT} (it starts with {data[:24]!r})"}
+    end = data.find(b"\n", len(_STATE_MAGIC))
+    try:
+        header = json.loads(data[len(_STATE_MAGIC) : end].decode("ascii")) if end > 0 else None
+    except (UnicodeDecodeError, ValueError):
+        header = None
+    if not isinstance(header, dict):
+        return {"refused": "its header is not a JSON object on one line (truncated?)"}
+    return {"header": header, "payload": data[end + 1 :]}
+
+
+def _non_finite(value: Any, allow_nan: bool = False) -> str | None:
+    """Where in ``value`` (an object graph of a saved state) a non-finite number is, or
+    None. Arrays must be finite (NaN admitted with ``allow_nan``); a scalar may be
+    infinite (sentinels such as "never": -inf), never NaN."""
+    import numpy as np
+
+    seen: set[int] = set()
+    stack: list[tuple[str, Any]] = [("", value)]
+    while stack:
+        path, x = stack.pop()
+        if isinstance(x, (float, np.floating)):
+            if math.isnan(x) and not allow_nan:
+                return path
+            continue
+        if isinstance(x, (complex, np.complexfloating)):
+            if not (math.isfinite(x.real) and math.isfinite(x.imag)):
+                return path
+            continue
+        if id(x) in seen or isinstance(x, (str, bytes, int, type(None))):
+            continue
+        seen.add(id(x))
+        if isinstance(x, np.ndarray):
+            if x.dtype.kind in "fc":
+                bad = ~np.isfinite(x)
+                if allow_nan:
+                    bad &= ~np.isnan(x)
+                if bad.any():
+                    return f"{path}[{int(np.flatnonzero(bad.ravel())[0])}]"
+            elif x.dtype.kind == "O":
+                stack.extend((f"{path}[{i}]", v) for i, v in enumerate(x.ravel()))
+        elif isinstance(x, dict):
+            stack.extend((f"{path}[{k!r}]", v) for k, v in x.items())
+        elif isinstance(x, (list, tuple, set, frozenset)) or hasattr(x, "maxlen"):
+            stack.extend((f"{path}[{i}]", v) for i, v in enumerate(x))
+        elif hasattr(x, "__dict__"):
+            stack.extend((f"{path}.{k}", v) for k, v in vars(x).items())
+    return None
 
 
 class CueingSlave(Fmi2Slave):
@@ -255,16 +421,27 @@ class CueingSlave(Fmi2Slave):
         PARAMETER_ERROR_CATEGORY: "A parameter outside its allowed range (status fmi2Error).",
         FAULT_WARNING_CATEGORY: "A fault mode entered; the call was computed in full "
         "(status fmi2Warning).",
+        STATE_ERROR_CATEGORY: "A saved FMU state refused (status fmi2Error).",
         "logAll": "All messages.",
     }
     #: Attributes that are FMI plumbing, not model state (never saved in FMU state).
     _NOT_STATE: ClassVar[frozenset[str]] = frozenset(
-        {"vars", "log_queue", "instance_name", "resources", "visible", "guid", "_units"}
+        {
+            "vars",
+            "log_queue",
+            "instance_name",
+            "resources",
+            "visible",
+            "guid",
+            "_units",
+            "_input_stores",
+        }
     )
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         self._units: dict[int, str] = {}
+        self._input_stores: list[Any] = []  # arrays the host's inputs write into
         self.params: dict[str, Any] = {}
         self.dt = 0.001
         self.start_time = 0.0
@@ -386,6 +563,7 @@ class CueingSlave(Fmi2Slave):
     ) -> None:
         """Register inputs that write into the numpy array ``store`` (one per element)."""
         units = [unit] * len(names) if isinstance(unit, str) else list(unit)
+        self._input_stores.append(store)
         for i, name in enumerate(names):
             self.add_real(
                 name,
@@ -585,17 +763,116 @@ class CueingSlave(Fmi2Slave):
         raise NotImplementedError
 
     # ------------------------------------------------------------------ FMU state
+    # Saved state (docs/fmu-vendor.md, "Saved FMU state"): the slave's attributes pickled
+    # with _StatePickler behind a header (format, version, model, build, size, sha256).
+    # Loading checks the header, unpickles with _StateUnpickler (data types only) and
+    # checks the content against this instance before anything is changed; a refused
+    # state is fmi2Error with the reason logged, and the instance is left as it was.
     def _get_fmu_state(self) -> dict[str, Any]:
         try:
             state = {k: v for k, v in self.__dict__.items() if k not in self._NOT_STATE}
-            return {"__pickle__": base64.b64encode(_dump_state(state)).decode("ascii")}
+            payload = _dump_state(state)
+            return {"header": _state_header(type(self).__name__, payload), "payload": payload}
         except Exception:
             self._log_exception("fmi2GetFMUstate")
             raise
 
-    def _set_fmu_state(self, state: dict[str, Any]) -> None:
+    @staticmethod
+    def _fmu_state_to_bytes(state: Any) -> bytes:
+        return _state_to_bytes(state)
+
+    @staticmethod
+    def _fmu_state_from_bytes(state: bytes) -> Any:
+        return _state_from_bytes(state)
+
+    def _checked_state(self, state: Any) -> dict[str, Any]:
+        """The attributes a saved state holds, after every check (raise StateError)."""
+        import hashlib
+
+        if not isinstance(state, dict):
+            raise StateError("not a saved state of this FMU")
+        if "refused" in state:
+            raise StateError(str(state["refused"]))
+        header, payload = state.get("header"), state.get("payload")
+        if not isinstance(header, dict) or not isinstance(payload, bytes):
+            raise StateError("not a saved state of this FMU")
+        if header.get("format") != STATE_FORMAT:
+            raise StateError(f"format {header.get('format')!r}, expected {STATE_FORMAT!r}")
+        if header.get("version") != STATE_VERSION:
+            raise StateError(
+                f"format version {header.get('version')!r}, this FMU reads {STATE_VERSION}"
+            )
+        model = type(self).__name__
+        if header.get("model") != model:
+            raise StateError(f"a state of the {header.get('model')!r} FMU, this is {model!r}")
+        if header.get("build") != _BUILD:
+            raise StateError(
+                f"a state of FMU build {header.get('build')!r}, this is build {_BUILD!r} "
+                "(a state restores only into the FMU file that saved it)"
+            )
+        if header.get("size") != len(payload):
+            raise StateError(
+                f"{len(payload)} bytes of data, the header says {header.get('size')!r} "
+                "(truncated or extended)"
+            )
+        if header.get("sha256") != hashlib.sha256(payload).hexdigest():
+            raise StateError("its data does not match the header's SHA-256 (corrupted)")
         try:
-            restored = pickle.loads(base64.b64decode(state["__pickle__"]))
+            restored = _StateUnpickler(payload).load()
+        except StateError:
+            raise
+        except Exception as exc:
+            raise StateError(f"unreadable data ({type(exc).__name__}: {exc})") from exc
+        self._check_state_content(restored)
+        return restored
+
+    def _check_state_content(self, restored: Any) -> None:
+        """Same attributes as this instance; the arrays and the parameter table the FMU
+        variables are bound to keep their shapes, dtypes and names; numbers finite (NaN
+        only in the input buffers, which the host overwrites; an infinity only as a
+        scalar, e.g. a "never" time)."""
+        import numpy as np
+
+        if not isinstance(restored, dict):
+            raise StateError(f"holds a {type(restored).__name__}, expected the attribute table")
+        expected = {k for k in self.__dict__ if k not in self._NOT_STATE}
+        if set(restored) != expected:
+            missing, extra = sorted(expected - set(restored)), sorted(set(restored) - expected)
+            raise StateError(f"other attributes than this FMU's: missing {missing}, extra {extra}")
+        stores = {id(a) for a in self._input_stores}
+        for key, value in restored.items():
+            current = self.__dict__[key]
+            if isinstance(current, np.ndarray) and not (
+                isinstance(value, np.ndarray)
+                and value.shape == current.shape
+                and value.dtype == current.dtype
+            ):
+                raise StateError(f"{key}: expected an array {current.dtype}{current.shape}")
+            if key == "params":
+                if not isinstance(value, dict) or set(value) != set(current):
+                    raise StateError("params: other parameter names than this FMU's")
+                for name, v in value.items():
+                    if type(v) is not type(current[name]):
+                        raise StateError(
+                            f"params[{name!r}]: a {type(v).__name__}, "
+                            f"expected a {type(current[name]).__name__}"
+                        )
+            where = _non_finite(value, allow_nan=id(current) in stores)
+            if where is not None:
+                raise StateError(f"{key}{where}: a non-finite number")
+
+    def _set_fmu_state(self, state: Any) -> None:
+        try:
+            restored = self._checked_state(state)
+        except StateError as exc:
+            self.log(
+                f"{self.instance_name}: fmi2SetFMUstate: state refused, nothing changed: {exc}",
+                Fmi2Status.error,
+                STATE_ERROR_CATEGORY,
+            )
+            _balance_pythonfmu_refcounts(self)
+            raise
+        try:
             # Update in place: the registered getters/setters close over these objects.
             for key, value in restored.items():
                 current = self.__dict__.get(key)

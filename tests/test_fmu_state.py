@@ -517,8 +517,7 @@ def test_logged_categories_at_run_time_are_declared(slave, fmus) -> None:
     nan = slave("Hexapod", "nan")
     nan.init()
     nan.set({"demand.pose.surge": float("nan")})
-    with pytest.raises(FMICallException):
-        nan.fmu.doStep(0.0, DT)
+    assert nan.step(0.0, DT) == 1  # fault mode entered: fmi2Warning
     for s in (bad, step, nan):
         assert s.log
         for _status, category, message in s.log:
@@ -646,3 +645,119 @@ def test_library_mpc_copy_and_reset_repeat_the_same_solves() -> None:
     mpc.reset()
     restarted = np.array([mpc.step(f[k], w[k]).acceleration for k in range(300)])
     np.testing.assert_array_equal(restarted, np.array(first[:300]))
+
+
+# ---------------------------------------------------------------------------- saved state is data
+_MAGIC = b"CUEING-FMU-STATE\n"
+
+
+def _split(blob: bytes) -> tuple[dict[str, Any], bytes]:
+    import json
+
+    assert blob.startswith(_MAGIC)
+    end = blob.index(b"\n", len(_MAGIC))
+    return json.loads(blob[len(_MAGIC) : end]), blob[end + 1 :]
+
+
+def _join(header: dict[str, Any], payload: bytes, reseal: bool = True) -> bytes:
+    """A serialised state with ``header``; ``reseal``: size and SHA-256 made to match."""
+    import hashlib
+    import json
+
+    header = dict(header)
+    if reseal:
+        header.update(size=len(payload), sha256=hashlib.sha256(payload).hexdigest())
+    return _MAGIC + json.dumps(header, sort_keys=True).encode() + b"\n" + payload
+
+
+class _Payload:
+    """A pickle whose loading would call ``os.system`` (creates the marker file)."""
+
+    def __init__(self, marker: Path) -> None:
+        self.marker = marker
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        import os
+
+        return (os.system, (f"touch {self.marker}",))
+
+
+def _refused(s: Slave, blob: bytes) -> str:
+    """Load ``blob`` into ``s``: fmi2Error (never Fatal), the logged reason returned."""
+    n = len(s.log)
+    state = s.fmu.deSerializeFMUstate(blob)  # splitting never fails: the checks are at Set
+    with pytest.raises(FMICallException) as err:
+        s.fmu.setFMUstate(state)
+    s.fmu.freeFMUstate(state)
+    assert err.value.status == 3, err.value
+    new = [(c, m) for st, c, m in s.log[n:] if st >= 3]
+    assert len(new) == 1 and new[0][0] == "logStateError", s.log[n:]
+    assert "state refused, nothing changed" in new[0][1]
+    return new[0][1]
+
+
+def test_crafted_states_are_refused_and_run_nothing(slave, cases, tmp_path: Path) -> None:
+    """A saved state is data: a pickle payload that would run a function (behind a valid
+    header, or in the old ``{"__pickle__": ...}`` form), truncated or corrupted data,
+    another FMU's state, a state of another build, another format version, wrong shapes or
+    parameter types and non-finite numbers are each refused with fmi2Error and a logged
+    reason; nothing ran, the instance is unchanged and still restores a genuine state."""
+    import base64
+    import json
+    import pickle
+
+    case = cases["cueing-classical"]
+    a = slave("Cueing", "a")
+    a.init(case.params)
+    a.run(case.inputs, 0, case.k0)
+    genuine = bytes(a.fmu.serializeFMUstate(a.fmu.getFMUstate()))
+    header, payload = _split(genuine)
+    assert header["format"] == "cueing-fmu-state" and header["version"] == 1
+    assert header["model"] == "Cueing" and header["build"].startswith("cueing_")
+    reference = a.run(case.inputs, case.k0, case.k0 + 20)
+
+    marker = tmp_path / "payload-ran"
+    evil = pickle.dumps(_Payload(marker))
+    reasons = {
+        "payload": _refused(a, _join(header, evil)),
+        "old-format": _refused(
+            a, json.dumps({"__pickle__": base64.b64encode(evil).decode()}).encode()
+        ),
+        "truncated": _refused(a, genuine[:-100]),
+        "corrupted": _refused(a, genuine[:-1] + bytes([genuine[-1] ^ 1])),
+        "header-cut": _refused(a, genuine[: len(_MAGIC) + 10]),
+        "other-build": _refused(a, _join({**header, "build": "cueing_0123456789"}, payload)),
+        "version": _refused(a, _join({**header, "version": 2}, payload)),
+    }
+    assert not marker.exists(), "the pickle payload ran"
+    assert "posix.system" in reasons["payload"] and "not a type of this FMU" in reasons["payload"]
+    assert "not a cueing-fmu-state" in reasons["old-format"]
+    assert "truncated" in reasons["truncated"] and "SHA-256" in reasons["corrupted"]
+    assert "header" in reasons["header-cut"]
+    assert "build 'cueing_0123456789'" in reasons["other-build"]
+    assert "version 2" in reasons["version"]
+
+    # another FMU's state
+    h = slave("Hexapod", "h")
+    h.init()
+    hexapod_blob = bytes(h.fmu.serializeFMUstate(h.fmu.getFMUstate()))
+    assert "a state of the 'Hexapod' FMU" in _refused(a, hexapod_blob)
+
+    # well-formed pickles of our own types with wrong content (the FMU's modules are
+    # this interpreter's: fmpy runs the FMU in this process)
+    state = pickle.loads(payload)
+    bad_shape = dict(state, f=np.zeros(4))
+    assert "f: expected an array float64(3,)" in _refused(a, _join(header, pickle.dumps(bad_shape)))
+    bad_type = dict(state, params={**state["params"], "dt": "0.001"})
+    assert "params['dt']: a str" in _refused(a, _join(header, pickle.dumps(bad_type)))
+    missing = {k: v for k, v in state.items() if k != "chain"}
+    assert "missing ['chain']" in _refused(a, _join(header, pickle.dumps(missing)))
+    state["algorithm"].__dict__[next(iter(vars(state["algorithm"])))] = float("nan")
+    assert "a non-finite number" in _refused(a, _join(header, pickle.dumps(state)))
+    function = pickle.dumps({"x": braking_manoeuvre})  # a function of the library
+    assert "not a type of this FMU" in _refused(a, _join(header, function))
+
+    # nothing changed: the run goes on as if no load had been tried, and the genuine
+    # state still restores
+    a.fmu.setFMUstate(a.fmu.deSerializeFMUstate(genuine))
+    np.testing.assert_array_equal(a.run(case.inputs, case.k0, case.k0 + 20), reference)

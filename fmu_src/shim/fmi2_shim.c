@@ -41,6 +41,8 @@
  *     prescribes for an error confined to one instance; pythonfmu's own "Fatal py
  *     exception" report of that same exception is not passed on (the slave's message
  *     names the parameter);
+ *   SHIM_STATE_CATEGORY: the same for a saved FMU state that the slave refused (nothing
+ *     was changed in the instance);
  *   SHIM_WARNING_CATEGORY: the call computed everything it had to (e.g. a doStep that
  *     entered the slave's fault mode and computed the fault response to the end of the
  *     step) but something is wrong: fmi2OK becomes fmi2Warning. pythonfmu 0.7 can return
@@ -74,6 +76,7 @@
 #endif
 #define SHIM_PARAMETER_CATEGORY "logParameterError"
 #define SHIM_WARNING_CATEGORY "logFaultWarning"
+#define SHIM_STATE_CATEGORY "logStateError"
 
 /* ------------------------------------------------------------------ the real binary */
 typedef struct {
@@ -299,7 +302,8 @@ static void shim_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2S
     va_list ap;
     (void)instance;
 
-    if (category && strcmp(category, SHIM_PARAMETER_CATEGORY) == 0)
+    if (category && (strcmp(category, SHIM_PARAMETER_CATEGORY) == 0 ||
+                     strcmp(category, SHIM_STATE_CATEGORY) == 0))
         s->parameter_error = 1;
     else if (category && strcmp(category, SHIM_WARNING_CATEGORY) == 0)
         s->warning = 1;
