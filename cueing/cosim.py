@@ -48,7 +48,18 @@ COUPLINGS = ("gauss-seidel", "jacobi", "jacobi-zero-start")
 
 
 class CosimError(RuntimeError):
-    """A co-simulation failed: bad connection, bad parameter or an FMI call error."""
+    """A co-simulation failed: bad connection, bad parameter or an FMI call error.
+
+    For a failed FMI call, ``instance`` names the FMU and ``fmu_log`` holds the
+    (category, message) pairs it logged during that call (:mod:`cueing.fmu_messages`
+    turns a parameter error among them into the scenario file's words)."""
+
+    def __init__(
+        self, message: str, instance: str | None = None, fmu_log: tuple[tuple[str, str], ...] = ()
+    ) -> None:
+        super().__init__(message)
+        self.instance = instance
+        self.fmu_log = fmu_log
 
 
 @dataclass(frozen=True)
@@ -173,9 +184,13 @@ class CoSimulation:
             inst = self.instances[name]
             for pname in values:
                 if pname not in inst.parameters:
+                    from .fmu_messages import closest
+
+                    near = closest(pname, inst.parameters)
+                    hint = f"did you mean {' or '.join(map(repr, near))}" if near else "none close"
                     raise CosimError(
-                        f"FMU {name}: unknown parameter {pname!r}; "
-                        f"parameters: {', '.join(sorted(inst.parameters))}"
+                        f"FMU {name}: unknown parameter {pname!r}; {hint} "
+                        f"({len(inst.parameters)} parameters in its modelDescription)"
                     )
         self.connections = self._connect()
         self.order = self._topological_order()
@@ -274,8 +289,13 @@ class CoSimulation:
                 new = [m.message for m in self.log[n_log:] if m.instance == inst.name]
                 self.discards.append(Discard(discard_time, inst.name, " | ".join(new)))
                 return None
+            logged = tuple(
+                (m.category, m.message) for m in self.log[n_log:] if m.instance == inst.name
+            )
             raise CosimError(
-                f"FMU {inst.name}: {what} failed: {exc}{self._messages(inst.name)}"
+                f"FMU {inst.name}: {what} failed: {exc}{self._messages(inst.name)}",
+                instance=inst.name,
+                fmu_log=logged,
             ) from exc
 
     def run(self, progress: Callable[[int, int], None] | None = None) -> NDArray[np.void]:

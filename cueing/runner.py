@@ -298,8 +298,7 @@ def run_scenario(
     from .report import figure1
 
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    for name in OUTPUT_FILES:
+    for name in OUTPUT_FILES:  # no stale result survives a failed run
         (out / name).unlink(missing_ok=True)
 
     t_start = _time.perf_counter()
@@ -329,6 +328,19 @@ def run_scenario(
             raise ScenarioError(f"{scenario.path}: [scenario] stop_time missing and no default")
         stop = float(de.stopTime)
 
+    from .fmu_messages import check_parameter_names, parameter_problem
+
+    known = {
+        name: [
+            v.name
+            for v in read_model_description(str(path)).modelVariables
+            if v.causality == "parameter"
+        ]
+        for name, path in fmus.items()
+    }
+    unknown = check_parameter_names(scenario.parameters, known, scenario.path)
+    if unknown is not None:
+        raise ScenarioError(unknown)
     sim = CoSimulation(
         fmus,
         parameters={k: v for k, v in scenario.parameters.items() if v},
@@ -350,6 +362,11 @@ def run_scenario(
 
     try:
         result = sim.run(progress=callback)
+    except CosimError as exc:
+        problem = parameter_problem(exc.instance or "", exc.fmu_log, scenario.path)
+        if problem is not None:  # the FMU found a bad value: say it in the file's words
+            raise ScenarioError(problem) from exc
+        raise
     finally:
         if bar is not None:
             bar.close()
@@ -367,6 +384,7 @@ def run_scenario(
         "algorithm": scenario.parameters.get("Cueing", {}).get("algorithm", "classical"),
     }
 
+    out.mkdir(parents=True, exist_ok=True)  # only now: a run that failed leaves no folder
     stage = Path(out) / f".partial-{os.getpid()}"
     shutil.rmtree(stage, ignore_errors=True)
     stage.mkdir()

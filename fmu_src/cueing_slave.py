@@ -256,9 +256,7 @@ class Cueing(CueingSlave):
 
     def initialise(self) -> None:
         name = self.params["algorithm"]
-        self.require(
-            "algorithm", name in algorithms.ALGORITHMS, f"one of {sorted(algorithms.ALGORITHMS)}"
-        )
+        self.require_choice("algorithm", sorted(algorithms.ALGORITHMS))
         # Every algorithm's tuning is range-checked, not only the selected one's (a bad
         # value must not wait for the day its algorithm is selected).
         for other in algorithms.ALGORITHMS:
@@ -325,7 +323,7 @@ class Cueing(CueingSlave):
 
     def _phase_switcher(self, name: str, platform: hexapod.Hexapod) -> phases.PhaseSwitcher:
         rule = self.params["phase.rule"]
-        self.require("phase.rule", rule in phases.PHASE_RULES, f"one of {list(phases.PHASE_RULES)}")
+        self.require_choice("phase.rule", list(phases.PHASE_RULES))
         try:
             schedule = phases.PhaseSchedule(
                 rule=rule,

@@ -157,6 +157,13 @@ AXES: tuple[str, ...] = ("x", "y", "z")
 N_LEGS = 6
 
 
+def _messages() -> Any:
+    """This FMU's copy of :mod:`cueing.fmu_messages` (plain numbers, closest names)."""
+    import importlib
+
+    return importlib.import_module(f"{_LIBRARY_PACKAGE}.fmu_messages")
+
+
 def _number(value: Any) -> str:
     """A number as a user reads it in a message: ``0.2``, not ``np.float64(0.19999999999999996)``
     (12 significant digits); integers as integers, other values as their ``repr``."""
@@ -600,6 +607,18 @@ class CueingSlave(Fmi2Slave):
                 f"parameter {name}: got {_number(self.params.get(name))}, expected {expected}"
             )
 
+    def require_choice(self, name: str, choices: Sequence[str]) -> None:
+        """Raise :class:`ParameterError` unless the String parameter ``name`` is one of
+        ``choices``; the message names the closest choices."""
+        value = self.params[name]
+        if value in choices:
+            return
+        near = _messages().closest(str(value), choices)
+        hint = f"; did you mean {' or '.join(map(repr, near))}?" if near else ""
+        raise ParameterError(
+            f"parameter {name}: got {value!r}, expected one of {list(choices)}{hint}"
+        )
+
     def report_fault(self, message: str) -> None:
         """Log ``message`` (status fmi2Warning) and make the current call return fmi2Warning.
 
@@ -716,7 +735,11 @@ class CueingSlave(Fmi2Slave):
             self.initialise()
             self.initialised = True
         except ParameterError as exc:
-            self.log(f"{self.instance_name}: {exc}", Fmi2Status.error, PARAMETER_ERROR_CATEGORY)
+            self.log(
+                f"{self.instance_name}: {_messages().plain_numbers(str(exc))}",
+                Fmi2Status.error,
+                PARAMETER_ERROR_CATEGORY,
+            )
             _balance_pythonfmu_refcounts(self)
             raise
         except Exception:

@@ -133,7 +133,7 @@ class Vehicle(CueingSlave):
 
     def initialise(self) -> None:
         source = self.params["source"]
-        self.require("source", source in _SOURCES, f"one of {list(_SOURCES)}")
+        self.require_choice("source", list(_SOURCES))
         # braking.* are range-checked whatever the source
         params = self._from_fields("braking", vehicle.BrakingManoeuvre)
         car = self._from_fields("lap", lap.LapCar)  # lap.* too, whatever the source

@@ -145,6 +145,53 @@ def test_unknown_fmu_parameter_is_named(fmus) -> None:
         CoSimulation(fmus, parameters={"Cueing": {"classical.nope": 1.0}}, stop_time=0.01)
 
 
+@pytest.mark.parametrize(
+    ("table", "expected"),
+    [
+        (
+            "[cueing]\nalgorithm = 'washout'\n",
+            "{path}: [cueing] algorithm: got 'washout', expected one of "
+            "['classical', 'lqg', 'mpc', 'noc']\n",
+        ),
+        (
+            "[cueing]\nclassical.surge_gian = 0.5\n",
+            "{path}: [cueing] classical.surge_gian: unknown parameter of the Cueing FMU; "
+            "did you mean 'classical.surge_gain'\n",
+        ),
+        (
+            "[cueing]\nalgorithm = 'lqq'\n",
+            "{path}: [cueing] algorithm: got 'lqq', expected one of "
+            "['classical', 'lqg', 'mpc', 'noc']; did you mean 'lqg'?\n",
+        ),
+        (
+            "[hexapod]\nmax_velocty = 0.5\n",
+            "{path}: [hexapod] max_velocty: unknown parameter of the Cueing FMU; "
+            "did you mean 'max_velocity'\n",
+        ),
+        (
+            "[hexapod]\nmax_velocity = -0.5\n",
+            "{path}: [hexapod] max_velocity: got -0.5, expected a finite value > 0 (the "
+            "safety layer brakes within it)\n",
+        ),
+    ],
+    ids=["unknown-choice", "misspelt-key", "close-choice", "misspelt-hexapod", "bad-hexapod"],
+)
+def test_problems_found_in_an_fmu_are_told_in_the_scenario_files_words(
+    fmu_dir: Path, tmp_path: Path, capsys, table: str, expected: str
+) -> None:
+    """The user's message names the scenario file, table and key (not the FMU's internals,
+    no "Fatal py exception", no list of every parameter), unknown names get the closest
+    ones, and the failed run leaves no output folder behind."""
+    scenario = tmp_path / "x.toml"
+    scenario.write_text("[scenario]\nname='x'\nstop_time=0.1\n" + table)
+    out = tmp_path / "results" / "x"
+    code = main(["run", str(scenario), "--out", str(out), "--fmu-dir", str(fmu_dir), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err == "error: " + expected.format(path=scenario), err
+    assert not out.exists()
+
+
 def test_telemetry_replay_matches_the_built_in_manoeuvre(fmu_dir: Path, tmp_path: Path) -> None:
     """The braking manoeuvre written as telemetry and replayed gives the same chain output."""
     csv = tmp_path / "braking.csv"
