@@ -527,7 +527,13 @@ class VestibularFilter:
             sl = slice(start, start + size)
             start += size
             lam, V = np.linalg.eig(self.A[sl, sl])
-            if np.iscomplexobj(lam) or np.iscomplexobj(V) or np.linalg.cond(V) > 1e6:
+            if np.iscomplexobj(lam) or np.iscomplexobj(V):
+                # numpy >= 2.5 returns complex eigenpairs even for real ones: real poles
+                # (imaginary parts exactly zero) are used as they are
+                if np.any(np.imag(lam) != 0.0) or np.any(np.imag(V) != 0.0):
+                    return None
+                lam, V = np.real(lam), np.real(V)
+            if np.linalg.cond(V) > 1e6:
                 return None
             b = np.linalg.solve(V, self.B[sl, j])
             c = self.C[j, sl] @ V
