@@ -81,7 +81,20 @@ def _cmd_run(args: argparse.Namespace) -> int:
                 f"{v.n_samples} samples"
             )
     else:
-        print("  no actuator limit violation")
+        print("  no actuator limit violation of the demand")
+    a = m["utilisation_achieved"]
+    print(
+        f"  achieved leg motion: stroke {a['stroke']:.0%}, velocity {a['velocity']:.0%}, "
+        f"acceleration {a['acceleration']:.0%} of the limits, "
+        f"{m['end_stop_hits']} end-stop hit(s)"
+    )
+    for v in m["achieved_limit_violations"]:
+        print(
+            f"    achieved leg {v['leg']} {v['limit']}: first at t={v['first_time']:.3f} s, "
+            f"worst {v['worst_value']:.4g} at t={v['worst_time']:.3f} s "
+            f"(limit {v['limit_value']:.4g}), {v['n_samples']} samples"
+        )
+    achieved_bad = m["end_stop_hits"] > 0 or m["n_achieved_limit_violations"] > 0
     faults = m["faults"]
     for kind in ("fmi_warnings", "fmi_discards"):
         for d in faults.get(kind, []):
@@ -93,7 +106,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             )
     if faults["fmi_discards"] or faults.get("fmi_warnings"):
         return 3
-    if run.violations and args.check and scenario.check_constraints:
+    if (run.violations or achieved_bad) and args.check and scenario.check_constraints:
         return 1
     return 0
 

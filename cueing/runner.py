@@ -150,6 +150,19 @@ def compute_metrics(
         lim.max_acceleration,
     )
     length = _columns(result, "platform.leg_length[{}]")
+    # The achieved motion (the Platform FMU's legs), against the same limits: a leg in its
+    # end stop shows as an end-stop hit (the stop clamps the length to the limit) and as an
+    # acceleration far above the limit (the stop zeroes the velocity in one sample).
+    achieved_v = check_limits(
+        t,
+        length,
+        _columns(result, "platform.leg_velocity[{}]"),
+        _columns(result, "platform.leg_acceleration[{}]"),
+        lim.min_length,
+        lim.max_length,
+        lim.max_velocity,
+        lim.max_acceleration,
+    )
     half = 0.5 * (lim.max_length - lim.min_length)
     mid = 0.5 * (lim.max_length + lim.min_length)
     utilisation = {
@@ -173,6 +186,8 @@ def compute_metrics(
         "limit_violations": [v.as_dict() for v in demand_v],
         "n_limit_violations": len(demand_v),
         "end_stop_hits": int(result["platform.end_stop_hits"][-1]),
+        "achieved_limit_violations": [v.as_dict() for v in achieved_v],
+        "n_achieved_limit_violations": len(achieved_v),
         "limits": {
             "min_length": lim.min_length,
             "max_length": lim.max_length,

@@ -277,6 +277,12 @@ class SafetyLayer:
         ``sigma_min(J)`` kept at ordinary samples and at their leg brake's stop pose, as a
         fraction of the neutral pose's, in [0, 1) (0 switches the constraint off; see
         "Singular poses"). Default 0.2.
+    stroke_margin : float, optional
+        Length [m] kept free at both ends of every leg's stroke, finite, >= 0 and less than
+        a quarter of the stroke: the demand stays inside ``[min_length + stroke_margin,
+        max_length - stroke_margin]``, so that the motion system's tracking error does not
+        carry a leg into its end stop (the Cueing FMU's default is derived from the servo
+        model: :func:`cueing.platform.servo_tracking_margin`). Default 0.
 
     Attributes
     ----------
@@ -322,6 +328,7 @@ class SafetyLayer:
         latch_faults: bool = False,
         initial_pose: NDArray[np.float64] | None = None,
         singularity_margin: float = 0.2,
+        stroke_margin: float = 0.0,
     ) -> None:
         if not isinstance(hexapod, Hexapod):
             raise ValueError(f"hexapod: got {type(hexapod).__name__}, expected a Hexapod")
@@ -373,7 +380,20 @@ class SafetyLayer:
         self._b1 = self._b[:, [1, 2, 0]]
         self._b2 = self._b[:, [2, 0, 1]]
         self._h_minus_a = np.array([0.0, 0.0, geo.neutral_height]) - geo.base_joints
-        self._l_min, self._l_max = lim.min_length, lim.max_length
+        quarter = 0.25 * (lim.max_length - lim.min_length)
+        if not (
+            isinstance(stroke_margin, int | float)
+            and not isinstance(stroke_margin, bool)
+            and math.isfinite(stroke_margin)
+            and 0.0 <= stroke_margin < quarter
+        ):
+            raise ValueError(
+                f"stroke_margin: got {stroke_margin!r}, expected a length in [0, {quarter:.6g}) m "
+                "(a quarter of the stroke)"
+            )
+        self.stroke_margin = float(stroke_margin)
+        self._l_min = lim.min_length + self.stroke_margin
+        self._l_max = lim.max_length - self.stroke_margin
         self._v_max, self._a_max = lim.max_velocity, lim.max_acceleration
         #: Deceleration of the stopping condition ("available" deceleration) [m/s^2].
         self.a_stop = (1.0 - self.margin) * self._a_max
