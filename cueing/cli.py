@@ -15,6 +15,11 @@
 ``cueing ssp [SCENARIO] [--out FILE] [--stop-time T]``
     Write the scenario's FMU chain as an SSP 1.0 archive for other masters (fmpy's SSP
     runner, libcosim; see :mod:`cueing.ssp`), default ``results/<name>/<name>.ssp``.
+``cueing fmu-env DIR [--check] [--fmu FILE]``
+    Prepare (``python -m venv`` and ``pip install -r`` the FMU's ``resources/requirements.txt``)
+    or check a Python environment for the FMUs on this machine; select it with
+    ``CUEING_FMU_PYTHON_ENV=DIR`` (docs/fmu-vendor.md, "Portable FMUs"). Exit 2 naming what
+    is missing.
 ``cueing build [--force]``
     Build (or rebuild) the FMUs into ``build/fmu``.
 """
@@ -285,6 +290,68 @@ def _cmd_lap(args: argparse.Namespace) -> int:
     return 0
 
 
+#: Import names of the FMUs' runtime requirements (``resources/requirements.txt``) checked
+#: by ``cueing fmu-env`` (the FMUs import these at instantiation).
+_FMU_IMPORTS = {"numpy": "numpy", "scipy": "scipy", "control": "control"}
+
+
+def _cmd_fmu_env(args: argparse.Namespace) -> int:
+    """Prepare (``python -m venv`` + ``pip install -r``) or check (``--check``) a Python
+    environment for the FMUs on this machine; prints the variable that selects it."""
+    import subprocess
+    import zipfile
+
+    env = Path(args.dir).resolve()
+    fmu = args.fmu or REPO_ROOT / "build" / "fmu" / "Cueing.fmu"
+    python = env / "bin" / "python"
+    if not args.check:
+        try:
+            with zipfile.ZipFile(fmu) as z:
+                requirements = z.read("resources/requirements.txt").decode()
+        except (OSError, KeyError, zipfile.BadZipFile) as exc:
+            print(
+                f"error: {fmu}: no resources/requirements.txt ({exc}); build the FMUs "
+                "(cueing build) or name one with --fmu",
+                file=sys.stderr,
+            )
+            return 2
+        if not python.is_file():
+            subprocess.run([sys.executable, "-m", "venv", str(env)], check=True)
+        req = env / "fmu-requirements.txt"
+        req.write_text(requirements, encoding="utf-8")
+        done = subprocess.run([str(python), "-m", "pip", "install", "-q", "-r", str(req)])
+        if done.returncode != 0:
+            print(f"error: pip install -r {req} failed in {env}", file=sys.stderr)
+            return 2
+    if not python.is_file():
+        print(f"error: {env}: not a Python environment (no bin/python)", file=sys.stderr)
+        return 2
+    probe = (
+        "import importlib.util, sys; "
+        f"print(sys.version_info[:2], [m for m in {list(_FMU_IMPORTS)!r} "
+        "if importlib.util.find_spec(m) is None])"
+    )
+    out = subprocess.run([str(python), "-c", probe], capture_output=True, text=True)
+    version, _, missing_text = out.stdout.strip().partition(") ")
+    missing = [m.strip(" '") for m in missing_text.strip("[]").split(",") if m.strip(" '")]
+    running = str(sys.version_info[:2])
+    if out.returncode != 0 or missing or version + ")" != running:
+        what = (
+            f"missing {', '.join(_FMU_IMPORTS[m] for m in missing)}"
+            if missing
+            else f"Python {version}), the FMUs are built for {running}"
+        )
+        print(
+            f"error: {env}: {what}; prepare it with `cueing fmu-env {args.dir}` "
+            f"(pip install -r the FMU's resources/requirements.txt)",
+            file=sys.stderr,
+        )
+        return 2
+    print(f"{env}: the FMUs' requirements are installed; use it with")
+    print(f"  CUEING_FMU_PYTHON_ENV={env}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="cueing", description="Motion cueing toolkit")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -348,6 +415,16 @@ def main(argv: list[str] | None = None) -> int:
         help="time into each braking zone of the miscue switch [s] (default 0.25)",
     )
     lp.set_defaults(func=_cmd_lap)
+
+    fenv = sub.add_parser(
+        "fmu-env", help="prepare or check a Python environment for the FMUs on this machine"
+    )
+    fenv.add_argument("dir", type=Path, help="the environment (created if missing)")
+    fenv.add_argument("--check", action="store_true", help="only check, install nothing")
+    fenv.add_argument(
+        "--fmu", type=Path, help="FMU whose requirements to install (default build/fmu/Cueing.fmu)"
+    )
+    fenv.set_defaults(func=_cmd_fmu_env)
 
     build = sub.add_parser("build", help="build the FMUs")
     build.add_argument("--out", type=Path, help="output folder (default build/fmu)")

@@ -44,7 +44,7 @@ from .frames import (
 from .hexapod import Hexapod
 from .vestibular import VestibularFilter
 
-__all__ = ["MotionSystem", "ServoParameters"]
+__all__ = ["MotionSystem", "ServoParameters", "servo_tracking_margin"]
 
 FloatArray = NDArray[np.float64]
 
@@ -85,6 +85,20 @@ class ServoParameters:
         if r.shape != (3,) or not np.all(np.isfinite(r)):
             raise ValueError(f"head_offset: got {self.head_offset!r}, expected 3 finite values [m]")
         object.__setattr__(self, "head_offset", r)
+
+
+def servo_tracking_margin(servo: ServoParameters, max_velocity: float) -> float:
+    """Stroke length [m] to keep free at each end so that the servo's tracking error does
+    not carry a leg into its end stop: the lag ``2 zeta v_max / w`` of the position loop
+    at the largest leg speed ``v_max`` with its feed-forward lost (saturated acceleration:
+    near an end the demand brakes at almost ``a_max`` and leaves the loop no headroom),
+    the steady-state error of a type-1 loop ``w^2 / (s^2 + 2 zeta w s)`` to a ramp.
+    Default servo and hexapod: 2 * 0.9 * 0.2576 / (2 pi 10) = 7.4 mm of 289 mm stroke.
+    """
+    if not (math.isfinite(max_velocity) and max_velocity > 0):
+        raise ValueError(f"max_velocity: got {max_velocity!r}, expected a finite value > 0")
+    w = 2.0 * math.pi * servo.bandwidth
+    return 2.0 * servo.damping * max_velocity / w
 
 
 class MotionSystem:

@@ -55,6 +55,7 @@ import cueing.algorithms as algorithms
 import cueing.hexapod as hexapod
 import cueing.noc as _noc  # noqa: F401  (imported now, see below)
 import cueing.phases as phases
+import cueing.platform as motion_system
 from cueing.safety import (
     MAX_ANGULAR_VELOCITY,
     MAX_SPECIFIC_FORCE,
@@ -118,6 +119,16 @@ class Cueing(CueingSlave):
             "Safety layer: smallest singular value of the leg Jacobian kept, as a fraction "
             "in [0, 1) of neutral's (0: off)",
             0.2,
+        )
+        self.add_parameter(
+            "safety.stroke_margin",
+            "m",
+            "Safety layer: stroke kept free at both ends of every leg (>= 0, < a quarter of "
+            "the stroke) for the motion system's tracking error; default from the default "
+            "servo and hexapod (cueing.platform.servo_tracking_margin)",
+            motion_system.servo_tracking_margin(
+                motion_system.ServoParameters(), hexapod.default_hexapod().limits.max_velocity
+            ),
         )
         self.add_string_parameter(
             "phase.rule",
@@ -298,7 +309,12 @@ class Cueing(CueingSlave):
         start = np.asarray(getattr(self.algorithm, "initial_pose", pose0), dtype=float)
         try:
             self.layer = SafetyLayer(
-                platform, self.dt, margin=margin, initial_pose=start, singularity_margin=sing
+                platform,
+                self.dt,
+                margin=margin,
+                initial_pose=start,
+                singularity_margin=sing,
+                stroke_margin=self._stroke_margin(),
             )
         except ValueError as exc:
             moved = [f"initial_pose.{d}" for d, q in zip(DOF_NAMES, pose0, strict=True) if q]
@@ -320,6 +336,17 @@ class Cueing(CueingSlave):
         except ValueError as exc:
             raise ParameterError(f"parameter fault.{exc}") from exc
         self.sample()
+
+    def _stroke_margin(self) -> float:
+        value = self.params["safety.stroke_margin"]
+        lim = hexapod.hexapod_from_parameters(hexapod_parameter_values(self)).limits
+        quarter = 0.25 * (lim.max_length - lim.min_length)
+        self.require(
+            "safety.stroke_margin",
+            math.isfinite(value) and 0.0 <= value < quarter,
+            f"a length in [0, {quarter:.6g}) m (a quarter of the stroke)",
+        )
+        return value
 
     def _phase_switcher(self, name: str, platform: hexapod.Hexapod) -> phases.PhaseSwitcher:
         rule = self.params["phase.rule"]

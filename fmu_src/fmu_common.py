@@ -35,18 +35,80 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Intege
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 
+def _environment_site_packages(prefix: str) -> list[str]:
+    """purelib and platlib of the environment at ``prefix`` for the running Python version."""
+    import sysconfig
+
+    scheme_vars = {"base": prefix, "platbase": prefix}
+    paths = (sysconfig.get_path(k, vars=scheme_vars) for k in ("purelib", "platlib"))
+    return list(dict.fromkeys(paths))
+
+
+def find_python_environment(resources: str | None = None) -> tuple[str, list[str], bool] | None:
+    """The environment whose packages an FMU interpreter uses, in this documented order
+    (docs/fmu-vendor.md, "Portable FMUs"):
+
+    1. ``CUEING_FMU_PYTHON_ENV``: the prefix of an environment named by the user;
+    2. the build environment recorded in ``resources/python_env.json``, if it still exists;
+    3. the active virtual environment (``VIRTUAL_ENV``) or conda environment
+       (``CONDA_PREFIX``) of the host process;
+    4. ``python3`` on ``PATH`` (its prefix), if it is the same Python version.
+
+    Returns (prefix, its site-packages folders that exist, keep the base installation's own
+    site-packages), or None when none is found (then the running interpreter's own paths
+    must hold the packages).
+    """
+    import json
+    import os
+    import shutil
+    import subprocess
+    from pathlib import Path
+
+    env_file = Path(resources or Path(__file__).resolve().parent) / "python_env.json"
+    recorded = json.loads(env_file.read_text(encoding="utf-8")) if env_file.is_file() else {}
+    override = os.environ.get("CUEING_FMU_PYTHON_ENV")
+    if override:
+        return override, [p for p in _environment_site_packages(override) if os.path.isdir(p)], True
+    if recorded:
+        existing = [p for p in recorded.get("site_packages", []) if os.path.isdir(p)]
+        if existing:
+            return recorded["prefix"], existing, bool(recorded["include_system_site_packages"])
+    for variable in ("VIRTUAL_ENV", "CONDA_PREFIX"):
+        prefix = os.environ.get(variable)
+        if prefix:
+            found = [p for p in _environment_site_packages(prefix) if os.path.isdir(p)]
+            if found:
+                return prefix, found, variable == "CONDA_PREFIX"
+    python3 = shutil.which("python3")
+    if python3:
+        try:
+            done = subprocess.run(
+                [python3, "-c", "import sys; print(sys.version_info[:2], sys.prefix)"],
+                capture_output=True,
+                text=True,
+                timeout=20,
+                check=True,
+            )
+            version, prefix = done.stdout.strip().split(") ", 1)
+            if version + ")" == str(sys.version_info[:2]):
+                found = [p for p in _environment_site_packages(prefix) if os.path.isdir(p)]
+                if found:
+                    return prefix, found, True
+        except (OSError, ValueError, subprocess.SubprocessError):
+            pass
+    return None
+
+
 def use_build_environment(resources: str | None = None) -> list[str]:
-    """Put the site-packages of the environment that built this FMU on ``sys.path``.
+    """Put the site-packages of the environment found by :func:`find_python_environment`
+    on ``sys.path``.
 
     In a non-Python host the interpreter is started by the FMU's binary shim
     (``fmu_src/shim/fmi2_shim.c``) from the *base* Python installation and does not see the
-    virtual environment holding numpy, scipy, ... . ``build_fmu.py`` records that environment in
-    ``resources/python_env.json``; here, before anything but the standard library is
-    imported, its site-packages go in front of the base installation's, and the base
-    installation's own (and the user's) site-packages are removed when the environment
-    excluded them (``include-system-site-packages = false``): the interpreter then sees
-    the same packages as the build environment. ``CUEING_FMU_PYTHON_ENV`` (optional) names
-    another environment (its prefix) to use instead.
+    virtual environment holding numpy, scipy, ... . Here, before anything but the standard
+    library is imported, the environment's site-packages go in front of the base
+    installation's, and the base installation's own (and the user's) site-packages are
+    removed when the environment excluded them (``include-system-site-packages = false``).
 
     A host interpreter that runs in a virtual environment (fmpy, libcosimpy, ...) is left
     alone: its environment is the one the user chose. Returns the entries added.
@@ -54,7 +116,6 @@ def use_build_environment(resources: str | None = None) -> list[str]:
     import json
     import os
     import site
-    import sysconfig
     from pathlib import Path
 
     env_file = Path(resources or Path(__file__).resolve().parent) / "python_env.json"
@@ -65,29 +126,18 @@ def use_build_environment(resources: str | None = None) -> list[str]:
     if recorded["python"] != running:
         raise ImportError(
             f"this FMU was built with Python {recorded['python']} but runs in Python {running} "
-            f"({sys.base_prefix}); install Python {recorded['python']} (see the README, "
-            "'Using the FMUs from C/C++ hosts')"
+            f"({sys.base_prefix}); install Python {recorded['python']} (docs/fmu-vendor.md, "
+            "'Portable FMUs')"
         )
-    override = os.environ.get("CUEING_FMU_PYTHON_ENV")
-    if override:
-        prefix = override
-        scheme_vars = {"base": override, "platbase": override}
-        wanted = list(
-            dict.fromkeys(sysconfig.get_path(k, vars=scheme_vars) for k in ("purelib", "platlib"))
-        )
-        keep_system = True
-    else:
-        prefix = recorded["prefix"]
-        wanted = list(recorded["site_packages"])
-        keep_system = bool(recorded["include_system_site_packages"])
+    found = find_python_environment(resources)
+    if found is None:
+        return []
+    prefix, wanted, keep_system = found
     if os.path.realpath(prefix) == os.path.realpath(sys.prefix):
         return []  # the FMU runs in the interpreter of its own environment
-    missing = [p for p in wanted if not os.path.isdir(p)]
-    wanted = [p for p in wanted if p not in missing and p not in sys.path]
+    wanted = [p for p in wanted if p not in sys.path]
     if not wanted:
-        # Done by an earlier FMU (its .pth files must not run twice), or another machine
-        # without that environment: then the packages must be on this interpreter's paths.
-        return []
+        return []  # done by an earlier FMU (its .pth files must not run twice)
     own = set(site.getsitepackages()) | {site.getusersitepackages()}
     before = list(sys.path)
     for path in wanted:
@@ -102,7 +152,33 @@ def use_build_environment(resources: str | None = None) -> list[str]:
     return added
 
 
+#: Import name -> distribution name of the FMUs' runtime requirements.
+_REQUIRED_MODULES = {"numpy": "numpy", "scipy": "scipy", "control": "control"}
+
+
+def check_requirements(resources: str | None = None) -> None:
+    """Raise ImportError naming every missing runtime requirement and the install command."""
+    import importlib.util
+    from pathlib import Path
+
+    missing = [
+        dist for mod, dist in _REQUIRED_MODULES.items() if importlib.util.find_spec(mod) is None
+    ]
+    if not missing:
+        return
+    folder = Path(resources or Path(__file__).resolve().parent)
+    requirements = folder / "requirements.txt"
+    raise ImportError(
+        f"this FMU needs the Python package(s) {', '.join(missing)}, not found by Python "
+        f"{sys.version_info.major}.{sys.version_info.minor} ({sys.prefix}); install the "
+        f"FMU's requirements: python{sys.version_info.major}.{sys.version_info.minor} -m pip "
+        f"install -r {requirements} (or `cueing fmu-env DIR` and CUEING_FMU_PYTHON_ENV=DIR; "
+        "docs/fmu-vendor.md, 'Portable FMUs')"
+    )
+
+
 use_build_environment()
+check_requirements()
 
 
 def _import_control_without_slycot() -> None:

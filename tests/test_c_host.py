@@ -291,7 +291,8 @@ def test_without_the_recorded_environment_the_c_host_fails(
     proc = run_c_host(exe, sim, one, tmp_path, drop_environment=True)
     assert proc.returncode == 2, proc.stderr
     assert "FAILED Cueing fmi2Instantiate" in proc.stderr, proc.stderr
-    assert "No module named" in proc.stderr, proc.stderr
+    assert "this FMU needs the Python package(s) " in proc.stderr, proc.stderr
+    assert "-m pip install -r " in proc.stderr and "requirements.txt" in proc.stderr
 
 
 def test_environment_named_by_the_user_on_another_machine(
@@ -310,13 +311,17 @@ def test_environment_named_by_the_user_on_another_machine(
     one = {"Cueing": fmus["Cueing"]}
     sim = CoSimulation(one, step_size=1e-3, stop_time=0.01)
     proc = run_c_host(exe, sim, one, tmp_path, move_environment=True)
-    assert proc.returncode == 2 and "No module named" in proc.stderr, proc.stderr
-    env = {"CUEING_FMU_PYTHON_ENV": sys.prefix}  # the environment running the tests
-    proc = run_c_host(exe, sim, one, tmp_path, move_environment=True, env=env)
-    assert proc.returncode == 0, proc.stderr
-    names, data = read_c_result(tmp_path / "result.csv")
-    worst, where = max_difference(names, data, sim.run())
-    assert worst <= TOLERANCE, f"max |difference| {worst:g} in {where}"
+    assert proc.returncode == 2, proc.stderr
+    assert "this FMU needs the Python package(s) " in proc.stderr, proc.stderr
+    reference = sim.run()
+    # the search order: the variable naming the environment, then an active virtual
+    # environment of the host process (the environment running the tests, in both cases)
+    for env in ({"CUEING_FMU_PYTHON_ENV": sys.prefix}, {"VIRTUAL_ENV": sys.prefix}):
+        proc = run_c_host(exe, sim, one, tmp_path, move_environment=True, env=env)
+        assert proc.returncode == 0, (env, proc.stderr)
+        names, data = read_c_result(tmp_path / "result.csv")
+        worst, where = max_difference(names, data, reference)
+        assert worst == 0.0, f"{env}: max |difference| {worst:g} in {where}"
 
 
 def test_python_host_does_not_load_a_second_libpython(fmus: dict[str, Path]) -> None:
