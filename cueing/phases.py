@@ -42,7 +42,6 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -241,15 +240,13 @@ def run_phased(
     specific_force: ArrayLike,
     angular_velocity: ArrayLike,
     lap_distance: ArrayLike | None = None,
-    layer: Any = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.int8]]:
     """Run ``algorithm`` over an input history with ``switcher`` deciding its phase.
 
-    With a ``layer`` (a :class:`cueing.safety.SafetyLayer`) this is the Cueing FMU's
-    composition exactly: :class:`cueing.safety.SafeCueing` with the switcher (input check,
-    algorithm, layer, fault mode, then the phase of the next sample). Without one, per
-    sample ``demand = algorithm.step(f, w)`` and ``algorithm.set_phase(switcher.update(t,
-    f, demand, d))``.
+    Per sample ``demand = algorithm.step(f, w)`` and ``algorithm.set_phase(switcher.update(t,
+    f, demand, d))``. The Cueing FMU's whole composition (input check, algorithm, safety
+    layer, fault mode, then the phase of the next sample) is
+    :meth:`cueing.safety.SafeCueing.simulate` with the same switcher.
 
     Returns
     -------
@@ -270,15 +267,6 @@ def run_phased(
     d = np.zeros(n) if lap_distance is None else np.asarray(lap_distance, dtype=float)
     pose, vel, acc = np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6))
     phase = np.empty(n, dtype=np.int8)
-    if layer is not None:
-        from .safety import SafeCueing
-
-        chain = SafeCueing(algorithm, layer, switcher=switcher)
-        for k in range(n):
-            out = chain.step(f[k], w[k], float(t[k]), float(d[k]))
-            phase[k] = int(chain.phase)
-            pose[k], vel[k], acc[k] = out.pose, out.velocity, out.acceleration
-        return pose, vel, acc, phase
     for k in range(n):
         phase[k] = int(algorithm.phase)
         out = algorithm.step(f[k], w[k])

@@ -204,7 +204,7 @@ import math
 from enum import IntEnum
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from .algorithms.base import CueingAlgorithm, PlatformDemand
 from .frames import STANDARD_GRAVITY
@@ -1175,6 +1175,51 @@ class SafeCueing:
             next_phase = self.switcher.update(time, specific_force, out, lap_distance)
             self.algorithm.set_phase(next_phase)
         return out
+
+    def simulate(
+        self,
+        time: ArrayLike,
+        specific_force: ArrayLike,
+        angular_velocity: ArrayLike,
+        lap_distance: ArrayLike | None = None,
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.int8]]:
+        """Run :meth:`step` over an input history, continuing from the current state.
+
+        Parameters
+        ----------
+        time : array_like, shape (N,)
+            Sample times [s].
+        specific_force, angular_velocity : array_like, shape (N, 3)
+            Car specific force [m/s^2] and angular velocity [rad/s] per sample.
+        lap_distance : array_like, shape (N,), optional
+            Lap distance per sample [m] (for a switcher's distance rule); default zeros.
+
+        Returns
+        -------
+        pose, velocity, acceleration : ndarray of shape (N, 6)
+            The emitted demands: exactly the results of N calls of :meth:`step`.
+        phase : ndarray of shape (N,), int8
+            Phase each sample was computed in.
+        """
+        t = np.asarray(time, dtype=float)
+        f = np.asarray(specific_force, dtype=float)
+        w = np.asarray(angular_velocity, dtype=float)
+        n = t.size
+        if t.shape != (n,) or f.shape != (n, 3) or w.shape != (n, 3):
+            raise ValueError(
+                f"time, specific_force, angular_velocity: got shapes {t.shape}, {f.shape}, "
+                f"{w.shape}, expected ({n},), ({n}, 3), ({n}, 3) (one row per time sample)"
+            )
+        d = np.zeros(n) if lap_distance is None else np.asarray(lap_distance, dtype=float)
+        if d.shape != (n,):
+            raise ValueError(f"lap_distance: got shape {d.shape}, expected ({n},)")
+        pose, vel, acc = np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6))
+        phase = np.empty(n, dtype=np.int8)
+        for k in range(n):
+            out = self.step(f[k], w[k], float(t[k]), float(d[k]))
+            phase[k] = int(self.phase)
+            pose[k], vel[k], acc[k] = out.pose, out.velocity, out.acceleration
+        return pose, vel, acc, phase
 
     def _step(
         self, specific_force: NDArray[np.float64], angular_velocity: NDArray[np.float64]

@@ -13,7 +13,7 @@ from cueing.algorithms import Phase, make_algorithm
 from cueing.algorithms.mpc import MPCCueing, MPCParameters, prepositioned_pose
 from cueing.hexapod import default_hexapod
 from cueing.phases import PhaseSchedule, PhaseSwitcher, parse_points, run_phased
-from cueing.safety import SafetyLayer
+from cueing.safety import SafeCueing, SafetyLayer
 from cueing.vehicle import braking_manoeuvre
 
 DT = 1e-3
@@ -162,7 +162,7 @@ def test_cueing_fmu_phase_output_is_the_library_composition(
     alg = MPCCueing(DT, p, initial_pose=pose0, hexapod=hx)
     layer = SafetyLayer(hx, DT, initial_pose=alg.initial_pose)
     sw = PhaseSwitcher(PhaseSchedule(rule="velocity"), hx)
-    q, qd, qdd, want_phase = run_phased(alg, sw, t[: n + 1], f, w, layer=layer)
+    q, qd, qdd, want_phase = SafeCueing(alg, layer, switcher=sw).simulate(t[: n + 1], f, w)
     np.testing.assert_allclose(np.array(got), np.hstack([q, qd, qdd]), rtol=0, atol=1e-12)
     np.testing.assert_array_equal(np.array(phase), want_phase)
     assert n_switch == len(sw.switches) == 1 and np.any(want_phase == Phase.MISCUE)
@@ -293,7 +293,7 @@ def test_cueing_fmu_equals_the_library_through_a_fault(fmus: dict[str, Path], br
     alg = MPCCueing(DT, p, initial_pose=pose0, hexapod=hx)
     layer = SafetyLayer(hx, DT, initial_pose=alg.initial_pose)
     sw = PhaseSwitcher(PhaseSchedule(rule="velocity"), hx)
-    q, qd, qdd, want_phase = run_phased(alg, sw, t[: n + 1], f, w, layer=layer)
+    q, qd, qdd, want_phase = SafeCueing(alg, layer, switcher=sw).simulate(t[: n + 1], f, w)
     assert statuses == [(k_nan, 2)] and fault_code == 1  # one Discard, non-finite input
     np.testing.assert_allclose(np.array(got), np.hstack([q, qd, qdd]), rtol=0, atol=1e-12)
     np.testing.assert_array_equal(np.array(phase), want_phase)
