@@ -31,7 +31,8 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import math
-from collections.abc import Callable, Mapping
+import time as _time
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -82,15 +83,143 @@ class _Instance:
     inputs: dict[str, Any] = field(default_factory=dict)
     outputs: dict[str, Any] = field(default_factory=dict)
     parameters: dict[str, Any] = field(default_factory=dict)
-    # per-step data (value references and source slots), filled by _plan()
-    in_real_vr: list[int] = field(default_factory=list)
-    in_real_src: NDArray[np.intp] = field(default_factory=lambda: np.zeros(0, dtype=np.intp))
-    out_real_vr: list[int] = field(default_factory=list)
-    out_real_slot: NDArray[np.intp] = field(default_factory=lambda: np.zeros(0, dtype=np.intp))
-    out_int_vr: list[int] = field(default_factory=list)
-    out_int_slot: NDArray[np.intp] = field(default_factory=lambda: np.zeros(0, dtype=np.intp))
-    out_bool_vr: list[int] = field(default_factory=list)
-    out_bool_slot: NDArray[np.intp] = field(default_factory=lambda: np.zeros(0, dtype=np.intp))
+
+
+class _StepPlan:
+    """One FMU's per-step FMI calls: the C functions called directly with arguments made
+    once (ctypes objects: no per-call conversion, none of fmpy's Python wrappers).
+
+    Outputs are read by ``fmi2GetReal``/``fmi2GetInteger``/``fmi2GetBoolean`` straight
+    into the master's rows (contiguous blocks of them, :meth:`CoSimulation._layout`);
+    connected Real inputs are
+    passed straight from the source row when their source columns are adjacent (sorted by
+    column; the order of value references in an ``fmi2SetReal`` is free), else gathered
+    into a preallocated buffer. The functions are fresh handles of the FMU's library
+    without ``argtypes`` (``dll[name]``), so fmpy's own handles are left as they are.
+    """
+
+    def __init__(
+        self,
+        sim: CoSimulation,
+        inst: _Instance,
+        real_in: list[tuple[int, int]],
+        blocks: list[list[tuple[int, int]]],
+        rows: tuple[ctypes.Array, ctypes.Array, ctypes.Array],
+        time_c: ctypes.c_double,
+        step_c: ctypes.c_double,
+    ) -> None:
+        c_int, c_uint, c_double = ctypes.c_int, ctypes.c_uint, ctypes.c_double
+        p_double = ctypes.POINTER(c_double)
+        dll = inst.fmu.dll
+
+        def function(name: str) -> Any:
+            fn = dll[name]  # a new function object: argtypes None, restype c_int
+            fn.restype = c_int
+            return fn
+
+        def at(array: ctypes.Array, col: int, kind: Any = c_double) -> Any:
+            address = ctypes.addressof(array) + ctypes.sizeof(kind) * col
+            return ctypes.cast(address, ctypes.POINTER(kind))
+
+        def vrs(pairs: list[tuple[int, int]]) -> ctypes.Array:
+            return (c_uint * len(pairs))(*(vr for _, vr in pairs))
+
+        self.sim = sim
+        self.inst = inst
+        row_c, irow_c, prev_c = rows
+        self._keep = rows  # the pointers below point into these
+        component = ctypes.c_void_p(inst.fmu.component)
+        self.do_step = function("fmi2DoStep")
+        self.step_args = (component, time_c, step_c, c_int(1))
+        # inputs
+        self.set_real = function("fmi2SetReal")
+        n_in = len(real_in)
+        cols = np.array([c for c, _ in real_in], dtype=np.intp)
+        self.gather: tuple[NDArray[np.float64], NDArray[np.intp], NDArray[np.float64]] | None
+        self.gather = None
+        if n_in and np.all(np.diff(cols) == 1):
+            ptr = at(prev_c, int(cols[0]))
+        else:
+            buf = (c_double * max(n_in, 1))()
+            ptr = ctypes.cast(buf, p_double)
+            self.gather = (np.ctypeslib.as_array(prev_c), cols, np.ctypeslib.as_array(buf)[:n_in])
+            self._keep_in = buf
+        self.set_args = (component, vrs(real_in), ctypes.c_size_t(n_in), ptr) if n_in else None
+        # outputs: straight into the rows
+        real, ints, bools = blocks
+        self.get_real = function("fmi2GetReal")
+        self.get_args = (
+            (component, vrs(real), ctypes.c_size_t(len(real)), at(row_c, real[0][0]))
+            if real
+            else None
+        )
+        self.int_parts: list[tuple[Any, tuple[Any, ...]]] = [
+            (
+                function(name),
+                (
+                    component,
+                    vrs(pairs),
+                    ctypes.c_size_t(len(pairs)),
+                    at(irow_c, pairs[0][0], c_int),
+                ),
+            )
+            for pairs, name in ((ints, "fmi2GetInteger"), (bools, "fmi2GetBoolean"))
+            if pairs
+        ]
+
+    def set_inputs(self) -> None:
+        if self.set_args is None:
+            return
+        if self.gather is not None:
+            src, cols, values = self.gather
+            np.take(src, cols, out=values)
+        status = self.set_real(*self.set_args)
+        if status > 1:
+            self.sim._raise_status(self.inst, "setReal(inputs)", "fmi2SetReal", status)
+
+    def get_outputs(self) -> None:
+        if self.get_args is not None:
+            status = self.get_real(*self.get_args)
+            if status > 1:
+                self.sim._raise_status(self.inst, "getReal(outputs)", "fmi2GetReal", status)
+        for fn, args in self.int_parts:
+            status = fn(*args)
+            if status > 1:
+                self.sim._raise_status(self.inst, "get outputs", "fmi2GetInteger/Boolean", status)
+
+
+def _timing(
+    step_times: NDArray[np.float64],
+    lateness: NDArray[np.float64] | None,
+    step_size: float,
+    wall_time: float,
+) -> dict[str, Any]:
+    """Wall-clock figures of a run (:attr:`CoSimulation.timing`)."""
+    n = step_times.size
+    out: dict[str, Any] = {
+        "n_steps": int(n),
+        "wall_time_s": float(wall_time),
+        "real_time_factor": float(n * step_size / wall_time) if wall_time > 0 else None,
+        "step_time_s": _distribution(step_times),
+        "realtime": lateness is not None,
+    }
+    if lateness is not None:
+        missed = lateness > 0.0
+        out["deadline_misses"] = int(np.count_nonzero(missed))
+        out["deadline_miss_fraction"] = float(np.mean(missed)) if n else 0.0
+        out["lateness_s"] = _distribution(np.maximum(lateness, 0.0))
+    return out
+
+
+def _distribution(x: NDArray[np.float64]) -> dict[str, float | None]:
+    if x.size == 0:
+        return {"median": None, "p99": None, "max": None, "mean": None}
+    return {
+        "median": float(np.median(x)),
+        "p99": float(np.percentile(x, 99)),
+        "max": float(np.max(x)),
+        "mean": float(np.mean(x)),
+    }
 
 
 class CoSimulation:
@@ -267,12 +396,36 @@ class CoSimulation:
                 f"FMU {inst.name}: {what} failed: {exc}{self._messages(inst.name)}"
             ) from exc
 
-    def run(self, progress: Callable[[int, int], None] | None = None) -> NDArray[np.void]:
+    def run(
+        self,
+        progress: Callable[[int, int], None] | None = None,
+        output_interval: float | None = None,
+        every_step: Sequence[str] | None = None,
+        realtime: bool = False,
+    ) -> NDArray[np.void]:
         """Run the co-simulation and return a structured array (``time`` + all outputs).
 
+        ``output_interval`` [s]: rows only at the communication points ``t_k`` whose ``k``
+        is a multiple of ``output_interval / step_size`` (which must be a whole number),
+        and at the stop time; ``None`` (default): every communication point.
+        ``every_step``: output names recorded at every communication point as well, into
+        :attr:`every_step_result` (``time`` first; ``None``: nothing extra); that is how a
+        caller computes its metrics from every sample while keeping the returned record
+        short. ``realtime``: pace the steps to the wall clock (step ``k`` starts no earlier
+        than ``k * step_size`` after the first; a late step is not skipped, the next ones
+        follow at once until the chain is back on the clock) and count the steps that end
+        after their deadline; see :attr:`timing`.
         ``progress(k, n)`` is called every 100 steps and at the end.
+
+        Per step and FMU the master makes one ``fmi2SetReal`` (connected Real inputs),
+        ``fmi2DoStep`` and one ``fmi2GetReal`` (and ``fmi2GetInteger``/``fmi2GetBoolean``
+        for an FMU with such outputs) through preallocated ctypes buffers with value
+        references resolved once: an FMU's outputs are read straight into the record row,
+        and its inputs are passed straight from it when their sources are adjacent there.
+        :attr:`step_wall_times` holds every step's wall time [s] (all FMUs and the master).
         """
         self.discards = []
+        self.every_step_result = None
         from fmpy import extract
         from fmpy.fmi2 import (
             FMU2Slave,
@@ -283,6 +436,15 @@ class CoSimulation:
             fmi2CallbackLoggerTYPE,
             free,
         )
+
+        stride = self._stride(output_interval)
+        names = self.output_names()
+        kept: list[str] | None = None
+        if every_step is not None:
+            unknown = [n for n in every_step if n not in names]
+            if unknown:
+                raise CosimError(f"every_step: unknown output(s) {unknown}")
+            kept = ["time", *dict.fromkeys(n for n in every_step if n != "time")]
 
         callbacks = fmi2CallbackFunctions()
         callbacks.logger = fmi2CallbackLoggerTYPE(self._logger())
@@ -295,11 +457,34 @@ class CoSimulation:
         except Exception:  # pragma: no cover - fmpy without its logger proxy
             pass
 
-        names = self.output_names()
-        slot = {n: i for i, n in enumerate(names)}
-        n_rec = self.n_steps + 1
-        data = np.zeros((n_rec, len(names)))
-        row = np.zeros(len(names))
+        # The master's rows (:meth:`_layout`): time and the Real outputs of the FMUs in
+        # stepping order, and their Integer/Boolean outputs, read by fmi2Get* in place.
+        layout, ilayout = self._layout()
+        row_c = (ctypes.c_double * len(layout))()
+        irow_c = (ctypes.c_int * max(len(ilayout), 1))()
+        row = np.ctypeslib.as_array(row_c)
+        irow = np.ctypeslib.as_array(irow_c)[: len(ilayout)]
+        jacobi = self.coupling != "gauss-seidel"
+        zero_start = self.coupling == "jacobi-zero-start"
+        prev_c = (ctypes.c_double * len(layout))() if jacobi else row_c
+        prev = np.ctypeslib.as_array(prev_c)
+        n_steps = self.n_steps
+        rec_k = list(range(0, n_steps + 1, stride))
+        if rec_k[-1] != n_steps:
+            rec_k.append(n_steps)
+        data = np.zeros((len(rec_k), len(layout)))
+        idata = np.zeros((len(rec_k), len(ilayout)), dtype=np.int32)
+        full = ifull = None
+        if kept is not None:
+            keep = [layout.index(n) for n in kept if n in layout]
+            ikeep = [ilayout.index(n) for n in kept if n in ilayout]
+            whole = keep == list(range(len(layout))) and ikeep == list(range(len(ilayout)))
+            full = np.zeros((n_steps + 1, len(layout) if whole else len(keep)))
+            ifull = np.zeros((n_steps + 1, irow.size if whole else len(ikeep)), dtype=np.int32)
+            keep_r = slice(None) if whole else np.array(keep, dtype=np.intp)
+            keep_i = slice(None) if whole else np.array(ikeep, dtype=np.intp)
+        step_times = np.zeros(n_steps)
+        lateness = np.zeros(n_steps) if realtime else None
 
         instantiated: list[_Instance] = []
         unzipdirs: list[str] = []
@@ -320,34 +505,72 @@ class CoSimulation:
                 self._set_parameters(inst)
                 self._call(inst, "setupExperiment", inst.fmu.setupExperiment, None, self.start_time)
                 self._call(inst, "enterInitializationMode", inst.fmu.enterInitializationMode)
-            self._plan(slot)
+            time_c = ctypes.c_double(self.start_time)
+            step_c = ctypes.c_double(self.step_size)
+            plans = [
+                self._plan(
+                    self.instances[n], layout, ilayout, (row_c, irow_c, prev_c), time_c, step_c
+                )
+                for n in self.order
+            ]
             # Initialisation: propagate inputs in order, then leave initialisation mode.
-            jacobi = self.coupling != "gauss-seidel"
-            zero_start = self.coupling == "jacobi-zero-start"
-            for name in self.order:
-                inst = self.instances[name]
+            for p in plans:
                 if not jacobi:
-                    self._set_inputs(inst, row)
-                self._call(inst, "exitInitializationMode", inst.fmu.exitInitializationMode)
-                self._get_outputs(inst, row)
+                    p.set_inputs()
+                self._call(p.inst, "exitInitializationMode", p.inst.fmu.exitInitializationMode)
+                p.get_outputs()
             row[0] = self.start_time
             data[0] = row
+            idata[0] = irow
+            if full is not None and ifull is not None:
+                full[0] = row[keep_r]
+                ifull[0] = irow[keep_i]
             h = self.step_size
-            for k in range(self.n_steps):
-                t = self.start_time + k * h
-                # Jacobi: every FMU's inputs come from the outputs at t_k (or 0.0 at k = 0)
-                src = row
+            t0 = self.start_time
+            j = 1
+            next_rec = rec_k[1] if len(rec_k) > 1 else -1
+            clock = _time.perf_counter
+            sleep = _time.sleep
+            wall0 = clock()
+            begin = wall0
+            for k in range(n_steps):
+                t = t0 + k * h
+                if realtime:
+                    release = wall0 + k * h
+                    wait = release - clock()
+                    if wait > 0.0:
+                        sleep(wait)
+                    begin = clock()
                 if jacobi:
-                    src = np.zeros_like(row) if zero_start and k == 0 else row.copy()
-                for name in self.order:
-                    inst = self.instances[name]
-                    self._set_inputs(inst, src)
-                    self._call(inst, f"doStep(t={t:.6g})", inst.fmu.doStep, t, h, discard_time=t)
-                    self._get_outputs(inst, row)
-                row[0] = self.start_time + (k + 1) * h
-                data[k + 1] = row
-                if progress is not None and ((k + 1) % 100 == 0 or k + 1 == self.n_steps):
-                    progress(k + 1, self.n_steps)
+                    if zero_start and k == 0:
+                        prev[:] = 0.0
+                    else:
+                        prev[:] = row
+                n_log = len(self.log)
+                time_c.value = t
+                for p in plans:
+                    p.set_inputs()
+                    status = p.do_step(*p.step_args)
+                    if status:
+                        self._step_status(p.inst, status, t, n_log)
+                    p.get_outputs()
+                row[0] = t0 + (k + 1) * h
+                if full is not None and ifull is not None:
+                    full[k + 1] = row[keep_r]
+                    ifull[k + 1] = irow[keep_i]
+                if k + 1 == next_rec:
+                    data[j] = row
+                    idata[j] = irow
+                    j += 1
+                    next_rec = rec_k[j] if j < len(rec_k) else -1
+                end = clock()
+                step_times[k] = end - begin
+                if lateness is not None:
+                    lateness[k] = end - (wall0 + (k + 1) * h)
+                begin = end
+                if progress is not None and ((k + 1) % 100 == 0 or k + 1 == n_steps):
+                    progress(k + 1, n_steps)
+            self.wall_time = clock() - wall0
             for inst in instantiated:
                 self._call(inst, "terminate", inst.fmu.terminate)
         finally:
@@ -363,18 +586,68 @@ class CoSimulation:
             for d in unzipdirs:
                 shutil.rmtree(d, ignore_errors=True)
 
-        dtype = []
+        self.step_wall_times = step_times
+        self.timing = _timing(step_times, lateness, self.step_size, self.wall_time)
+        if full is not None and ifull is not None and kept is not None:
+            cols = [n for n in layout if n in kept] if not whole else layout
+            icols = [n for n in ilayout if n in kept] if not whole else ilayout
+            self.every_step_result = self._structured(kept, cols, full, icols, ifull)
+        return self._structured(names, layout, data, ilayout, idata)
+
+    def _stride(self, output_interval: float | None) -> int:
+        """Steps per recorded row for ``output_interval`` (checked)."""
+        if output_interval is None:
+            return 1
+        ratio = float(output_interval) / self.step_size
+        stride = round(ratio) if math.isfinite(ratio) else 0
+        if stride < 1 or not math.isclose(stride, ratio, rel_tol=1e-9, abs_tol=1e-9):
+            raise CosimError(
+                f"output_interval: got {output_interval!r} s, expected a whole multiple "
+                f"(>= 1) of the step size {self.step_size!r} s"
+            )
+        return stride
+
+    def _structured(
+        self,
+        names: list[str],
+        cols: list[str],
+        data: NDArray[np.float64],
+        icols: list[str],
+        idata: NDArray[np.int32],
+    ) -> NDArray[np.void]:
+        """``names`` (in this order) from the Real block ``data`` (columns ``cols``) and
+        the Integer/Boolean block ``idata`` (``icols``) as a structured array."""
         kinds = {"Real": "f8", "Integer": "i4", "Boolean": "i4"}  # Booleans as 0/1 (CSV-safe)
+        kind_of = {
+            n: kinds.get(v.type, "f8")
+            for inst in self.instances.values()
+            for n, v in inst.outputs.items()
+        }
+        where: dict[str, tuple[NDArray[Any], int]] = {n: (data, i) for i, n in enumerate(cols)}
+        where.update({n: (idata, i) for i, n in enumerate(icols)})
+        result = np.empty(data.shape[0], dtype=[(n, kind_of.get(n, "f8")) for n in names])
         for n in names:
-            kind = "f8"
-            for inst in self.instances.values():
-                if n in inst.outputs:
-                    kind = kinds.get(inst.outputs[n].type, "f8")
-            dtype.append((n, kind))
-        result = np.empty(n_rec, dtype=dtype)
-        for i, n in enumerate(names):
-            result[n] = data[:, i]
+            block, i = where[n]
+            result[n] = block[:, i]
         return result
+
+    def _step_status(self, inst: _Instance, status: int, t: float, n_log: int) -> None:
+        """A non-OK status of the ``doStep`` at ``t`` (the per-step path calls the C
+        function itself; ``n_log``: length of :attr:`log` before the step): Warning passes,
+        Discard as in :meth:`_call`, worse raises :class:`CosimError`."""
+        if status == 1:
+            return
+        if status == 2 and self.continue_on_discard:
+            new = [m.message for m in self.log[n_log:] if m.instance == inst.name]
+            self.discards.append(Discard(t, inst.name, " | ".join(new)))
+            return
+        self._raise_status(inst, f"doStep(t={t:.6g})", "fmi2DoStep", status)
+
+    def _raise_status(self, inst: _Instance, what: str, function: str, status: int) -> None:
+        from fmpy.fmi1 import FMICallException
+
+        exc = FMICallException(function=function, status=status)
+        raise CosimError(f"FMU {inst.name}: {what} failed: {exc}{self._messages(inst.name)}")
 
     def _set_parameters(self, inst: _Instance) -> None:
         for pname, value in self.parameters.get(inst.name, {}).items():
@@ -400,31 +673,41 @@ class CoSimulation:
                     f"FMU {inst.name}: parameter {pname}: got {value!r}, expected a {var.type}"
                 ) from exc
 
-    def _plan(self, slot: dict[str, int]) -> None:
+    def _layout(self) -> tuple[list[str], list[str]]:
+        """Column names of the master's two rows: ``time`` and the Real outputs, and the
+        Integer and Boolean outputs; per FMU in stepping order, each FMU's outputs of one
+        kind a contiguous block."""
+        layout, ilayout = ["time"], []
+        for n in self.order:
+            outs = self.instances[n].outputs
+            layout += [name for name, v in outs.items() if v.type == "Real"]
+            for kind in ("Integer", "Boolean"):
+                ilayout += [name for name, v in outs.items() if v.type == kind]
+        return layout, ilayout
+
+    def _plan(
+        self,
+        inst: _Instance,
+        layout: list[str],
+        ilayout: list[str],
+        rows: tuple[ctypes.Array, ctypes.Array, ctypes.Array],
+        time_c: ctypes.c_double,
+        step_c: ctypes.c_double,
+    ) -> _StepPlan:
+        """The per-step calls of ``inst``: value references resolved once, buffers
+        preallocated, outputs read into the rows ``rows[:2]`` in place; connected Real
+        inputs taken from ``rows[2]`` (Jacobi) or ``rows[0]`` (Gauss-Seidel: the same)."""
         fed = {(c.target, c.variable) for c in self.connections}
-        for inst in self.instances.values():
-            real_in = [
-                (v.valueReference, slot[n])
-                for n, v in inst.inputs.items()
-                if (inst.name, n) in fed and v.type == "Real"
-            ]
-            inst.in_real_vr = [vr for vr, _ in real_in]
-            inst.in_real_src = np.array([s for _, s in real_in], dtype=np.intp)
-            for kind, attr in (("Real", "real"), ("Integer", "int"), ("Boolean", "bool")):
-                outs = [
-                    (v.valueReference, slot[n]) for n, v in inst.outputs.items() if v.type == kind
-                ]
-                setattr(inst, f"out_{attr}_vr", [vr for vr, _ in outs])
-                setattr(inst, f"out_{attr}_slot", np.array([s for _, s in outs], dtype=np.intp))
-
-    def _set_inputs(self, inst: _Instance, row: NDArray[np.float64]) -> None:
-        if inst.in_real_vr:
-            inst.fmu.setReal(inst.in_real_vr, row[inst.in_real_src].tolist())
-
-    def _get_outputs(self, inst: _Instance, row: NDArray[np.float64]) -> None:
-        if inst.out_real_vr:
-            row[inst.out_real_slot] = inst.fmu.getReal(inst.out_real_vr)
-        if inst.out_int_vr:
-            row[inst.out_int_slot] = inst.fmu.getInteger(inst.out_int_vr)
-        if inst.out_bool_vr:
-            row[inst.out_bool_slot] = inst.fmu.getBoolean(inst.out_bool_vr)
+        col = {n: i for i, n in enumerate(layout)}
+        icol = {n: i for i, n in enumerate(ilayout)}
+        real_in = sorted(
+            (col[n], v.valueReference)
+            for n, v in inst.inputs.items()
+            if (inst.name, n) in fed and v.type == "Real"
+        )
+        blocks = [
+            [(col[n], v.valueReference) for n, v in inst.outputs.items() if v.type == "Real"],
+            [(icol[n], v.valueReference) for n, v in inst.outputs.items() if v.type == "Integer"],
+            [(icol[n], v.valueReference) for n, v in inst.outputs.items() if v.type == "Boolean"],
+        ]
+        return _StepPlan(self, inst, real_in, blocks, rows, time_c, step_c)
