@@ -1,8 +1,11 @@
 """The ``cueing`` command.
 
-``cueing run [SCENARIO] [--out DIR] [--check]``
-    Run a scenario file through the FMU chain (default ``scenarios/braking.toml``).
-    Exit status: 0 success, 1 constraint violation with ``--check``, 2 error.
+``cueing run [SCENARIO] [--out DIR] [--check] [--format F] [--output-interval S] [--realtime]``
+    Run a scenario file through the FMU chain (default ``scenarios/braking.toml``): results
+    (Parquet, or CSV with ``--format csv``; rows every ``--output-interval`` seconds),
+    ``metrics.json`` (from every step), ``figure1.png``; ``--realtime`` paces the chain to
+    the wall clock and reports its deadline misses. Exit status: 0 success, 1 constraint
+    violation with ``--check``, 2 error, 3 a fault mode entered.
 ``cueing noc [SCENARIO] [--out FILE]``
     Precompute the NOC trajectory for the scenario's vehicle motion and platform (the
     formulation of :func:`cueing.compare.comparison_noc_parameters`) and write it
@@ -26,7 +29,8 @@ import os
 import sys
 from pathlib import Path
 
-from .runner import REPO_ROOT
+from .fileio import RESULT_FORMATS
+from .runner import DEFAULT_OUTPUT_INTERVAL, REPO_ROOT
 
 __all__ = ["main"]
 
@@ -43,8 +47,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
     try:
         scenario = load_scenario(args.scenario)
         out = args.out or Path("results") / scenario.name
-        run = run_scenario(scenario, out, fmu_dir=args.fmu_dir, progress=not args.quiet)
-    except (ScenarioError, TelemetryError, CosimError) as exc:
+        run = run_scenario(
+            scenario,
+            out,
+            fmu_dir=args.fmu_dir,
+            progress=not args.quiet,
+            output_interval=args.output_interval or None,
+            results_format=args.format,
+            realtime=args.realtime,
+        )
+    except (ScenarioError, TelemetryError, CosimError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     m = run.metrics
@@ -70,6 +82,19 @@ def _cmd_run(args: argparse.Namespace) -> int:
             f"{s['fault_samples']} fault samples, "
             f"largest leg acceleration correction {s['max_leg_correction']:.3g} m/s²"
         )
+    tm = m["timing"]
+    st = tm["step_time_s"]
+    line = (
+        f"  step time median {st['median'] * 1e3:.3f} ms, p99 {st['p99'] * 1e3:.3f} ms, "
+        f"max {st['max'] * 1e3:.3f} ms; real-time factor {tm['real_time_factor']:.2f}"
+    )
+    if tm["realtime"]:
+        line += (
+            f"; real time at {m['scenario']['step_size'] * 1e3:g} ms: "
+            f"{tm['deadline_misses']} of {tm['n_steps']} deadlines missed, "
+            f"worst lateness {tm['lateness_s']['max'] * 1e3:.3f} ms"
+        )
+    print(line)
     for _name, path in run.files.items():
         print(f"  wrote {path}")
     if run.violations:
@@ -270,6 +295,19 @@ def _cmd_lap(args: argparse.Namespace) -> int:
     return 0
 
 
+def _seconds(text: str) -> float:
+    """A time of the command line [s]: finite and >= 0."""
+    import math
+
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value >= 0.0):
+        raise argparse.ArgumentTypeError(f"got {text!r}, expected a time >= 0 in seconds")
+    return value
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="cueing", description="Motion cueing toolkit")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -280,6 +318,26 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("--check", action="store_true", help="exit 1 on an actuator limit violation")
     run.add_argument("--fmu-dir", type=Path, help="use these built FMUs instead of building")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument(
+        "--format",
+        choices=RESULT_FORMATS,
+        default="parquet",
+        help="results file format: results.parquet or results.csv (default parquet)",
+    )
+    run.add_argument(
+        "--output-interval",
+        type=_seconds,
+        default=DEFAULT_OUTPUT_INTERVAL,
+        metavar="S",
+        help=f"time between the results file's rows [s], rounded up to a multiple of the step "
+        f"(default {DEFAULT_OUTPUT_INTERVAL:g}; 0: every step); the metrics use every step",
+    )
+    run.add_argument(
+        "--realtime",
+        action="store_true",
+        help="pace the chain to the wall clock at its step; metrics.json reports the "
+        "deadline misses and the step-time distribution",
+    )
     run.set_defaults(func=_cmd_run)
 
     noc = sub.add_parser("noc", help="precompute the NOC trajectory of a scenario")

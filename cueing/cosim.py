@@ -437,7 +437,7 @@ class CoSimulation:
             free,
         )
 
-        stride = self._stride(output_interval)
+        self._stride(output_interval)  # checked before any FMU is loaded
         names = self.output_names()
         kept: list[str] | None = None
         if every_step is not None:
@@ -469,9 +469,7 @@ class CoSimulation:
         prev_c = (ctypes.c_double * len(layout))() if jacobi else row_c
         prev = np.ctypeslib.as_array(prev_c)
         n_steps = self.n_steps
-        rec_k = list(range(0, n_steps + 1, stride))
-        if rec_k[-1] != n_steps:
-            rec_k.append(n_steps)
+        rec_k = self.recorded_steps(output_interval).tolist()
         data = np.zeros((len(rec_k), len(layout)))
         idata = np.zeros((len(rec_k), len(ilayout)), dtype=np.int32)
         full = ifull = None
@@ -593,6 +591,14 @@ class CoSimulation:
             icols = [n for n in ilayout if n in kept] if not whole else ilayout
             self.every_step_result = self._structured(kept, cols, full, icols, ifull)
         return self._structured(names, layout, data, ilayout, idata)
+
+    def recorded_steps(self, output_interval: float | None = None) -> NDArray[np.intp]:
+        """Step indices ``k`` of the rows :meth:`run` returns for ``output_interval``."""
+        stride = self._stride(output_interval)
+        k = list(range(0, self.n_steps + 1, stride))
+        if k[-1] != self.n_steps:
+            k.append(self.n_steps)
+        return np.array(k, dtype=np.intp)
 
     def _stride(self, output_interval: float | None) -> int:
         """Steps per recorded row for ``output_interval`` (checked)."""

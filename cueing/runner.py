@@ -1,9 +1,14 @@
 """Run a scenario through the FMU chain: build missing FMUs, co-simulate, record, check the
-actuator limits, compute cueing metrics, write ``results.csv``, ``metrics.json`` and the plot.
+actuator limits, compute cueing metrics, write ``results.parquet`` (or ``results.csv``),
+``metrics.json`` and the plot.
 
-Output files are written into a hidden staging folder and moved into place only when the
-run has succeeded; earlier outputs of the same names are removed at the start, so a failed
-or interrupted run never leaves a file that looks complete.
+The metrics and limit checks use every communication step (the master keeps every step of
+every output in memory for them); the results file holds the rows at the output interval
+(:data:`DEFAULT_OUTPUT_INTERVAL`, or every step). Output files are written into a hidden
+staging folder and moved into place only when the run has succeeded; earlier outputs of
+the same names (both results formats) are removed at the start, so a failed or
+interrupted run never leaves a file that looks complete. ``docs/results.md`` describes the
+files, ``docs/realtime.md`` the real-time mode.
 """
 
 from __future__ import annotations
@@ -23,12 +28,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .cosim import CosimError, CoSimulation, Discard
+from .fileio import RESULT_FORMATS, results_path, write_results
 from .metrics import LimitViolation, axis_metrics, check_limits
 from .scenario import Scenario, ScenarioError
 
 __all__ = [
+    "DEFAULT_OUTPUT_INTERVAL",
     "OUTPUT_FILES",
     "REPO_ROOT",
+    "RESULT_FILES",
     "RunResult",
     "car_perception",
     "default_fmu_dir",
@@ -39,7 +47,14 @@ __all__ = [
 ]
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
-OUTPUT_FILES = ("results.csv", "metrics.json", "figure1.png")
+#: The files of a run with the default results format.
+OUTPUT_FILES = ("results.parquet", "metrics.json", "figure1.png")
+#: Results files of every format (all removed when a run starts).
+RESULT_FILES = tuple(f"results.{fmt}" for fmt in RESULT_FORMATS)
+#: Default interval of the rows of a results file [s]: 100 Hz keeps a 90 s lap's file near
+#: 5 MB (every 1 ms step: ~40 MB, docs/results.md); the metrics use every step anyway. The
+#: interval used is the smallest multiple of the step size not below it.
+DEFAULT_OUTPUT_INTERVAL = 0.01
 FMU_NAMES = ("Vehicle", "Cueing", "Hexapod", "Platform")
 
 
@@ -93,12 +108,16 @@ def car_perception(result: NDArray[np.void]) -> tuple[NDArray[np.float64], NDArr
 
 @dataclass
 class RunResult:
+    """A finished run: ``result`` has every communication step (what the metrics used),
+    ``recorded`` the rows at the output interval (what the results file holds)."""
+
     scenario: Scenario
     result: NDArray[np.void]
     metrics: dict[str, Any]
     violations: list[LimitViolation]
     files: dict[str, Path] = field(default_factory=dict)
     wall_time: float = 0.0
+    recorded: NDArray[np.void] | None = None
 
 
 def _columns(result: NDArray[np.void], fmt: str) -> NDArray[np.float64]:
@@ -245,8 +264,10 @@ def fault_metrics(result: NDArray[np.void], discards: list[Discard]) -> dict[str
     return out
 
 
-def _add_car_perception(result: NDArray[np.void]) -> NDArray[np.void]:
-    pf, pw = car_perception(result)
+def _add_car_perception(
+    result: NDArray[np.void], pf: NDArray[np.float64], pw: NDArray[np.float64]
+) -> NDArray[np.void]:
+    """``result`` with the car driver's perceived specific force and angular velocity."""
     extra = [(f"car.perceived_specific_force.{a}", "f8") for a in "xyz"]
     extra += [(f"car.perceived_angular_velocity.{a}", "f8") for a in "xyz"]
     assert result.dtype.descr is not None
@@ -281,16 +302,33 @@ def run_scenario(
     fmu_dir: Path | None = None,
     progress: bool = True,
     plot: bool = True,
+    output_interval: float | None = DEFAULT_OUTPUT_INTERVAL,
+    results_format: str = "parquet",
+    realtime: bool = False,
 ) -> RunResult:
-    """Run ``scenario`` and write its outputs into ``out_dir`` (see module docstring)."""
+    """Run ``scenario`` and write its outputs into ``out_dir`` (see module docstring).
+
+    ``output_interval`` [s]: interval of the results file's rows (rounded up to a multiple
+    of the step size; ``None``: every step). ``results_format``: ``"parquet"`` or
+    ``"csv"``. ``realtime``: pace the chain to the wall clock at its step
+    (:meth:`cueing.cosim.CoSimulation.run`); ``metrics["timing"]`` has the step-time
+    distribution, and the deadline misses in real-time mode.
+    """
     from fmpy import read_model_description
-    from fmpy.util import write_csv
 
     from .report import figure1
 
+    if results_format not in RESULT_FORMATS:
+        raise ScenarioError(
+            f"results format: got {results_format!r}, expected one of {list(RESULT_FORMATS)}"
+        )
+    if output_interval is not None and not (math.isfinite(output_interval) and output_interval > 0):
+        raise ScenarioError(
+            f"output interval: got {output_interval!r} s, expected a finite value > 0 s"
+        )
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    for name in OUTPUT_FILES:
+    for name in (*OUTPUT_FILES, *RESULT_FILES):
         (out / name).unlink(missing_ok=True)
 
     t_start = _time.perf_counter()
@@ -339,12 +377,25 @@ def run_scenario(
             assert bar is not None
             bar.update(k - bar.n)
 
+    interval = None
+    if output_interval is not None:
+        interval = max(1, math.ceil(output_interval / sim.step_size - 1e-9)) * sim.step_size
     try:
-        result = sim.run(progress=callback)
+        rows = sim.run(
+            progress=callback,
+            output_interval=interval,
+            every_step=sim.output_names(),  # the metrics read every step of these
+            realtime=realtime,
+        )
     finally:
         if bar is not None:
             bar.close()
-    result = _add_car_perception(result)
+    assert sim.every_step_result is not None
+    # The car driver's perception is a filter: computed from every step, then recorded.
+    pf, pw = car_perception(sim.every_step_result)
+    result = _add_car_perception(sim.every_step_result, pf, pw)
+    k = sim.recorded_steps(interval)
+    recorded = _add_car_perception(rows, pf[k], pw[k])
     metrics, violations = compute_metrics(result, scenario.hexapod_parameters)
     metrics["faults"] = fault_metrics(result, sim.discards)
     wall = _time.perf_counter() - t_start
@@ -356,14 +407,26 @@ def run_scenario(
         "n_steps": sim.n_steps,
         "wall_time_s": wall,
         "algorithm": scenario.parameters.get("Cueing", {}).get("algorithm", "classical"),
+        "output_interval": interval if interval is not None else sim.step_size,
+        "results_format": results_format,
     }
+    metrics["timing"] = sim.timing
 
     stage = Path(out) / f".partial-{os.getpid()}"
     shutil.rmtree(stage, ignore_errors=True)
     stage.mkdir()
     files: dict[str, Path] = {}
     try:
-        write_csv(str(stage / "results.csv"), result)
+        results_name = results_path(stage, results_format).name
+        write_results(
+            stage / results_name,
+            recorded,
+            metadata={
+                "cueing.scenario": scenario.name,
+                "cueing.step_size": repr(scenario.step_size),
+                "cueing.output_interval": repr(metrics["scenario"]["output_interval"]),
+            },
+        )
         (stage / "metrics.json").write_text(
             json.dumps(_sanitize(metrics), indent=2, default=_json_default) + "\n"
         )
@@ -384,11 +447,11 @@ def run_scenario(
                 },
                 title=f"{scenario.name}: {metrics['scenario']['algorithm']}",
             )
-        for name in OUTPUT_FILES:
+        for name in (results_name, "metrics.json", "figure1.png"):
             src = stage / name
             if src.exists():
                 os.replace(src, out / name)
                 files[name] = out / name
     finally:
         shutil.rmtree(stage, ignore_errors=True)
-    return RunResult(scenario, result, metrics, violations, files, wall)
+    return RunResult(scenario, result, metrics, violations, files, wall, recorded)

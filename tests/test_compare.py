@@ -60,7 +60,7 @@ def test_outputs_written(comparison) -> None:
     md = (out / "comparison.md").read_text()
     assert md.count("\n| ") == 1 + len(rows)  # header + runs
     for a in ("classical", "lqg", "mpc", "noc", *(f"{a}-switched" for a in switched)):
-        assert (out / a / "results.csv").is_file() and (out / a / "metrics.json").is_file()
+        assert (out / a / "results.parquet").is_file() and (out / a / "metrics.json").is_file()
 
 
 # (a) cost and constraints

@@ -9,11 +9,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fmpy.util import read_csv
 
 from cueing.cli import main
 from cueing.cosim import CosimError, CoSimulation
-from cueing.runner import OUTPUT_FILES, run_scenario
+from cueing.fileio import read_results
+from cueing.runner import OUTPUT_FILES, RESULT_FILES, run_scenario
 from cueing.scenario import load_scenario
 from cueing.vehicle import TelemetryError, braking_manoeuvre, write_telemetry_csv
 
@@ -33,10 +33,13 @@ def test_default_scenario_writes_results_metrics_and_plot(braking_run) -> None:
     for name in OUTPUT_FILES:
         assert (out / name).is_file() and (out / name).stat().st_size > 0
     assert not list(out.glob(".partial-*"))
-    result = read_csv(str(out / "results.csv"))
-    # time grid from integer step counts: t_k = k h exactly as written
-    k = np.arange(result.size)
+    result = read_results(out / "results.parquet")
+    # rows every 10 ms (the default output interval) on the grid t_k = k h, h = 1 ms
+    k = np.arange(result.size) * 10
     np.testing.assert_allclose(result["time"], k * 1e-3, rtol=0, atol=1e-12)
+    # the file holds the every-step run at those steps, exactly
+    for name in result.dtype.names:
+        np.testing.assert_array_equal(result[name], _run.result[name][k], err_msg=name)
     assert math.isclose(result["time"][-1], braking_manoeuvre().time[-1], abs_tol=1e-9)
     # every connected variable is recorded
     for name in (
@@ -131,13 +134,14 @@ def test_bad_parameter_fails_cleanly_and_leaves_no_output(
     out = tmp_path / "o"
     out.mkdir()
     (out / "results.csv").write_text("stale")  # from an earlier run: must not survive
+    (out / "results.parquet").write_text("stale")
     scenario = tmp_path / "bad.toml"
     scenario.write_text("[scenario]\nname='bad'\n[cueing]\nclassical.surge_zeta=-1.0\n")
     code = main(["run", str(scenario), "--out", str(out), "--fmu-dir", str(fmu_dir), "--quiet"])
     err = capsys.readouterr().err
     assert code == 2
     assert "classical.surge_zeta" in err
-    assert not any((out / n).exists() for n in OUTPUT_FILES)
+    assert not any((out / n).exists() for n in (*OUTPUT_FILES, *RESULT_FILES))
 
 
 def test_unknown_fmu_parameter_is_named(fmus) -> None:
@@ -210,7 +214,7 @@ def test_fault_mode_run_goes_on_records_the_return_and_exits_3(
     assert faults["cueing_fault_time"] == pytest.approx(t_fault + 1e-3, abs=1.5e-3)
     assert faults["hexapod_fault_samples"] == 0
     assert metrics["n_limit_violations"] == 0
-    r = read_csv(str(out / "results.csv"))
+    r = read_results(out)
     assert r["time"][-1] == pytest.approx(5.0)
     assert np.all(r["fault.active"][r["time"] > t_fault + 2e-3] == 1)
     neutral = np.array([r[f"demand.pose.{d}"][0] for d in DOFS])
