@@ -65,7 +65,8 @@ def atomic_write(
 # ------------------------------------------------------------------ run results
 #: Results file formats: ``parquet`` (default) and ``csv``; file name ``results.<format>``.
 RESULT_FORMATS = ("parquet", "csv")
-#: Parquet compression of results files (zstd: ~3x smaller than the raw doubles of a lap).
+#: Parquet compression of results files. With the byte-stream-split encoding of the float
+#: columns a lap's file is ~0.63 of its raw doubles (zstd alone: 1.0; docs/results.md).
 PARQUET_COMPRESSION = "zstd"
 
 
@@ -84,9 +85,10 @@ def write_results(
     """Write a run's structured array atomically as Parquet or CSV (by ``path``'s suffix).
 
     Parquet: one column per field with its dtype (``float64``; Integer and Boolean outputs
-    ``int32``, Booleans as 0/1), zstd-compressed, ``metadata`` in the schema's key-value
-    metadata. CSV: the FMI cross-check layout (a header of quoted names, one row per
-    time), every value in its shortest round-trip form (``repr``: read back exactly).
+    ``int32``, Booleans as 0/1), zstd-compressed, float columns byte-stream-split encoded
+    and the others dictionary encoded, ``metadata`` in the schema's key-value metadata.
+    CSV: the FMI cross-check layout (a header of quoted names, one row per time), every
+    value in its shortest round-trip form (``repr``: read back exactly).
     """
     target = Path(path)
     fmt = target.suffix.lstrip(".")
@@ -100,8 +102,15 @@ def write_results(
         table = pa.table({n: np.ascontiguousarray(result[n]) for n in names})
         if metadata:
             table = table.replace_schema_metadata(dict(metadata))
+        floats = [n for n in names if result.dtype[n].kind == "f"]
         with atomic_write(target, "wb") as handle:
-            pq.write_table(table, handle, compression=PARQUET_COMPRESSION)
+            pq.write_table(
+                table,
+                handle,
+                compression=PARQUET_COMPRESSION,
+                use_byte_stream_split=floats or False,
+                use_dictionary=[n for n in names if n not in floats] or False,
+            )
         return target
     with atomic_write(target, "w", encoding="utf-8", newline="\n") as handle:
         handle.write(",".join(f'"{n}"' for n in names) + "\n")

@@ -51,9 +51,9 @@ REPO_ROOT = Path(__file__).resolve().parent.parent
 OUTPUT_FILES = ("results.parquet", "metrics.json", "figure1.png")
 #: Results files of every format (all removed when a run starts).
 RESULT_FILES = tuple(f"results.{fmt}" for fmt in RESULT_FORMATS)
-#: Default interval of the rows of a results file [s]: 100 Hz keeps a 90 s lap's file near
-#: 5 MB (every 1 ms step: ~40 MB, docs/results.md); the metrics use every step anyway. The
-#: interval used is the smallest multiple of the step size not below it.
+#: Default interval of the rows of a results file [s]: at 100 Hz the built-in 83.6 s lap's
+#: results.parquet is 5.7 MB (every 1 ms step: 53 MB; docs/results.md); the metrics use
+#: every step anyway. The interval used is the smallest multiple of the step size not below.
 DEFAULT_OUTPUT_INTERVAL = 0.01
 FMU_NAMES = ("Vehicle", "Cueing", "Hexapod", "Platform")
 

@@ -169,7 +169,9 @@ def validate_fmu_folder(
     folder: Path, start_values: Mapping[str, Any] | None = None
 ) -> list[SignalVerdict]:
     """Re-simulate the FMU of one cross-check folder and compare with its reference."""
-    from fmpy.util import read_csv, validate_signal
+    from fmpy.util import validate_signal
+
+    from .fileio import ResultsError, read_results
 
     folder = Path(folder)
     fmus = sorted(folder.glob("*.fmu"))
@@ -181,16 +183,19 @@ def validate_fmu_folder(
     ref_path = folder / f"{model}_ref.csv"
     if not ref_path.is_file():
         raise ValidationError(f"{ref_path}: missing")
-    reference = read_csv(str(ref_path))
     in_path = folder / f"{model}_in.csv"
-    inputs = read_csv(str(in_path)) if in_path.is_file() else None
+    try:
+        reference = read_results(ref_path)
+        inputs = read_results(in_path) if in_path.is_file() else None
+    except ResultsError as exc:
+        raise ValidationError(str(exc)) from exc
     result = simulate_alone(
         fmu, inputs, opts["StartTime"], opts["StopTime"], opts["StepSize"], start_values
     )
     rel_tol = opts.get("RelTol", DEFAULT_REL_TOL)
     verdicts = []
     t_ref = np.array(reference["time"], dtype=float)
-    for name in reference.dtype.names[1:]:
+    for name in (reference.dtype.names or ())[1:]:
         if name not in (result.dtype.names or ()):
             verdicts.append(SignalVerdict(model, name, False, 1.0, float("inf")))
             continue

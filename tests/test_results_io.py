@@ -60,7 +60,7 @@ def test_results_round_trip_exactly(tmp_path: Path, fmt: str) -> None:
 
 
 def test_read_results_of_a_folder_and_its_errors(tmp_path: Path) -> None:
-    with pytest.raises(ResultsError, match="no results.parquet or results.csv"):
+    with pytest.raises(ResultsError, match=r"no results\.parquet or results\.csv"):
         read_results(tmp_path)
     with pytest.raises(ResultsError, match="not found"):
         read_results(tmp_path / "results.parquet")
@@ -72,7 +72,7 @@ def test_read_results_of_a_folder_and_its_errors(tmp_path: Path) -> None:
     write_results(tmp_path / "results.parquet", r2)  # preferred when both are there
     np.testing.assert_array_equal(read_results(tmp_path)["y"], r2["y"])
     (tmp_path / "broken.parquet").write_bytes(b"PAR1 not really")
-    with pytest.raises(ResultsError, match="broken.parquet: cannot read results"):
+    with pytest.raises(ResultsError, match=r"broken\.parquet: cannot read results"):
         read_results(tmp_path / "broken.parquet")
     with pytest.raises(ValueError, match=r"suffix '\.txt'"):
         write_results(tmp_path / "results.txt", r)
@@ -86,7 +86,7 @@ def test_a_failed_write_leaves_no_file(tmp_path: Path, monkeypatch, fmt: str) ->
 
     target = tmp_path / f"results.{fmt}"
 
-    class Boom(RuntimeError):
+    class WriteFailedError(RuntimeError):
         pass
 
     r = _table(50)
@@ -94,17 +94,17 @@ def test_a_failed_write_leaves_no_file(tmp_path: Path, monkeypatch, fmt: str) ->
 
         def fail(table, where, **kw):
             where.write(b"PAR1" + b"\0" * 1000)
-            raise Boom
+            raise WriteFailedError
 
         monkeypatch.setattr(pq, "write_table", fail)
     else:
         r = r.astype([(n, "O") for n in r.dtype.names])  # object rows: repr of each cell
-        r["y"][30] = type("Bad", (), {"__repr__": lambda self: (_ for _ in ()).throw(Boom())})()
-    with pytest.raises(Boom):
+        r["y"][30] = type("Bad", (), {"__repr__": lambda self: (_ for _ in ()).throw(WriteFailedError())})()
+    with pytest.raises(WriteFailedError):
         write_results(target, r)
     assert list(tmp_path.iterdir()) == []
     target.write_text("earlier")
-    with pytest.raises(Boom):
+    with pytest.raises(WriteFailedError):
         write_results(target, r)
     assert target.read_text() == "earlier"
     assert sorted(os.listdir(tmp_path)) == [target.name]
