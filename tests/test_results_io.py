@@ -99,7 +99,12 @@ def test_a_failed_write_leaves_no_file(tmp_path: Path, monkeypatch, fmt: str) ->
         monkeypatch.setattr(pq, "write_table", fail)
     else:
         r = r.astype([(n, "O") for n in r.dtype.names])  # object rows: repr of each cell
-        r["y"][30] = type("Bad", (), {"__repr__": lambda self: (_ for _ in ()).throw(WriteFailedError())})()
+
+        class Unprintable:
+            def __repr__(self) -> str:
+                raise WriteFailedError
+
+        r["y"][30] = Unprintable()
     with pytest.raises(WriteFailedError):
         write_results(target, r)
     assert list(tmp_path.iterdir()) == []
