@@ -193,13 +193,19 @@ def _timing(
     lateness: NDArray[np.float64] | None,
     step_size: float,
     wall_time: float,
+    cpu_time: float,
 ) -> dict[str, Any]:
-    """Wall-clock figures of a run (:attr:`CoSimulation.timing`)."""
+    """Wall-clock figures of a run's step loop (:attr:`CoSimulation.timing`): its wall and
+    process CPU time, the real-time factors (simulated time over each; > 1: faster than
+    real time), the distribution of the steps' wall times, and in real-time mode the
+    deadline misses (steps that ended after ``(k + 1) h``) and the lateness of the steps."""
     n = step_times.size
     out: dict[str, Any] = {
         "n_steps": int(n),
         "wall_time_s": float(wall_time),
+        "cpu_time_s": float(cpu_time),
         "real_time_factor": float(n * step_size / wall_time) if wall_time > 0 else None,
+        "real_time_factor_cpu": float(n * step_size / cpu_time) if cpu_time > 0 else None,
         "step_time_s": _distribution(step_times),
         "realtime": lateness is not None,
     }
@@ -259,6 +265,13 @@ class CoSimulation:
 
         self.continue_on_discard = bool(continue_on_discard)
         self.discards: list[Discard] = []
+        #: Set by :meth:`run`: every step's outputs named in ``every_step``, the wall time
+        #: of each step [s], the step loop's wall and CPU time [s] and their figures.
+        self.every_step_result: NDArray[np.void] | None = None
+        self.step_wall_times: NDArray[np.float64] = np.zeros(0)
+        self.wall_time = 0.0
+        self.cpu_time = 0.0
+        self.timing: dict[str, Any] = {}
 
         if coupling not in COUPLINGS:
             raise CosimError(f"coupling: got {coupling!r}, expected one of {list(COUPLINGS)}")
@@ -529,6 +542,7 @@ class CoSimulation:
             next_rec = rec_k[1] if len(rec_k) > 1 else -1
             clock = _time.perf_counter
             sleep = _time.sleep
+            cpu0 = _time.process_time()
             wall0 = clock()
             begin = wall0
             for k in range(n_steps):
@@ -569,6 +583,7 @@ class CoSimulation:
                 if progress is not None and ((k + 1) % 100 == 0 or k + 1 == n_steps):
                     progress(k + 1, n_steps)
             self.wall_time = clock() - wall0
+            self.cpu_time = _time.process_time() - cpu0
             for inst in instantiated:
                 self._call(inst, "terminate", inst.fmu.terminate)
         finally:
@@ -585,7 +600,7 @@ class CoSimulation:
                 shutil.rmtree(d, ignore_errors=True)
 
         self.step_wall_times = step_times
-        self.timing = _timing(step_times, lateness, self.step_size, self.wall_time)
+        self.timing = _timing(step_times, lateness, self.step_size, self.wall_time, self.cpu_time)
         if full is not None and ifull is not None and kept is not None:
             cols = [n for n in layout if n in kept] if not whole else layout
             icols = [n for n in ilayout if n in kept] if not whole else ilayout

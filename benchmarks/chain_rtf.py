@@ -1,0 +1,85 @@
+#!/usr/bin/env python
+"""Real-time factor of the whole FMU chain on a lap (``cueing run`` end to end).
+
+Usage::
+
+    python benchmarks/chain_rtf.py [--segment 10] [--algorithm classical] [--repeats 1]
+                                   [--scenario scenarios/lap.toml]
+
+Runs the scenario (default: the built-in flying lap, 83.6 s, classical washout) through
+:func:`cueing.runner.run_scenario` -- Vehicle -> Cueing -> Hexapod -> Platform in the fmpy
+master, metrics from every step, ``results.parquet`` at the default 10 ms -- into a
+temporary folder. ``--segment T`` stops at ``T`` seconds of the lap (a short check);
+without it the whole lap runs. Printed per run, all measured in this run:
+
+* the real-time factor (simulated time over wall time; > 1 is faster than real time) of the
+  step loop and of the whole run, and the same with the process CPU time (the steadier
+  figure on a loaded machine);
+* the chain's step time (all four FMUs and the master) as median, p99 and max, and as
+  ratios to the step size (the share of a real-time step's budget it uses);
+* the wall time outside the step loop (FMU loading, metrics, results file; no figure).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from cueing.runner import ensure_fmus, run_scenario  # noqa: E402
+from cueing.scenario import load_scenario  # noqa: E402
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", type=Path, default=ROOT / "scenarios" / "lap.toml")
+    ap.add_argument("--segment", type=float, help="stop time [s] (default: the whole lap)")
+    ap.add_argument("--algorithm", default=None, help="Cueing algorithm (default: scenario's)")
+    ap.add_argument("--repeats", type=int, default=1)
+    args = ap.parse_args()
+
+    scenario = load_scenario(args.scenario)
+    if args.segment is not None:
+        scenario = dataclasses.replace(scenario, stop_time=args.segment)
+    if args.algorithm is not None:
+        params = {k: dict(v) for k, v in scenario.parameters.items()}
+        params.setdefault("Cueing", {})["algorithm"] = args.algorithm
+        scenario = dataclasses.replace(scenario, parameters=params)
+    fmus = ensure_fmus(quiet=True)
+    fmu_dir = next(iter(fmus.values())).parent
+    algorithm = scenario.parameters.get("Cueing", {}).get("algorithm", "classical")
+    for _ in range(args.repeats):
+        with tempfile.TemporaryDirectory() as out:
+            c0, w0 = time.process_time(), time.perf_counter()
+            run = run_scenario(scenario, out, fmu_dir=fmu_dir, progress=False, plot=False)
+            cpu, wall = time.process_time() - c0, time.perf_counter() - w0
+        tm = run.metrics["timing"]
+        sim_time = run.metrics["scenario"]["stop_time"] - scenario.start_time
+        h = scenario.step_size
+        st = tm["step_time_s"]
+        print(
+            f"{scenario.name} ({algorithm}), {sim_time:.3f} s simulated, {tm['n_steps']} steps "
+            f"of {h * 1e3:g} ms:"
+        )
+        print(
+            f"  real-time factor: stepping {tm['real_time_factor']:.3f} (wall), "
+            f"{tm['real_time_factor_cpu']:.3f} (CPU); whole run {sim_time / wall:.3f} (wall), "
+            f"{sim_time / cpu:.3f} (CPU)"
+        )
+        print(
+            f"  chain step time: median {st['median'] * 1e3:.3f} ms ({st['median'] / h:.2f} x h), "
+            f"p99 {st['p99'] * 1e3:.3f} ms ({st['p99'] / h:.2f} x h), "
+            f"max {st['max'] * 1e3:.3f} ms ({st['max'] / h:.2f} x h)"
+        )
+        rest = wall - tm["wall_time_s"]
+        print(f"  outside the stepping (FMU loading, metrics, file): {rest:.2f} s")
+
+
+if __name__ == "__main__":
+    main()
