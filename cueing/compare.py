@@ -454,7 +454,7 @@ def run_comparison(
     5: the miscue-reduction strategy of each method that has one, :func:`switched_algorithms`)
     or ``"both"``; the table has one row per (algorithm, strategy).
 
-    Writes ``<algorithm>[-switched]/results.csv`` and ``metrics.json`` per run,
+    Writes ``<algorithm>[-switched]/results.parquet`` and ``metrics.json`` per run,
     ``noc_trajectory.npz`` / ``noc_switched_trajectory.npz`` (when ``noc`` is compared), and
     ``comparison.csv``, ``comparison.md``, ``comparison.png`` (baseline runs, Figure 1
     style) and ``comparison_switched.png`` (switched runs over their baselines, dotted, with

@@ -17,13 +17,23 @@ initialisation with its inputs' start values), then every FMU steps from the out
 ``"jacobi-zero-start"`` is fmpy's SSP runner (``fmpy.ssp.simulation.simulate_ssp``): the
 same, but every connection starts at 0.0, so connected inputs are 0.0 in the first step.
 
+Per step and FMU the master makes one ``fmi2SetReal`` (connected Real inputs), the
+``fmi2DoStep`` and one ``fmi2GetReal`` (and ``fmi2GetInteger``/``fmi2GetBoolean`` for an
+FMU with such outputs), calling the C functions with ctypes arguments made once (value
+references, buffers): outputs land in the master's row in place, inputs come from it
+(``docs/realtime.md`` has the measured cost). :meth:`CoSimulation.run` records the rows at
+an output interval, optionally every step of chosen outputs (for metrics), and can pace
+the steps to the wall clock (``realtime``).
+
 Every FMI status above ``fmi2Warning`` raises :class:`CosimError`, which names the FMU, the
 call and the messages the FMU logged; all instances are freed in ``finally``. One
 exception, on request (``continue_on_discard=True``): an ``fmi2Discard`` from ``doStep``
 is recorded in :attr:`CoSimulation.discards` (time, FMU, the messages it logged in that
 call) and the run goes on. That is only right for FMUs whose Discard means "computed to
-the end of the step, but something is wrong" -- ours, which return it on the step that
-enters a fault mode (README, "Safety") -- not for FMUs that stop short of the step end.
+the end of the step, but something is wrong", not for FMUs that stop short of the step end.
+An ``fmi2Warning`` of ``doStep`` or ``exitInitializationMode`` (our FMUs' status for the
+call that enters a fault mode, README "Safety") never stops the run; it is recorded in
+:attr:`CoSimulation.discards` too, with ``status`` 1.
 """
 
 from __future__ import annotations
@@ -47,7 +57,18 @@ COUPLINGS = ("gauss-seidel", "jacobi", "jacobi-zero-start")
 
 
 class CosimError(RuntimeError):
-    """A co-simulation failed: bad connection, bad parameter or an FMI call error."""
+    """A co-simulation failed: bad connection, bad parameter or an FMI call error.
+
+    For a failed FMI call, ``instance`` names the FMU and ``fmu_log`` holds the
+    (category, message) pairs it logged during that call (:mod:`cueing.fmu_messages`
+    turns a parameter error among them into the scenario file's words)."""
+
+    def __init__(
+        self, message: str, instance: str | None = None, fmu_log: tuple[tuple[str, str], ...] = ()
+    ) -> None:
+        super().__init__(message)
+        self.instance = instance
+        self.fmu_log = fmu_log
 
 
 @dataclass(frozen=True)
@@ -60,11 +81,13 @@ class LogMessage:
 
 @dataclass(frozen=True)
 class Discard:
-    """An ``fmi2Discard`` of ``doStep`` that the master went on from."""
+    """An ``fmi2Discard`` (status 2) or ``fmi2Warning`` (status 1) of ``doStep`` (or a
+    Warning of ``exitInitializationMode``) that the master went on from."""
 
     time: float  # start of the step [s]
     instance: str
     message: str  # what the FMU logged during the call
+    status: int = 2
 
 
 @dataclass(frozen=True)
@@ -383,31 +406,28 @@ class CoSimulation:
         msgs = [m.message for m in self.log if m.instance == instance and m.status >= 2]
         return ("; FMU log: " + " | ".join(msgs)) if msgs else ""
 
-    def _call(
-        self,
-        inst: _Instance,
-        what: str,
-        fn: Callable[..., Any],
-        *args: Any,
-        discard_time: float | None = None,
-    ) -> Any:
-        """The one choke point for FMI calls: any status above Warning raises CosimError,
-        except an fmi2Discard of a ``doStep`` at ``discard_time`` with
-        ``continue_on_discard``: recorded in :attr:`discards` (with what the FMU logged
-        during the call), and the run goes on."""
+    def _call(self, inst: _Instance, what: str, fn: Callable[..., Any], *args: Any) -> Any:
+        """The choke point for the set-up and tear-down FMI calls (through fmpy): any
+        status above Warning raises CosimError naming the FMU, the call and what it logged.
+        The per-step calls check their status in :class:`_StepPlan` and
+        :meth:`_step_status` (the one place of the Discard handling)."""
         from fmpy.fmi1 import FMICallException
 
         n_log = len(self.log)
         try:
             return fn(*args)
         except FMICallException as exc:
-            if exc.status == 2 and discard_time is not None and self.continue_on_discard:
-                new = [m.message for m in self.log[n_log:] if m.instance == inst.name]
-                self.discards.append(Discard(discard_time, inst.name, " | ".join(new)))
-                return None
-            raise CosimError(
-                f"FMU {inst.name}: {what} failed: {exc}{self._messages(inst.name)}"
-            ) from exc
+            raise self._error(inst, what, exc, n_log) from exc
+
+    def _error(self, inst: _Instance, what: str, exc: Exception, n_log: int) -> CosimError:
+        """The CosimError of a failed call of ``inst`` (``n_log``: :attr:`log`'s length
+        before the call)."""
+        logged = tuple((m.category, m.message) for m in self.log[n_log:] if m.instance == inst.name)
+        return CosimError(
+            f"FMU {inst.name}: {what} failed: {exc}{self._messages(inst.name)}",
+            instance=inst.name,
+            fmu_log=logged,
+        )
 
     def run(
         self,
@@ -528,7 +548,16 @@ class CoSimulation:
             for p in plans:
                 if not jacobi:
                     p.set_inputs()
-                self._call(p.inst, "exitInitializationMode", p.inst.fmu.exitInitializationMode)
+                n_log = len(self.log)
+                status = self._call(
+                    p.inst,
+                    "exitInitializationMode",
+                    p.inst.fmu.fmi2ExitInitializationMode,  # returns the status (Warning)
+                    p.inst.fmu.component,
+                )
+                if status == 1:  # fmi2Warning: recorded, the run goes on
+                    new = [m.message for m in self.log[n_log:] if m.instance == p.inst.name]
+                    self.discards.append(Discard(self.start_time, p.inst.name, " | ".join(new), 1))
                 p.get_outputs()
             row[0] = self.start_time
             data[0] = row
@@ -654,21 +683,25 @@ class CoSimulation:
 
     def _step_status(self, inst: _Instance, status: int, t: float, n_log: int) -> None:
         """A non-OK status of the ``doStep`` at ``t`` (the per-step path calls the C
-        function itself; ``n_log``: length of :attr:`log` before the step): Warning passes,
-        Discard as in :meth:`_call`, worse raises :class:`CosimError`."""
-        if status == 1:
-            return
-        if status == 2 and self.continue_on_discard:
+        function itself; ``n_log``: length of :attr:`log` before the step): a Warning, and
+        a Discard with ``continue_on_discard``, are recorded in :attr:`discards` (with what
+        the FMU logged in the step) and the run goes on; anything else raises
+        :class:`CosimError`."""
+        if status == 1 or (status == 2 and self.continue_on_discard):
             new = [m.message for m in self.log[n_log:] if m.instance == inst.name]
-            self.discards.append(Discard(t, inst.name, " | ".join(new)))
+            self.discards.append(Discard(t, inst.name, " | ".join(new), status))
             return
-        self._raise_status(inst, f"doStep(t={t:.6g})", "fmi2DoStep", status)
+        self._raise_status(inst, f"doStep(t={t:.6g})", "fmi2DoStep", status, n_log)
 
-    def _raise_status(self, inst: _Instance, what: str, function: str, status: int) -> None:
+    def _raise_status(
+        self, inst: _Instance, what: str, function: str, status: int, n_log: int = -1
+    ) -> None:
+        """Raise the CosimError of ``function`` returning ``status`` (``n_log``: the
+        length of :attr:`log` before the call; -1: its last message only)."""
         from fmpy.fmi1 import FMICallException
 
         exc = FMICallException(function=function, status=status)
-        raise CosimError(f"FMU {inst.name}: {what} failed: {exc}{self._messages(inst.name)}")
+        raise self._error(inst, what, exc, n_log if n_log >= 0 else max(len(self.log) - 1, 0))
 
     def _set_parameters(self, inst: _Instance) -> None:
         for pname, value in self.parameters.get(inst.name, {}).items():
