@@ -169,7 +169,9 @@ def generalized_plant(
 def _key(inputs: tuple[Any, ...]) -> str:
     # 12 significant digits: a value that went through a 16-digit text form (e.g. a
     # modelDescription start value, 0.81 -> "0.8100000000000001") keeps its key
-    return "(" + ", ".join(format(float(v), ".12g") for v in inputs) + ")"
+    return (
+        "(" + ", ".join(v if isinstance(v, str) else format(float(v), ".12g") for v in inputs) + ")"
+    )
 
 
 def load_cache(path: Path = CACHE_FILE) -> dict[str, BumplessDesign]:

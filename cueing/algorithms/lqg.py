@@ -144,9 +144,16 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import block_diag
 
 from ..frames import STANDARD_GRAVITY
-from ..vestibular import REID_NAHON_1985, OtolithParameters, VestibularParameters, otolith_ss
+from ..vestibular import (
+    CHANNELS,
+    REID_NAHON_1985,
+    OtolithParameters,
+    VestibularParameters,
+    otolith_ss,
+)
 from .base import CueingAlgorithm, Phase, PlatformDemand, initial_pose_array
 from .bumpless import BumplessDesign, design_bumpless
+from .lqg_coupled import FREEDOMS, CoupledLQGDesign, coupled_lqg_design
 
 __all__ = [
     "LQGCueing",
@@ -160,6 +167,11 @@ FloatArray = NDArray[np.float64]
 
 _TRANSLATIONAL_AXES = ("surge", "sway", "heave")
 _ROTATIONAL_AXES = ("roll", "pitch", "yaw")
+#: The coupled designs: freedoms designed together (the tilt freedom only if it is free).
+_BLOCKS: tuple[tuple[str, ...], ...] = (("surge", "pitch"), ("sway", "roll"), ("heave",), ("yaw",))
+#: The axis whose error weight, shaping filter and reference gain a channel takes.
+_CHANNEL_AXIS = dict(zip(CHANNELS, FREEDOMS, strict=True))
+_BOOL_FIELDS = ("bumpless", "pitch_tilt", "roll_tilt")
 #: Values of :attr:`LQGParameters.strategy`.
 STRATEGIES = ("baseline", "switched")
 _WEIGHTS = (
@@ -258,6 +270,29 @@ class LQGParameters:
     surge_reference_gain: float = 1.0
     sway_reference_gain: float = 1.0
     heave_reference_gain: float = 1.0
+    pitch_tilt: bool = False
+    roll_tilt: bool = False
+    pitch_acceleration_weight: float = 10.0
+    pitch_velocity_weight: float = 100.0
+    pitch_displacement_weight: float = 100.0
+    pitch_displacement_integral_weight: float = 0.0
+    pitch_error_weight: float = 1.0
+    pitch_shaping_omega: float = 300.0
+    pitch_reference_gain: float = 1.0
+    roll_acceleration_weight: float = 10.0
+    roll_velocity_weight: float = 100.0
+    roll_displacement_weight: float = 100.0
+    roll_displacement_integral_weight: float = 0.0
+    roll_error_weight: float = 1.0
+    roll_shaping_omega: float = 300.0
+    roll_reference_gain: float = 1.0
+    yaw_acceleration_weight: float = 0.003
+    yaw_velocity_weight: float = 0.0
+    yaw_displacement_weight: float = 10.0
+    yaw_displacement_integral_weight: float = 1.0
+    yaw_error_weight: float = 1.0
+    yaw_shaping_omega: float = 300.0
+    yaw_reference_gain: float = 1.0
     strategy: str = "baseline"
     miscue_position_gain: float = 0.81
     miscue_velocity_gain: float = 1.8
@@ -271,11 +306,12 @@ class LQGParameters:
     def __post_init__(self) -> None:
         if self.strategy not in STRATEGIES:
             raise ValueError(f"strategy: got {self.strategy!r}, expected one of {STRATEGIES}")
-        if not isinstance(self.bumpless, bool):
-            raise ValueError(f"bumpless: got {self.bumpless!r}, expected True or False")
+        for name in _BOOL_FIELDS:
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name}: got {getattr(self, name)!r}, expected True or False")
         for f in fields(self):
             name = f.name
-            if name in ("strategy", "bumpless"):
+            if name == "strategy" or name in _BOOL_FIELDS:
                 continue
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, numbers.Real):
@@ -293,7 +329,7 @@ class LQGParameters:
                 ok, expected = math.isfinite(v) and v >= 0.0, "a finite weight >= 0"
             if not ok:
                 raise ValueError(f"{name}: got {value!r}, expected {expected}")
-        for axis in _TRANSLATIONAL_AXES:
+        for axis in (*_TRANSLATIONAL_AXES, "yaw"):
             r3 = getattr(self, f"{axis}_displacement_weight")
             r5 = getattr(self, f"{axis}_displacement_integral_weight")
             if not r3 + r5 > 0.0:
@@ -314,10 +350,34 @@ class LQGParameters:
                 f"> bumpless_band_low_omega ({self.bumpless_band_low_omega!r})"
             )
 
+    def free_freedoms(self) -> tuple[str, ...]:
+        """The pose freedoms the filter moves (pose order): surge, sway, heave and yaw,
+        and pitch / roll if ``pitch_tilt`` / ``roll_tilt``."""
+        held = {"pitch": not self.pitch_tilt, "roll": not self.roll_tilt}
+        return tuple(f for f in FREEDOMS if not held.get(f, False))
+
+    def freedom_weights(self, axis: str) -> tuple[float, float, float, float]:
+        """``(R1, R2, R3, R5)`` of one freedom (the pose acceleration, rate, pose and pose
+        integral weights)."""
+        if axis not in FREEDOMS:
+            raise ValueError(f"axis: got {axis!r}, expected one of {FREEDOMS}")
+        r1, r2, r3, _r4, r5 = (float(getattr(self, f"{axis}_{w}")) for w in _WEIGHTS)
+        return (r1, r2, r3, r5)
+
+    def channel_weights(self, channel: str) -> tuple[float, float]:
+        """``(R4, shaping_omega)`` of one perceived channel (``f_x`` ... ``omega_z``): the
+        error weight and the shaping filter of the axis of the same index."""
+        axis = _CHANNEL_AXIS[channel]
+        return (
+            float(getattr(self, f"{axis}_error_weight")),
+            float(getattr(self, f"{axis}_shaping_omega")),
+        )
+
     def axis_weights(self, axis: str) -> tuple[float, float, float, float, float, float]:
-        """``(R1, R2, R3, R4, R5, shaping_omega)`` of one translational axis."""
-        if axis not in _TRANSLATIONAL_AXES:
-            raise ValueError(f"axis: got {axis!r}, expected one of {_TRANSLATIONAL_AXES}")
+        """``(R1, R2, R3, R4, R5, shaping_omega)`` of one axis (its freedom and its own
+        channel)."""
+        if axis not in FREEDOMS:
+            raise ValueError(f"axis: got {axis!r}, expected one of {FREEDOMS}")
         values = [float(getattr(self, f"{axis}_{w}")) for w in _WEIGHTS]
         return (*values, float(getattr(self, f"{axis}_shaping_omega")))  # type: ignore[return-value]
 
@@ -491,13 +551,15 @@ _DEFAULTS = LQGParameters()
 
 def precompute_bumpless_designs(params: LQGParameters | None = None) -> list[BumplessDesign]:
     """The H-infinity designs ``Gm`` of the switched strategy for ``params`` (defaults if
-    omitted), one per distinct axis design: what ``build_fmu.py`` stores in the Cueing FMU
-    (:func:`cueing.algorithms.bumpless.write_cache`). Runs ``hinfsyn`` (slycot): call it
+    omitted), one per distinct freedom design: what ``build_fmu.py`` stores in the Cueing
+    FMU (:func:`cueing.algorithms.bumpless.write_cache`). Runs ``hinfsyn`` (slycot): call it
     from a normal Python process, never inside an FMU.
     """
     p = dataclasses.replace(params or _DEFAULTS, strategy="switched", bumpless=True)
     algo = LQGCueing(0.001, p)
-    designs = {algo.bumpless_design(a).key: algo.bumpless_design(a) for a in _TRANSLATIONAL_AXES}
+    designs = {
+        algo.bumpless_design(a).key: algo.bumpless_design(a) for a in algo.switched_freedoms
+    }
     return list(designs.values())
 
 
@@ -512,9 +574,14 @@ def _zoh(A: FloatArray, B: FloatArray, dt: float) -> tuple[FloatArray, FloatArra
 
 
 class LQGCueing(CueingAlgorithm):
-    """LQG optimal cueing (Sivan et al. 1982; Reid & Nahon 1985), surge, sway and heave.
+    """LQG optimal cueing (Sivan et al. 1982; Reid & Nahon 1985) in six freedoms.
 
-    See the module docstring for the design, the washout and the discretisation.
+    Four coupled designs (:func:`cueing.algorithms.lqg_coupled.coupled_lqg_design`):
+    surge-pitch against ``f_x`` and ``omega_y``, sway-roll against ``f_y`` and ``omega_x``,
+    heave against ``f_z`` and yaw against ``omega_z``; a tilt freedom (pitch, roll) is part
+    of its design if ``pitch_tilt`` / ``roll_tilt``, else held at ``initial_pose`` (the
+    paper's per-axis design). See the module docstring for the washout, the switched
+    strategy and the discretisation.
 
     Parameters
     ----------
@@ -527,8 +594,7 @@ class LQGCueing(CueingAlgorithm):
         Pose ``[surge, sway, heave, roll, pitch, yaw]`` [m, rad] about which the demand is
         generated and to which it washes out (prepositioning); zeros if omitted.
     vestibular : VestibularParameters, optional
-        Otolith models of both drivers (``otolith_x/y/z`` for surge/sway/heave), default
-        :data:`cueing.vestibular.REID_NAHON_1985`.
+        Vestibular models of both drivers, default :data:`cueing.vestibular.REID_NAHON_1985`.
 
     Attributes
     ----------
@@ -536,13 +602,15 @@ class LQGCueing(CueingAlgorithm):
         The parameters in use.
     initial_pose : numpy.ndarray of shape (6,)
         The neutral pose [m, rad].
+    freedoms : tuple of str
+        The freedoms the filter moves; the others stay at ``initial_pose``.
 
     Notes
     -----
-    Inputs per axis: ``f_x``, ``f_y``, ``f_z - g`` [m/s^2]. All state is one plain numpy
-    array, so ``copy.deepcopy`` of an instance is a complete snapshot. A car at rest gives
-    exactly ``initial_pose`` with zero rates and accelerations for all time. Rotational
-    axes stay at ``initial_pose`` (see the module docstring).
+    Inputs per channel: ``f_x``, ``f_y``, ``f_z - g`` [m/s^2] and ``omega`` [rad/s], each
+    times its reference gain. All state is one plain numpy array, so ``copy.deepcopy`` of
+    an instance is a complete snapshot. A car at rest gives exactly ``initial_pose`` with
+    zero rates and accelerations for all time.
     """
 
     name = "lqg"
@@ -566,14 +634,17 @@ class LQGCueing(CueingAlgorithm):
         self.params = params
         self.vestibular = vestibular
         self.initial_pose = initial_pose_array(initial_pose)
-        otoliths = (vestibular.otolith_x, vestibular.otolith_y, vestibular.otolith_z)
-        self._designs = {
-            axis: lqg_design(*params.axis_weights(axis), otolith=oto)
-            for axis, oto in zip(_TRANSLATIONAL_AXES, otoliths, strict=True)
-        }
+        self.freedoms: tuple[str, ...] = params.free_freedoms()
+        #: one coupled design per block of free freedoms
+        self._blocks: list[CoupledLQGDesign] = []
+        for block in _BLOCKS:
+            free = tuple(f for f in block if f in self.freedoms)
+            d = _block_design(free, params, vestibular)
+            self._blocks.append(d)
+        self._block_of = {f: d for d in self._blocks for f in d.freedoms}
         fastest = max(
             float(np.max(np.abs(np.linalg.eigvals(np.asarray(d.filter.A)))))
-            for d in self._designs.values()
+            for d in self._blocks
         )
         nyquist = math.pi / self.dt
         if fastest >= nyquist:
@@ -586,85 +657,117 @@ class LQGCueing(CueingAlgorithm):
         self.phases = (Phase.ONSET, Phase.MISCUE) if self._switched else (Phase.ONSET,)
         self._bumpless: dict[str, BumplessDesign] = {}
         if self._switched:
-            self._build_switched(otoliths)
+            coupled = [d.freedoms for d in self._blocks if len(d.freedoms) > 1]
+            if coupled:
+                raise ValueError(
+                    f"strategy: got 'switched' with the coupled design {coupled[0]} "
+                    "(pitch_tilt or roll_tilt), expected 'baseline': the two-filter strategy "
+                    "is implemented for the one-freedom designs only (the tilt held)"
+                )
+            self._build_switched()
         self.reset()
 
     # ------------------------------------------------------------------ construction
     def _build_matrices(self) -> None:
-        """ZOH-discretise each axis filter and assemble one block-diagonal numpy system.
+        """ZOH-discretise each block filter and assemble one block-diagonal numpy system.
 
-        Inputs ``[f_x, f_y, f_z - g]``; outputs (rows) surge, sway, heave ``[s, v, a]``.
+        Inputs the six channels ``[f_x, f_y, f_z - g, omega_x, omega_y, omega_z]`` (times
+        the reference gains); outputs (rows) per pose freedom ``[s, v, a]`` (zero rows for a
+        held freedom).
         """
-        As, Bs, Cs, Ds = [], [], [], []
-        for axis in _TRANSLATIONAL_AXES:
-            sysd = control.c2d(self._designs[axis].filter, self.dt, method="zoh")
-            As.append(np.asarray(sysd.A, dtype=float))
-            Bs.append(np.asarray(sysd.B, dtype=float))
-            Cs.append(np.asarray(sysd.C, dtype=float))
-            Ds.append(np.asarray(sysd.D, dtype=float))
-        self._A: FloatArray = np.ascontiguousarray(block_diag(*As))
-        self._B: FloatArray = np.ascontiguousarray(block_diag(*Bs))
-        self._C: FloatArray = np.ascontiguousarray(block_diag(*Cs))
-        self._D: FloatArray = np.ascontiguousarray(block_diag(*Ds))
+        n = sum(d.filter.nstates for d in self._blocks)
+        A = np.zeros((n, n))
+        B = np.zeros((n, 6))
+        C = np.zeros((18, n))
+        D = np.zeros((18, 6))
+        self._block_states: list[slice] = []
+        start = 0
+        for d in self._blocks:
+            sysd = control.c2d(d.filter, self.dt, method="zoh")
+            nk = d.filter.nstates
+            sl = slice(start, start + nk)
+            cols = [CHANNELS.index(c) for c in d.channels]
+            rows = [3 * FREEDOMS.index(f) + j for f in d.freedoms for j in range(3)]
+            A[sl, sl] = np.asarray(sysd.A, dtype=float)
+            B[sl, cols] = np.asarray(sysd.B, dtype=float)
+            C[np.ix_(rows, range(sl.start, sl.stop))] = np.asarray(sysd.C, dtype=float)
+            D[np.ix_(rows, cols)] = np.asarray(sysd.D, dtype=float)
+            self._block_states.append(sl)
+            start += nk
+        self._A: FloatArray = np.ascontiguousarray(A)
+        self._B: FloatArray = np.ascontiguousarray(B)
+        self._C: FloatArray = np.ascontiguousarray(C)
+        self._D: FloatArray = np.ascontiguousarray(D)
         p = self.params
         self._reference_gain: FloatArray = np.array(
-            [getattr(p, f"{axis}_reference_gain") for axis in _TRANSLATIONAL_AXES], dtype=float
+            [getattr(p, f"{_CHANNEL_AXIS[c]}_reference_gain") for c in CHANNELS], dtype=float
         )
 
-    def design(self, axis: str) -> LQGDesign:
-        """The continuous design of one translational axis (gains, Riccati solution)."""
-        if axis not in self._designs:
-            raise ValueError(f"axis: got {axis!r}, expected one of {_TRANSLATIONAL_AXES}")
-        return self._designs[axis]
+    def _check_axis(self, axis: str) -> CoupledLQGDesign:
+        if axis not in self._block_of:
+            raise ValueError(
+                f"axis: got {axis!r}, expected one of {self.freedoms} (the free freedoms; "
+                "a held tilt freedom has no filter, see pitch_tilt / roll_tilt)"
+            )
+        return self._block_of[axis]
+
+    def design(self, axis: str) -> CoupledLQGDesign:
+        """The continuous coupled design that moves freedom ``axis`` (gains, Riccati)."""
+        return self._check_axis(axis)
 
     def filter_ss(self, axis: str, outputs: str = "acceleration") -> control.StateSpace:
-        """The continuous LQG filter ``F(s)`` of one axis.
+        """The continuous LQG filter of one freedom, from its own channel.
 
         Parameters
         ----------
-        axis : {"surge", "sway", "heave"}
-            Translational axis (the rotational axes have no filter).
+        axis : {"surge", "sway", "heave", "yaw"} or a free tilt freedom
+            The freedom; its own channel is the one of the same index (``f_x`` for surge,
+            ``omega_y`` for pitch, ...).
         outputs : {"acceleration", "all"}
-            ``"acceleration"``: SISO ``F(s)`` from car specific force [m/s^2] to platform
-            acceleration demand [m/s^2]; ``"all"``: outputs ``[displacement [m], velocity
-            [m/s], acceleration [m/s^2]]``.
+            ``"acceleration"``: SISO ``F(s)`` from the channel's car stimulus [m/s^2, rad/s]
+            to the freedom's acceleration demand [m/s^2, rad/s^2]; ``"all"``: outputs
+            ``[displacement, velocity, acceleration]``.
 
         Returns
         -------
         control.StateSpace
-            Continuous-time system (a fresh copy).
+            Continuous-time system (a fresh copy; the states are the whole block's).
         """
-        if axis in _ROTATIONAL_AXES:
-            raise ValueError(
-                f"axis: got {axis!r}, expected one of {_TRANSLATIONAL_AXES} (the rotational "
-                "axes are held at the initial pose, see the module docstring)"
-            )
-        filt = self.design(axis).filter
+        d = self._check_axis(axis)
+        i = d.freedoms.index(axis)
+        j = d.channels.index(CHANNELS[FREEDOMS.index(axis)])
+        filt = d.filter
         A, B, C, D = (np.array(m, dtype=float) for m in (filt.A, filt.B, filt.C, filt.D))
+        rows = slice(3 * i, 3 * i + 3)
         if outputs == "acceleration":
-            return control.ss(A, B, C[2:3], D[2:3])
+            ra = slice(3 * i + 2, 3 * i + 3)
+            return control.ss(A, B[:, j : j + 1], C[ra], D[ra, j : j + 1])
         if outputs == "all":
-            return control.ss(A, B, C, D)
+            return control.ss(A, B[:, j : j + 1], C[rows], D[rows, j : j + 1])
         raise ValueError(f"outputs: got {outputs!r}, expected 'acceleration' or 'all'")
 
     def discrete_system(self, axis: str) -> control.StateSpace:
-        """The discrete system one axis is stepped with (outputs ``[s, v, a]``), for tests."""
-        if axis not in _TRANSLATIONAL_AXES:
-            raise ValueError(f"axis: got {axis!r}, expected one of {_TRANSLATIONAL_AXES}")
-        k = _TRANSLATIONAL_AXES.index(axis)
-        nk = self._designs[axis].filter.nstates
-        s = slice(k * nk, (k + 1) * nk)
+        """The discrete system one freedom is stepped with (from its own channel, outputs
+        ``[s, v, a]``), for tests."""
+        d = self._check_axis(axis)
+        sl = self._block_states[self._blocks.index(d)]
+        c = CHANNELS.index(CHANNELS[FREEDOMS.index(axis)])
+        k = FREEDOMS.index(axis)
         rows = slice(3 * k, 3 * k + 3)
         return control.ss(
-            self._A[s, s], self._B[s, k : k + 1], self._C[rows, s], self._D[rows, k : k + 1],
+            self._A[sl, sl], self._B[sl, c : c + 1], self._C[rows, sl], self._D[rows, c : c + 1],
             self.dt,
         )  # fmt: skip
 
-    # ------------------------------------------------------------------ stepping
+    # ------------------------------------------------------------------ switched strategy
+    @property
+    def switched_freedoms(self) -> tuple[str, ...]:
+        """The freedoms of the two-filter strategy (every free freedom)."""
+        return self.freedoms
+
     def bumpless_design(self, axis: str) -> BumplessDesign:
-        """The H-infinity bumpless-transfer filter ``Gm`` of one axis (switched strategy)."""
-        if axis not in _TRANSLATIONAL_AXES:
-            raise ValueError(f"axis: got {axis!r}, expected one of {_TRANSLATIONAL_AXES}")
+        """The H-infinity bumpless-transfer filter ``Gm`` of one freedom (switched strategy)."""
+        self._check_axis(axis)
         if not self._switched:
             raise ValueError(
                 f"strategy: got {self.params.strategy!r}, expected 'switched' (the baseline "
@@ -672,14 +775,14 @@ class LQGCueing(CueingAlgorithm):
             )
         return self._bumpless[axis]
 
-    def _build_switched(self, otoliths: tuple[OtolithParameters, ...]) -> None:
+    def _build_switched(self) -> None:
         """Bumpless designs and the two discrete systems of the switched strategy.
 
-        Per axis the state is ``X = [z_F (n_F), x_G (n_G), m (4)]``: the LQG filter, the
+        Per freedom the state is ``X = [z_F (n_F), x_G (n_G), m (4)]``: the LQG filter, the
         H-infinity filter ``Gm`` and the miscue controller ``m = [s, v, b, b']`` (platform
-        displacement from ``initial_pose`` [m] and velocity [m/s], bumpless bias [m/s^2] and
-        its rate). Outputs per axis ``[s, v, a]`` of the demand and ``[s_F, v_F, a_F]`` of
-        the LQG filter. Each phase is one LTI system with the car input held over a sample,
+        displacement from ``initial_pose`` and velocity, bumpless bias and its rate).
+        Outputs per freedom ``[s, v, a]`` of the demand and ``[s_F, v_F, a_F]`` of the LQG
+        filter. Each phase is one LTI system with the car input held over a sample,
         discretised exactly (zero-order hold).
         """
         p = self.params
@@ -687,14 +790,19 @@ class LQGCueing(CueingAlgorithm):
         use_gm = p.bumpless
         names = "bumpless_lambda, bumpless_beta, bumpless_band_low_omega, bumpless_band_high_omega"
         mats: dict[str, list[list[FloatArray]]] = {"on": [[], [], [], []], "mi": [[], [], [], []]}
-        self._axis_slices: list[tuple[int, int, int, int]] = []  # (start, n_F, n_G, no)
+        #: per switched freedom: (start, n_F, n_G, v index, s index, sigma index, channel)
+        self._axis_slices: list[tuple[int, int, int, int, int, int, int]] = []
+        self._sw_freedoms = self.switched_freedoms
+        self._cont = []
+        self._bumpless_cg = []
         start = 0
-        for axis, oto in zip(_TRANSLATIONAL_AXES, otoliths, strict=True):
-            d = self._designs[axis]
-            F = d.filter
+        for axis in self._sw_freedoms:
+            d = self._block_of[axis]
+            F = self.filter_ss(axis, outputs="all")
             AF, BF, CF, DF = (np.asarray(m, dtype=float) for m in (F.A, F.B, F.C, F.D))
             if use_gm:
                 w = self.params.axis_weights(axis)
+                oto = self.vestibular.channel(FREEDOMS.index(axis))
                 oto_values = tuple(float(v) for v in astuple(oto))
                 # name the inputs of the design that differ from the defaults (inside the
                 # FMU only the defaults' designs are available)
@@ -705,7 +813,7 @@ class LQGCueing(CueingAlgorithm):
                 gm = design_bumpless(
                     self.filter_ss(axis), p.bumpless_lambda, p.bumpless_beta,
                     p.bumpless_band_low_omega, p.bumpless_band_high_omega,
-                    key_inputs=(*w, *oto_values), parameter_names=names_axis,
+                    key_inputs=_bumpless_key(axis, w, oto_values), parameter_names=names_axis,
                 )  # fmt: skip
                 self._bumpless[axis] = gm
                 AG, BG, CG, DG = gm.A, gm.B, gm.C, gm.D
@@ -774,45 +882,49 @@ class LQGCueing(CueingAlgorithm):
             D[3:6] = DF * (1.0 + Uf)
             for lst, m in zip(mats["mi"], (*_zoh(A, B, self.dt), C, D), strict=True):
                 lst.append(m)
-            self._axis_slices.append((start, nF, nG, d.n_otolith))
+            nv = d.n_vestibular
+            i = d.freedoms.index(axis)
+            iv, i_s, i_sig = (nv + k if k >= 0 else -1 for k in d.platform_slices[i])
+            channel = CHANNELS.index(CHANNELS[FREEDOMS.index(axis)])
+            self._axis_slices.append((start, nF, nG, iv, i_s, i_sig, channel))
+            self._cont.append((AF, BF, CF[2], float(DF[2, 0])))
+            self._bumpless_cg.append(self._bumpless[axis].C[0] if use_gm else np.zeros(0))
             start += n
-        self._sw: dict[str, tuple[FloatArray, ...]] = {
-            key: tuple(np.ascontiguousarray(block_diag(*parts)) for parts in lists)
-            for key, lists in mats.items()
-        }
-        self._cont = [
-            (np.asarray(self._designs[a].filter.A, dtype=float),
-             np.asarray(self._designs[a].filter.B, dtype=float),
-             np.asarray(self._designs[a].filter.C, dtype=float)[2],
-             float(np.asarray(self._designs[a].filter.D, dtype=float)[2, 0]))
-            for a in _TRANSLATIONAL_AXES
-        ]  # fmt: skip
-        self._bumpless_cg = [
-            self._bumpless[a].C[0] if use_gm else np.zeros(0) for a in _TRANSLATIONAL_AXES
-        ]
+        sw: dict[str, tuple[FloatArray, ...]] = {}
+        for key, (As, Bs, Cs, Ds) in mats.items():
+            A = block_diag(*As)
+            C = block_diag(*Cs)
+            B = np.zeros((A.shape[0], 6))
+            D = np.zeros((C.shape[0], 6))
+            for k, (sl, b, dd) in enumerate(zip(self._axis_slices, Bs, Ds, strict=True)):
+                st, nF, nG = sl[0], sl[1], sl[2]
+                B[st : st + nF + nG + 4, sl[6]] = b[:, 0]
+                D[6 * k : 6 * k + 6, sl[6]] = dd[:, 0]
+            sw[key] = tuple(np.ascontiguousarray(m) for m in (A, B, C, D))
+        self._sw = sw
+        self._sw_rows = [3 * FREEDOMS.index(a) for a in self._sw_freedoms]
 
     def _enter_phase(self, phase: Phase) -> None:
         """Remember the switch; :meth:`step` does it with the next sample's input."""
         self._pending: Phase | None = phase
 
     def _transfer(self, phase: Phase, u: FloatArray) -> None:
-        """Bumpless transfer of every axis into ``phase`` at the current sample.
+        """Bumpless transfer of every switched freedom into ``phase`` at the current sample.
 
-        ``u`` is the filter input of this sample (``[f_x, f_y, f_z - g]``). Records the
+        ``u`` is the filter input of this sample (the six channels). Records the
         mismatches the compensation removed in :attr:`last_transfer`.
         """
         p = self.params
         k1, k2 = p.miscue_position_gain, p.miscue_velocity_gain
         X = self._x
         record: dict[str, list[float]] = {"ds": [], "dv": [], "da": [], "dsigma": []}
-        for k, (start, nF, nG, no) in enumerate(self._axis_slices):
+        for k, (start, nF, nG, iv, i_s, i_sig, channel) in enumerate(self._axis_slices):
             AF, BF, ca, da = self._cont[k]
             z = X[start : start + nF]
             xg = X[start + nF : start + nF + nG]
             m = X[start + nF + nG : start + nF + nG + 4]
-            iv, i_s, i_sig = 2 * no, 2 * no + 1, 2 * no + 2
             ug = float(self._bumpless_cg[k] @ xg) if nG else 0.0
-            uin = u[k] + ug
+            uin = u[channel] + ug
             a_f = float(ca @ z) + da * uin
             if phase == Phase.MISCUE:
                 # the controller takes over the platform where it is
@@ -858,13 +970,15 @@ class LQGCueing(CueingAlgorithm):
         if self._switched:
             self._x: FloatArray = np.zeros(self._sw["on"][0].shape[0])
             self.last_transfer = {}
-            self._a_hist: FloatArray = np.zeros((3, 2))  # demand acceleration at k-2, k-1
-            #: LQG filter outputs ``[s, v, a]`` per axis (rows) at the last sample.
-            self.filter_output: FloatArray = np.zeros((3, 3))
+            #: demand acceleration at k-2, k-1 per switched freedom
+            self._a_hist: FloatArray = np.zeros((len(self._sw_freedoms), 2))
+            #: LQG filter outputs ``[s, v, a]`` per pose freedom (rows) at the last sample.
+            self.filter_output: FloatArray = np.zeros((6, 3))
 
     def _advance(
         self,
         specific_force: ArrayLike,
+        angular_velocity: ArrayLike,
         pose: FloatArray,
         velocity: FloatArray,
         acceleration: FloatArray,
@@ -873,7 +987,8 @@ class LQGCueing(CueingAlgorithm):
         f = np.asarray(specific_force, dtype=float)
         if f.shape != (3,):
             raise ValueError(f"specific_force: got shape {f.shape}, expected (3,)")
-        u = self._reference_gain * np.array([f[0], f[1], f[2] - STANDARD_GRAVITY])
+        w = np.asarray(angular_velocity, dtype=float)
+        u = self._reference_gain * np.array([f[0], f[1], f[2] - STANDARD_GRAVITY, *w])
         if self._switched:
             if self._pending is not None:
                 if self._pending != self._ran_phase:
@@ -882,22 +997,21 @@ class LQGCueing(CueingAlgorithm):
             self._ran_phase = self._phase
             A, B, C, D = self._sw["mi" if self._phase == Phase.MISCUE else "on"]
             x = self._x
-            yy = C @ x + D @ u
+            yy = (C @ x + D @ u).reshape(-1, 6)
             self._x = A @ x + B @ u
-            self.filter_output = yy.reshape(3, 6)[:, 3:6].copy()
-            y = yy.reshape(3, 6)[:, 0:3].ravel()
+            y = np.zeros(18)
+            for k, row in enumerate(self._sw_rows):
+                y[row : row + 3] = yy[k, 0:3]
+                self.filter_output[row // 3] = yy[k, 3:6]
             self._a_hist[:, 0] = self._a_hist[:, 1]
-            self._a_hist[:, 1] = y[2:9:3]
+            self._a_hist[:, 1] = yy[:, 2]
         else:
             z = self._z
             y = self._C @ z + self._D @ u
             self._z = self._A @ z + self._B @ u
-        pose[0:3] = self.initial_pose[0:3] + y[0:9:3]
-        velocity[0:3] = y[1:9:3]
-        acceleration[0:3] = y[2:9:3]
-        pose[3:6] = self.initial_pose[3:6]
-        velocity[3:6] = 0.0
-        acceleration[3:6] = 0.0
+        pose[:] = self.initial_pose + y[0::3]
+        velocity[:] = y[1::3]
+        acceleration[:] = y[2::3]
 
     def step(
         self, specific_force: NDArray[np.float64], angular_velocity: NDArray[np.float64]
@@ -909,7 +1023,7 @@ class LQGCueing(CueingAlgorithm):
         specific_force : numpy.ndarray of shape (3,)
             Car specific force at the driver's head, vehicle axes [m/s^2].
         angular_velocity : numpy.ndarray of shape (3,)
-            Car body angular velocity, vehicle axes [rad/s] (shape checked, not used).
+            Car body angular velocity, vehicle axes [rad/s].
 
         Returns
         -------
@@ -922,5 +1036,37 @@ class LQGCueing(CueingAlgorithm):
                 f"angular_velocity: got shape {np.shape(angular_velocity)}, expected (3,)"
             )
         demand = PlatformDemand()
-        self._advance(specific_force, demand.pose, demand.velocity, demand.acceleration)
+        self._advance(
+            specific_force, angular_velocity, demand.pose, demand.velocity, demand.acceleration
+        )
         return demand
+
+
+def _block_design(
+    freedoms: tuple[str, ...], params: LQGParameters, vestibular: VestibularParameters
+) -> CoupledLQGDesign:
+    """The coupled design of one block of free freedoms, weights from ``params``."""
+    from .lqg_coupled import design_channels
+
+    channels = design_channels(freedoms)
+    try:
+        return coupled_lqg_design(
+            freedoms,
+            [params.freedom_weights(f) for f in freedoms],
+            [params.channel_weights(c) for c in channels],
+            vestibular,
+            channels,
+        )
+    except ValueError as exc:
+        names = ", ".join(f"{f}_*" for f in freedoms)
+        raise ValueError(f"{names}: {exc}") from exc
+
+
+def _bumpless_key(
+    axis: str, weights: tuple[float, ...], vestibular_values: tuple[float, ...]
+) -> tuple[float | str, ...]:
+    """Cache key inputs of a freedom's H-infinity design (the translational axes keep the
+    key of the per-axis design: their filter is the same)."""
+    if axis in _TRANSLATIONAL_AXES:
+        return (*weights, *vestibular_values)
+    return (axis, *weights, *vestibular_values)
