@@ -63,6 +63,7 @@ __all__ = [
     "REID_NAHON_1985",
     "REID_NAHON_1985_THRESHOLDS",
     "REST_STIMULUS",
+    "TILT_RATE_THRESHOLD",
     "CanalParameters",
     "OtolithParameters",
     "PerceptionThresholds",
@@ -251,6 +252,16 @@ REID_NAHON_1985_THRESHOLDS = PerceptionThresholds(
     specific_force=(0.17, 0.17, 0.28),
     angular_velocity=(math.radians(3.0), math.radians(3.6), math.radians(2.6)),
 )
+
+#: Tilt-rate perception threshold [rad/s]: 3 deg/s. A cab tilted (roll or pitch) at a rate
+#: below it is not perceived as a rotation by the semicircular canals, so tilt coordination
+#: (gravity in the cab's x-y plane standing in for a sustained acceleration) goes unnoticed.
+#: Sources: Groen, E.L. & Bles, W. (2004), "How to use body tilt for the simulation of linear
+#: self motion", Journal of Vestibular Research 14(5), 375-385 (tilt rates up to 3 deg/s
+#: not noticed); Reid & Nahon (1985), UTIAS Report 296 (the 3 deg/s tilt-rate limit of the
+#: classical washout's tilt channel). Second-hand, like the thresholds above: the value is
+#: the one commonly quoted from both; neither report was readable through the search.
+TILT_RATE_THRESHOLD: float = math.radians(3.0)
 
 #: Reid & Nahon (1985) vestibular model, UTIAS Report 296 ([Rei1]); see comments above for
 #: which values were confirmed and how.
