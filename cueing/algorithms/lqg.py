@@ -147,6 +147,7 @@ from ..frames import STANDARD_GRAVITY
 from ..vestibular import (
     CHANNELS,
     REID_NAHON_1985,
+    TILT_RATE_THRESHOLD,
     OtolithParameters,
     VestibularParameters,
     otolith_ss,
@@ -156,6 +157,7 @@ from .bumpless import BumplessDesign, design_bumpless
 from .lqg_coupled import FREEDOMS, CoupledLQGDesign, coupled_lqg_design
 
 __all__ = [
+    "LAP_TUNING",
     "LQGCueing",
     "LQGDesign",
     "LQGParameters",
@@ -293,6 +295,9 @@ class LQGParameters:
     yaw_error_weight: float = 1.0
     yaw_shaping_omega: float = 300.0
     yaw_reference_gain: float = 1.0
+    tilt_rate_limit: float = TILT_RATE_THRESHOLD
+    tilt_acceleration_limit: float = 1.0
+    tilt_tracking_omega: float = 20.0
     strategy: str = "baseline"
     miscue_position_gain: float = 0.81
     miscue_velocity_gain: float = 1.8
@@ -317,7 +322,11 @@ class LQGParameters:
             if isinstance(value, bool) or not isinstance(value, numbers.Real):
                 raise ValueError(f"{name}: got {value!r}, expected a real number")
             v = float(value)
-            if name.startswith(("miscue_", "bumpless_")):
+            if name == "tilt_rate_limit":
+                ok, expected = math.isfinite(v) and v > 0.0, "a finite rate > 0 rad/s"
+            elif name in ("tilt_acceleration_limit", "tilt_tracking_omega"):
+                ok, expected = v > 0.0 and not math.isnan(v), "a value > 0 (inf allowed)"
+            elif name.startswith(("miscue_", "bumpless_")):
                 ok, expected = math.isfinite(v) and v > 0.0, "a finite value > 0"
             elif name.endswith("_acceleration_weight"):
                 ok, expected = math.isfinite(v) and v > 0.0, "a finite weight > 0"
@@ -548,6 +557,34 @@ def lqg_design(
 
 _DEFAULTS = LQGParameters()
 
+#: A six-freedom tuning for F1 laps (both tilts free, the rate limiter at the 3 deg/s
+#: threshold), tuned on segments of the built-in lap (:func:`cueing.lap.lap_motion`,
+#: t = 33-39, 41-46 and 56-63 s) against :func:`cueing.hexapod.default_hexapod`: the
+#: random-walk-like input model (``shaping_omega`` 0.3 rad/s) gives the tilt a positive
+#: steady share (module notes, "Tilt coordination"); ``R5 = 0`` avoids the wrong-way
+#: excursion that the integral term forces for a persistent input; reference gains 0.5
+#: (surge) and 0.8 (sway) keep the legs below their limits. Use it as
+#: ``LQGParameters(**LAP_TUNING)`` or as the scenario keys ``lqg.<name>``. The defaults of
+#: :class:`LQGParameters` stay the paper's braking tuning with the tilt held.
+LAP_TUNING: dict[str, float | bool] = {
+    "pitch_tilt": True,
+    "roll_tilt": True,
+    "surge_shaping_omega": 0.3,
+    "surge_acceleration_weight": 0.1,
+    "surge_displacement_weight": 400.0,
+    "surge_displacement_integral_weight": 0.0,
+    "surge_reference_gain": 0.5,
+    "sway_shaping_omega": 0.3,
+    "sway_acceleration_weight": 0.1,
+    "sway_displacement_weight": 400.0,
+    "sway_displacement_integral_weight": 0.0,
+    "sway_reference_gain": 0.8,
+    "pitch_velocity_weight": 4000.0,
+    "pitch_displacement_weight": 100.0,
+    "roll_velocity_weight": 4000.0,
+    "roll_displacement_weight": 100.0,
+}
+
 
 def precompute_bumpless_designs(params: LQGParameters | None = None) -> list[BumplessDesign]:
     """The H-infinity designs ``Gm`` of the switched strategy for ``params`` (defaults if
@@ -653,6 +690,9 @@ class LQGCueing(CueingAlgorithm):
                 f"whose Nyquist frequency exceeds the fastest filter pole {fastest:.4g} rad/s"
             )
         self._build_matrices()
+        #: free tilt freedoms: (index into the limiter's state, pose index)
+        self._tilts = [(i, FREEDOMS.index(f)) for i, f in enumerate(("roll", "pitch"))
+                       if f in self.freedoms]  # fmt: skip
         self._switched = params.strategy == "switched"
         self.phases = (Phase.ONSET, Phase.MISCUE) if self._switched else (Phase.ONSET,)
         self._bumpless: dict[str, BumplessDesign] = {}
@@ -964,6 +1004,9 @@ class LQGCueing(CueingAlgorithm):
     def reset(self) -> None:
         """Return to the initial state: at ``initial_pose``, at rest, filters empty, ONSET."""
         self._z: FloatArray = np.zeros(self._A.shape[0])
+        #: applied tilt (roll, pitch) from initial_pose [rad] and its rate [rad/s]
+        self._tilt: FloatArray = np.zeros(2)
+        self._tilt_rate: FloatArray = np.zeros(2)
         self._phase = Phase.ONSET
         self._pending = None
         self._ran_phase = Phase.ONSET
@@ -1012,6 +1055,31 @@ class LQGCueing(CueingAlgorithm):
         pose[:] = self.initial_pose + y[0::3]
         velocity[:] = y[1::3]
         acceleration[:] = y[2::3]
+        if self._tilts:
+            self._limit_tilt(y, pose, velocity, acceleration)
+
+    def _limit_tilt(
+        self, y: FloatArray, pose: FloatArray, velocity: FloatArray, acceleration: FloatArray
+    ) -> None:
+        """Tilt-rate limiter: the applied tilt follows the filter's (module notes, "Tilt
+        rate") at most at ``tilt_rate_limit`` and ``tilt_acceleration_limit``."""
+        p = self.params
+        dt = self.dt
+        lim = p.tilt_rate_limit
+        dr = p.tilt_acceleration_limit * dt
+        rate = self._tilt_rate.copy()
+        for i, k in self._tilts:
+            e = y[3 * k] - self._tilt[i]
+            cmd = min(lim, max(-lim, y[3 * k + 1] + p.tilt_tracking_omega * e))
+            rate[i] += min(dr, max(-dr, cmd - rate[i]))
+        new_tilt = self._tilt + rate * dt
+        acc = (rate - self._tilt_rate) / dt
+        for i, k in self._tilts:
+            pose[k] = self.initial_pose[k] + new_tilt[i]
+            velocity[k] = rate[i]
+            acceleration[k] = acc[i]
+        self._tilt = new_tilt
+        self._tilt_rate = rate
 
     def step(
         self, specific_force: NDArray[np.float64], angular_velocity: NDArray[np.float64]

@@ -69,6 +69,7 @@ Tilt coordination at steady state
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -77,7 +78,7 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 
-from ..frames import STANDARD_GRAVITY
+from .. import perception
 from ..vestibular import CHANNELS, REID_NAHON_1985, VestibularParameters, vestibular_ss
 
 __all__ = [
@@ -98,20 +99,19 @@ def stimulus_jacobians() -> tuple[FloatArray, FloatArray, FloatArray]:
     """``(S_q, S_qd, S_qdd)``: the cab stimulus linearised about the neutral pose at rest.
 
     Rows :data:`cueing.vestibular.CHANNELS` (``f_x, f_y, f_z, omega_x, omega_y, omega_z``),
-    columns :data:`FREEDOMS`; the head at the pose reference point. From
-    ``f = R^T (p'' + [0, 0, g])`` and ``omega = T(phi, theta) eta'``
-    (:mod:`cueing.frames`): ``df_x/dtheta = -g``, ``df_y/dphi = +g``, ``domega/deta' = I``,
-    ``df/dp'' = I``; every other entry is zero at rest. (The one place the LQG takes its
-    linearisation from: to be replaced by the shared perception module's linearisation.)
+    columns :data:`FREEDOMS`; the head at the pose reference point. The exact Jacobians of
+    the shared perception model :func:`cueing.perception.stimulus_jacobians`: at neutral
+    ``df_x/dtheta = -g``, ``df_y/dphi = +g``, ``domega/deta' = I``, ``df/dp'' = I``, every
+    other entry zero. Computed once (CasADi) and cached.
     """
-    g = STANDARD_GRAVITY
-    s_q = np.zeros((6, 6))
-    s_q[0, 4] = -g
-    s_q[1, 3] = g
-    s_qd = np.zeros((6, 6))
-    s_qd[3:6, 3:6] = np.eye(3)
-    s_qdd = np.zeros((6, 6))
-    s_qdd[0:3, 0:3] = np.eye(3)
+    s_q, s_qd, s_qdd = _neutral_jacobians()
+    return s_q.copy(), s_qd.copy(), s_qdd.copy()
+
+
+@functools.lru_cache(maxsize=1)
+def _neutral_jacobians() -> tuple[FloatArray, FloatArray, FloatArray]:
+    _s0, s_q, s_qd, s_qdd = perception.stimulus_jacobians(np.zeros(6))
+    # exact zeros stay exact zeros (the AD Jacobian of cos at 0 is -sin(0) = 0.0 already)
     return s_q, s_qd, s_qdd
 
 
