@@ -9,7 +9,6 @@ segment."""
 from __future__ import annotations
 
 import copy
-import dataclasses
 
 import control
 import numpy as np
@@ -79,7 +78,7 @@ def test_riccati_solution_against_scipy_and_python_control(lap_algo: LQGCueing, 
 def test_held_tilt_is_the_per_axis_design(axis: str) -> None:
     algo = LQGCueing(DT)
     p = algo.params
-    oto = getattr(REID_NAHON_1985, f"otolith_{'xyz'['surge sway heave'.split().index(axis)]}")
+    oto = getattr(REID_NAHON_1985, f"otolith_{'xyz'[('surge', 'sway', 'heave').index(axis)]}")
     ref = lqg_design(*p.axis_weights(axis), otolith=oto)
     d = algo.design(axis)
     assert d.freedoms == (axis,)
@@ -92,7 +91,9 @@ def test_held_tilt_is_the_per_axis_design(axis: str) -> None:
 
 
 # ---------------------------------------------------------------- tilt coordination
-@pytest.mark.parametrize(("axis", "tilt", "sign"), [("sway", "roll", 1.0), ("surge", "pitch", -1.0)])
+@pytest.mark.parametrize(
+    ("axis", "tilt", "sign"), [("sway", "roll", 1.0), ("surge", "pitch", -1.0)]
+)
 def test_steady_tilt_is_the_static_optimum_for_a_persistent_input(axis, tilt, sign) -> None:
     # random-walk input model (omega_w = 0): for a sustained car specific force f the
     # translation washes out (R5 > 0) and the tilt settles at the minimum of the cost rate
@@ -101,7 +102,7 @@ def test_steady_tilt_is_the_static_optimum_for_a_persistent_input(axis, tilt, si
     # (R4 K^2 g^2 + R3), independent of the rest of the design
     r4, r3 = 1.0, 10.0
     d = coupled_lqg_design(
-        (axis, tilt) if axis == "sway" else (axis, tilt),
+        (axis, tilt),
         [(0.003, 0.0, 100.0, 1.0), (10.0, 100.0, r3, 0.0)],
         [(r4, 0.0), (1.0, 300.0)],
     )
@@ -168,7 +169,9 @@ def test_lap_segment_tilts_within_limits_and_beats_classical_laterally(segment) 
     assert np.max(np.abs(vel[:, 3:5])) <= TILT_RATE_THRESHOLD
     hexa = default_hexapod()
     u = hexa.limit_utilisation(
-        hexa.leg_lengths(pose), hexa.leg_velocities(pose, vel), hexa.leg_accelerations(pose, vel, acc)
+        hexa.leg_lengths(pose),
+        hexa.leg_velocities(pose, vel),
+        hexa.leg_accelerations(pose, vel, acc),
     )
     assert u.max() < 1.0
     lat = {n: _metrics(pc_f[:, 1], out[n]["f"][:, 1]) for n in out}

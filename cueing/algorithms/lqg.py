@@ -1,4 +1,4 @@
-"""LQG optimal motion cueing (Sivan, Ish-Shalom & Huang 1982; Reid & Nahon 1985).
+"""LQG optimal motion cueing in six freedoms (Sivan, Ish-Shalom & Huang 1982; Reid & Nahon 1985).
 
 The linear optimal cueing filter of Salisbury & Limebeer, "An algorithm for false cue
 reduction and prepositioning", section 3.1: a linear filter ``F(s)`` from the car's specific
@@ -75,19 +75,38 @@ Washout
     way). The displacement-integral weight ``R_5`` makes the washout exact for any
     ``omega_w`` (the same device as integral action in a regulator) and is the default.
 
-Why no tilt
-    ``f_sim = a_s``: the design does not include tilt coordination. Salisbury & Limebeer
-    (section 2) note that F1 braking and cornering are too fast for tilt to be useful
-    (below the canal threshold the tilt takes seconds), and a tilt channel would couple
-    the translational and the rotational designs (pitch changes the perceived surge
-    force), which is a different (2-DOF) design.
+Six freedoms and tilt coordination
+    The per-axis design above is the one-freedom case of the coupled design of
+    :mod:`.lqg_coupled` (Sivan et al. 1982; Reid & Nahon 1985; Telban & Cardullo 2005),
+    which :class:`LQGCueing` uses for every freedom: four blocks, surge-pitch against
+    ``f_x`` and ``omega_y``, sway-roll against ``f_y`` and ``omega_x``, heave against
+    ``f_z``, yaw against ``omega_z``. In a block the simulator's specific force is the
+    linearised ``f = R^T (a - g)`` (:func:`cueing.perception.stimulus_jacobians`): a pitch
+    or roll angle times g enters the otolith input, so tilt coordination is chosen by the
+    optimisation, and the canal sees the tilt rate, so tilting is paid for through the canal
+    error (and the tilt freedom's rate weight ``R2``). A tilt freedom is free only with
+    ``pitch_tilt`` / ``roll_tilt``; held (the defaults) the block is exactly the per-axis
+    design with the paper's weights (its braking results are unchanged; Salisbury &
+    Limebeer, section 2: F1 braking is too fast for tilt below the canal threshold to
+    help). :data:`LAP_TUNING` frees both tilts for laps.
 
-Rotational axes
-    Roll, pitch and yaw are held at ``initial_pose`` (zero rate and acceleration). An
-    independent canal-based rotational LQ design would be wrong without the coupling above:
-    every platform rotation tilts gravity and produces a specific-force cue (a false cue in
-    surge/sway) that the otolith designs do not see. The paper's LQG (and its Figure 1) is
-    the longitudinal channel only; the coupled design is left to a later issue.
+Tilt rate
+    A linear filter's tilt rate scales with its input, so a weight alone cannot bound it for
+    every input: the applied tilt follows the filter's tilt through a limiter, at most
+    ``tilt_rate_limit`` (default :data:`cueing.vestibular.TILT_RATE_THRESHOLD`, 3 deg/s,
+    Groen & Bles 2004) and ``tilt_acceleration_limit``; the commanded rate is the filter's
+    rate plus ``tilt_tracking_omega`` times the tilt error, clipped, and the rate moves
+    towards it by at most ``tilt_acceleration_limit dt`` per sample (tilt acceleration a
+    backward difference of the sampled rate, as in the classical washout). Below the limits
+    the applied tilt follows the filter's to O(dt). The filter's weights are tuned so that
+    the limiter acts only at corner entries (measured on the lap segments of
+    :data:`LAP_TUNING`).
+
+Yaw
+    The yaw block is the per-axis structure with the canal in place of the otolith: the
+    canal sees the platform's yaw rate (the state ``v``), the cost weighs the canal error,
+    the yaw acceleration, rate, angle and angle integral. At neutral yaw does not tilt
+    gravity, so it needs no coupling.
 
 Prepositioning
     The filter output is added to ``initial_pose``, to which the platform washes out. The
@@ -249,6 +268,30 @@ class LQGParameters:
         Beta, weight of Gm's output in the H-infinity design (paper equation 21) [-].
     bumpless_band_low_omega, bumpless_band_high_omega : float
         Band of the error weight of the H-infinity design of Gm [rad/s].
+    pitch_tilt, roll_tilt : bool
+        Free the pitch / roll freedom inside the surge-pitch / sway-roll design (tilt
+        coordination); False holds it at initial_pose (the paper's per-axis design, default).
+    roll_acceleration_weight, pitch_acceleration_weight, yaw_acceleration_weight : float
+        R1, weight on the rotational acceleration [-], > 0 (radians counted as 1).
+    roll_velocity_weight, pitch_velocity_weight, yaw_velocity_weight : float
+        R2, weight on the rotational rate (for a tilt: the tilt-rate penalty) [1/s2], >= 0.
+    roll_displacement_weight, pitch_displacement_weight, yaw_displacement_weight : float
+        R3, weight on the rotation angle [1/s4], >= 0 (for a tilt: sets its steady share).
+    roll_displacement_integral_weight, pitch_displacement_integral_weight, yaw_displacement_integral_weight : float
+        R5, weight on the time integral of the angle [1/s6], >= 0; yaw R3 + R5 > 0.
+    roll_error_weight, pitch_error_weight, yaw_error_weight : float
+        R4, weight on the perceived angular-velocity (canal) error [-], >= 0.
+    roll_shaping_omega, pitch_shaping_omega, yaw_shaping_omega : float
+        Break frequency of the shaping filter of the car angular velocity [rad/s], >= 0.
+    roll_reference_gain, pitch_reference_gain, yaw_reference_gain : float
+        Scale on the car's angular velocity before the filter [-], >= 0.
+    tilt_rate_limit : float
+        Largest applied tilt rate (roll, pitch) [rad/s], > 0; default 3 deg/s, the tilt
+        perception threshold (cueing.vestibular.TILT_RATE_THRESHOLD).
+    tilt_acceleration_limit : float
+        Largest applied tilt acceleration of the limiter [rad/s^2], > 0 (inf allowed).
+    tilt_tracking_omega : float
+        Bandwidth with which the applied tilt returns to the filter's after a limit [rad/s].
     """  # noqa: E501
 
     surge_acceleration_weight: float = 0.003
@@ -560,20 +603,19 @@ _DEFAULTS = LQGParameters()
 #: A six-freedom tuning for F1 laps (both tilts free, the rate limiter at the 3 deg/s
 #: threshold), tuned on segments of the built-in lap (:func:`cueing.lap.lap_motion`,
 #: t = 33-39, 41-46 and 56-63 s) against :func:`cueing.hexapod.default_hexapod`: the
-#: random-walk-like input model (``shaping_omega`` 0.3 rad/s) gives the tilt a positive
-#: steady share (module notes, "Tilt coordination"); ``R5 = 0`` avoids the wrong-way
-#: excursion that the integral term forces for a persistent input; reference gains 0.5
-#: (surge) and 0.8 (sway) keep the legs below their limits. Use it as
+#: sway's random-walk-like input model (``sway_shaping_omega`` 0.3 rad/s) gives the roll
+#: tilt a positive steady share (module notes, "Six freedoms"); ``R5 = 0`` avoids the
+#: wrong-way excursion that the integral term forces for a persistent input; the sway
+#: reference gain 0.8 keeps the legs below their limits. Surge keeps the paper's braking
+#: weights: the same random-walk model there starts the braking cue the wrong way
+#: (correlation -0.76 on the braking at 41-46 s), and with the paper's broadband model
+#: (300 rad/s) the steady pitch share is negative (-0.12: a sustained braking would
+#: eventually be tilted against; the braking zones of a lap end long before). Use it as
 #: ``LQGParameters(**LAP_TUNING)`` or as the scenario keys ``lqg.<name>``. The defaults of
 #: :class:`LQGParameters` stay the paper's braking tuning with the tilt held.
 LAP_TUNING: dict[str, float | bool] = {
     "pitch_tilt": True,
     "roll_tilt": True,
-    "surge_shaping_omega": 0.3,
-    "surge_acceleration_weight": 0.1,
-    "surge_displacement_weight": 400.0,
-    "surge_displacement_integral_weight": 0.0,
-    "surge_reference_gain": 0.5,
     "sway_shaping_omega": 0.3,
     "sway_acceleration_weight": 0.1,
     "sway_displacement_weight": 400.0,
