@@ -149,7 +149,7 @@ class Cueing(CueingSlave):
             "car.lap_distance",
             Fmi2Causality.input,
             "m",
-            "Lap distance (for phase.rule = 'distance')",
+            "Lap distance (for phase.rule = 'distance' and mpc.preview = 'lap')",
             getter=lambda: self.lap_distance,
             setter=lambda v: setattr(self, "lap_distance", float(v)),
         )
@@ -351,6 +351,9 @@ class Cueing(CueingSlave):
 
     def sample(self) -> None:
         # the library composition (cueing.safety.SafeCueing with its phase switcher)
+        set_lap_distance = getattr(self.algorithm, "set_lap_distance", None)
+        if set_lap_distance is not None:  # the MPC's lap preview (mpc.preview = "lap")
+            set_lap_distance(self.lap_distance)
         self.out = self.chain.step(self.f, self.w, self.time, self.lap_distance)
         self.phase = int(self.chain.phase)
         if self.chain.fault_entered:

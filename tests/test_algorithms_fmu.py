@@ -69,7 +69,11 @@ def test_units_of_the_new_parameters() -> None:
         "input_rate_weight": "1", "reference_gain": "1", "leg_length_margin": "m",
         "velocity_limit_fraction": "1", "acceleration_limit_fraction": "1",
         "n_max_solver_iterations": "1", "solver_tolerance": "1", "max_solve_time": "s",
-        "solver": "", "miscue_cost": "",
+        "solver": "", "miscue_cost": "", "freedoms": "", "lateral_reference_gain": "1",
+        "vertical_reference_gain": "1", "angular_reference_gain": "1",
+        "angular_velocity_error_weight": "1", "rotation_velocity_weight": "1/s2",
+        "rotation_displacement_weight": "1/s4", "tilt_rate_limit": "rad/s",
+        "n_move_block": "1", "preview": "", "preview_track_file": "",
     }  # fmt: skip
 
 

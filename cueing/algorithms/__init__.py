@@ -109,6 +109,8 @@ _UNIT_BY_SUFFIX: tuple[tuple[str, str], ...] = (
     ("_file", ""),
     ("_solver", ""),
     ("_cost", ""),
+    ("_freedoms", ""),
+    ("_preview", ""),
     ("_gain", "1"),
     ("_zeta", "1"),
     ("_order", "1"),

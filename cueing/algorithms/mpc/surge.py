@@ -186,18 +186,21 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import sparse
 from scipy.linalg import expm
 
-from ..hexapod import Hexapod, default_hexapod
-from ..vestibular import REID_NAHON_1985, otolith_ss
-from .base import CueingAlgorithm, Phase, PlatformDemand, initial_pose_array
+from ...hexapod import Hexapod, default_hexapod
+from ...perception import freedom_indices
+from ...vestibular import REID_NAHON_1985, TILT_RATE_THRESHOLD, otolith_ss
+from ..base import CueingAlgorithm, Phase, PlatformDemand, initial_pose_array
 
 __all__ = [
     "DAQP_STATUS",
     "INACCURATE_ACCEPT_TOL",
     "MISCUE_COSTS",
+    "PREVIEWS",
     "SOLVERS",
     "MPCCueing",
     "MPCParameters",
     "MPCSolverError",
+    "parse_freedoms",
     "prepositioned_pose",
 ]
 
@@ -213,6 +216,26 @@ SOLVERS: tuple[str, ...] = ("daqp", "osqp")
 #: Costs of the miscue phase (:class:`MPCParameters` ``miscue_cost``); the first is the
 #: default. See the module notes, "Miscue phase".
 MISCUE_COSTS: tuple[str, ...] = ("perception", "acceleration")
+
+#: Reference previews :class:`MPCParameters` accepts (its ``preview`` field).
+PREVIEWS: tuple[str, ...] = ("none", "lap")
+
+
+def parse_freedoms(text: str) -> tuple[int, ...]:
+    """Pose indices of an ``MPCParameters.freedoms`` string (``"all"`` or names, commas).
+
+    Raises ``ValueError`` naming ``freedoms`` for an unknown or repeated name.
+    """
+    if not isinstance(text, str):
+        raise ValueError(f"freedoms: got {text!r}, expected a string such as 'surge' or 'all'")
+    if text.strip() == "all":
+        return tuple(range(6))
+    names = [t.strip() for t in text.split(",")]
+    try:
+        return freedom_indices(names)
+    except ValueError as exc:
+        raise ValueError(f"{exc} (in {text!r})") from None
+
 
 #: DAQP exit flag -> status string (:attr:`MPCCueing.last_status`); only 1 is accepted.
 #: Flag 2 (optimal with relaxed soft constraints) cannot occur (no soft constraints) and is
@@ -322,6 +345,46 @@ class MPCParameters:
         QP solver, ``"daqp"`` (default: dual active set, exact, per-step p99 0.16 ms on the
         default problem) or ``"osqp"`` (ADMM, ``solver_tolerance``, p99 0.76 ms); see the
         module notes, "Solver".
+    freedoms : str
+        Pose freedoms the MPC plans, comma-separated names of ``surge, sway, heave, roll,
+        pitch, yaw`` or ``"all"``; the others are held at ``initial_pose``. ``"surge"``
+        (default) is the paper's problem (this module); any other selection is the coupled
+        problem of :mod:`cueing.algorithms.mpc.coupled` (six perceived channels with the
+        gravity tilt, per-leg rows through the full leg Jacobian, tilt-rate limit).
+    lateral_reference_gain : float
+        Coupled problem: scale on the car's lateral specific force ``f_y`` before its
+        perception model [-], >= 0 (``reference_gain`` scales ``f_x``).
+    vertical_reference_gain : float
+        Coupled problem: scale on the car's vertical specific force change ``f_z - g``
+        [-], >= 0.
+    angular_reference_gain : float
+        Coupled problem: scale on the car's angular velocity before its canal model [-],
+        >= 0.
+    angular_velocity_error_weight : float
+        Coupled problem: weight on the squared perceived angular-velocity error of each
+        canal channel [1] (the cost is then in (m/s^2)^2 + weight (rad/s)^2), >= 0.
+    rotation_velocity_weight : float
+        Coupled problem: weight on the squared Euler-angle rates of the free rotations
+        (the washout of eq. 4 for the rotations) [1/s2], >= 0.
+    rotation_displacement_weight : float
+        Coupled problem: weight on the squared angles of the free rotations from
+        ``initial_pose`` [1/s4], >= 0.
+    tilt_rate_limit : float
+        Coupled problem: bound on the roll and pitch rates of the plan [rad/s], > 0;
+        default :data:`cueing.vestibular.TILT_RATE_THRESHOLD` (3 deg/s), so that tilt
+        coordination stays below the canals' perception threshold.
+    n_move_block : int
+        Coupled problem: MPC samples that share one planned input (move blocking) [-],
+        >= 1; the QP has ``ceil(n_control / n_move_block)`` inputs per freedom.
+    preview : str
+        Coupled problem: reference over the horizon, ``"none"`` (default: the current
+        perceived car motion held, eq. 5, or a :meth:`set_preview` time series) or
+        ``"lap"``: the future car motion of the flying lap of ``preview_track_file`` with
+        the default lap car (:class:`cueing.algorithms.mpc.preview.LapPreview`), looked up
+        by the car's lap distance (:meth:`set_lap_distance`, the cueing FMU's
+        ``car.lap_distance``).
+    preview_track_file : str
+        Track TOML of the lap preview (absolute path); empty: the built-in track.
     """
 
     sample_time: float = 0.04
@@ -343,6 +406,17 @@ class MPCParameters:
     max_solve_time: float = 0.0
     solver: str = "daqp"
     miscue_cost: str = "perception"
+    freedoms: str = "surge"
+    lateral_reference_gain: float = 0.3
+    vertical_reference_gain: float = 0.1
+    angular_reference_gain: float = 0.5
+    angular_velocity_error_weight: float = 10.0
+    rotation_velocity_weight: float = 0.01
+    rotation_displacement_weight: float = 0.01
+    tilt_rate_limit: float = TILT_RATE_THRESHOLD
+    n_move_block: int = 4
+    preview: str = "none"
+    preview_track_file: str = ""
 
     def __post_init__(self) -> None:
         if self.solver not in SOLVERS:
@@ -354,7 +428,14 @@ class MPCParameters:
         for f in fields(self):
             name = f.name
             value = getattr(self, name)
-            if name in ("solver", "miscue_cost"):
+            if name in ("solver", "miscue_cost", "preview_track_file"):
+                continue
+            if name == "freedoms":
+                parse_freedoms(value)
+                continue
+            if name == "preview":
+                if value not in PREVIEWS:
+                    raise ValueError(f"preview: got {value!r}, expected one of {list(PREVIEWS)}")
                 continue
             if name.startswith("n_"):
                 if isinstance(value, bool) or not isinstance(value, numbers.Integral):
@@ -367,7 +448,7 @@ class MPCParameters:
             v = float(value)
             if not math.isfinite(v):
                 raise ValueError(f"{name}: got {value!r}, expected a finite number")
-            if name in ("sample_time", "perception_weight", "solver_tolerance"):
+            if name in ("sample_time", "perception_weight", "solver_tolerance", "tilt_rate_limit"):
                 ok, expected = v > 0.0, "> 0"
             elif name.endswith("_fraction"):
                 ok, expected = 0.0 < v <= 1.0, "in (0, 1]"
@@ -588,6 +669,20 @@ class MPCCueing(CueingAlgorithm):
     """
 
     name = "mpc"
+
+    def __new__(cls, *args: Any, **kwargs: Any) -> MPCCueing:
+        """An :class:`~cueing.algorithms.mpc.coupled.CoupledMPCCueing` when ``params``
+        selects more freedoms than surge (one entry point for 1 and 6 DOF)."""
+        params = kwargs.get("params", args[1] if len(args) > 1 else None)
+        if (
+            cls is MPCCueing
+            and isinstance(params, MPCParameters)
+            and parse_freedoms(params.freedoms) != (0,)
+        ):
+            from .coupled import CoupledMPCCueing
+
+            return super().__new__(CoupledMPCCueing)
+        return super().__new__(cls)
 
     def __init__(
         self,

@@ -1,0 +1,707 @@
+"""Coupled multi-DOF model predictive cueing: six perceived channels, per-leg rows.
+
+The MPC of :mod:`.surge` (Salisbury & Limebeer eq. 2-9) generalised to any subset of the six
+pose freedoms (:class:`~.surge.MPCParameters` ``freedoms``; the rest held at
+``initial_pose``). Selected through :class:`~.surge.MPCCueing` itself (``MPCCueing(dt,
+MPCParameters(freedoms="all"))`` returns a :class:`CoupledMPCCueing`), so the cueing FMU's
+``mpc.freedoms`` switches between the paper's surge problem and this one.
+
+Prediction model
+    :func:`cueing.perception.linearise` about ``initial_pose`` at rest for the free
+    freedoms ``F``: state ``x = [x_v (15), dq_F, dq'_F]`` (the simulator driver's three
+    otoliths and three canals, the pose deviation from ``initial_pose`` and its rate),
+    input ``u = q''_F`` (the pose accelerations), outputs the six perceived channels
+    ``[f_x, f_y, f_z, omega_x, omega_y, omega_z]``. The cab specific force is
+    ``f = R^T (a - g)``: a roll or pitch deviation puts gravity into ``f_y`` / ``f_x``
+    (``df_y/dphi = +g``, ``df_x/dtheta = -g``), so *tilt coordination is part of the
+    optimisation*, not a separate channel. Zero-order hold at ``T`` (exact for the linear
+    model). The linearisation about ``initial_pose`` is valid to ``O(angle^2)``: at the 6 deg
+    a 3 deg/s tilt reaches in 2 s, ``sin`` differs from its argument by 0.2 %.
+
+Cost (eq. 2, 4, per channel)::
+
+    J = sum_{k=1..Hp} [ sum_c w_c (p_c,k - r_c,k)^2 + sum_F w_v,F dq'_F,k^2 + w_s,F dq_F,k^2 ]
+      + sum_{j<Hu} [ w_u |u_j|^2 + w_du |u_j - u_{j-1}|^2 ]
+
+    w_c    perception_weight (f channels), angular_velocity_error_weight (omega channels)
+    w_v,F  velocity_weight (translations), rotation_velocity_weight (rotations)
+    w_s,F  displacement_weight, rotation_displacement_weight
+    r      the car driver's perceived stimulus, the algorithm's own vestibular model of the
+           scaled car motion f_ref = [g_x f_x, g_y f_y, g + g_z (f_z - g)], w_ref = g_w omega
+           (reference_gain, lateral_reference_gain, vertical_reference_gain,
+           angular_reference_gain); held over the horizon (eq. 5) or previewed
+           (:meth:`CoupledMPCCueing.set_preview`, or the lap by lap distance,
+           ``preview = "lap"``).
+
+    Move blocking: ``n_move_block`` consecutive MPC samples share one input, so the QP has
+    ``nf ceil(Hu / n_move_block)`` variables.
+
+Constraints, per leg ``i`` through the full leg Jacobian ``J_i(q)`` (all free columns),
+linearised along the plan (the coupled rows the surge notes call for)::
+
+    l_i(q_bar_k) + J_i(q_bar_k) (q_k - q_bar_k)  in [min_length + m, max_length - m]   k=1..Hp
+    J_i(q_bar_k) q'_k                            |.| <= f_v max_velocity               k=1..Hp
+    J_i(q_bar_k) u_j + c_i(q_bar_k, q'_bar_k)    |.| <= f_a max_acceleration      k=j, j+1
+    roll', pitch' (if free)                      |.| <= tilt_rate_limit                k=1..Hp
+
+``c_i = (J' q')_i``, the velocity-product term (:meth:`~cueing.hexapod.Hexapod.
+leg_accelerations` at zero pose acceleration). ``q_bar_k, q'_bar_k`` are the poses and
+rates the last plan predicted (shifted by one sample; at the first solve, the current
+state held): a real-time-iteration sequential QP, as the surge problem's velocity and
+acceleration rows. The stroke is linearised too (no exact interval exists for several
+freedoms): ``l_i`` is convex, so the linearised row errs by ``0.5 dq^T H_i dq`` with
+``dq = q_k - q_bar_k`` the change of plan between solves, covered by ``leg_length_margin``
+at the plan's slow changes; the safety layer downstream (:mod:`cueing.safety`) is the
+guarantee, as for every algorithm.
+
+Solver
+    The constraint matrix changes at every solve (the Jacobians along the plan), the
+    Hessian only with the horizon pair. DAQP (dense dual active set) is set up per solve
+    (a Cholesky factor of the ``nf ceil(Hu/b)`` Hessian and the transformed rows) and
+    warm-started from the previous solve's active set (retried cold if DAQP refuses it);
+    OSQP (``solver = "osqp"``) is set up per solve too (new matrix values), warm-started
+    with the shifted plan. Which to use is measured by ``benchmarks/mpc_solve_time.py``.
+    A failed solve (infeasible, typically a linearised stroke row that the state reached
+    between solves already violates) is retried once with every row's bounds widened just
+    enough to hold the plan that brakes the free freedoms to rest over the first input
+    block (feasible by construction; counted in :attr:`relaxed_solves`). A failure of the
+    retry too (any status but solved, a non-finite plan) falls back to the last plan
+    shifted by one sample, or, without one, to braking every free freedom to rest over one
+    sample; counted as in the surge problem (:attr:`solver_failures`, :attr:`failure_counts`,
+    :attr:`fallback_counts`).
+
+Miscue phase
+    As in the surge problem: the horizons switch to ``n_prediction_miscue`` /
+    ``n_control_miscue``, and with ``miscue_cost = "acceleration"`` the cost becomes
+    ``sum |u_j|^2 + |u_j - u_{j-1}|^2``.
+
+Not done here (the surge problem has them): the exact per-sample check of the applied
+acceleration over the coming sample (:meth:`~.surge.MPCCueing._limit_sample_acceleration`)
+and the feasibility check of the shifted-plan fallback; the cueing chain's safety layer
+enforces the leg limits on the emitted demand.
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+import time
+from typing import Any
+
+import daqp
+import numpy as np
+import osqp
+from numpy.typing import ArrayLike, NDArray
+from scipy import sparse
+
+from ... import lap
+from ...frames import STANDARD_GRAVITY
+from ...hexapod import Hexapod, default_hexapod
+from ...perception import linearise
+from ...vestibular import REID_NAHON_1985, vestibular_ss
+from ..base import CueingAlgorithm, Phase, PlatformDemand, initial_pose_array
+from .constraints import leg_rows
+from .preview import LapPreview
+from .surge import (
+    DAQP_STATUS,
+    SOLVERS,
+    MPCCueing,
+    MPCParameters,
+    MPCSolverError,
+    _max_violation,
+    _zoh,
+    parse_freedoms,
+)
+
+__all__ = ["CoupledMPCCueing"]
+
+FloatArray = NDArray[np.float64]
+
+_SOLVE_TIME_BUFFER = 200_000
+_REST = np.array([0.0, 0.0, STANDARD_GRAVITY, 0.0, 0.0, 0.0])
+_ACCEPT_TOL = 1e-3  # relative constraint violation accepted from a solver (as surge)
+
+
+class _CoupledQP:
+    """Condensed cost matrices for one horizon pair and cost (constant between solves)."""
+
+    def __init__(self, owner: CoupledMPCCueing, hp: int, hu: int, cost: str) -> None:
+        p = owner.params
+        ad, bd = owner._Ad, owner._Bd
+        nx, nf = bd.shape
+        blk = p.n_move_block
+        nb = -(-hu // blk)
+        nvar = nb * nf
+        # u (hu*nf) = M z (nvar)
+        m = np.zeros((hu * nf, nvar))
+        for j in range(hu):
+            m[j * nf : (j + 1) * nf, (j // blk) * nf : (j // blk + 1) * nf] = np.eye(nf)
+        apows = [np.eye(nx)]
+        for _ in range(hp):
+            apows.append(ad @ apows[-1])
+        phi = np.stack(apows[1:])  # (hp, nx, nx)
+        gam_u = np.zeros((hp, nx, hu * nf))
+        for k in range(1, hp + 1):
+            for j in range(min(k, hu)):
+                gam_u[k - 1, :, j * nf : (j + 1) * nf] = apows[k - 1 - j] @ bd
+        gam = gam_u @ m  # (hp, nx, nvar)
+        cz = owner._Cz  # (nz, nx): perceived channels, rates, poses of the freedoms
+        if cost == "acceleration":
+            wz = np.zeros(cz.shape[0])
+            wu, wdu = 1.0, 1.0
+        else:
+            wz = owner._Wz
+            wu, wdu = p.input_weight, p.input_rate_weight
+        psi = cz @ phi  # (hp, nz, nx)
+        theta = cz @ gam  # (hp, nz, nvar)
+        wt = theta * wz[None, :, None]
+        h = np.einsum("kzv,kzw->vw", theta, wt)
+        d = np.eye(hu) - np.eye(hu, k=-1)
+        dd = np.kron(d.T @ d, np.eye(nf))
+        h = h + m.T @ (wu * np.eye(hu * nf) + wdu * dd) @ m
+        self.hessian = np.ascontiguousarray(0.5 * (h + h.T))
+        self.g_x = np.einsum("kzv,kzx->vx", wt, psi)  # (nvar, nx) times x0
+        self.g_r = -wt[:, :6, :].transpose(2, 0, 1).reshape(nvar, hp * 6)  # times r (hp*6)
+        first = np.zeros((hu * nf, nf))
+        first[:nf] = np.eye(nf)
+        self.g_uprev = -wdu * (m.T @ first)  # (nvar, nf) times u_{-1}
+        nv = owner._n_vest
+        iq = slice(nv, nv + nf)
+        iv = slice(nv + nf, nv + 2 * nf)
+        self.phi_q, self.phi_v = phi[:, iq, :], phi[:, iv, :]
+        self.gam_q, self.gam_v = gam[:, iq, :], gam[:, iv, :]
+        self.m = m.reshape(hu, nf, nvar)  # u_j = m[j] @ z
+        self.hp, self.hu, self.nvar, self.cost = hp, hu, nvar, cost
+        self.sense: NDArray[np.intc] | None = None  # DAQP warm start (active set)
+
+
+class CoupledMPCCueing(MPCCueing):
+    """Coupled multi-DOF MPC cueing (module notes); built by :class:`~.surge.MPCCueing`.
+
+    Same constructor, attributes and statistics as :class:`~.surge.MPCCueing`; the
+    ``freedoms`` of ``params`` select the planned pose coordinates.
+
+    Attributes
+    ----------
+    freedoms : tuple of int
+        Indices of the planned pose coordinates (pose-vector order).
+    lap_preview : LapPreview or None
+        The lap the reference is previewed from (``preview = "lap"``).
+    relaxed_solves : int
+        MPC samples whose plan came from the relaxed retry (module notes, "Solver").
+    """
+
+    name = "mpc"
+
+    def __init__(
+        self,
+        dt: float,
+        params: MPCParameters | None = None,
+        initial_pose: ArrayLike | None = None,
+        hexapod: Hexapod | None = None,
+        solver: str | None = None,
+    ) -> None:
+        CueingAlgorithm.__init__(self, dt)
+        if params is None:
+            params = MPCParameters(freedoms="all")
+        if not isinstance(params, MPCParameters):
+            raise ValueError(f"params: got {type(params).__name__}, expected MPCParameters")
+        solver = params.solver if solver is None else solver
+        if solver not in SOLVERS:
+            raise ValueError(f"solver: got {solver!r}, expected one of {list(SOLVERS)}")
+        self.solver = solver
+        self.params = params
+        n_sub = round(params.sample_time / self.dt)
+        if n_sub < 1 or abs(n_sub * self.dt - params.sample_time) > 1e-9 * params.sample_time:
+            raise ValueError(
+                f"sample_time: got {params.sample_time!r} s, expected an integer multiple "
+                f"of dt = {self.dt!r} s"
+            )
+        self.n_substeps = int(n_sub)
+        self._T = n_sub * self.dt
+        self.initial_pose = initial_pose_array(initial_pose)
+        hexapod = default_hexapod() if hexapod is None else hexapod
+        if not isinstance(hexapod, Hexapod):
+            raise ValueError(f"hexapod: got {type(hexapod).__name__}, expected Hexapod")
+        self.hexapod = hexapod
+        lim = hexapod.limits
+        if not params.leg_length_margin < lim.half_stroke:
+            raise ValueError(
+                f"leg_length_margin: got {params.leg_length_margin!r} m, expected less than "
+                f"half the stroke ({lim.half_stroke:.4g} m)"
+            )
+        l0 = hexapod.leg_lengths(self.initial_pose)
+        m = params.leg_length_margin
+        if np.any(l0 < lim.min_length + m) or np.any(l0 > lim.max_length - m):
+            raise ValueError(
+                f"initial_pose: got {self.initial_pose.tolist()!r}, which puts a leg within "
+                f"leg_length_margin ({m!r} m) of its stroke end"
+            )
+        self.freedoms = parse_freedoms(params.freedoms)
+        self._build_model()
+        self._qp_cache: dict[tuple[int, int, str], _CoupledQP] = {}  # type: ignore[assignment]
+        self._preview6: tuple[FloatArray, FloatArray, FloatArray] | None = None
+        self._ref_maps6: dict[int, tuple[FloatArray, FloatArray]] = {}
+        self.lap_preview: LapPreview | None = None
+        if params.preview == "lap":
+            try:
+                track = (
+                    lap.load_track(params.preview_track_file)
+                    if params.preview_track_file
+                    else lap.default_track()
+                )
+            except (lap.TrackError, OSError) as exc:
+                raise ValueError(f"preview_track_file: {exc}") from None
+            self.lap_preview = LapPreview.from_lap(track, lap.LapCar(), dt=self.dt)
+        self.lap_distance = 0.0
+        self.reset()
+
+    # ------------------------------------------------------------------ construction
+    def _build_model(self) -> None:
+        p = self.params
+        idx = self.freedoms
+        nf = len(idx)
+        lin = linearise(self.initial_pose, freedoms=idx)
+        a, b = np.asarray(lin.sys.A), np.asarray(lin.sys.B)
+        c = np.asarray(lin.sys.C)
+        nv = lin.n_vestibular
+        nx = a.shape[0]
+        self._n_vest = nv
+        self._Ad, self._Bd = _zoh(a, b, self._T)
+        self._C = c  # (6, nx) perceived deviation
+        rot = np.array([i >= 3 for i in idx])
+        cz = np.zeros((6 + 2 * nf, nx))
+        cz[:6] = c
+        cz[6 : 6 + nf, nv + nf :] = np.eye(nf)  # rates
+        cz[6 + nf :, nv : nv + nf] = np.eye(nf)  # poses
+        self._Cz = cz
+        self._Wz = np.concatenate(
+            (
+                np.full(3, p.perception_weight),
+                np.full(3, p.angular_velocity_error_weight),
+                np.where(rot, p.rotation_velocity_weight, p.velocity_weight),
+                np.where(rot, p.rotation_displacement_weight, p.displacement_weight),
+            )
+        )
+        # the car driver's vestibular model (deviation from rest), at dt and at T
+        vest = vestibular_ss(REID_NAHON_1985)
+        av, bv, cv = np.asarray(vest.A), np.asarray(vest.B), np.asarray(vest.C)
+        self._Avc, self._Bvc = _zoh(av, bv, self.dt)
+        self._AvT, self._BvT = _zoh(av, bv, self._T)
+        self._Cv = cv
+        # perceived steady state of the operating stimulus, relative to sitting at rest:
+        # subtracted from the reference (module notes)
+        dc = -cv @ np.linalg.solve(av, bv)
+        self._offset = dc @ (lin.stimulus - _REST)
+        self._gains = np.array(
+            [
+                p.reference_gain,
+                p.lateral_reference_gain,
+                p.vertical_reference_gain,
+                p.angular_reference_gain,
+                p.angular_reference_gain,
+                p.angular_reference_gain,
+            ]
+        )
+        self._tilt_rows = [j for j, i in enumerate(idx) if i in (3, 4)]
+
+    def _qp(self) -> _CoupledQP:  # type: ignore[override]
+        key = (self.n_prediction, self.n_control, self._cost)
+        qp = self._qp_cache.get(key)
+        if qp is None:
+            qp = _CoupledQP(self, *key)
+            self._qp_cache[key] = qp
+        return qp
+
+    # ------------------------------------------------------------------ configuration
+    def set_preview(
+        self,
+        time: ArrayLike | None,
+        specific_force: ArrayLike | None,
+        angular_velocity: ArrayLike | None = None,
+    ) -> None:
+        """Give the MPC the car's known future motion instead of the constant hold.
+
+        Parameters
+        ----------
+        time : array_like of shape (M,) or None
+            Strictly increasing times on the algorithm's clock (``k dt`` at the k-th step).
+            ``None`` (with ``specific_force=None``) removes the preview.
+        specific_force : array_like of shape (M, 3) or None
+            Car specific force [m/s^2].
+        angular_velocity : array_like of shape (M, 3), optional
+            Car angular velocity [rad/s]; zero if omitted.
+        """
+        if time is None and specific_force is None:
+            self._preview6 = None
+            return
+        t = np.array(time, dtype=float)
+        f = np.array(specific_force, dtype=float)
+        w = np.zeros_like(f) if angular_velocity is None else np.array(angular_velocity, float)
+        if t.ndim != 1 or t.size < 2 or f.shape != (t.size, 3) or w.shape != f.shape:
+            raise ValueError(
+                f"time, specific_force, angular_velocity: got shapes {t.shape}, {f.shape}, "
+                f"{w.shape}, expected (M,), (M, 3), (M, 3) with M >= 2"
+            )
+        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(f)) and np.all(np.isfinite(w))):
+            raise ValueError("time, specific_force, angular_velocity: expected finite values")
+        if np.any(np.diff(t) <= 0.0):
+            raise ValueError("time: expected strictly increasing values")
+        self._preview6 = (t, f, w)
+
+    def set_lap_distance(self, distance: float) -> None:
+        """The car's lap distance at the coming :meth:`step` [m] (for ``preview = "lap"``)."""
+        d = float(distance)
+        if not math.isfinite(d):
+            raise ValueError(f"lap_distance: got {distance!r}, expected a finite value [m]")
+        self.lap_distance = d
+
+    # ------------------------------------------------------------------ state
+    def reset(self) -> None:
+        """Return to the initial state: at ``initial_pose``, at rest, default horizons."""
+        p = self.params
+        nf = len(self.freedoms)
+        self.n_prediction = p.n_prediction
+        self.n_control = p.n_control
+        self._cost = "perception"
+        self._k = 0
+        self._q = np.zeros(nf)  # pose deviation of the freedoms from initial_pose
+        self._qd = np.zeros(nf)
+        self._u = np.zeros(nf)  # acceleration applied over the current MPC sample
+        self._x_sim = np.zeros(self._n_vest)
+        self._x_car = np.zeros(self._Avc.shape[0])
+        self._plan: FloatArray | None = None  # (hu, nf) inputs from the sample applied
+        self._plan_q: FloatArray | None = None  # (hp, nf) predicted at samples 1..hp
+        self._plan_qd: FloatArray | None = None
+        self.solve_times: collections.deque[float] = collections.deque(maxlen=_SOLVE_TIME_BUFFER)
+        self.solver_failures = 0
+        self.inaccurate_solves = 0
+        self.relaxed_solves = 0  # solves accepted only after the relaxed retry
+        self.last_status = "not solved"
+        self.fallback_active = False
+        self.last_fallback = "none"
+        self.fallback_counts = {"shifted plan": 0, "brake": 0}
+        self.sample_limited = 0
+        self.failure_counts: dict[str, int] = {}
+        self.last_solution: FloatArray | None = None
+        self._phase = Phase.ONSET
+        for qp in getattr(self, "_qp_cache", {}).values():
+            qp.sense = None
+        self._qp()
+
+    def __getstate__(self) -> dict[str, Any]:
+        return self.__dict__.copy()  # no solver objects are kept between solves
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+
+    # ------------------------------------------------------------------ MPC
+    def _reference(self, hp: int) -> FloatArray:
+        """Car driver's perceived deviation over samples 1..hp, (hp, 6), minus the offset."""
+        if self.lap_preview is None and self._preview6 is None:
+            r_now = self._Cv @ self._x_car - self._offset
+            return np.tile(r_now, (hp, 1))
+        tau = (np.arange(hp) + 0.5) * self._T
+        if self.lap_preview is not None:
+            f, w = self.lap_preview.motion(self.lap_preview.time_at(self.lap_distance) + tau)
+        else:
+            assert self._preview6 is not None
+            t, fp, wp = self._preview6
+            ts = self._k * self.dt + tau
+            f = np.column_stack([np.interp(ts, t, fp[:, i]) for i in range(3)])
+            w = np.column_stack([np.interp(ts, t, wp[:, i]) for i in range(3)])
+        u = (np.hstack((f, w)) - _REST) * self._gains  # (hp, 6)
+        phi, gam = self._reference_maps(hp)
+        out: FloatArray = (phi @ self._x_car + gam @ u.reshape(-1)).reshape(hp, 6)
+        return out - self._offset
+
+    def _reference_maps(self, hp: int) -> tuple[FloatArray, FloatArray]:
+        """Condensed car vestibular response at T: ``r = phi x + gam u`` (cached per hp)."""
+        maps = self._ref_maps6.get(hp)
+        if maps is None:
+            a, b, c = self._AvT, self._BvT, self._Cv
+            n = a.shape[0]
+            phi = np.empty((hp * 6, n))
+            gam = np.zeros((hp * 6, hp * 6))
+            ak = np.eye(n)
+            markov = []
+            for k in range(hp):
+                markov.append(c @ ak @ b)  # C A^k B
+                ak = a @ ak
+                phi[k * 6 : (k + 1) * 6] = c @ ak  # C A^(k+1)
+            for k in range(hp):
+                for j in range(k + 1):
+                    gam[k * 6 : (k + 1) * 6, j * 6 : (j + 1) * 6] = markov[k - j]
+            maps = (phi, gam)
+            self._ref_maps6[hp] = maps
+        return maps
+
+    def _linearisation_trajectory(self, hp: int) -> tuple[FloatArray, FloatArray]:
+        """Full poses and pose rates ``q_bar_k, q'_bar_k``, k = 0..hp, (hp + 1, 6)."""
+        nf = len(self.freedoms)
+        q = np.empty((hp + 1, nf))
+        qd = np.empty((hp + 1, nf))
+        q[0], qd[0] = self._q, self._qd
+        if self._plan_q is None or self._plan_qd is None:
+            q[1:], qd[1:] = self._q, self._qd
+        else:
+            pq, pv = self._plan_q[1:], self._plan_qd[1:]
+            m = min(hp, pq.shape[0])
+            q[1 : m + 1], qd[1 : m + 1] = pq[:m], pv[:m]
+            q[m + 1 :], qd[m + 1 :] = q[m], qd[m]
+        pose = np.tile(self.initial_pose, (hp + 1, 1))
+        rate = np.zeros((hp + 1, 6))
+        idx = list(self.freedoms)
+        pose[:, idx] += q
+        rate[:, idx] = qd
+        return pose, rate
+
+    def solve_qp(self, raise_on_failure: bool = False) -> dict[str, Any]:
+        """Set up and solve the QP for the current state (no state change besides stats).
+
+        Returns
+        -------
+        dict
+            ``status``, ``accepted``, ``x`` (the plan ``(Hu, nf)`` of pose accelerations or
+            None), ``z`` (the QP variables), ``q``/``qd`` predicted deviations of the
+            freedoms at samples 1..Hp, and the QP data ``P``, ``g``, ``A``, ``l``, ``u``.
+        """
+        t0 = time.perf_counter()
+        qp = self._qp()
+        p = self.params
+        hp, hu = qp.hp, qp.hu
+        idx = list(self.freedoms)
+        nf = len(idx)
+        lim = self.hexapod.limits
+        x0 = np.concatenate((self._x_sim, self._q, self._qd))
+        pose, rate = self._linearisation_trajectory(hp)
+        lengths, jac_full, cen = leg_rows(self.hexapod, pose, rate)  # (hp+1, 6 legs, ...)
+        jac = jac_full[:, :, idx]  # (hp+1, 6 legs, nf)
+        fq = qp.phi_q @ x0  # (hp, nf) free response
+        fv = qp.phi_v @ x0
+        j1 = jac[1:]
+        mlen = p.leg_length_margin
+        # stroke rows, k = 1..hp: l_bar + J (q0 + dq - q_bar) in [lmin + m, lmax - m]
+        base = lengths[1:] + np.einsum(
+            "kif,kf->ki", j1, self.initial_pose[idx] + fq - pose[1:, idx]
+        )
+        a_s = np.einsum("kif,kfv->kiv", j1, qp.gam_q)
+        # velocity rows
+        base_v = np.einsum("kif,kf->ki", j1, fv)
+        a_v = np.einsum("kif,kfv->kiv", j1, qp.gam_v)
+        # acceleration rows, input j at samples j and j + 1
+        ja = np.concatenate((jac[:hu], jac[1 : hu + 1]))  # (2hu, 6, nf)
+        mm = np.concatenate((qp.m, qp.m))  # (2hu, nf, nvar)
+        a_a = np.einsum("kif,kfv->kiv", ja, mm)
+        base_a = np.concatenate((cen[:hu], cen[1 : hu + 1]))
+        vmax = p.velocity_limit_fraction * lim.max_velocity
+        amax = p.acceleration_limit_fraction * lim.max_acceleration
+        rows = [a_s.reshape(-1, qp.nvar), a_v.reshape(-1, qp.nvar), a_a.reshape(-1, qp.nvar)]
+        lo = [
+            (lim.min_length + mlen - base).ravel(),
+            (-vmax - base_v).ravel(),
+            (-amax - base_a).ravel(),
+        ]
+        hi = [
+            (lim.max_length - mlen - base).ravel(),
+            (vmax - base_v).ravel(),
+            (amax - base_a).ravel(),
+        ]
+        for j in self._tilt_rows:
+            rows.append(qp.gam_v[:, j, :])
+            lo.append(-p.tilt_rate_limit - fv[:, j])
+            hi.append(p.tilt_rate_limit - fv[:, j])
+        a_mat = np.ascontiguousarray(np.vstack(rows))
+        lower = np.concatenate(lo)
+        upper = np.concatenate(hi)
+        r = self._reference(hp)
+        g = qp.g_x @ x0 + qp.g_r @ r.reshape(-1) + qp.g_uprev @ self._u
+        result: dict[str, Any] = {
+            "P": qp.hessian, "g": g, "A": a_mat, "l": lower, "u": upper, "x0": x0,
+            "x": None, "z": None, "q": None, "qd": None, "accepted": False,
+            "free_q": fq, "free_qd": fv, "reference": r,
+        }  # fmt: skip
+        status, z = self._solve(qp, g, a_mat, lower, upper)
+        if z is None:
+            # Relaxed retry: every row's bounds widened just enough to hold the plan that
+            # brakes the free freedoms to rest over the first input block (the plan is then
+            # feasible by construction, and the optimum no worse than it on any row).
+            z_brake = np.zeros(qp.nvar)
+            z_brake[:nf] = -self._qd / (min(p.n_move_block, hu) * self._T)
+            ab = a_mat @ z_brake
+            lower_r, upper_r = np.minimum(lower, ab), np.maximum(upper, ab)
+            _status, z = self._solve(qp, g, a_mat, lower_r, upper_r)
+            if z is not None:
+                self.relaxed_solves += 1
+                status = f"solved relaxed (first try: {status})"
+                lower, upper = lower_r, upper_r
+            result["l"], result["u"] = lower, upper
+        elapsed = time.perf_counter() - t0
+        if z is not None and p.max_solve_time > 0.0 and elapsed > p.max_solve_time:
+            status = (
+                f"time budget exceeded ({elapsed * 1e3:.3g} ms > max_solve_time "
+                f"{p.max_solve_time * 1e3:.3g} ms, solver: {status})"
+            )
+            z = None
+        if z is not None:
+            result["z"] = z
+            result["x"] = np.einsum("jfv,v->jf", qp.m, z)
+            result["q"] = fq + qp.gam_q @ z
+            result["qd"] = fv + qp.gam_v @ z
+            result["accepted"] = True
+        result["status"] = status
+        self.last_status = status
+        self.solve_times.append(time.perf_counter() - t0)
+        if raise_on_failure and not result["accepted"]:
+            raise MPCSolverError(status)
+        return result
+
+    def _solve(
+        self, qp: _CoupledQP, g: FloatArray, a_mat: FloatArray, lower: FloatArray, upper: FloatArray
+    ) -> tuple[str, FloatArray | None]:
+        if np.any(lower > upper):
+            return "bounds infeasible", None
+        if self.solver == "daqp":
+            return self._solve_daqp6(qp, g, a_mat, lower, upper)
+        return self._solve_osqp6(qp, g, a_mat, lower, upper)
+
+    def _solve_daqp6(
+        self, qp: _CoupledQP, g: FloatArray, a_mat: FloatArray, lower: FloatArray, upper: FloatArray
+    ) -> tuple[str, FloatArray | None]:
+        settings_sense = qp.sense
+        for sense in (settings_sense, None):
+            if sense is None:
+                sense = np.zeros(lower.size, dtype=np.intc)
+            elif sense.size != lower.size:
+                continue
+            x, _fval, flag, info = daqp.solve(qp.hessian, g, a_mat, upper, lower, sense.copy())
+            flag = int(flag)
+            sol = np.array(x, dtype=float)
+            if flag == 1 and np.all(np.isfinite(sol)):
+                if _max_violation(a_mat @ sol, lower, upper) <= _ACCEPT_TOL:
+                    lam = np.array(info["lam"], dtype=float)
+                    qp.sense = np.where(lam > 0.0, 1, np.where(lam < 0.0, 3, 0)).astype(np.intc)
+                    return "solved", sol
+                status = "solved (constraint check failed)"
+            else:
+                status = DAQP_STATUS.get(flag, f"unknown daqp exit flag {flag}")
+            if settings_sense is None:
+                break
+            settings_sense = None
+        qp.sense = None
+        return status, None
+
+    def _solve_osqp6(
+        self, qp: _CoupledQP, g: FloatArray, a_mat: FloatArray, lower: FloatArray, upper: FloatArray
+    ) -> tuple[str, FloatArray | None]:
+        p = self.params
+        solver = osqp.OSQP()
+        solver.setup(
+            sparse.triu(sparse.csc_matrix(qp.hessian), format="csc"),
+            g,
+            sparse.csc_matrix(a_mat),
+            lower,
+            upper,
+            warm_starting=True,
+            polishing=False,
+            eps_abs=p.solver_tolerance,
+            eps_rel=p.solver_tolerance,
+            max_iter=p.n_max_solver_iterations,
+            verbose=False,
+        )
+        res = solver.solve(raise_error=False)
+        status = str(res.info.status)
+        sol = None if res.x is None else np.asarray(res.x, dtype=float)
+        ok_status = res.info.status_val in (
+            osqp.SolverStatus.OSQP_SOLVED,
+            osqp.SolverStatus.OSQP_SOLVED_INACCURATE,
+        )
+        if not ok_status or sol is None or not np.all(np.isfinite(sol)):
+            return status, None
+        if _max_violation(a_mat @ sol, lower, upper) > _ACCEPT_TOL:
+            return status, None
+        if res.info.status_val == osqp.SolverStatus.OSQP_SOLVED_INACCURATE:
+            self.inaccurate_solves += 1
+        return status, sol
+
+    def _mpc_update(self) -> None:
+        """At an MPC sample: advance the driver model, solve, choose the accelerations."""
+        if self._k > 0:
+            nv = self._n_vest
+            x = np.concatenate((self._x_sim, self._q_prev, self._qd_prev))
+            self._x_sim = (self._Ad @ x + self._Bd @ self._u)[:nv]
+        self._q_prev: FloatArray = self._q.copy()
+        self._qd_prev: FloatArray = self._qd.copy()
+        res = self.solve_qp()
+        if res["accepted"]:
+            self._plan = res["x"]
+            self._plan_q, self._plan_qd = res["q"], res["qd"]
+            self.last_solution = res["x"]
+            self._u = np.array(res["x"][0], dtype=float)
+            self.fallback_active = False
+            return
+        self.solver_failures += 1
+        self.failure_counts[res["status"]] = self.failure_counts.get(res["status"], 0) + 1
+        self.fallback_active = True
+        if self._plan is not None and self._plan.shape[0] > 1:
+            self._plan = np.vstack((self._plan[1:], np.zeros((1, self._plan.shape[1]))))
+            self._plan_q = None if self._plan_q is None else self._plan_q[1:]
+            self._plan_qd = None if self._plan_qd is None else self._plan_qd[1:]
+            self._u = self._plan[0].copy()
+            self.last_fallback = "shifted plan"
+        else:
+            self._plan = self._plan_q = self._plan_qd = None
+            self._u = -self._qd / self._T
+            self.last_fallback = "brake"
+        self.fallback_counts[self.last_fallback] += 1
+
+    # ------------------------------------------------------------------ stepping
+    def step(
+        self, specific_force: NDArray[np.float64], angular_velocity: NDArray[np.float64]
+    ) -> PlatformDemand:
+        """Advance one loop sample and return the platform demand for it.
+
+        Parameters
+        ----------
+        specific_force : numpy.ndarray of shape (3,)
+            Car specific force at the driver's head [m/s^2].
+        angular_velocity : numpy.ndarray of shape (3,)
+            Car body angular velocity [rad/s].
+
+        Returns
+        -------
+        PlatformDemand
+            Pose [m, rad], rate and acceleration: the free freedoms from the MPC (the
+            accelerations applied over ``[t_k, t_k + dt)``, exactly integrated), the others
+            at ``initial_pose`` with zero rates.
+        """
+        f = np.asarray(specific_force, dtype=float)
+        w = np.asarray(angular_velocity, dtype=float)
+        if f.shape != (3,) or w.shape != (3,):
+            raise ValueError(
+                f"specific_force, angular_velocity: got shapes {f.shape}, {w.shape}, "
+                "expected (3,) and (3,)"
+            )
+        stim = (np.concatenate((f, w)) - _REST) * self._gains
+        self._x_car = self._Avc @ self._x_car + self._Bvc @ stim
+        if self._k % self.n_substeps == 0:
+            self._mpc_update()
+        q, qd, a = self._q, self._qd, self._u
+        dt = self.dt
+        self._q = q + qd * dt + 0.5 * a * dt * dt
+        self._qd = qd + a * dt
+        self._k += 1
+        idx = list(self.freedoms)
+        demand = PlatformDemand(pose=self.initial_pose.copy())
+        demand.pose[idx] += q
+        demand.velocity[idx] = qd
+        demand.acceleration[idx] = a
+        return demand
+
+    def perceived_error(self, specific_force: ArrayLike, acceleration: ArrayLike) -> FloatArray:
+        """Not defined for the coupled problem: compare perceived motion with
+        :func:`cueing.perception.cab_stimulus` and :func:`cueing.vestibular.perceived`."""
+        raise NotImplementedError(
+            "perceived_error is the surge problem's; for the coupled problem use "
+            "cueing.perception.cab_stimulus and cueing.vestibular.perceived"
+        )

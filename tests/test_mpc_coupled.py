@@ -1,0 +1,233 @@
+"""Tests of the coupled multi-DOF MPC (cueing.algorithms.mpc.coupled).
+
+The cornering segment is a few seconds of the built-in flying lap (cueing.lap): a left-hand
+corner entered from a straight at t = 17.5 s of the lap (peak lateral specific force 19 m/s^2).
+Perceived motion is computed independently of the MPC's linear model: the exact cab
+stimulus of the demanded pose (cueing.perception.cab_stimulus) through the vestibular
+model (cueing.vestibular.perceived), against the car's stimulus through the same model;
+error and correlation as cueing.metrics defines them (simulator minus car, unscaled).
+"""
+
+from __future__ import annotations
+
+import copy
+import functools
+import math
+
+import numpy as np
+import pytest
+
+from cueing import lap
+from cueing.algorithms.classical import ClassicalWashout
+from cueing.algorithms.mpc import MPCCueing, MPCParameters, parse_freedoms, prepositioned_pose
+from cueing.algorithms.mpc.constraints import leg_rows
+from cueing.algorithms.mpc.coupled import CoupledMPCCueing
+from cueing.algorithms.mpc.preview import LapPreview
+from cueing.hexapod import default_hexapod
+from cueing.metrics import axis_metrics, check_limits
+from cueing.perception import TILT_RATE_THRESHOLD, cab_stimulus
+from cueing.safety import SafetyLayer
+from cueing.vehicle import braking_manoeuvre
+from cueing.vestibular import perceived
+
+DT = 0.001
+T0 = 17.5  # segment start in the lap [s]
+N = 6000  # segment length [samples]
+
+
+@functools.lru_cache(maxsize=1)
+def _lap() -> lap.VehicleMotion:  # type: ignore[name-defined]
+    return lap.lap_motion(dt=DT)
+
+
+def _segment() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    m = _lap()
+    k0 = round(T0 / DT)
+    s = slice(k0, k0 + N)
+    t = np.arange(N) * DT
+    return t, m.specific_force[s], m.angular_velocity[s], m.lap_distance[s]
+
+
+def _run(alg, f, w, d=None):
+    pose, vel, acc = np.empty((len(f), 6)), np.empty((len(f), 6)), np.empty((len(f), 6))
+    for k in range(len(f)):
+        if d is not None:
+            alg.set_lap_distance(d[k])
+        out = alg.step(f[k], w[k])
+        pose[k], vel[k], acc[k] = out.pose, out.velocity, out.acceleration
+    return pose, vel, acc
+
+
+def _perceived_metrics(t, f, w, pose, vel, acc):
+    hx = default_hexapod()
+    fc, wc = perceived(t, f, w)
+    fs, ws = cab_stimulus(pose, vel, acc)
+    fp, wp = perceived(t, fs, ws)
+    car, sim = np.hstack((fc, wc)), np.hstack((fp, wp))
+    thr = np.array([0.17, 0.17, 0.28, *np.radians([3.0, 3.6, 2.6])])
+    return [axis_metrics(car[:, i], sim[:, i], DT, thr[i]) for i in range(6)], hx
+
+
+def _leg_violations(pose, vel, acc):
+    hx = default_hexapod()
+    lengths = hx.leg_lengths(pose)
+    ld = np.einsum("nij,nj->ni", hx.jacobian(pose), vel)
+    ldd = hx.leg_accelerations(pose, vel, acc)
+    lim = hx.limits
+    t = np.arange(len(pose)) * DT
+    return check_limits(
+        t, lengths, ld, ldd, lim.min_length, lim.max_length, lim.max_velocity,
+        lim.max_acceleration,
+    )  # fmt: skip
+
+
+def test_leg_rows_equal_the_hexapod_kinematics() -> None:
+    hx = default_hexapod()
+    rng = np.random.default_rng(3)
+    pose = rng.uniform(-0.15, 0.15, (40, 6))
+    rate = rng.uniform(-0.6, 0.6, (40, 6))
+    lengths, jac, cen = leg_rows(hx, pose, rate)
+    np.testing.assert_allclose(lengths, hx.leg_lengths(pose), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(jac, hx.jacobian(pose), rtol=0, atol=1e-12)
+    ref = hx.leg_accelerations(pose, rate, np.zeros_like(rate))
+    np.testing.assert_allclose(cen, ref, rtol=0, atol=1e-12)
+
+
+def test_freedoms_select_the_problem() -> None:
+    assert type(MPCCueing(DT)) is MPCCueing
+    assert type(MPCCueing(DT, MPCParameters(freedoms="surge"))) is MPCCueing
+    alg = MPCCueing(DT, MPCParameters(freedoms="sway, roll"))
+    assert isinstance(alg, CoupledMPCCueing) and alg.freedoms == (1, 3)
+    assert parse_freedoms("all") == tuple(range(6))
+    with pytest.raises(ValueError, match="freedoms: got 'twist'"):
+        MPCParameters(freedoms="surge,twist")
+    with pytest.raises(ValueError, match="preview: got 'road'"):
+        MPCParameters(preview="road")
+    with pytest.raises(ValueError, match="tilt_rate_limit"):
+        MPCParameters(tilt_rate_limit=0.0)
+
+
+@functools.lru_cache(maxsize=1)
+def _cornering():
+    t, f, w, d = _segment()
+    classical = ClassicalWashout(DT).simulate(f, w)
+    mpc = MPCCueing(DT, MPCParameters(freedoms="all", preview="lap"))
+    assert mpc.lap_preview is not None
+    preview = _run(mpc, f, w, d)
+    hold = _run(MPCCueing(DT, MPCParameters(freedoms="all")), f, w)
+    return (t, f, w), classical, preview, hold, mpc
+
+
+def test_cornering_segment_uses_sway_roll_yaw_within_the_legs() -> None:
+    (_t, _f, _w), _c, (pose, vel, acc), hold, mpc = _cornering()
+    assert mpc.solver_failures == 0
+    assert mpc.relaxed_solves <= 2  # measured: 1 of 150 solves (module notes, "Solver")
+    # every lateral freedom is used (the issue: they were exactly zero)
+    assert np.abs(pose[:, 1]).max() > 0.03  # sway [m]
+    assert np.abs(pose[:, 3]).max() > math.radians(5.0)  # roll: tilt coordination [rad]
+    assert np.abs(pose[:, 5]).max() > math.radians(1.0)  # yaw [rad]
+    # tilt rate within the perception threshold (the plan's bound, exactly integrated)
+    assert np.abs(vel[:, 3:5]).max() <= TILT_RATE_THRESHOLD * (1 + 1e-9)
+    assert _leg_violations(pose, vel, acc) == []
+    assert _leg_violations(*hold) == []
+
+
+def test_cornering_lateral_cue_beats_the_classical_washout() -> None:
+    (t, f, w), classical, preview, hold, _mpc = _cornering()
+    mc, _ = _perceived_metrics(t, f, w, *classical)
+    mp, _ = _perceived_metrics(t, f, w, *preview)
+    mh, _ = _perceived_metrics(t, f, w, *hold)
+    # lateral (f_y), measured: classical RMS 7.28 m/s^2, correlation 0.13; MPC with the lap
+    # preview 6.99, 0.63 (constant hold: 7.34, -0.17: the 3 deg/s tilt is too slow for a
+    # 2 s corner without seeing it coming)
+    assert mp[1].rms_error < mc[1].rms_error - 0.1
+    assert mp[1].correlation > mc[1].correlation + 0.3
+    # yaw: the MPC's canal cue correlates better too (classical 0.28)
+    assert mp[5].correlation > mc[5].correlation
+    assert np.isfinite(mh[1].rms_error)
+
+
+def test_copy_continues_bit_for_bit() -> None:
+    _t, f, w, d = _segment()
+    alg = MPCCueing(DT, MPCParameters(freedoms="all", preview="lap"))
+    _run(alg, f[:1500], w[:1500], d[:1500])
+    twin = copy.deepcopy(alg)
+    a = _run(alg, f[1500:2000], w[1500:2000], d[1500:2000])
+    b = _run(twin, f[1500:2000], w[1500:2000], d[1500:2000])
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_array_equal(x, y)
+
+
+def test_lap_preview_matches_the_lap_motion() -> None:
+    m = _lap()
+    pv = LapPreview.from_lap(dt=DT)
+    k = round(30.0 / DT)
+    t_at = pv.time_at(m.lap_distance[k])
+    assert t_at == pytest.approx(m.time[k], abs=2 * DT)
+    f, _w = pv.motion(np.array([m.time[k], m.time[k] + pv.lap_time]))
+    np.testing.assert_allclose(f[0], m.specific_force[k], atol=1e-9)
+    np.testing.assert_allclose(f[1], m.specific_force[k], atol=1e-6)  # one lap later
+
+
+def test_surge_only_coupled_problem_reproduces_the_paper_braking() -> None:
+    """The coupled formulation with surge alone (held freedoms: the other five) against the
+    surge problem on the default braking: same cue to within a few per cent (the surge
+    problem's stroke rows are exact, the coupled ones linearised; move blocking 1 here)."""
+    motion = braking_manoeuvre(dt=DT)
+    f, w = motion.specific_force, motion.angular_velocity
+    pose0 = prepositioned_pose(default_hexapod())
+    params = MPCParameters(n_move_block=1)
+    surge = MPCCueing(DT, params, initial_pose=pose0)
+    coupled = CoupledMPCCueing(DT, params, initial_pose=pose0)
+    assert coupled.freedoms == (0,)
+    p_s, v_s, a_s = surge.simulate(f, w)
+    p_c, v_c, a_c = coupled.simulate(f, w)
+    assert np.all(p_c[:, 1:] == pose0[1:])
+    # perceived surge error against the scaled car cue (reference_gain 0.1), both demands
+    # through the exact cab stimulus and the vestibular model
+    car = np.column_stack((0.1 * f[:, 0], np.zeros(len(f)), np.full(len(f), 9.80665)))
+    fc, _ = perceived(motion.time, car, np.zeros_like(w))
+
+    def rms(pose, vel, acc) -> float:
+        fs, _ = perceived(motion.time, cab_stimulus(pose, vel, acc)[0], np.zeros_like(w))
+        return float(np.sqrt(np.mean((fs[:, 0] - fc[:, 0]) ** 2)))
+
+    rms_s, rms_c = rms(p_s, v_s, a_s), rms(p_c, v_c, a_c)
+    assert rms_c == pytest.approx(rms_s, rel=0.05)
+    assert np.corrcoef(a_s[:, 0], a_c[:, 0])[0, 1] > 0.95
+    assert _leg_violations(p_c, v_c, a_c) == []
+
+
+def test_fmu_equals_library(instance) -> None:
+    """The Cueing FMU with ``mpc.freedoms = all`` and the lap preview by
+    ``car.lap_distance`` gives the library's demand (safety layer included) to 1e-12."""
+    _t, f, w, d = _segment()
+    n = 1200
+    inst = instance("Cueing", "mpc6")
+    inst.set_named({"algorithm": "mpc", "mpc.freedoms": "all", "mpc.preview": "lap"})
+
+    def inputs(k: int) -> None:
+        values = {f"car.specific_force.{a}": f[k, i] for i, a in enumerate("xyz")}
+        values.update({f"car.angular_velocity.{a}": w[k, i] for i, a in enumerate("xyz")})
+        values["car.lap_distance"] = d[k]
+        inst.set_named(values)
+
+    names = [f"demand.{q}.{x}" for q in ("pose", "velocity", "acceleration")
+             for x in ("surge", "sway", "heave", "roll", "pitch", "yaw")]  # fmt: skip
+    inputs(0)
+    inst.init()
+    got = [inst.get(*names)]
+    for k in range(1, n):
+        inputs(k)
+        inst.fmu.doStep((k - 1) * DT, DT)
+        got.append(inst.get(*names))
+    alg = MPCCueing(DT, MPCParameters(freedoms="all", preview="lap"))
+    layer = SafetyLayer(default_hexapod(), DT, initial_pose=alg.initial_pose)
+    want = []
+    for k in range(n):
+        alg.set_lap_distance(d[k])
+        out = layer.step(alg.step(f[k], w[k]))
+        want.append(np.concatenate((out.pose, out.velocity, out.acceleration)))
+    got_a = np.array(got, dtype=float).reshape(n, 18)
+    np.testing.assert_allclose(got_a, np.array(want), rtol=0, atol=1e-12)
+    assert np.abs(np.array(want)[:, 3]).max() > 1e-3  # the corner is cued in roll
