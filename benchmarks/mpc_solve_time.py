@@ -5,6 +5,16 @@ Usage::
 
     python benchmarks/mpc_solve_time.py [--preview] [--n-prediction 30] [--n-control 20]
                                         [--solver daqp osqp]
+    python benchmarks/mpc_solve_time.py --freedoms all [--preview] [--solver daqp osqp]
+                                        [--n-move-block 4] [--segment 17.5 6.0]
+
+With ``--freedoms`` other than ``surge``: the coupled multi-DOF MPC
+(:mod:`cueing.algorithms.mpc.coupled`) over a cornering segment of the built-in flying lap
+(start and duration [s], default 17.5 s and 6 s: a straight into a left-hand corner), with
+``--preview`` the lap preview by lap distance (``preview = "lap"``). The surge MPC on the
+braking manoeuvre is run in the same process first and the coupled figures are printed as
+ratios to it too (this VM's timings drift with the other load; the ratio is the stable
+figure), with the coupled target: per-solve p99 <= 2 ms with a horizon >= 1 s.
 
 Runs :func:`cueing.vehicle.braking_manoeuvre` (1 ms steps) through
 :class:`cueing.algorithms.mpc.MPCCueing` with the default hexapod prepositioned at the front,
@@ -83,21 +93,123 @@ def run(solver: str, params: MPCParameters, preview: bool) -> bool:
     return ok
 
 
+TARGET_COUPLED_SOLVE_P99_MS = 2.0
+
+
+def run_coupled(
+    solver: str, params: MPCParameters, preview: bool, segment: tuple[float, float]
+) -> dict[str, float]:
+    """Benchmark the coupled MPC on a lap segment; print and return its figures [ms]."""
+    from cueing.lap import lap_motion
+
+    motion = lap_motion(dt=0.001)
+    k0 = round(segment[0] / 0.001)
+    n = round(segment[1] / 0.001)
+    sl = slice(k0, k0 + n)
+    f, w, d = motion.specific_force[sl], motion.angular_velocity[sl], motion.lap_distance[sl]
+    p = dataclasses.replace(params, preview="lap" if preview else "none", solver=solver)
+    alg = MPCCueing(0.001, p)
+    step_t = np.empty(n)
+    clock = time.perf_counter
+    for k in range(n):
+        t0 = clock()
+        alg.set_lap_distance(d[k])  # type: ignore[attr-defined]
+        alg.step(f[k], w[k])
+        step_t[k] = clock() - t0
+    solve = np.array(alg.solve_times) * 1e3
+    step_ms = step_t * 1e3
+    horizon = alg.n_prediction * p.sample_time
+    out = {
+        "solve_median": float(np.median(solve)),
+        "solve_p99": float(np.percentile(solve, 99)),
+        "step_median": float(np.median(step_ms)),
+        "step_p99": float(np.percentile(step_ms, 99)),
+        "step_mean": float(step_ms.mean()),
+    }
+    print(f"[coupled {p.freedoms}, {solver}]")
+    print(
+        f"  horizon: Hp = {alg.n_prediction} x {p.sample_time * 1e3:.0f} ms = {horizon:.2f} s, "
+        f"Hu = {alg.n_control}, move block {p.n_move_block}, preview = {p.preview}"
+    )
+    print(
+        f"  per solve ({solve.size} solves): median {out['solve_median']:.3f} ms, "
+        f"p99 {out['solve_p99']:.3f} ms, max {solve.max():.3f} ms"
+    )
+    print(
+        f"  per step  ({n} steps of 1 ms): median {out['step_median']:.4f} ms, "
+        f"p99 {out['step_p99']:.3f} ms, mean {out['step_mean']:.4f} ms"
+    )
+    print(
+        f"  solver failures {alg.solver_failures}, relaxed retries "
+        f"{getattr(alg, 'relaxed_solves', 0)}"
+    )
+    ok = out["solve_p99"] <= TARGET_COUPLED_SOLVE_P99_MS and horizon >= TARGET_HORIZON_S
+    print(
+        f"  target (per-solve p99 <= {TARGET_COUPLED_SOLVE_P99_MS} ms, horizon >= "
+        f"{TARGET_HORIZON_S} s), absolute on this run: {'MET' if ok else 'NOT MET'}"
+    )
+    return out
+
+
+def surge_reference() -> dict[str, float]:
+    """Per-solve and per-step figures [ms] of the surge MPC (DAQP) on the braking."""
+    motion = braking_manoeuvre()
+    hexa = default_hexapod()
+    alg = MPCCueing(0.001, MPCParameters(), initial_pose=prepositioned_pose(hexa), hexapod=hexa)
+    f, w = motion.specific_force, motion.angular_velocity
+    step_t = np.empty(len(motion))
+    for k in range(len(motion)):
+        t0 = time.perf_counter()
+        alg.step(f[k], w[k])
+        step_t[k] = time.perf_counter() - t0
+    solve = np.array(alg.solve_times) * 1e3
+    return {
+        "solve_median": float(np.median(solve)),
+        "solve_p99": float(np.percentile(solve, 99)),
+        "step_median": float(np.median(step_t * 1e3)),
+        "step_p99": float(np.percentile(step_t * 1e3, 99)),
+        "step_mean": float(np.mean(step_t * 1e3)),
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--preview", action="store_true", help="give the MPC the future f_x")
     ap.add_argument("--n-prediction", type=int, default=None)
     ap.add_argument("--n-control", type=int, default=None)
     ap.add_argument("--solver", nargs="+", choices=SOLVERS, default=list(SOLVERS))
+    ap.add_argument("--freedoms", default="surge", help="'surge' (default), 'all' or names")
+    ap.add_argument("--n-move-block", type=int, default=None)
+    ap.add_argument("--segment", type=float, nargs=2, default=(17.5, 6.0))
     args = ap.parse_args()
-    changes = {}
+    changes: dict[str, object] = {}
+    if args.n_move_block is not None:
+        changes["n_move_block"] = args.n_move_block
     if args.n_prediction is not None:
         changes["n_prediction"] = args.n_prediction
     if args.n_control is not None:
         changes["n_control"] = args.n_control
-    params = dataclasses.replace(MPCParameters(), **changes)
+    params = dataclasses.replace(MPCParameters(), **changes)  # type: ignore[arg-type]
+    if args.freedoms == "surge":
+        for solver in args.solver:
+            run(solver, params, args.preview)
+        return
+    params = dataclasses.replace(params, freedoms=args.freedoms)
+    ref = surge_reference()
+    print(
+        f"[reference: surge MPC, daqp, braking] per solve median {ref['solve_median']:.3f} ms, "
+        f"p99 {ref['solve_p99']:.3f} ms; per step median {ref['step_median']:.4f} ms, "
+        f"p99 {ref['step_p99']:.3f} ms"
+    )
     for solver in args.solver:
-        run(solver, params, args.preview)
+        out = run_coupled(solver, params, args.preview, tuple(args.segment))
+        print(
+            "  ratio to the surge reference: per solve median "
+            f"{out['solve_median'] / ref['solve_median']:.2f}x, p99 "
+            f"{out['solve_p99'] / ref['solve_p99']:.2f}x; per step median "
+            f"{out['step_median'] / ref['step_median']:.2f}x, p99 "
+            f"{out['step_p99'] / ref['step_p99']:.2f}x"
+        )
 
 
 if __name__ == "__main__":

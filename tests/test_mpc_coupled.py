@@ -137,12 +137,12 @@ def test_cornering_lateral_cue_beats_the_classical_washout() -> None:
     mc, _ = _perceived_metrics(t, f, w, *classical)
     mp, _ = _perceived_metrics(t, f, w, *preview)
     mh, _ = _perceived_metrics(t, f, w, *hold)
-    # lateral (f_y), measured: classical RMS 7.28 m/s^2, correlation 0.13; MPC with the lap
-    # preview 6.99, 0.63 (constant hold: 7.34, -0.17: the 3 deg/s tilt is too slow for a
-    # 2 s corner without seeing it coming)
+    # lateral (f_y), measured: classical RMS 7.39 m/s^2, correlation -0.01; MPC with the
+    # lap preview 7.06, 0.63 (constant hold, eq. 5: 7.41, -0.14: the 3 deg/s tilt is too
+    # slow for a 2 s corner that the MPC does not see coming)
     assert mp[1].rms_error < mc[1].rms_error - 0.1
     assert mp[1].correlation > mc[1].correlation + 0.3
-    # yaw: the MPC's canal cue correlates better too (classical 0.28)
+    # yaw: the MPC's canal cue correlates better too (measured 0.95 against 0.09)
     assert mp[5].correlation > mc[5].correlation
     assert np.isfinite(mh[1].rms_error)
 

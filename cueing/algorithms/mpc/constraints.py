@@ -95,9 +95,9 @@ def leg_rows(
     eta_d = qd[:, 3:, None]
     omega = (RT @ eta_d)[:, :, 0]  # (n, 3) inertial
     alpha = (R @ (Td @ eta_d))[:, :, 0]
-    r = np.einsum("nij,kj->nki", R, geo.platform_joints)  # (n, 6, 3)
+    r = geo.platform_joints @ R.transpose(0, 2, 1)  # (n, 6, 3): R b_k
     L = q[:, None, :3] + r + (np.array([0.0, 0.0, geo.neutral_height]) - geo.base_joints)
-    ln = np.sqrt(np.einsum("nki,nki->nk", L, L))
+    ln = np.sqrt((L * L).sum(axis=2))
     u = L / ln[..., None]
     jac = np.empty((n, 6, 6))
     jac[:, :, :3] = u
@@ -106,6 +106,6 @@ def leg_rows(
     wxr = _cross(w, r)
     Ld = qd[:, None, :3] + wxr
     Ldd = _cross(np.broadcast_to(alpha[:, None, :], r.shape), r) + _cross(w, wxr)
-    ld = np.einsum("nki,nki->nk", u, Ld)
-    cen = np.einsum("nki,nki->nk", u, Ldd) + (np.einsum("nki,nki->nk", Ld, Ld) - ld * ld) / ln
+    ld = (u * Ld).sum(axis=2)
+    cen = (u * Ldd).sum(axis=2) + ((Ld * Ld).sum(axis=2) - ld * ld) / ln
     return ln, jac, cen

@@ -39,12 +39,22 @@ Cost (eq. 2, 4, per channel)::
 Constraints, per leg ``i`` through the full leg Jacobian ``J_i(q)`` (all free columns),
 linearised along the plan (the coupled rows the surge notes call for)::
 
-    l_i(q_bar_k) + J_i(q_bar_k) (q_k - q_bar_k)  in [min_length + m, max_length - m]   k=1..Hp
-    J_i(q_bar_k) q'_k                            |.| <= f_v max_velocity               k=1..Hp
-    J_i(q_bar_k) u_j + c_i(q_bar_k, q'_bar_k)    |.| <= f_a max_acceleration      k=j, j+1
-    roll', pitch' (if free)                      |.| <= tilt_rate_limit                k=1..Hp
+    l_i(q_bar_k) + J_i(q_bar_k) (q_k - q_bar_k)  in [min_length + m, max_length - m]  (a)
+    J_i(q_bar_k) q'_k                            |.| <= f_v max_velocity              (b)
+    J_i(q_bar_k) u_j + c_i(q_bar_k, q'_bar_k)    |.| <= f_a max_acceleration  k=j..j'+1
+    roll', pitch' (if free)                      |.| <= tilt_rate_limit               (b)
 
-``c_i = (J' q')_i``, the velocity-product term (:meth:`~cueing.hexapod.Hexapod.
+(a) at every sample ``k = 1..Hu`` and at ``Hp`` (the pose is quadratic within an input
+block, linear after the control horizon, where the input is zero); (b) the tilt rate at
+the ends of the input blocks (it is linear within a block and constant after ``Hu``:
+exact), the leg velocity at every sample (``J`` changes along the plan: with rows at the
+block ends and after ``Hu`` only, a leg reached 1.11 of its velocity limit on the
+cornering test segment, with rows at every other sample 0.999). With the defaults
+(``Hp = 30``, ``Hu = 20``, blocks of 4) that is 126 + 180 + 150 + 10 = 466 rows on 30
+variables, against 660 with every row at every sample.
+
+(an input block held over samples ``j..j'`` is constrained at every pose it acts at,
+both ends included), ``c_i = (J' q')_i``, the velocity-product term (:meth:`~cueing.hexapod.Hexapod.
 leg_accelerations` at zero pose acceleration). ``q_bar_k, q'_bar_k`` are the poses and
 rates the last plan predicted (shifted by one sample; at the first solve, the current
 state held): a real-time-iteration sequential QP, as the surge problem's velocity and
@@ -171,6 +181,24 @@ class _CoupledQP:
         self.phi_q, self.phi_v = phi[:, iq, :], phi[:, iv, :]
         self.gam_q, self.gam_v = gam[:, iq, :], gam[:, iv, :]
         self.m = m.reshape(hu, nf, nvar)  # u_j = m[j] @ z
+        # acceleration rows: each input block at every sample it spans, both ends included
+        # (an input held over samples j..j' acts at the poses of samples j..j'+1)
+        acc_k, acc_b = [], []
+        for b in range(nb):
+            j0, j1 = b * blk, min((b + 1) * blk, hu)
+            for k in range(j0, j1 + 1):
+                acc_k.append(k)
+                acc_b.append(b)
+        sel = np.zeros((nb, nf, nvar))
+        for b in range(nb):
+            sel[b, :, b * nf : (b + 1) * nf] = np.eye(nf)
+        self.acc_k = np.array(acc_k, dtype=np.intp)
+        # Sample indices (1..hp) of the rows (module notes, "Constraints"): tilt rate at the
+        # block ends, leg velocity at every sample, stroke at 1..Hu and Hp.
+        self.tilt_k = np.array(sorted({min((b + 1) * blk, hu) for b in range(nb)}), np.intp)
+        self.rate_k = np.arange(1, hp + 1, dtype=np.intp)
+        self.stroke_k = np.array(sorted(set(range(1, hu + 1)) | {hp}), dtype=np.intp)
+        self.acc_sel = sel[np.array(acc_b, dtype=np.intp)]
         self.hp, self.hu, self.nvar, self.cost = hp, hu, nvar, cost
         self.sense: NDArray[np.intc] | None = None  # DAQP warm start (active set)
 
@@ -304,6 +332,13 @@ class CoupledMPCCueing(MPCCueing):
             ]
         )
         self._tilt_rows = [j for j, i in enumerate(idx) if i in (3, 4)]
+        self._M_car = np.hstack((self._Avc, self._Bvc * self._gains))
+        self._c_car = -self._Bvc @ (self._gains * _REST)
+        self._xu_car = np.zeros(self._M_car.shape[1])
+        contiguous = list(idx) == list(range(idx[0], idx[-1] + 1))
+        self._sel: slice | NDArray[np.intp] = (
+            slice(idx[0], idx[-1] + 1) if contiguous else np.array(idx, dtype=np.intp)
+        )
 
     def _qp(self) -> _CoupledQP:  # type: ignore[override]
         key = (self.n_prediction, self.n_control, self._cost)
@@ -479,21 +514,20 @@ class CoupledMPCCueing(MPCCueing):
         jac = jac_full[:, :, idx]  # (hp+1, 6 legs, nf)
         fq = qp.phi_q @ x0  # (hp, nf) free response
         fv = qp.phi_v @ x0
-        j1 = jac[1:]
+        ks, kv = qp.stroke_k, qp.rate_k  # sample indices (1..hp) of the rows
         mlen = p.leg_length_margin
-        # stroke rows, k = 1..hp: l_bar + J (q0 + dq - q_bar) in [lmin + m, lmax - m]
-        base = lengths[1:] + np.einsum(
-            "kif,kf->ki", j1, self.initial_pose[idx] + fq - pose[1:, idx]
-        )
-        a_s = np.einsum("kif,kfv->kiv", j1, qp.gam_q)
+        # stroke rows: l_bar + J (q0 + dq - q_bar) in [lmin + m, lmax - m]
+        js = jac[ks]
+        dq = self.initial_pose[idx] + fq[ks - 1] - pose[ks][:, idx]
+        base = lengths[ks] + (js @ dq[:, :, None])[:, :, 0]
+        a_s = js @ qp.gam_q[ks - 1]
         # velocity rows
-        base_v = np.einsum("kif,kf->ki", j1, fv)
-        a_v = np.einsum("kif,kfv->kiv", j1, qp.gam_v)
-        # acceleration rows, input j at samples j and j + 1
-        ja = np.concatenate((jac[:hu], jac[1 : hu + 1]))  # (2hu, 6, nf)
-        mm = np.concatenate((qp.m, qp.m))  # (2hu, nf, nvar)
-        a_a = np.einsum("kif,kfv->kiv", ja, mm)
-        base_a = np.concatenate((cen[:hu], cen[1 : hu + 1]))
+        jv = jac[kv]
+        base_v = (jv @ fv[kv - 1][:, :, None])[:, :, 0]
+        a_v = jv @ qp.gam_v[kv - 1]
+        # acceleration rows: each input block at every sample it acts at
+        a_a = jac[qp.acc_k] @ qp.acc_sel  # (rows, 6, nvar)
+        base_a = cen[qp.acc_k]
         vmax = p.velocity_limit_fraction * lim.max_velocity
         amax = p.acceleration_limit_fraction * lim.max_acceleration
         rows = [a_s.reshape(-1, qp.nvar), a_v.reshape(-1, qp.nvar), a_a.reshape(-1, qp.nvar)]
@@ -507,10 +541,11 @@ class CoupledMPCCueing(MPCCueing):
             (vmax - base_v).ravel(),
             (amax - base_a).ravel(),
         ]
+        kt = qp.tilt_k
         for j in self._tilt_rows:
-            rows.append(qp.gam_v[:, j, :])
-            lo.append(-p.tilt_rate_limit - fv[:, j])
-            hi.append(p.tilt_rate_limit - fv[:, j])
+            rows.append(qp.gam_v[kt - 1, j, :])
+            lo.append(-p.tilt_rate_limit - fv[kt - 1, j])
+            hi.append(p.tilt_rate_limit - fv[kt - 1, j])
         a_mat = np.ascontiguousarray(np.vstack(rows))
         lower = np.concatenate(lo)
         upper = np.concatenate(hi)
@@ -545,7 +580,7 @@ class CoupledMPCCueing(MPCCueing):
             z = None
         if z is not None:
             result["z"] = z
-            result["x"] = np.einsum("jfv,v->jf", qp.m, z)
+            result["x"] = qp.m @ z
             result["q"] = fq + qp.gam_q @ z
             result["qd"] = fv + qp.gam_v @ z
             result["accepted"] = True
@@ -682,8 +717,12 @@ class CoupledMPCCueing(MPCCueing):
                 f"specific_force, angular_velocity: got shapes {f.shape}, {w.shape}, "
                 "expected (3,) and (3,)"
             )
-        stim = (np.concatenate((f, w)) - _REST) * self._gains
-        self._x_car = self._Avc @ self._x_car + self._Bvc @ stim
+        # car driver's vestibular state: x <- A x + B diag(gains) ([f; w] - rest)
+        xu, n = self._xu_car, self._x_car.size
+        xu[:n] = self._x_car
+        xu[n : n + 3] = f
+        xu[n + 3 :] = w
+        self._x_car = self._M_car.dot(xu) + self._c_car
         if self._k % self.n_substeps == 0:
             self._mpc_update()
         q, qd, a = self._q, self._qd, self._u
@@ -691,7 +730,7 @@ class CoupledMPCCueing(MPCCueing):
         self._q = q + qd * dt + 0.5 * a * dt * dt
         self._qd = qd + a * dt
         self._k += 1
-        idx = list(self.freedoms)
+        idx = self._sel
         demand = PlatformDemand(pose=self.initial_pose.copy())
         demand.pose[idx] += q
         demand.velocity[idx] = qd

@@ -10,6 +10,7 @@ the loop step), so the preview matches the vehicle sample for sample.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -75,11 +76,20 @@ class LapPreview:
         return float(np.interp(distance % self.lap_length, self.lap_distance, self.time))
 
     def motion(self, times: ArrayLike) -> tuple[FloatArray, FloatArray]:
-        """Specific force and angular velocity (N, 3) at times into the lap (periodic)."""
-        tau = np.asarray(times, dtype=float)
-        f = np.empty((tau.size, 3))
-        w = np.empty((tau.size, 3))
-        for i in range(3):
-            f[:, i] = np.interp(tau, self.time, self.specific_force[:, i], period=self.lap_time)
-            w[:, i] = np.interp(tau, self.time, self.angular_velocity[:, i], period=self.lap_time)
-        return f, w
+        """Specific force and angular velocity (N, 3) at times into the lap (periodic).
+
+        Linear interpolation; between the lap's last sample and ``lap_time`` towards the
+        first sample (the next lap's start).
+        """
+        tau = np.mod(np.asarray(times, dtype=float), self.lap_time)
+        t, y = self._closed
+        i = np.clip(np.searchsorted(t, tau, side="right") - 1, 0, t.size - 2)
+        s = ((tau - t[i]) / (t[i + 1] - t[i]))[:, None]
+        out = y[i] * (1.0 - s) + y[i + 1] * s
+        return out[:, :3], out[:, 3:]
+
+    @functools.cached_property
+    def _closed(self) -> tuple[FloatArray, FloatArray]:
+        """Samples with the first appended at ``lap_time`` (one period, closed)."""
+        y = np.hstack((self.specific_force, self.angular_velocity))
+        return np.append(self.time, self.lap_time), np.vstack((y, y[:1]))
