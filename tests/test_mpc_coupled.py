@@ -231,3 +231,28 @@ def test_fmu_equals_library(instance) -> None:
     got_a = np.array(got, dtype=float).reshape(n, 18)
     np.testing.assert_allclose(got_a, np.array(want), rtol=0, atol=1e-12)
     assert np.abs(np.array(want)[:, 3]).max() > 1e-3  # the corner is cued in roll
+
+
+def test_miscue_phase_switches_horizons_and_cost() -> None:
+    """Horizon switching (section 5.2) in the coupled problem, as in the surge one: the
+    miscue phase plans with its own horizons and, with ``miscue_cost = "acceleration"``,
+    minimises the accelerations only (a smaller demand than the onset plan's)."""
+    from cueing.algorithms.base import Phase
+
+    _t, f, w, _d = _segment()
+    params = MPCParameters(
+        freedoms="all", n_prediction_miscue=35, n_control_miscue=24, miscue_cost="acceleration"
+    )
+    onset = MPCCueing(DT, params)
+    miscue = MPCCueing(DT, params)
+    k_switch = 2000  # in the corner
+    _run(onset, f[:k_switch], w[:k_switch])
+    _run(miscue, f[:k_switch], w[:k_switch])
+    miscue.set_phase(Phase.MISCUE)
+    assert (miscue.n_prediction, miscue.n_control) == (35, 24)
+    a_on = _run(onset, f[k_switch:3000], w[k_switch:3000])[2]
+    a_mis = _run(miscue, f[k_switch:3000], w[k_switch:3000])[2]
+    assert miscue.solver_failures == 0
+    assert np.sqrt(np.mean(a_mis**2)) < np.sqrt(np.mean(a_on**2))
+    miscue.set_phase(Phase.ONSET)
+    assert (miscue.n_prediction, miscue.n_control) == (params.n_prediction, params.n_control)
