@@ -198,6 +198,12 @@ MPC = {
 }  # fmt: skip
 
 
+def _tilts(s: Slave, record: np.ndarray) -> None:
+    """The replayed window cues the braking in surge and in pitch (tilt coordination)."""
+    assert np.ptp(s.output(record, "demand.acceleration.surge")) > 0.5
+    assert np.ptp(s.output(record, "demand.pose.pitch")) > 1e-3
+
+
 def _in_miscue(s: Slave, record: np.ndarray) -> None:
     assert np.all(s.output(record, "phase") == 1.0)
     assert np.ptp(s.output(record, "demand.acceleration.surge")) > 0.5
@@ -273,6 +279,9 @@ def _cases(noc_file: Path, telemetry_file: Path) -> dict[str, Case]:
             950,
             _in_miscue,
         ),
+        # the coupled MPC (all six freedoms; the braking is cued in surge and pitch tilt),
+        # the window switching phases like "cueing-mpc"
+        "cueing-mpc6": Case("Cueing", {**MPC, "mpc.freedoms": "all"}, car, 260, 800, _tilts),
         "cueing-noc": Case(
             "Cueing",
             {"algorithm": "noc", "noc.trajectory_file": str(noc_file)},
@@ -286,7 +295,8 @@ def _cases(noc_file: Path, telemetry_file: Path) -> dict[str, Case]:
 
 CASES = (
     "vehicle-braking", "vehicle-telemetry", "hexapod", "platform", "cueing-classical",
-    "cueing-lqg", "cueing-lqg-switched", "cueing-mpc", "cueing-mpc-limits", "cueing-noc",
+    "cueing-lqg", "cueing-lqg-switched", "cueing-mpc", "cueing-mpc-limits", "cueing-mpc6",
+    "cueing-noc",
 )  # fmt: skip
 
 

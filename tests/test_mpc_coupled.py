@@ -193,8 +193,8 @@ def test_surge_only_coupled_problem_reproduces_the_paper_braking() -> None:
         return float(np.sqrt(np.mean((fs[:, 0] - fc[:, 0]) ** 2)))
 
     rms_s, rms_c = rms(p_s, v_s, a_s), rms(p_c, v_c, a_c)
-    assert rms_c == pytest.approx(rms_s, rel=0.05)
-    assert np.corrcoef(a_s[:, 0], a_c[:, 0])[0, 1] > 0.95
+    assert rms_c == pytest.approx(rms_s, rel=0.005)
+    assert np.corrcoef(a_s[:, 0], a_c[:, 0])[0, 1] > 0.99
     assert _leg_violations(p_c, v_c, a_c) == []
 
 

@@ -71,6 +71,11 @@ class LapPreview:
             lap_length=float(track.length),
         )
 
+    def __deepcopy__(self, memo: dict[int, object]) -> LapPreview:
+        """Shared, not copied: immutable data (a few MB for a lap at 1 ms), so that an FMU
+        state save of the MPC does not copy the lap."""
+        return self
+
     def time_at(self, distance: float) -> float:
         """Time into the lap [s] at which the car passes ``distance`` [m] (mod the lap)."""
         return float(np.interp(distance % self.lap_length, self.lap_distance, self.time))

@@ -1,4 +1,4 @@
-"""Model predictive motion cueing with actuator-based constraints (surge).
+"""Model predictive motion cueing with actuator-based constraints: the surge problem.
 
 The MPC cueing algorithm of Salisbury & Limebeer, "An algorithm for false cue reduction and
 prepositioning", section 3.2 (eq. 2-9) and 4.3, after Dagdelen et al. (2009), Baseggio et
@@ -163,11 +163,12 @@ Solver
       failure too (status ``"time budget exceeded (...)"``), with the same fallback.
 
 Other axes
-    Sway, heave, roll, pitch and yaw are held at ``initial_pose`` (zero rate and
-    acceleration) for now. Reason: per-axis problems would each claim the whole stroke of
-    the same six legs; a correct multi-DOF version needs the coupled per-leg rows
-    ``J_i(q_bar) q`` of all axes in one QP (the machinery here generalises, with the
-    constraint matrix then changing from solve to solve), which is a later issue.
+    In this (surge) problem sway, heave, roll, pitch and yaw are held at ``initial_pose``
+    (zero rate and acceleration). ``MPCParameters(freedoms=...)`` with any other selection
+    builds the coupled problem of :mod:`.coupled` instead (``MPCCueing`` returns a
+    :class:`~.coupled.CoupledMPCCueing`): the per-leg rows ``J_i(q_bar) q`` of all free axes
+    in one QP, linearised along the plan, the six perceived channels with the gravity tilt
+    of :mod:`cueing.perception`, and the tilt-rate limit.
 """
 
 from __future__ import annotations
