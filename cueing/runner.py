@@ -320,6 +320,25 @@ def _sanitize(obj: Any) -> Any:
     return obj
 
 
+def _instances(fmus: dict[str, Path]) -> dict[str, Any]:
+    """FMU instance -> an object with ``parameters`` (its parameter names), from the
+    modelDescriptions (only read when a scenario names an unknown parameter)."""
+    from types import SimpleNamespace
+
+    from fmpy import read_model_description
+
+    return {
+        name: SimpleNamespace(
+            parameters=[
+                v.name
+                for v in read_model_description(str(path)).modelVariables
+                if v.causality == "parameter"
+            ]
+        )
+        for name, path in fmus.items()
+    }
+
+
 def run_scenario(
     scenario: Scenario,
     out_dir: str | Path,
@@ -383,25 +402,21 @@ def run_scenario(
 
     from .fmu_messages import check_parameter_names, parameter_problem
 
-    known = {
-        name: [
-            v.name
-            for v in read_model_description(str(path)).modelVariables
-            if v.causality == "parameter"
-        ]
-        for name, path in fmus.items()
-    }
-    unknown = check_parameter_names(scenario.parameters, known, scenario.path)
-    if unknown is not None:
-        raise ScenarioError(unknown)
-    sim = CoSimulation(
-        fmus,
-        parameters={k: v for k, v in scenario.parameters.items() if v},
-        step_size=scenario.step_size,
-        stop_time=stop,
-        start_time=scenario.start_time,
-        continue_on_discard=True,  # our FMUs' Discard: a fault mode entered, step computed
-    )
+    try:
+        sim = CoSimulation(
+            fmus,
+            parameters={k: v for k, v in scenario.parameters.items() if v},
+            step_size=scenario.step_size,
+            stop_time=stop,
+            start_time=scenario.start_time,
+            continue_on_discard=True,  # our FMUs' Discard: a fault mode entered, step computed
+        )
+    except CosimError as exc:  # an unknown key: named in the file's words, nearest names
+        known = {n: list(inst.parameters) for n, inst in _instances(fmus).items()}
+        unknown = check_parameter_names(scenario.parameters, known, scenario.path)
+        if unknown is not None:
+            raise ScenarioError(unknown) from exc
+        raise
     bar = None
     callback = None
     if progress:
