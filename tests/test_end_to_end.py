@@ -186,13 +186,22 @@ def test_problems_found_in_an_fmu_are_told_in_the_scenario_files_words(
     """The user's message names the scenario file, table and key (not the FMU's internals,
     no "Fatal py exception", no list of every parameter), unknown names get the closest
     ones, and the failed run leaves no output folder behind."""
+    import subprocess
+    import sys
+
     scenario = tmp_path / "x.toml"
     scenario.write_text("[scenario]\nname='x'\nstop_time=0.1\n" + table)
     out = tmp_path / "results" / "x"
-    code = main(["run", str(scenario), "--out", str(out), "--fmu-dir", str(fmu_dir), "--quiet"])
-    err = capsys.readouterr().err
-    assert code == 2
-    assert err == "error: " + expected.format(path=scenario), err
+    # In a process of its own: a series of in-process FMU instances that failed their
+    # initialisation was seen to corrupt the heap of the test process (segfault in a later
+    # test; pythonfmu 0.7's exception path, under investigation, see the issue note).
+    done = subprocess.run(
+        [sys.executable, "-m", "cueing.cli", "run", str(scenario), "--out", str(out),
+         "--fmu-dir", str(fmu_dir), "--quiet"],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert done.returncode == 2, done.stderr
+    assert done.stderr == "error: " + expected.format(path=scenario), done.stderr
     assert not out.exists()
 
 
