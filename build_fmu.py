@@ -84,6 +84,7 @@ def source_hash(spec: FmuSpec) -> str:
     files = [FMU_SRC / spec.source, FMU_SRC / "fmu_common.py", ROOT / "pyproject.toml"]
     files.append(SHIM_SOURCE)
     files += sorted(p for p in LIBRARY.rglob("*.py") if "__pycache__" not in p.parts)
+    files += sorted(LIBRARY.rglob("*.c"))  # the compiled kernels' source
     for path in files:
         h.update(str(path.relative_to(ROOT)).encode())
         h.update(path.read_bytes())
@@ -208,6 +209,35 @@ def compile_shim(model: str, dest: Path) -> None:
         raise BuildError(f"{model}: compiling the FMI shim failed:\n{' '.join(cmd)}\n{proc.stderr}")
 
 
+#: Flags of the compiled kernels, as in setup.py (no fused multiply-add: both builds round
+#: alike, so the library and the FMUs agree).
+KERNEL_CFLAGS = ("-O2", "-std=c99", "-ffp-contract=off")
+KERNEL_SOURCE = LIBRARY / "kernels" / "_ckernels.c"
+
+
+def compile_kernels(dest_dir: Path) -> Path:
+    """Compile ``cueing/kernels/_ckernels.c`` into ``dest_dir`` as a CPython extension.
+
+    Ahead of time, at build: loading the FMU then costs a ``dlopen``, not a compilation
+    (hosts unpack the FMU into a fresh folder on every load). Returns the module's path.
+    """
+    cc = c_compiler()
+    if cc is None:
+        raise BuildError(
+            "no C compiler found (set CC or install gcc): it builds the compiled kernels "
+            "(cueing/kernels/_ckernels.c) of the FMU"
+        )
+    suffix = sysconfig.get_config_var("EXT_SUFFIX") or ".so"
+    dest = dest_dir / f"_ckernels{suffix}"
+    include = sysconfig.get_paths()["include"]
+    cmd = [cc, *KERNEL_CFLAGS, "-shared", "-fPIC", f"-I{include}", "-o", str(dest)]
+    cmd += [str(KERNEL_SOURCE), "-lm"]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise BuildError(f"compiling the kernels failed:\n{' '.join(cmd)}\n{proc.stderr}")
+    return dest
+
+
 def install_shim(fmu: Path, model: str, workdir: Path) -> None:
     """Rename pythonfmu's linux64 binary in ``fmu`` and put the compiled shim in its place."""
     binary = f"binaries/linux64/{model}.so"
@@ -268,8 +298,11 @@ def build_one(spec: FmuSpec, out: Path = DEFAULT_OUT) -> Path:
         stage = Path(tmp) / "stage"
         stage.mkdir()
         shutil.copytree(
-            LIBRARY, stage / lib_name, ignore=shutil.ignore_patterns(*_LIBRARY_EXCLUDE, "*.pyc")
+            LIBRARY,
+            stage / lib_name,
+            ignore=shutil.ignore_patterns(*_LIBRARY_EXCLUDE, "*.pyc", "*.so"),
         )
+        compile_kernels(stage / lib_name / "kernels")
         shutil.copy2(FMU_SRC / "fmu_common.py", stage / f"{common_name}.py")
         if spec.model == "Cueing":
             _write_bumpless_designs(stage / lib_name / "algorithms")

@@ -1,15 +1,24 @@
 #!/usr/bin/env python
-"""Per-step cost of each FMU and wall time of the default scenario.
+"""Per-step cost of each FMU as a ratio to an empty pythonfmu FMU, and the issue-12 targets.
 
 Usage::
 
-    python benchmarks/fmu_step_cost.py [--steps 3000] [--repeats 3]
+    python benchmarks/fmu_step_cost.py [--steps 3000] [--repeats 1] [--no-scenario]
 
 Each FMU is driven on its own with the inputs it receives in the default braking scenario
-(recorded once through the full chain), timing ``setReal(inputs) + doStep + getReal(outputs)``
-per communication step (1 ms), which is what the master pays per FMU and step. Prints the
-median and p99 per FMU, then the median and max wall time of the whole default scenario over
-``--repeats`` runs (instantiation included, FMU build excluded).
+(recorded once through the full chain), timing ``setReal(inputs) + doStep +
+getReal(outputs)`` per communication step (1 ms), which is what the master pays per FMU and
+step. An *empty* pythonfmu FMU (one parameter, no inputs or outputs, ``do_step`` returns at
+once; built here with pythonfmu) is the yardstick: what any pythonfmu slave costs through
+fmpy before doing any work. All slaves are instantiated together and stepped in turn, step
+by step (empty, Vehicle, Cueing with classical washout, Cueing with LQG, Hexapod, Platform,
+empty, ...), so that the machine's speed drift (1.6x on this VM) moves every figure alike.
+Prints, per FMU, the median, p99 and max [us], the ratios ``median / median(empty)`` and
+``p99 / p99(empty)``, the issue-12 target on the median ratio and whether it is met, and
+the instantiation time (the first instance of an FMU imports its Python modules); then the
+median and max wall time of the whole default scenario over ``--repeats`` runs
+(instantiation included, FMU build excluded), unless ``--no-scenario`` (which then records
+the inputs with one run).
 """
 
 from __future__ import annotations
@@ -18,6 +27,7 @@ import argparse
 import statistics
 import sys
 import tempfile
+import textwrap
 import time
 from pathlib import Path
 
@@ -31,46 +41,102 @@ sys.path.insert(0, str(ROOT))
 from cueing.runner import ensure_fmus, run_scenario  # noqa: E402
 from cueing.scenario import load_scenario  # noqa: E402
 
+#: Issue 12 targets: per-step median cost as a multiple of the empty pythonfmu FMU's.
+TARGETS: dict[str, float] = {
+    "Vehicle": 1.5,
+    "Cueing": 3.0,
+    "Cueing/lqg": 3.0,
+    "Hexapod": 2.0,
+    "Platform": 3.0,
+}
 
-def per_step_cost(fmu: Path, recorded: np.ndarray, n_steps: int) -> np.ndarray:
-    md = read_model_description(str(fmu))
-    inputs = [v for v in md.modelVariables if v.causality == "input"]
-    outputs = [v for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
-    in_vr = [v.valueReference for v in inputs]
-    out_vr = [v.valueReference for v in outputs]
-    values = np.column_stack([recorded[v.name] for v in inputs]) if inputs else None
-    unzip = extract(str(fmu))
-    slave = FMU2Slave(
-        guid=md.guid,
-        unzipDirectory=unzip,
-        modelIdentifier=md.coSimulation.modelIdentifier,
-        instanceName="bench",
-    )
-    slave.instantiate()
-    slave.setupExperiment(startTime=0.0)
-    if values is not None:
-        slave.setReal(in_vr, values[0].tolist())
-    slave.enterInitializationMode()
-    slave.exitInitializationMode()
-    cost = np.empty(n_steps)
-    n_rec = recorded.size
-    for k in range(n_steps):
-        row = None if values is None else values[min(k + 1, n_rec - 1)].tolist()
+_EMPTY_SLAVE = textwrap.dedent(
+    '''
+    from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+
+
+    class Empty(Fmi2Slave):
+        """One parameter (the schema needs a variable), no inputs or outputs; doStep
+        returns at once (the yardstick of the benchmark)."""
+
+        def __init__(self, **kwargs):
+            super().__init__(**kwargs)
+            self.p = 0.0
+            self.register_variable(
+                Real("p", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed)
+            )
+
+        def do_step(self, current_time, step_size):
+            return True
+    '''
+)
+
+
+def build_empty_fmu(folder: Path) -> Path:
+    """Build the empty pythonfmu FMU (the yardstick) into ``folder``."""
+    from pythonfmu.builder import FmuBuilder
+
+    script = folder / "empty_slave.py"
+    script.write_text(_EMPTY_SLAVE)
+    return Path(FmuBuilder.build_FMU(script, dest=folder))
+
+
+class Driven:
+    """One FMU instance fed with recorded inputs, timing one communication step at a time."""
+
+    def __init__(
+        self, fmu: Path, recorded: np.ndarray | None, name: str, strings: dict[str, str]
+    ) -> None:
+        md = read_model_description(str(fmu))
+        by_name = {v.name: v for v in md.modelVariables}
+        inputs = [v for v in md.modelVariables if v.causality == "input"]
+        outputs = [v for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+        self.in_vr = [v.valueReference for v in inputs]
+        self.out_vr = [v.valueReference for v in outputs]
+        self.values = (
+            np.column_stack([recorded[v.name] for v in inputs])
+            if inputs and recorded is not None
+            else None
+        )
+        self.name = name
+        self.slave = FMU2Slave(
+            guid=md.guid,
+            unzipDirectory=extract(str(fmu)),
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName=name.replace("/", "_"),
+        )
         t0 = time.perf_counter()
-        if row is not None:
-            slave.setReal(in_vr, row)
-        slave.doStep(k * 1e-3, 1e-3)
-        slave.getReal(out_vr)
-        cost[k] = time.perf_counter() - t0
-    slave.terminate()
-    slave.fmi2FreeInstance(slave.component)
-    return cost
+        self.slave.instantiate()
+        self.instantiate_time = time.perf_counter() - t0
+        self.slave.setupExperiment(startTime=0.0)
+        for key, value in strings.items():
+            self.slave.setString([by_name[key].valueReference], [value])
+        if self.values is not None:
+            self.slave.setReal(self.in_vr, self.values[0].tolist())
+        self.slave.enterInitializationMode()
+        self.slave.exitInitializationMode()
+
+    def step(self, k: int) -> float:
+        row = None if self.values is None else self.values[min(k + 1, len(self.values) - 1)]
+        rowlist = None if row is None else row.tolist()
+        s = self.slave
+        t0 = time.perf_counter()
+        if rowlist is not None:
+            s.setReal(self.in_vr, rowlist)
+        s.doStep(k * 1e-3, 1e-3)
+        s.getReal(self.out_vr)
+        return time.perf_counter() - t0
+
+    def free(self) -> None:
+        self.slave.terminate()
+        self.slave.freeInstance()
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--steps", type=int, default=3000)
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=1)
+    parser.add_argument("--no-scenario", action="store_true", help="skip the wall-time runs")
     args = parser.parse_args()
 
     fmus = ensure_fmus(quiet=True)
@@ -78,26 +144,59 @@ def main() -> int:
     walls = []
     recorded = None
     with tempfile.TemporaryDirectory() as tmp:
-        for i in range(args.repeats):
+        for i in range(1 if args.no_scenario else args.repeats):
             t0 = time.perf_counter()
             run = run_scenario(scenario, Path(tmp) / str(i), progress=False, plot=False)
             walls.append(time.perf_counter() - t0)
             recorded = run.result
-    assert recorded is not None
-    n_steps = min(args.steps, recorded.size - 1)
-    print(f"per-step cost (setReal + doStep + getReal), {n_steps} steps of 1 ms, braking inputs")
-    print(f"{'FMU':<10} {'median [us]':>12} {'p99 [us]':>10} {'max [us]':>10}")
-    total = 0.0
-    for name, path in fmus.items():
-        cost = per_step_cost(path, recorded, n_steps) * 1e6
-        med = float(np.median(cost))
-        total += med
-        print(f"{name:<10} {med:12.0f} {np.percentile(cost, 99):10.0f} {cost.max():10.0f}")
-    print(f"{'sum':<10} {total:12.0f}")
+        assert recorded is not None
+        empty = build_empty_fmu(Path(tmp))
+        n_steps = min(args.steps, recorded.size - 1)
+        driven = [Driven(empty, None, "empty", {})]
+        driven += [Driven(fmus["Vehicle"], recorded, "Vehicle", {})]
+        driven += [Driven(fmus["Cueing"], recorded, "Cueing", {})]
+        driven += [Driven(fmus["Cueing"], recorded, "Cueing/lqg", {"algorithm": "lqg"})]
+        driven += [Driven(fmus[n], recorded, n, {}) for n in ("Hexapod", "Platform")]
+        cost = np.empty((len(driven), n_steps))
+        for k in range(n_steps):
+            for j, d in enumerate(driven):
+                cost[j, k] = d.step(k)
+        for d in driven:
+            d.free()
+    cost *= 1e6
+    med0, p990 = float(np.median(cost[0])), float(np.percentile(cost[0], 99))
     print(
-        f"default scenario ({recorded.size - 1} steps): wall time median "
-        f"{statistics.median(walls):.2f} s, max {max(walls):.2f} s over {args.repeats} runs"
+        f"per-step cost (setReal + doStep + getReal) through fmpy, {n_steps} steps of 1 ms, "
+        "braking inputs, all FMUs stepped in turn"
     )
+    head = (
+        f"{'FMU':<11} {'median':>8} {'p99':>8} {'max':>8}  {'median/empty':>12} "
+        f"{'p99/empty':>10}  {'target':>6}  {'met':>3}  {'1st load [s]':>12}"
+    )
+    print(head)
+    print(f"{'':<11} {'[us]':>8} {'[us]':>8} {'[us]':>8}")
+    sum_median = 0.0
+    for j, d in enumerate(driven):
+        c = cost[j]
+        med, p99 = float(np.median(c)), float(np.percentile(c, 99))
+        if j:
+            sum_median += med
+        target = TARGETS.get(d.name)
+        met = "" if target is None else ("yes" if med / med0 <= target else "no")
+        tgt = "" if target is None else f"{target:.1f}x"
+        print(
+            f"{d.name:<11} {med:8.1f} {p99:8.1f} {c.max():8.0f}  {med / med0:11.2f}x "
+            f"{p99 / p990:9.2f}x  {tgt:>6}  {met:>3}  {d.instantiate_time:12.3f}"
+        )
+    print(
+        f"chain (Vehicle + Cueing + Hexapod + Platform) median sum "
+        f"{sum_median - float(np.median(cost[3])):.0f} us per 1 ms step"
+    )
+    if not args.no_scenario:
+        print(
+            f"default scenario ({recorded.size - 1} steps): wall time median "
+            f"{statistics.median(walls):.2f} s, max {max(walls):.2f} s over {len(walls)} runs"
+        )
     return 0
 
 

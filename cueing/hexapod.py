@@ -50,6 +50,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import optimize
 
+from . import kernels
 from .frames import (
     STANDARD_GRAVITY,
     euler_rate_matrix,
@@ -470,6 +471,9 @@ class Hexapod:
         self._h = np.array([0.0, 0.0, geometry.neutral_height])
         # p + R b - a = q[:3] + R b + (h e_z - a): precompute the constant part.
         self._h_minus_a = self._h - self._a
+        self._limits_array = np.array(
+            [limits.min_length, limits.max_length, limits.max_velocity, limits.max_acceleration]
+        )
         self._neutral = self.leg_lengths(np.zeros(6))
         self._neutral.setflags(write=False)
         lo, hi = limits.min_length, limits.max_length
@@ -735,39 +739,58 @@ class Hexapod:
         q = np.zeros(6) if initial_pose is None else _as_pose_array(initial_pose, "initial_pose")
         if q.shape != (6,):
             raise ValueError(f"initial_pose: got shape {q.shape}, expected (6,)")
-        q = q.copy()
-        J, _, ln, _, _ = self._jac_parts(q)
-        res = ln - target
-        err = float(np.max(np.abs(res)))
-        for _ in range(max_iter):
-            if err <= tol:
-                return q
-            try:
-                step = np.linalg.solve(J, res)
-            except np.linalg.LinAlgError as exc:
-                raise ForwardKinematicsError(
-                    f"forward_kinematics: singular Jacobian at pose {q.tolist()!r}"
-                ) from exc
-            # Backtracking on the residual norm keeps far-from-solution starts stable.
-            alpha = 1.0
-            for _ in range(30):
-                q_new = q - alpha * step
-                J_new, _, l_new, _, _ = self._jac_parts(q_new)
-                res_new = l_new - target
-                err_new = float(np.max(np.abs(res_new)))
-                if err_new < err or err_new <= tol:
-                    break
-                alpha *= 0.5
-            else:
-                break
-            q, J, res, err = q_new, J_new, res_new, err_new
-        if err <= tol:
-            return q
+        q_out = np.empty(6)
+        # the damped Newton iteration with backtracking on the residual norm, compiled
+        # (cueing.kernels; readable twin: cueing.kernels.reference.forward_kinematics)
+        status, err = kernels.forward_kinematics(
+            np.ascontiguousarray(target),
+            np.ascontiguousarray(q),
+            self._b,
+            self._h_minus_a,
+            float(tol),
+            int(max_iter),
+            q_out,
+        )
+        if status == 0:
+            return q_out
+        if status == 2:
+            raise ForwardKinematicsError(
+                f"forward_kinematics: singular Jacobian at pose {q_out.tolist()!r}"
+            )
         raise ForwardKinematicsError(
             f"forward_kinematics: no convergence for leg_lengths {target.tolist()!r} after "
             f"{max_iter} iterations (max residual {err:.3g} m > tol {tol:.3g} m); lengths may be "
             "geometrically unreachable"
         )
+
+    def leg_demand(
+        self, pose: FloatArray, pose_rate: FloatArray, pose_acc: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Leg lengths, velocities, accelerations and limit utilisation of one pose sample.
+
+        The per-sample call of the Hexapod FMU: one compiled kernel
+        (:func:`cueing.kernels.leg_demand`) for what :meth:`leg_lengths`,
+        :meth:`leg_velocities`, :meth:`leg_accelerations` and :meth:`limit_utilisation`
+        give together. No input validation: a non-finite entry gives non-finite outputs.
+
+        Parameters
+        ----------
+        pose, pose_rate, pose_acc : ndarray, shape (6,)
+            Pose [m, rad], its rate [m/s, rad/s] and acceleration [m/s^2, rad/s^2] (float64).
+
+        Returns
+        -------
+        tuple of ndarray
+            Leg lengths [m], velocities [m/s], accelerations [m/s^2], each (6,), and the
+            utilisation (3, 6) of stroke, velocity and acceleration (rows as in
+            :class:`LimitUtilisation`) [-].
+        """
+        legs, vel, acc, util = np.empty(6), np.empty(6), np.empty(6), np.empty((3, 6))
+        kernels.leg_demand(
+            pose, pose_rate, pose_acc, self._b, self._h_minus_a, self._limits_array,
+            legs, vel, acc, util,
+        )  # fmt: skip
+        return legs, vel, acc, util
 
     # ---------------------------------------------------------------- limits
     def limit_utilisation(

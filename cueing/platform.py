@@ -35,13 +35,14 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import kernels
 from .frames import (
     STANDARD_GRAVITY,
     euler_rate_matrix,
     euler_rate_matrix_derivative,
     rotation_matrix,
 )
-from .hexapod import Hexapod
+from .hexapod import ForwardKinematicsError, Hexapod
 from .vestibular import VestibularFilter
 
 __all__ = ["MotionSystem", "ServoParameters"]
@@ -109,6 +110,13 @@ class MotionSystem:
         lim = hexapod.limits
         self._l_min, self._l_max = lim.min_length, lim.max_length
         self._v_max, self._a_max = lim.max_velocity, lim.max_acceleration
+        r = self.servo.head_offset
+        s = self.servo
+        #: Parameters of the compiled step (cueing.kernels.platform_step).
+        self._kernel_params = np.array(
+            [s.bandwidth, s.damping, s.feedforward, self.dt, self._l_min, self._l_max,
+             self._v_max, self._a_max, r[0], r[1], r[2], STANDARD_GRAVITY]
+        )  # fmt: skip
         self.vestibular = VestibularFilter(dt)
         self.reset(np.full(6, hexapod.neutral_leg_length))
 
@@ -132,43 +140,49 @@ class MotionSystem:
     def step(
         self, length_d: FloatArray, velocity_d: FloatArray, acceleration_d: FloatArray
     ) -> None:
-        """Advance one sample following the leg demands [m, m/s, m/s^2]."""
-        s = self.servo
-        w = 2.0 * math.pi * s.bandwidth
-        a_cmd = (
-            s.feedforward * acceleration_d
-            + 2.0 * s.damping * w * (s.feedforward * velocity_d - self.velocity)
-            + w * w * (length_d - self.length)
-        )
-        a = np.clip(a_cmd, -self._a_max, self._a_max)
-        v_new = np.clip(self.velocity + a * self.dt, -self._v_max, self._v_max)
-        l_new = self.length + v_new * self.dt
-        stop = (l_new < self._l_min) | (l_new > self._l_max)
-        if stop.any():
-            self.end_stop_hits += int(stop.sum())
-            l_new = np.clip(l_new, self._l_min, self._l_max)
-            v_new = np.where(stop, 0.0, v_new)
-        self.saturated = (
-            (np.abs(a_cmd) > self._a_max)
-            | (np.abs(self.velocity + a * self.dt) > self._v_max)
-            | stop
-        )
-        self.acceleration = (v_new - self.velocity) / self.dt
-        self.velocity = v_new
-        self.length = l_new
+        """Advance one sample following the leg demands [m, m/s, m/s^2].
 
+        One compiled kernel (:func:`cueing.kernels.platform_step`; its numpy twin
+        :func:`cueing.kernels.reference.platform_step` is the readable version): the servo
+        loops, forward kinematics from the previous pose, pose rate and acceleration from
+        the leg Jacobian, cab motion; then the vestibular model.
+
+        Raises
+        ------
+        ForwardKinematicsError
+            If the forward kinematics does not converge (the state is left unchanged).
+        numpy.linalg.LinAlgError
+            If the leg Jacobian is singular at the new pose (the state is left unchanged).
+        """
+        length, velocity, acceleration = np.empty(6), np.empty(6), np.empty(6)
+        pose, pose_rate, pose_acc = np.empty(6), np.empty(6), np.empty(6)
+        cab, saturated = np.empty(6), np.empty(6)
         hx = self.hexapod
-        self.pose = hx.forward_kinematics(self.length, self.pose)
-        J = hx.jacobian(self.pose)
-        self.pose_rate = np.asarray(np.linalg.solve(J, self.velocity), dtype=float)
-        bias = hx.leg_accelerations(self.pose, self.pose_rate, np.zeros(6))
-        self.pose_acc = np.asarray(np.linalg.solve(J, self.acceleration - bias), dtype=float)
-        self._update_cab()
-        self.perceived = self.vestibular.step(
-            np.concatenate([self.specific_force, self.angular_velocity])
-        )
+        status, hits = kernels.platform_step(
+            np.ascontiguousarray(length_d, dtype=np.float64),
+            np.ascontiguousarray(velocity_d, dtype=np.float64),
+            np.ascontiguousarray(acceleration_d, dtype=np.float64),
+            self.length, self.velocity, self.pose, self._kernel_params,
+            hx._b, hx._h_minus_a,
+            length, velocity, acceleration, pose, pose_rate, pose_acc, cab, saturated,
+        )  # fmt: skip
+        if status in (1, 2):
+            why = "did not converge" if status == 1 else "met a singular Jacobian"
+            raise ForwardKinematicsError(
+                f"forward_kinematics: {why} for leg lengths {length.tolist()!r} from pose "
+                f"{self.pose.tolist()!r}"
+            )
+        if status == 3:
+            raise np.linalg.LinAlgError(f"Singular matrix: leg Jacobian at pose {pose.tolist()!r}")
+        self.end_stop_hits += hits
+        self.saturated = saturated != 0.0
+        self.length, self.velocity, self.acceleration = length, velocity, acceleration
+        self.pose, self.pose_rate, self.pose_acc = pose, pose_rate, pose_acc
+        self.specific_force, self.angular_velocity = cab[:3], cab[3:]
+        self.perceived = self.vestibular.step(cab)
 
     def _update_cab(self) -> None:
+        """Cab motion of the current state (at reset; :meth:`step` computes it compiled)."""
         roll, pitch, yaw = self.pose[3:]
         rates = self.pose_rate[3:]
         T = euler_rate_matrix(roll, pitch)

@@ -206,6 +206,7 @@ from enum import IntEnum
 import numpy as np
 from numpy.typing import NDArray
 
+from . import kernels
 from .algorithms.base import CueingAlgorithm, PlatformDemand
 from .frames import STANDARD_GRAVITY
 from .hexapod import Hexapod
@@ -232,10 +233,6 @@ LIMIT_KINDS: tuple[str, ...] = ("acceleration", "velocity", "stroke")
 #: Planning tightening of the velocity limit and stopping deceleration [-] (verification
 #: uses the untightened values; this only makes the first candidate pass more often).
 _PLAN_TIGHTENING = 0.01
-#: Column permutations: ``y @ _P1 = y[:, [1, 2, 0]]``, ``y @ _P2 = y[:, [2, 0, 1]]``, so
-#: that ``b x y = b[:, [1, 2, 0]] * y @ _P2 - b[:, [2, 0, 1]] * y @ _P1`` row-wise.
-_P1 = np.eye(3)[:, [1, 2, 0]]
-_P2 = np.eye(3)[:, [2, 0, 1]]
 
 
 #: Distance kept from the end stops by the planner [m] (absorbs round-off of the exact IK).
@@ -370,8 +367,6 @@ class SafetyLayer:
         self.latch_faults = latch_faults
         geo = hexapod.geometry
         self._b = np.array(geo.platform_joints, dtype=float)
-        self._b1 = self._b[:, [1, 2, 0]]
-        self._b2 = self._b[:, [2, 0, 1]]
         self._h_minus_a = np.array([0.0, 0.0, geo.neutral_height]) - geo.base_joints
         self._l_min, self._l_max = lim.min_length, lim.max_length
         self._v_max, self._a_max = lim.max_velocity, lim.max_acceleration
@@ -382,6 +377,10 @@ class SafetyLayer:
         self._a_plan = self.a_brake
         self._v_plan = (1.0 - _PLAN_TIGHTENING) * self._v_max
         self._a_sp = (1.0 - _PLAN_TIGHTENING) * self.a_stop
+        #: Parameters of the compiled checks (cueing.kernels.safety_evaluate).
+        self._evaluate_params = np.array(
+            [self.dt, self._l_min, self._l_max, self._v_max, self._a_max, self.a_stop]
+        )
         p = math.exp(-2.0 * math.pi * self.tracking_bandwidth * self.dt)
         self._kq = (1.0 - p) ** 2 / self.dt**2
         self._kv = 2.0 * p * (1.0 - p) / self.dt
@@ -528,40 +527,21 @@ class SafetyLayer:
 
         The formulas of :meth:`Hexapod.leg_lengths`, :meth:`Hexapod.jacobian` and
         :meth:`Hexapod.leg_accelerations` (zero pose acceleration; see
-        :mod:`cueing.hexapod`), specialised to one (6,) sample with the cross products
-        written as 3x3 matrix products and without input validation (several times
-        cheaper); ``tests/test_safety.py`` checks them against the Hexapod to 1e-12.
+        :mod:`cueing.hexapod`), specialised to one (6,) sample without input validation:
+        the compiled :func:`cueing.kernels.kinematics` (readable numpy twin
+        :func:`cueing.kernels.reference.kinematics`); ``tests/test_safety.py`` checks them
+        against the Hexapod to 1e-12.
         """
-        b = self._b
-        cr, sr = math.cos(q[3]), math.sin(q[3])
-        cp, sp = math.cos(q[4]), math.sin(q[4])
-        cy, sy = math.cos(q[5]), math.sin(q[5])
-        # rotation_matrix, euler_rate_matrix(_derivative) of cueing.frames, with scalars
-        R = np.array(
-            [
-                [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                [-sp, cp * sr, cp * cr],
-            ]
+        legs, J, c = np.empty(6), np.empty((6, 6)), np.empty(6)
+        kernels.kinematics(
+            np.ascontiguousarray(q, dtype=np.float64),
+            np.ascontiguousarray(qd, dtype=np.float64),
+            self._b,
+            self._h_minus_a,
+            legs,
+            J,
+            c,
         )
-        T = np.array([[1.0, 0.0, -sp], [0.0, cr, sr * cp], [0.0, -sr, cr * cp]])
-        L = q[:3] + b @ R.T + self._h_minus_a
-        legs = np.sqrt((L * L).sum(axis=1))
-        u = L / legs[:, None]
-        y = u @ R  # rows R^T u_i
-        rot = (self._b1 * (y @ _P2) - self._b2 * (y @ _P1)) @ T  # rows (b_i x R^T u_i)^T T
-        J = np.concatenate((u, rot), axis=1)
-        rd, pd, yd = float(qd[3]), float(qd[4]), float(qd[5])
-        w0, w1, w2 = rd - sp * yd, cr * pd + sr * cp * yd, -sr * pd + cr * cp * yd
-        d0 = -cp * pd * yd  # T_dot @ euler_rates
-        d1 = -sr * rd * pd + (cr * cp * rd - sr * sp * pd) * yd
-        d2 = -cr * rd * pd + (-sr * cp * rd - cr * sp * pd) * yd
-        W = np.array([[0.0, -w2, w1], [w2, 0.0, -w0], [-w1, w0, 0.0]])
-        Wd = np.array([[0.0, -d2, d1], [d2, 0.0, -d0], [-d1, d0, 0.0]])
-        Ld = qd[:3] + b @ (R @ W).T  # p_dot + R (w x b_i)
-        Ldd = b @ (R @ (W @ W + Wd)).T  # R (w x (w x b_i) + w_dot x b_i)
-        ld = (u * Ld).sum(axis=1)
-        c = (u * Ldd).sum(axis=1) + ((Ld * Ld).sum(axis=1) - ld * ld) / legs
         return legs, J, c
 
     def _evaluate(
@@ -573,25 +553,19 @@ class SafetyLayer:
         any other sample ``sigma_min(J) >= sigma_min`` and, when ``sigma_min(J) <
         sigma_check_stop``, the same at the stop pose of its leg brake (``_stop_regular``).
         """
-        if not (np.isfinite(q).all() and np.isfinite(qd).all() and np.isfinite(qdd).all()):
+        legs, v, w, J, c = np.empty(6), np.empty(6), np.empty(6), np.empty((6, 6)), np.empty(6)
+        # the leg-limit checks, compiled (readable twin: cueing.kernels.reference)
+        status = kernels.safety_evaluate(
+            np.ascontiguousarray(q, dtype=np.float64),
+            np.ascontiguousarray(qd, dtype=np.float64),
+            np.ascontiguousarray(qdd, dtype=np.float64),
+            self._l, self._w, self._b, self._h_minus_a, self._evaluate_params,
+            legs, v, w, J, c,
+        )  # fmt: skip
+        if status < 0:
             z = np.full(6, np.nan)
             return False, z, z, z, np.full((6, 6), np.nan), z
-        legs, J, c = self._kinematics(q, qd)
-        v = J @ qd
-        acc = J @ qdd + c
-        w = (legs - self._l) / self.dt
-        fd_acc = (w - self._w) / self.dt
-        vm, am = self._v_max, self._a_max
-        d = np.where(w >= 0.0, self._l_max - legs, legs - self._l_min)
-        ok = bool(
-            legs.min() >= self._l_min
-            and legs.max() <= self._l_max
-            and np.abs(v).max() <= vm
-            and np.abs(w).max() <= vm
-            and np.abs(acc).max() <= am
-            and np.abs(fd_acc).max() <= am
-            and (2.0 * self.a_stop * d - w * w).min() >= 0.0
-        )
+        ok = status == 1
         if ok and self.sigma_min > 0.0:
             ok = self._regular(q, legs, w, J, brake)
         return ok, legs, v, w, J, c
@@ -604,8 +578,7 @@ class SafetyLayer:
         difference per call; the SVD only runs when the bound is below ``level`` (then
         ``J`` becomes the new reference).
         """
-        dJ = J - self._sig_ref_J
-        bound = self._sig_ref - math.sqrt(float(np.einsum("ij,ij->", dJ, dJ)))
+        bound = self._sig_ref - kernels.frobenius_distance(J, self._sig_ref_J)
         if bound >= level:
             return bound
         sig = float(np.linalg.svd(J, compute_uv=False)[-1])
@@ -690,7 +663,10 @@ class SafetyLayer:
         return k_lo if k_lo <= k_hi else None
 
     def _pose_acc(self, leg_acc: FloatArray) -> FloatArray:
-        return np.asarray(np.linalg.solve(self._J, leg_acc - self._c), dtype=float)
+        x = np.empty(6)
+        if kernels.solve6(self._J, np.ascontiguousarray(leg_acc - self._c), x) != 0:
+            raise np.linalg.LinAlgError("Singular matrix: leg Jacobian of the tracked state")
+        return x
 
     def _emit_brake(self) -> PlatformDemand:
         """Try the brake at a_brake, then at a_max; emit the first that verifies."""

@@ -55,6 +55,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.signal import lfilter
 
+from . import kernels
 from .frames import STANDARD_GRAVITY
 
 __all__ = [
@@ -500,15 +501,14 @@ class VestibularFilter:
         self.B: FloatArray = np.ascontiguousarray(discrete.B, dtype=np.float64)
         self.C: FloatArray = np.ascontiguousarray(discrete.C, dtype=np.float64)
         self.D: FloatArray = np.ascontiguousarray(discrete.D, dtype=np.float64)
-        n, m = self.B.shape
+        n = self.B.shape[0]
         # Steady state per unit constant input: x = A x + B u  <=>  x = (I - A)^-1 B u.
         self._steady_state_gain: FloatArray = np.asarray(
             np.linalg.solve(np.eye(n) - self.A, self.B), dtype=np.float64
         )
-        # step(): one matrix-vector product [x_{k+1}; y_k] = [[A, B], [C, D]] [x_k; u_k] on a
-        # preallocated buffer; that is what keeps the per-sample cost at a few microseconds.
-        self._M: FloatArray = np.block([[self.A, self.B], [self.C, self.D]])
-        self._xu: FloatArray = np.zeros(n + m)
+        # step(): one matrix-vector product [x_{k+1}; y_k] = [[A, B], [C, D]] [x_k; u_k]
+        # (a compiled kernel); that is what keeps the per-sample cost at a microsecond.
+        self._M: FloatArray = np.ascontiguousarray(np.block([[self.A, self.B], [self.C, self.D]]))
         self._modal = self._modal_form(params)
         self.state: FloatArray = np.zeros(n)
 
@@ -545,7 +545,7 @@ class VestibularFilter:
         return len(self._indices)
 
     def _check_input(self, u: ArrayLike, name: str) -> FloatArray:
-        arr = np.asarray(u, dtype=np.float64)
+        arr = np.ascontiguousarray(u, dtype=np.float64)
         if arr.shape != (self.n_channels,):
             raise ValueError(
                 f"{name}: got shape {arr.shape}, expected ({self.n_channels},) "
@@ -588,13 +588,11 @@ class VestibularFilter:
             Perceived specific force [m/s^2] / angular velocity [rad/s] at ``t_k``.
         """
         uk = self._check_input(u, "u")
-        n = self.state.shape[0]
-        xu = self._xu
-        xu[:n] = self.state
-        xu[n:] = uk
-        z = self._M.dot(xu)
-        self.state = z[:n].copy()
-        y: FloatArray = z[n:]
+        # [x_{k+1}; y_k] = M [x_k; u_k], compiled (cueing.kernels.ss_step)
+        state = np.empty(self.state.shape[0])
+        y: FloatArray = np.empty(uk.shape[0])
+        kernels.ss_step(self._M, np.ascontiguousarray(self.state), uk, state, y)
+        self.state = state
         return y
 
     def simulate(self, u: ArrayLike) -> FloatArray:

@@ -237,11 +237,18 @@ class CueingSlave(Fmi2Slave):
     #: Attributes that are FMI plumbing, not model state (never saved in FMU state).
     _NOT_STATE: ClassVar[frozenset[str]] = frozenset(
         {"vars", "log_queue", "instance_name", "resources", "visible", "guid", "_units"}
+        | {"_in_blocks", "_out_blocks", "_get_plans", "_set_plans"}
     )
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         self._units: dict[int, str] = {}
+        # vector variables: value reference -> (array or array source, index); get_real and
+        # set_real move each run of consecutive entries of one vector with one slice
+        self._in_blocks: dict[int, tuple[Any, int]] = {}
+        self._out_blocks: dict[int, tuple[Callable[[], Any], int]] = {}
+        self._get_plans: dict[tuple[int, ...], Callable[[], list[float]]] = {}
+        self._set_plans: dict[tuple[int, ...], Callable[[Sequence[float]], None]] = {}
         self.params: dict[str, Any] = {}
         self.dt = 0.001
         self.start_time = 0.0
@@ -373,6 +380,7 @@ class CueingSlave(Fmi2Slave):
                 getter=lambda i=i: float(store[i]),
                 setter=lambda v, i=i: store.__setitem__(i, v),
             )
+            self._in_blocks[self._last_reference()] = (store, i)
 
     def add_vector_outputs(
         self,
@@ -391,6 +399,11 @@ class CueingSlave(Fmi2Slave):
                 f"{description} ({name.rsplit('.', 1)[-1]})",
                 getter=lambda i=i: float(source()[i]),
             )
+            self._out_blocks[self._last_reference()] = (source, i)
+
+    def _last_reference(self) -> int:
+        """Value reference of the variable registered last."""
+        return next(reversed(self.vars))
 
     # ------------------------------------------------------------------ validation
     def require(self, name: str, ok: bool, expected: str) -> None:
@@ -463,8 +476,72 @@ class CueingSlave(Fmi2Slave):
 
         self._guarded(where, call)
 
+    # fmi2GetReal / fmi2SetReal: a plan per list of value references (made and checked
+    # once, cached), which moves each run of consecutive entries of one vector variable
+    # with one slice instead of a Python call per scalar (measured: the per-variable path
+    # was the largest per-step cost of the Platform FMU once the arithmetic was compiled).
+    def _real_plan_groups(self, vrs: tuple[int, ...], blocks: dict[int, Any]) -> list[list[Any]]:
+        self._check_references(list(vrs))
+        groups: list[list[Any]] = []  # [vector or None, scalar var, first, stop, position]
+        for pos, vr in enumerate(vrs):
+            var = self.vars[vr]
+            if not isinstance(var, Real):
+                raise TypeError(f"Variable with valueReference={vr} is not of type Real!")
+            block = blocks.get(vr)
+            last = groups[-1] if groups else None
+            if (
+                block is not None
+                and last is not None
+                and last[0] is block[0]
+                and last[3] == block[1]
+            ):
+                last[3] += 1
+                continue
+            if block is None:
+                groups.append([None, var, 0, 0, pos])
+            else:
+                groups.append([block[0], None, block[1], block[1] + 1, pos])
+        return groups
+
+    def _make_get_plan(self, vrs: tuple[int, ...]) -> Callable[[], list[float]]:
+        groups = [tuple(g[:4]) for g in self._real_plan_groups(vrs, self._out_blocks)]
+
+        def plan() -> list[float]:
+            out: list[float] = []
+            for source, var, first, stop in groups:
+                if source is None:
+                    out.append(float(var.getter()))
+                else:
+                    values = source()[first:stop]
+                    out.extend(values.tolist() if hasattr(values, "tolist") else values)
+            return out
+
+        self._get_plans[vrs] = plan
+        return plan
+
+    def _make_set_plan(self, vrs: tuple[int, ...]) -> Callable[[Sequence[float]], None]:
+        groups = [tuple(g) for g in self._real_plan_groups(vrs, self._in_blocks)]
+
+        def plan(values: Sequence[float]) -> None:
+            for store, var, first, stop, pos in groups:
+                if store is None:
+                    if pos < len(values):
+                        var.setter(values[pos])
+                else:
+                    chunk = values[pos : pos + stop - first]
+                    store[first : first + len(chunk)] = chunk
+
+        self._set_plans[vrs] = plan
+        return plan
+
     def get_real(self, vrs: list[int]) -> list[float]:
-        return self._get("fmi2GetReal", super().get_real, vrs)
+        key = tuple(vrs)
+        plan = self._get_plans.get(key)
+        try:
+            return (plan or self._make_get_plan(key))()
+        except Exception:
+            self._log_exception("fmi2GetReal")
+            raise
 
     def get_integer(self, vrs: list[int]) -> list[int]:
         return self._get("fmi2GetInteger", super().get_integer, vrs)
@@ -476,7 +553,13 @@ class CueingSlave(Fmi2Slave):
         return self._get("fmi2GetString", super().get_string, vrs)
 
     def set_real(self, vrs: list[int], values: list[float]) -> None:
-        self._set("fmi2SetReal", super().set_real, vrs, values)
+        key = tuple(vrs)
+        plan = self._set_plans.get(key)
+        try:
+            (plan or self._make_set_plan(key))(values)
+        except Exception:
+            self._log_exception("fmi2SetReal")
+            raise
 
     def set_integer(self, vrs: list[int], values: list[int]) -> None:
         self._set("fmi2SetInteger", super().set_integer, vrs, values)

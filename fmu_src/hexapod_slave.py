@@ -139,9 +139,9 @@ class Hexapod(CueingSlave):
                 and np.isfinite(self.pose_acc).all()
             )
             if finite:
-                length = m.leg_lengths(self.pose)
-                velocity = m.leg_velocities(self.pose, self.pose_rate)
-                acceleration = m.leg_accelerations(self.pose, self.pose_rate, self.pose_acc)
+                length, velocity, acceleration, utilisation = m.leg_demand(
+                    self.pose, self.pose_rate, self.pose_acc
+                )
                 finite = bool(
                     np.isfinite(length).all()
                     and np.isfinite(velocity).all()
@@ -157,8 +157,7 @@ class Hexapod(CueingSlave):
             length, velocity, acceleration = self.length, np.zeros(6), np.zeros(6)
             self.violation = True
         else:
-            u = m.limit_utilisation(length, velocity, acceleration)
-            self.utilisation = np.vstack([u.stroke, u.velocity, u.acceleration])
+            self.utilisation = utilisation
             self.violation = bool(np.any(self.utilisation > 1.0 + 1e-9))
             outside = (length < lim.min_length) | (length > lim.max_length)
             if outside.any():

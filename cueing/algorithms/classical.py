@@ -118,6 +118,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import block_diag
 
+from .. import kernels
 from ..frames import STANDARD_GRAVITY, euler_rates_from_angular_velocity
 from .base import CueingAlgorithm, PlatformDemand, initial_pose_array
 
@@ -516,6 +517,8 @@ class ClassicalWashout(CueingAlgorithm):
             C[15 + i, s] = Cs[k][0]
             D[15 + i, i] = Ds[k][0]
         self._A, self._B, self._C, self._D = A, B, C, D
+        # step: [z_{k+1}; y_k] = M [z_k; u_k], one compiled product (cueing.kernels.ss_step)
+        self._M = np.ascontiguousarray(np.block([[A, B], [C, D]]))
         p = self.params
         # linear branch: rate gain alpha/dt with alpha = 1 - exp(-omega dt), so that for a
         # constant target the error decays exactly as exp(-omega t) and never overshoots
@@ -586,9 +589,9 @@ class ClassicalWashout(CueingAlgorithm):
                 "expected (3,) and (3,)"
             )
         u = np.array([f[0], f[1], f[2] - STANDARD_GRAVITY, w[0], w[1], w[2]])
-        z = self._z
-        y = self._C @ z + self._D @ u
-        self._z = self._A @ z + self._B @ u
+        z, y = np.empty(self._z.shape[0]), np.empty(17)
+        kernels.ss_step(self._M, self._z, u, z, y)  # y = C z + D u, z' = A z + B u
+        self._z = z
         dt = self.dt
         p = self.params
         pose0 = self.initial_pose

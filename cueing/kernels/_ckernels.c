@@ -1,0 +1,491 @@
+/* Compiled per-sample kernels of the cueing toolkit (CPython extension, no numpy C API).
+ *
+ * Every function here has a numpy twin with the same signature in
+ * cueing/kernels/reference.py, the readable reference it is tested against
+ * (tests/test_kernels.py, equal to 1e-12). The formulas are documented there and in the
+ * module docstrings of cueing/hexapod.py, cueing/platform.py and cueing/safety.py; this
+ * file only spells them out with scalars and fixed-size loops.
+ *
+ * Arrays are passed as C-contiguous float64 buffers (numpy arrays); outputs are written
+ * into caller-allocated arrays. Built by setuptools (setup.py, `pip install -e .`) for the
+ * library and by build_fmu.py into each FMU, both with -O2 -ffp-contract=off (no fused
+ * multiply-add, so both builds round alike).
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <string.h>
+
+#ifndef M_PI
+#define M_PI 3.14159265358979323846
+#endif
+
+/* ------------------------------------------------------------------------ C kernels */
+
+/* 6x6 (n x n) solve A x = b by Gaussian elimination with partial pivoting (LAPACK gesv's
+ * algorithm); A and b are copied. Returns 0, or -1 for an exactly zero pivot (what makes
+ * numpy.linalg.solve raise LinAlgError). */
+static int solve_n(int n, const double *A_in, const double *b_in, double *x)
+{
+    double A[36], b[6];
+    memcpy(A, A_in, sizeof(double) * n * n);
+    memcpy(b, b_in, sizeof(double) * n);
+    for (int k = 0; k < n; k++) {
+        int p = k;
+        double best = fabs(A[k * n + k]);
+        for (int i = k + 1; i < n; i++) {
+            double v = fabs(A[i * n + k]);
+            if (v > best) { best = v; p = i; }
+        }
+        if (!(best != 0.0)) return -1; /* zero (or NaN) pivot */
+        if (p != k) {
+            for (int j = 0; j < n; j++) {
+                double t = A[k * n + j]; A[k * n + j] = A[p * n + j]; A[p * n + j] = t;
+            }
+            double t = b[k]; b[k] = b[p]; b[p] = t;
+        }
+        double piv = A[k * n + k];
+        for (int i = k + 1; i < n; i++) {
+            double f = A[i * n + k] / piv;
+            if (f != 0.0) {
+                for (int j = k + 1; j < n; j++) A[i * n + j] -= f * A[k * n + j];
+                b[i] -= f * b[k];
+            }
+        }
+    }
+    for (int i = n - 1; i >= 0; i--) {
+        double s = b[i];
+        for (int j = i + 1; j < n; j++) s -= A[i * n + j] * x[j];
+        x[i] = s / A[i * n + i];
+    }
+    return 0;
+}
+
+/* R = Rz(yaw) Ry(pitch) Rx(roll) (cueing.frames.rotation_matrix), T the Euler-rate matrix
+ * (euler_rate_matrix, may be NULL), trig = (cos, sin) of roll and pitch (may be NULL). */
+static void rotation(double roll, double pitch, double yaw, double R[9], double T[9],
+                     double trig[4])
+{
+    double cr = cos(roll), sr = sin(roll), cp = cos(pitch), sp = sin(pitch);
+    double cy = cos(yaw), sy = sin(yaw);
+    if (trig) { trig[0] = cr; trig[1] = sr; trig[2] = cp; trig[3] = sp; }
+    R[0] = cy * cp; R[1] = cy * sp * sr - sy * cr; R[2] = cy * sp * cr + sy * sr;
+    R[3] = sy * cp; R[4] = sy * sp * sr + cy * cr; R[5] = sy * sp * cr - cy * sr;
+    R[6] = -sp;     R[7] = cp * sr;                R[8] = cp * cr;
+    if (T) {
+        T[0] = 1.0; T[1] = 0.0; T[2] = -sp;
+        T[3] = 0.0; T[4] = cr;  T[5] = sr * cp;
+        T[6] = 0.0; T[7] = -sr; T[8] = cr * cp;
+    }
+}
+
+/* Exact leg lengths, Jacobian and J_dot q_dot (the leg accelerations at zero pose
+ * acceleration) at one pose; J or c may be NULL. */
+static void kin(const double *q, const double *qd, const double *b, const double *hma,
+                double *legs, double *J, double *c)
+{
+    double R[9], T[9], tr[4];
+    rotation(q[3], q[4], q[5], R, T, tr);
+    double w[3] = {0, 0, 0}, d[3] = {0, 0, 0};
+    if (c) {
+        double cr = tr[0], sr = tr[1], cp = tr[2], sp = tr[3];
+        double rd = qd[3], pd = qd[4], yd = qd[5];
+        w[0] = rd - sp * yd; w[1] = cr * pd + sr * cp * yd; w[2] = -sr * pd + cr * cp * yd;
+        d[0] = -cp * pd * yd;
+        d[1] = -sr * rd * pd + (cr * cp * rd - sr * sp * pd) * yd;
+        d[2] = -cr * rd * pd + (-sr * cp * rd - cr * sp * pd) * yd;
+    }
+    for (int i = 0; i < 6; i++) {
+        const double *bi = b + 3 * i;
+        double L[3], u[3];
+        for (int r = 0; r < 3; r++)
+            L[r] = q[r] + (R[3 * r] * bi[0] + R[3 * r + 1] * bi[1] + R[3 * r + 2] * bi[2])
+                   + hma[3 * i + r];
+        double l = sqrt(L[0] * L[0] + L[1] * L[1] + L[2] * L[2]);
+        legs[i] = l;
+        for (int r = 0; r < 3; r++) u[r] = L[r] / l;
+        if (J) {
+            double y[3]; /* R^T u */
+            for (int r = 0; r < 3; r++) y[r] = R[r] * u[0] + R[3 + r] * u[1] + R[6 + r] * u[2];
+            double bx[3] = {bi[1] * y[2] - bi[2] * y[1], bi[2] * y[0] - bi[0] * y[2],
+                            bi[0] * y[1] - bi[1] * y[0]};
+            double *Ji = J + 6 * i;
+            Ji[0] = u[0]; Ji[1] = u[1]; Ji[2] = u[2];
+            for (int j = 0; j < 3; j++)
+                Ji[3 + j] = bx[0] * T[j] + bx[1] * T[3 + j] + bx[2] * T[6 + j];
+        }
+        if (c) {
+            double wb[3] = {w[1] * bi[2] - w[2] * bi[1], w[2] * bi[0] - w[0] * bi[2],
+                            w[0] * bi[1] - w[1] * bi[0]};
+            double ww[3] = {w[1] * wb[2] - w[2] * wb[1], w[2] * wb[0] - w[0] * wb[2],
+                            w[0] * wb[1] - w[1] * wb[0]};
+            double db[3] = {d[1] * bi[2] - d[2] * bi[1], d[2] * bi[0] - d[0] * bi[2],
+                            d[0] * bi[1] - d[1] * bi[0]};
+            double Ld[3], Ldd[3];
+            for (int r = 0; r < 3; r++) {
+                Ld[r] = qd[r] + (R[3 * r] * wb[0] + R[3 * r + 1] * wb[1] + R[3 * r + 2] * wb[2]);
+                double a0 = ww[0] + db[0], a1 = ww[1] + db[1], a2 = ww[2] + db[2];
+                Ldd[r] = R[3 * r] * a0 + R[3 * r + 1] * a1 + R[3 * r + 2] * a2;
+            }
+            double ld = u[0] * Ld[0] + u[1] * Ld[1] + u[2] * Ld[2];
+            double LdLd = Ld[0] * Ld[0] + Ld[1] * Ld[1] + Ld[2] * Ld[2];
+            c[i] = (u[0] * Ldd[0] + u[1] * Ldd[1] + u[2] * Ldd[2]) + (LdLd - ld * ld) / l;
+        }
+    }
+}
+
+/* Damped Newton forward kinematics (the algorithm of Hexapod.forward_kinematics).
+ * Returns 0 converged, 1 no convergence (q_out = last iterate), 2 singular Jacobian. */
+static int fk(const double *target, const double *q0, const double *b, const double *hma,
+              double tol, int max_iter, double *q_out, double *err_out)
+{
+    double q[6], J[36], ln[6], res[6];
+    memcpy(q, q0, sizeof q);
+    kin(q, NULL, b, hma, ln, J, NULL);
+    for (int i = 0; i < 6; i++) res[i] = ln[i] - target[i];
+    double err = 0.0;
+    for (int i = 0; i < 6; i++) { double v = fabs(res[i]); if (v > err || v != v) err = v; }
+    int status = 1;
+    for (int it = 0; it < max_iter; it++) {
+        if (err <= tol) { status = 0; break; }
+        double step[6];
+        if (solve_n(6, J, res, step) != 0) { memcpy(q_out, q, sizeof q); *err_out = err; return 2; }
+        double alpha = 1.0, qn[6], Jn[36], lnn[6], resn[6], errn = 0.0;
+        int accepted = 0;
+        for (int k = 0; k < 30; k++) {
+            for (int i = 0; i < 6; i++) qn[i] = q[i] - alpha * step[i];
+            kin(qn, NULL, b, hma, lnn, Jn, NULL);
+            errn = 0.0;
+            for (int i = 0; i < 6; i++) {
+                resn[i] = lnn[i] - target[i];
+                double v = fabs(resn[i]);
+                if (v > errn || v != v) errn = v;
+            }
+            if (errn < err || errn <= tol) { accepted = 1; break; }
+            alpha *= 0.5;
+        }
+        if (!accepted) break;
+        memcpy(q, qn, sizeof q); memcpy(J, Jn, sizeof J); memcpy(res, resn, sizeof res);
+        err = errn;
+    }
+    if (err <= tol) status = 0;
+    memcpy(q_out, q, sizeof q);
+    *err_out = err;
+    return status;
+}
+
+/* ------------------------------------------------------------------------ argument glue */
+
+typedef struct {
+    Py_buffer view[20];
+    int n;
+} Buffers;
+
+static void release(Buffers *bufs)
+{
+    for (int i = 0; i < bufs->n; i++) PyBuffer_Release(&bufs->view[i]);
+    bufs->n = 0;
+}
+
+/* A C-contiguous float64 buffer of exactly n doubles (writable if asked). */
+static double *arg_array(Buffers *bufs, PyObject *obj, Py_ssize_t n, int writable,
+                         const char *fn, int pos)
+{
+    Py_buffer *v = &bufs->view[bufs->n];
+    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
+    if (PyObject_GetBuffer(obj, v, flags) != 0) {
+        PyErr_Format(PyExc_TypeError, "%s: argument %d: expected a C-contiguous%s float64 array",
+                     fn, pos, writable ? " writable" : "");
+        return NULL;
+    }
+    bufs->n++;
+    if (v->itemsize != 8 || v->format == NULL || strcmp(v->format, "d") != 0 ||
+        v->len != n * 8) {
+        PyErr_Format(PyExc_ValueError, "%s: argument %d: expected %zd float64 values, got %zd "
+                     "bytes of format %s", fn, pos, n, v->len, v->format ? v->format : "?");
+        return NULL;
+    }
+    return (double *)v->buf;
+}
+
+static int check_nargs(Py_ssize_t nargs, Py_ssize_t want, const char *fn)
+{
+    if (nargs != want) {
+        PyErr_Format(PyExc_TypeError, "%s: expected %zd arguments, got %zd", fn, want, nargs);
+        return -1;
+    }
+    return 0;
+}
+
+#define ARR(var, idx, n, w)                                                   \
+    double *var = arg_array(&bufs, args[idx], (n), (w), FN, (idx));           \
+    if (var == NULL) { release(&bufs); return NULL; }
+
+/* kinematics(q, qd, b, hma, legs, J, c) -> None */
+static PyObject *py_kinematics(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    static const char FN[] = "kinematics";
+    if (check_nargs(nargs, 7, FN)) return NULL;
+    Buffers bufs = {.n = 0};
+    ARR(q, 0, 6, 0) ARR(qd, 1, 6, 0) ARR(b, 2, 18, 0) ARR(hma, 3, 18, 0)
+    ARR(legs, 4, 6, 1) ARR(J, 5, 36, 1) ARR(c, 6, 6, 1)
+    kin(q, qd, b, hma, legs, J, c);
+    release(&bufs);
+    Py_RETURN_NONE;
+}
+
+/* forward_kinematics(target, q0, b, hma, tol, max_iter, q_out) -> (status, err) */
+static PyObject *py_forward_kinematics(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    static const char FN[] = "forward_kinematics";
+    if (check_nargs(nargs, 7, FN)) return NULL;
+    double tol = PyFloat_AsDouble(args[4]);
+    long max_iter = PyLong_AsLong(args[5]);
+    if (PyErr_Occurred()) return NULL;
+    Buffers bufs = {.n = 0};
+    ARR(target, 0, 6, 0) ARR(q0, 1, 6, 0) ARR(b, 2, 18, 0) ARR(hma, 3, 18, 0) ARR(q, 6, 6, 1)
+    double err;
+    int status = fk(target, q0, b, hma, tol, (int)max_iter, q, &err);
+    release(&bufs);
+    return Py_BuildValue("(id)", status, err);
+}
+
+/* leg_demand(q, qd, qdd, b, hma, limits[4], legs, vel, acc, util[18]) -> None
+ * limits = (min_length, max_length, max_velocity, max_acceleration) */
+static PyObject *py_leg_demand(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    static const char FN[] = "leg_demand";
+    if (check_nargs(nargs, 10, FN)) return NULL;
+    Buffers bufs = {.n = 0};
+    ARR(q, 0, 6, 0) ARR(qd, 1, 6, 0) ARR(qdd, 2, 6, 0) ARR(b, 3, 18, 0) ARR(hma, 4, 18, 0)
+    ARR(lim, 5, 4, 0) ARR(legs, 6, 6, 1) ARR(vel, 7, 6, 1) ARR(acc, 8, 6, 1) ARR(util, 9, 18, 1)
+    double J[36], c[6];
+    kin(q, qd, b, hma, legs, J, c);
+    double mid = 0.5 * (lim[0] + lim[1]), half = 0.5 * (lim[1] - lim[0]);
+    for (int i = 0; i < 6; i++) {
+        double v = 0.0, a = 0.0;
+        for (int j = 0; j < 6; j++) { v += J[6 * i + j] * qd[j]; a += J[6 * i + j] * qdd[j]; }
+        vel[i] = v;
+        acc[i] = a + c[i];
+        util[i] = fabs(legs[i] - mid) / half;
+        util[6 + i] = fabs(vel[i]) / lim[2];
+        util[12 + i] = fabs(acc[i]) / lim[3];
+    }
+    release(&bufs);
+    Py_RETURN_NONE;
+}
+
+/* platform_step(l_d, v_d, a_d, l, v, pose, params[12], b, hma,
+ *               l_out, v_out, a_out, pose_out, rate_out, acc_out, cab_out[6], sat_out)
+ *   -> (status, end_stop_hits)
+ * params = (bandwidth, damping, feedforward, dt, l_min, l_max, v_max, a_max, r_x, r_y, r_z,
+ * g); cab_out = (specific_force, angular_velocity); sat_out 1.0 where saturated.
+ * status: 0 ok, 1/2 forward kinematics failed (1 no convergence, 2 singular Jacobian),
+ * 3 singular Jacobian at the new pose; outputs are then undefined. */
+static PyObject *py_platform_step(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    static const char FN[] = "platform_step";
+    if (check_nargs(nargs, 17, FN)) return NULL;
+    Buffers bufs = {.n = 0};
+    ARR(ld, 0, 6, 0) ARR(vd, 1, 6, 0) ARR(ad, 2, 6, 0) ARR(l, 3, 6, 0) ARR(v, 4, 6, 0)
+    ARR(pose0, 5, 6, 0) ARR(par, 6, 12, 0) ARR(b, 7, 18, 0) ARR(hma, 8, 18, 0)
+    ARR(ln, 9, 6, 1) ARR(vn, 10, 6, 1) ARR(an, 11, 6, 1) ARR(qn, 12, 6, 1) ARR(rn, 13, 6, 1)
+    ARR(accn, 14, 6, 1) ARR(out, 15, 6, 1) ARR(sat, 16, 6, 1)
+    double w = 2.0 * M_PI * par[0], zeta = par[1], kff = par[2], dt = par[3];
+    double lmin = par[4], lmax = par[5], vmax = par[6], amax = par[7];
+    int hits = 0;
+    for (int i = 0; i < 6; i++) {
+        double a_cmd = kff * ad[i] + 2.0 * zeta * w * (kff * vd[i] - v[i]) + w * w * (ld[i] - l[i]);
+        double ai = a_cmd < -amax ? -amax : (a_cmd > amax ? amax : a_cmd);
+        double vraw = v[i] + ai * dt;
+        double vi = vraw < -vmax ? -vmax : (vraw > vmax ? vmax : vraw);
+        double li = l[i] + vi * dt;
+        int stop = (li < lmin) || (li > lmax);
+        if (stop) {
+            hits++;
+            li = li < lmin ? lmin : (li > lmax ? lmax : li);
+            vi = 0.0;
+        }
+        sat[i] = (fabs(a_cmd) > amax) || (fabs(vraw) > vmax) || stop;
+        an[i] = (vi - v[i]) / dt;
+        vn[i] = vi;
+        ln[i] = li;
+    }
+    double err, J[36], c[6], legs[6], rhs[6];
+    int status = fk(ln, pose0, b, hma, 1e-12, 50, qn, &err);
+    if (status == 0) {
+        kin(qn, NULL, b, hma, legs, J, NULL);
+        if (solve_n(6, J, vn, rn) != 0) status = 3;
+    }
+    if (status == 0) {
+        kin(qn, rn, b, hma, legs, NULL, c);
+        for (int i = 0; i < 6; i++) rhs[i] = an[i] - c[i];
+        if (solve_n(6, J, rhs, accn) != 0) status = 3;
+    }
+    if (status != 0) {
+        release(&bufs);
+        return Py_BuildValue("(id)", status, err);
+    }
+    const double *pose = qn, *rate = rn, *pacc = accn;
+    /* cab motion at the head offset r */
+    double R[9], T[9], tr[4];
+    rotation(pose[3], pose[4], pose[5], R, T, tr);
+    double cr = tr[0], sr = tr[1], cp = tr[2], sp = tr[3];
+    double rd = rate[3], pd = rate[4], yd = rate[5];
+    double Td[9] = {0.0, 0.0, -cp * pd,
+                    0.0, -sr * rd, cr * cp * rd - sr * sp * pd,
+                    0.0, -cr * rd, -sr * cp * rd - cr * sp * pd};
+    double om[3], al[3];
+    for (int r = 0; r < 3; r++) {
+        om[r] = T[3 * r] * rd + T[3 * r + 1] * pd + T[3 * r + 2] * yd;
+        al[r] = (Td[3 * r] * rd + Td[3 * r + 1] * pd + Td[3 * r + 2] * yd)
+                + (T[3 * r] * pacc[3] + T[3 * r + 1] * pacc[4] + T[3 * r + 2] * pacc[5]);
+    }
+    const double *hr = par + 8;
+    double axr[3] = {al[1] * hr[2] - al[2] * hr[1], al[2] * hr[0] - al[0] * hr[2],
+                     al[0] * hr[1] - al[1] * hr[0]};
+    double oxr[3] = {om[1] * hr[2] - om[2] * hr[1], om[2] * hr[0] - om[0] * hr[2],
+                     om[0] * hr[1] - om[1] * hr[0]};
+    double ooxr[3] = {om[1] * oxr[2] - om[2] * oxr[1], om[2] * oxr[0] - om[0] * oxr[2],
+                      om[0] * oxr[1] - om[1] * oxr[0]};
+    double body[3] = {axr[0] + ooxr[0], axr[1] + ooxr[1], axr[2] + ooxr[2]};
+    double ah[3];
+    for (int r = 0; r < 3; r++)
+        ah[r] = pacc[r] + (R[3 * r] * body[0] + R[3 * r + 1] * body[1] + R[3 * r + 2] * body[2]);
+    ah[2] += par[11];
+    for (int r = 0; r < 3; r++) {
+        out[r] = R[r] * ah[0] + R[3 + r] * ah[1] + R[6 + r] * ah[2];
+        out[3 + r] = om[r];
+    }
+    release(&bufs);
+    return Py_BuildValue("(ii)", 0, hits);
+}
+
+/* ss_step(M, x, u, x_out, y) -> None: [x_out; y] = M [x; u], M of shape (n+p, n+m) */
+static PyObject *py_ss_step(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    static const char FN[] = "ss_step";
+    if (check_nargs(nargs, 5, FN)) return NULL;
+    Buffers bufs = {.n = 0};
+    Py_ssize_t len[3];
+    for (int k = 0; k < 3; k++) {
+        Py_buffer *vb = &bufs.view[bufs.n];
+        if (PyObject_GetBuffer(args[k == 0 ? 1 : (k == 1 ? 2 : 4)], vb,
+                               PyBUF_C_CONTIGUOUS | PyBUF_FORMAT)) {
+            release(&bufs);
+            return NULL;
+        }
+        bufs.n++;
+        if (strcmp(vb->format, "d") != 0) {
+            release(&bufs);
+            PyErr_SetString(PyExc_ValueError, "ss_step: expected float64 arrays");
+            return NULL;
+        }
+        len[k] = vb->len / 8;
+    }
+    Py_ssize_t n = len[0], m = len[1], p = len[2];
+    if (n > 256 || m > 64) {
+        release(&bufs);
+        PyErr_SetString(PyExc_ValueError, "ss_step: at most 256 states and 64 inputs");
+        return NULL;
+    }
+    double *x = (double *)bufs.view[0].buf, *u = (double *)bufs.view[1].buf;
+    ARR(M, 0, (n + p) * (n + m), 0) ARR(xn, 3, n, 1) ARR(y, 4, p, 1)
+    double xu[320];
+    memcpy(xu, x, sizeof(double) * n);
+    memcpy(xu + n, u, sizeof(double) * m);
+    Py_ssize_t cols = n + m;
+    for (Py_ssize_t r = 0; r < n + p; r++) {
+        const double *row = M + r * cols;
+        double s = 0.0;
+        for (Py_ssize_t j = 0; j < cols; j++) s += row[j] * xu[j];
+        if (r < n) xn[r] = s; else y[r - n] = s;
+    }
+    release(&bufs);
+    Py_RETURN_NONE;
+}
+
+/* safety_evaluate(q, qd, qdd, l_prev, w_prev, b, hma, params[6], legs, v, w, J, c) -> ok
+ * params = (dt, l_min, l_max, v_max, a_max, a_stop); the leg-limit checks of
+ * SafetyLayer._evaluate (without the singularity-distance constraint). Returns -1 (and
+ * fills nothing) when q, qd or qdd is not finite. */
+static PyObject *py_safety_evaluate(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    static const char FN[] = "safety_evaluate";
+    if (check_nargs(nargs, 13, FN)) return NULL;
+    Buffers bufs = {.n = 0};
+    ARR(q, 0, 6, 0) ARR(qd, 1, 6, 0) ARR(qdd, 2, 6, 0) ARR(lp, 3, 6, 0) ARR(wp, 4, 6, 0)
+    ARR(b, 5, 18, 0) ARR(hma, 6, 18, 0) ARR(par, 7, 6, 0)
+    ARR(legs, 8, 6, 1) ARR(v, 9, 6, 1) ARR(w, 10, 6, 1) ARR(J, 11, 36, 1) ARR(c, 12, 6, 1)
+    for (int i = 0; i < 6; i++) {
+        if (!isfinite(q[i]) || !isfinite(qd[i]) || !isfinite(qdd[i])) {
+            release(&bufs);
+            return PyLong_FromLong(-1);
+        }
+    }
+    double dt = par[0], lmin = par[1], lmax = par[2], vm = par[3], am = par[4], as = par[5];
+    kin(q, qd, b, hma, legs, J, c);
+    int ok = 1;
+    for (int i = 0; i < 6; i++) {
+        double vi = 0.0, ai = 0.0;
+        for (int j = 0; j < 6; j++) { vi += J[6 * i + j] * qd[j]; ai += J[6 * i + j] * qdd[j]; }
+        v[i] = vi;
+        ai += c[i];
+        w[i] = (legs[i] - lp[i]) / dt;
+        double fd = (w[i] - wp[i]) / dt;
+        double d = (w[i] >= 0.0) ? lmax - legs[i] : legs[i] - lmin;
+        if (!(legs[i] >= lmin) || !(legs[i] <= lmax) || !(fabs(vi) <= vm) ||
+            !(fabs(w[i]) <= vm) || !(fabs(ai) <= am) || !(fabs(fd) <= am) ||
+            !(2.0 * as * d - w[i] * w[i] >= 0.0))
+            ok = 0;
+    }
+    release(&bufs);
+    return PyLong_FromLong(ok);
+}
+
+/* frobenius_distance(A, B) -> float: sqrt(sum((A - B)**2)) of two 6x6 arrays */
+static PyObject *py_frobenius_distance(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    static const char FN[] = "frobenius_distance";
+    if (check_nargs(nargs, 2, FN)) return NULL;
+    Buffers bufs = {.n = 0};
+    ARR(A, 0, 36, 0) ARR(B, 1, 36, 0)
+    double s = 0.0;
+    for (int i = 0; i < 36; i++) { double d = A[i] - B[i]; s += d * d; }
+    release(&bufs);
+    return PyFloat_FromDouble(sqrt(s));
+}
+
+/* solve6(A, b, x) -> int: 0, or -1 for a singular A */
+static PyObject *py_solve6(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    static const char FN[] = "solve6";
+    if (check_nargs(nargs, 3, FN)) return NULL;
+    Buffers bufs = {.n = 0};
+    ARR(A, 0, 36, 0) ARR(bb, 1, 6, 0) ARR(x, 2, 6, 1)
+    double xt[6];
+    int s = solve_n(6, A, bb, xt);
+    if (s == 0) memcpy(x, xt, sizeof xt);
+    release(&bufs);
+    return PyLong_FromLong(s);
+}
+
+static PyMethodDef methods[] = {
+    {"kinematics", (PyCFunction)(void (*)(void))py_kinematics, METH_FASTCALL, NULL},
+    {"forward_kinematics", (PyCFunction)(void (*)(void))py_forward_kinematics, METH_FASTCALL, NULL},
+    {"leg_demand", (PyCFunction)(void (*)(void))py_leg_demand, METH_FASTCALL, NULL},
+    {"platform_step", (PyCFunction)(void (*)(void))py_platform_step, METH_FASTCALL, NULL},
+    {"ss_step", (PyCFunction)(void (*)(void))py_ss_step, METH_FASTCALL, NULL},
+    {"safety_evaluate", (PyCFunction)(void (*)(void))py_safety_evaluate, METH_FASTCALL, NULL},
+    {"frobenius_distance", (PyCFunction)(void (*)(void))py_frobenius_distance, METH_FASTCALL, NULL},
+    {"solve6", (PyCFunction)(void (*)(void))py_solve6, METH_FASTCALL, NULL},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {
+    PyModuleDef_HEAD_INIT, "_ckernels",
+    "Compiled per-sample kernels (see cueing/kernels/reference.py for their numpy twins).",
+    -1, methods, NULL, NULL, NULL, NULL,
+};
+
+PyMODINIT_FUNC PyInit__ckernels(void) { return PyModule_Create(&module); }
