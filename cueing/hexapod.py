@@ -765,7 +765,7 @@ class Hexapod:
 
     def leg_demand(
         self, pose: FloatArray, pose_rate: FloatArray, pose_acc: FloatArray
-    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, int]:
         """Leg lengths, velocities, accelerations and limit utilisation of one pose sample.
 
         The per-sample call of the Hexapod FMU: one compiled kernel
@@ -780,17 +780,18 @@ class Hexapod:
 
         Returns
         -------
-        tuple of ndarray
-            Leg lengths [m], velocities [m/s], accelerations [m/s^2], each (6,), and the
+        tuple
+            Leg lengths [m], velocities [m/s], accelerations [m/s^2], each (6,), the
             utilisation (3, 6) of stroke, velocity and acceleration (rows as in
-            :class:`LimitUtilisation`) [-].
+            :class:`LimitUtilisation`) [-], and flags (int): 1 every leg output finite, 2 a
+            utilisation above ``1 + 1e-9``, 4 a leg length outside the stroke.
         """
         legs, vel, acc, util = np.empty(6), np.empty(6), np.empty(6), np.empty((3, 6))
-        kernels.leg_demand(
+        flags = kernels.leg_demand(
             pose, pose_rate, pose_acc, self._b, self._h_minus_a, self._limits_array,
             legs, vel, acc, util,
         )  # fmt: skip
-        return legs, vel, acc, util
+        return legs, vel, acc, util, flags
 
     # ---------------------------------------------------------------- limits
     def limit_utilisation(

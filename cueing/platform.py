@@ -154,9 +154,11 @@ class MotionSystem:
         numpy.linalg.LinAlgError
             If the leg Jacobian is singular at the new pose (the state is left unchanged).
         """
-        length, velocity, acceleration = np.empty(6), np.empty(6), np.empty(6)
-        pose, pose_rate, pose_acc = np.empty(6), np.empty(6), np.empty(6)
-        cab, saturated = np.empty(6), np.empty(6)
+        buf = np.empty(48)  # one allocation, eight views: the new state and the cab motion
+        length, velocity, acceleration = buf[0:6], buf[6:12], buf[12:18]
+        pose, pose_rate, pose_acc, cab, saturated = (
+            buf[18:24], buf[24:30], buf[30:36], buf[36:42], buf[42:48]
+        )  # fmt: skip
         hx = self.hexapod
         status, hits = kernels.platform_step(
             np.ascontiguousarray(length_d, dtype=np.float64),
@@ -179,7 +181,7 @@ class MotionSystem:
         self.length, self.velocity, self.acceleration = length, velocity, acceleration
         self.pose, self.pose_rate, self.pose_acc = pose, pose_rate, pose_acc
         self.specific_force, self.angular_velocity = cab[:3], cab[3:]
-        self.perceived = self.vestibular.step(cab)
+        self.perceived = self.vestibular.step_unchecked(cab)
 
     def _update_cab(self) -> None:
         """Cab motion of the current state (at reset; :meth:`step` computes it compiled)."""

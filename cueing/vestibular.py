@@ -587,11 +587,15 @@ class VestibularFilter:
         numpy.ndarray, shape (n_channels,)
             Perceived specific force [m/s^2] / angular velocity [rad/s] at ``t_k``.
         """
-        uk = self._check_input(u, "u")
+        return self.step_unchecked(self._check_input(u, "u"))
+
+    def step_unchecked(self, u: FloatArray) -> FloatArray:
+        """:meth:`step` without the input check, for callers whose ``u`` is known to be a
+        finite float64 array of shape ``(n_channels,)`` (the Platform's cab motion)."""
         # [x_{k+1}; y_k] = M [x_k; u_k], compiled (cueing.kernels.ss_step)
         state = np.empty(self.state.shape[0])
-        y: FloatArray = np.empty(uk.shape[0])
-        kernels.ss_step(self._M, np.ascontiguousarray(self.state), uk, state, y)
+        y: FloatArray = np.empty(u.shape[0])
+        kernels.ss_step(self._M, np.ascontiguousarray(self.state), u, state, y)
         self.state = state
         return y
 

@@ -506,14 +506,25 @@ class CueingSlave(Fmi2Slave):
     def _make_get_plan(self, vrs: tuple[int, ...]) -> Callable[[], list[float]]:
         groups = [tuple(g[:4]) for g in self._real_plan_groups(vrs, self._out_blocks)]
 
-        def plan() -> list[float]:
+        def generic() -> list[float]:
             out: list[float] = []
             for source, var, first, stop in groups:
                 if source is None:
                     out.append(float(var.getter()))
                 else:
-                    values = source()[first:stop]
-                    out.extend(values.tolist() if hasattr(values, "tolist") else values)
+                    out.extend(float(x) for x in source()[first:stop])
+            return out
+
+        def plan() -> list[float]:
+            out: list[float] = []
+            try:
+                for source, var, first, stop in groups:
+                    if source is None:
+                        out.append(float(var.getter()))
+                    else:
+                        out += source()[first:stop].tolist()  # numpy arrays (the rule)
+            except AttributeError:  # a source that is not a numpy array
+                return generic()
             return out
 
         self._get_plans[vrs] = plan

@@ -132,21 +132,17 @@ class Hexapod(CueingSlave):
         m = self.model
         lim = m.limits
         code, message = 0, ""
-        with np.errstate(all="ignore"):
-            finite = bool(
-                np.isfinite(self.pose).all()
-                and np.isfinite(self.pose_rate).all()
-                and np.isfinite(self.pose_acc).all()
-            )
-            if finite:
-                length, velocity, acceleration, utilisation = m.leg_demand(
-                    self.pose, self.pose_rate, self.pose_acc
-                )
-                finite = bool(
-                    np.isfinite(length).all()
-                    and np.isfinite(velocity).all()
-                    and np.isfinite(acceleration).all()
-                )
+        # one compiled kernel; a non-finite input gives non-finite outputs (flag 1 clear)
+        length, velocity, acceleration, utilisation, flags = m.leg_demand(
+            self.pose, self.pose_rate, self.pose_acc
+        )
+        finite = bool(flags & 1)
+        if finite and not flags & 4:  # the usual sample: nothing to hold or clamp
+            self.utilisation = utilisation
+            self.violation = bool(flags & 2)
+            self.length, self.velocity, self.acceleration = length, velocity, acceleration
+            self.fault_code = 0
+            return
         if not finite:
             code = 1
             message = (
@@ -158,7 +154,7 @@ class Hexapod(CueingSlave):
             self.violation = True
         else:
             self.utilisation = utilisation
-            self.violation = bool(np.any(self.utilisation > 1.0 + 1e-9))
+            self.violation = bool(flags & 2)
             outside = (length < lim.min_length) | (length > lim.max_length)
             if outside.any():
                 code = 2

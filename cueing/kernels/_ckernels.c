@@ -250,8 +250,9 @@ static PyObject *py_forward_kinematics(PyObject *self, PyObject *const *args, Py
     return Py_BuildValue("(id)", status, err);
 }
 
-/* leg_demand(q, qd, qdd, b, hma, limits[4], legs, vel, acc, util[18]) -> None
- * limits = (min_length, max_length, max_velocity, max_acceleration) */
+/* leg_demand(q, qd, qdd, b, hma, limits[4], legs, vel, acc, util[18]) -> flags
+ * limits = (min_length, max_length, max_velocity, max_acceleration); flags: 1 every output
+ * finite, 2 a utilisation above 1 + 1e-9, 4 a leg length outside [min_length, max_length] */
 static PyObject *py_leg_demand(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
     static const char FN[] = "leg_demand";
@@ -262,6 +263,7 @@ static PyObject *py_leg_demand(PyObject *self, PyObject *const *args, Py_ssize_t
     double J[36], c[6];
     kin(q, qd, b, hma, legs, J, c);
     double mid = 0.5 * (lim[0] + lim[1]), half = 0.5 * (lim[1] - lim[0]);
+    int finite = 1, over = 0, outside = 0;
     for (int i = 0; i < 6; i++) {
         double v = 0.0, a = 0.0;
         for (int j = 0; j < 6; j++) { v += J[6 * i + j] * qd[j]; a += J[6 * i + j] * qdd[j]; }
@@ -270,9 +272,12 @@ static PyObject *py_leg_demand(PyObject *self, PyObject *const *args, Py_ssize_t
         util[i] = fabs(legs[i] - mid) / half;
         util[6 + i] = fabs(vel[i]) / lim[2];
         util[12 + i] = fabs(acc[i]) / lim[3];
+        finite = finite && isfinite(legs[i]) && isfinite(vel[i]) && isfinite(acc[i]);
+        for (int k = 0; k < 3; k++) over = over || util[6 * k + i] > 1.0 + 1e-9;
+        outside = outside || legs[i] < lim[0] || legs[i] > lim[1];
     }
     release(&bufs);
-    Py_RETURN_NONE;
+    return PyLong_FromLong(finite | (over << 1) | (outside << 2));
 }
 
 /* platform_step(l_d, v_d, a_d, l, v, pose, params[12], b, hma,

@@ -144,21 +144,28 @@ def leg_demand(
     vel: FloatArray,
     acc: FloatArray,
     util: FloatArray,
-) -> None:
+) -> int:
     """Leg lengths, velocities and accelerations of a pose demand, and their utilisation.
 
     ``limits = (min_length, max_length, max_velocity, max_acceleration)``; ``util`` (3, 6):
     ``|l - l_mid| / half_stroke``, ``|l_dot| / max_velocity``, ``|l_ddot| /
-    max_acceleration`` (as :meth:`cueing.hexapod.Hexapod.limit_utilisation`).
+    max_acceleration`` (as :meth:`cueing.hexapod.Hexapod.limit_utilisation`). Returns flags:
+    1 every leg output finite, 2 a utilisation above ``1 + 1e-9``, 4 a leg length outside
+    ``[min_length, max_length]``. A non-finite input gives non-finite outputs.
     """
     J, c = np.empty((6, 6)), np.empty(6)
-    kinematics(q, qd, b, hma, legs, J, c)
-    vel[:] = J @ qd
-    acc[:] = J @ qdd + c
-    lo, hi, vmax, amax = (float(x) for x in limits)
-    util[0] = np.abs(legs - 0.5 * (lo + hi)) / (0.5 * (hi - lo))
-    util[1] = np.abs(vel) / vmax
-    util[2] = np.abs(acc) / amax
+    with np.errstate(all="ignore"):
+        kinematics(q, qd, b, hma, legs, J, c)
+        vel[:] = J @ qd
+        acc[:] = J @ qdd + c
+        lo, hi, vmax, amax = (float(x) for x in limits)
+        util[0] = np.abs(legs - 0.5 * (lo + hi)) / (0.5 * (hi - lo))
+        util[1] = np.abs(vel) / vmax
+        util[2] = np.abs(acc) / amax
+        finite = bool(np.isfinite(legs).all() and np.isfinite(vel).all() and np.isfinite(acc).all())
+        over = bool(np.any(util > 1.0 + 1e-9))
+        outside = bool(np.any((legs < lo) | (legs > hi)))
+    return int(finite) | (int(over) << 1) | (int(outside) << 2)
 
 
 def platform_step(

@@ -1,0 +1,254 @@
+"""Compiled kernels (cueing/kernels/_ckernels.c) against their numpy reference
+(cueing/kernels/reference.py), and the reference against the Hexapod's own numpy methods.
+
+Tolerance 1e-12: both evaluate the same formulas in float64 (the C build without fused
+multiply-add), so they differ only by the summation order of a few short sums and by
+LAPACK's against our 6x6 elimination (same partial pivoting), i.e. by a few ulp of
+quantities of order 1-100; 1e-12 is three orders above that and far below anything
+physical (a picometre, a picoradian).
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+from cueing import kernels
+from cueing.algorithms.classical import ClassicalWashout
+from cueing.hexapod import default_hexapod
+from cueing.kernels import reference
+from cueing.platform import MotionSystem
+from cueing.safety import SafetyLayer
+
+compiled = pytest.importorskip("cueing.kernels._ckernels")
+
+TOL = 1e-12
+HEX = default_hexapod()
+B = np.ascontiguousarray(HEX.geometry.platform_joints)
+HMA = np.ascontiguousarray(HEX._h_minus_a)
+SCALE = np.array([0.08, 0.08, 0.05, 0.12, 0.12, 0.12])  # inside the default workspace
+
+
+def _poses(n: int, seed: int = 0) -> np.ndarray:
+    return np.random.default_rng(seed).uniform(-1.0, 1.0, (n, 6)) * SCALE
+
+
+def test_backend_is_compiled() -> None:
+    """`pip install -e .` builds the extension (CI: a fresh clone with gcc); the models run it."""
+    if os.environ.get("CUEING_KERNELS", "").lower() == "numpy":
+        pytest.skip("CUEING_KERNELS=numpy asks for the reference")
+    assert kernels.BACKEND == "c"
+
+
+def test_kinematics_matches_reference_and_hexapod() -> None:
+    rng = np.random.default_rng(1)
+    for q in _poses(200, seed=1):
+        qd = rng.normal(0.0, 0.5, 6)
+        qdd = rng.normal(0.0, 5.0, 6)
+        outs = {}
+        for name, impl in (("c", compiled), ("numpy", reference)):
+            legs, J, c = np.empty(6), np.empty((6, 6)), np.empty(6)
+            impl.kinematics(q, qd, B, HMA, legs, J, c)
+            outs[name] = (legs, J, c)
+        for a, b in zip(outs["c"], outs["numpy"], strict=True):
+            np.testing.assert_allclose(a, b, rtol=0, atol=TOL)
+        legs, J, c = outs["c"]
+        # the Hexapod's vectorised numpy methods: an independent spelling of the formulas
+        np.testing.assert_allclose(legs, HEX.leg_lengths(q), rtol=0, atol=TOL)
+        np.testing.assert_allclose(J, HEX.jacobian(q), rtol=0, atol=TOL)
+        np.testing.assert_allclose(J @ qdd + c, HEX.leg_accelerations(q, qd, qdd), atol=TOL)
+
+
+def test_forward_kinematics_matches_reference() -> None:
+    starts = np.vstack([np.zeros(6), _poses(50, seed=2) * 0.5])
+    for q, q0 in zip(_poses(51, seed=3), starts, strict=True):
+        target = HEX.leg_lengths(q)
+        out_c, out_n = np.empty(6), np.empty(6)
+        status_c, err_c = compiled.forward_kinematics(target, q0, B, HMA, 1e-12, 50, out_c)
+        status_n, err_n = reference.forward_kinematics(target, q0, B, HMA, 1e-12, 50, out_n)
+        assert status_c == status_n == 0
+        assert err_c <= 1e-12 and err_n <= 1e-12
+        np.testing.assert_allclose(out_c, out_n, rtol=0, atol=TOL)
+        np.testing.assert_allclose(out_c, q, rtol=0, atol=1e-10)  # the pose it came from
+
+
+def test_forward_kinematics_reports_no_convergence() -> None:
+    # one leg 2 m, five 0.2 m: the joints would be 1.8 m apart on a ~1.2 m wide platform
+    target = np.array([0.2, 0.2, 0.2, 0.2, 0.2, 2.0])
+    for impl in (compiled, reference):
+        status, err = impl.forward_kinematics(target, np.zeros(6), B, HMA, 1e-12, 20, np.empty(6))
+        assert status == 1 and err > 1.0
+
+
+def test_leg_demand_matches_reference_with_flags() -> None:
+    lim = HEX.limits
+    limits = np.array([lim.min_length, lim.max_length, lim.max_velocity, lim.max_acceleration])
+    rng = np.random.default_rng(4)
+    poses = np.vstack([_poses(60, seed=4), _poses(20, seed=5) * 4.0])  # some outside
+    seen = set()
+    for k, q in enumerate(poses):
+        size = 0.02 if k % 2 else 0.3  # rates and accelerations inside / beyond the limits
+        qd, qdd = rng.normal(0.0, size, 6), rng.normal(0.0, 10 * size, 6)
+        res = {}
+        for name, impl in (("c", compiled), ("numpy", reference)):
+            out = [np.empty(6), np.empty(6), np.empty(6), np.empty((3, 6))]
+            flags = impl.leg_demand(q, qd, qdd, B, HMA, limits, *out)
+            res[name] = (flags, out)
+        assert res["c"][0] == res["numpy"][0]
+        seen.add(res["c"][0])
+        for a, b in zip(res["c"][1], res["numpy"][1], strict=True):
+            np.testing.assert_allclose(a, b, rtol=0, atol=TOL)
+    assert {1, 3, 7} <= seen  # finite; finite with a violation; and outside the stroke
+    nan = np.full(6, np.nan)
+    out = [np.empty(6), np.empty(6), np.empty(6), np.empty((3, 6))]
+    assert compiled.leg_demand(nan, nan, nan, B, HMA, limits, *out) & 1 == 0
+
+
+def _platform_params(ms: MotionSystem) -> np.ndarray:
+    return ms._kernel_params
+
+
+def test_platform_step_matches_reference_over_a_run() -> None:
+    """1200 samples: a fast sine (velocity and acceleration saturate), then a step of every
+    leg beyond full extension (the legs run into the end stops and are held there)."""
+    ms = MotionSystem(HEX, 1e-3)
+    t = np.arange(1200) * 1e-3
+    amp = np.array([0.05, -0.04, 0.06, 0.03, -0.05, 0.04])
+    lim = HEX.limits
+    l0 = HEX.neutral_leg_lengths
+    state_l, state_v, pose = l0.copy(), np.zeros(6), np.zeros(6)
+    hits_total = 0
+    sat_any = False
+    for k in range(t.size):
+        phase = 2 * np.pi * 1.5 * t[k] + np.arange(6)
+        l_d = l0 + amp * np.sin(phase)
+        v_d = amp * 2 * np.pi * 1.5 * np.cos(phase)
+        a_d = -amp * (2 * np.pi * 1.5) ** 2 * np.sin(phase)
+        if k >= 300:
+            l_d, v_d, a_d = np.full(6, lim.max_length + 0.02), np.zeros(6), np.zeros(6)
+        outs = {}
+        for name, impl in (("c", compiled), ("numpy", reference)):
+            o = [np.empty(6) for _ in range(8)]
+            status, hits = impl.platform_step(
+                l_d, v_d, a_d, state_l, state_v, pose, _platform_params(ms), B, HMA, *o
+            )
+            assert status == 0
+            outs[name] = (hits, o)
+        assert outs["c"][0] == outs["numpy"][0]
+        for a, b in zip(outs["c"][1], outs["numpy"][1], strict=True):
+            np.testing.assert_allclose(a, b, rtol=0, atol=TOL)
+        hits, o = outs["c"]
+        hits_total += hits
+        sat_any = sat_any or bool(o[7].any())
+        state_l, state_v, pose = o[0], o[1], o[3]
+    assert hits_total > 0 and sat_any  # the run exercised the end stops and saturations
+    assert np.all(state_l >= lim.min_length) and np.all(state_l <= lim.max_length)
+
+
+def test_ss_step_matches_reference() -> None:
+    rng = np.random.default_rng(6)
+    for n, m, p in ((20, 6, 6), (1, 1, 1), (37, 6, 17)):
+        M = rng.normal(size=(n + p, n + m))
+        x, u = rng.normal(size=n), rng.normal(size=m)
+        xc, yc, xn, yn = np.empty(n), np.empty(p), np.empty(n), np.empty(p)
+        compiled.ss_step(M, x, u, xc, yc)
+        reference.ss_step(M, x, u, xn, yn)
+        np.testing.assert_allclose(xc, xn, rtol=0, atol=TOL)
+        np.testing.assert_allclose(yc, yn, rtol=0, atol=TOL)
+
+
+def test_safety_evaluate_matches_reference() -> None:
+    layer = SafetyLayer(HEX, 1e-3)
+    rng = np.random.default_rng(7)
+    statuses = set()
+    for k, q in enumerate(_poses(200, seed=8)):
+        qd, qdd = rng.normal(0.0, 0.05, 6), rng.normal(0.0, 1.0 if k % 2 else 6.0, 6)
+        # the previous sample one step back along the rate: a candidate that can pass
+        l_prev = HEX.leg_lengths(q - qd * 1e-3)
+        w_prev = HEX.leg_velocities(q, qd)
+        res = {}
+        for name, impl in (("c", compiled), ("numpy", reference)):
+            out = [np.empty(6), np.empty(6), np.empty(6), np.empty((6, 6)), np.empty(6)]
+            status = impl.safety_evaluate(
+                q, qd, qdd, l_prev, w_prev, B, HMA, layer._evaluate_params, *out
+            )
+            res[name] = (status, out)
+        assert res["c"][0] == res["numpy"][0]
+        statuses.add(res["c"][0])
+        for a, b in zip(res["c"][1], res["numpy"][1], strict=True):
+            np.testing.assert_allclose(a, b, rtol=0, atol=TOL)
+    assert statuses == {0, 1}
+    q, l_prev, w_prev = np.zeros(6), HEX.neutral_leg_lengths, np.zeros(6)
+    q[2] = np.inf
+    out = [np.empty(6), np.empty(6), np.empty(6), np.empty((6, 6)), np.empty(6)]
+    args = (q, np.zeros(6), np.zeros(6), l_prev, w_prev, B, HMA, layer._evaluate_params)
+    assert compiled.safety_evaluate(*args, *out) == reference.safety_evaluate(*args, *out) == -1
+
+
+def test_frobenius_distance_and_solve6() -> None:
+    rng = np.random.default_rng(9)
+    A, Bm = rng.normal(size=(6, 6)), rng.normal(size=(6, 6))
+    assert compiled.frobenius_distance(A, Bm) == pytest.approx(
+        reference.frobenius_distance(A, Bm), rel=1e-14
+    )
+    b = rng.normal(size=6)
+    xc, xn = np.empty(6), np.empty(6)
+    assert compiled.solve6(A, b, xc) == reference.solve6(A, b, xn) == 0
+    np.testing.assert_allclose(xc, xn, rtol=0, atol=TOL)
+    singular = A.copy()
+    singular[3] = 0.0
+    assert compiled.solve6(singular, b, xc) == reference.solve6(singular, b, xn) == -1
+
+
+def test_bad_arguments_are_clear_errors() -> None:
+    legs, J, c = np.empty(6), np.empty((6, 6)), np.empty(6)
+    with pytest.raises(ValueError, match="kinematics: argument 0: expected 6 float64"):
+        compiled.kinematics(np.zeros(5), np.zeros(6), B, HMA, legs, J, c)
+    with pytest.raises(ValueError, match="argument 1"):
+        compiled.kinematics(np.zeros(6), np.zeros(6, dtype=np.int64), B, HMA, legs, J, c)
+    read_only = np.empty(6)
+    read_only.setflags(write=False)
+    with pytest.raises(TypeError, match="argument 4: expected a C-contiguous writable"):
+        compiled.kinematics(np.zeros(6), np.zeros(6), B, HMA, read_only, J, c)
+    with pytest.raises(TypeError, match="expected 7 arguments"):
+        compiled.kinematics(np.zeros(6))
+
+
+_NAMES = ("kinematics", "forward_kinematics", "leg_demand", "platform_step")
+_NAMES += ("safety_evaluate", "frobenius_distance", "solve6", "ss_step")
+
+
+def _chain(n: int) -> np.ndarray:
+    """Classical washout -> safety layer -> platform (vestibular included), n samples."""
+    dt = 1e-3
+    algo = ClassicalWashout(dt)
+    layer = SafetyLayer(HEX, dt)
+    ms = MotionSystem(HEX, dt)
+    rows = []
+    for k in range(n):
+        t = k * dt
+        f = np.array([6.0 * np.sin(2.0 * t) * (t > 0.1), 3.0 * np.sin(3.1 * t), 9.80665])
+        w = np.array([0.2 * np.sin(1.7 * t), 0.1 * np.cos(2.3 * t), 0.3 * np.sin(0.9 * t)])
+        demand = layer.step(algo.step(f, w))
+        legs = HEX.leg_lengths(demand.pose)
+        vel = HEX.leg_velocities(demand.pose, demand.velocity)
+        acc = HEX.leg_accelerations(demand.pose, demand.velocity, demand.acceleration)
+        ms.step(legs, vel, acc)
+        rows.append(np.concatenate([demand.pose, ms.pose, ms.specific_force, ms.perceived]))
+    return np.array(rows)
+
+
+def test_models_agree_with_the_reference_backend(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The models run on the compiled kernels give the numbers of the numpy reference.
+
+    1500 chained samples (the state of every model feeds the next sample): measured
+    difference 6e-13 on quantities up to 9.9 (the specific force with gravity), hence
+    ``rtol = atol = 1e-12``."""
+    fast = _chain(1500)
+    for name in _NAMES:
+        monkeypatch.setattr(kernels, name, getattr(reference, name))
+    slow = _chain(1500)
+    assert np.abs(fast).max() > 0.01  # it moved
+    np.testing.assert_allclose(fast, slow, rtol=1e-12, atol=1e-12)
