@@ -50,14 +50,14 @@ __all__ = [
     "ss_step",
 ]
 
-_compiled: Any
+import importlib
+
+_compiled: Any = None
+_import_error = ""
 try:
-    from . import _ckernels as _compiled  # type: ignore[attr-defined]
+    _compiled = importlib.import_module(f"{__name__}._ckernels")
 except ImportError as _exc:  # not built (no C compiler at install time)
-    _compiled = None
-    _import_error: str = str(_exc)
-else:
-    _import_error = ""
+    _import_error = str(_exc)
 
 if os.environ.get("CUEING_KERNELS", "").strip().lower() == "numpy":
     _impl: Any = reference
