@@ -149,6 +149,8 @@ class MotionSystem:
 
         Raises
         ------
+        ValueError
+            If a leg demand is not finite (the state is left unchanged).
         ForwardKinematicsError
             If the forward kinematics does not converge (the state is left unchanged).
         numpy.linalg.LinAlgError
@@ -168,6 +170,11 @@ class MotionSystem:
             hx._b, hx._h_minus_a,
             length, velocity, acceleration, pose, pose_rate, pose_acc, cab, saturated,
         )  # fmt: skip
+        if status and not np.isfinite(length).all():
+            raise ValueError(
+                f"forward_kinematics: leg_lengths: got non-finite values {length.tolist()!r} "
+                "(from non-finite leg demands)"
+            )
         if status in (1, 2):
             why = "did not converge" if status == 1 else "met a singular Jacobian"
             raise ForwardKinematicsError(

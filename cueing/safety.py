@@ -377,13 +377,18 @@ class SafetyLayer:
         self._a_plan = self.a_brake
         self._v_plan = (1.0 - _PLAN_TIGHTENING) * self._v_max
         self._a_sp = (1.0 - _PLAN_TIGHTENING) * self.a_stop
-        #: Parameters of the compiled checks (cueing.kernels.safety_evaluate).
+        #: Parameters of the compiled kernels (cueing.kernels.safety_*).
+        self._bounds_params = np.array(
+            [self.dt, self._l_min, self._l_max, _PLAN_LENGTH_MARGIN, self._a_sp,
+             self._v_plan, self._a_plan, self.a_brake]
+        )  # fmt: skip
         self._evaluate_params = np.array(
             [self.dt, self._l_min, self._l_max, self._v_max, self._a_max, self.a_stop]
         )
         p = math.exp(-2.0 * math.pi * self.tracking_bandwidth * self.dt)
         self._kq = (1.0 - p) ** 2 / self.dt**2
         self._kv = 2.0 * p * (1.0 - p) / self.dt
+        self._track_params = np.array([self.dt, self._kq, self._kv, self.consistency_tol])
         self.singularity_margin = float(singularity_margin)
         _, J0, _ = self._kinematics(np.zeros(6), np.zeros(6))
         sigma0 = float(np.linalg.svd(J0, compute_uv=False)[-1])
@@ -775,8 +780,18 @@ class SafetyLayer:
                 raise ValueError(f"demand.{name}: got shape {arr.shape}, expected (6,)")
         self.n_steps += 1
         self._sing_hit = False
-        finite = bool(np.all(np.isfinite(q_d)) and np.all(np.isfinite(qd_d)))
-        finite = finite and bool(np.all(np.isfinite(qdd_d)))
+        # consistency test and tracking reference, compiled (cueing.kernels.safety_track)
+        a_ref = np.empty(6)
+        track = kernels.safety_track(
+            np.ascontiguousarray(q_d),
+            np.ascontiguousarray(qd_d),
+            np.ascontiguousarray(qdd_d),
+            self._q,
+            self._qd,
+            self._track_params,
+            a_ref,
+        )
+        finite = track >= 0
         if not finite or self._latched:
             self._latched = self._latched or (self.latch_faults and not finite)
             self.active, self.fault, self.consistent = True, not finite, finite
@@ -785,12 +800,7 @@ class SafetyLayer:
             self.last_scale = 0.0
             return self._emit_brake()
 
-        dt = self.dt
-        qd_pred = self._qd + qdd_d * dt
-        e_v = qd_d - qd_pred
-        e_q = q_d - (self._q + qd_pred * dt)
-        tol = self.consistency_tol
-        self.consistent = bool(np.max(np.abs(e_q)) <= tol and np.max(np.abs(e_v)) <= tol)
+        self.consistent = track == 1
         self.fault = False
         if self.consistent:
             parts = self._evaluate(q_d, qd_d, qdd_d)
@@ -804,7 +814,7 @@ class SafetyLayer:
         else:
             self.n_inconsistent_steps += 1
 
-        out = self._limit(qdd_d + self._kq * e_q + self._kv * e_v, q_d, qdd_d)
+        out = self._limit(a_ref, q_d, qdd_d)
         # A consistent demand that failed its own check is a limit intervention too.
         self.active = self.active or self.consistent or self._sing_hit
         if self.active:
@@ -814,29 +824,14 @@ class SafetyLayer:
 
     def _limit(self, a_ref: FloatArray, q_d: FloatArray, qdd_d: FloatArray) -> PlatformDemand:
         """Scale the reference towards the admissible anchor, verify, back off."""
-        dt = self.dt
-        legs, v, J, c = self._l, self._w, self._J, self._c
-        lam_ref = J @ a_ref + c
-        # Per-leg admissible interval of the leg acceleration (one-step leg model).
-        a_sp = self._a_sp
-        d_up = np.maximum(self._l_max - _PLAN_LENGTH_MARGIN - legs, 0.0)
-        d_dn = np.maximum(legs - self._l_min - _PLAN_LENGTH_MARGIN, 0.0)
-        ad = a_sp * dt
-        cap_up = -ad + np.sqrt(ad * ad + 2.0 * a_sp * d_up)
-        cap_dn = -ad + np.sqrt(ad * ad + 2.0 * a_sp * d_dn)
-        vhi = np.minimum(self._v_plan, cap_up)
-        vlo = np.maximum(-self._v_plan, -cap_dn)
-        lo = np.maximum(-self._a_plan, (vlo - v) / dt)
-        hi = np.minimum(self._a_plan, (vhi - v) / dt)
-        lam_b = self._brake_leg_acc(self.a_brake)
-        lo = np.minimum(lo, lam_b)
-        hi = np.maximum(hi, lam_b)
-
-        # Which limit kinds the reference would break, per leg (reporting only).
-        v_ref = v + lam_ref * dt
-        hit_acc = np.abs(lam_ref) > self._a_plan
-        hit_vel = np.abs(v_ref) > self._v_plan
-        hit_str = (v_ref > cap_up) | (v_ref < -cap_dn)
+        legs, J, c = self._l, self._J, self._c
+        # Per-leg admissible interval of the leg acceleration (one-step leg model), the
+        # reference and the leg brake, compiled (cueing.kernels.safety_bounds).
+        lam_ref, lo, hi, lam_b = np.empty(6), np.empty(6), np.empty(6), np.empty(6)
+        inside, hits = kernels.safety_bounds(
+            legs, self._w, J, c, a_ref, self._bounds_params, lam_ref, lo, hi, lam_b
+        )
+        within = inside == 1
 
         def reach(p: FloatArray, q: FloatArray) -> float:
             """Largest t in [0, 1] with p + t (q - p) inside [lo, hi] (p inside)."""
@@ -847,7 +842,6 @@ class SafetyLayer:
             t = float(min(np.min(t_hi), np.min(t_lo), 1.0))
             return max(t, 0.0) if math.isfinite(t) else 0.0
 
-        within = bool(np.all(lam_ref >= lo) and np.all(lam_ref <= hi))
         try:
             a_b = self._pose_acc(lam_b)
         except np.linalg.LinAlgError:
@@ -881,9 +875,9 @@ class SafetyLayer:
                 candidates += [(0.0, 0.5 * t, (1.0 - 0.5 * t) * a_b)]
         self.active = not within
         if not within:
-            self.limit_counts["acceleration"] += hit_acc
-            self.limit_counts["velocity"] += hit_vel
-            self.limit_counts["stroke"] += hit_str
+            # Which limit kinds the reference would break, per leg (reporting only).
+            for k, kind in enumerate(("acceleration", "velocity", "stroke")):
+                self.limit_counts[kind] += (hits >> (6 * k + np.arange(6))) & 1
         chosen: PlatformDemand | None = None
         self._check_stop = not within  # R2 at every sigma only while limiting
         for k, (sk, _tk, anchor) in enumerate(candidates):
@@ -902,14 +896,15 @@ class SafetyLayer:
             self.active = True
             self.last_scale = 0.0
             chosen = self._emit_brake()
-        self.last_correction = chosen.acceleration - qdd_d
-        self.last_leg_correction = (J @ chosen.acceleration + c) - lam_ref
-        self.last_deviation = chosen.pose - q_d
-        np.maximum(self.max_correction, np.abs(self.last_correction), out=self.max_correction)
-        self.max_leg_correction = max(
-            self.max_leg_correction, float(np.max(np.abs(self.last_leg_correction)))
-        )
-        np.maximum(self.max_deviation, np.abs(self.last_deviation), out=self.max_deviation)
+        self.last_correction, self.last_leg_correction = np.empty(6), np.empty(6)
+        self.last_deviation = np.empty(6)
+        largest = kernels.safety_report(
+            chosen.acceleration, chosen.pose, np.ascontiguousarray(qdd_d),
+            np.ascontiguousarray(q_d), J, c, lam_ref, self.last_correction,
+            self.last_leg_correction, self.last_deviation, self.max_correction,
+            self.max_deviation,
+        )  # fmt: skip
+        self.max_leg_correction = max(self.max_leg_correction, largest)
         return chosen
 
 

@@ -187,6 +187,64 @@ def test_safety_evaluate_matches_reference() -> None:
     assert compiled.safety_evaluate(*args, *out) == reference.safety_evaluate(*args, *out) == -1
 
 
+def test_safety_track_bounds_report_match_reference() -> None:
+    layer = SafetyLayer(HEX, 1e-3)
+    rng = np.random.default_rng(10)
+    within_seen = set()
+    for k in range(300):
+        q, qd = rng.normal(0.0, 0.02, 6), rng.normal(0.0, 0.1, 6)
+        q_d = q + rng.normal(0.0, 1e-9 if k % 3 == 0 else 1e-4, 6)
+        qd_d, qdd_d = qd + rng.normal(0.0, 1e-9, 6), rng.normal(0.0, 4.0, 6)
+        a = {}
+        for name, impl in (("c", compiled), ("numpy", reference)):
+            a_ref = np.zeros(6)
+            status = impl.safety_track(q_d, qd_d, qdd_d, q, qd, layer._track_params, a_ref)
+            legs, J, c = np.empty(6), np.empty((6, 6)), np.empty(6)
+            reference.kinematics(q, qd, B, HMA, legs, J, c)
+            w = J @ qd
+            out = [np.empty(6) for _ in range(4)]
+            bounds = impl.safety_bounds(legs, w, J, c, a_ref, layer._bounds_params, *out)
+            rep = [np.empty(6) for _ in range(3)] + [np.zeros(6), np.zeros(6)]
+            largest = impl.safety_report(qdd_d * 0.5, q, qdd_d, q_d, J, c, out[0], *rep)
+            a[name] = (status, a_ref, bounds, out, largest, rep)
+        assert a["c"][0] == a["numpy"][0]
+        assert a["c"][2] == a["numpy"][2]
+        within_seen.add(a["c"][2][0])
+        np.testing.assert_allclose(a["c"][1], a["numpy"][1], rtol=0, atol=1e-9)  # ~1e3 m/s^2
+        for x, y in zip(a["c"][3] + a["c"][5], a["numpy"][3] + a["numpy"][5], strict=True):
+            np.testing.assert_allclose(x, y, rtol=1e-12, atol=TOL)
+        assert a["c"][4] == pytest.approx(a["numpy"][4], rel=1e-12, abs=TOL)
+    assert within_seen == {0, 1}
+    nan = np.full(6, np.nan)
+    for impl in (compiled, reference):
+        assert impl.safety_track(nan, nan, nan, nan, nan, layer._track_params, np.empty(6)) == -1
+
+
+def test_classical_advance_matches_reference() -> None:
+    algo = ClassicalWashout(1e-3, initial_pose=[0.01, 0.0, -0.02, 0.0, 0.01, 0.0])
+    rng = np.random.default_rng(11)
+    for enable in (1.0, 0.0):
+        params = algo._advance_params.copy()
+        params[1] = enable
+        state_c = state_n = np.zeros(10)
+        for k in range(400):
+            y = rng.normal(0.0, 0.05, 17)  # translational x, v, a [m, m/s, m/s^2]
+            y[9:12] = rng.normal(0.0, 0.5, 3)  # filtered body rates [rad/s]
+            y[12:15] = rng.normal(0.0, 5e-4, 3)  # their increments over one sample [rad]
+            y[15:17] = rng.normal(0.0, 4.0, 2)  # low-passed specific force [m/s^2]
+            if k % 5 == 0:
+                y[12:15] = 0.0  # no rotational increment: the midpoint step is skipped
+            res = {}
+            for name, impl, st in (("c", compiled, state_c), ("numpy", reference, state_n)):
+                out = [np.empty(10), np.empty(6), np.empty(6), np.empty(6)]
+                impl.classical_advance(y, st, params, *out)
+                res[name] = out
+            for x, z in zip(res["c"], res["numpy"], strict=True):
+                np.testing.assert_allclose(x, z, rtol=1e-12, atol=TOL)
+            state_c, state_n = res["c"][0], res["numpy"][0]
+        assert (np.abs(state_c[:2]).max() > 1e-3) == bool(enable)  # tilted only if enabled
+
+
 def test_frobenius_distance_and_solve6() -> None:
     rng = np.random.default_rng(9)
     A, Bm = rng.normal(size=(6, 6)), rng.normal(size=(6, 6))
@@ -216,8 +274,16 @@ def test_bad_arguments_are_clear_errors() -> None:
         compiled.kinematics(np.zeros(6))
 
 
-_NAMES = ("kinematics", "forward_kinematics", "leg_demand", "platform_step")
-_NAMES += ("safety_evaluate", "frobenius_distance", "solve6", "ss_step")
+_NAMES = ("kinematics", "forward_kinematics", "leg_demand", "platform_step", "safety_evaluate")
+_NAMES += ("safety_track", "safety_bounds", "safety_report", "classical_advance")
+_NAMES += ("frobenius_distance", "solve6", "ss_step")
+
+
+def test_every_kernel_has_its_reference_twin() -> None:
+    public = {n for n in kernels.__all__ if n not in ("BACKEND", "reference")}
+    assert public == set(_NAMES) == set(reference.__all__)
+    for name in _NAMES:
+        assert callable(getattr(compiled, name))
 
 
 def _chain(n: int) -> np.ndarray:

@@ -119,7 +119,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import block_diag
 
 from .. import kernels
-from ..frames import STANDARD_GRAVITY, euler_rates_from_angular_velocity
+from ..frames import STANDARD_GRAVITY
 from .base import CueingAlgorithm, PlatformDemand, initial_pose_array
 
 __all__ = [
@@ -524,6 +524,12 @@ class ClassicalWashout(CueingAlgorithm):
         # constant target the error decays exactly as exp(-omega t) and never overshoots
         self._tilt_gain = -math.expm1(-p.tilt_tracking_omega * self.dt) / self.dt
         self._tilt_rate_step = p.tilt_acceleration_limit * self.dt
+        #: Parameters of the compiled per-sample kernel (cueing.kernels.classical_advance).
+        self._advance_params = np.array(
+            [self.dt, float(p.enable_tilt), p.tilt_angle_limit, p.tilt_rate_limit,
+             self._tilt_gain, self._tilt_rate_step, p.tilt_acceleration_limit,
+             STANDARD_GRAVITY, *self.initial_pose]
+        )  # fmt: skip
 
     def discrete_system(self, channel: str) -> control.StateSpace:
         """The discrete-time system one channel is stepped with, rebuilt from the arrays.
@@ -567,10 +573,9 @@ class ClassicalWashout(CueingAlgorithm):
     def reset(self) -> None:
         """Return to the initial state: at ``initial_pose``, at rest, filters empty."""
         self._z = np.zeros(self._A.shape[0])
-        self._euler_hp = np.zeros(3)  # Euler angles of the high-pass part [rad]
-        self._euler_rate_hp = np.zeros(3)  # their rates at the last sample [rad/s]
-        self._tilt = np.zeros(2)  # [roll, pitch] tilt [rad]
-        self._tilt_rate = np.zeros(2)  # tilt rate over the last sample [rad/s]
+        # [roll, pitch] tilt [rad] and its rate over the last sample [rad/s], the Euler
+        # angles of the high-pass part [rad] and their rates at the last sample [rad/s]
+        self._state = np.zeros(10)
 
     def _advance(
         self,
@@ -592,59 +597,16 @@ class ClassicalWashout(CueingAlgorithm):
         z, y = np.empty(self._z.shape[0]), np.empty(17)
         kernels.ss_step(self._M, self._z, u, z, y)  # y = C z + D u, z' = A z + B u
         self._z = z
-        dt = self.dt
-        p = self.params
-        pose0 = self.initial_pose
-
-        # translational: exact samples of x, v, a
-        pose[0:3] = pose0[0:3] + y[0:9:3]
-        velocity[0:3] = y[1:9:3]
-        acceleration[0:3] = y[2:9:3]
-
-        # tilt coordination: target from the low pass (strictly proper: past inputs only)
-        if p.enable_tilt:
-            g = STANDARD_GRAVITY
-            lim = p.tilt_angle_limit
-            pitch_t = -math.asin(min(1.0, max(-1.0, y[15] / g)))
-            pitch_t = min(lim, max(-lim, pitch_t))
-            roll_t = math.asin(min(1.0, max(-1.0, y[16] / (g * math.cos(pitch_t)))))
-            roll_t = min(lim, max(-lim, roll_t))
-            tilt_rate = self._tilt_rate.copy()
-            for i, target in enumerate((roll_t, pitch_t)):
-                e = target - self._tilt[i]
-                cmd = min(p.tilt_rate_limit, self._tilt_gain * abs(e))
-                if self._tilt_rate_step < math.inf:
-                    cmd = min(cmd, math.sqrt(2.0 * p.tilt_acceleration_limit * abs(e)))
-                cmd = math.copysign(cmd, e)
-                dr = self._tilt_rate_step
-                tilt_rate[i] += min(dr, max(-dr, cmd - tilt_rate[i]))
-            new_tilt = np.clip(self._tilt + tilt_rate * dt, -lim, lim)
-            tilt_rate = (new_tilt - self._tilt) / dt
-            tilt_acc = (tilt_rate - self._tilt_rate) / dt
-            self._tilt = new_tilt
-            self._tilt_rate = tilt_rate
-        else:
-            tilt_rate = np.zeros(2)
-            tilt_acc = np.zeros(2)
-
-        # rotational: Euler rates at the rotational channel's own attitude (initial pose +
-        # high-pass part, not the tilt: see the module notes), midpoint integration
-        euler = self._euler_hp + pose0[3:6]
-        rate_hp = euler_rates_from_angular_velocity(euler, y[9:12])
-        acc_hp = (rate_hp - self._euler_rate_hp) / dt
-        self._euler_rate_hp = rate_hp
-        pose[3:6] = euler
-        pose[3:5] += self._tilt
-        velocity[3:6] = rate_hp
-        velocity[3:5] += tilt_rate
-        acceleration[3:6] = acc_hp
-        acceleration[3:5] += tilt_acc
-        d_theta = y[12:15]
-        if d_theta.any():
-            # midpoint attitude predicted with the current Euler rate (O(dt^2) close to the
-            # true one, which keeps the update second-order accurate)
-            mid = euler + (0.5 * dt) * rate_hp
-            self._euler_hp = self._euler_hp + euler_rates_from_angular_velocity(mid, d_theta)
+        # tilt coordination (rate- and acceleration-limited, towards asin of the low-passed
+        # specific force), Euler rates of the rotational channel at its own attitude
+        # (initial pose + high-pass part, not the tilt: see the module notes) and their
+        # midpoint integration: compiled, cueing.kernels.classical_advance (the readable
+        # numpy version: cueing.kernels.reference.classical_advance)
+        state = np.empty(10)
+        kernels.classical_advance(
+            y, self._state, self._advance_params, state, pose, velocity, acceleration
+        )
+        self._state = state
 
     def step(
         self, specific_force: NDArray[np.float64], angular_velocity: NDArray[np.float64]

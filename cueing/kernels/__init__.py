@@ -4,10 +4,13 @@ What runs every sample of the chain -- the hexapod's inverse kinematics, Jacobia
 ``J_dot q_dot`` (:func:`kinematics`), Newton forward kinematics
 (:func:`forward_kinematics`), the Hexapod FMU's leg demands (:func:`leg_demand`), the
 platform's servo loops with forward kinematics and cab motion (:func:`platform_step`), the
-safety layer's exact checks of a candidate (:func:`safety_evaluate`, with
+safety layer's consistency test and tracking reference (:func:`safety_track`), admissible
+leg-acceleration intervals (:func:`safety_bounds`), exact checks of a candidate
+(:func:`safety_evaluate`) and report of its corrections (:func:`safety_report`), with
 :func:`frobenius_distance` for its singular-value bound and :func:`solve6`), and the
 discrete state-space updates of the vestibular and classical washout filters
-(:func:`ss_step`) -- is one call into the C extension ``_ckernels`` (``_ckernels.c``)
+(:func:`ss_step`) and the washout's tilt coordination and Euler-rate integration
+(:func:`classical_advance`) -- is one call into the C extension ``_ckernels`` (``_ckernels.c``)
 instead of tens of small numpy operations.
 
 Every kernel has a numpy twin of the same name and signature in :mod:`.reference`, the
@@ -39,13 +42,17 @@ from . import reference
 
 __all__ = [
     "BACKEND",
+    "classical_advance",
     "forward_kinematics",
     "frobenius_distance",
     "kinematics",
     "leg_demand",
     "platform_step",
     "reference",
+    "safety_bounds",
     "safety_evaluate",
+    "safety_report",
+    "safety_track",
     "solve6",
     "ss_step",
 ]
@@ -77,10 +84,14 @@ else:
 BACKEND: str = "c" if _impl is _compiled else "numpy"
 
 kinematics = _impl.kinematics
+classical_advance = _impl.classical_advance
 forward_kinematics = _impl.forward_kinematics
 leg_demand = _impl.leg_demand
 platform_step = _impl.platform_step
 safety_evaluate = _impl.safety_evaluate
+safety_track = _impl.safety_track
+safety_bounds = _impl.safety_bounds
+safety_report = _impl.safety_report
 frobenius_distance = _impl.frobenius_distance
 solve6 = _impl.solve6
 ss_step = _impl.ss_step

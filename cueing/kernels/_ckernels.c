@@ -448,6 +448,199 @@ static PyObject *py_safety_evaluate(PyObject *self, PyObject *const *args, Py_ss
     return PyLong_FromLong(ok);
 }
 
+/* safety_track(q_d, qd_d, qdd_d, q, qd, params[4], a_ref) -> status
+ * params = (dt, kq, kv, consistency_tol): the consistency test and tracking reference of
+ * SafetyLayer.step. status -1 the demand is not finite (a_ref untouched), 0 inconsistent,
+ * 1 consistent; a_ref = qdd_d + kq e_q + kv e_v. */
+static PyObject *py_safety_track(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    static const char FN[] = "safety_track";
+    if (check_nargs(nargs, 7, FN)) return NULL;
+    Buffers bufs = {.n = 0};
+    ARR(qd_, 0, 6, 0) ARR(vd, 1, 6, 0) ARR(ad, 2, 6, 0) ARR(q, 3, 6, 0) ARR(v, 4, 6, 0)
+    ARR(par, 5, 4, 0) ARR(aref, 6, 6, 1)
+    for (int i = 0; i < 6; i++) {
+        if (!isfinite(qd_[i]) || !isfinite(vd[i]) || !isfinite(ad[i])) {
+            release(&bufs);
+            return PyLong_FromLong(-1);
+        }
+    }
+    double dt = par[0], kq = par[1], kv = par[2], tol = par[3], mq = 0.0, mv = 0.0;
+    for (int i = 0; i < 6; i++) {
+        double pred = v[i] + ad[i] * dt;
+        double ev = vd[i] - pred;
+        double eq = qd_[i] - (q[i] + pred * dt);
+        if (fabs(eq) > mq || eq != eq) mq = fabs(eq);
+        if (fabs(ev) > mv || ev != ev) mv = fabs(ev);
+        aref[i] = ad[i] + kq * eq + kv * ev;
+    }
+    release(&bufs);
+    return PyLong_FromLong(mq <= tol && mv <= tol);
+}
+
+/* safety_bounds(legs, w, J, c, a_ref, params[8], lam_ref, lo, hi, lam_b) -> (within, hits)
+ * params = (dt, l_min, l_max, length_margin, a_sp, v_plan, a_plan, a_brake): the per-leg
+ * admissible leg-acceleration interval [lo, hi] of SafetyLayer._limit, the reference
+ * lam_ref = J a_ref + c and the leg brake lam_b; within = lam_ref inside [lo, hi];
+ * hits = bit mask of the limit kinds the reference breaks (bits 0-5 acceleration, 6-11
+ * velocity, 12-17 stroke, by leg). */
+static PyObject *py_safety_bounds(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    static const char FN[] = "safety_bounds";
+    if (check_nargs(nargs, 10, FN)) return NULL;
+    Buffers bufs = {.n = 0};
+    ARR(legs, 0, 6, 0) ARR(v, 1, 6, 0) ARR(J, 2, 36, 0) ARR(c, 3, 6, 0) ARR(aref, 4, 6, 0)
+    ARR(par, 5, 8, 0) ARR(lref, 6, 6, 1) ARR(lo, 7, 6, 1) ARR(hi, 8, 6, 1) ARR(lb, 9, 6, 1)
+    double dt = par[0], lmin = par[1], lmax = par[2], marg = par[3], asp = par[4];
+    double vplan = par[5], aplan = par[6], abrake = par[7];
+    double ad = asp * dt;
+    int within = 1;
+    long hits = 0;
+    for (int i = 0; i < 6; i++) {
+        double s = 0.0;
+        for (int j = 0; j < 6; j++) s += J[6 * i + j] * aref[j];
+        lref[i] = s + c[i];
+        double dup = lmax - marg - legs[i], ddn = legs[i] - lmin - marg;
+        dup = dup > 0.0 ? dup : 0.0;
+        ddn = ddn > 0.0 ? ddn : 0.0;
+        double cap_up = -ad + sqrt(ad * ad + 2.0 * asp * dup);
+        double cap_dn = -ad + sqrt(ad * ad + 2.0 * asp * ddn);
+        double vhi = vplan < cap_up ? vplan : cap_up;
+        double vlo = -vplan > -cap_dn ? -vplan : -cap_dn;
+        double l_ = (vlo - v[i]) / dt, h_ = (vhi - v[i]) / dt;
+        l_ = -aplan > l_ ? -aplan : l_;
+        h_ = aplan < h_ ? aplan : h_;
+        double sg = (double)((v[i] > 0.0) - (v[i] < 0.0));
+        double mag = fabs(v[i]) / dt;
+        lb[i] = -sg * (abrake < mag ? abrake : mag);
+        lo[i] = l_ < lb[i] ? l_ : lb[i];
+        hi[i] = h_ > lb[i] ? h_ : lb[i];
+        double vref = v[i] + lref[i] * dt;
+        if (fabs(lref[i]) > aplan) hits |= 1L << i;
+        if (fabs(vref) > vplan) hits |= 1L << (6 + i);
+        if (vref > cap_up || vref < -cap_dn) hits |= 1L << (12 + i);
+        if (!(lref[i] >= lo[i]) || !(lref[i] <= hi[i])) within = 0;
+    }
+    release(&bufs);
+    return Py_BuildValue("(il)", within, hits);
+}
+
+/* safety_report(acc, pose, qdd_d, q_d, J, c, lam_ref, corr, leg_corr, dev, max_corr,
+ *               max_dev) -> max |leg_corr|
+ * corr = acc - qdd_d, leg_corr = J acc + c - lam_ref, dev = pose - q_d; max_corr and
+ * max_dev updated in place with |corr|, |dev|. */
+static PyObject *py_safety_report(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    static const char FN[] = "safety_report";
+    if (check_nargs(nargs, 12, FN)) return NULL;
+    Buffers bufs = {.n = 0};
+    ARR(acc, 0, 6, 0) ARR(pose, 1, 6, 0) ARR(add, 2, 6, 0) ARR(qdes, 3, 6, 0) ARR(J, 4, 36, 0)
+    ARR(c, 5, 6, 0) ARR(lref, 6, 6, 0) ARR(corr, 7, 6, 1) ARR(lcorr, 8, 6, 1) ARR(dev, 9, 6, 1)
+    ARR(mcorr, 10, 6, 1) ARR(mdev, 11, 6, 1)
+    double m = 0.0;
+    for (int i = 0; i < 6; i++) {
+        double s = 0.0;
+        for (int j = 0; j < 6; j++) s += J[6 * i + j] * acc[j];
+        corr[i] = acc[i] - add[i];
+        lcorr[i] = (s + c[i]) - lref[i];
+        dev[i] = pose[i] - qdes[i];
+        double a = fabs(corr[i]), d = fabs(dev[i]), l = fabs(lcorr[i]);
+        if (a > mcorr[i] || a != a) mcorr[i] = a;
+        if (d > mdev[i] || d != d) mdev[i] = d;
+        if (l > m || l != l) m = l;
+    }
+    release(&bufs);
+    return PyFloat_FromDouble(m);
+}
+
+/* Python's builtin min/max of two floats (the same NaN behaviour as the reference). */
+static double pymin(double a, double b) { return (b < a) ? b : a; }
+static double pymax(double a, double b) { return (b > a) ? b : a; }
+
+/* classical_advance(y[17], state[10], params[14], state_out[10], pose, vel, acc) -> None
+ * The per-sample part of ClassicalWashout._advance after the filter product: y the filter
+ * outputs, state = (tilt[2], tilt_rate[2], euler_hp[3], euler_rate_hp[3]), params = (dt,
+ * enable_tilt, tilt_angle_limit, tilt_rate_limit, tilt_gain, tilt_rate_step,
+ * tilt_acceleration_limit, g, initial_pose[6]). */
+static PyObject *py_classical_advance(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    static const char FN[] = "classical_advance";
+    if (check_nargs(nargs, 7, FN)) return NULL;
+    Buffers bufs = {.n = 0};
+    ARR(y, 0, 17, 0) ARR(st, 1, 10, 0) ARR(par, 2, 14, 0) ARR(so, 3, 10, 1)
+    ARR(pose, 4, 6, 1) ARR(vel, 5, 6, 1) ARR(acc, 6, 6, 1)
+    double dt = par[0], lim = par[2], rate_lim = par[3], gain = par[4], rstep = par[5];
+    double alim = par[6], g = par[7];
+    const double *p0 = par + 8;
+    double tilt[2] = {st[0], st[1]}, trate[2] = {0.0, 0.0}, tacc[2] = {0.0, 0.0};
+    double st_in[10];
+    memcpy(st_in, st, sizeof st_in); /* st and so may be the same array */
+    for (int k = 0; k < 3; k++) {
+        pose[k] = p0[k] + y[3 * k];
+        vel[k] = y[3 * k + 1];
+        acc[k] = y[3 * k + 2];
+    }
+    if (par[1] != 0.0) {
+        double pitch_t = -asin(pymin(1.0, pymax(-1.0, y[15] / g)));
+        pitch_t = pymin(lim, pymax(-lim, pitch_t));
+        double roll_t = asin(pymin(1.0, pymax(-1.0, y[16] / (g * cos(pitch_t)))));
+        roll_t = pymin(lim, pymax(-lim, roll_t));
+        double target[2] = {roll_t, pitch_t}, rate[2] = {st_in[2], st_in[3]};
+        for (int i = 0; i < 2; i++) {
+            double e = target[i] - st_in[i];
+            double cmd = pymin(rate_lim, gain * fabs(e));
+            if (rstep < INFINITY) cmd = pymin(cmd, sqrt(2.0 * alim * fabs(e)));
+            cmd = copysign(cmd, e);
+            rate[i] += pymin(rstep, pymax(-rstep, cmd - rate[i]));
+        }
+        for (int i = 0; i < 2; i++) {
+            double nt = st_in[i] + rate[i] * dt;
+            nt = nt < -lim ? -lim : (nt > lim ? lim : nt); /* np.clip */
+            trate[i] = (nt - st_in[i]) / dt;
+            tacc[i] = (trate[i] - st_in[2 + i]) / dt;
+            tilt[i] = nt;
+        }
+        so[0] = tilt[0]; so[1] = tilt[1]; so[2] = trate[0]; so[3] = trate[1];
+    } else {
+        so[0] = st_in[0]; so[1] = st_in[1]; so[2] = st_in[2]; so[3] = st_in[3];
+    }
+    double euler[3], rate_hp[3], T[9], R[9];
+    for (int k = 0; k < 3; k++) euler[k] = st_in[4 + k] + p0[3 + k];
+    rotation(euler[0], euler[1], 0.0, R, T, NULL);
+    if (solve_n(3, T, y + 9, rate_hp) != 0) {
+        release(&bufs);
+        PyErr_SetString(PyExc_ArithmeticError, "classical_advance: Euler-rate matrix singular (pitch at +-90 deg)");
+        return NULL;
+    }
+    for (int k = 0; k < 3; k++) {
+        double acc_hp = (rate_hp[k] - st_in[7 + k]) / dt;
+        pose[3 + k] = euler[k];
+        vel[3 + k] = rate_hp[k];
+        acc[3 + k] = acc_hp;
+        so[7 + k] = rate_hp[k];
+        so[4 + k] = st_in[4 + k];
+    }
+    for (int i = 0; i < 2; i++) {
+        pose[3 + i] += tilt[i];
+        vel[3 + i] += trate[i];
+        acc[3 + i] += tacc[i];
+    }
+    const double *dth = y + 12;
+    if (dth[0] != 0.0 || dth[1] != 0.0 || dth[2] != 0.0) {
+        double mid[3], inc[3];
+        for (int k = 0; k < 3; k++) mid[k] = euler[k] + (0.5 * dt) * rate_hp[k];
+        rotation(mid[0], mid[1], 0.0, R, T, NULL);
+        if (solve_n(3, T, dth, inc) != 0) {
+            release(&bufs);
+            PyErr_SetString(PyExc_ArithmeticError, "classical_advance: Euler-rate matrix singular (pitch at +-90 deg)");
+            return NULL;
+        }
+        for (int k = 0; k < 3; k++) so[4 + k] = st_in[4 + k] + inc[k];
+    }
+    release(&bufs);
+    Py_RETURN_NONE;
+}
+
 /* frobenius_distance(A, B) -> float: sqrt(sum((A - B)**2)) of two 6x6 arrays */
 static PyObject *py_frobenius_distance(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
@@ -482,6 +675,10 @@ static PyMethodDef methods[] = {
     {"platform_step", (PyCFunction)(void (*)(void))py_platform_step, METH_FASTCALL, NULL},
     {"ss_step", (PyCFunction)(void (*)(void))py_ss_step, METH_FASTCALL, NULL},
     {"safety_evaluate", (PyCFunction)(void (*)(void))py_safety_evaluate, METH_FASTCALL, NULL},
+    {"safety_track", (PyCFunction)(void (*)(void))py_safety_track, METH_FASTCALL, NULL},
+    {"safety_bounds", (PyCFunction)(void (*)(void))py_safety_bounds, METH_FASTCALL, NULL},
+    {"safety_report", (PyCFunction)(void (*)(void))py_safety_report, METH_FASTCALL, NULL},
+    {"classical_advance", (PyCFunction)(void (*)(void))py_classical_advance, METH_FASTCALL, NULL},
     {"frobenius_distance", (PyCFunction)(void (*)(void))py_frobenius_distance, METH_FASTCALL, NULL},
     {"solve6", (PyCFunction)(void (*)(void))py_solve6, METH_FASTCALL, NULL},
     {NULL, NULL, 0, NULL},

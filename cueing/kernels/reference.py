@@ -20,17 +20,26 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from ..frames import euler_rate_matrix, euler_rate_matrix_derivative, rotation_matrix
+from ..frames import (
+    euler_rate_matrix,
+    euler_rate_matrix_derivative,
+    euler_rates_from_angular_velocity,
+    rotation_matrix,
+)
 
 FloatArray = NDArray[np.float64]
 
 __all__ = [
+    "classical_advance",
     "forward_kinematics",
     "frobenius_distance",
     "kinematics",
     "leg_demand",
     "platform_step",
+    "safety_bounds",
     "safety_evaluate",
+    "safety_report",
+    "safety_track",
     "solve6",
     "ss_step",
 ]
@@ -295,6 +304,180 @@ def safety_evaluate(
             and (2.0 * a_stop * d - w * w).min() >= 0.0
         )
     )
+
+
+def safety_track(
+    q_d: FloatArray,
+    qd_d: FloatArray,
+    qdd_d: FloatArray,
+    q: FloatArray,
+    qd: FloatArray,
+    params: FloatArray,
+    a_ref: FloatArray,
+) -> int:
+    """Consistency test and tracking reference of :meth:`cueing.safety.SafetyLayer.step`.
+
+    ``params = (dt, kq, kv, consistency_tol)``; ``(q, qd)`` the tracked state. Returns -1
+    when the demand is not finite (``a_ref`` untouched), else 1 when it is consistent
+    (``max|e_q|, max|e_v| <= tol``) and 0 when not, with ``a_ref = qdd_d + kq e_q + kv e_v``.
+    """
+    finite = bool(np.all(np.isfinite(q_d)) and np.all(np.isfinite(qd_d)))
+    if not (finite and bool(np.all(np.isfinite(qdd_d)))):
+        return -1
+    dt, kq, kv, tol = (float(x) for x in params)
+    qd_pred = qd + qdd_d * dt
+    e_v = qd_d - qd_pred
+    e_q = q_d - (q + qd_pred * dt)
+    a_ref[:] = qdd_d + kq * e_q + kv * e_v
+    return int(bool(np.max(np.abs(e_q)) <= tol and np.max(np.abs(e_v)) <= tol))
+
+
+def safety_bounds(
+    legs: FloatArray,
+    w: FloatArray,
+    J: FloatArray,
+    c: FloatArray,
+    a_ref: FloatArray,
+    params: FloatArray,
+    lam_ref: FloatArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    lam_b: FloatArray,
+) -> tuple[int, int]:
+    """Per-leg admissible leg-acceleration interval of :meth:`cueing.safety.SafetyLayer._limit`.
+
+    ``params = (dt, min_length, max_length, length_margin, a_sp, v_plan, a_plan,
+    a_brake)``; ``(legs, w)`` the leg state, ``J``, ``c`` its Jacobian and ``J_dot q_dot``.
+    Fills ``lam_ref = J a_ref + c``, the interval ``[lo, hi]`` (one-step leg model: ``|lam|
+    <= a_plan``, ``|v'| <= v_plan``, stopping distance at the next sample; widened to hold
+    the brake) and the leg brake ``lam_b``. Returns ``(within, hits)``: ``within`` 1 when
+    ``lam_ref`` is inside the interval; ``hits`` a bit mask of the limit kinds the
+    reference breaks (bits 0-5 acceleration, 6-11 velocity, 12-17 stroke, by leg).
+    """
+    dt, l_min, l_max, margin, a_sp, v_plan, a_plan, a_brake = (float(x) for x in params)
+    lam_ref[:] = J @ a_ref + c
+    d_up = np.maximum(l_max - margin - legs, 0.0)
+    d_dn = np.maximum(legs - l_min - margin, 0.0)
+    ad = a_sp * dt
+    cap_up = -ad + np.sqrt(ad * ad + 2.0 * a_sp * d_up)
+    cap_dn = -ad + np.sqrt(ad * ad + 2.0 * a_sp * d_dn)
+    vhi = np.minimum(v_plan, cap_up)
+    vlo = np.maximum(-v_plan, -cap_dn)
+    lo_ = np.maximum(-a_plan, (vlo - w) / dt)
+    hi_ = np.minimum(a_plan, (vhi - w) / dt)
+    lam_b[:] = -np.sign(w) * np.minimum(a_brake, np.abs(w) / dt)
+    lo[:] = np.minimum(lo_, lam_b)
+    hi[:] = np.maximum(hi_, lam_b)
+    v_ref = w + lam_ref * dt
+    hit_acc = np.abs(lam_ref) > a_plan
+    hit_vel = np.abs(v_ref) > v_plan
+    hit_str = (v_ref > cap_up) | (v_ref < -cap_dn)
+    bits = np.concatenate((hit_acc, hit_vel, hit_str))
+    hits = int(sum(1 << i for i in np.flatnonzero(bits)))
+    within = bool(np.all(lam_ref >= lo) and np.all(lam_ref <= hi))
+    return int(within), hits
+
+
+def safety_report(
+    acc: FloatArray,
+    pose: FloatArray,
+    qdd_d: FloatArray,
+    q_d: FloatArray,
+    J: FloatArray,
+    c: FloatArray,
+    lam_ref: FloatArray,
+    corr: FloatArray,
+    leg_corr: FloatArray,
+    dev: FloatArray,
+    max_corr: FloatArray,
+    max_dev: FloatArray,
+) -> float:
+    """Corrections of a limited sample (:meth:`cueing.safety.SafetyLayer._limit`'s report).
+
+    ``corr = acc - qdd_d``, ``leg_corr = J acc + c - lam_ref``, ``dev = pose - q_d``;
+    ``max_corr``, ``max_dev`` raised in place to ``|corr|``, ``|dev|``. Returns
+    ``max |leg_corr|``.
+    """
+    corr[:] = acc - qdd_d
+    leg_corr[:] = (J @ acc + c) - lam_ref
+    dev[:] = pose - q_d
+    np.maximum(max_corr, np.abs(corr), out=max_corr)
+    np.maximum(max_dev, np.abs(dev), out=max_dev)
+    return float(np.max(np.abs(leg_corr)))
+
+
+def classical_advance(
+    y: FloatArray,
+    state: FloatArray,
+    params: FloatArray,
+    state_out: FloatArray,
+    pose: FloatArray,
+    velocity: FloatArray,
+    acceleration: FloatArray,
+) -> None:
+    """The per-sample part of :class:`cueing.algorithms.classical.ClassicalWashout` after
+    the filter product (tilt coordination, Euler-rate conversion, midpoint integration).
+
+    ``y`` (17,) the filter outputs of the sample; ``state = (tilt[2], tilt_rate[2],
+    euler_hp[3], euler_rate_hp[3])`` and ``state_out`` the state after it (may be the same
+    array); ``params = (dt, enable_tilt, tilt_angle_limit, tilt_rate_limit, tilt_gain,
+    tilt_rate_step, tilt_acceleration_limit, g, initial_pose[6])``. Writes the demand.
+    """
+    dt, enable, lim, rate_limit, gain, rate_step, acc_limit, g = (float(x) for x in params[:8])
+    pose0 = np.array(params[8:14])
+    old = np.array(state)
+    tilt, tilt_rate_old = old[0:2], old[2:4]
+    euler_hp, euler_rate_hp = old[4:7], old[7:10]
+
+    # translational: exact samples of x, v, a
+    pose[0:3] = pose0[0:3] + y[0:9:3]
+    velocity[0:3] = y[1:9:3]
+    acceleration[0:3] = y[2:9:3]
+
+    # tilt coordination: target from the low pass (strictly proper: past inputs only)
+    if enable:
+        pitch_t = -math.asin(min(1.0, max(-1.0, y[15] / g)))
+        pitch_t = min(lim, max(-lim, pitch_t))
+        roll_t = math.asin(min(1.0, max(-1.0, y[16] / (g * math.cos(pitch_t)))))
+        roll_t = min(lim, max(-lim, roll_t))
+        tilt_rate = tilt_rate_old.copy()
+        for i, target in enumerate((roll_t, pitch_t)):
+            e = target - tilt[i]
+            cmd = min(rate_limit, gain * abs(e))
+            if rate_step < math.inf:
+                cmd = min(cmd, math.sqrt(2.0 * acc_limit * abs(e)))
+            cmd = math.copysign(cmd, e)
+            tilt_rate[i] += min(rate_step, max(-rate_step, cmd - tilt_rate[i]))
+        new_tilt = np.clip(tilt + tilt_rate * dt, -lim, lim)
+        tilt_rate = (new_tilt - tilt) / dt
+        tilt_acc = (tilt_rate - tilt_rate_old) / dt
+        tilt = new_tilt
+    else:
+        tilt_rate_state = tilt_rate_old
+        tilt_rate = np.zeros(2)
+        tilt_acc = np.zeros(2)
+
+    # rotational: Euler rates at the rotational channel's own attitude (initial pose +
+    # high-pass part, not the tilt), midpoint integration
+    euler = euler_hp + pose0[3:6]
+    rate_hp = euler_rates_from_angular_velocity(euler, y[9:12])
+    acc_hp = (rate_hp - euler_rate_hp) / dt
+    pose[3:6] = euler
+    pose[3:5] += tilt
+    velocity[3:6] = rate_hp
+    velocity[3:5] += tilt_rate
+    acceleration[3:6] = acc_hp
+    acceleration[3:5] += tilt_acc
+    d_theta = y[12:15]
+    if d_theta.any():
+        # midpoint attitude predicted with the current Euler rate (O(dt^2) close to the
+        # true one, which keeps the update second-order accurate)
+        mid = euler + (0.5 * dt) * rate_hp
+        euler_hp = euler_hp + euler_rates_from_angular_velocity(mid, d_theta)
+    state_out[0:2] = tilt
+    state_out[2:4] = tilt_rate if enable else tilt_rate_state
+    state_out[4:7] = euler_hp
+    state_out[7:10] = rate_hp
 
 
 def frobenius_distance(A: FloatArray, B: FloatArray) -> float:
