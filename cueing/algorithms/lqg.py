@@ -143,6 +143,7 @@ import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import block_diag
 
+from .. import kernels
 from ..frames import STANDARD_GRAVITY
 from ..vestibular import REID_NAHON_1985, OtolithParameters, VestibularParameters, otolith_ss
 from .base import CueingAlgorithm, Phase, PlatformDemand, initial_pose_array
@@ -606,6 +607,10 @@ class LQGCueing(CueingAlgorithm):
         self._B: FloatArray = np.ascontiguousarray(block_diag(*Bs))
         self._C: FloatArray = np.ascontiguousarray(block_diag(*Cs))
         self._D: FloatArray = np.ascontiguousarray(block_diag(*Ds))
+        # per sample: [z'; y] = M [z; u], one compiled product (cueing.kernels.ss_step)
+        self._M: FloatArray = np.ascontiguousarray(
+            np.block([[self._A, self._B], [self._C, self._D]])
+        )
         p = self.params
         self._reference_gain: FloatArray = np.array(
             [getattr(p, f"{axis}_reference_gain") for axis in _TRANSLATIONAL_AXES], dtype=float
@@ -889,9 +894,9 @@ class LQGCueing(CueingAlgorithm):
             self._a_hist[:, 0] = self._a_hist[:, 1]
             self._a_hist[:, 1] = y[2:9:3]
         else:
-            z = self._z
-            y = self._C @ z + self._D @ u
-            self._z = self._A @ z + self._B @ u
+            z, y = np.empty(self._z.shape[0]), np.empty(self._C.shape[0])
+            kernels.ss_step(self._M, self._z, u, z, y)  # y = C z + D u, z' = A z + B u
+            self._z = z
         pose[0:3] = self.initial_pose[0:3] + y[0:9:3]
         velocity[0:3] = y[1:9:3]
         acceleration[0:3] = y[2:9:3]
