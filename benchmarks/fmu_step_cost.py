@@ -35,6 +35,10 @@ import numpy as np
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
+# Before any FMU is loaded: an FMU's resources folder (on sys.path while it instantiates)
+# holds a copy of pythonfmu without its binaries, which must not be the one imported here.
+from pythonfmu.builder import FmuBuilder
+
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
@@ -74,8 +78,6 @@ _EMPTY_SLAVE = textwrap.dedent(
 
 def build_empty_fmu(folder: Path) -> Path:
     """Build the empty pythonfmu FMU (the yardstick) into ``folder``."""
-    from pythonfmu.builder import FmuBuilder
-
     script = folder / "empty_slave.py"
     script.write_text(_EMPTY_SLAVE)
     return Path(FmuBuilder.build_FMU(script, dest=folder))

@@ -561,10 +561,7 @@ class SafetyLayer:
         legs, v, w, J, c = np.empty(6), np.empty(6), np.empty(6), np.empty((6, 6)), np.empty(6)
         # the leg-limit checks, compiled (readable twin: cueing.kernels.reference)
         status = kernels.safety_evaluate(
-            np.ascontiguousarray(q, dtype=np.float64),
-            np.ascontiguousarray(qd, dtype=np.float64),
-            np.ascontiguousarray(qdd, dtype=np.float64),
-            self._l, self._w, self._b, self._h_minus_a, self._evaluate_params,
+            q, qd, qdd, self._l, self._w, self._b, self._h_minus_a, self._evaluate_params,
             legs, v, w, J, c,
         )  # fmt: skip
         if status < 0:
@@ -772,9 +769,9 @@ class SafetyLayer:
         ValueError
             If a field of ``demand`` does not have shape (6,).
         """
-        qd_d = np.asarray(demand.velocity, dtype=float)
-        q_d = np.asarray(demand.pose, dtype=float)
-        qdd_d = np.asarray(demand.acceleration, dtype=float)
+        qd_d = np.ascontiguousarray(demand.velocity, dtype=np.float64)
+        q_d = np.ascontiguousarray(demand.pose, dtype=np.float64)
+        qdd_d = np.ascontiguousarray(demand.acceleration, dtype=np.float64)
         for name, arr in (("pose", q_d), ("velocity", qd_d), ("acceleration", qdd_d)):
             if arr.shape != (6,):
                 raise ValueError(f"demand.{name}: got shape {arr.shape}, expected (6,)")
@@ -782,15 +779,7 @@ class SafetyLayer:
         self._sing_hit = False
         # consistency test and tracking reference, compiled (cueing.kernels.safety_track)
         a_ref = np.empty(6)
-        track = kernels.safety_track(
-            np.ascontiguousarray(q_d),
-            np.ascontiguousarray(qd_d),
-            np.ascontiguousarray(qdd_d),
-            self._q,
-            self._qd,
-            self._track_params,
-            a_ref,
-        )
+        track = kernels.safety_track(q_d, qd_d, qdd_d, self._q, self._qd, self._track_params, a_ref)
         finite = track >= 0
         if not finite or self._latched:
             self._latched = self._latched or (self.latch_faults and not finite)
@@ -899,8 +888,7 @@ class SafetyLayer:
         self.last_correction, self.last_leg_correction = np.empty(6), np.empty(6)
         self.last_deviation = np.empty(6)
         largest = kernels.safety_report(
-            chosen.acceleration, chosen.pose, np.ascontiguousarray(qdd_d),
-            np.ascontiguousarray(q_d), J, c, lam_ref, self.last_correction,
+            chosen.acceleration, chosen.pose, qdd_d, q_d, J, c, lam_ref, self.last_correction,
             self.last_leg_correction, self.last_deviation, self.max_correction,
             self.max_deviation,
         )  # fmt: skip
