@@ -870,8 +870,9 @@ class SafetyLayer:
         chosen: PlatformDemand | None = None
         self._check_stop = not within  # R2 at every sigma only while limiting
         for k, (sk, _tk, anchor) in enumerate(candidates):
-            qdd = anchor + sk * (a_ref - anchor)
-            q, qd = self._integrate(qdd)
+            # qdd = anchor + sk (a_ref - anchor), integrated (cueing.kernels.safety_candidate)
+            qdd, q, qd = np.empty(6), np.empty(6), np.empty(6)
+            kernels.safety_candidate(anchor, sk, a_ref, self._q, self._qd, self.dt, qdd, q, qd)
             parts = self._evaluate(q, qd, qdd)
             if parts[0]:
                 if k > 0:
@@ -1149,10 +1150,12 @@ class SafeCueing:
                 self._enter(code, message)
             else:
                 demand = self.algorithm.step(specific_force, angular_velocity)
-                # one float sum is NaN/inf if any entry is (or, harmlessly, on overflow)
-                total = demand.pose.sum() + demand.velocity.sum() + demand.acceleration.sum()
-                finite = math.isfinite(float(total))
-                if finite:
+                # every entry finite (compiled: cueing.kernels.all_finite)
+                if kernels.all_finite(
+                    np.ascontiguousarray(demand.pose, dtype=np.float64),
+                    np.ascontiguousarray(demand.velocity, dtype=np.float64),
+                    np.ascontiguousarray(demand.acceleration, dtype=np.float64),
+                ):
                     out = self.layer.step(demand)
                     if not self.layer.fault:
                         self.n_steps += 1

@@ -245,6 +245,23 @@ def test_classical_advance_matches_reference() -> None:
         assert (np.abs(state_c[:2]).max() > 1e-3) == bool(enable)  # tilted only if enabled
 
 
+def test_safety_candidate_and_all_finite() -> None:
+    rng = np.random.default_rng(12)
+    anchor, a_ref, q, qd = (rng.normal(size=6) for _ in range(4))
+    res = {}
+    for name, impl in (("c", compiled), ("numpy", reference)):
+        out = [np.empty(6), np.empty(6), np.empty(6)]
+        impl.safety_candidate(anchor, 0.37, a_ref, q, qd, 1e-3, *out)
+        res[name] = out
+    for x, y in zip(res["c"], res["numpy"], strict=True):
+        np.testing.assert_allclose(x, y, rtol=0, atol=TOL)
+    ok, bad = np.ones(6), np.array([0.0, np.inf, 0.0])
+    for impl in (compiled, reference):
+        assert impl.all_finite(ok, ok, ok) is True
+        assert impl.all_finite(ok, bad, ok) is False
+        assert impl.all_finite(ok, ok, np.array([np.nan])) is False
+
+
 def test_frobenius_distance_and_solve6() -> None:
     rng = np.random.default_rng(9)
     A, Bm = rng.normal(size=(6, 6)), rng.normal(size=(6, 6))
@@ -276,6 +293,7 @@ def test_bad_arguments_are_clear_errors() -> None:
 
 _NAMES = ("kinematics", "forward_kinematics", "leg_demand", "platform_step", "safety_evaluate")
 _NAMES += ("safety_track", "safety_bounds", "safety_report", "classical_advance")
+_NAMES += ("safety_candidate", "all_finite")
 _NAMES += ("frobenius_distance", "solve6", "ss_step")
 
 

@@ -5,7 +5,8 @@ What runs every sample of the chain -- the hexapod's inverse kinematics, Jacobia
 (:func:`forward_kinematics`), the Hexapod FMU's leg demands (:func:`leg_demand`), the
 platform's servo loops with forward kinematics and cab motion (:func:`platform_step`), the
 safety layer's consistency test and tracking reference (:func:`safety_track`), admissible
-leg-acceleration intervals (:func:`safety_bounds`), exact checks of a candidate
+leg-acceleration intervals (:func:`safety_bounds`), its candidates
+(:func:`safety_candidate`), exact checks of a candidate
 (:func:`safety_evaluate`) and report of its corrections (:func:`safety_report`), with
 :func:`frobenius_distance` for its singular-value bound and :func:`solve6`), and the
 discrete state-space updates of the vestibular and classical washout filters
@@ -42,6 +43,7 @@ from . import reference
 
 __all__ = [
     "BACKEND",
+    "all_finite",
     "classical_advance",
     "forward_kinematics",
     "frobenius_distance",
@@ -50,6 +52,7 @@ __all__ = [
     "platform_step",
     "reference",
     "safety_bounds",
+    "safety_candidate",
     "safety_evaluate",
     "safety_report",
     "safety_track",
@@ -91,6 +94,8 @@ platform_step = _impl.platform_step
 safety_evaluate = _impl.safety_evaluate
 safety_track = _impl.safety_track
 safety_bounds = _impl.safety_bounds
+safety_candidate = _impl.safety_candidate
+all_finite = _impl.all_finite
 safety_report = _impl.safety_report
 frobenius_distance = _impl.frobenius_distance
 solve6 = _impl.solve6

@@ -641,6 +641,55 @@ static PyObject *py_classical_advance(PyObject *self, PyObject *const *args, Py_
     Py_RETURN_NONE;
 }
 
+/* safety_candidate(anchor, s, a_ref, q, qd, dt, qdd_out, q_out, qd_out) -> None
+ * qdd = anchor + s (a_ref - anchor), integrated with the layer's semi-implicit scheme:
+ * qd' = qd + qdd dt, q' = q + qd' dt. */
+static PyObject *py_safety_candidate(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    static const char FN[] = "safety_candidate";
+    if (check_nargs(nargs, 9, FN)) return NULL;
+    double s = PyFloat_AsDouble(args[1]), dt = PyFloat_AsDouble(args[5]);
+    if (PyErr_Occurred()) return NULL;
+    Buffers bufs = {.n = 0};
+    ARR(anc, 0, 6, 0) ARR(aref, 2, 6, 0) ARR(q, 3, 6, 0) ARR(qd, 4, 6, 0)
+    ARR(qdd_o, 6, 6, 1) ARR(q_o, 7, 6, 1) ARR(qd_o, 8, 6, 1)
+    for (int i = 0; i < 6; i++) {
+        double a = anc[i] + s * (aref[i] - anc[i]);
+        double v = qd[i] + a * dt;
+        qdd_o[i] = a;
+        qd_o[i] = v;
+        q_o[i] = q[i] + v * dt;
+    }
+    release(&bufs);
+    Py_RETURN_NONE;
+}
+
+/* all_finite(a, b, c) -> bool: every entry of three float64 arrays finite */
+static PyObject *py_all_finite(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    static const char FN[] = "all_finite";
+    if (check_nargs(nargs, 3, FN)) return NULL;
+    Buffers bufs = {.n = 0};
+    int ok = 1;
+    for (int k = 0; k < 3 && ok; k++) {
+        Py_buffer *v = &bufs.view[bufs.n];
+        if (PyObject_GetBuffer(args[k], v, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) != 0) {
+            release(&bufs);
+            return NULL;
+        }
+        bufs.n++;
+        if (strcmp(v->format, "d") != 0) {
+            release(&bufs);
+            PyErr_Format(PyExc_ValueError, "%s: argument %d: expected float64 values", FN, k);
+            return NULL;
+        }
+        const double *x = (const double *)v->buf;
+        for (Py_ssize_t i = 0; i < v->len / 8; i++) if (!isfinite(x[i])) { ok = 0; break; }
+    }
+    release(&bufs);
+    return PyBool_FromLong(ok);
+}
+
 /* frobenius_distance(A, B) -> float: sqrt(sum((A - B)**2)) of two 6x6 arrays */
 static PyObject *py_frobenius_distance(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
@@ -679,6 +728,8 @@ static PyMethodDef methods[] = {
     {"safety_bounds", (PyCFunction)(void (*)(void))py_safety_bounds, METH_FASTCALL, NULL},
     {"safety_report", (PyCFunction)(void (*)(void))py_safety_report, METH_FASTCALL, NULL},
     {"classical_advance", (PyCFunction)(void (*)(void))py_classical_advance, METH_FASTCALL, NULL},
+    {"safety_candidate", (PyCFunction)(void (*)(void))py_safety_candidate, METH_FASTCALL, NULL},
+    {"all_finite", (PyCFunction)(void (*)(void))py_all_finite, METH_FASTCALL, NULL},
     {"frobenius_distance", (PyCFunction)(void (*)(void))py_frobenius_distance, METH_FASTCALL, NULL},
     {"solve6", (PyCFunction)(void (*)(void))py_solve6, METH_FASTCALL, NULL},
     {NULL, NULL, 0, NULL},

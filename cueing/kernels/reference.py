@@ -30,6 +30,7 @@ from ..frames import (
 FloatArray = NDArray[np.float64]
 
 __all__ = [
+    "all_finite",
     "classical_advance",
     "forward_kinematics",
     "frobenius_distance",
@@ -37,6 +38,7 @@ __all__ = [
     "leg_demand",
     "platform_step",
     "safety_bounds",
+    "safety_candidate",
     "safety_evaluate",
     "safety_report",
     "safety_track",
@@ -478,6 +480,30 @@ def classical_advance(
     state_out[2:4] = tilt_rate if enable else tilt_rate_state
     state_out[4:7] = euler_hp
     state_out[7:10] = rate_hp
+
+
+def safety_candidate(
+    anchor: FloatArray,
+    s: float,
+    a_ref: FloatArray,
+    q: FloatArray,
+    qd: FloatArray,
+    dt: float,
+    qdd_out: FloatArray,
+    q_out: FloatArray,
+    qd_out: FloatArray,
+) -> None:
+    """A candidate of :meth:`cueing.safety.SafetyLayer._limit`: ``qdd = anchor + s (a_ref -
+    anchor)`` from the tracked state ``(q, qd)``, integrated with the layer's semi-implicit
+    scheme (``qd' = qd + qdd dt``, ``q' = q + qd' dt``)."""
+    qdd_out[:] = anchor + s * (a_ref - anchor)
+    qd_out[:] = qd + qdd_out * dt
+    q_out[:] = q + qd_out * dt
+
+
+def all_finite(a: FloatArray, b: FloatArray, c: FloatArray) -> bool:
+    """Every entry of the three float64 arrays finite."""
+    return bool(np.isfinite(a).all() and np.isfinite(b).all() and np.isfinite(c).all())
 
 
 def frobenius_distance(A: FloatArray, B: FloatArray) -> float:
