@@ -34,8 +34,10 @@ def test_default_scenario_writes_results_metrics_and_plot(braking_run) -> None:
         assert (out / name).is_file() and (out / name).stat().st_size > 0
     assert not list(out.glob(".partial-*"))
     result = read_results(out / "results.parquet")
-    # rows every 10 ms (the default output interval) on the grid t_k = k h, h = 1 ms
-    k = np.arange(result.size) * 10
+    # rows every 10 ms (the default output interval) and at the stop time, on the grid
+    # t_k = k h, h = 1 ms (the manoeuvre's 6465 steps are not a multiple of 10)
+    n = _run.metrics["scenario"]["n_steps"]
+    k = np.array([*range(0, n + 1, 10), *([n] if n % 10 else [])])
     np.testing.assert_allclose(result["time"], k * 1e-3, rtol=0, atol=1e-12)
     # the file holds the every-step run at those steps, exactly
     for name in result.dtype.names:
