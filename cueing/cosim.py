@@ -507,9 +507,12 @@ class CoSimulation:
         idata = np.zeros((len(rec_k), len(ilayout)), dtype=np.int32)
         full = ifull = None
         if kept is not None:
-            keep = [layout.index(n) for n in kept if n in layout]
-            ikeep = [ilayout.index(n) for n in kept if n in ilayout]
-            whole = keep == list(range(len(layout))) and ikeep == list(range(len(ilayout)))
+            # every output: the rows as they are; else the named columns, in kept order
+            whole = set(kept) == {*layout, *ilayout}
+            cols = layout if whole else [n for n in kept if n in layout]
+            icols = ilayout if whole else [n for n in kept if n in ilayout]
+            keep = [layout.index(n) for n in cols]
+            ikeep = [ilayout.index(n) for n in icols]
             full = np.zeros((n_steps + 1, len(layout) if whole else len(keep)))
             ifull = np.zeros((n_steps + 1, irow.size if whole else len(ikeep)), dtype=np.int32)
             keep_r = slice(None) if whole else np.array(keep, dtype=np.intp)
@@ -631,8 +634,6 @@ class CoSimulation:
         self.step_wall_times = step_times
         self.timing = _timing(step_times, lateness, self.step_size, self.wall_time, self.cpu_time)
         if full is not None and ifull is not None and kept is not None:
-            cols = [n for n in layout if n in kept] if not whole else layout
-            icols = [n for n in ilayout if n in kept] if not whole else ilayout
             self.every_step_result = self._structured(kept, cols, full, icols, ifull)
         return self._structured(names, layout, data, ilayout, idata)
 

@@ -116,22 +116,37 @@ def test_a_failed_write_leaves_no_file(tmp_path: Path, monkeypatch, fmt: str) ->
 
 
 def test_master_output_interval_rows_are_the_every_step_rows(fmus) -> None:
-    """50 steps at 4-step intervals: rows k = 0, 4, ..., 48 and the final 50, equal to
-    the every-step run's rows; every_step keeps the named outputs at every step."""
-    sim = CoSimulation(fmus, stop_time=0.05)
-    full = sim.run()
-    sim2 = CoSimulation(fmus, stop_time=0.05)
-    rows = sim2.run(output_interval=0.004, every_step=["platform.pose.surge", "fault.code"])
-    k = [*range(0, 49, 4), 50]
-    assert sim2.recorded_steps(0.004).tolist() == k
+    """1070 steps (the Cueing FMU entering its fault mode at ~1.06 s, so that Integer and
+    Boolean outputs change) at 4-step intervals: rows k = 0, 4, ..., 1068 and the final
+    1070, equal to the every-step run's rows; ``every_step`` keeps the named outputs at
+    every step, in the order named (Real, Integer and Boolean mixed), or all of them."""
+    params = {"Cueing": {"fault.max_specific_force": 19.6133}}
+
+    def sim() -> CoSimulation:
+        return CoSimulation(fmus, params, stop_time=1.07, continue_on_discard=True)
+
+    full = sim().run()
+    assert full["fault.code"][-1] == 2 and full["fault.active"][-1] == 1  # they did change
+    s1 = sim()
+    named = ["fault.active", "platform.pose.surge", "fault.code", "safety.fault", "phase"]
+    rows = s1.run(output_interval=0.004, every_step=named)
+    k = [*range(0, 1069, 4), 1070]
+    assert s1.recorded_steps(0.004).tolist() == k
     assert rows.dtype == full.dtype
     for name in full.dtype.names:
         np.testing.assert_array_equal(rows[name], full[name][k], err_msg=name)
-    every = sim2.every_step_result
-    assert every is not None and every.dtype.names == ("time", "platform.pose.surge", "fault.code")
+    every = s1.every_step_result
+    assert every is not None and every.dtype.names == ("time", *named)
     for name in every.dtype.names:
         np.testing.assert_array_equal(every[name], full[name], err_msg=name)
-    assert sim2.timing["n_steps"] == 50 and not sim2.timing["realtime"]
+    s2 = sim()
+    s2.run(output_interval=0.05, every_step=list(reversed(s2.output_names())))
+    assert s2.every_step_result is not None
+    assert s2.every_step_result.dtype.names == ("time", *reversed(s2.output_names()[1:]))
+    for name in full.dtype.names:
+        np.testing.assert_array_equal(s2.every_step_result[name], full[name], err_msg=name)
+    assert s1.timing["n_steps"] == 1070 and not s1.timing["realtime"]
+    assert [(d.instance, d.status) for d in s1.discards] == [("Cueing", 2)]
     with pytest.raises(CosimError, match=r"output_interval: got 0\.0015 s, expected a whole"):
         CoSimulation(fmus, stop_time=0.05).run(output_interval=0.0015)
     with pytest.raises(CosimError, match=r"every_step: unknown output\(s\) \['nope'\]"):
