@@ -197,3 +197,25 @@ def test_rest_gives_initial_pose_in_six_freedoms(lap_algo: LQGCueing) -> None:
         d = b.step(np.array([0.0, 0.0, G]), np.zeros(3))
     np.testing.assert_array_equal(d.pose, pose0)
     np.testing.assert_array_equal(d.acceleration, np.zeros(6))
+
+
+def test_limiter_follows_the_filter_below_the_limits(lap_algo: LQGCueing) -> None:
+    # a gentle 0.5 m/s^2 lateral ramp (peak filter tilt rate ~0.05 deg/s, far below 3 deg/s):
+    # the applied roll is the filter's to within the tracker's O(dt) lag, against an
+    # independent simulation of the continuous block filter (python-control, 1 ms steps);
+    # measured 2e-4 of the peak (lag ~dt and the two discretisations), tolerance 2e-3
+    n = 4000
+    t = np.arange(n) * DT
+    fy = 0.5 * np.clip(t / 2.0, 0.0, 1.0)
+    f = np.column_stack([np.zeros(n), fy, np.full(n, G)])
+    a = copy.deepcopy(lap_algo)
+    a.reset()
+    pose, vel, _ = a.simulate(f, np.zeros_like(f))
+    d = a.design("roll")
+    u = np.vstack([LAP.sway_reference_gain * fy, np.zeros(n)])
+    y = np.asarray(control.forced_response(d.filter, T=t, U=u).outputs)
+    roll_filter = y[3 * d.freedoms.index("roll")]
+    peak = np.max(np.abs(roll_filter))
+    assert peak > 1e-4  # it tilts
+    assert np.max(np.abs(vel[:, 3])) < 0.1 * TILT_RATE_THRESHOLD  # the limiter is idle
+    np.testing.assert_allclose(pose[:, 3], roll_filter, rtol=0, atol=2e-3 * peak)
