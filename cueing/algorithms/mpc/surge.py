@@ -366,7 +366,7 @@ class MPCParameters:
         canal channel [1] (the cost is then in (m/s^2)^2 + weight (rad/s)^2), >= 0.
     rotation_velocity_weight : float
         Coupled problem: weight on the squared Euler-angle rates of the free rotations
-        (the washout of eq. 4 for the rotations) [1/s2], >= 0.
+        [1/s2], >= 0; the washout term of eq. (4) for the rotations.
     rotation_displacement_weight : float
         Coupled problem: weight on the squared angles of the free rotations from
         ``initial_pose`` [1/s4], >= 0.
@@ -378,12 +378,12 @@ class MPCParameters:
         Coupled problem: MPC samples that share one planned input (move blocking) [-],
         >= 1; the QP has ``ceil(n_control / n_move_block)`` inputs per freedom.
     preview : str
-        Coupled problem: reference over the horizon, ``"none"`` (default: the current
-        perceived car motion held, eq. 5, or a :meth:`set_preview` time series) or
-        ``"lap"``: the future car motion of the flying lap of ``preview_track_file`` with
-        the default lap car (:class:`cueing.algorithms.mpc.preview.LapPreview`), looked up
-        by the car's lap distance (:meth:`set_lap_distance`, the cueing FMU's
-        ``car.lap_distance``).
+        Coupled problem: reference over the horizon, ``"none"`` (default) or ``"lap"``
+        (the flying lap of ``preview_track_file`` looked up by ``car.lap_distance``).
+        ``"none"``: the current perceived car motion held (eq. 5), or a time series given
+        by :meth:`set_preview`; ``"lap"``: the future car motion of the lap with the
+        default lap car (:class:`cueing.algorithms.mpc.preview.LapPreview`), at the car's
+        lap distance (:meth:`set_lap_distance`, the cueing FMU's ``car.lap_distance``).
     preview_track_file : str
         Track TOML of the lap preview (absolute path); empty: the built-in track.
     """
