@@ -104,6 +104,18 @@ def test_report_number_of_parameters_tried(capsys) -> None:
         ("Cueing", {"fault.max_specific_force": 5.0}, "parameter fault.max_specific_force"),
         ("Cueing", {"fault.return_bandwidth": 0.0}, "parameter fault.return_bandwidth"),
         ("Cueing", {"mpc.max_solve_time": -1.0}, "parameter mpc.max_solve_time"),
+        ("Cueing", {"mpc.freedoms": "surge,twist"}, "parameter mpc.freedoms"),
+        ("Cueing", {"mpc.preview": "road"}, "parameter mpc.preview"),
+        (
+            "Cueing",
+            {
+                "algorithm": "mpc",
+                "mpc.freedoms": "all",
+                "mpc.preview": "lap",
+                "mpc.preview_track_file": "/nonexistent/track.toml",
+            },
+            "parameter mpc.preview_track_file",
+        ),
         ("Platform", {"servo.damping": -0.5}, "servo.damping"),
         ("Vehicle", {"source": "telemetry", "braking.mass": -1.0}, "parameter braking.mass"),
         ("Vehicle", {"dt": 0.0}, "parameter dt"),
