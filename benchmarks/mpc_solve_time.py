@@ -110,13 +110,19 @@ def run_coupled(
     p = dataclasses.replace(params, preview="lap" if preview else "none", solver=solver)
     alg = MPCCueing(0.001, p)
     step_t = np.empty(n)
-    clock = time.perf_counter
+    step_cpu = np.empty(n)
+    clock, cpu = time.perf_counter, time.process_time
     for k in range(n):
-        t0 = clock()
+        t0, c0 = clock(), cpu()
         alg.set_lap_distance(d[k])  # type: ignore[attr-defined]
         alg.step(f[k], w[k])
         step_t[k] = clock() - t0
+        step_cpu[k] = cpu() - c0
     solve = np.array(alg.solve_times) * 1e3
+    # CPU time of this process (not wall): excludes the time it waited for a core, which
+    # dominates wall-time percentiles on an oversubscribed machine
+    solve_cpu = step_cpu[:: alg.n_substeps] * 1e3
+    other_cpu = np.delete(step_cpu, np.s_[:: alg.n_substeps]) * 1e3
     step_ms = step_t * 1e3
     horizon = alg.n_prediction * p.sample_time
     out = {
@@ -139,6 +145,13 @@ def run_coupled(
         f"  per step  ({n} steps of 1 ms): median {out['step_median']:.4f} ms, "
         f"p99 {out['step_p99']:.3f} ms, mean {out['step_mean']:.4f} ms"
     )
+    print(
+        f"  CPU time: solve steps median {np.median(solve_cpu):.3f} ms, p99 "
+        f"{np.percentile(solve_cpu, 99):.3f} ms; other steps median {np.median(other_cpu):.4f}"
+        f" ms, p99 {np.percentile(other_cpu, 99):.4f} ms"
+    )
+    out["solve_cpu_median"] = float(np.median(solve_cpu))
+    out["solve_cpu_p99"] = float(np.percentile(solve_cpu, 99))
     print(
         f"  solver failures {alg.solver_failures}, relaxed retries "
         f"{getattr(alg, 'relaxed_solves', 0)}"
