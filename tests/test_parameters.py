@@ -28,6 +28,7 @@ CONTEXT = {
     "telemetry_file": {"source": "telemetry"},
     "lap.track_file": {"source": "lap"},
     "noc.trajectory_file": {"algorithm": "noc"},
+    "mpc.preview_track_file": {"algorithm": "mpc", "mpc.freedoms": "all", "mpc.preview": "lap"},
 }
 #: Booleans have no bad value (none of our FMUs has one today; counted if one appears).
 SKIPPED_TYPES = ("Boolean",)
