@@ -279,7 +279,10 @@ class CoupledMPCCueing(MPCCueing):
                     else lap.default_track()
                 )
             except (lap.TrackError, OSError) as exc:
-                raise ValueError(f"preview_track_file: {exc}") from None
+                raise ValueError(
+                    f"preview_track_file: got {params.preview_track_file!r}, expected a "
+                    f"readable track TOML ({exc})"
+                ) from None
             self.lap_preview = LapPreview.from_lap(track, lap.LapCar(), dt=self.dt)
         self.lap_distance = 0.0
         self.reset()
