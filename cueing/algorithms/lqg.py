@@ -162,6 +162,7 @@ import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import block_diag
 
+from .. import kernels
 from ..frames import STANDARD_GRAVITY
 from ..vestibular import (
     CHANNELS,
@@ -780,6 +781,8 @@ class LQGCueing(CueingAlgorithm):
         self._B: FloatArray = np.ascontiguousarray(B)
         self._C: FloatArray = np.ascontiguousarray(C)
         self._D: FloatArray = np.ascontiguousarray(D)
+        # per sample: [z'; y] = M [z; u], one compiled product (cueing.kernels.ss_step)
+        self._M: FloatArray = np.ascontiguousarray(np.block([[A, B], [C, D]]))
         p = self.params
         self._reference_gain: FloatArray = np.array(
             [getattr(p, f"{_CHANNEL_AXIS[c]}_reference_gain") for c in CHANNELS], dtype=float
@@ -1091,9 +1094,9 @@ class LQGCueing(CueingAlgorithm):
             self._a_hist[:, 0] = self._a_hist[:, 1]
             self._a_hist[:, 1] = yy[:, 2]
         else:
-            z = self._z
-            y = self._C @ z + self._D @ u
-            self._z = self._A @ z + self._B @ u
+            z, y = np.empty(self._z.shape[0]), np.empty(self._C.shape[0])
+            kernels.ss_step(self._M, self._z, u, z, y)  # y = C z + D u, z' = A z + B u
+            self._z = z
         pose[:] = self.initial_pose + y[0::3]
         velocity[:] = y[1::3]
         acceleration[:] = y[2::3]
