@@ -227,6 +227,8 @@ def _cmd_lap(args: argparse.Namespace) -> int:
     from .scenario import ScenarioError, load_scenario
     from .vehicle import write_telemetry_csv
 
+    if args.scenario.suffix.lower() == ".csv":
+        return _cmd_lap_track_file(args)
     try:
         scenario = load_scenario(args.scenario)
         setup = scenario.lap_setup()
@@ -264,6 +266,93 @@ def _cmd_lap(args: argparse.Namespace) -> int:
     text = ", ".join(f"{x:.1f}" for x in schedule)
     print(
         f'  track schedule ({len(schedule) // 2} braking zones): phase.switch_distances = "{text}"'
+    )
+    for p in written:
+        print(f"  wrote {p}")
+    return 0
+
+
+def _cmd_lap_track_file(args: argparse.Namespace) -> int:
+    """``cueing lap TRACK.csv``: the lap of a TUMFTM centre or racing line, ``lap.json``."""
+    import json
+
+    from .fileio import atomic_write
+    from .io.tracks import read_tumftm_csv, track_from_points
+    from .lap import CARS, TrackError, braking_switch_distances, lap_motion, speed_profile
+    from .report import lap_figure
+
+    car = CARS[args.car]
+    try:
+        points = read_tumftm_csv(args.scenario)
+        track, fit = track_from_points(points, position_noise=args.position_noise)
+        prof = speed_profile(track, car)
+        motion = lap_motion(track, car, laps=1, dt=0.001)
+        schedule = braking_switch_distances(motion, track.length, args.onset_duration)
+        sensitivity = {
+            str(factor): speed_profile(
+                track_from_points(points, factor, args.position_noise)[0], car
+            ).lap_time
+            for factor in (0.5, 2.0)
+        }
+        out = args.out or Path("results") / track.name
+        out.mkdir(parents=True, exist_ok=True)
+        fig = lap_figure(motion, track.name, out / "lap.png", schedule)
+        f = motion.specific_force
+        summary = {
+            "track": track.name,
+            "track_file": str(Path(args.scenario).resolve()),
+            "car": args.car,
+            "length": track.length,
+            "lap_time": prof.lap_time,
+            "top_speed": float(prof.speed.max()),
+            "min_speed": float(prof.speed.min()),
+            "peak_braking": float(-f[:, 0].min()),
+            "peak_longitudinal_acceleration": float(f[:, 0].max()),
+            "peak_lateral_acceleration": float(abs(f[:, 1]).max()),
+            "units": {
+                "lap_time": "s", "length": "m", "top_speed": "m/s", "min_speed": "m/s",
+                "peak_braking": "m/s2", "peak_longitudinal_acceleration": "m/s2",
+                "peak_lateral_acceleration": "m/s2",
+            },
+            "accelerations": f"of the lap motion smoothed at {car.smoothing_frequency:g} Hz",
+            "smoothing": {
+                "criterion": fit.criterion,
+                "lam": fit.lam,
+                "degrees_of_freedom": fit.degrees_of_freedom,
+                "points": int(points.x.size),
+                "residual_rms": fit.residual_rms,
+                "lap_time_at_lam_factor": sensitivity,
+            },
+            "switch_distances": list(schedule),
+        }  # fmt: skip
+        with atomic_write(out / "lap.json", "w", encoding="utf-8") as fh:
+            json.dump(summary, fh, indent=2)
+            fh.write("\n")
+        written = [fig, out / "lap.json"]
+        if args.csv:
+            from .vehicle import write_telemetry_csv
+
+            write_telemetry_csv(motion, out / "lap_telemetry.csv")
+            written.append(out / "lap_telemetry.csv")
+    except (TrackError, OSError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    g = 9.80665
+    print(
+        f"track {track.name}: {track.length:.1f} m; car {args.car}: lap {prof.lap_time:.3f} s, "
+        f"top speed {prof.speed.max() * 3.6:.1f} km/h"
+    )
+    print(
+        f"  peak braking {summary['peak_braking'] / g:.2f} g, acceleration "
+        f"{summary['peak_longitudinal_acceleration'] / g:.2f} g, lateral "
+        f"{summary['peak_lateral_acceleration'] / g:.2f} g (smoothed at "
+        f"{car.smoothing_frequency:g} Hz)"
+    )
+    print(
+        f"  curvature: {fit.criterion} smoothing spline, lam {fit.lam:.3g} m^3, "
+        f"{fit.degrees_of_freedom:.0f} dof of {points.x.size} points, residual "
+        f"{fit.residual_rms:.3g} m; lap at lam x0.5 {sensitivity['0.5']:.3f} s, "
+        f"x2 {sensitivity['2.0']:.3f} s"
     )
     for p in written:
         print(f"  wrote {p}")
@@ -322,8 +411,25 @@ def main(argv: list[str] | None = None) -> int:
     ssp.add_argument("--fmu-dir", type=Path, help="use these built FMUs instead of building")
     ssp.set_defaults(func=_cmd_ssp)
 
-    lp = sub.add_parser("lap", help="the lap of a source = 'lap' scenario: figures, schedule")
-    lp.add_argument("scenario", nargs="?", type=Path, default=LAP_SCENARIO)
+    lp = sub.add_parser(
+        "lap",
+        help="the lap of a source = 'lap' scenario or of a TUMFTM track CSV: figures, "
+        "schedule (and lap.json for a CSV)",
+    )
+    lp.add_argument(
+        "scenario", nargs="?", type=Path, default=LAP_SCENARIO, help="scenario TOML or track CSV"
+    )
+    lp.add_argument(
+        "--car",
+        choices=("f1_2024", "default"),
+        default="f1_2024",
+        help="car of a track CSV's lap (cueing.lap.CARS; default f1_2024)",
+    )
+    lp.add_argument(
+        "--position-noise",
+        type=float,
+        help="track CSV: position noise [m] for the discrepancy principle (default: GCV)",
+    )
     lp.add_argument("--out", type=Path, help="output folder (default results/<name>)")
     lp.add_argument("--csv", action="store_true", help="also write it as a telemetry CSV")
     lp.add_argument(

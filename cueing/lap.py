@@ -13,7 +13,10 @@ lap-time tools):
    the curvature ``kappa`` and overcomes the drag: ``(m v^2 kappa)^2 + D^2 = (mu N)^2``
    with ``N = m g + L``, ``L = 0.5 rho ClA v^2``, ``D = 0.5 rho CdA v^2``, i.e. ``v^2 = mu
    m g / (sqrt((m kappa)^2 + (0.5 rho CdA)^2) - 0.5 mu rho ClA)`` (unbounded if the
-   denominator is not positive: downforce grows as fast as the need).
+   denominator is not positive: downforce grows as fast as the need). With tyre load
+   sensitivity (``LapCar.load_sensitivity`` ``k > 0``) the grip is ``mu N (N/(m g))^-k``
+   instead of ``mu N`` and the apex speed is the root of the (concave) grip surplus,
+   found by bisection.
 2. Forward pass (acceleration): ``m dv/dt = min(P / v, F_grip) - D``, with ``F_grip =
    mu N sqrt(1 - (a_y / a_y,max)^2)`` the grip left by the lateral acceleration ``a_y = v^2
    kappa`` (friction circle, isotropic ``mu``), ``N = m g + L``, ``D = 0.5 rho CdA v^2``;
@@ -63,6 +66,8 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 __all__ = [
+    "CARS",
+    "F1_2024",
     "LapCar",
     "LapProfile",
     "Track",
@@ -251,6 +256,11 @@ class LapCar:
     smoothing_frequency : float
         Cut-off of the zero-phase low-pass filter of the QSS time histories [Hz], > 0.
         Default 3 Hz: a 0.15 s step response, the braking manoeuvre's brake rise time.
+    load_sensitivity : float
+        Tyre load sensitivity ``k`` [-], in [0, 1): the grip force is ``mu N (N / (m
+        g))^(-k)`` at a normal load ``N`` (:meth:`grip`), so ``friction_coefficient``
+        holds at the static load and falls as downforce adds load (a power law, the same
+        per tyre as for the whole car). Default 0: constant ``mu``.
     """
 
     mass: float = _CAR_DEFAULTS.mass
@@ -260,11 +270,12 @@ class LapCar:
     friction_coefficient: float = _CAR_DEFAULTS.friction_coefficient
     power: float = 735e3
     smoothing_frequency: float = 3.0
+    load_sensitivity: float = 0.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
-            non_negative = f.name in ("drag_area", "downforce_area")
+            non_negative = f.name in ("drag_area", "downforce_area", "load_sensitivity")
             ok = (
                 not isinstance(v, bool)
                 and isinstance(v, int | float)
@@ -274,6 +285,23 @@ class LapCar:
             if not ok:
                 op = ">=" if non_negative else ">"
                 raise ValueError(f"{f.name}: got {v!r}, expected a finite value {op} 0")
+        if not self.load_sensitivity < 1.0:
+            raise ValueError(
+                f"load_sensitivity: got {self.load_sensitivity!r}, expected a value in [0, 1) "
+                "(at 1 the grip would not grow with the load)"
+            )
+
+    def grip(self, normal_load: FloatArray | float) -> FloatArray:
+        """Tyre grip force at a total normal load [N]: ``mu N (N / (m g))^(-k)``, ``k`` the
+        ``load_sensitivity`` (``mu`` holds at the static load ``m g``)."""
+        n = np.asarray(normal_load, dtype=float)
+        mu, k = self.friction_coefficient, self.load_sensitivity
+        if k == 0.0:
+            out: FloatArray = mu * n
+            return out
+        n0 = self.mass * STANDARD_GRAVITY
+        out = mu * n0 * np.power(np.maximum(n, 0.0) / n0, 1.0 - k)
+        return out
 
     def _aero(self) -> tuple[float, float]:
         """Downforce and drag per v^2 [N s^2/m^2]."""
@@ -285,16 +313,76 @@ class LapCar:
         the drag (module docstring) [m/s]; inf where the grip never runs out."""
         kl, kd = self._aero()
         m, mu = self.mass, self.friction_coefficient
-        den = np.hypot(m * np.asarray(curvature, dtype=float), kd) - mu * kl
-        safe = np.where(den > 0.0, den, 1.0)
-        v2 = np.where(den > 0.0, mu * m * STANDARD_GRAVITY / safe, np.inf)
-        out: FloatArray = np.sqrt(v2)
+        need = np.hypot(m * np.asarray(curvature, dtype=float), kd)  # force per v^2
+        if self.load_sensitivity == 0.0:
+            den = need - mu * kl
+            safe = np.where(den > 0.0, den, 1.0)
+            v2 = np.where(den > 0.0, mu * m * STANDARD_GRAVITY / safe, np.inf)
+            out: FloatArray = np.sqrt(v2)
+            return out
+        # grip(m g + kl u) - need u is concave in u = v^2 and positive at u = 0: one root,
+        # found by bisection below the speed at which even a straight runs out of grip
+        # against the drag (or a bound far above any car's top speed without drag)
+        g0 = m * STANDARD_GRAVITY
+
+        def h(u: FloatArray) -> FloatArray:
+            out_h: FloatArray = self.grip(g0 + kl * u) - need * u
+            return out_h
+
+        u_hi = np.full(need.shape, 1e6)  # (1000 m/s)^2
+        unbounded = h(u_hi) >= 0.0
+        lo = np.zeros(need.shape)
+        hi = u_hi.copy()
+        for _ in range(80):
+            mid = 0.5 * (lo + hi)
+            pos = h(mid) >= 0.0
+            lo = np.where(pos, mid, lo)
+            hi = np.where(pos, hi, mid)
+        out = np.where(unbounded, np.inf, np.sqrt(lo))
         return out
 
     def top_speed(self) -> float:
         """Straight-line speed at which the power equals the drag power [m/s]."""
         _, kd = self._aero()
         return math.inf if kd == 0.0 else float((self.power / kd) ** (1.0 / 3.0))
+
+
+#: A 2024 Formula 1 car in qualifying trim, for laps of real circuits (README, "Real
+#: circuits"). Each value, its source or derivation:
+#:
+#: * ``mass`` 805 kg: the FIA 2024 Formula 1 Technical Regulations (Art. 4.1) minimum mass
+#:   of 798 kg with the driver, plus ~7 kg of fuel for a qualifying run (our assumption).
+#: * ``power`` 684 kW at the wheels: the fuel-flow limit of 100 kg/h (Art. 5.1.4) times the
+#:   fuel's lower heating value, ~43 MJ/kg, times a ~50 % brake thermal efficiency (as
+#:   claimed by the power-unit makers since 2017): 600 kW from the engine; plus the 120 kW
+#:   MGU-K limit (Art. 5.2.2); times ~0.95 for the gearbox (our assumption). The 4 MJ per
+#:   lap MGU-K deployment limit is not modelled (full deployment everywhere).
+#: * ``drag_area`` 1.15 m^2, ``downforce_area`` 4.5 m^2: ``C_D = 0.77`` and ``C_L = 3.0``
+#:   on a ~1.5 m^2 frontal area, in the range Katz (2006, "Aerodynamics of race cars",
+#:   Annu. Rev. Fluid Mech. 38, 27-63) gives for F1 cars (lift-to-drag ratio about 3-4); one
+#:   medium-downforce setting for every circuit (teams trim Monza lower, Suzuka higher).
+#:   Top speed 357 km/h.
+#: * ``friction_coefficient`` 1.8 at the static load, ``load_sensitivity`` 0.15 (grip
+#:   ``~ N^0.85``): slick racing tyres (mu about 1.6-1.9; the friction coefficient falls with
+#:   the load, Milliken & Milliken 1995, "Race Car Vehicle Dynamics", ch. 2); our
+#:   assumption, no tyre data are published.
+#:
+#: **Calibration, honestly**: the aerodynamic and tyre values were chosen on a coarse grid
+#: (``downforce_area`` 4-5, ``friction_coefficient`` 1.7-1.9, ``load_sensitivity``
+#: 0.1-0.2) against the 2024 pole laps of Monza and Suzuka on the TUMFTM racing lines; they
+#: are therefore fitted to the same laps they are compared with, within physically
+#: plausible ranges.
+F1_2024 = LapCar(
+    mass=805.0,
+    power=684e3,
+    drag_area=1.15,
+    downforce_area=4.5,
+    friction_coefficient=1.8,
+    load_sensitivity=0.15,
+)
+
+#: Named cars of the scenario key ``lap.car`` and ``cueing lap --car``.
+CARS: dict[str, LapCar] = {"default": LapCar(), "f1_2024": F1_2024}
 
 
 @dataclass(frozen=True)
@@ -339,9 +427,13 @@ def speed_profile(
     kl, kd = car._aero()
     m, mu, g, power = car.mass, car.friction_coefficient, STANDARD_GRAVITY, car.power
 
+    sens = car.load_sensitivity
+    n0 = m * g
+
     def grip_left(v2: float, k: float) -> float:
         """Longitudinal grip force left by the lateral acceleration [N]."""
-        n_force = mu * (m * g + kl * v2)
+        load = m * g + kl * v2
+        n_force = mu * load if sens == 0.0 else mu * n0 * (load / n0) ** (1.0 - sens)
         lat = m * v2 * abs(k)
         return math.sqrt(max(n_force * n_force - lat * lat, 0.0))
 

@@ -13,8 +13,11 @@ A scenario names the run's timing and the parameters of each FMU of the chain::
     [vehicle]                        # parameters of the Vehicle FMU, by FMU name
     source = "braking"               # "braking" (built-in manoeuvre), "lap" or "telemetry"
     telemetry_file = "laps/x.csv"    # for source = "telemetry"; relative to this file
-    lap.track_file = "track.toml"    # for source = "lap" (cueing.lap.load_track); relative
-                                     # to this file; default: the built-in track
+    lap.track_file = "track.toml"    # for source = "lap": a track TOML (cueing.lap.load_track)
+                                     # or a TUMFTM centre/racing line CSV (cueing.io.tracks);
+                                     # relative to this file; default: the built-in track
+    lap.car = "f1_2024"              # a named car (cueing.lap.CARS) as the defaults of the
+                                     # lap.<field> keys; default: the LapCar defaults
     lap.count = 3                    # flying laps; stop_time default: their duration
 
     [cueing]                         # parameters of the Cueing FMU
@@ -117,7 +120,8 @@ def _flatten(table: dict[str, Any], prefix: str = "") -> dict[str, Any]:
 def _lap_setup(path: Path, vehicle: dict[str, Any]) -> tuple[Any, Any, int]:
     from dataclasses import fields
 
-    from .lap import LapCar, TrackError, default_track, load_track
+    from .io.tracks import load_any_track
+    from .lap import LapCar, TrackError, default_track
 
     names = {f.name for f in fields(LapCar)}
     kwargs = {k[4:]: v for k, v in vehicle.items() if k.startswith("lap.") and k[4:] in names}
@@ -130,10 +134,27 @@ def _lap_setup(path: Path, vehicle: dict[str, Any]) -> tuple[Any, Any, int]:
         raise _err(path, "[vehicle] lap.count", f"got {count!r}, expected an integer >= 1")
     tf = vehicle.get("lap.track_file", "")
     try:
-        track = load_track(tf) if tf else default_track()
-    except TrackError as exc:
+        track = load_any_track(tf) if tf else default_track()
+    except (TrackError, ValueError) as exc:
         raise _err(path, "[vehicle] lap.track_file", str(exc)) from exc
     return track, car, count
+
+
+def _lap_car_preset(path: Path, vehicle: dict[str, Any]) -> None:
+    """Expand ``lap.car = NAME`` (:data:`cueing.lap.CARS`) into the ``lap.<field>`` values
+    the scenario does not set itself; the key itself is not an FMU parameter."""
+    from dataclasses import fields
+
+    from .lap import CARS
+
+    name = vehicle.pop("lap.car", None)
+    if name is None:
+        return
+    if name not in CARS:
+        raise _err(path, "[vehicle] lap.car", f"got {name!r}, expected one of {sorted(CARS)}")
+    car = CARS[name]
+    for f in fields(car):
+        vehicle.setdefault(f"lap.{f.name}", getattr(car, f.name))
 
 
 def _err(path: Path | str, where: str, msg: str) -> ScenarioError:
@@ -242,6 +263,7 @@ def load_scenario(path: str | Path) -> Scenario:
                 if not tpath.is_file():
                     raise _err(path, "[vehicle] lap.track_file", f"file {tpath} not found")
                 vehicle["lap.track_file"] = str(tpath)
+        _lap_car_preset(path, vehicle)
         _lap_setup(path, vehicle)  # the track and car errors now, naming the file and key
 
     cueing = parameters["Cueing"]

@@ -27,6 +27,7 @@ from pythonfmu.default_experiment import DefaultExperiment
 
 import cueing.lap as lap
 import cueing.vehicle as vehicle
+from cueing.io.tracks import load_any_track
 
 # Units of the BrakingManoeuvre fields exposed as FMU parameters "braking.<field>".
 hold_module_namespace(globals())  # pythonfmu 0.7 refcount bug, see fmu_common
@@ -51,6 +52,7 @@ _LAP_UNITS = {
     "friction_coefficient": "1",
     "power": "W",
     "smoothing_frequency": "Hz",
+    "load_sensitivity": "1",
 }
 
 
@@ -72,7 +74,8 @@ class Vehicle(CueingSlave):
         self._add_fields("braking", vehicle.BrakingManoeuvre, _BRAKING_UNITS, "Braking manoeuvre")
         self.add_string_parameter(
             "lap.track_file",
-            "Track TOML (absolute path) for source='lap'; empty: the built-in track",
+            "Track TOML or TUMFTM CSV (absolute path) for source='lap'; empty: the built-in "
+            "track",
             "",
         )
         self.add_int_parameter("lap.count", "Number of consecutive flying laps", 1)
@@ -144,7 +147,7 @@ class Vehicle(CueingSlave):
         elif source == "lap":
             path = self.params["lap.track_file"]
             try:
-                track = lap.load_track(path) if path else lap.default_track()
+                track = load_any_track(path) if path else lap.default_track()
             except lap.TrackError as exc:
                 raise ParameterError(f"parameter lap.track_file: {exc}") from exc
             try:
