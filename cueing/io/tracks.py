@@ -222,7 +222,7 @@ def read_tumftm_csv(path: str | os.PathLike[str]) -> TrackPoints:
     for label, w in (("w_tr_right_m", wr), ("w_tr_left_m", wl)):
         if w is not None and np.any(w < 0.0):
             k = int(np.flatnonzero(w < 0.0)[0])
-            raise TrackError(f"{p}: line {k + 2}: column {label}: negative width {w[k]!r}")
+            raise TrackError(f"{p}: line {k + 2}: column {label}: negative width {float(w[k])!r}")
     return TrackPoints(name, x.copy(), y.copy(), wr, wl)
 
 
@@ -336,9 +336,8 @@ def track_from_xy(
     (:func:`fit_curvature`)."""
     fit = fit_curvature(x, y, smoothing_factor, position_noise)
     seg = np.diff(fit.distance)
-    track = Track(
-        name, tuple(TrackSegment(float(ds), float(k)) for ds, k in zip(seg, fit.curvature, strict=True))
-    )
+    segments = zip(seg, fit.curvature, strict=True)
+    track = Track(name, tuple(TrackSegment(float(ds), float(k)) for ds, k in segments))
     return track, fit
 
 
