@@ -359,6 +359,40 @@ def _cmd_lap_track_file(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_telemetry(args: argparse.Namespace) -> int:
+    """``cueing telemetry FILE --out tel.csv``: raw telemetry into the replay CSV."""
+    from .io.telemetry import import_telemetry
+    from .vehicle import TelemetryError, write_telemetry_csv
+
+    try:
+        imp = import_telemetry(args.file, dt=args.dt)
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        write_telemetry_csv(imp.motion, args.out)
+    except (TelemetryError, OSError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    m, g = imp.motion, 9.80665
+    raw = imp.raw
+    steps = [float(s) for s in (raw.time[1:] - raw.time[:-1])]
+    print(
+        f"{args.file}: {raw.time.size} samples over {raw.time[-1] - raw.time[0]:.2f} s, steps "
+        f"{min(steps):.3g}-{max(steps):.3g} s; resampled at {args.dt:g} s"
+    )
+    print(
+        f"  speed spline: GCV lam {imp.speed.lam:.3g} s^3, {imp.speed.degrees_of_freedom:.0f} "
+        f"dof, noise {imp.speed.noise_rms:.3g} m/s; path spline: lam {imp.path.lam:.3g} s^3, "
+        f"{imp.path.degrees_of_freedom:.0f} dof, noise {imp.path.noise_rms:.3g} m"
+    )
+    f = m.specific_force
+    print(
+        f"  peak braking {-f[:, 0].min() / g:.2f} g, acceleration {f[:, 0].max() / g:.2f} g, "
+        f"lateral {abs(f[:, 1]).max() / g:.2f} g, yaw rate "
+        f"{abs(m.angular_velocity[:, 2]).max():.3f} rad/s"
+    )
+    print(f"  wrote {args.out}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="cueing", description="Motion cueing toolkit")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -439,6 +473,15 @@ def main(argv: list[str] | None = None) -> int:
         help="time into each braking zone of the miscue switch [s] (default 0.25)",
     )
     lp.set_defaults(func=_cmd_lap)
+
+    tel = sub.add_parser(
+        "telemetry",
+        help="raw telemetry (CSV with units, archive JSON) into a replay telemetry CSV",
+    )
+    tel.add_argument("file", type=Path, help="telemetry CSV (units in the header) or JSON")
+    tel.add_argument("--out", type=Path, required=True, help="the replay CSV to write")
+    tel.add_argument("--dt", type=float, default=0.01, help="output sample time [s] (0.01)")
+    tel.set_defaults(func=_cmd_telemetry)
 
     build = sub.add_parser("build", help="build the FMUs")
     build.add_argument("--out", type=Path, help="output folder (default build/fmu)")

@@ -12,7 +12,9 @@ A scenario names the run's timing and the parameters of each FMU of the chain::
 
     [vehicle]                        # parameters of the Vehicle FMU, by FMU name
     source = "braking"               # "braking" (built-in manoeuvre), "lap" or "telemetry"
-    telemetry_file = "laps/x.csv"    # for source = "telemetry"; relative to this file
+    telemetry_file = "laps/x.csv"    # for source = "telemetry"; relative to this file: a
+                                     # replay CSV, or raw telemetry (CSV with units in the
+                                     # header, archive JSON) imported by cueing.io.telemetry
     lap.track_file = "track.toml"    # for source = "lap": a track TOML (cueing.lap.load_track)
                                      # or a TUMFTM centre/racing line CSV (cueing.io.tracks);
                                      # relative to this file; default: the built-in track
@@ -140,6 +142,30 @@ def _lap_setup(path: Path, vehicle: dict[str, Any]) -> tuple[Any, Any, int]:
     return track, car, count
 
 
+def _replay_telemetry(path: Path, tpath: Path) -> Path:
+    """``tpath`` itself if it is a replay CSV, else its import (:mod:`cueing.io.telemetry`:
+    raw CSV with units, archive JSON) written once as a replay CSV into a cache folder
+    (``$TMPDIR/cueing-telemetry``, named by the file's content hash)."""
+    import hashlib
+    import tempfile
+
+    from .io.telemetry import import_telemetry, is_replay_csv
+    from .vehicle import TelemetryError, write_telemetry_csv
+
+    try:
+        if is_replay_csv(tpath):
+            return tpath
+        digest = hashlib.sha256(tpath.read_bytes()).hexdigest()[:24]
+        cache = Path(tempfile.gettempdir()) / "cueing-telemetry"
+        out = cache / f"{tpath.stem}-{digest}.csv"
+        if not out.is_file():
+            cache.mkdir(parents=True, exist_ok=True)
+            write_telemetry_csv(import_telemetry(tpath).motion, out)
+    except (TelemetryError, OSError, UnicodeDecodeError, ValueError) as exc:
+        raise _err(path, "[vehicle] telemetry_file", str(exc)) from exc
+    return out
+
+
 def _lap_car_preset(path: Path, vehicle: dict[str, Any]) -> None:
     """Expand ``lap.car = NAME`` (:data:`cueing.lap.CARS`) into the ``lap.<field>`` values
     the scenario does not set itself; the key itself is not an FMU parameter."""
@@ -252,7 +278,7 @@ def load_scenario(path: str | Path) -> Scenario:
         tpath = (path.parent / tf).resolve()
         if not tpath.is_file():
             raise _err(path, "[vehicle] telemetry_file", f"file {tpath} not found")
-        vehicle["telemetry_file"] = str(tpath)
+        vehicle["telemetry_file"] = str(_replay_telemetry(path, tpath))
     if source == "lap":
         tf = vehicle.get("lap.track_file")
         if tf is not None:
