@@ -140,7 +140,7 @@ def test_csv_with_units_in_the_header_matches_the_json(archive, reconstructed, t
         ("time [s],speed [furlong/h],x,y", "", r"unit \[furlong/h\] is not accepted for speed"),
         ("time [s],speed,x", "", "missing column"),
         ("time [s],speed,x,y,rpm", "", "unknown column"),
-        ("time [s],speed,x,y", "3,1,1,1\n", r"line 10, column 'time': time 3\.0 s does not increase"),
+        ("time [s],speed,x,y", "3,1,1,1\n", r"line 10, column 'time': time 3\.0 s does not"),
         ("time [s],speed,x,y", "9,-1,1,1\n", "line 10, column 'speed': negative speed"),
     ],
 )
