@@ -393,6 +393,38 @@ def _cmd_telemetry(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    """``cueing sweep SWEEP.toml --out DIR``: the cases on Dask, one row each."""
+    from .cosim import CosimError
+    from .sweep import SweepError, load_sweep, run_sweep
+
+    try:
+        sweep = load_sweep(args.sweep)
+        out = args.out or Path("results") / sweep.name
+        result = run_sweep(
+            sweep,
+            out,
+            scheduler=args.scheduler,
+            n_workers=args.workers,
+            fmu_dir=args.fmu_dir,
+            progress=not args.quiet,
+        )
+    except (SweepError, CosimError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(
+        f"sweep {sweep.name}: {len(result.rows)} cases ({result.n_run} run, "
+        f"{result.n_skipped} already done), {result.n_failed} failed, "
+        f"{result.wall_time:.1f} s"
+    )
+    for r in result.rows:
+        if r["status"] != "ok":
+            print(f"  case {r['case']} failed: {r['error']}", file=sys.stderr)
+    for path in result.files.values():
+        print(f"  wrote {path}")
+    return 1 if result.n_failed else 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="cueing", description="Motion cueing toolkit")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -482,6 +514,19 @@ def main(argv: list[str] | None = None) -> int:
     tel.add_argument("--out", type=Path, required=True, help="the replay CSV to write")
     tel.add_argument("--dt", type=float, default=0.01, help="output sample time [s] (0.01)")
     tel.set_defaults(func=_cmd_telemetry)
+
+    sw = sub.add_parser("sweep", help="run a sweep of scenario overrides on Dask")
+    sw.add_argument("sweep", type=Path, help="sweep TOML (see cueing.sweep)")
+    sw.add_argument("--out", type=Path, help="output folder (default results/<name>)")
+    sw.add_argument(
+        "--scheduler", help="address of a running Dask scheduler (default: a LocalCluster)"
+    )
+    sw.add_argument(
+        "--workers", type=int, help="LocalCluster worker processes (default: one per core)"
+    )
+    sw.add_argument("--fmu-dir", type=Path, help="use these built FMUs instead of building")
+    sw.add_argument("--quiet", action="store_true", help="no progress bar")
+    sw.set_defaults(func=_cmd_sweep)
 
     build = sub.add_parser("build", help="build the FMUs")
     build.add_argument("--out", type=Path, help="output folder (default build/fmu)")

@@ -183,6 +183,20 @@ def _lap_car_preset(path: Path, vehicle: dict[str, Any]) -> None:
         vehicle.setdefault(f"lap.{f.name}", getattr(car, f.name))
 
 
+def _override(path: Path, data: dict[str, Any], key: str, value: Any) -> None:
+    """Set ``data[a][b][c] = value`` for ``key = "a.b.c"`` (TOML dotted keys)."""
+    parts = key.split(".")
+    if len(parts) < 2 or not all(parts):
+        raise _err(path, f"override {key!r}", "expected 'table.key' (e.g. 'cueing.algorithm')")
+    node = data
+    for part in parts[:-1]:
+        child = node.setdefault(part, {})
+        if not isinstance(child, dict):
+            raise _err(path, f"override {key!r}", f"{part!r} is a value, not a table")
+        node = child
+    node[parts[-1]] = value
+
+
 def _err(path: Path | str, where: str, msg: str) -> ScenarioError:
     return ScenarioError(f"{path}: {where}: {msg}")
 
@@ -200,8 +214,13 @@ def _number(path: Path, table: str, key: str, value: Any, positive: bool) -> flo
     return v
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario file."""
+def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
+    """Read and validate a scenario file.
+
+    ``overrides`` (as :mod:`cueing.sweep` uses them) maps dotted keys ``"table.key"`` (e.g.
+    ``"cueing.algorithm"``, ``"vehicle.lap.track_file"``, ``"scenario.stop_time"``) to
+    values that replace the file's before validation; a relative path among them is
+    relative to the scenario file, as the file's own."""
     path = Path(path)
     if not path.is_file():
         raise ScenarioError(f"{path}: scenario file not found")
@@ -211,6 +230,8 @@ def load_scenario(path: str | Path) -> Scenario:
         raise ScenarioError(f"{path}: not valid TOML: {exc}") from exc
     except UnicodeDecodeError as exc:
         raise ScenarioError(f"{path}: not a UTF-8 text file: {exc}") from exc
+    for key, value in (overrides or {}).items():
+        _override(path, data, key, value)
 
     known = {"scenario", "checks", "noc", *FMU_SECTIONS}
     for key in data:

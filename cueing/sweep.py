@@ -1,0 +1,478 @@
+"""Tuning sweeps: many scenario variants through the FMU chain, on Dask.
+
+A sweep file (TOML) names a base scenario and the overrides of each case::
+
+    [sweep]
+    name = "tuning"
+    scenario = "lap.toml"            # base scenario, relative to this file
+    mode = "product"                 # "product" (every combination) or "list"
+    figure = { metric = "perceived_specific_force.x.rms_error",
+               parameter = "cueing.classical.surge_gain" }   # optional
+
+    [parameters]                     # mode = "product": a list of values per key
+    "cueing.algorithm" = ["classical", "lqg"]
+    "cueing.classical.surge_gain" = [0.1, 0.2]
+    "vehicle.lap.track_file" = ["../../shared/data/tracks/Monza_raceline.csv", "..."]
+
+    [[case]]                         # mode = "list": one table of overrides per case
+    "cueing.algorithm" = "mpc"
+
+Keys are dotted scenario keys (``table.key``, :func:`cueing.scenario.load_scenario`
+``overrides``); a value whose key ends in ``_file`` is a path relative to the sweep file,
+or, starting with ``{tracks}/``, in the shared circuit folder
+(:func:`cueing.io.track_data_dir`: ``$CUEING_TRACK_DATA`` or ``shared/data/tracks`` beside
+the checkout).
+
+Each case runs in a Dask worker (:func:`run_case`): it loads the base scenario with its
+overrides and runs it with :func:`cueing.runner.run_scenario` into ``DIR/cases/<id>``,
+building its FMU instances inside the worker from the FMU files (FMU objects are never
+pickled). The FMU files are built (or checked) once by the client before the cases are
+submitted. Default cluster: a :class:`dask.distributed.LocalCluster` with one worker
+process per core and one thread each (pythonfmu runs one Python interpreter per process,
+so two FMU instances of one process must not run concurrently); ``scheduler`` (``cueing
+sweep --scheduler ADDRESS``) uses an existing cluster, whose workers must see the same
+files.
+
+Results: one row per case in ``DIR/sweep.csv`` and ``DIR/sweep.parquet`` (pyarrow): the
+case id, its overrides (one column per swept key), ``status`` (``ok`` / ``failed``),
+``error`` (the exception of a failed case), the run's metrics flattened
+(``perceived_specific_force.x.rms_error``, ``utilisation_demand.stroke``, ...) and its
+wall time. Both files are rewritten atomically after every finished case, so an
+interrupted sweep keeps what it finished; a rerun skips the cases already ``ok`` (the case
+id is a hash of its overrides) and retries the failed ones. ``DIR/sweep.png``: a metric
+against a swept parameter, one line per circuit (per ``vehicle.lap.track_file`` or
+``vehicle.telemetry_file`` value, else one line).
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import itertools
+import json
+import math
+import os
+import sys
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .fileio import atomic_write
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = [
+    "DEFAULT_METRIC",
+    "TRACKS_PLACEHOLDER",
+    "Sweep",
+    "SweepError",
+    "SweepResult",
+    "case_id",
+    "flatten_metrics",
+    "load_sweep",
+    "run_case",
+    "run_sweep",
+]
+
+#: Start of a ``*_file`` value that means the shared circuit folder
+#: (:func:`cueing.io.track_data_dir`), wherever the checkout is.
+TRACKS_PLACEHOLDER = "{tracks}"
+
+#: Metric of the summary figure unless the sweep names one.
+DEFAULT_METRIC = "perceived_specific_force.x.rms_error"
+_SWEEP_KEYS = {"name", "scenario", "mode", "figure", "description"}
+_CIRCUIT_KEYS = ("vehicle.lap.track_file", "vehicle.telemetry_file")
+
+
+class SweepError(ValueError):
+    """A sweep file that cannot be run; the message names the file and the key."""
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A validated sweep: the base scenario and the overrides of each case."""
+
+    name: str
+    path: Path
+    scenario: Path
+    cases: tuple[dict[str, Any], ...]
+    keys: tuple[str, ...]
+    figure_metric: str = DEFAULT_METRIC
+    figure_parameter: str | None = None
+
+
+@dataclass
+class SweepResult:
+    """Rows of a finished sweep (one per case) and the files written."""
+
+    rows: list[dict[str, Any]]
+    files: dict[str, Path] = field(default_factory=dict)
+    wall_time: float = 0.0
+    n_run: int = 0
+    n_skipped: int = 0
+
+    @property
+    def n_failed(self) -> int:
+        return sum(r["status"] != "ok" for r in self.rows)
+
+
+def _err(path: Path, where: str, msg: str) -> SweepError:
+    return SweepError(f"{path}: {where}: {msg}")
+
+
+def _scalar(path: Path, where: str, v: Any) -> Any:
+    if isinstance(v, bool | int | float | str):
+        return v
+    raise _err(path, where, f"got {v!r}, expected a number, boolean or string")
+
+
+def _resolve(path: Path, key: str, value: Any) -> Any:
+    if key.endswith("_file") and isinstance(value, str) and value:
+        if value.startswith(TRACKS_PLACEHOLDER):
+            from .io import track_data_dir
+
+            folder = track_data_dir()
+            if folder is None:
+                raise _err(
+                    path, key,
+                    f"{value!r}: no shared track folder found (set $CUEING_TRACK_DATA)",
+                )  # fmt: skip
+            return str(folder / value[len(TRACKS_PLACEHOLDER) :].lstrip("/"))
+        return str((path.parent / value).resolve())
+    return value
+
+
+def load_sweep(path: str | Path) -> Sweep:
+    """Read and validate a sweep file (module docstring)."""
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise SweepError(f"{p}: cannot read sweep file: {exc}") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise SweepError(f"{p}: not valid TOML: {exc}") from exc
+    extra = set(data) - {"sweep", "parameters", "case"}
+    if extra:
+        raise _err(p, f"[{sorted(extra)[0]}]", "unknown table, expected sweep, parameters, case")
+    meta = data.get("sweep")
+    if not isinstance(meta, dict):
+        raise _err(p, "[sweep]", "missing table (it needs name and scenario)")
+    for k in meta:
+        if k not in _SWEEP_KEYS:
+            raise _err(p, f"[sweep] {k}", f"unknown key, expected one of {sorted(_SWEEP_KEYS)}")
+    name = meta.get("name")
+    if not isinstance(name, str) or not name.strip():
+        raise _err(p, "[sweep] name", f"got {name!r}, expected a non-empty string")
+    sc = meta.get("scenario")
+    if not isinstance(sc, str) or not sc:
+        raise _err(p, "[sweep] scenario", f"got {sc!r}, expected a scenario file path")
+    scenario = (p.parent / sc).resolve()
+    if not scenario.is_file():
+        raise _err(p, "[sweep] scenario", f"file {scenario} not found")
+    mode = meta.get("mode", "product")
+    if mode not in ("product", "list"):
+        raise _err(p, "[sweep] mode", f"got {mode!r}, expected 'product' or 'list'")
+    cases: list[dict[str, Any]] = []
+    if mode == "product":
+        params = data.get("parameters")
+        if not isinstance(params, dict) or not params:
+            raise _err(p, "[parameters]", "missing or empty (mode = 'product' needs lists)")
+        if "case" in data:
+            raise _err(p, "[[case]]", "given with mode = 'product'; use mode = 'list'")
+        keys = list(params)
+        lists = []
+        for k in keys:
+            vals = params[k]
+            if not isinstance(vals, list) or not vals:
+                raise _err(p, f"[parameters] {k}", f"got {vals!r}, expected a non-empty list")
+            lists.append([_resolve(p, k, _scalar(p, f"[parameters] {k}", v)) for v in vals])
+        cases = [dict(zip(keys, combo, strict=True)) for combo in itertools.product(*lists)]
+    else:
+        raw = data.get("case")
+        if not isinstance(raw, list) or not raw:
+            raise _err(p, "[[case]]", "missing (mode = 'list' needs [[case]] tables)")
+        if "parameters" in data:
+            raise _err(p, "[parameters]", "given with mode = 'list'; use mode = 'product'")
+        keys = []
+        for i, c in enumerate(raw, start=1):
+            if not isinstance(c, dict):
+                raise _err(p, f"[[case]] {i}", "expected a table")
+            flat = _flatten(c)
+            for k in flat:
+                if k not in keys:
+                    keys.append(k)
+            cases.append(
+                {k: _resolve(p, k, _scalar(p, f"[[case]] {i} {k}", v)) for k, v in flat.items()}
+            )
+    for k in keys:
+        if len(k.split(".")) < 2:
+            raise _err(p, f"key {k!r}", "expected 'table.key' (e.g. 'cueing.algorithm')")
+    ids = [case_id(c) for c in cases]
+    if len(set(ids)) != len(ids):
+        raise _err(p, "cases", "two cases have the same overrides")
+    fig = meta.get("figure", {})
+    if not isinstance(fig, dict) or set(fig) - {"metric", "parameter"}:
+        raise _err(p, "[sweep] figure", f"got {fig!r}, expected {{metric = ..., parameter = ...}}")
+    parameter = fig.get("parameter")
+    if parameter is not None and parameter not in keys:
+        raise _err(p, "[sweep] figure.parameter", f"got {parameter!r}, not a swept key {keys}")
+    return Sweep(
+        name=name,
+        path=p.resolve(),
+        scenario=scenario,
+        cases=tuple(cases),
+        keys=tuple(keys),
+        figure_metric=str(fig.get("metric", DEFAULT_METRIC)),
+        figure_parameter=parameter,
+    )
+
+
+def _flatten(table: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in table.items():
+        if isinstance(v, dict):
+            out.update(_flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def case_id(overrides: dict[str, Any]) -> str:
+    """A stable id of a case: 12 hex digits of the SHA-256 of its sorted overrides."""
+    text = json.dumps(sorted(overrides.items()), default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+
+def flatten_metrics(metrics: dict[str, Any]) -> dict[str, float]:
+    """The scalar comparison metrics of a run (:func:`cueing.runner.compute_metrics`) as
+    one flat row: per-axis errors, leg utilisation, violation counts."""
+    row: dict[str, float] = {}
+    for axis, values in metrics.get("axes", {}).items():
+        for k, v in values.items():
+            if isinstance(v, int | float) and not isinstance(v, bool):
+                row[f"{axis}.{k}"] = float(v)
+    for group in ("utilisation_demand", "utilisation_achieved", "peak"):
+        for k, v in (metrics.get(group) or {}).items():
+            row[f"{group}.{k}"] = float(v)
+    for k in ("n_limit_violations", "end_stop_hits"):
+        if k in metrics:
+            row[k] = float(metrics[k])
+    return row
+
+
+def run_case(
+    scenario: str, overrides: dict[str, Any], out_dir: str, fmu_dir: str
+) -> dict[str, Any]:
+    """One case, in a worker: the scenario with its overrides through the FMU chain
+    (FMUs instantiated here from ``fmu_dir``). Never raises: a failure is the row's
+    ``status = "failed"`` with the error."""
+    from .runner import run_scenario
+    from .scenario import load_scenario
+
+    cid = case_id(overrides)
+    row: dict[str, Any] = {"case": cid, **overrides}
+    t0 = time.perf_counter()
+    try:
+        sc = load_scenario(scenario, overrides)
+        run = run_scenario(
+            sc, Path(out_dir) / "cases" / cid, fmu_dir=Path(fmu_dir), progress=False, plot=False
+        )
+        row.update(flatten_metrics(run.metrics))
+        row["status"] = "ok"
+        row["error"] = ""
+    except BaseException as exc:  # a case's failure is data, not the sweep's
+        if isinstance(exc, KeyboardInterrupt | SystemExit):
+            raise
+        row["status"] = "failed"
+        last = traceback.extract_tb(exc.__traceback__)[-1:] if exc.__traceback__ else []
+        where = f" (at {Path(last[0].filename).name}:{last[0].lineno})" if last else ""
+        row["error"] = f"{type(exc).__name__}: {exc}{where}"
+    row["wall_time"] = time.perf_counter() - t0
+    return row
+
+
+def _read_rows(path: Path) -> list[dict[str, Any]]:
+    if not path.is_file():
+        return []
+    with path.open(newline="", encoding="utf-8") as fh:
+        return [dict(r) for r in csv.DictReader(fh)]
+
+
+def _write_tables(rows: list[dict[str, Any]], keys: tuple[str, ...], out: Path) -> None:
+    """sweep.csv and sweep.parquet, atomically; columns: case, overrides, status, error,
+    metrics (sorted), wall_time."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    metric_cols = sorted(
+        {k for r in rows for k in r} - {"case", "status", "error", "wall_time", *keys}
+    )
+    cols = ["case", *keys, "status", "error", *metric_cols, "wall_time"]
+    with atomic_write(out / "sweep.csv", "w", newline="", encoding="utf-8") as fh:
+        w = csv.DictWriter(fh, fieldnames=cols, lineterminator="\n")
+        w.writeheader()
+        for r in rows:
+            w.writerow({c: r.get(c, "") for c in cols})
+
+    def column(c: str) -> list[Any]:
+        vals = [r.get(c) for r in rows]
+        vals = [None if v == "" else v for v in vals]
+        if c in metric_cols or c == "wall_time":
+            return [None if v is None else float(v) for v in vals]
+        if all(isinstance(v, int | float) and not isinstance(v, bool) for v in vals):
+            return vals
+        return [None if v is None else str(v) for v in vals]
+
+    table = pa.table({c: column(c) for c in cols})
+    with atomic_write(out / "sweep.parquet", "wb") as fh:
+        pq.write_table(table, fh)
+
+
+def _typed(row: dict[str, Any], sweep: Sweep) -> dict[str, Any]:
+    """A row read back from sweep.csv with its override values typed as in the sweep."""
+    cid = row.get("case")
+    for c in sweep.cases:
+        if case_id(c) == cid:
+            out = dict(row)
+            out.update(c)
+            return out
+    return row
+
+
+def run_sweep(
+    sweep: Sweep,
+    out_dir: str | Path,
+    scheduler: str | None = None,
+    n_workers: int | None = None,
+    fmu_dir: Path | None = None,
+    progress: bool = True,
+) -> SweepResult:
+    """Run the cases not yet ``ok`` in ``out_dir/sweep.csv`` on Dask (module docstring)."""
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    from .runner import ensure_fmus
+
+    t0 = time.perf_counter()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    ids = [case_id(c) for c in sweep.cases]
+    previous = {r["case"]: _typed(r, sweep) for r in _read_rows(out / "sweep.csv")}
+    done = {cid for cid, r in previous.items() if r.get("status") == "ok" and cid in ids}
+    todo = [c for c, cid in zip(sweep.cases, ids, strict=True) if cid not in done]
+    rows: dict[str, dict[str, Any]] = {cid: previous[cid] for cid in done}
+    fmus = ensure_fmus(fmu_dir, quiet=not progress)
+    folder = str(next(iter(fmus.values())).parent)
+    if todo:
+        cluster = None
+        if scheduler is None:
+            workers = n_workers or os.cpu_count() or 1
+            cluster = LocalCluster(
+                n_workers=min(workers, len(todo)),
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+            )
+        client = Client(cluster if cluster is not None else scheduler)
+        bar = None
+        try:
+            futures = [
+                client.submit(
+                    run_case, str(sweep.scenario), c, str(out), folder, key=f"case-{cid}",
+                    pure=False,
+                )
+                for c, cid in zip(todo, [case_id(c) for c in todo], strict=True)
+            ]  # fmt: skip
+            if progress:
+                from tqdm import tqdm
+
+                bar = tqdm(total=len(futures), desc=sweep.name, unit="case")
+            for fut in as_completed(futures):
+                try:
+                    row = fut.result()
+                except Exception as exc:  # the worker died: the case is recorded as failed
+                    cid = str(fut.key).removeprefix("case-")
+                    case = next(c for c in todo if case_id(c) == cid)
+                    error = f"{type(exc).__name__}: {exc}"
+                    row = {"case": cid, **case, "status": "failed", "error": error}
+                    row["wall_time"] = math.nan
+                rows[row["case"]] = row
+                _write_tables([rows[i] for i in ids if i in rows], sweep.keys, out)
+                if bar is not None:
+                    bar.update(1)
+        finally:
+            if bar is not None:
+                bar.close()
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    ordered = [rows[i] for i in ids if i in rows]
+    _write_tables(ordered, sweep.keys, out)
+    files = {"csv": out / "sweep.csv", "parquet": out / "sweep.parquet"}
+    fig = summary_figure(ordered, sweep, out / "sweep.png")
+    if fig is not None:
+        files["figure"] = fig
+    return SweepResult(
+        ordered, files, time.perf_counter() - t0, n_run=len(todo), n_skipped=len(done)
+    )
+
+
+def _circuit(row: dict[str, Any]) -> str:
+    for k in _CIRCUIT_KEYS:
+        v = row.get(k)
+        if v:
+            name = Path(str(v)).stem
+            for suffix in ("_raceline", "_centreline", "_centerline"):
+                name = name.removesuffix(suffix)
+            return name
+    return "scenario"
+
+
+def summary_figure(rows: list[dict[str, Any]], sweep: Sweep, path: Path) -> Path | None:
+    """The sweep's metric against its parameter (the named one, else the first swept key
+    with numbers, else the first key), one line per circuit and per value of the other
+    swept keys; failed cases left out. None if no case succeeded."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ok = [r for r in rows if r.get("status") == "ok" and sweep.figure_metric in r]
+    if not ok:
+        return None
+    keys = list(sweep.keys)
+    param = sweep.figure_parameter
+    if param is None:
+        numeric = [
+            k for k in keys if k not in _CIRCUIT_KEYS
+            and all(isinstance(r.get(k), int | float) for r in ok)
+        ]  # fmt: skip
+        param = numeric[0] if numeric else keys[0]
+    others = [k for k in keys if k != param and k not in _CIRCUIT_KEYS]
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for r in ok:
+        label = _circuit(r) + "".join(f", {k.split('.')[-1]}={r.get(k)}" for k in others)
+        groups.setdefault(label, []).append(r)
+    fig, ax = plt.subplots(figsize=(7.0, 4.2))
+    categorical = not all(isinstance(r.get(param), int | float) for r in ok)
+    cats = sorted({str(r.get(param)) for r in ok}) if categorical else []
+    for label, rs in sorted(groups.items()):
+        rs = sorted(rs, key=lambda r: cats.index(str(r[param])) if categorical else r[param])
+        xs = [cats.index(str(r[param])) if categorical else r[param] for r in rs]
+        ax.plot(xs, [float(r[sweep.figure_metric]) for r in rs], "o-", label=label)
+    if categorical:
+        ax.set_xticks(range(len(cats)), cats)
+    ax.set_xlabel(param)
+    ax.set_ylabel(sweep.figure_metric)
+    ax.set_title(f"sweep {sweep.name}: {len(ok)} of {len(rows)} cases")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    with atomic_write(path, "wb") as fh:
+        fig.savefig(fh, format="png", dpi=110)
+    plt.close(fig)
+    return path
