@@ -74,8 +74,7 @@ class Vehicle(CueingSlave):
         self._add_fields("braking", vehicle.BrakingManoeuvre, _BRAKING_UNITS, "Braking manoeuvre")
         self.add_string_parameter(
             "lap.track_file",
-            "Track TOML or TUMFTM CSV (absolute path) for source='lap'; empty: the built-in "
-            "track",
+            "Track TOML or TUMFTM CSV (absolute path) for source='lap'; empty: the built-in track",
             "",
         )
         self.add_int_parameter("lap.count", "Number of consecutive flying laps", 1)

@@ -175,8 +175,7 @@ def test_cli_and_scenario_use_the_import(archive, reconstructed, tmp_path) -> No
     np.testing.assert_array_equal(replay.specific_force, reconstructed.motion.specific_force)
     sc = tmp_path / "s.toml"
     sc.write_text(
-        f'[scenario]\nname = "tel"\n[vehicle]\nsource = "telemetry"\n'
-        f'telemetry_file = "{archive}"\n'
+        f'[scenario]\nname = "tel"\n[vehicle]\nsource = "telemetry"\ntelemetry_file = "{archive}"\n'
     )
     scenario = load_scenario(sc)
     assert scenario.telemetry_file is not None and is_replay_csv(scenario.telemetry_file)

@@ -28,8 +28,9 @@ them into a :class:`cueing.vehicle.VehicleMotion` on a uniform grid:
   - ``f_x = dv/dt`` from the speed spline (the speed channel is far less noisy than
     differentiated positions);
   - path curvature ``kappa = (x' y'' - y' x'') / |r'|^3`` from the path spline (> 0
-    turning left), lateral ``f_y = v^2 kappa`` and yaw rate ``omega_z = v kappa`` with
-    ``v`` from the speed spline; ``f_z = g``; no roll or pitch rate;
+    turning left; 0 below :data:`STANDSTILL_SPEED`), lateral ``f_y = v^2 kappa`` and yaw
+    rate ``omega_z = v kappa`` with ``v`` from the speed spline; ``f_z = g``; no roll or
+    pitch rate;
   - lap distance: the ``distance`` channel if present (linearly interpolated), else the
     integral of the smoothed speed.
 
@@ -61,6 +62,7 @@ from ..vehicle import TELEMETRY_COLUMNS, TelemetryError, VehicleMotion
 
 __all__ = [
     "JSON_UNITS",
+    "STANDSTILL_SPEED",
     "UNITS",
     "RawTelemetry",
     "SmoothedChannel",
@@ -92,6 +94,11 @@ JSON_UNITS = {
     "acc_x": "m/s2", "acc_y": "m/s2", "acc_z": "m/s2",
 }  # fmt: skip
 _HEADER = re.compile(r"^\s*([A-Za-z_]+)\s*(?:\[([^\]]*)\])?\s*$")
+#: Path speed below which the curvature is taken as 0 [m/s]: a car at a standstill (pit
+#: stop, grid) has no defined path direction, and ``|r'|^3`` in the denominator would turn
+#: position noise into any curvature.
+STANDSTILL_SPEED = 0.5
+
 #: Search range of log10(lam / h^3), h the median step [-].
 _LOG_LAM_RANGE = (-4.0, 10.0)
 
@@ -200,9 +207,7 @@ def _read_csv(p: Path) -> RawTelemetry:
             try:
                 v = float(cell)
             except ValueError:
-                raise TelemetryError(
-                    p, line, names[c], f"not a number: {cell.strip()!r}"
-                ) from None
+                raise TelemetryError(p, line, names[c], f"not a number: {cell.strip()!r}") from None
             if not math.isfinite(v):
                 raise TelemetryError(p, line, names[c], f"non-finite value {cell.strip()!r}")
             data[r, c] = v * factors[c]
@@ -341,7 +346,8 @@ def motion_from_raw(raw: RawTelemetry, dt: float = 0.01) -> TelemetryImport:
     cross = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
     ground = np.hypot(d1[:, 0], d1[:, 1])
     # curvature of the path; at a standstill (no path speed) none
-    kappa = np.where(ground > 0.5, cross / np.maximum(ground, 0.5) ** 3, 0.0)
+    slow = STANDSTILL_SPEED
+    kappa = np.where(ground > slow, cross / np.maximum(ground, slow) ** 3, 0.0)
     if "distance" in raw.channels:
         dist = np.interp(tt, t, raw.channels["distance"])
     else:

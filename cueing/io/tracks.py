@@ -167,7 +167,9 @@ def read_tumftm_csv(path: str | os.PathLike[str]) -> TrackPoints:
     if not lines or not lines[0].lstrip().startswith("#"):
         raise TrackError(
             f"{p}: line 1: expected a '#' comment naming the columns (e.g. '# x_m,y_m'), "
-            f"got {lines[0][:60]!r}" if lines else f"{p}: empty file"
+            f"got {lines[0][:60]!r}"
+            if lines
+            else f"{p}: empty file"
         )
     names = [c.strip() for c in lines[0].lstrip()[1:].split(",")]
 
@@ -176,9 +178,7 @@ def read_tumftm_csv(path: str | os.PathLike[str]) -> TrackPoints:
             if c in names:
                 return names.index(c)
         if required:
-            raise TrackError(
-                f"{p}: line 1: no column {candidates[0]!r} in the header {names}"
-            )
+            raise TrackError(f"{p}: line 1: no column {candidates[0]!r} in the header {names}")
         return None
 
     ix, iy = column(_X_NAMES, True), column(_Y_NAMES, True)
@@ -237,12 +237,8 @@ def fit_curvature(
     spline (module docstring): ``lam`` by GCV, or by the discrepancy principle if
     ``position_noise`` [m] is given, then multiplied by ``smoothing_factor``."""
     if not (math.isfinite(smoothing_factor) and smoothing_factor > 0.0):
-        raise ValueError(
-            f"smoothing_factor: got {smoothing_factor!r}, expected a finite value > 0"
-        )
-    if position_noise is not None and not (
-        math.isfinite(position_noise) and position_noise > 0.0
-    ):
+        raise ValueError(f"smoothing_factor: got {smoothing_factor!r}, expected a finite value > 0")
+    if position_noise is not None and not (math.isfinite(position_noise) and position_noise > 0.0):
         raise ValueError(
             f"position_noise: got {position_noise!r}, expected a finite value > 0 m or None"
         )
