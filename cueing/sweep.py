@@ -39,8 +39,8 @@ case id, its overrides (one column per swept key), ``status`` (``ok`` / ``failed
 (``perceived_specific_force.x.rms_error``, ``utilisation_demand.stroke``, ...) and its
 wall time. Both files are rewritten atomically after every finished case, so an
 interrupted sweep keeps what it finished; a rerun skips the cases already ``ok`` (the case
-id is a hash of its overrides) and retries the failed ones. ``DIR/sweep.png``: a metric
-against a swept parameter, one line per circuit (per ``vehicle.lap.track_file`` or
+id is a hash of its overrides and of the base scenario file) and retries the failed ones.
+``DIR/sweep.png``: a metric against a swept parameter, one line per circuit (per ``vehicle.lap.track_file`` or
 ``vehicle.telemetry_file`` value, else one line).
 """
 
@@ -104,6 +104,12 @@ class Sweep:
     keys: tuple[str, ...]
     figure_metric: str = DEFAULT_METRIC
     figure_parameter: str | None = None
+    #: SHA-256 of the base scenario file: part of every case id.
+    base_digest: str = ""
+
+    def case_id(self, overrides: dict[str, Any]) -> str:
+        """:func:`case_id` of a case of this sweep."""
+        return case_id(overrides, self.base_digest)
 
 
 @dataclass
@@ -212,7 +218,7 @@ def load_sweep(path: str | Path) -> Sweep:
     for k in keys:
         if len(k.split(".")) < 2:
             raise _err(p, f"key {k!r}", "expected 'table.key' (e.g. 'cueing.algorithm')")
-    ids = [case_id(c) for c in cases]
+    ids = [case_id(c) for c in cases]  # unique overrides (the base is common)
     if len(set(ids)) != len(ids):
         raise _err(p, "cases", "two cases have the same overrides")
     fig = meta.get("figure", {})
@@ -229,6 +235,7 @@ def load_sweep(path: str | Path) -> Sweep:
         keys=tuple(keys),
         figure_metric=str(fig.get("metric", DEFAULT_METRIC)),
         figure_parameter=parameter,
+        base_digest=hashlib.sha256(scenario.read_bytes()).hexdigest(),
     )
 
 
@@ -242,9 +249,11 @@ def _flatten(table: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
-def case_id(overrides: dict[str, Any]) -> str:
-    """A stable id of a case: 12 hex digits of the SHA-256 of its sorted overrides."""
-    text = json.dumps(sorted(overrides.items()), default=str)
+def case_id(overrides: dict[str, Any], base_digest: str = "") -> str:
+    """A stable id of a case: 12 hex digits of the SHA-256 of its sorted overrides and of
+    the base scenario's digest (an edited base scenario makes new cases, not resumed ones;
+    files the scenario names are not hashed)."""
+    text = json.dumps([base_digest, sorted(overrides.items())], default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:12]
 
 
@@ -266,15 +275,16 @@ def flatten_metrics(metrics: dict[str, Any]) -> dict[str, float]:
 
 
 def run_case(
-    scenario: str, overrides: dict[str, Any], out_dir: str, fmu_dir: str
+    scenario: str, overrides: dict[str, Any], out_dir: str, fmu_dir: str, cid: str = ""
 ) -> dict[str, Any]:
     """One case, in a worker: the scenario with its overrides through the FMU chain
     (FMUs instantiated here from ``fmu_dir``). Never raises: a failure is the row's
-    ``status = "failed"`` with the error."""
+    ``status = "failed"`` with the error. ``cid``: the case id (default
+    :func:`case_id` of the overrides alone)."""
     from .runner import run_scenario
     from .scenario import load_scenario
 
-    cid = case_id(overrides)
+    cid = cid or case_id(overrides)
     row: dict[str, Any] = {"case": cid, **overrides}
     t0 = time.perf_counter()
     try:
@@ -337,7 +347,7 @@ def _typed(row: dict[str, Any], sweep: Sweep) -> dict[str, Any]:
     """A row read back from sweep.csv with its override values typed as in the sweep."""
     cid = row.get("case")
     for c in sweep.cases:
-        if case_id(c) == cid:
+        if sweep.case_id(c) == cid:
             out = dict(row)
             out.update(c)
             return out
@@ -360,7 +370,7 @@ def run_sweep(
     t0 = time.perf_counter()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    ids = [case_id(c) for c in sweep.cases]
+    ids = [sweep.case_id(c) for c in sweep.cases]
     previous = {r["case"]: _typed(r, sweep) for r in _read_rows(out / "sweep.csv")}
     done = {cid for cid, r in previous.items() if r.get("status") == "ok" and cid in ids}
     todo = [c for c, cid in zip(sweep.cases, ids, strict=True) if cid not in done]
@@ -382,10 +392,10 @@ def run_sweep(
         try:
             futures = [
                 client.submit(
-                    run_case, str(sweep.scenario), c, str(out), folder, key=f"case-{cid}",
-                    pure=False,
+                    run_case, str(sweep.scenario), c, str(out), folder, cid,
+                    key=f"case-{cid}", pure=False,
                 )
-                for c, cid in zip(todo, [case_id(c) for c in todo], strict=True)
+                for c, cid in zip(todo, [sweep.case_id(c) for c in todo], strict=True)
             ]  # fmt: skip
             if progress:
                 from tqdm import tqdm
@@ -396,7 +406,7 @@ def run_sweep(
                     row = fut.result()
                 except Exception as exc:  # the worker died: the case is recorded as failed
                     cid = str(fut.key).removeprefix("case-")
-                    case = next(c for c in todo if case_id(c) == cid)
+                    case = next(c for c in todo if sweep.case_id(c) == cid)
                     error = f"{type(exc).__name__}: {exc}"
                     row = {"case": cid, **case, "status": "failed", "error": error}
                     row["wall_time"] = math.nan

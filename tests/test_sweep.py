@@ -67,13 +67,14 @@ def test_2x2x2_sweep_on_a_local_cluster_and_resume(tmp_path, cluster, fmu_dir) -
     assert len(rows) == 8 and len(table["case"]) == 8
     metric = "perceived_specific_force.x.rms_error"
     np.testing.assert_allclose([float(r[metric]) for r in rows], table[metric], rtol=1e-15)
-    assert [r["case"] for r in rows] == [case_id(c) for c in sweep.cases]
+    assert [r["case"] for r in rows] == [sweep.case_id(c) for c in sweep.cases]
     by = {(r["cueing.classical.surge_gain"], r["cueing.classical.surge_omega_n"],
            Path(r["vehicle.lap.track_file"]).name): float(r[metric]) for r in rows}  # fmt: skip
     assert by[("0.1", "3.0", ELLIPSE.name)] != by[("0.3", "3.0", ELLIPSE.name)]
     assert (out / "sweep.png").is_file()
     assert all(r["status"] == "ok" and r["error"] == "" for r in rows)
 
+    assert case_id(sweep.cases[0]) != sweep.case_id(sweep.cases[0])  # the base is hashed
     again = run_sweep(sweep, out, scheduler=cluster.scheduler_address, fmu_dir=fmu_dir,
                       progress=False)  # fmt: skip
     assert again.n_run == 0 and again.n_skipped == 8
@@ -87,7 +88,7 @@ def test_2x2x2_sweep_on_a_local_cluster_and_resume(tmp_path, cluster, fmu_dir) -
     third = run_sweep(sweep, out, scheduler=cluster.scheduler_address, fmu_dir=fmu_dir,
                       progress=False)  # fmt: skip
     assert third.n_run == 2 and third.n_skipped == 6 and third.n_failed == 0
-    assert [r["case"] for r in third.rows] == [case_id(c) for c in sweep.cases]
+    assert [r["case"] for r in third.rows] == [sweep.case_id(c) for c in sweep.cases]
 
 
 def test_a_failed_case_is_recorded_and_the_others_kept(tmp_path, cluster, fmu_dir) -> None:
