@@ -40,8 +40,8 @@ case id, its overrides (one column per swept key), ``status`` (``ok`` / ``failed
 wall time. Both files are rewritten atomically after every finished case, so an
 interrupted sweep keeps what it finished; a rerun skips the cases already ``ok`` (the case
 id is a hash of its overrides and of the base scenario file) and retries the failed ones.
-``DIR/sweep.png``: a metric against a swept parameter, one line per circuit (per ``vehicle.lap.track_file`` or
-``vehicle.telemetry_file`` value, else one line).
+``DIR/sweep.png``: a metric against a swept parameter, one line per circuit (per
+``vehicle.lap.track_file`` or ``vehicle.telemetry_file`` value, else one line).
 """
 
 from __future__ import annotations
