@@ -146,6 +146,9 @@ SWITCHED_SETTINGS: dict[str, dict[str, Any]] = {
     },
     "noc": {},
 }
+#: Window and overlap of the lap NOC's receding windows [s] (:func:`lap_noc_parameters`).
+LAP_NOC_WINDOW = 10.0
+LAP_NOC_OVERLAP = 3.0
 #: Start/end of the comparison's NOC as a fraction of the single-axis excursions [-].
 NOC_PREPOSITION_FRACTION = 0.999
 #: |f_x| above which the car is braking, for the braking onset [m/s^2].
@@ -209,6 +212,12 @@ def noc_motion(scenario: Scenario) -> Any:
     from . import vehicle
 
     table = scenario.parameters.get("Vehicle", {})
+    setup = scenario.lap_setup()
+    if setup is not None:
+        from .lap import lap_motion
+
+        track, car, count = setup
+        return lap_motion(track, car, laps=count, dt=float(table.get("dt", 1e-3)))
     if table.get("source", "braking") == "telemetry":
         assert scenario.telemetry_file is not None
         return vehicle.load_telemetry_csv(scenario.telemetry_file)
@@ -255,6 +264,23 @@ def comparison_noc_parameters(motion: Any) -> Any:
     )
 
 
+def lap_noc_parameters() -> Any:
+    """NOC formulation of a lap (``source = "lap"``): all six freedoms, the tilt-rate limit,
+    at rest at the front stroke at the start (prepositioning), at rest at the end, 100 Hz,
+    receding windows of :data:`LAP_NOC_WINDOW` s overlapping by :data:`LAP_NOC_OVERLAP` s
+    (their loss against one solve: docs/noc6.md)."""
+    from .hexapod import POSE_AXES
+    from .noc import NOCParameters
+
+    return NOCParameters(
+        sample_time=COST_SAMPLE_TIME,
+        freedoms=POSE_AXES,
+        end_condition="at_rest",
+        window=LAP_NOC_WINDOW,
+        overlap=LAP_NOC_OVERLAP,
+    )
+
+
 def solve_scenario_noc(scenario: Scenario, params: Any = None, progress: bool = False) -> Any:
     """Solve the NOC for the scenario's motion and platform (``[hexapod]`` table).
 
@@ -270,7 +296,12 @@ def solve_scenario_noc(scenario: Scenario, params: Any = None, progress: bool = 
         )
     motion = noc_motion(scenario)
     if params is None:
-        params = dataclasses.replace(comparison_noc_parameters(motion), **scenario.noc)
+        base = (
+            lap_noc_parameters()
+            if scenario.lap_setup() is not None
+            else comparison_noc_parameters(motion)
+        )
+        params = dataclasses.replace(base, **scenario.noc)
     try:
         hexapod = hexapod_from_parameters(scenario.hexapod_parameters)
         lim = hexapod.limits

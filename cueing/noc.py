@@ -86,25 +86,40 @@ from typing import Any
 
 import numpy as np
 import scipy.linalg
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from .algorithms.base import CueingAlgorithm, Phase, PlatformDemand
 from .fileio import atomic_write
-from .hexapod import Hexapod, default_hexapod
+from .hexapod import POSE_AXES, Hexapod, default_hexapod
+from .perception import cab_stimulus
 from .vehicle import VehicleMotion, resample
-from .vestibular import REID_NAHON_1985, VestibularParameters, otolith_ss, perceived
+from .vestibular import (
+    CHANNELS,
+    REID_NAHON_1985,
+    REID_NAHON_1985_THRESHOLDS,
+    REST_STIMULUS,
+    TILT_RATE_THRESHOLD,
+    VestibularParameters,
+    perceived,
+    vestibular_ss,
+)
 
 __all__ = [
     "COSTS",
     "END_CONDITIONS",
     "FILE_FORMAT",
     "FILE_VERSION",
+    "ROTATION_WEIGHT",
     "SUCCESS_STATUSES",
+    "TILT_RATE_LIMIT",
     "NOCFileError",
     "NOCParameters",
     "NOCReplay",
     "NOCResult",
     "NOCSolverError",
+    "channel_costs",
+    "channel_weights",
+    "noc_cost",
     "solve_noc",
     "switch_weight",
 ]
@@ -122,7 +137,22 @@ SUCCESS_STATUSES: tuple[str, ...] = ("Solve_Succeeded", "Solved_To_Acceptable_Le
 #: ``format`` entry of the metadata of a result file.
 FILE_FORMAT = "cueing.noc-trajectory"
 #: ``version`` entry of the metadata of a result file (incremented on incompatible changes).
-FILE_VERSION = 1
+#: Version 2 adds the six-channel perception arrays; version 1 (surge) files still load.
+FILE_VERSION = 2
+#: File versions :meth:`NOCResult.load` reads.
+READABLE_VERSIONS: tuple[int, ...] = (1, 2)
+
+#: Weight of the three rotational (canal) channels in the six-channel cost
+#: [(m/s^2)^2 / (rad/s)^2]; the translational (otolith) channels weigh 1. It is the squared
+#: ratio of the surge otolith's perception threshold (0.17 m/s^2) to the roll canal's (3 deg/s)
+#: in :data:`cueing.vestibular.REID_NAHON_1985_THRESHOLDS`: a perceived error at the
+#: threshold costs the same in either channel. About 10.5.
+ROTATION_WEIGHT: float = (
+    REID_NAHON_1985_THRESHOLDS.specific_force[0] / REID_NAHON_1985_THRESHOLDS.angular_velocity[0]
+) ** 2
+#: Default bound on the roll and pitch rates (the tilt rate) [rad/s]:
+#: :data:`cueing.vestibular.TILT_RATE_THRESHOLD` (3 deg/s, Groen & Bles 2004; Reid & Nahon 1985).
+TILT_RATE_LIMIT: float = TILT_RATE_THRESHOLD
 
 _SURGE = 0
 
@@ -231,6 +261,33 @@ class NOCParameters:
         IPOPT iteration limit [-]. Default 500.
     verbose : bool
         Print IPOPT's iteration log (``print_level`` 5 instead of 0). Default False.
+    freedoms : tuple of str
+        The pose freedoms that move, names of :data:`cueing.hexapod.POSE_AXES`; the others
+        are held at zero. Default ``("surge",)`` (the paper's surge problem: the six-DOF
+        formulation with five freedoms held); all six for a lap.
+    tilt_rate_limit : float
+        Bound on the roll and pitch rates at every node [rad/s], > 0. Default
+        :data:`TILT_RATE_LIMIT` (3 deg/s).
+    rotation_weight : float
+        Weight of the rotational channels in the cost [(m/s^2)^2 / (rad/s)^2], >= 0; also
+        of the rotational accelerations in the switched cost's second term. Default
+        :data:`ROTATION_WEIGHT`.
+    window : float or None
+        ``None`` (default): one solve over the whole manoeuvre. Otherwise the length of the
+        receding windows [s]: each window is solved from the state at its first node,
+        ends at rest (so that the next window is always feasible) and commits its first
+        ``window - overlap`` seconds; the next starts at the last committed node from the
+        exactly re-integrated state. The last window (up to 1.5 ``window`` - ``overlap``/2
+        long) has the end condition.
+    overlap : float
+        Overlap of consecutive windows [s], ``0 < overlap < window``. Default 5.
+    compiled : bool
+        Compile the per-node derivative functions to C (CasADi code generation, ``gcc
+        -O0``) and cache the shared libraries in ``$CUEING_CACHE_DIR`` (default
+        ``~/.cache/cueing/noc``), keyed by a hash of the generated code: about 10x faster
+        derivatives, after a one-off compilation of about a minute per problem structure
+        (hexapod, vestibular model, freedoms, step, weights). Default False (CasADi's
+        virtual machine; no compiler needed).
     """
 
     sample_time: float = 0.01
@@ -246,8 +303,43 @@ class NOCParameters:
     constraint_tolerance: float = 1e-6
     max_iter: int = 500
     verbose: bool = False
+    freedoms: tuple[str, ...] = ("surge",)
+    tilt_rate_limit: float = TILT_RATE_LIMIT
+    rotation_weight: float = ROTATION_WEIGHT
+    window: float | None = None
+    overlap: float = 5.0
+    compiled: bool = False
 
     def __post_init__(self) -> None:
+        fr = self.freedoms
+        if isinstance(fr, str) or not isinstance(fr, (tuple, list)):
+            raise ValueError(
+                f"NOCParameters.freedoms: got {fr!r}, expected a list of names from {POSE_AXES}"
+            )
+        bad = [x for x in fr if x not in POSE_AXES]
+        if bad or not fr or len(set(fr)) != len(fr):
+            raise ValueError(
+                f"NOCParameters.freedoms: got {fr!r}, expected distinct names from {POSE_AXES}"
+            )
+        object.__setattr__(self, "freedoms", tuple(x for x in POSE_AXES if x in fr))
+        rw = self.rotation_weight
+        if not (
+            isinstance(rw, (int, float))
+            and not isinstance(rw, bool)
+            and math.isfinite(rw)
+            and rw >= 0.0
+        ):
+            raise ValueError(
+                f"NOCParameters.rotation_weight: got {rw!r}, expected a finite number >= 0"
+            )
+        win = self.window
+        if win is not None:
+            ok = isinstance(win, (int, float)) and not isinstance(win, bool)
+            if not (ok and math.isfinite(win) and win > 0.0):
+                raise ValueError(
+                    f"NOCParameters.window: got {win!r}, expected None or a time > 0 [s]"
+                )
+
         def positive(name: str, unit: str) -> None:
             v = getattr(self, name)
             ok = isinstance(v, (int, float)) and not isinstance(v, bool)
@@ -262,8 +354,15 @@ class NOCParameters:
             ("switch_sharpness", "[1/s]"),
             ("tolerance", "[-]"),
             ("constraint_tolerance", "[m, m/s, m/s^2]"),
+            ("tilt_rate_limit", "[rad/s]"),
+            ("overlap", "[s]"),
         ):
             positive(name, unit)
+        if self.window is not None and not self.overlap < self.window:
+            raise ValueError(
+                f"NOCParameters.overlap: got {self.overlap!r}, expected less than the "
+                f"window {self.window!r} [s]"
+            )
         kr = self.reference_gain
         if (
             not (isinstance(kr, (int, float)) and not isinstance(kr, bool) and math.isfinite(kr))
@@ -300,14 +399,18 @@ class NOCParameters:
         mi = self.max_iter
         if not (isinstance(mi, int) and not isinstance(mi, bool) and mi >= 0):
             raise ValueError(f"NOCParameters.max_iter: got {mi!r}, expected an integer >= 0")
-        if not isinstance(self.verbose, bool):
-            raise ValueError(f"NOCParameters.verbose: got {self.verbose!r}, expected a bool")
+        for flag in ("verbose", "compiled"):
+            if not isinstance(getattr(self, flag), bool):
+                raise ValueError(
+                    f"NOCParameters.{flag}: got {getattr(self, flag)!r}, expected a bool"
+                )
 
     def as_dict(self) -> dict[str, Any]:
         """Fields as a JSON-serialisable dict (``-inf`` release time as ``None``)."""
         d = dataclasses.asdict(self)
         if not math.isfinite(d["release_time"]):
             d["release_time"] = None
+        d["freedoms"] = list(self.freedoms)
         return d
 
 
@@ -335,6 +438,65 @@ def switch_weight(t: FloatArray | float, switch_time: float, sharpness: float) -
     return 0.5 * (1.0 + (2.0 / math.pi) * np.arctan(-sharpness * (np.asarray(t) - switch_time)))
 
 
+def channel_weights(rotation_weight: float = ROTATION_WEIGHT) -> FloatArray:
+    """Weights of the six perceived channels in :func:`noc_cost`, :data:`CHANNELS` order:
+    1 for the otolith channels, `rotation_weight` [(m/s^2)^2 / (rad/s)^2] for the canals."""
+    return np.array([1.0, 1.0, 1.0, rotation_weight, rotation_weight, rotation_weight])
+
+
+def channel_costs(time: ArrayLike, reference: ArrayLike, achieved: ArrayLike) -> FloatArray:
+    """Per-channel ``int (y_ref,i - y_sim,i)^2 dt`` (trapezoidal rule), unweighted.
+
+    Parameters
+    ----------
+    time : array_like, shape (N,)
+        Increasing times [s] (need not be uniform).
+    reference, achieved : array_like, shape (N, 6)
+        Car driver's and simulator driver's perceived specific force [m/s^2] and angular
+        velocity [rad/s], :data:`cueing.vestibular.CHANNELS` order.
+
+    Returns
+    -------
+    ndarray, shape (6,)
+        [(m/s^2)^2 s] for the otolith channels, [(rad/s)^2 s] for the canals.
+    """
+    t = np.asarray(time, dtype=np.float64)
+    r = np.asarray(reference, dtype=np.float64)
+    a = np.asarray(achieved, dtype=np.float64)
+    if t.ndim != 1 or t.size < 2 or np.any(np.diff(t) <= 0.0):
+        raise ValueError(f"time: got shape {t.shape}, expected (N,) increasing, N >= 2")
+    for name, arr in (("reference", r), ("achieved", a)):
+        if arr.shape != (t.size, 6):
+            raise ValueError(f"{name}: got shape {arr.shape}, expected ({t.size}, 6)")
+    e2 = (r - a) ** 2
+    h = np.diff(t)[:, None]
+    return np.asarray(np.sum(0.5 * h * (e2[1:] + e2[:-1]), axis=0), dtype=np.float64)
+
+
+def noc_cost(
+    time: ArrayLike,
+    reference: ArrayLike,
+    achieved: ArrayLike,
+    rotation_weight: float = ROTATION_WEIGHT,
+) -> float:
+    """Eq. (12) generalised to six channels [(m/s^2)^2 s]: the cost the NOC minimises.
+
+    ``J = int sum_i W_i (y_ref,i - y_sim,i)^2 dt`` over the three perceived specific-force
+    (otolith) channels (``W = 1``) and the three perceived angular-velocity (canal)
+    channels (``W = rotation_weight``, default :data:`ROTATION_WEIGHT`, which makes
+    (rad/s)^2 commensurate with (m/s^2)^2 through the perception thresholds), trapezoidal
+    rule. With only the surge channel in error it is the paper's eq. (12).
+
+    Parameters
+    ----------
+    time, reference, achieved
+        As :func:`channel_costs`.
+    rotation_weight : float
+        ``W`` of the canal channels [(m/s^2)^2 / (rad/s)^2].
+    """
+    return float(channel_weights(rotation_weight) @ channel_costs(time, reference, achieved))
+
+
 # ======================================================================================
 # Result
 # ======================================================================================
@@ -346,6 +508,8 @@ _ARRAY_FIELDS: tuple[str, ...] = (
     "perceived_reference",
     "perceived_achieved",
 )
+#: Six-channel perception arrays of a result (file version 2; ``None`` for version 1).
+_PERCEPTION_FIELDS: tuple[str, ...] = ("reference_perception", "achieved_perception")
 
 
 @dataclass(frozen=True, eq=False)
@@ -362,22 +526,25 @@ class NOCResult:
     time : ndarray, shape (N,)
         Uniform time grid [s] (the motion's time axis).
     pose : ndarray, shape (N, 6)
-        Platform pose ``[surge, sway, heave, roll, pitch, yaw]`` [m, rad]; surge filled
-        (starting at the prepositioned front position), the others zero.
+        Platform pose ``[surge, sway, heave, roll, pitch, yaw]`` [m, rad] (the held
+        freedoms zero; surge starts at the prepositioned front position).
     velocity : ndarray, shape (N, 6)
         Pose rate [m/s, rad/s].
     acceleration : ndarray, shape (N, 6)
         Pose acceleration [m/s^2, rad/s^2].
     perceived_reference : ndarray, shape (N,)
-        ``a_hat_ref``, the car driver's perceived surge specific force [m/s^2].
+        ``a_hat_ref``, the car driver's perceived surge specific force [m/s^2] (column 0
+        of :attr:`reference_perception`).
     perceived_achieved : ndarray, shape (N,)
         ``a_hat_sim``, the simulator driver's perceived surge specific force [m/s^2].
     sample_time : float
         Solve grid step ``T`` [s].
     cost : float
-        Value of the selected cost (eq. 12 or eq. 17) [(m/s^2)^2 s].
+        Value of the selected cost (eq. 12 or eq. 17, six channels) [(m/s^2)^2 s].
     tracking_cost : float
-        Value of eq. (12), ``int (a_hat_ref - a_hat_sim)^2 dt`` (trapezoid) [(m/s^2)^2 s].
+        Value of eq. (12) over the six channels, :func:`noc_cost` of the reference and
+        achieved perception [(m/s^2)^2 s] (the surge eq. (12) when the other channels
+        have no error).
     status : str
         IPOPT return status.
     iterations : int
@@ -387,8 +554,12 @@ class NOCResult:
     parameters : dict
         The :class:`NOCParameters` used, as a dict.
     metadata : dict
-        Further JSON-serialisable information (start/end positions [m], otolith
-        parameters, hexapod limits, IPOPT wall time [s]).
+        Further JSON-serialisable information (start/end positions [m], freedoms, otolith
+        parameters, hexapod limits, IPOPT wall time [s], the windows solved).
+    reference_perception, achieved_perception : ndarray, shape (N, 6), or None
+        The car driver's and the simulator driver's perceived specific force [m/s^2] and
+        angular velocity [rad/s], :data:`cueing.vestibular.CHANNELS` order (``None`` for a
+        version-1 file).
     """
 
     time: FloatArray
@@ -405,14 +576,22 @@ class NOCResult:
     solve_time: float
     parameters: dict[str, Any] = field(default_factory=dict)
     metadata: dict[str, Any] = field(default_factory=dict)
+    reference_perception: FloatArray | None = None
+    achieved_perception: FloatArray | None = None
 
     def __post_init__(self) -> None:
+        def err(fld: str, problem: str) -> ValueError:
+            return ValueError(f"NOCResult.{fld}: {problem}")
+
         _validate_arrays(
-            {name: getattr(self, name) for name in _ARRAY_FIELDS},
-            self.sample_time,
-            lambda fld, problem: ValueError(f"NOCResult.{fld}: {problem}"),
+            {name: getattr(self, name) for name in _ARRAY_FIELDS}, self.sample_time, err
         )
-        for name in _ARRAY_FIELDS:
+        _validate_perception(
+            {name: getattr(self, name) for name in _PERCEPTION_FIELDS}, self.time.shape[0], err
+        )
+        for name in _ARRAY_FIELDS + _PERCEPTION_FIELDS:
+            if getattr(self, name) is None:
+                continue
             arr = np.array(getattr(self, name), dtype=np.float64)
             arr.flags.writeable = False
             object.__setattr__(self, name, arr)
@@ -477,6 +656,9 @@ class NOCResult:
             "metadata": self.metadata,
         }
         arrays = {name: np.asarray(getattr(self, name)) for name in _ARRAY_FIELDS}
+        for name in _PERCEPTION_FIELDS:
+            if getattr(self, name) is not None:
+                arrays[name] = np.asarray(getattr(self, name))
         with atomic_write(path, "wb") as handle:
             payload: dict[str, Any] = {"metadata": np.array(json.dumps(meta)), **arrays}
             np.savez(handle, **payload)
@@ -527,6 +709,15 @@ class NOCResult:
                     if raw.dtype.kind not in "fi":
                         raise err(name, f"dtype {raw.dtype}, expected float64")
                     arrays[name] = np.asarray(raw, dtype=np.float64)
+                perception: dict[str, FloatArray | None] = {}
+                for name in _PERCEPTION_FIELDS:
+                    if name not in names:
+                        perception[name] = None
+                        continue
+                    raw = archive[name]
+                    if raw.dtype.kind not in "fi":
+                        raise err(name, f"dtype {raw.dtype}, expected float64")
+                    perception[name] = np.asarray(raw, dtype=np.float64)
         except NOCFileError:
             raise
         except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as exc:
@@ -539,12 +730,17 @@ class NOCResult:
             raise err("metadata", f"got {type(meta).__name__}, expected a JSON object")
         if meta.get("format") != FILE_FORMAT:
             raise err("format", f"got {meta.get('format')!r}, expected {FILE_FORMAT!r}")
-        if meta.get("version") != FILE_VERSION:
+        version = meta.get("version")
+        if isinstance(version, bool) or version not in READABLE_VERSIONS:
             raise err(
                 "version",
-                f"got {meta.get('version')!r}, expected {FILE_VERSION} "
+                f"got {version!r}, expected one of {READABLE_VERSIONS} "
                 "(file written by an incompatible version)",
             )
+        if version >= 2:
+            for name in _PERCEPTION_FIELDS:
+                if perception[name] is None:
+                    raise err(name, "missing array (required from version 2)")
         scalars: dict[str, Any] = {}
         for key, kind in (
             ("sample_time", float),
@@ -576,12 +772,26 @@ class NOCResult:
             if not isinstance(meta.get(key, {}), dict):
                 raise err(key, f"got {meta.get(key)!r}, expected a JSON object")
         _validate_arrays(arrays, scalars["sample_time"], err)
-        kwargs: dict[str, Any] = {**arrays, **scalars}
+        _validate_perception(perception, arrays["time"].shape[0], err)
+        kwargs: dict[str, Any] = {**arrays, **scalars, **perception}
         return cls(
             **kwargs,
             parameters=dict(meta.get("parameters", {})),
             metadata=dict(meta.get("metadata", {})),
         )
+
+
+def _validate_perception(arrays: dict[str, Any], n: int, err: Any) -> None:
+    """Check the optional six-channel perception arrays: shape (n, 6), finite."""
+    for name, value in arrays.items():
+        if value is None:
+            continue
+        a = np.asarray(value, dtype=np.float64)
+        if a.shape != (n, 6):
+            raise err(name, f"shape {a.shape}, expected {(n, 6)}")
+        if not np.isfinite(a).all():
+            idx = tuple(int(i) for i in np.argwhere(~np.isfinite(a))[0])
+            raise err(name, f"non-finite value at index {idx}")
 
 
 def _validate_arrays(
@@ -634,100 +844,245 @@ def _validate_arrays(
 # ======================================================================================
 # Problem construction
 # ======================================================================================
-def _discrete_model(
-    vestibular: VestibularParameters, T: float
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Exact ZOH model ``x+ = Ad x + Bd u``, ``a_hat = C x`` for ``x = [z1, z2, v, s]``.
+def _cab_stimulus(q: Any, qd: Any, qdd: Any) -> Any:
+    """``[f; omega]`` (6 x 1, CasADi) of :func:`cueing.perception.cab_stimulus` (the
+    driver's head at the pose reference point)."""
+    import casadi as ca
 
-    Returns (Ad (4, 4), Bd (4,), C (4,)). Raises ``ValueError`` for a 1-state otolith.
+    f, w = cab_stimulus(q, qd, qdd)
+    return ca.vertcat(f, w)
+
+
+@dataclass(frozen=True)
+class _Model:
+    """The transcription of one NOC problem (see the module docstring).
+
+    Node state ``x = [z; q_dot_F; q_F]`` (vestibular states of the active channels, rates
+    and positions of the free freedoms), control ``u = q_ddot_F``.
     """
-    oto = otolith_ss(vestibular.otolith_x)
-    Ao, Bo, Co, Do = (np.asarray(m, dtype=np.float64) for m in (oto.A, oto.B, oto.C, oto.D))
-    if Ao.shape != (2, 2) or abs(float(Do.ravel()[0])) > 0.0:
-        raise ValueError(
-            "vestibular.otolith_x: expected a 2-state strictly proper otolith "
-            "model (tau_lead distinct from the lags)"
-        )
-    A = np.zeros((4, 4))
-    B = np.zeros(4)
-    A[:2, :2] = Ao
-    B[:2] = Bo[:, 0]
-    B[2] = 1.0  # v_dot = u
-    A[3, 2] = 1.0  # s_dot = v
-    M = np.zeros((5, 5))
-    M[:4, :4] = A
-    M[:4, 4] = B
-    E = scipy.linalg.expm(M * T)
-    C = np.zeros(4)
-    C[:2] = Co[0]
-    return E[:4, :4], E[:4, 4].copy(), C
+
+    T: float
+    free: tuple[int, ...]
+    active: tuple[int, ...]
+    weights: FloatArray  # (n_active,) channel weights of the active channels
+    control_weights: FloatArray  # (nf,) weights of u^2 in the switched cost
+    held_stimulus: FloatArray  # (6,) stimulus of the inactive channels (constant)
+    dc_gain: FloatArray  # (6,) vestibular DC gain per channel
+    Av: FloatArray
+    Bv: FloatArray
+    Cv: FloatArray  # (n_active, nz)
+    A_cont: FloatArray
+    B_cont: FloatArray
+    leg_ids: tuple[int, ...]
+    stage: Any  # (x_k, u_k, x_k+1) -> [defect; l; l_dot; l_ddot-; l_ddot+]
+    end: Any  # x -> [l; l_dot]
+    dynamics: Any  # (x, u) -> x+
+    stimulus: Any  # (x, u) -> the 6 channels' stimulus of the interval
+
+    @property
+    def nz(self) -> int:
+        return int(self.Av.shape[0])
+
+    @property
+    def nf(self) -> int:
+        return len(self.free)
+
+    @property
+    def nx(self) -> int:
+        return self.nz + 2 * self.nf
+
+    def state(self, z: FloatArray, qd: FloatArray, q: FloatArray) -> FloatArray:
+        return np.concatenate([z, qd, q])
+
+    def initial_z(self, pose: FloatArray) -> FloatArray:
+        """Vestibular states at rest at ``pose`` (steady state of its stimulus)."""
+        s0 = self._stimulus_at_rest(pose)[list(self.active)]
+        if self.nz == 0:
+            return np.zeros(0)
+        return -np.linalg.solve(self.A_cont, self.B_cont @ s0)
+
+    def _stimulus_at_rest(self, pose: FloatArray) -> FloatArray:
+        x = self.state(np.zeros(self.nz), np.zeros(self.nf), pose[list(self.free)])
+        return np.asarray(self.stimulus(x, np.zeros(self.nf)), dtype=np.float64).ravel()
 
 
-def _distinct_surge_legs(hexapod: Hexapod) -> list[int]:
-    """Legs whose kinematics differ under a surge-only motion (one per mirror pair).
+def _full_pose(values: Any, free: tuple[int, ...]) -> Any:
+    """6-vector with the free components from `values` and the held ones at zero."""
+    import casadi as ca
 
-    For ``q = [s, 0, 0, 0, 0, 0]`` leg ``i`` is ``L_i = s e_x + c_i`` with ``c_i`` its neutral
-    leg vector, so ``l_i`` (and its derivatives) depend only on ``(c_ix, |c_i|^2 - c_ix^2)``;
-    legs with equal pairs give identical constraints (the mirror pairs of a symmetric
-    layout), and only the first of each is kept.
-    """
-    c = hexapod.leg_vectors(np.zeros(6))
-    keys: list[tuple[float, float]] = []
-    keep: list[int] = []
-    scale = float(np.max(np.abs(c)))
+    comps: list[Any] = [0.0] * 6
+    for j, i in enumerate(free):
+        comps[i] = values[j]
+    return ca.vertcat(*comps)
+
+
+def _build_model(
+    hexapod: Hexapod, vestibular: VestibularParameters, params: NOCParameters
+) -> _Model:
+    import casadi as ca
+
+    T = float(params.sample_time)
+    free = tuple(sorted(POSE_AXES.index(n) for n in params.freedoms))
+    nf = len(free)
+    qF, qdF, uF = ca.SX.sym("q", nf), ca.SX.sym("qd", nf), ca.SX.sym("u", nf)
+    # stimulus of the interval at its midpoint (second order accurate)
+    q_mid = qF + (0.5 * T) * qdF + (0.125 * T * T) * uF
+    qd_mid = qdF + (0.5 * T) * uF
+    stim = _cab_stimulus(_full_pose(q_mid, free), _full_pose(qd_mid, free), _full_pose(uF, free))
+    args = ca.vertcat(qF, qdF, uF)
+    active = tuple(i for i in range(6) if ca.depends_on(stim[i], args))
+    held_fun = ca.Function("held", [args], [stim])
+    held = np.asarray(held_fun(np.zeros(3 * nf)), dtype=np.float64).ravel()
+    # vestibular model of the active channels, exact ZOH
+    dc = np.zeros(6)
     for i in range(6):
-        key = (float(c[i, 0]), float(c[i, 1] ** 2 + c[i, 2] ** 2))
-        if not any(
-            abs(key[0] - k0) <= 1e-12 * scale and abs(key[1] - k1) <= 1e-12 * scale**2
-            for k0, k1 in keys
-        ):
-            keys.append(key)
+        blk = vestibular_ss(vestibular, channels=[i])
+        A, B, C = (np.asarray(m, dtype=np.float64) for m in (blk.A, blk.B, blk.C))
+        dc[i] = float(-(C @ np.linalg.solve(A, B))[0, 0])
+    if active:
+        sys = vestibular_ss(vestibular, channels=list(active))
+        A, B, C, D = (np.asarray(m, dtype=np.float64) for m in (sys.A, sys.B, sys.C, sys.D))
+        if np.any(D != 0.0):
+            raise ValueError("vestibular: expected strictly proper channel models (D = 0)")
+    else:
+        A, B, C = np.zeros((0, 0)), np.zeros((0, 0)), np.zeros((0, 0))
+    nz = A.shape[0]
+    na = len(active)
+    M = np.zeros((nz + na, nz + na))
+    M[:nz, :nz] = A
+    M[:nz, nz:] = B
+    E = scipy.linalg.expm(M * T)
+    Av, Bv = E[:nz, :nz], E[:nz, nz:]
+
+    # leg kinematics on the full pose; duplicate legs (mirror pairs under the free
+    # freedoms) removed by evaluation at random points
+    q6, qd6, qdd6 = ca.SX.sym("q6", 6), ca.SX.sym("qd6", 6), ca.SX.sym("qdd6", 6)
+    length, rate, acc = _leg_kinematics(hexapod, q6, qd6, qdd6)
+    legs6 = ca.Function("legs6", [q6, qd6, qdd6], [length, rate, acc])
+    leg_ids = _distinct_legs(legs6, free)
+    sub = ca.Function(
+        "legs", [q6, qd6, qdd6], [length[list(leg_ids)], rate[list(leg_ids)], acc[list(leg_ids)]]
+    )
+
+    def legs(q: Any, qd: Any, u: Any) -> Any:
+        return sub(_full_pose(q, free), _full_pose(qd, free), _full_pose(u, free))
+
+    xk, uk, xn = ca.SX.sym("xk", nz + 2 * nf), ca.SX.sym("uk", nf), ca.SX.sym("xn", nz + 2 * nf)
+    zk, qdk, qk = xk[:nz], xk[nz : nz + nf], xk[nz + nf :]
+    stim_fun = ca.Function("stim", [args], [stim])
+    s_k = stim_fun(ca.vertcat(qk, qdk, uk))
+    s_act = ca.vertcat(*[s_k[i] for i in active]) if active else ca.SX(0, 1)
+    z_next = ca.mtimes(ca.DM(Av), zk) + ca.mtimes(ca.DM(Bv), s_act) if nz else ca.SX(0, 1)
+    x_next = ca.vertcat(z_next, qdk + T * uk, qk + T * qdk + (0.5 * T * T) * uk)
+    l_k, ld_k, _ = legs(qk, qdk, ca.SX.zeros(nf))
+    _, _, acc_left = legs(qk, qdk, uk)
+    # at the end of the interval, in terms of the interval's own variables (equal on the
+    # dynamics, which are linear): the nonlinear part of the NLP is then block diagonal
+    # per node, (q_k, q_dot_k, u_k), which makes its exact Hessian cheap to evaluate
+    _, _, acc_right = legs(x_next[nz + nf :], x_next[nz : nz + nf], uk)
+    stage = ca.Function(
+        "stage", [xk, uk, xn], [ca.vertcat(xn - x_next, l_k, ld_k, acc_left, acc_right)]
+    )
+    end = ca.Function("end", [xk], [ca.vertcat(l_k, ld_k)])
+    dynamics = ca.Function("dynamics", [xk, uk], [x_next])
+    stimulus = ca.Function("stimulus", [xk, uk], [s_k])
+
+    weights = np.array([1.0 if i < 3 else params.rotation_weight for i in active])
+    control_weights = np.array([1.0 if i < 3 else params.rotation_weight for i in free])
+    return _Model(
+        T=T,
+        free=free,
+        active=active,
+        weights=weights,
+        control_weights=control_weights,
+        held_stimulus=held,
+        dc_gain=dc,
+        Av=Av,
+        Bv=Bv,
+        Cv=C,
+        A_cont=A,
+        B_cont=B,
+        leg_ids=leg_ids,
+        stage=stage,
+        end=end,
+        dynamics=dynamics,
+        stimulus=stimulus,
+    )
+
+
+def _leg_kinematics(hexapod: Hexapod, q: Any, qd: Any, qdd: Any) -> tuple[Any, Any, Any]:
+    """Leg lengths, rates and accelerations (CasADi, 6 x 1 each), in closed form.
+
+    ``L_i = p + R b_i + (h e_z - a_i)`` (the geometry of :meth:`Hexapod.leg_lengths_symbolic`),
+    ``L_i' = p' + R (omega x b_i)``, ``L_i'' = p'' + R (alpha x b_i + omega x (omega x b_i))``
+    with the body rate ``omega = T eta'`` and acceleration ``alpha = T' eta' + T eta''``;
+    ``l = |L|``, ``l' = L . L' / l``, ``l'' = (L' . L' + L . L'' - l'^2) / l``. The same
+    quantities as ``jtimes`` of :meth:`Hexapod.leg_lengths_symbolic` (the tests check them
+    against the numpy kinematics), with the rotation shared by the six legs: about 20x
+    fewer operations in the second derivatives IPOPT needs.
+    """
+    import casadi as ca
+
+    geo = hexapod.geometry
+    b = np.asarray(geo.platform_joints, dtype=np.float64)
+    c = np.array([0.0, 0.0, geo.neutral_height]) - np.asarray(geo.base_joints, dtype=np.float64)
+    cr, sr = ca.cos(q[3]), ca.sin(q[3])
+    cp, sp = ca.cos(q[4]), ca.sin(q[4])
+    cy, sy = ca.cos(q[5]), ca.sin(q[5])
+    R = ca.vertcat(
+        ca.horzcat(cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr),
+        ca.horzcat(sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr),
+        ca.horzcat(-sp, cp * sr, cp * cr),
+    )
+    dr, dp, dy = qd[3], qd[4], qd[5]
+    w = ca.vertcat(dr - sp * dy, cr * dp + sr * cp * dy, -sr * dp + cr * cp * dy)
+    ddr, ddp, ddy = qdd[3], qdd[4], qdd[5]
+    al = ca.vertcat(
+        ddr - sp * ddy - cp * dp * dy,
+        cr * ddp + sr * cp * ddy - sr * dr * dp + (cr * cp * dr - sr * sp * dp) * dy,
+        -sr * ddp + cr * cp * ddy - cr * dr * dp + (-sr * cp * dr - cr * sp * dp) * dy,
+    )
+    p, pd, pdd = q[0:3], qd[0:3], qdd[0:3]
+    lengths, rates, accs = [], [], []
+    for i in range(6):
+        bi = ca.DM(b[i])
+        wb = ca.cross(w, bi)
+        L = p + ca.mtimes(R, bi) + ca.DM(c[i])
+        Ld = pd + ca.mtimes(R, wb)
+        Ldd = pdd + ca.mtimes(R, ca.cross(al, bi) + ca.cross(w, wb))
+        li = ca.sqrt(ca.dot(L, L))
+        ldi = ca.dot(L, Ld) / li
+        lengths.append(li)
+        rates.append(ldi)
+        accs.append((ca.dot(Ld, Ld) + ca.dot(L, Ldd) - ldi * ldi) / li)
+    return ca.vertcat(*lengths), ca.vertcat(*rates), ca.vertcat(*accs)
+
+
+def _distinct_legs(legs6: Any, free: tuple[int, ...]) -> tuple[int, ...]:
+    """Legs whose kinematics differ when only the freedoms `free` move (one per group).
+
+    Under a surge-only motion leg ``i`` is ``L_i = s e_x + c_i`` and the mirror pairs of a
+    symmetric layout have identical lengths and derivatives; their constraints would be
+    duplicates (a rank-deficient constraint Jacobian for IPOPT). Legs are compared on
+    lengths, rates and accelerations at three random states of the free freedoms (to a
+    relative 1e-12); the first of each group is kept.
+    """
+    rng = np.random.default_rng(12345)
+    values = []
+    for _ in range(3):
+        q, qd, qdd = np.zeros(6), np.zeros(6), np.zeros(6)
+        idx = list(free)
+        q[idx] = rng.uniform(-0.1, 0.1, len(idx))
+        qd[idx] = rng.uniform(-0.3, 0.3, len(idx))
+        qdd[idx] = rng.uniform(-3.0, 3.0, len(idx))
+        values.append(np.concatenate([np.asarray(v).ravel() for v in legs6(q, qd, qdd)]))
+    sig = np.stack([v.reshape(3, 6) for v in values]).transpose(2, 0, 1).reshape(6, -1)
+    scale = max(1.0, float(np.max(np.abs(sig))))
+    keep: list[int] = []
+    for i in range(6):
+        if not any(np.max(np.abs(sig[i] - sig[j])) <= 1e-12 * scale for j in keep):
             keep.append(i)
-    return keep
-
-
-def _leg_functions(hexapod: Hexapod, legs: list[int]) -> Any:
-    """CasADi function ``(s, v, a) -> (l, l_dot, l_ddot)`` of the legs `legs`, surge only.
-
-    Built on the full 6-DOF pose so that other axes can be added later: ``l(q)`` from
-    :meth:`Hexapod.leg_lengths_symbolic`, ``l_dot = jtimes(l, q, q_dot) = J q_dot``,
-    ``l_ddot = jtimes(l_dot, q, q_dot) + jtimes(l_dot, q_dot, q_ddot) = J_dot q_dot + J q_ddot``.
-    """
-    import casadi as ca
-
-    q = ca.SX.sym("q", 6)
-    qd = ca.SX.sym("qd", 6)
-    qdd = ca.SX.sym("qdd", 6)
-    length = hexapod.leg_lengths_symbolic(q)
-    rate = ca.jtimes(length, q, qd)
-    acc = ca.jtimes(rate, q, qd) + ca.jtimes(rate, qd, qdd)
-    s, v, a = ca.SX.sym("s"), ca.SX.sym("v"), ca.SX.sym("a")
-    zeros = ca.SX.zeros(5)
-    sub = ca.Function("legs6", [q, qd, qdd], [length[legs], rate[legs], acc[legs]])
-    out = sub(ca.vertcat(s, zeros), ca.vertcat(v, zeros), ca.vertcat(a, zeros))
-    return ca.Function(
-        "legs_surge", [s, v, a], list(out), ["s", "v", "a"], ["l", "l_dot", "l_ddot"]
-    )
-
-
-def _stage_function(legs: Any, Ad: FloatArray, Bd: FloatArray) -> Any:
-    """Per-interval constraints ``(x_k, u_k, x_k+1) -> [defect; l; l_dot; l_ddot-; l_ddot+]``.
-
-    ``defect = x_k+1 - Ad x_k - Bd u_k`` (4), then at node ``k`` the leg lengths and rates,
-    and the leg accelerations at both ends of the interval with the interval's ``u_k``.
-    """
-    import casadi as ca
-
-    xk = ca.SX.sym("xk", 4)
-    uk = ca.SX.sym("uk")
-    xn = ca.SX.sym("xn", 4)
-    length, rate, _ = legs(xk[3], xk[2], 0.0)
-    _, _, acc_left = legs(xk[3], xk[2], uk)
-    _, _, acc_right = legs(xn[3], xn[2], uk)
-    defect = xn - (ca.mtimes(ca.DM(Ad), xk) + ca.DM(Bd) * uk)
-    return ca.Function(
-        "stage", [xk, uk, xn], [ca.vertcat(defect, length, rate, acc_left, acc_right)]
-    )
+    return tuple(keep)
 
 
 def _trapezoid_weights(n: int) -> FloatArray:
@@ -740,19 +1095,293 @@ def _bound(x: float) -> float:
     return float(x) if math.isfinite(x) else math.inf
 
 
+class _WindowSolver:
+    """IPOPT solver of the transcription over ``n`` nodes (built once per window length).
+
+    Parameters of the NLP: the reference of the active channels (``n_active x n``), the
+    node weights of the error (``n``) and, for the switched cost, the interval weights of
+    ``u^2`` (``n - 1``); boundary conditions and held controls are variable bounds.
+    """
+
+    def __init__(
+        self,
+        model: _Model,
+        n: int,
+        hexapod: Hexapod,
+        params: NOCParameters,
+        scale: float,
+        switched: bool,
+        callback: Any = None,
+    ) -> None:
+        import casadi as ca
+
+        self.model, self.n, self.switched = model, n, switched
+        nx, nf, na, nz = model.nx, model.nf, len(model.active), model.nz
+        self.n_w = nx * n + nf * (n - 1)
+        w = ca.MX.sym("w", self.n_w)
+        X = ca.reshape(w[: nx * n], nx, n)
+        U = ca.reshape(w[nx * n :], nf, n - 1)
+        self.n_p = na * n + n + (n - 1 if switched else 0)
+        p = ca.MX.sym("p", self.n_p)
+        ref = ca.reshape(p[: na * n], na, n)
+        node_w = ca.reshape(p[na * n : na * n + n], 1, n)
+        G = model.stage.map(n - 1)(X[:, :-1], U, X[:, 1:])
+        g = ca.vertcat(ca.vec(G), model.end(X[:, n - 1]))
+        self.n_g = int(g.numel())
+        J: Any = 0.0
+        if na:
+            err = ref - ca.mtimes(ca.DM(model.Cv), X[:nz, :])
+            J = model.T * ca.sum2(node_w * ca.sum1(ca.DM(model.weights) * err**2))
+        if switched:
+            ctrl_w = ca.reshape(p[na * n + n :], 1, n - 1)
+            J = J + model.T * ca.sum2(ctrl_w * ca.sum1(ca.DM(model.control_weights) * U**2))
+        lim = hexapod.limits
+        nl = len(model.leg_ids)
+        vmax, amax = _bound(lim.max_velocity), _bound(lim.max_acceleration)
+        stage_lb = np.concatenate(
+            [np.zeros(nx), np.full(nl, lim.min_length), np.full(nl, -vmax), np.full(2 * nl, -amax)]
+        )
+        stage_ub = np.concatenate(
+            [np.zeros(nx), np.full(nl, lim.max_length), np.full(nl, vmax), np.full(2 * nl, amax)]
+        )
+        end_lb = np.concatenate([np.full(nl, lim.min_length), np.full(nl, -vmax)])
+        end_ub = np.concatenate([np.full(nl, lim.max_length), np.full(nl, vmax)])
+        self.lbg = np.concatenate([np.tile(stage_lb, n - 1), end_lb])
+        self.ubg = np.concatenate([np.tile(stage_ub, n - 1), end_ub])
+        opts: dict[str, Any] = {
+            "ipopt.tol": params.tolerance,
+            "ipopt.constr_viol_tol": params.constraint_tolerance,
+            "ipopt.acceptable_constr_viol_tol": params.constraint_tolerance,
+            "ipopt.max_iter": params.max_iter,
+            "ipopt.linear_solver": "mumps",
+            "ipopt.print_level": 5 if params.verbose else 0,
+            "ipopt.sb": "yes",
+            "print_time": bool(params.verbose),
+            "error_on_fail": False,
+        }
+        if callback is not None:
+            opts["iteration_callback"] = callback(self.n_w, self.n_g)
+        jac_g, hess_lag = _derivatives(model, n, w, p, g, scale, switched, params.compiled)
+        opts["jac_g"] = jac_g
+        opts["hess_lag"] = hess_lag
+        self.solver = ca.nlpsol("noc", "ipopt", {"x": w, "p": p, "f": scale * J, "g": g}, opts)
+
+    def solve(
+        self,
+        w0: FloatArray,
+        p: FloatArray,
+        lbx: FloatArray,
+        ubx: FloatArray,
+    ) -> tuple[FloatArray, str, int, float, bool]:
+        t0 = _time.perf_counter()
+        sol = self.solver(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
+        elapsed = _time.perf_counter() - t0
+        stats = self.solver.stats()
+        status = str(stats.get("return_status", "unknown"))
+        iterations = int(stats.get("iter_count", -1))
+        ok = status in SUCCESS_STATUSES and bool(stats.get("success", False))
+        return np.asarray(sol["x"], dtype=np.float64).ravel(), status, iterations, elapsed, ok
+
+
+def _stage_derivatives(model: _Model) -> tuple[Any, Any, Any, Any, Any, Any]:
+    """Per-node SX functions of the exact first and second derivatives.
+
+    Returns ``(jac_stage, jac_end, hess_stage, hess_end, sp_jac_stage, sp_jac_end)`` plus
+    the local sparsities through the functions' outputs: ``jac_stage(x_k, u_k, x_k+1)`` ->
+    the nonzeros of ``d stage / d (x_k, u_k, x_k+1)`` (column-major), ``hess_stage(x_k, u_k,
+    lam_k, c_node, c_ctrl)`` -> the nonzeros of the upper triangle of the Hessian over
+    ``(x_k, u_k)`` of ``lam_k . stage + c_node sum W_i (C_i z_k)^2 + c_ctrl sum Wu_j u_j^2``
+    (the stage is linear in ``x_k+1``, so that block is zero), and the same for the end
+    constraints of the last node.
+    """
+    import casadi as ca
+
+    nx, nf, nz = model.nx, model.nf, model.nz
+    xk, uk, xn = ca.SX.sym("xk", nx), ca.SX.sym("uk", nf), ca.SX.sym("xn", nx)
+    v = ca.vertcat(xk, uk, xn)
+    gk = model.stage(xk, uk, xn)
+    Jk = ca.jacobian(gk, v)
+    ge = model.end(xk)
+    Je = ca.jacobian(ge, xk)
+    lam = ca.SX.sym("lam", gk.numel())
+    lam_e = ca.SX.sym("lam_e", ge.numel())
+    c_node, c_ctrl = ca.SX.sym("c_node"), ca.SX.sym("c_ctrl")
+    if nz:
+        yz = ca.mtimes(ca.DM(model.Cv), xk[:nz])
+        cost_z = c_node * ca.sum1(ca.DM(model.weights) * yz**2)
+    else:
+        cost_z = ca.SX(0)
+    cost_u = c_ctrl * ca.sum1(ca.DM(model.control_weights) * uk**2)
+    local = ca.vertcat(xk, uk)
+    Hk = ca.triu(ca.hessian(ca.dot(lam, gk) + cost_z + cost_u, local)[0])
+    He = ca.triu(ca.hessian(ca.dot(lam_e, ge) + cost_z, xk)[0])
+
+    def nz_fun(name: str, args: list[Any], M: Any) -> Any:
+        return ca.Function(name, args, [ca.vertcat(*M.nonzeros()) if M.nnz() else ca.SX(0, 1)])
+
+    return (
+        nz_fun("jac_stage", [xk, uk, xn], Jk),
+        nz_fun("jac_end", [xk], Je),
+        nz_fun("hess_stage", [xk, uk, lam, c_node, c_ctrl], Hk),
+        nz_fun("hess_end", [xk, lam_e, c_node], He),
+        (Jk.sparsity(), Je.sparsity()),
+        (Hk.sparsity(), He.sparsity()),
+    )
+
+
+def _cache_dir() -> Path:
+    env = os.environ.get("CUEING_CACHE_DIR")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "cueing" / "noc"
+
+
+def _compiled(fun: Any) -> Any:
+    """`fun` compiled to a shared library (cached by the hash of its C code), loaded with
+    ``casadi.external``. Falls back to `fun` itself, with a warning, if the C compiler
+    fails."""
+    import hashlib
+    import subprocess
+    import tempfile
+    import warnings
+
+    import casadi as ca
+
+    name = fun.name()
+    with tempfile.TemporaryDirectory() as tmp:
+        src = Path(fun.generate(f"{name}.c", {"with_header": False}))
+        code = src.read_bytes()
+        src.unlink()
+    key = hashlib.sha256(code + ca.__version__.encode()).hexdigest()[:20]
+    folder = _cache_dir()
+    lib = folder / f"{name}_{key}.so"
+    if not lib.is_file():
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=folder) as tmp:
+            c_file = Path(tmp) / f"{name}.c"
+            c_file.write_bytes(code)
+            out = Path(tmp) / lib.name
+            cmd = ["gcc", "-O0", "-fPIC", "-shared", str(c_file), "-o", str(out), "-lm"]
+            try:
+                subprocess.run(cmd, check=True, capture_output=True)
+            except (OSError, subprocess.CalledProcessError) as exc:
+                warnings.warn(
+                    f"NOC: compiling {name} failed ({exc}); using CasADi's virtual machine",
+                    RuntimeWarning,
+                    stacklevel=3,
+                )
+                return fun
+            os.replace(out, lib)  # atomic: a reader never loads a partial library
+    return ca.external(name, str(lib))
+
+
+def _assemble(
+    nrow: int, ncol: int, rows: NDArray[np.int64], cols: NDArray[np.int64], nz: Any
+) -> Any:
+    """Sparse MX matrix from triplets whose values are the MX column ``nz`` (same order)."""
+    import casadi as ca
+
+    order = np.lexsort((rows, cols))
+    r, c = rows[order], cols[order]
+    if np.any((np.diff(c) == 0) & (np.diff(r) == 0)):
+        raise RuntimeError("duplicate entries in an assembled derivative")
+    colind = np.concatenate([[0], np.cumsum(np.bincount(c, minlength=ncol))])
+    sp = ca.Sparsity(nrow, ncol, colind.astype(np.int64).tolist(), r.astype(np.int64).tolist())
+    return ca.MX(sp, nz[order])
+
+
+def _derivatives(
+    model: _Model,
+    n: int,
+    w: Any,
+    p: Any,
+    g: Any,
+    scale: float,
+    switched: bool,
+    compiled: bool,
+) -> tuple[Any, Any]:
+    """Exact constraint Jacobian and Lagrangian Hessian of a window, assembled from the
+    per-node SX derivatives (:func:`_stage_derivatives`) mapped over the nodes.
+
+    CasADi's own MX derivatives of the mapped stage colour the whole NLP (some 50
+    directional sweeps of the stage per evaluation in six DOF); the per-node functions are
+    one evaluation each, about 20x cheaper here.
+    """
+    import casadi as ca
+
+    nx, nf = model.nx, model.nf
+    na = len(model.active)
+    jac_s, jac_e, hess_s, hess_e, (sp_js, sp_je), (sp_hs, sp_he) = _stage_derivatives(model)
+    if compiled:
+        jac_s, jac_e, hess_s, hess_e = (_compiled(f) for f in (jac_s, jac_e, hess_s, hess_e))
+    X = ca.reshape(w[: nx * n], nx, n)
+    U = ca.reshape(w[nx * n :], nf, n - 1)
+    ng_s = model.stage.size1_out(0)
+    n_w = nx * n + nf * (n - 1)
+    n_g = int(g.numel())
+
+    def col_map(local: NDArray[np.int64], k: NDArray[np.int64], with_next: bool) -> Any:
+        glob = np.where(local < nx, k * nx + local, n * nx + k * nf + (local - nx))
+        if with_next:
+            nxt = local >= nx + nf
+            glob = np.where(nxt, (k + 1) * nx + (local - nx - nf), glob)
+        return glob
+
+    # Jacobian
+    r_s, c_s = (np.asarray(a, dtype=np.int64) for a in sp_js.get_triplet())
+    r_e, c_e = (np.asarray(a, dtype=np.int64) for a in sp_je.get_triplet())
+    ks = np.repeat(np.arange(n - 1), r_s.size)
+    rows = np.concatenate([np.tile(r_s, n - 1) + ks * ng_s, (n - 1) * ng_s + r_e])
+    cols = np.concatenate([col_map(np.tile(c_s, n - 1), ks, True), (n - 1) * nx + c_e])
+    nz_j = ca.vertcat(ca.vec(jac_s.map(n - 1)(X[:, :-1], U, X[:, 1:])), jac_e(X[:, n - 1]))
+    J = _assemble(n_g, n_w, rows, cols, nz_j)
+    jac_g = ca.Function("nlp_jac_g", [w, p], [g, J], ["x", "p"], ["g", "jac_g_x"])
+
+    # Hessian (upper triangle)
+    lam_f = ca.MX.sym("lam_f")
+    lam_g = ca.MX.sym("lam_g", n_g)
+    node_w = ca.reshape(p[na * n : na * n + n], 1, n)
+    c_node = lam_f * scale * model.T * node_w
+    if switched:
+        c_ctrl = lam_f * scale * model.T * ca.reshape(p[na * n + n :], 1, n - 1)
+    else:
+        c_ctrl = ca.MX.zeros(1, n - 1)
+    lam_s = ca.reshape(lam_g[: (n - 1) * ng_s], ng_s, n - 1)
+    lam_e = lam_g[(n - 1) * ng_s :]
+    r_h, c_h = (np.asarray(a, dtype=np.int64) for a in sp_hs.get_triplet())
+    r_he, c_he = (np.asarray(a, dtype=np.int64) for a in sp_he.get_triplet())
+    kh = np.repeat(np.arange(n - 1), r_h.size)
+    rows_h = np.concatenate([col_map(np.tile(r_h, n - 1), kh, False), (n - 1) * nx + r_he])
+    cols_h = np.concatenate([col_map(np.tile(c_h, n - 1), kh, False), (n - 1) * nx + c_he])
+    nz_h = ca.vertcat(
+        ca.vec(hess_s.map(n - 1)(X[:, :-1], U, lam_s, c_node[:, :-1], c_ctrl)),
+        hess_e(X[:, n - 1], lam_e, c_node[:, n - 1]),
+    )
+    H = _assemble(n_w, n_w, rows_h, cols_h, nz_h)
+    hess_lag = ca.Function(
+        "nlp_hess_l", [w, p, lam_f, lam_g], [H], ["x", "p", "lam_f", "lam_g"],
+        ["hess_gamma_x_x"],
+    )  # fmt: skip
+    return jac_g, hess_lag
+
+
 class _ProgressBar:
     """tqdm bar over IPOPT iterations, driven by a CasADi iteration callback."""
 
-    def __init__(self, nx: int, ng: int, total: int) -> None:
-        import casadi as ca
+    def __init__(self, total: int, desc: str = "NOC (IPOPT)", unit: str = "it") -> None:
         from tqdm import tqdm
 
-        self.bar = tqdm(total=total, desc="NOC (IPOPT)", unit="it", leave=True)
+        self.bar = tqdm(total=total, desc=desc, unit=unit, leave=True)
+
+    def callback(self, nx: int, ng: int) -> Any:
+        import casadi as ca
+
+        owner = self
 
         class _Callback(ca.Callback):
-            def __init__(self, owner: _ProgressBar) -> None:
+            def __init__(self) -> None:
                 ca.Callback.__init__(self)
-                self.owner = owner
                 self.construct("noc_progress", {})
 
             def get_n_in(self) -> int:
@@ -778,11 +1407,13 @@ class _ProgressBar:
                 return ca.Sparsity(0, 0)
 
             def eval(self, arg: Any) -> Any:
-                self.owner.bar.update(1)
-                self.owner.bar.set_postfix(objective=f"{float(arg[1]):.6g}", refresh=False)
+                owner.bar.update(1)
+                owner.bar.set_postfix(objective=f"{float(arg[1]):.6g}", refresh=False)
                 return [ca.DM(0)]
 
-        self.callback = _Callback(self)
+        cb = _Callback()
+        self._keep = cb  # the callback must outlive the solver call
+        return cb
 
     def close(self, status: str) -> None:
         self.bar.set_postfix_str(status)
@@ -800,7 +1431,7 @@ def solve_noc(
     vestibular: VestibularParameters = REID_NAHON_1985,
     initial_guess: NOCResult | None = None,
 ) -> NOCResult:
-    """Solve the NOC surge cueing problem (eq. 12-16, or eq. 17-18) over a whole manoeuvre.
+    """Solve the NOC cueing problem (eq. 12-16, or eq. 17-18) over a whole manoeuvre.
 
     Parameters
     ----------
@@ -810,12 +1441,13 @@ def solve_noc(
     hexapod : Hexapod, optional
         Platform; default :func:`cueing.hexapod.default_hexapod`.
     params : NOCParameters, optional
-        Problem and solver settings.
+        Problem and solver settings (:attr:`NOCParameters.freedoms`: which of the six
+        freedoms move; :attr:`NOCParameters.window`: one solve or overlapping windows).
     progress : bool, optional
-        Show a tqdm progress bar over IPOPT iterations (on stderr).
+        Show a tqdm progress bar (on stderr): over IPOPT iterations for one solve, over
+        windows for a windowed solve.
     vestibular : VestibularParameters, optional
-        Vestibular model of both drivers; its surge otolith is used. Default
-        :data:`cueing.vestibular.REID_NAHON_1985`.
+        Vestibular model of both drivers. Default :data:`cueing.vestibular.REID_NAHON_1985`.
     initial_guess : NOCResult, optional
         Primal warm start: a previous result on the same time grid (e.g. of a neighbouring
         parameter set). Default: a cosine transfer from the start to the end position.
@@ -829,23 +1461,22 @@ def solve_noc(
     ------
     NOCSolverError
         If IPOPT does not return a success status (:data:`SUCCESS_STATUSES`; e.g. the
-        iteration limit, an infeasible problem), or the re-integrated trajectory violates
-        a leg limit by more than ``params.constraint_tolerance``.
+        iteration limit, an infeasible problem) in the solve or in any window, or the
+        re-integrated trajectory violates a leg limit or the tilt-rate limit by more than
+        ``params.constraint_tolerance``.
     ValueError
         On invalid inputs, or a start/end position that is not inside the stroke.
 
     Notes
     -----
     IPOPT options: ``tol = params.tolerance``, ``constr_viol_tol`` and
-    ``acceptable_constr_viol_tol = params.constraint_tolerance``, ``max_iter``,
-    ``linear_solver = mumps``, exact Hessian, ``print_level`` 0 (5 if ``params.verbose``).
-    The primal start is a cosine transfer from the start to the end position over the
-    manoeuvre (feasible for the default platform), which satisfies the dynamics exactly;
-    the objective is divided by ``int a_hat_ref^2 dt`` for conditioning (the reported costs
-    are unscaled).
+    ``acceptable_constr_viol_tol = params.constraint_tolerance``, ``max_iter`` (per
+    window), ``linear_solver = mumps``, exact Hessian, ``print_level`` 0 (5 if
+    ``params.verbose``). The primal start is a cosine transfer from the start to the end
+    position over the manoeuvre (feasible for the default platform), integrated exactly
+    through the dynamics; the objective is divided by the weighted energy of the reference
+    about the at-rest perception for conditioning (the reported costs are unscaled).
     """
-    import casadi as ca
-
     wall0 = _time.perf_counter()
     if not isinstance(motion, VehicleMotion):
         raise ValueError(f"motion: got {type(motion).__name__}, expected a VehicleMotion")
@@ -859,170 +1490,194 @@ def solve_noc(
     t = np.asarray(m.time)
     N = t.size  # nodes; N - 1 intervals
 
-    # Reference perception (car driver), surge channel.
-    f_hat, _ = perceived(t, m.specific_force, m.angular_velocity, vestibular)
-    ref = np.ascontiguousarray(params.reference_gain * f_hat[:, 0])
+    model = _build_model(hexa, vestibular, params)
+    free, nf, nx, nz = model.free, model.nf, model.nx, model.nz
+    active = list(model.active)
 
-    # Boundary positions.
+    # Reference perception (car driver), six channels, scaled about the at-rest perception.
+    f_hat, w_hat = perceived(t, m.specific_force, m.angular_velocity, vestibular)
+    rest = model.dc_gain * np.asarray(REST_STIMULUS)
+    ref6 = rest + params.reference_gain * (np.hstack([f_hat, w_hat]) - rest)
+
+    # Boundary poses (prepositioning on surge).
     lim = hexa.limits
+    surge_free = _SURGE in free
     front = params.preposition_fraction * hexa.single_axis_excursion(_SURGE, +1)
     rear = params.preposition_fraction * hexa.single_axis_excursion(_SURGE, -1)
+    if not surge_free:
+        front = rear = 0.0
     for name, pos in (("start", front), ("end", rear)):
         lengths = hexa.leg_lengths(np.array([pos, 0, 0, 0, 0, 0]))
         if np.any(lengths <= lim.min_length) or np.any(lengths >= lim.max_length):
             raise ValueError(f"{name} surge position {pos!r} m is outside the stroke")
+    start_pose = np.zeros(6)
+    start_pose[_SURGE] = front
+    end_pose = np.zeros(6)
+    end_pose[_SURGE] = rear
+    x_start = model.state(model.initial_z(start_pose), np.zeros(nf), start_pose[list(free)])
+    y_rest = model.Cv @ x_start[:nz] if nz else np.zeros(0)
 
-    Ad, Bd, Cv = _discrete_model(vestibular, T)
-    leg_ids = _distinct_surge_legs(hexa)
-    nl = len(leg_ids)
-    legs = _leg_functions(hexa, leg_ids)
-    stage = _stage_function(legs, Ad, Bd)
-
-    # Decision variables w = [vec(X); U]: states X (4 x N), controls U (1 x N-1). The outer
-    # graph is MX with a single mapped SX stage function, so that the derivatives CasADi
-    # builds for IPOPT are those of one stage (building the whole NLP in SX takes ~10 s).
-    nx = 4 * N + (N - 1)
-    w = ca.MX.sym("w", nx)
-    X = ca.reshape(w[: 4 * N], 4, N)
-    U = ca.reshape(w[4 * N :], 1, N - 1)
-    G = stage.map(N - 1)(X[:, :-1], U, X[:, 1:])
-    l_end, ld_end, _ = legs(X[3, N - 1], X[2, N - 1], 0.0)
-    g = ca.vertcat(ca.vec(G), l_end, ld_end)
-    vmax, amax = _bound(lim.max_velocity), _bound(lim.max_acceleration)
-    stage_lb = np.concatenate(
-        [np.zeros(4), np.full(nl, lim.min_length), np.full(nl, -vmax), np.full(2 * nl, -amax)]
+    # Cost weights on the whole grid.
+    switched = params.cost == "switched"
+    wk = switch_weight(t, params.switch_time, params.switch_sharpness)
+    wm = switch_weight(t[:-1] + 0.5 * T, params.switch_time, params.switch_sharpness)
+    ref_act = np.ascontiguousarray(ref6[:, active])
+    ref_energy = float(
+        T * np.sum(_trapezoid_weights(N) * np.sum(model.weights * (ref_act - y_rest) ** 2, axis=1))
     )
-    stage_ub = np.concatenate(
-        [np.zeros(4), np.full(nl, lim.max_length), np.full(nl, vmax), np.full(2 * nl, amax)]
-    )
-    end_lb = np.concatenate([np.full(nl, lim.min_length), np.full(nl, -vmax)])
-    end_ub = np.concatenate([np.full(nl, lim.max_length), np.full(nl, vmax)])
-    lbg = np.concatenate([np.tile(stage_lb, N - 1), end_lb])
-    ubg = np.concatenate([np.tile(stage_ub, N - 1), end_ub])
-
-    # Cost.
-    a_hat = ca.mtimes(ca.DM(Cv).T, X)  # 1 x N
-    err = ca.DM(ref).T - a_hat
-    trap = ca.DM(_trapezoid_weights(N)).T
-    if params.cost == "tracking":
-        node_w = trap
-        ctrl_w = None
-    else:
-        wk = switch_weight(t, params.switch_time, params.switch_sharpness)
-        node_w = ca.DM(params.error_weight * _trapezoid_weights(N) * wk).T
-        mid = t[:-1] + 0.5 * T
-        ctrl_w = ca.DM(1.0 - switch_weight(mid, params.switch_time, params.switch_sharpness)).T
-    J = T * ca.sum2(node_w * err**2)
-    if ctrl_w is not None:
-        J = J + T * ca.sum2(ctrl_w * U**2)
-    ref_energy = float(T * np.sum(_trapezoid_weights(N) * ref**2))
     scale = 1.0 / ref_energy if ref_energy > 1e-12 else 1.0
-
-    # Variable bounds: boundary conditions.
-    lbx = np.full(nx, -np.inf)
-    ubx = np.full(nx, np.inf)
-
-    def fix(state: int, node: int, value: float) -> None:
-        lbx[4 * node + state] = ubx[4 * node + state] = value
-
-    for i, val in enumerate((0.0, 0.0, 0.0, front)):  # otolith at rest, v = 0, s = front
-        fix(i, 0, val)
-    end_pos = rear
-    if params.end_condition in ("rear_at_rest", "at_rest"):
-        fix(2, N - 1, 0.0)
-    if params.end_condition == "rear_at_rest":
-        fix(3, N - 1, rear)
-    else:
-        end_pos = front
 
     # Controls held at zero before the release time.
     held = t[1:] <= params.release_time + 1e-9 * T
-    lbx[4 * N :][held] = 0.0
-    ubx[4 * N :][held] = 0.0
 
-    # Primal start: cosine transfer front -> end position after the release (integrated
-    # exactly), or the given initial guess.
+    # Primal start for the controls.
+    end_pos = rear if params.end_condition == "rear_at_rest" else front
     if initial_guess is not None:
         if initial_guess.time.shape != t.shape or np.max(np.abs(initial_guess.time - t)) > 1e-9:
             raise ValueError("initial_guess: its time grid differs from the solve grid")
-        u0 = np.array(initial_guess.acceleration[:-1, _SURGE])
+        u_guess = np.array(initial_guess.acceleration[:-1][:, list(free)])
     else:
-        t_go = float(t[np.argmin(held)]) if not held.all() else float(t[-1])
-        t_go = max(t_go, float(t[0]))
-        dur = max(float(t[-1]) - t_go, T)
-        mid_t = np.clip((t[:-1] + 0.5 * T - t_go) / dur, 0.0, 1.0)
-        u0 = (end_pos - front) * 0.5 * (math.pi / dur) ** 2 * np.cos(math.pi * mid_t)
-        u0[held] = 0.0
-    x0 = np.zeros((4, N))
-    x0[3, 0] = front
-    for k in range(N - 1):
-        x0[:, k + 1] = Ad @ x0[:, k] + Bd * u0[k]
-    w0 = np.concatenate([x0.T.ravel(), u0])
+        u_guess = np.zeros((N - 1, nf))
+        if surge_free:
+            t_go = float(t[np.argmin(held)]) if not held.all() else float(t[-1])
+            t_go = max(t_go, float(t[0]))
+            dur = max(float(t[-1]) - t_go, T)
+            mid_t = np.clip((t[:-1] + 0.5 * T - t_go) / dur, 0.0, 1.0)
+            u0 = (end_pos - front) * 0.5 * (math.pi / dur) ** 2 * np.cos(math.pi * mid_t)
+            u_guess[:, free.index(_SURGE)] = u0
+    u_guess[held] = 0.0
 
-    opts: dict[str, Any] = {
-        "ipopt.tol": params.tolerance,
-        "ipopt.constr_viol_tol": params.constraint_tolerance,
-        "ipopt.acceptable_constr_viol_tol": params.constraint_tolerance,
-        "ipopt.max_iter": params.max_iter,
-        "ipopt.linear_solver": "mumps",
-        "ipopt.print_level": 5 if params.verbose else 0,
-        "ipopt.sb": "yes",
-        "print_time": bool(params.verbose),
-        "error_on_fail": False,
-    }
-    bar = _ProgressBar(nx, int(g.numel()), params.max_iter) if progress else None
-    if bar is not None:
-        opts["iteration_callback"] = bar.callback
-    solver = ca.nlpsol("noc", "ipopt", {"x": w, "f": scale * J, "g": g}, opts)
-    ipopt0 = _time.perf_counter()
+    # Windows: [a, b] node ranges; each but the last commits its first `commit` intervals.
+    if params.window is None or params.window >= t[-1] - t[0] - 1e-9 * T:
+        n_win = N - 1
+        commit = N - 1
+    else:
+        n_win = max(2, round(params.window / T))
+        commit = max(1, n_win - round(params.overlap / T))
+    windowed = n_win < N - 1
+    solvers: dict[int, _WindowSolver] = {}
+    sims: dict[int, Any] = {}
+
+    def simulate(x_a: FloatArray, u: FloatArray) -> FloatArray:
+        """States (nx, len(u) + 1) from x_a under the controls u (len(u), nf)."""
+        k = u.shape[0]
+        if k not in sims:
+            sims[k] = model.dynamics.mapaccum(k)
+        rest_x = np.asarray(sims[k](x_a, u.T), dtype=np.float64).reshape(nx, k)
+        return np.hstack([x_a[:, None], rest_x])
+
+    n_windows = 1
+    if windowed:
+        a_, n_windows = 0, 0
+        while True:
+            n_windows += 1
+            if N - 1 - a_ <= n_win + commit // 2:
+                break
+            a_ += commit
+    bar = None
+    if progress:
+        bar = (
+            _ProgressBar(n_windows, desc="NOC (windows)", unit="window")
+            if windowed
+            else _ProgressBar(params.max_iter)
+        )
+    u_all = u_guess.copy()
+    windows: list[dict[str, Any]] = []
+    a = 0
+    x_a = x_start
+    ipopt_time = 0.0
+    iterations = 0
+    status = "unknown"
     try:
-        sol = solver(x0=w0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        while True:
+            last = N - 1 - a <= n_win + commit // 2 or not windowed
+            b = N - 1 if last else a + n_win
+            n = b - a + 1
+            if n not in solvers:
+                cb = bar.callback if (bar is not None and not windowed) else None
+                solvers[n] = _WindowSolver(model, n, hexa, params, scale, switched, cb)
+            solver = solvers[n]
+            end_condition = params.end_condition if last else "at_rest"
+            lbx, ubx = _window_bounds(model, n, x_a, end_condition, end_pose, held[a:b], params)
+            node_w = _trapezoid_weights(n)
+            if switched:
+                node_w = params.error_weight * node_w * wk[a : b + 1]
+            p_parts = [ref_act[a : b + 1].ravel(), node_w]
+            if switched:
+                p_parts.append(1.0 - wm[a:b])
+            u0w = u_all[a:b]
+            x0w = simulate(x_a, u0w)
+            w0 = np.concatenate([x0w.T.ravel(), u0w.ravel()])
+            sol, status, its, elapsed, ok = solver.solve(w0, np.concatenate(p_parts), lbx, ubx)
+            ipopt_time += elapsed
+            iterations += its
+            windows.append(
+                {"start": float(t[a]), "end": float(t[b]), "iterations": its, "status": status,
+                 "ipopt_time": elapsed}
+            )  # fmt: skip
+            if bar is not None and windowed:
+                bar.bar.update(1)
+                bar.bar.set_postfix(t=f"{t[b]:.1f}s", iterations=its, refresh=False)
+            if not ok:
+                where = f" in the window [{t[a]:.3f}, {t[b]:.3f}] s" if windowed else ""
+                raise NOCSolverError(status, iterations, f"no trajectory is returned{where}")
+            u_win = sol[nx * n :].reshape(n - 1, nf)
+            if last:
+                u_all[a:b] = u_win
+                break
+            u_all[a:b] = u_win  # committed part, and the warm start of the overlap
+            x_a = simulate(x_a, u_win[:commit])[:, -1]
+            a += commit
     finally:
-        ipopt_time = _time.perf_counter() - ipopt0
-        stats = solver.stats()
-        status = str(stats.get("return_status", "unknown"))
-        iterations = int(stats.get("iter_count", -1))
         if bar is not None:
             bar.close(status)
-    if status not in SUCCESS_STATUSES or not bool(stats.get("success", False)):
-        raise NOCSolverError(status, iterations, "no trajectory is returned")
 
-    # Re-integrate exactly from the solved control (consistency to rounding).
-    u = np.asarray(sol["x"][4 * N :], dtype=np.float64).ravel()
-    xs = np.zeros((4, N))
-    xs[3, 0] = front
-    for k in range(N - 1):
-        xs[:, k + 1] = Ad @ xs[:, k] + Bd * u[k]
-    pose = np.zeros((N, 6))
-    vel = np.zeros((N, 6))
+    # Re-integrate exactly from the solved controls (consistency to rounding).
     acc = np.zeros((N, 6))
-    pose[:, _SURGE] = xs[3]
-    vel[:, _SURGE] = xs[2]
-    acc[:-1, _SURGE] = u
-    achieved = Cv @ xs
+    acc[:-1, list(free)] = u_all
+    vel = np.zeros((N, 6))
+    pose = np.zeros((N, 6))
+    pose[0] = start_pose
+    for k in range(N - 1):
+        vel[k + 1] = vel[k] + acc[k] * T
+        pose[k + 1] = pose[k] + vel[k] * T + (0.5 * T * T) * acc[k]
+    xs = simulate(x_start, u_all)
+    achieved6 = np.tile(model.dc_gain * model.held_stimulus, (N, 1))
+    if nz:
+        achieved6[:, active] = (model.Cv @ xs[:nz]).T
     if params.end_condition == "free":
-        acc[-1, _SURGE] = 0.0  # after the end: held (see NOCReplay)
+        acc[-1] = 0.0  # after the end: held (see NOCReplay)
 
     _check_limits(hexa, pose, vel, acc, params.constraint_tolerance, status, iterations)
+    tilt_excess = float(np.max(np.abs(vel[:, 3:5]))) - params.tilt_rate_limit
+    if tilt_excess > params.constraint_tolerance:
+        raise NOCSolverError(
+            "Limit_Check_Failed",
+            iterations,
+            f"IPOPT reported {status!r} but the tilt rate exceeds its limit by "
+            f"{tilt_excess:.3g} rad/s",
+        )
 
-    trap_np = _trapezoid_weights(N)
-    tracking_cost = float(T * np.sum(trap_np * (ref - achieved) ** 2))
-    if params.cost == "tracking":
+    tracking_cost = noc_cost(t, ref6, achieved6, params.rotation_weight)
+    if not switched:
         cost = tracking_cost
     else:
-        wk = switch_weight(t, params.switch_time, params.switch_sharpness)
-        wm = switch_weight(t[:-1] + 0.5 * T, params.switch_time, params.switch_sharpness)
+        wch = channel_weights(params.rotation_weight)
+        e2 = np.sum(wch * (ref6 - achieved6) ** 2, axis=1)
+        wu = np.array([1.0 if i < 3 else params.rotation_weight for i in range(6)])
+        u2 = np.sum(wu * acc[:-1] ** 2, axis=1)
+        trap_np = _trapezoid_weights(N)
         cost = float(
-            T
-            * (
-                np.sum(params.error_weight * trap_np * wk * (ref - achieved) ** 2)
-                + np.sum((1.0 - wm) * u**2)
-            )
+            T * (np.sum(params.error_weight * trap_np * wk * e2) + np.sum((1.0 - wm) * u2))
         )
     o = vestibular.otolith_x
+    first = solvers[min(solvers)] if solvers else None
     metadata = {
         "start_surge": front,
         "end_surge": rear if params.end_condition == "rear_at_rest" else None,
+        "freedoms": [POSE_AXES[i] for i in free],
+        "active_channels": [CHANNELS[i] for i in active],
+        "legs_constrained": list(model.leg_ids),
         "otolith": {
             "gain": o.gain,
             "tau_lead": o.tau_lead,
@@ -1034,19 +1689,21 @@ def solve_noc(
             "max_length": lim.max_length,
             "max_velocity": _json_float(lim.max_velocity),
             "max_acceleration": _json_float(lim.max_acceleration),
+            "tilt_rate": params.tilt_rate_limit,
         },
         "ipopt_time": ipopt_time,
         "objective_scale": scale,
-        "n_variables": nx,
-        "n_constraints": int(g.numel()),
+        "n_variables": max(s.n_w for s in solvers.values()) if first else 0,
+        "n_constraints": max(s.n_g for s in solvers.values()) if first else 0,
+        "windows": windows,
     }
     return NOCResult(
         time=t,
         pose=pose,
         velocity=vel,
         acceleration=acc,
-        perceived_reference=ref,
-        perceived_achieved=achieved,
+        perceived_reference=ref6[:, 0],
+        perceived_achieved=achieved6[:, 0],
         sample_time=T,
         cost=cost,
         tracking_cost=tracking_cost,
@@ -1055,7 +1712,42 @@ def solve_noc(
         solve_time=_time.perf_counter() - wall0,
         parameters=params.as_dict(),
         metadata=metadata,
+        reference_perception=ref6,
+        achieved_perception=achieved6,
     )
+
+
+def _window_bounds(
+    model: _Model,
+    n: int,
+    x_a: FloatArray,
+    end_condition: str,
+    end_pose: FloatArray,
+    held: NDArray[np.bool_],
+    params: NOCParameters,
+) -> tuple[FloatArray, FloatArray]:
+    """Variable bounds of a window of ``n`` nodes: start state, end condition, tilt rate,
+    held controls."""
+    nx, nf, nz = model.nx, model.nf, model.nz
+    n_w = nx * n + nf * (n - 1)
+    lbx = np.full(n_w, -np.inf)
+    ubx = np.full(n_w, np.inf)
+    X_lb = lbx[: nx * n].reshape(n, nx)  # views, node-major
+    X_ub = ubx[: nx * n].reshape(n, nx)
+    for j, i in enumerate(model.free):
+        if i in (3, 4):  # roll, pitch: the tilt-rate limit
+            X_lb[:, nz + j] = -params.tilt_rate_limit
+            X_ub[:, nz + j] = params.tilt_rate_limit
+    X_lb[0] = X_ub[0] = x_a
+    if end_condition in ("rear_at_rest", "at_rest"):
+        X_lb[-1, nz : nz + nf] = X_ub[-1, nz : nz + nf] = 0.0
+    if end_condition == "rear_at_rest":
+        X_lb[-1, nz + nf :] = X_ub[-1, nz + nf :] = end_pose[list(model.free)]
+    U_lb = lbx[nx * n :].reshape(n - 1, nf)
+    U_ub = ubx[nx * n :].reshape(n - 1, nf)
+    U_lb[held] = 0.0
+    U_ub[held] = 0.0
+    return lbx, ubx
 
 
 def _json_float(x: float) -> float | None:
