@@ -268,7 +268,7 @@ def lap_noc_parameters() -> Any:
     """NOC formulation of a lap (``source = "lap"``): all six freedoms, the tilt-rate limit,
     at rest at the front stroke at the start (prepositioning), at rest at the end, 100 Hz,
     receding windows of :data:`LAP_NOC_WINDOW` s overlapping by :data:`LAP_NOC_OVERLAP` s
-    (their loss against one solve: docs/noc6.md)."""
+    (their loss against one solve: docs/noc6.md), compiled derivatives."""
     from .hexapod import POSE_AXES
     from .noc import NOCParameters
 
@@ -278,6 +278,7 @@ def lap_noc_parameters() -> Any:
         end_condition="at_rest",
         window=LAP_NOC_WINDOW,
         overlap=LAP_NOC_OVERLAP,
+        compiled=True,
     )
 
 

@@ -899,7 +899,7 @@ class _Model:
         s0 = self._stimulus_at_rest(pose)[list(self.active)]
         if self.nz == 0:
             return np.zeros(0)
-        return -np.linalg.solve(self.A_cont, self.B_cont @ s0)
+        return np.asarray(-np.linalg.solve(self.A_cont, self.B_cont @ s0), dtype=np.float64)
 
     def _stimulus_at_rest(self, pose: FloatArray) -> FloatArray:
         x = self.state(np.zeros(self.nz), np.zeros(self.nf), pose[list(self.free)])
@@ -1250,10 +1250,12 @@ def _compiled(fun: Any) -> Any:
 
     name = fun.name()
     with tempfile.TemporaryDirectory() as tmp:
-        src = Path(fun.generate(f"{name}.c", {"with_header": False}))
+        gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+        gen.add(fun)
+        src = Path(gen.generate(str(Path(tmp)) + os.sep))
         code = src.read_bytes()
-        src.unlink()
-    key = hashlib.sha256(code + ca.__version__.encode()).hexdigest()[:20]
+    version = str(getattr(ca, "__version__", ""))
+    key = hashlib.sha256(code + version.encode()).hexdigest()[:20]
     folder = _cache_dir()
     lib = folder / f"{name}_{key}.so"
     if not lib.is_file():
