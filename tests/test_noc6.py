@@ -11,6 +11,7 @@ arithmetic in a different order over a few hundred steps).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -170,15 +171,17 @@ def test_surge_special_case_reproduces_the_surge_solve() -> None:
 
 
 def test_windowed_equals_full_within_the_measured_loss(lap: VehicleMotion) -> None:
-    """Receding windows (1.5 s, 0.5 s overlap) on a 3 s corner segment against one solve.
-    Measured: loss +0.6 % (docs/noc6.md); bound 5 %, and never below the full optimum."""
+    """Receding windows (0.8 s, 0.3 s overlap) on a 1.2 s corner segment against one
+    solve: never below the one-solve optimum, and within 5 % of it (the loss measured on
+    this segment is in docs/noc6.md)."""
     fy = np.abs(lap.specific_force[:, 1])
-    t0 = float(lap.time[int(np.argmax(fy > 2.0 * 9.80665))]) - 1.0
-    seg = segment(lap, t0, t0 + 3.0)
+    t0 = float(lap.time[int(np.argmax(fy > 2.0 * 9.80665))]) - 0.5
+    seg = segment(lap, t0, t0 + 1.2)
     full = solve_noc(seg, params=SIX)
-    win = solve_noc(seg, params=NOCParameters(**{**SIX.as_dict(), "window": 1.5, "overlap": 0.5}))
+    win = solve_noc(seg, params=dataclasses.replace(SIX, window=0.8, overlap=0.3))
     assert len(win.metadata["windows"]) == 2 and len(full.metadata["windows"]) == 1
     assert worst_excess(default_hexapod(), win) <= TOL
+    print(f"window loss {100 * (win.cost / full.cost - 1):+.4f} % ({full.cost!r}, {win.cost!r})")
     assert full.cost * (1 - 1e-6) <= win.cost <= 1.05 * full.cost, (full.cost, win.cost)
 
 
