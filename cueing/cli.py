@@ -1,8 +1,11 @@
 """The ``cueing`` command.
 
-``cueing run [SCENARIO] [--out DIR] [--check]``
-    Run a scenario file through the FMU chain (default ``scenarios/braking.toml``).
-    Exit status: 0 success, 1 constraint violation with ``--check``, 2 error.
+``cueing run [SCENARIO] [--out DIR] [--check] [--format F] [--output-interval S] [--realtime]``
+    Run a scenario file through the FMU chain (default ``scenarios/braking.toml``): results
+    (Parquet, or CSV with ``--format csv``; rows every ``--output-interval`` seconds),
+    ``metrics.json`` (from every step), ``figure1.png``; ``--realtime`` paces the chain to
+    the wall clock and reports its deadline misses. Exit status: 0 success, 1 constraint
+    violation with ``--check``, 2 error, 3 a fault mode entered.
 ``cueing noc [SCENARIO] [--out FILE]``
     Precompute the NOC trajectory for the scenario's vehicle motion and platform (the
     formulation of :func:`cueing.compare.comparison_noc_parameters`) and write it
@@ -26,7 +29,8 @@ import os
 import sys
 from pathlib import Path
 
-from .runner import REPO_ROOT
+from .fileio import RESULT_FORMATS
+from .runner import DEFAULT_OUTPUT_INTERVAL, REPO_ROOT
 
 __all__ = ["main"]
 
@@ -43,8 +47,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
     try:
         scenario = load_scenario(args.scenario)
         out = args.out or Path("results") / scenario.name
-        run = run_scenario(scenario, out, fmu_dir=args.fmu_dir, progress=not args.quiet)
-    except (ScenarioError, TelemetryError, CosimError) as exc:
+        run = run_scenario(
+            scenario,
+            out,
+            fmu_dir=args.fmu_dir,
+            progress=not args.quiet,
+            output_interval=args.output_interval or None,
+            results_format=args.format,
+            realtime=args.realtime,
+        )
+    except (ScenarioError, TelemetryError, CosimError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     m = run.metrics
@@ -70,6 +82,19 @@ def _cmd_run(args: argparse.Namespace) -> int:
             f"{s['fault_samples']} fault samples, "
             f"largest leg acceleration correction {s['max_leg_correction']:.3g} m/s²"
         )
+    tm = m["timing"]
+    st = tm["step_time_s"]
+    line = (
+        f"  step time median {st['median'] * 1e3:.3f} ms, p99 {st['p99'] * 1e3:.3f} ms, "
+        f"max {st['max'] * 1e3:.3f} ms; real-time factor {tm['real_time_factor']:.2f}"
+    )
+    if tm["realtime"]:
+        line += (
+            f"; real time at {m['scenario']['step_size'] * 1e3:g} ms: "
+            f"{tm['deadline_misses']} of {tm['n_steps']} deadlines missed, "
+            f"worst lateness {tm['lateness_s']['max'] * 1e3:.3f} ms"
+        )
+    print(line)
     for _name, path in run.files.items():
         print(f"  wrote {path}")
     if run.violations:
@@ -227,6 +252,8 @@ def _cmd_lap(args: argparse.Namespace) -> int:
     from .scenario import ScenarioError, load_scenario
     from .vehicle import write_telemetry_csv
 
+    if args.scenario.suffix.lower() == ".csv":
+        return _cmd_lap_track_file(args)
     try:
         scenario = load_scenario(args.scenario)
         setup = scenario.lap_setup()
@@ -270,6 +297,172 @@ def _cmd_lap(args: argparse.Namespace) -> int:
     return 0
 
 
+def _seconds(text: str) -> float:
+    """A time of the command line [s]: finite and >= 0."""
+    import math
+
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value >= 0.0):
+        raise argparse.ArgumentTypeError(f"got {text!r}, expected a time >= 0 in seconds")
+    return value
+
+
+def _cmd_lap_track_file(args: argparse.Namespace) -> int:
+    """``cueing lap TRACK.csv``: the lap of a TUMFTM centre or racing line, ``lap.json``."""
+    import json
+
+    from .fileio import atomic_write
+    from .io.tracks import read_tumftm_csv, track_from_points
+    from .lap import CARS, TrackError, braking_switch_distances, lap_motion, speed_profile
+    from .report import lap_figure
+
+    car = CARS[args.car]
+    try:
+        points = read_tumftm_csv(args.scenario)
+        track, fit = track_from_points(points, position_noise=args.position_noise)
+        prof = speed_profile(track, car)
+        motion = lap_motion(track, car, laps=1, dt=0.001)
+        schedule = braking_switch_distances(motion, track.length, args.onset_duration)
+        sensitivity = {
+            str(factor): speed_profile(
+                track_from_points(points, factor, args.position_noise)[0], car
+            ).lap_time
+            for factor in (0.5, 2.0)
+        }
+        out = args.out or Path("results") / track.name
+        out.mkdir(parents=True, exist_ok=True)
+        fig = lap_figure(motion, track.name, out / "lap.png", schedule)
+        f = motion.specific_force
+        summary = {
+            "track": track.name,
+            "track_file": str(Path(args.scenario).resolve()),
+            "car": args.car,
+            "length": track.length,
+            "lap_time": prof.lap_time,
+            "top_speed": float(prof.speed.max()),
+            "min_speed": float(prof.speed.min()),
+            "peak_braking": float(-f[:, 0].min()),
+            "peak_longitudinal_acceleration": float(f[:, 0].max()),
+            "peak_lateral_acceleration": float(abs(f[:, 1]).max()),
+            "units": {
+                "lap_time": "s", "length": "m", "top_speed": "m/s", "min_speed": "m/s",
+                "peak_braking": "m/s2", "peak_longitudinal_acceleration": "m/s2",
+                "peak_lateral_acceleration": "m/s2",
+            },
+            "accelerations": f"of the lap motion smoothed at {car.smoothing_frequency:g} Hz",
+            "smoothing": {
+                "criterion": fit.criterion,
+                "lam": fit.lam,
+                "degrees_of_freedom": fit.degrees_of_freedom,
+                "points": int(points.x.size),
+                "residual_rms": fit.residual_rms,
+                "lap_time_at_lam_factor": sensitivity,
+            },
+            "switch_distances": list(schedule),
+        }  # fmt: skip
+        with atomic_write(out / "lap.json", "w", encoding="utf-8") as fh:
+            json.dump(summary, fh, indent=2)
+            fh.write("\n")
+        written = [fig, out / "lap.json"]
+        if args.csv:
+            from .vehicle import write_telemetry_csv
+
+            write_telemetry_csv(motion, out / "lap_telemetry.csv")
+            written.append(out / "lap_telemetry.csv")
+    except (TrackError, OSError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    g = 9.80665
+    print(
+        f"track {track.name}: {track.length:.1f} m; car {args.car}: lap {prof.lap_time:.3f} s, "
+        f"top speed {prof.speed.max() * 3.6:.1f} km/h"
+    )
+    print(
+        f"  peak braking {summary['peak_braking'] / g:.2f} g, acceleration "
+        f"{summary['peak_longitudinal_acceleration'] / g:.2f} g, lateral "
+        f"{summary['peak_lateral_acceleration'] / g:.2f} g (smoothed at "
+        f"{car.smoothing_frequency:g} Hz)"
+    )
+    print(
+        f"  curvature: {fit.criterion} smoothing spline, lam {fit.lam:.3g} m^3, "
+        f"{fit.degrees_of_freedom:.0f} dof of {points.x.size} points, residual "
+        f"{fit.residual_rms:.3g} m; lap at lam x0.5 {sensitivity['0.5']:.3f} s, "
+        f"x2 {sensitivity['2.0']:.3f} s"
+    )
+    for p in written:
+        print(f"  wrote {p}")
+    return 0
+
+
+def _cmd_telemetry(args: argparse.Namespace) -> int:
+    """``cueing telemetry FILE --out tel.csv``: raw telemetry into the replay CSV."""
+    from .io.telemetry import import_telemetry
+    from .vehicle import TelemetryError, write_telemetry_csv
+
+    try:
+        imp = import_telemetry(args.file, dt=args.dt)
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        write_telemetry_csv(imp.motion, args.out)
+    except (TelemetryError, OSError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    m, g = imp.motion, 9.80665
+    raw = imp.raw
+    steps = [float(s) for s in (raw.time[1:] - raw.time[:-1])]
+    print(
+        f"{args.file}: {raw.time.size} samples over {raw.time[-1] - raw.time[0]:.2f} s, steps "
+        f"{min(steps):.3g}-{max(steps):.3g} s; resampled at {args.dt:g} s"
+    )
+    print(
+        f"  speed spline: GCV lam {imp.speed.lam:.3g} s^3, {imp.speed.degrees_of_freedom:.0f} "
+        f"dof, noise {imp.speed.noise_rms:.3g} m/s; path spline: lam {imp.path.lam:.3g} s^3, "
+        f"{imp.path.degrees_of_freedom:.0f} dof, noise {imp.path.noise_rms:.3g} m"
+    )
+    f = m.specific_force
+    print(
+        f"  peak braking {-f[:, 0].min() / g:.2f} g, acceleration {f[:, 0].max() / g:.2f} g, "
+        f"lateral {abs(f[:, 1]).max() / g:.2f} g, yaw rate "
+        f"{abs(m.angular_velocity[:, 2]).max():.3f} rad/s"
+    )
+    print(f"  wrote {args.out}")
+    return 0
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    """``cueing sweep SWEEP.toml --out DIR``: the cases on Dask, one row each."""
+    from .cosim import CosimError
+    from .sweep import SweepError, load_sweep, run_sweep
+
+    try:
+        sweep = load_sweep(args.sweep)
+        out = args.out or Path("results") / sweep.name
+        result = run_sweep(
+            sweep,
+            out,
+            scheduler=args.scheduler,
+            n_workers=args.workers,
+            fmu_dir=args.fmu_dir,
+            progress=not args.quiet,
+        )
+    except (SweepError, CosimError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(
+        f"sweep {sweep.name}: {len(result.rows)} cases ({result.n_run} run, "
+        f"{result.n_skipped} already done), {result.n_failed} failed, "
+        f"{result.wall_time:.1f} s"
+    )
+    for r in result.rows:
+        if r["status"] != "ok":
+            print(f"  case {r['case']} failed: {r['error']}", file=sys.stderr)
+    for path in result.files.values():
+        print(f"  wrote {path}")
+    return 1 if result.n_failed else 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="cueing", description="Motion cueing toolkit")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -280,6 +473,26 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("--check", action="store_true", help="exit 1 on an actuator limit violation")
     run.add_argument("--fmu-dir", type=Path, help="use these built FMUs instead of building")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument(
+        "--format",
+        choices=RESULT_FORMATS,
+        default="parquet",
+        help="results file format: results.parquet or results.csv (default parquet)",
+    )
+    run.add_argument(
+        "--output-interval",
+        type=_seconds,
+        default=DEFAULT_OUTPUT_INTERVAL,
+        metavar="S",
+        help=f"time between the results file's rows [s], rounded up to a multiple of the step "
+        f"(default {DEFAULT_OUTPUT_INTERVAL:g}; 0: every step); the metrics use every step",
+    )
+    run.add_argument(
+        "--realtime",
+        action="store_true",
+        help="pace the chain to the wall clock at its step; metrics.json reports the "
+        "deadline misses and the step-time distribution",
+    )
     run.set_defaults(func=_cmd_run)
 
     noc = sub.add_parser("noc", help="precompute the NOC trajectory of a scenario")
@@ -322,8 +535,25 @@ def main(argv: list[str] | None = None) -> int:
     ssp.add_argument("--fmu-dir", type=Path, help="use these built FMUs instead of building")
     ssp.set_defaults(func=_cmd_ssp)
 
-    lp = sub.add_parser("lap", help="the lap of a source = 'lap' scenario: figures, schedule")
-    lp.add_argument("scenario", nargs="?", type=Path, default=LAP_SCENARIO)
+    lp = sub.add_parser(
+        "lap",
+        help="the lap of a source = 'lap' scenario or of a TUMFTM track CSV: figures, "
+        "schedule (and lap.json for a CSV)",
+    )
+    lp.add_argument(
+        "scenario", nargs="?", type=Path, default=LAP_SCENARIO, help="scenario TOML or track CSV"
+    )
+    lp.add_argument(
+        "--car",
+        choices=("f1_2024", "default"),
+        default="f1_2024",
+        help="car of a track CSV's lap (cueing.lap.CARS; default f1_2024)",
+    )
+    lp.add_argument(
+        "--position-noise",
+        type=float,
+        help="track CSV: position noise [m] for the discrepancy principle (default: GCV)",
+    )
     lp.add_argument("--out", type=Path, help="output folder (default results/<name>)")
     lp.add_argument("--csv", action="store_true", help="also write it as a telemetry CSV")
     lp.add_argument(
@@ -333,6 +563,28 @@ def main(argv: list[str] | None = None) -> int:
         help="time into each braking zone of the miscue switch [s] (default 0.25)",
     )
     lp.set_defaults(func=_cmd_lap)
+
+    tel = sub.add_parser(
+        "telemetry",
+        help="raw telemetry (CSV with units, archive JSON) into a replay telemetry CSV",
+    )
+    tel.add_argument("file", type=Path, help="telemetry CSV (units in the header) or JSON")
+    tel.add_argument("--out", type=Path, required=True, help="the replay CSV to write")
+    tel.add_argument("--dt", type=float, default=0.01, help="output sample time [s] (0.01)")
+    tel.set_defaults(func=_cmd_telemetry)
+
+    sw = sub.add_parser("sweep", help="run a sweep of scenario overrides on Dask")
+    sw.add_argument("sweep", type=Path, help="sweep TOML (see cueing.sweep)")
+    sw.add_argument("--out", type=Path, help="output folder (default results/<name>)")
+    sw.add_argument(
+        "--scheduler", help="address of a running Dask scheduler (default: a LocalCluster)"
+    )
+    sw.add_argument(
+        "--workers", type=int, help="LocalCluster worker processes (default: one per core)"
+    )
+    sw.add_argument("--fmu-dir", type=Path, help="use these built FMUs instead of building")
+    sw.add_argument("--quiet", action="store_true", help="no progress bar")
+    sw.set_defaults(func=_cmd_sweep)
 
     build = sub.add_parser("build", help="build the FMUs")
     build.add_argument("--out", type=Path, help="output folder (default build/fmu)")

@@ -12,9 +12,14 @@ A scenario names the run's timing and the parameters of each FMU of the chain::
 
     [vehicle]                        # parameters of the Vehicle FMU, by FMU name
     source = "braking"               # "braking" (built-in manoeuvre), "lap" or "telemetry"
-    telemetry_file = "laps/x.csv"    # for source = "telemetry"; relative to this file
-    lap.track_file = "track.toml"    # for source = "lap" (cueing.lap.load_track); relative
-                                     # to this file; default: the built-in track
+    telemetry_file = "laps/x.csv"    # for source = "telemetry"; relative to this file: a
+                                     # replay CSV, or raw telemetry (CSV with units in the
+                                     # header, archive JSON) imported by cueing.io.telemetry
+    lap.track_file = "track.toml"    # for source = "lap": a track TOML (cueing.lap.load_track)
+                                     # or a TUMFTM centre/racing line CSV (cueing.io.tracks);
+                                     # relative to this file; default: the built-in track
+    lap.car = "f1_2024"              # a named car (cueing.lap.CARS) as the defaults of the
+                                     # lap.<field> keys; default: the LapCar defaults
     lap.count = 3                    # flying laps; stop_time default: their duration
 
     [cueing]                         # parameters of the Cueing FMU
@@ -117,7 +122,8 @@ def _flatten(table: dict[str, Any], prefix: str = "") -> dict[str, Any]:
 def _lap_setup(path: Path, vehicle: dict[str, Any]) -> tuple[Any, Any, int]:
     from dataclasses import fields
 
-    from .lap import LapCar, TrackError, default_track, load_track
+    from .io.tracks import load_any_track
+    from .lap import LapCar, TrackError, default_track
 
     names = {f.name for f in fields(LapCar)}
     kwargs = {k[4:]: v for k, v in vehicle.items() if k.startswith("lap.") and k[4:] in names}
@@ -130,10 +136,65 @@ def _lap_setup(path: Path, vehicle: dict[str, Any]) -> tuple[Any, Any, int]:
         raise _err(path, "[vehicle] lap.count", f"got {count!r}, expected an integer >= 1")
     tf = vehicle.get("lap.track_file", "")
     try:
-        track = load_track(tf) if tf else default_track()
-    except TrackError as exc:
+        track = load_any_track(tf) if tf else default_track()
+    except (TrackError, ValueError) as exc:
         raise _err(path, "[vehicle] lap.track_file", str(exc)) from exc
     return track, car, count
+
+
+def _replay_telemetry(path: Path, tpath: Path) -> Path:
+    """``tpath`` itself if it is a replay CSV, else its import (:mod:`cueing.io.telemetry`:
+    raw CSV with units, archive JSON) written once as a replay CSV into a cache folder
+    (``$TMPDIR/cueing-telemetry``, named by the file's content hash)."""
+    import hashlib
+    import tempfile
+
+    from .io.telemetry import import_telemetry, is_replay_csv
+    from .vehicle import TelemetryError, write_telemetry_csv
+
+    try:
+        if is_replay_csv(tpath):
+            return tpath
+        digest = hashlib.sha256(tpath.read_bytes()).hexdigest()[:24]
+        cache = Path(tempfile.gettempdir()) / "cueing-telemetry"
+        out = cache / f"{tpath.stem}-{digest}.csv"
+        if not out.is_file():
+            cache.mkdir(parents=True, exist_ok=True)
+            write_telemetry_csv(import_telemetry(tpath).motion, out)
+    except (TelemetryError, OSError, UnicodeDecodeError, ValueError) as exc:
+        raise _err(path, "[vehicle] telemetry_file", str(exc)) from exc
+    return out
+
+
+def _lap_car_preset(path: Path, vehicle: dict[str, Any]) -> None:
+    """Expand ``lap.car = NAME`` (:data:`cueing.lap.CARS`) into the ``lap.<field>`` values
+    the scenario does not set itself; the key itself is not an FMU parameter."""
+    from dataclasses import fields
+
+    from .lap import CARS
+
+    name = vehicle.pop("lap.car", None)
+    if name is None:
+        return
+    if name not in CARS:
+        raise _err(path, "[vehicle] lap.car", f"got {name!r}, expected one of {sorted(CARS)}")
+    car = CARS[name]
+    for f in fields(car):
+        vehicle.setdefault(f"lap.{f.name}", getattr(car, f.name))
+
+
+def _override(path: Path, data: dict[str, Any], key: str, value: Any) -> None:
+    """Set ``data[a][b][c] = value`` for ``key = "a.b.c"`` (TOML dotted keys)."""
+    parts = key.split(".")
+    if len(parts) < 2 or not all(parts):
+        raise _err(path, f"override {key!r}", "expected 'table.key' (e.g. 'cueing.algorithm')")
+    node = data
+    for part in parts[:-1]:
+        child = node.setdefault(part, {})
+        if not isinstance(child, dict):
+            raise _err(path, f"override {key!r}", f"{part!r} is a value, not a table")
+        node = child
+    node[parts[-1]] = value
 
 
 def _err(path: Path | str, where: str, msg: str) -> ScenarioError:
@@ -153,8 +214,13 @@ def _number(path: Path, table: str, key: str, value: Any, positive: bool) -> flo
     return v
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario file."""
+def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
+    """Read and validate a scenario file.
+
+    ``overrides`` (as :mod:`cueing.sweep` uses them) maps dotted keys ``"table.key"`` (e.g.
+    ``"cueing.algorithm"``, ``"vehicle.lap.track_file"``, ``"scenario.stop_time"``) to
+    values that replace the file's before validation; a relative path among them is
+    relative to the scenario file, as the file's own."""
     path = Path(path)
     if not path.is_file():
         raise ScenarioError(f"{path}: scenario file not found")
@@ -164,6 +230,8 @@ def load_scenario(path: str | Path) -> Scenario:
         raise ScenarioError(f"{path}: not valid TOML: {exc}") from exc
     except UnicodeDecodeError as exc:
         raise ScenarioError(f"{path}: not a UTF-8 text file: {exc}") from exc
+    for key, value in (overrides or {}).items():
+        _override(path, data, key, value)
 
     known = {"scenario", "checks", "noc", *FMU_SECTIONS}
     for key in data:
@@ -231,7 +299,7 @@ def load_scenario(path: str | Path) -> Scenario:
         tpath = (path.parent / tf).resolve()
         if not tpath.is_file():
             raise _err(path, "[vehicle] telemetry_file", f"file {tpath} not found")
-        vehicle["telemetry_file"] = str(tpath)
+        vehicle["telemetry_file"] = str(_replay_telemetry(path, tpath))
     if source == "lap":
         tf = vehicle.get("lap.track_file")
         if tf is not None:
@@ -242,6 +310,7 @@ def load_scenario(path: str | Path) -> Scenario:
                 if not tpath.is_file():
                     raise _err(path, "[vehicle] lap.track_file", f"file {tpath} not found")
                 vehicle["lap.track_file"] = str(tpath)
+        _lap_car_preset(path, vehicle)
         _lap_setup(path, vehicle)  # the track and car errors now, naming the file and key
 
     cueing = parameters["Cueing"]
