@@ -207,7 +207,8 @@ def noc_motion(scenario: Scenario) -> Any:
 
     ``source = "braking"``: :func:`cueing.vehicle.braking_manoeuvre` with the scenario's
     ``braking.*`` parameters, at the Vehicle FMU's ``dt``; ``"telemetry"``:
-    :func:`cueing.vehicle.load_telemetry_csv`.
+    :func:`cueing.vehicle.load_telemetry_csv`; ``"lap"``: :func:`cueing.lap.lap_motion` of
+    the scenario's track, car and lap count (:meth:`Scenario.lap_setup`).
     """
     from . import vehicle
 
