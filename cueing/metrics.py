@@ -1,21 +1,40 @@
 """Cueing-quality figures and actuator-constraint checks of a run.
 
-Definitions (per axis; ``c`` = car signal, ``s`` = simulator signal, both sampled on the
-same uniform grid of step ``h``):
+The figures are the objective metrics of the motion-cueing literature, computed per channel
+(three perceived specific-force axes, three perceived angular-velocity axes, and the cab's
+specific force): the root-mean-square error, the Pearson correlation coefficient and the
+delay estimated by cross-correlation, as used to rate cueing algorithms objectively by
+Casas et al. (2015, "Motion-cuing algorithms: characterization of users' perception",
+Human Factors 57(1)), who found the correlation and delay to predict users' ratings best,
+and by Grottoli et al. (2019, "Objective evaluation of prediction strategies for
+optimization-based motion cueing", Simulation 95(8)); and false-cue measures in the sense of
+Salisbury & Limebeer (§4-5: a cue in the wrong direction, e.g. "the miscue achieves a
+maximum value of 2 m/s²") with the perception thresholds of Reid & Nahon (1985). (The
+citations name the sources of the definitions; the formulas below are ours and are what the
+tests check.)
 
-* error ``e = s - c``; ``rms_error = sqrt(mean(e^2))``, ``peak_error = max|e|``;
+Definitions (per channel; ``c`` = car signal, ``s`` = simulator signal, both sampled on the
+same uniform grid of step ``h``, ``N`` samples):
+
+* error ``e = s - c``; ``rms_error = sqrt(mean(e^2))``, ``peak_error = max|e|``,
+  ``mean_absolute_error = mean(|e|)``;
 * ``correlation``: Pearson correlation coefficient of ``s`` and ``c`` (NaN if either is
-  constant);
-* ``delay`` [s]: the lag in ``[0, max_lag]`` maximising the cross-correlation of ``s`` with
-  ``c`` (positive when the simulator lags the car);
+  constant). It measures the *shape* only: a simulator cue that is the car's scaled by a
+  positive gain has correlation 1. A high-pass (washout) cue of a sustained car input is
+  positive at the onset and negative afterwards, while the platform returns: over a long
+  sustained braking its correlation with the car is small or negative;
+* ``delay`` [s]: the lag ``k h``, ``|k| <= round(max_lag / h)``, maximising the
+  cross-correlation ``r(k) = sum_i c0[i] s0[i + k]`` of the mean-removed signals (positive
+  when the simulator lags the car, negative when it leads, as a washout's phase lead can).
+  A maximum *on the edge* of the window, or a non-positive maximum, is no delay estimate:
+  ``delay`` is NaN and ``delay_found`` False ("not found"), never the window edge;
 * false cue: the simulator cue where it points the *wrong way*: ``|s|`` where ``s*c < 0``, or
   where the car gives no perceptible cue (``|c| < threshold``) but the simulator does
   (``|s| > threshold``). ``peak_false_cue`` is its maximum, ``false_cue_duration`` [s] the
-  time it spends above ``threshold``.
+  time it spends above ``threshold``, ``rms_false_cue`` its root-mean-square over the run.
 
-The paper's figures of false cue (Salisbury & Limebeer, §4–5, e.g. "the miscue achieves a
-maximum value of 2 m/s²") are on the platform's specific force; the same definitions are
-applied to the perceived (vestibular) signals.
+The paper's figures of false cue are on the platform's specific force; the same definitions
+are applied to the perceived (vestibular) signals.
 """
 
 from __future__ import annotations
@@ -30,6 +49,7 @@ __all__ = [
     "LimitViolation",
     "axis_metrics",
     "check_limits",
+    "estimate_delay",
     "false_cue",
 ]
 
@@ -43,9 +63,12 @@ class AxisMetrics:
     rms_error: float
     peak_error: float
     correlation: float
-    delay: float
+    delay: float  # NaN when not found (see delay_found)
     peak_false_cue: float
     false_cue_duration: float
+    mean_absolute_error: float = float("nan")
+    delay_found: bool = False
+    rms_false_cue: float = float("nan")
 
     def as_dict(self) -> dict[str, float]:
         return asdict(self)
@@ -93,22 +116,41 @@ def axis_metrics(
     varies = bool(np.ptp(c) > 0 and np.ptp(s) > 0)
     corr = float(np.corrcoef(c, s)[0, 1]) if varies else float("nan")
     n_lag = min(round(max_lag / dt), c.size - 1)
-    c0 = c - c.mean()
-    s0 = s - s.mean()
-    if varies:
-        xc = np.array([np.dot(c0[: c.size - k], s0[k:]) for k in range(n_lag + 1)])
-        delay = float(np.argmax(xc)) * dt
-    else:
-        delay = float("nan")
+    delay, found = estimate_delay(c, s, n_lag) if varies else (None, False)
     fc = false_cue(c, s, threshold)
     return AxisMetrics(
         rms_error=float(np.sqrt(np.mean(e * e))),
         peak_error=float(np.max(np.abs(e))),
         correlation=corr,
-        delay=delay,
+        delay=float("nan") if delay is None else delay * dt,
         peak_false_cue=float(fc.max()),
         false_cue_duration=float(np.count_nonzero(fc > threshold)) * dt,
+        mean_absolute_error=float(np.mean(np.abs(e))),
+        delay_found=found,
+        rms_false_cue=float(np.sqrt(np.mean(fc * fc))),
     )
+
+
+def estimate_delay(car: ArrayLike, sim: ArrayLike, n_lag: int) -> tuple[int | None, bool]:
+    """Lag in samples (``|k| <= n_lag``) maximising the cross-correlation of the
+    mean-removed signals, and whether it is an estimate: ``(None, False)`` when the
+    maximum lies on the window edge ``|k| = n_lag`` or is not positive (module docstring).
+    """
+    c = np.asarray(car, dtype=float)
+    s = np.asarray(sim, dtype=float)
+    n = c.size
+    if n_lag < 1:
+        raise ValueError(f"n_lag: got {n_lag!r}, expected >= 1 sample")
+    c0 = c - c.mean()
+    s0 = s - s.mean()
+    lags = np.arange(-n_lag, n_lag + 1)
+    xc = np.array(
+        [np.dot(c0[: n - k], s0[k:]) if k >= 0 else np.dot(c0[-k:], s0[: n + k]) for k in lags]
+    )
+    i = int(np.argmax(xc))
+    if abs(int(lags[i])) == n_lag or not xc[i] > 0.0:
+        return None, False
+    return int(lags[i]), True
 
 
 def check_limits(

@@ -88,7 +88,7 @@ def test_constant_signal_gives_nan_correlation_and_delay(value: float) -> None:
 
 
 # ---------------------------------------------------------------------------------- delay
-@pytest.mark.parametrize("k", [0, 1, 7, 23, 50])
+@pytest.mark.parametrize("k", [0, 1, 7, 23, 49])
 def test_delay_of_shifted_copy_is_exact(k: int) -> None:
     c = pulse()
     s = delayed(c, k)
@@ -109,17 +109,56 @@ def test_delay_of_shifted_random_signal(k: int, seed: int) -> None:
     assert m.delay == k * DT
 
 
-def test_delay_is_clamped_to_window_and_non_negative() -> None:
+def test_delay_on_the_window_edge_is_not_found() -> None:
+    """A best lag on the edge of [-max_lag, max_lag] is no estimate (the issue: 0.5 s, the
+    edge, was reported as the delay of every axis): NaN and delay_found False."""
     c = pulse()
-    # lag beyond max_lag (80 samples vs 50): the answer cannot exceed max_lag
-    assert axis_metrics(c, delayed(c, 80), DT, 0.05, max_lag=0.5).delay <= 0.5 + 1e-12
+    # lag beyond max_lag (80 samples vs 50): the maximum sits on the edge, not found
+    m = axis_metrics(c, delayed(c, 80), DT, 0.05, max_lag=0.5)
+    assert math.isnan(m.delay) and not m.delay_found
     # a wider window finds it
-    assert axis_metrics(c, delayed(c, 80), DT, 0.05, max_lag=1.0).delay == 80 * DT
-    # a simulator that leads (negative lag) is reported as 0, the edge of [0, max_lag]
-    assert axis_metrics(c, delayed(c, -12), DT, 0.05).delay == 0.0
+    m = axis_metrics(c, delayed(c, 80), DT, 0.05, max_lag=1.0)
+    assert m.delay == 80 * DT and m.delay_found
+    # a simulator that leads has a negative delay
+    assert axis_metrics(c, delayed(c, -12), DT, 0.05).delay == -12 * DT
+    # an inverted cue (correlation -1): the cross-correlation is nowhere positive
+    m = axis_metrics(c, -c, DT, 0.05)
+    assert math.isnan(m.delay) and not m.delay_found
+    assert m.correlation == pytest.approx(-1.0, rel=1e-14)
     # max_lag longer than the record: clamped to N - 1 samples, still correct
     short = pulse(n=40, centre=0.15, width=0.03)
     assert axis_metrics(short, delayed(short, 5), DT, 0.05, max_lag=10.0).delay == 5 * DT
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), k=st.integers(-30, 30))
+def test_delay_against_numpy_correlate(seed: int, k: int) -> None:
+    """Independent computation: numpy.correlate of the mean-removed signals (full mode),
+    restricted to |lag| <= 40, argmax, edge -> not found."""
+    rng = np.random.default_rng(seed)
+    x = np.convolve(rng.standard_normal(800), np.ones(25) / 25, mode="valid")
+    c = x[100:600]
+    s = 0.6 * x[100 - k : 600 - k] + 0.02 * rng.standard_normal(500)
+    m = axis_metrics(c, s, DT, threshold=0.1, max_lag=0.4)  # 40 samples
+    full = np.correlate(s - s.mean(), c - c.mean(), mode="full")  # lag -(N-1) .. N-1
+    lags = np.arange(-(c.size - 1), c.size)
+    inside = np.abs(lags) <= 40
+    best = int(lags[inside][np.argmax(full[inside])])
+    if abs(best) == 40 or full[inside].max() <= 0:
+        assert not m.delay_found and math.isnan(m.delay)
+    else:
+        assert m.delay_found and m.delay == pytest.approx(best * DT, abs=1e-15)
+        assert abs(best - k) <= 1  # and it is the true lag (noise 3 % of the signal)
+
+
+def test_mean_absolute_error_and_rms_false_cue_by_hand() -> None:
+    c = np.array([1.0, 1.0, -2.0, 0.0])
+    s = np.array([0.5, -1.0, -2.0, 2.0])
+    m = axis_metrics(c, s, DT, threshold=0.5)
+    # |e| = [0.5, 2, 0, 2]; false cue = [0, 1 (wrong way), 0, 2 (spurious)]
+    assert m.mean_absolute_error == pytest.approx(4.5 / 4, rel=1e-15)
+    assert m.rms_false_cue == pytest.approx(math.sqrt(5.0 / 4), rel=1e-15)
+    assert m.peak_false_cue == 2.0 and m.false_cue_duration == 2 * DT
 
 
 # ---------------------------------------------------------------------------------- false cue
