@@ -99,6 +99,9 @@ COMPARISON_FILES: tuple[str, ...] = (
     "comparison.md",
     "comparison.png",
     "comparison_switched.png",
+    "comparison_channels.png",
+    "comparison_legs.png",
+    "report.html",
 )
 #: ``strategy`` choices of :func:`run_comparison`.
 STRATEGIES: tuple[str, ...] = ("baseline", "switched", "both")
@@ -467,8 +470,9 @@ def run_comparison(
     """
     from .algorithms.mpc import prepositioned_pose
     from .hexapod import hexapod_from_parameters
-    from .report import figure1
-    from .runner import run_scenario
+    from .report import channels_figure, figure1, leg_figure
+    from .report_html import comparison_report
+    from .runner import ensure_fmus, run_scenario
 
     say = log or (lambda _msg: None)
     unknown = [a for a in algorithms if a not in COMPARISON_ALGORITHMS]
@@ -564,7 +568,7 @@ def run_comparison(
                 {a: runs[a].result for a in base},
                 stage / "comparison.png",
                 limits=limits,
-                title=f"{scenario.name}: {', '.join(base)} (limits at neutral, dotted red)",
+                title=f"{scenario.name}: {', '.join(base)}",
             )
             written.append("comparison.png")
         switched = [a for a, st in plan if st == "switched"]
@@ -584,6 +588,27 @@ def run_comparison(
                 switches={a: [first[a]] for a in switched if math.isfinite(first[a])},
             )
             written.append("comparison_switched.png")
+        results = {label: r.result for label, r in runs.items()}
+        channels_figure(
+            results,
+            stage / "comparison_channels.png",
+            title=f"{scenario.name}: perceived motion per channel, every run",
+        )
+        leg_figure(
+            results,
+            stage / "comparison_legs.png",
+            next(iter(runs.values())).metrics["limits"],
+            title=f"{scenario.name}: leg space, every run",
+        )
+        comparison_report(
+            stage / "report.html",
+            f"Cueing comparison: {scenario.name}",
+            rows,
+            runs,
+            fmus=ensure_fmus(fmu_dir, quiet=True),
+            scenario_file=str(scenario.path) if scenario.path else None,
+        )
+        written += ["comparison_channels.png", "comparison_legs.png", "report.html"]
         for name in written:
             os.replace(stage / name, out / name)
             files[name] = out / name

@@ -36,10 +36,18 @@ __all__ = [
     "fault_metrics",
     "run_scenario",
     "safety_metrics",
+    "write_run_figures",
 ]
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
-OUTPUT_FILES = ("results.csv", "metrics.json", "figure1.png")
+OUTPUT_FILES = (
+    "results.csv",
+    "metrics.json",
+    "figure1.png",
+    "channels.png",
+    "legs.png",
+    "report.html",
+)
 FMU_NAMES = ("Vehicle", "Cueing", "Hexapod", "Platform")
 
 
@@ -275,6 +283,40 @@ def _sanitize(obj: Any) -> Any:
     return obj
 
 
+def write_run_figures(
+    folder: Path,
+    result: NDArray[np.void],
+    metrics: dict[str, Any],
+    scenario: Scenario,
+    fmus: dict[str, Path] | None = None,
+) -> None:
+    """``figure1.png`` (surge, paper's Figure 1), ``channels.png`` (the six perceived
+    channels), ``legs.png`` (leg space) and ``report.html`` of a run, into ``folder``."""
+    from .hexapod import hexapod_from_parameters
+    from .report import channels_figure, figure1, leg_figure
+    from .report_html import run_report
+
+    algorithm = metrics["scenario"]["algorithm"]
+    title = f"{scenario.name}: {algorithm}"
+    hx = hexapod_from_parameters(scenario.hexapod_parameters)
+    env = hx.single_axis_envelope()
+    vel = hx.single_axis_velocity_limits()
+    acc = hx.single_axis_acceleration_limits()
+    figure1(
+        {algorithm: result},
+        folder / "figure1.png",
+        limits={
+            "displacement": (float(env[0, 0]), float(env[0, 1])),
+            "velocity": (-float(vel[0]), float(vel[0])),
+            "acceleration": (-float(acc[0]), float(acc[0])),
+        },
+        title=title,
+    )
+    channels_figure({algorithm: result}, folder / "channels.png", title=title)
+    leg_figure({algorithm: result}, folder / "legs.png", metrics["limits"], title=title)
+    run_report(folder / "report.html", result, metrics, fmus)
+
+
 def run_scenario(
     scenario: Scenario,
     out_dir: str | Path,
@@ -285,8 +327,6 @@ def run_scenario(
     """Run ``scenario`` and write its outputs into ``out_dir`` (see module docstring)."""
     from fmpy import read_model_description
     from fmpy.util import write_csv
-
-    from .report import figure1
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -368,22 +408,7 @@ def run_scenario(
             json.dumps(_sanitize(metrics), indent=2, default=_json_default) + "\n"
         )
         if plot:
-            from .hexapod import hexapod_from_parameters
-
-            hx = hexapod_from_parameters(scenario.hexapod_parameters)
-            env = hx.single_axis_envelope()
-            vel = hx.single_axis_velocity_limits()
-            acc = hx.single_axis_acceleration_limits()
-            figure1(
-                {metrics["scenario"]["algorithm"]: result},
-                stage / "figure1.png",
-                limits={
-                    "displacement": (float(env[0, 0]), float(env[0, 1])),
-                    "velocity": (-float(vel[0]), float(vel[0])),
-                    "acceleration": (-float(acc[0]), float(acc[0])),
-                },
-                title=f"{scenario.name}: {metrics['scenario']['algorithm']}",
-            )
+            write_run_figures(stage, result, metrics, scenario, fmus)
         for name in OUTPUT_FILES:
             src = stage / name
             if src.exists():
