@@ -9,9 +9,11 @@
     atomically (default ``results/<name>/noc_trajectory.npz``); replay it with
     ``[cueing] algorithm = "noc"`` and ``noc.trajectory_file``. Exit 2 (and no file: a stale one
     at the output path is removed) if the solver does not converge, with IPOPT's status.
-``cueing compare [SCENARIO] --out DIR``
-    Classical, LQG, MPC and NOC on one scenario through the FMU chain: ``comparison.csv``,
-    ``comparison.md``, ``comparison.png`` and one subfolder per run. Exit 2 on an error.
+``cueing compare [SCENARIO] [--out DIR]``
+    Classical, LQG, MPC and NOC on one scenario through the FMU chain (default
+    ``results/<name>/``): ``comparison.csv``, ``comparison.md``, the figures,
+    ``report.html`` and one subfolder per run; a compact summary on the terminal. Exit 2
+    on an error.
 ``cueing ssp [SCENARIO] [--out FILE] [--stop-time T]``
     Write the scenario's FMU chain as an SSP 1.0 archive for other masters (fmpy's SSP
     runner, libcosim; see :mod:`cueing.ssp`), default ``results/<name>/<name>.ssp``.
@@ -22,6 +24,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 from pathlib import Path
@@ -47,41 +50,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except (ScenarioError, TelemetryError, CosimError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    from .summary import print_run_summary
+
     m = run.metrics
-    ax = m["axes"]["perceived_specific_force.x"]
-    print(f"scenario {scenario.name}: {m['scenario']['n_steps']} steps in {run.wall_time:.2f} s")
-    print(
-        f"  surge perceived error: rms {ax['rms_error']:.3f} m/s², "
-        f"peak {ax['peak_error']:.3f} m/s², "
-        f"correlation {ax['correlation']:.3f}, peak false cue {ax['peak_false_cue']:.3f} m/s²"
-    )
-    u = m["utilisation_demand"]
-    print(
-        f"  leg demand utilisation: stroke {u['stroke']:.0%}, velocity {u['velocity']:.0%}, "
-        f"acceleration {u['acceleration']:.0%}"
-    )
-    s = m["safety"]
-    if s is not None:
-        first = (
-            "" if s["first_active_time"] is None else f", first at t={s['first_active_time']:.3f} s"
-        )
-        print(
-            f"  safety layer: active at {s['active_samples']} samples{first}, "
-            f"{s['fault_samples']} fault samples, "
-            f"largest leg acceleration correction {s['max_leg_correction']:.3g} m/s²"
-        )
-    for _name, path in run.files.items():
-        print(f"  wrote {path}")
-    if run.violations:
-        print(f"  {len(run.violations)} actuator limit violation(s):")
-        for v in run.violations:
-            print(
-                f"    leg {v.leg} {v.limit}: first at t={v.first_time:.3f} s, worst "
-                f"{v.worst_value:.4g} at t={v.worst_time:.3f} s (limit {v.limit_value:.4g}), "
-                f"{v.n_samples} samples"
-            )
-    else:
-        print("  no actuator limit violation")
+    print_run_summary(m, run.files.values(), run.violations, run.wall_time)
     faults = m["faults"]
     for d in faults["fmi_discards"]:
         print(
@@ -139,9 +111,10 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
     try:
         scenario = load_scenario(args.scenario)
+        out = args.out or Path("results") / scenario.name
         cmp = run_comparison(
             scenario,
-            args.out,
+            out,
             fmu_dir=args.fmu_dir,
             progress=not args.quiet,
             log=log,
@@ -150,9 +123,9 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     except (ScenarioError, TelemetryError, CosimError, NOCSolverError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    print((args.out / "comparison.md").read_text())
-    for path in cmp.files.values():
-        print(f"wrote {path}")
+    from .summary import print_comparison_summary
+
+    print_comparison_summary(cmp.rows, cmp.files.values(), out / "comparison.md")
     return 0
 
 
@@ -270,73 +243,119 @@ def _cmd_lap(args: argparse.Namespace) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="cueing", description="Motion cueing toolkit")
-    sub = parser.add_subparsers(dest="command", required=True)
+class _HelpFormatter(argparse.HelpFormatter):
+    """Shows "(default: X)" for every argument with a default that its help does not
+    already state (flags and "no default" are left out); paths relative to the checkout."""
 
-    run = sub.add_parser("run", help="run a scenario through the FMU chain")
-    run.add_argument("scenario", nargs="?", type=Path, default=DEFAULT_SCENARIO)
-    run.add_argument("--out", type=Path, help="output folder (default results/<name>)")
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        d = action.default
+        if "(default" in text or d is None or d is False or d is argparse.SUPPRESS:
+            return text
+        if isinstance(d, Path):
+            with contextlib.suppress(ValueError):
+                d = d.relative_to(REPO_ROOT)
+        return f"{text} (default: {d})"
+
+
+def main(argv: list[str] | None = None) -> int:
+    fmt = _HelpFormatter
+    parser = argparse.ArgumentParser(
+        prog="cueing", description="Motion cueing toolkit", formatter_class=fmt
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    scenario_help = "scenario TOML file (docs/scenarios.md)"
+
+    run = sub.add_parser("run", help="run a scenario through the FMU chain", formatter_class=fmt)
+    run.add_argument("scenario", nargs="?", type=Path, default=DEFAULT_SCENARIO, help=scenario_help)
+    run.add_argument("--out", type=Path, help="output folder (default: results/<scenario name>)")
     run.add_argument("--check", action="store_true", help="exit 1 on an actuator limit violation")
-    run.add_argument("--fmu-dir", type=Path, help="use these built FMUs instead of building")
+    run.add_argument(
+        "--fmu-dir", type=Path, help="use the FMUs in this folder (default: build/fmu, built)"
+    )
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(func=_cmd_run)
 
-    noc = sub.add_parser("noc", help="precompute the NOC trajectory of a scenario")
-    noc.add_argument("scenario", nargs="?", type=Path, default=DEFAULT_SCENARIO)
-    noc.add_argument("--out", type=Path, help="trajectory file (default results/<name>/...)")
+    noc = sub.add_parser(
+        "noc", help="precompute the NOC trajectory of a scenario", formatter_class=fmt
+    )
+    noc.add_argument("scenario", nargs="?", type=Path, default=DEFAULT_SCENARIO, help=scenario_help)
+    noc.add_argument(
+        "--out",
+        type=Path,
+        help="trajectory file (default: results/<scenario name>/noc_trajectory.npz)",
+    )
     noc.add_argument("--quiet", action="store_true", help="no progress bar")
     noc.set_defaults(func=_cmd_noc)
 
-    cmp = sub.add_parser("compare", help="compare classical, LQG, MPC and NOC on a scenario")
-    cmp.add_argument("scenario", nargs="?", type=Path, default=DEFAULT_SCENARIO)
-    cmp.add_argument("--out", type=Path, required=True, help="output folder")
-    cmp.add_argument("--fmu-dir", type=Path, help="use these built FMUs instead of building")
+    cmp = sub.add_parser(
+        "compare", help="compare classical, LQG, MPC and NOC on a scenario", formatter_class=fmt
+    )
+    cmp.add_argument("scenario", nargs="?", type=Path, default=DEFAULT_SCENARIO, help=scenario_help)
+    cmp.add_argument("--out", type=Path, help="output folder (default: results/<scenario name>)")
+    cmp.add_argument(
+        "--fmu-dir", type=Path, help="use the FMUs in this folder (default: build/fmu, built)"
+    )
     cmp.add_argument("--quiet", action="store_true", help="no progress output")
     cmp.add_argument(
         "--strategy",
         choices=("baseline", "switched", "both"),
         default="both",
-        help="section 4 baseline runs, section 5 miscue-reduction (switched) runs, or both "
-        "(default)",
+        help="section 4 baseline runs, section 5 miscue-reduction (switched) runs, or both",
     )
     cmp.set_defaults(func=_cmd_compare)
 
     val = sub.add_parser(
-        "validate", help="re-simulate FMUs and compare with their cross-check references"
+        "validate",
+        help="re-simulate FMUs and compare with their cross-check references",
+        formatter_class=fmt,
     )
     val.add_argument("path", type=Path, help="an .fmu in a cross-check folder, or such folders")
     val.add_argument(
         "--set",
         action="append",
         metavar="NAME=VALUE",
-        help="start value for a parameter (e.g. to check the check)",
+        help="start value for a parameter (e.g. to check the check); repeatable",
     )
     val.add_argument("--verbose", action="store_true", help="print passing signals too")
     val.set_defaults(func=_cmd_validate)
 
-    ssp = sub.add_parser("ssp", help="write the scenario's FMU chain as an .ssp archive")
-    ssp.add_argument("scenario", nargs="?", type=Path, default=DEFAULT_SCENARIO)
-    ssp.add_argument("--out", type=Path, help="the .ssp file (default results/<name>/<name>.ssp)")
-    ssp.add_argument("--stop-time", type=float, help="DefaultExperiment stop time [s]")
-    ssp.add_argument("--fmu-dir", type=Path, help="use these built FMUs instead of building")
+    ssp = sub.add_parser(
+        "ssp", help="write the scenario's FMU chain as an .ssp archive", formatter_class=fmt
+    )
+    ssp.add_argument("scenario", nargs="?", type=Path, default=DEFAULT_SCENARIO, help=scenario_help)
+    ssp.add_argument(
+        "--out", type=Path, help="the .ssp file (default: results/<scenario name>/<name>.ssp)"
+    )
+    ssp.add_argument(
+        "--stop-time", type=float, help="DefaultExperiment stop time [s] (default: the scenario's)"
+    )
+    ssp.add_argument(
+        "--fmu-dir", type=Path, help="use the FMUs in this folder (default: build/fmu, built)"
+    )
     ssp.set_defaults(func=_cmd_ssp)
 
-    lp = sub.add_parser("lap", help="the lap of a source = 'lap' scenario: figures, schedule")
-    lp.add_argument("scenario", nargs="?", type=Path, default=LAP_SCENARIO)
-    lp.add_argument("--out", type=Path, help="output folder (default results/<name>)")
+    lp = sub.add_parser(
+        "lap", help="the lap of a source = 'lap' scenario: figures, schedule", formatter_class=fmt
+    )
+    lp.add_argument(
+        "scenario", nargs="?", type=Path, default=LAP_SCENARIO, help="a source = 'lap' scenario"
+    )
+    lp.add_argument("--out", type=Path, help="output folder (default: results/<scenario name>)")
     lp.add_argument("--csv", action="store_true", help="also write it as a telemetry CSV")
     lp.add_argument(
         "--onset-duration",
         type=float,
         default=0.25,
-        help="time into each braking zone of the miscue switch [s] (default 0.25)",
+        help="time into each braking zone of the miscue switch [s]",
     )
     lp.set_defaults(func=_cmd_lap)
 
-    build = sub.add_parser("build", help="build the FMUs")
-    build.add_argument("--out", type=Path, help="output folder (default build/fmu)")
-    build.add_argument("--force", action="store_true")
+    build = sub.add_parser("build", help="build the FMUs", formatter_class=fmt)
+    build.add_argument("--out", type=Path, help="output folder (default: build/fmu)")
+    build.add_argument(
+        "--force", action="store_true", help="rebuild even if the FMUs are up to date"
+    )
     build.set_defaults(func=_cmd_build)
 
     args = parser.parse_args(argv)
