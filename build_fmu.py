@@ -369,26 +369,27 @@ def variable_table(fmu: Path) -> str:
     return "\n".join(lines)
 
 
-README = ROOT / "README.md"
+#: The reference page holding the FMU variable tables (between the markers below).
+FMU_DOC = ROOT / "docs" / "fmus.md"
 _TABLES_BEGIN = "<!-- fmu-tables:begin -->"
 _TABLES_END = "<!-- fmu-tables:end -->"
 
 
 def tables_markdown(paths: list[Path]) -> str:
-    """The README's FMU section: one variable table per FMU."""
+    """The FMU variable tables of ``docs/fmus.md``: one table per FMU."""
     parts = []
     for path in paths:
         spec = next(s for s in FMUS if s.model == path.stem)
-        parts.append(f"### {spec.model}.fmu — {spec.description}\n\n{variable_table(path)}\n")
+        parts.append(f"## {spec.model}.fmu — {spec.description}\n\n{variable_table(path)}\n")
     return "\n".join(parts)
 
 
-def readme_with_tables(readme: str, tables: str) -> str:
-    """``readme`` with the text between the FMU-table markers replaced by ``tables``."""
-    head, sep, rest = readme.partition(_TABLES_BEGIN)
+def doc_with_tables(doc: str, tables: str) -> str:
+    """``doc`` with the text between the FMU-table markers replaced by ``tables``."""
+    head, sep, rest = doc.partition(_TABLES_BEGIN)
     _, sep2, tail = rest.partition(_TABLES_END)
     if not sep or not sep2:
-        raise BuildError(f"README.md lacks the markers {_TABLES_BEGIN} ... {_TABLES_END}")
+        raise BuildError(f"{FMU_DOC.name} lacks the markers {_TABLES_BEGIN} ... {_TABLES_END}")
     return f"{head}{_TABLES_BEGIN}\n{tables}{_TABLES_END}{tail}"
 
 
@@ -397,11 +398,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output folder")
     parser.add_argument("--only", nargs="+", help="build only these FMUs")
     parser.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    parser.add_argument("--tables", action="store_true", help="print the FMU variable tables")
     parser.add_argument(
-        "--tables", action="store_true", help="print the README's FMU variable tables"
-    )
-    parser.add_argument(
-        "--update-readme", action="store_true", help="write the FMU tables into README.md"
+        "--update-docs",
+        "--update-readme",
+        dest="update_docs",
+        action="store_true",
+        help="write the FMU tables into docs/fmus.md (--update-readme: the former name)",
     )
     parser.add_argument(
         "--references",
@@ -422,11 +425,11 @@ def main(argv: list[str] | None = None) -> int:
             folders = write_references({p.stem: p for p in paths}, args.references)
             for folder in folders.values():
                 print(f"wrote {folder}")
-        if args.update_readme:
-            text = readme_with_tables(README.read_text(encoding="utf-8"), tables_markdown(paths))
-            tmp = README.with_suffix(".md.partial")
+        if args.update_docs:
+            text = doc_with_tables(FMU_DOC.read_text(encoding="utf-8"), tables_markdown(paths))
+            tmp = FMU_DOC.with_suffix(".md.partial")
             tmp.write_text(text, encoding="utf-8")
-            os.replace(tmp, README)
+            os.replace(tmp, FMU_DOC)
     except BuildError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1

@@ -9,9 +9,16 @@ import sys
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
 
 ROOT = Path(__file__).resolve().parent.parent
 _EXIT_STATUS = pytest.StashKey[int]()
+
+# HYPOTHESIS_PROFILE=long: the nightly profile (tests/hypothesis_profiles.py sets the
+# example counts of the property tests, which name their own counts in CI).
+settings.register_profile("ci", deadline=None)
+settings.register_profile("long", deadline=None, print_blob=True)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 
 def _build_module():

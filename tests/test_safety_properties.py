@@ -30,6 +30,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from hypothesis_profiles import DERANDOMIZE, examples
 from test_safety import limit_violations, limit_violations_of
 
 from cueing.algorithms import make_algorithm
@@ -101,8 +102,8 @@ def run_chain(algorithm: str, f: np.ndarray, w: np.ndarray):
 
 @pytest.mark.parametrize("algorithm", ["classical", "lqg", "mpc"])
 @settings(
-    max_examples=5,
-    derandomize=True,
+    max_examples=examples(5),
+    derandomize=DERANDOMIZE,
     deadline=None,
     database=None,
     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],

@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from hypothesis_profiles import DERANDOMIZE, examples
 
 from cueing.frames import STANDARD_GRAVITY
 from cueing.vestibular import (
@@ -213,7 +214,7 @@ def test_otolith_pole_zero_cancellation_gives_first_order_minimal_model() -> Non
     )
 
 
-@settings(derandomize=True, max_examples=60, deadline=None)
+@settings(derandomize=DERANDOMIZE, max_examples=examples(60), deadline=None)
 @given(
     taus=st.lists(st.floats(0.005, 100.0), min_size=3, max_size=3),
     gain=st.floats(0.05, 5.0),

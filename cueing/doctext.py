@@ -1,0 +1,227 @@
+"""The result numbers of the README and ``docs/``, written from a comparison's outputs.
+
+Every number of the braking results in ``README.md`` and ``docs/results.md`` sits between
+markers ``<!-- results:NAME:begin -->`` / ``<!-- results:NAME:end -->`` and is written by
+this module from the files of ``cueing compare scenarios/braking.toml`` (``comparison.csv``
+and the classical run's ``results.csv``); ``tests/test_doc_numbers.py`` checks that the text
+in the files equals what a fresh comparison gives.
+
+Usage::
+
+    python -m cueing.doctext DIR            # DIR: output folder of `cueing compare` (both)
+    python -m cueing.doctext DIR --check    # exit 1 if a file's numbers differ
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import os
+import re
+import sys
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["DOC_FILES", "blocks", "main", "replace_blocks"]
+
+ROOT = Path(__file__).resolve().parent.parent
+#: Files holding result blocks.
+DOC_FILES = (ROOT / "README.md", ROOT / "docs" / "results.md", ROOT / "docs" / "metrics.md")
+SURGE_THRESHOLD = 0.17  # m/s^2, Reid & Nahon (1985) as in cueing.vestibular
+
+
+def _rows(folder: Path) -> dict[tuple[str, str], dict[str, float | str]]:
+    out: dict[tuple[str, str], dict[str, float | str]] = {}
+    with (folder / "comparison.csv").open(newline="") as f:
+        for r in csv.DictReader(f):
+            row: dict[str, float | str] = {}
+            for k, v in r.items():
+                try:
+                    row[k] = float(v)
+                except ValueError:
+                    row[k] = v
+            out[(r["algorithm"], r["strategy"])] = row
+    return out
+
+
+def _columns(path: Path, names: Sequence[str]) -> dict[str, np.ndarray]:
+    with path.open(newline="") as f:
+        header = next(csv.reader(f))
+    idx = [header.index(n) for n in names]
+    data = np.loadtxt(path, delimiter=",", skiprows=1, usecols=idx, ndmin=2)
+    return {n: data[:, i] for i, n in enumerate(names)}
+
+
+def _f(v: float | str, fmt: str) -> str:
+    if isinstance(v, str):
+        return v
+    if not math.isfinite(v):
+        return "not found" if fmt == "delay" else "—"
+    if fmt == "delay":
+        return f"{v:.3f} s"
+    if fmt == "%":
+        return f"{100 * v:.0f} %"
+    return format(v, fmt)
+
+
+def _doing_nothing_cost(folder: Path) -> float:
+    """Eq. (12) with the simulator at rest (perceived surge 0), on the comparison's grid."""
+    from .compare import perceived_cost
+
+    cols = _columns(
+        folder / "classical" / "results.csv", ("time", "car.perceived_specific_force.x")
+    )
+    r = np.zeros(
+        cols["time"].size,
+        dtype=[
+            (n, "f8")
+            for n in ("time", "car.perceived_specific_force.x", "sim.perceived_specific_force.x")
+        ],
+    )
+    r["time"] = cols["time"]
+    r["car.perceived_specific_force.x"] = cols["car.perceived_specific_force.x"]
+    return perceived_cost(r)
+
+
+def _braking_table(
+    rows: Mapping[tuple[str, str], Mapping[str, float | str]], nothing: float
+) -> str:
+    methods = [m for m in ("classical", "lqg", "mpc", "noc") if (m, "baseline") in rows]
+    spec = (
+        ("eq. (12) cost [(m/s²)² s]", "noc_cost", ".1f"),
+        ("RMS perceived surge error [m/s²]", "rms_perceived_error", ".2f"),
+        ("correlation, perceived surge", "correlation", ".3f"),
+        ("delay, perceived surge", "delay", "delay"),
+        ("peak slowing miscue, demand [m/s²]", "peak_miscue", ".2f"),
+        ("peak false cue, perceived [m/s²]", "peak_false_cue_perceived", ".2f"),
+        ("peak false cue, cab [m/s²]", "peak_false_cue_cab", ".2f"),
+        ("rearward excursion used", "excursion_used", "%"),
+        ("leg velocity use (demand)", "velocity_utilisation_demand", ".2f"),
+        ("actuator limit violations", "n_limit_violations", ".0f"),
+    )
+    head = "| | " + " | ".join(m if m != "lqg" else "LQG" for m in methods) + " |"
+    head = head.replace("mpc", "MPC").replace("noc", "NOC")
+    lines = [head, "|---" * (len(methods) + 1) + "|"]
+    for label, col, fmt in spec:
+        cells = [_f(rows[(m, "baseline")][col], fmt) for m in methods]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    lines.append("")
+    lines.append(
+        f"Eq. (12) cost of doing nothing (simulator at rest): {nothing:.1f} (m/s²)² s. "
+        "Delay: lag of the largest cross-correlation within ±0.5 s, 'not found' when it "
+        "lies on the window edge (cueing.metrics)."
+    )
+    return "\n".join(lines) + "\n"
+
+
+def _switched_table(rows: Mapping[tuple[str, str], Mapping[str, float | str]]) -> str:
+    lines = [
+        "| | peak miscue [m/s²] | onset RMS error [m/s²] | excursion used | first switch |",
+        "|---|---|---|---|---|",
+    ]
+    for m in ("lqg", "mpc", "noc"):
+        for st in ("baseline", "switched"):
+            if (m, st) not in rows:
+                continue
+            r = rows[(m, st)]
+            sw = r["first_switch_time"]
+            lines.append(
+                f"| {m.upper()} {st} | {_f(r['peak_miscue'], '.2f')} | "
+                f"{_f(r['onset_rms_error'], '.2f')} | {_f(r['excursion_used'], '.2f')} | "
+                f"{'—' if not math.isfinite(float(sw)) else f'{float(sw):.3f} s'} |"
+            )
+    return "\n".join(lines) + "\n"
+
+
+Rows = Mapping[tuple[str, str], Mapping[str, float | str]]
+
+
+def _correlation_text(folder: Path, rows: Rows) -> str:
+    r = rows[("classical", "baseline")]
+    cols = _columns(
+        folder / "classical" / "results.csv",
+        ("time", "car.perceived_specific_force.x", "sim.perceived_specific_force.x"),
+    )
+    t = cols["time"]
+    car = cols["car.perceived_specific_force.x"]
+    sim = cols["sim.perceived_specific_force.x"]
+    h = float(t[1] - t[0])
+    braking = car < -SURGE_THRESHOLD
+    wrong = braking & (sim > SURGE_THRESHOLD)
+    k_min = int(np.argmin(sim))
+    k_max = int(np.argmax(np.where(braking, sim, -np.inf)))
+    corr = float(r["correlation"])
+    return (
+        f"The classical washout's perceived surge cue correlates at {corr:.3f} with the "
+        f"car's (Pearson, whole run). This is what a washout does to a sustained input: "
+        f"it answers the braking onset (the simulator driver perceives {sim[k_min]:.2f} m/s² "
+        f"at {t[k_min]:.2f} s) and then its high-pass filters bring the platform back while "
+        f"the car still brakes, so the simulator driver perceives a *forward* push (up to "
+        f"{sim[k_max]:.2f} m/s² at {t[k_max]:.2f} s) during "
+        f"{np.count_nonzero(wrong) * h:.2f} s of the {np.count_nonzero(braking) * h:.2f} s in "
+        f"which the car driver perceives braking (both beyond the "
+        f"{SURGE_THRESHOLD} m/s² threshold). The correlation weighs that long sustained part, "
+        f"not the onset, hence its sign. The delay is "
+        f"{_f(r['delay'], 'delay')}: no lag within ±0.5 s maximises the cross-correlation "
+        f"inside the window.\n"
+    )
+
+
+def blocks(folder: str | Path) -> dict[str, str]:
+    """The text of every result block, from the outputs of ``cueing compare`` in ``folder``."""
+    folder = Path(folder)
+    rows = _rows(folder)
+    out = {
+        "braking": _braking_table(rows, _doing_nothing_cost(folder)),
+        "correlation": _correlation_text(folder, rows),
+    }
+    if any(st == "switched" for _, st in rows):
+        out["switched"] = _switched_table(rows)
+    return out
+
+
+_BLOCK = re.compile(
+    r"(<!-- results:(?P<name>[a-z-]+):begin -->\n)(?P<body>.*?)(<!-- results:(?P=name):end -->)",
+    re.S,
+)
+
+
+def replace_blocks(text: str, new: Mapping[str, str]) -> str:
+    """``text`` with the body of every marked block replaced by ``new[name]`` (unknown
+    names raise ``KeyError`` naming the block)."""
+
+    def sub(m: re.Match[str]) -> str:
+        name = m.group("name")
+        if name not in new:
+            raise KeyError(f"result block {name!r}: no such block (have {sorted(new)})")
+        return m.group(1) + new[name] + m.group(4)
+
+    return _BLOCK.sub(sub, text)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m cueing.doctext", description=__doc__)
+    parser.add_argument("folder", type=Path, help="output folder of `cueing compare`")
+    parser.add_argument("--check", action="store_true", help="exit 1 if a file differs")
+    args = parser.parse_args(argv)
+    new = blocks(args.folder)
+    stale = []
+    for path in DOC_FILES:
+        text = path.read_text(encoding="utf-8")
+        updated = replace_blocks(text, new)
+        if updated != text:
+            stale.append(path)
+            if not args.check:
+                tmp = path.with_suffix(".md.partial")
+                tmp.write_text(updated, encoding="utf-8")
+                os.replace(tmp, path)
+    for p in stale:
+        print(f"{'stale' if args.check else 'updated'}: {p}")
+    return 1 if (args.check and stale) else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

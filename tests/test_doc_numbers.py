@@ -1,0 +1,36 @@
+"""Every result number of the README and docs/ is written by cueing.doctext from a run's
+outputs: the text in the files must equal what a fresh comparison gives (the comparison of
+tests/test_compare.py, shared within the session)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from test_compare import _comparison
+
+from cueing.doctext import DOC_FILES, blocks, replace_blocks
+
+
+def test_result_numbers_match_a_fresh_comparison(fmu_dir: Path) -> None:
+    _cmp, out = _comparison(str(fmu_dir))
+    new = blocks(out)
+    assert set(new) == {"braking", "switched", "correlation"}
+    text_of = {p: p.read_text(encoding="utf-8") for p in DOC_FILES}
+    for path, text in text_of.items():
+        assert replace_blocks(text, new) == text, (
+            f"{path.name}: result numbers differ from a fresh run; run "
+            "`cueing compare scenarios/braking.toml --out DIR && python -m cueing.doctext DIR`"
+        )
+    every = "".join(text_of.values())
+    for name in new:
+        assert f"<!-- results:{name}:begin -->\n" in every  # each block is shown somewhere
+    readme = text_of[DOC_FILES[0]]
+    assert "| eq. (12) cost" in readme and "correlates at" in readme
+
+
+def test_replace_blocks() -> None:
+    text = "a\n<!-- results:x:begin -->\nold\n<!-- results:x:end -->\nb\n"
+    assert replace_blocks(text, {"x": "new\n"}) == text.replace("old", "new")
+    with pytest.raises(KeyError, match="'x'"):
+        replace_blocks(text, {"y": ""})
