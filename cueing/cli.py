@@ -366,7 +366,7 @@ def entry() -> None:
     """The ``cueing`` command: :func:`main`, then exit without interpreter finalisation.
 
     An FMU run loads pythonfmu binaries into this process; their library destructors at
-    normal interpreter exit can corrupt the heap (README, "Known gaps"). The exit status
+    normal interpreter exit can corrupt the heap (docs/known-gaps.md). The exit status
     is main's; output is flushed first. Tests call :func:`main` directly."""
     code = main()
     sys.stdout.flush()

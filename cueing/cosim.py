@@ -23,7 +23,7 @@ exception, on request (``continue_on_discard=True``): an ``fmi2Discard`` from ``
 is recorded in :attr:`CoSimulation.discards` (time, FMU, the messages it logged in that
 call) and the run goes on. That is only right for FMUs whose Discard means "computed to
 the end of the step, but something is wrong" -- ours, which return it on the step that
-enters a fault mode (README, "Safety") -- not for FMUs that stop short of the step end.
+enters a fault mode (docs/safety.md) -- not for FMUs that stop short of the step end.
 """
 
 from __future__ import annotations

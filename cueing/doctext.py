@@ -154,19 +154,38 @@ def _correlation_text(folder: Path, rows: Rows) -> str:
     k_min = int(np.argmin(sim))
     k_max = int(np.argmax(np.where(braking, sim, -np.inf)))
     corr = float(r["correlation"])
+    n_lag = round(0.5 / h)
+    c0, s0 = car - car.mean(), sim - sim.mean()
+    xc = [
+        float(np.dot(c0[: car.size - k], s0[k:]))
+        if k >= 0
+        else float(np.dot(c0[-k:], s0[: car.size + k]))
+        for k in range(-n_lag, n_lag + 1)
+    ]
+    if math.isfinite(float(r["delay"])):
+        delay = f"The delay is {float(r['delay']):.3f} s."
+    elif max(xc) <= 0.0:
+        delay = (
+            "The delay is not found: the cross-correlation is negative at every lag within "
+            "±0.5 s, so no lag can be read from it."
+        )
+    else:
+        delay = (
+            "The delay is not found: the cross-correlation within ±0.5 s is largest on the "
+            "window's edge, so no lag can be read from it."
+        )
     return (
         f"The classical washout's perceived surge cue correlates at {corr:.3f} with the "
         f"car's (Pearson, whole run). This is what a washout does to a sustained input: "
         f"it answers the braking onset (the simulator driver perceives {sim[k_min]:.2f} m/s² "
         f"at {t[k_min]:.2f} s) and then its high-pass filters bring the platform back while "
-        f"the car still brakes, so the simulator driver perceives a *forward* push (up to "
-        f"{sim[k_max]:.2f} m/s² at {t[k_max]:.2f} s) during "
-        f"{np.count_nonzero(wrong) * h:.2f} s of the {np.count_nonzero(braking) * h:.2f} s in "
-        f"which the car driver perceives braking (both beyond the "
-        f"{SURGE_THRESHOLD} m/s² threshold). The correlation weighs that long sustained part, "
-        f"not the onset, hence its sign. The delay is "
-        f"{_f(r['delay'], 'delay')}: no lag within ±0.5 s maximises the cross-correlation "
-        f"inside the window.\n"
+        f"the car still brakes: of the {np.count_nonzero(braking) * h:.2f} s in which the car "
+        f"driver perceives braking (beyond the {SURGE_THRESHOLD} m/s² threshold), the "
+        f"simulator driver perceives a *forward* push for "
+        f"{np.count_nonzero(braking & (sim > 0.0)) * h:.2f} s, above the threshold for "
+        f"{np.count_nonzero(wrong) * h:.2f} s (up to {sim[k_max]:.2f} m/s² at "
+        f"{t[k_max]:.2f} s), while the car's cue is at its largest. The correlation weighs "
+        f"that long sustained part, not the onset, hence its sign. {delay}\n"
     )
 
 

@@ -40,6 +40,7 @@ __all__ = [
     "figure1",
     "lap_figure",
     "leg_figure",
+    "line_style",
 ]
 
 AxisLimits = Mapping[str, tuple[float, float]]  # "displacement", "velocity", "acceleration"
@@ -112,6 +113,12 @@ def algorithm_color(label: str, index: int = 0) -> str:
     if head in ALGORITHM_COLORS:
         return ALGORITHM_COLORS[head]
     return _SPARE[index % len(_SPARE)]
+
+
+def line_style(label: str) -> str:
+    """Solid for a method as it is, dashed for a variant of it (``"lqg-switched"``): the
+    variant keeps its algorithm's colour."""
+    return "-" if label in ALGORITHM_COLORS or "-" not in label else "--"
 
 
 @contextmanager
@@ -193,8 +200,14 @@ def figure1(
                         b["time"], b[name], color=c, ls=":", lw=1.0, label=f"{label} (baseline)"
                     )
             for ts in (switches or {}).get(label, ()):
-                for ax in axes:
-                    ax.axvline(ts, color=c, ls="--", lw=0.8, label=f"{label}: phase switch")
+                for j, ax in enumerate(axes):
+                    ax.axvline(
+                        ts,
+                        color=c,
+                        ls="--",
+                        lw=0.8,
+                        label=f"{label}: phase switch" if j == 0 else "_switch",
+                    )
             axes[4].plot(t, r[f"sim.perceived_specific_force.{axis}"], color=c, label=label)
             if baselines and label in baselines:
                 b = baselines[label]
@@ -243,9 +256,11 @@ def figure1(
         axes[3].legend(loc="lower right", frameon=False)
         axes[-1].set_xlabel("time [s]")
         handles, labels = _unique_legend([axes[0], axes[1], *axes[4:]])
-        _legend_below_title(fig, handles, labels, ncol=min(4, len(labels)))
+        ncol = min(4, len(labels))
+        _legend_below_title(fig, handles, labels, ncol=ncol)
         fig.suptitle(title or f"Platform {dof}", y=0.995)
-        fig.tight_layout(rect=(0, 0, 1, 0.955))
+        rows = -(-len(labels) // max(ncol, 1))
+        fig.tight_layout(rect=(0, 0, 1, 0.962 - 0.013 * rows))
         return _save_png(fig, path, dpi=110)
 
 
@@ -268,8 +283,9 @@ def channels_figure(
             ax_c.plot(t0, scale * first[car], color=CAR_COLOR, label="car driver perceives")
             for i, (label, r) in enumerate(runs.items()):
                 c = algorithm_color(label, i)
-                ax_s.plot(r["time"], scale * r[sim], color=c, label=label)
-                ax_p.plot(r["time"], scale * r[f"platform.pose.{dof}"], color=c, label=label)
+                ls = line_style(label)
+                ax_s.plot(r["time"], scale * r[sim], color=c, ls=ls, label=label)
+                ax_p.plot(r["time"], scale * r[f"platform.pose.{dof}"], color=c, ls=ls, label=label)
             key = "angular_velocity" if rot else "specific_force"
             ax_c.set_ylabel(f"{ch}: {what} [{unit}]")
             for ax in (ax_c, ax_s):
@@ -323,7 +339,8 @@ def leg_figure(
     One run: the demand of each leg (the Hexapod FMU's ``leg_*_utilisation[i]``, what the
     safety layer keeps at or below 1) in :data:`LEG_COLORS`, and the achieved use
     (Platform FMU, largest over the legs) thin black. Several runs: each run's largest
-    demand use over the legs, in the run's colour. Written atomically."""
+    demand use over the legs, in the run's colour (:func:`line_style`). Written
+    atomically."""
     kinds = ("stroke", "velocity", "acceleration")
     with _pyplot() as plt:
         fig, axes = plt.subplots(3, 1, figsize=(8.5, 8), sharex=True)
@@ -352,19 +369,17 @@ def leg_figure(
                         label="achieved, largest over legs",
                     )
                 else:
-                    ax.plot(
-                        t, demand.max(axis=1), color=c, label=f"{label} (demand, largest over legs)"
-                    )
+                    ax.plot(t, demand.max(axis=1), color=c, ls=line_style(label), label=label)
         for ax, kind in zip(axes, kinds, strict=True):
             ax.axhline(1.0, color=LIMIT_COLOR, ls="--", lw=1.0, label="leg limit (exact)")
-            ax.set_ylabel(f"leg {kind} / limit")
+            ax.set_ylabel(f"leg {kind} / limit" if single else f"{kind}: largest leg / limit")
             ax.set_ylim(bottom=0.0)
             _min_span(ax, MIN_SPAN["utilisation"])
             ax.set_ylim(bottom=0.0)
         axes[-1].set_xlabel("time [s]")
         handles, labels = _unique_legend(list(axes))
         _legend_below_title(fig, handles, labels, ncol=4)
-        fig.suptitle(title or "Leg space", y=0.995)
+        fig.suptitle(title or ("Leg space" if single else "Leg space: demand"), y=0.995)
         fig.tight_layout(rect=(0, 0, 1, 0.92 if single else 0.94))
         return _save_png(fig, path, dpi=110)
 

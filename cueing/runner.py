@@ -226,7 +226,7 @@ def safety_metrics(result: NDArray[np.void]) -> dict[str, Any] | None:
 
 
 def fault_metrics(result: NDArray[np.void], discards: list[Discard]) -> dict[str, Any]:
-    """The fault modes a run entered (README, "Safety").
+    """The fault modes a run entered (docs/safety.md).
 
     ``fmi_discards``: every ``fmi2Discard`` of ``doStep`` the master went on from (time,
     FMU, its message: the step that entered a fault mode); ``cueing_fault_code`` and

@@ -363,7 +363,8 @@ def simulate_ssp_fmpy(ssp: str | Path, stop_time: float | None = None) -> Any:
     fmpy's loop is ``while time < stop_time: ...; time += step_size``; the accumulated time
     can fall short of the stop time by rounding and add one step, so the stop time passed
     is half a step early, which gives exactly ``round((stop - start) / step)`` steps.
-    Returns fmpy's structured array (see the README for its time labelling).
+    Returns fmpy's structured array (see docs/fmus.md, "The chain as an SSP archive", for
+    its time labelling).
     """
     from fmpy.ssp.simulation import simulate_ssp
 

@@ -66,7 +66,7 @@ def use_build_environment(resources: str | None = None) -> list[str]:
     if recorded["python"] != running:
         raise ImportError(
             f"this FMU was built with Python {recorded['python']} but runs in Python {running} "
-            f"({sys.base_prefix}); install Python {recorded['python']} (see the README, "
+            f"({sys.base_prefix}); install Python {recorded['python']} (see docs/fmus.md, "
             "'Using the FMUs from C/C++ hosts')"
         )
     override = os.environ.get("CUEING_FMU_PYTHON_ENV")

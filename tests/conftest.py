@@ -76,7 +76,7 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
 
 @pytest.hookimpl(trylast=True)
 def pytest_unconfigure(config: pytest.Config) -> None:
-    """End the test process without interpreter finalisation (README, "Known gaps"): the
+    """End the test process without interpreter finalisation (docs/known-gaps.md): the
     pythonfmu binaries loaded by the FMU tests stay in the process, and their library
     destructors at exit tear down Python state of a still-finalising interpreter, which
     now and then aborts with "corrupted double-linked list" *after* every test has passed
