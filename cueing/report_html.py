@@ -31,7 +31,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .fileio import atomic_write
-from .report import CAR_COLOR, CHANNELS, LIMIT_COLOR, MIN_SPAN, algorithm_color
+from .report import CAR_COLOR, CHANNELS, LIMIT_COLOR, MIN_SPAN, algorithm_color, line_style
 
 __all__ = [
     "MAX_POINTS",
@@ -179,14 +179,15 @@ def _cell(v: Any) -> str:
 
 def _table_html(t: Table) -> str:
     head = "".join(f"<th>{html.escape(str(c))}</th>" for c in t.columns)
+    thead = f"<thead><tr>{head}</tr></thead>" if any(str(c) for c in t.columns) else ""
     body = "".join(
         "<tr>" + "".join(f"<td>{html.escape(_cell(v))}</td>" for v in row) + "</tr>"
         for row in t.rows
     )
     notes = f'<p class="notes">{html.escape(t.notes)}</p>' if t.notes else ""
     return (
-        f"<h2>{html.escape(t.title)}</h2><table><thead><tr>{head}</tr></thead>"
-        f"<tbody>{body}</tbody></table>{notes}"
+        f'<h2>{html.escape(t.title)}</h2><div class="scroll"><table>{thead}'
+        f"<tbody>{body}</tbody></table></div>{notes}"
     )
 
 
@@ -196,8 +197,9 @@ max-width:1200px;color:#222;padding:0 1em}
 h1{font-size:1.5em}h2{font-size:1.15em;margin-top:1.6em}
 table{border-collapse:collapse;font-size:.85em;margin:.5em 0}
 th,td{border:1px solid #ccc;padding:3px 8px;text-align:right}
-th{background:#f3f3f3}td:first-child,th:first-child{text-align:left}
+th{background:#f3f3f3}td{white-space:nowrap}td:first-child,th:first-child{text-align:left}
 .notes{font-size:.8em;color:#555;max-width:1100px}.plot{margin:1em 0}
+.scroll{overflow-x:auto;max-width:100%}
 """
 
 
@@ -304,7 +306,9 @@ _METRIC_COLUMNS = (
 def _delay_cell(m: Mapping[str, Any]) -> Any:
     d = m.get("delay")
     if d is None or (isinstance(d, float) and math.isnan(d)):
-        return "not found" if m.get("correlation") is not None else None
+        corr = m.get("correlation")
+        finite = corr is not None and not (isinstance(corr, float) and math.isnan(corr))
+        return "not found" if finite else None
     return d
 
 
@@ -331,6 +335,11 @@ def metrics_table(metrics: Mapping[str, Any], title: str = "Cueing metrics per c
     )
 
 
+def _dash(label: str) -> str | None:
+    """plotly dash of a run (:func:`cueing.report.line_style`: variants dashed)."""
+    return None if line_style(label) == "-" else "dash"
+
+
 def _perception_plots(runs: Mapping[str, NDArray[np.void]]) -> list[Plot]:
     first = next(iter(runs.values()))
     plots = []
@@ -340,7 +349,7 @@ def _perception_plots(runs: Mapping[str, NDArray[np.void]]) -> list[Plot]:
         span = MIN_SPAN["angular_velocity" if rot else "specific_force"]
         traces = [Trace("car driver perceives", first["time"], scale * first[car], CAR_COLOR)]
         traces += [
-            Trace(label, r["time"], scale * r[sim], algorithm_color(label, i), row=2)
+            Trace(label, r["time"], scale * r[sim], algorithm_color(label, i), _dash(label), row=2)
             for i, (label, r) in enumerate(runs.items())
         ]
         traces += [
@@ -349,6 +358,7 @@ def _perception_plots(runs: Mapping[str, NDArray[np.void]]) -> list[Plot]:
                 r["time"],
                 scale * r[f"platform.pose.{dof}"],
                 algorithm_color(label, i),
+                _dash(label),
                 row=3,
                 show_legend=False,
             )
@@ -383,6 +393,7 @@ def _leg_plot(runs: Mapping[str, NDArray[np.void]]) -> Plot:
                     r["time"],
                     u.max(axis=1),
                     c,
+                    _dash(label),
                     row=row,
                     show_legend=row == 1,
                 )
@@ -472,8 +483,10 @@ def comparison_report(
     table = Table(
         "Comparison",
         columns,
-        [[r[c] for c in columns] for r in rows],
-        notes="Columns as in comparison.csv (units and meaning in comparison.md).",
+        [[_delay_cell(r) if c == "delay" else r[c] for c in columns] for r in rows],
+        notes="Columns as in comparison.csv (units and meaning in comparison.md); a delay "
+        "'not found' lies on the edge of the ±0.5 s window or has no positive "
+        "cross-correlation (cueing.metrics).",
     )
     meta: dict[str, Any] = {
         "scenario file": scenario_file,
