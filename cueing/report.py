@@ -20,6 +20,7 @@ files are written atomically.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -132,6 +133,32 @@ def _pyplot() -> Iterator[Any]:
         yield plt
 
 
+#: Largest number of points drawn per line (a figure is ~1000 px wide).
+MAX_POINTS = 4000
+
+
+def thin(x: Any, y: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """At most :data:`MAX_POINTS` points of a line: per bucket the first sample and the
+    minimum and maximum (in order, each sample once), so peaks and limit crossings stay."""
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    n = x.size
+    if n <= MAX_POINTS:
+        return x, y
+    edges = np.linspace(0, n, MAX_POINTS // 3 + 1).astype(int)
+    idx = [n - 1]
+    for a, b in itertools.pairwise(edges):
+        seg = y[a:b]
+        if seg.size:
+            idx += [a, a + int(np.nanargmin(seg)), a + int(np.nanargmax(seg))]
+    sel = np.unique(np.asarray(idx))
+    return x[sel], y[sel]
+
+
+def _plot(ax: Any, x: Any, y: Any, *args: Any, **kwargs: Any) -> Any:
+    return ax.plot(*thin(x, y), *args, **kwargs)
+
+
 def _min_span(ax: Any, span: float) -> None:
     """Widen the y-limits of ``ax`` to at least ``span`` around their centre."""
     lo, hi = ax.get_ylim()
@@ -193,11 +220,11 @@ def figure1(
             c = algorithm_color(label, i)
             t = r["time"]
             for ax, (_, name, _) in zip(axes[:3], panels, strict=False):
-                ax.plot(t, r[name], color=c, label=label)
+                _plot(ax, t, r[name], color=c, label=label)
                 if baselines and label in baselines:
                     b = baselines[label]
-                    ax.plot(
-                        b["time"], b[name], color=c, ls=":", lw=1.0, label=f"{label} (baseline)"
+                    _plot(
+                        ax, b["time"], b[name], color=c, ls=":", lw=1.0, label=f"{label} (baseline)"
                     )
             for ts in (switches or {}).get(label, ()):
                 for j, ax in enumerate(axes):
@@ -208,10 +235,11 @@ def figure1(
                         lw=0.8,
                         label=f"{label}: phase switch" if j == 0 else "_switch",
                     )
-            axes[4].plot(t, r[f"sim.perceived_specific_force.{axis}"], color=c, label=label)
+            _plot(axes[4], t, r[f"sim.perceived_specific_force.{axis}"], color=c, label=label)
             if baselines and label in baselines:
                 b = baselines[label]
-                axes[4].plot(
+                _plot(
+                    axes[4],
                     b["time"],
                     b[f"sim.perceived_specific_force.{axis}"],
                     color=c,
@@ -219,16 +247,18 @@ def figure1(
                     lw=1.0,
                     label=f"{label} (baseline)",
                 )
-            axes[5].plot(t, np.degrees(r[f"platform.pose.{tilt}"]), color=c, label=label)
+            _plot(axes[5], t, np.degrees(r[f"platform.pose.{tilt}"]), color=c, label=label)
         t0 = first["time"]
-        axes[3].plot(
+        _plot(
+            axes[3],
             t0,
             first[f"car.specific_force.{axis}"],
             color="0.6",
             lw=0.8,
             label="car specific force (not perceived)",
         )
-        axes[3].plot(
+        _plot(
+            axes[3],
             t0,
             first[f"car.perceived_specific_force.{axis}"],
             color=CAR_COLOR,
@@ -280,12 +310,14 @@ def channels_figure(
             unit = "deg/s" if rot else "m/s²"
             what = "ω" if rot else "f"
             ax_c, ax_s, ax_p = axes[row]
-            ax_c.plot(t0, scale * first[car], color=CAR_COLOR, label="car driver perceives")
+            _plot(ax_c, t0, scale * first[car], color=CAR_COLOR, label="car driver perceives")
             for i, (label, r) in enumerate(runs.items()):
                 c = algorithm_color(label, i)
                 ls = line_style(label)
-                ax_s.plot(r["time"], scale * r[sim], color=c, ls=ls, label=label)
-                ax_p.plot(r["time"], scale * r[f"platform.pose.{dof}"], color=c, ls=ls, label=label)
+                _plot(ax_s, r["time"], scale * r[sim], color=c, ls=ls, label=label)
+                _plot(
+                    ax_p, r["time"], scale * r[f"platform.pose.{dof}"], color=c, ls=ls, label=label
+                )
             key = "angular_velocity" if rot else "specific_force"
             ax_c.set_ylabel(f"{ch}: {what} [{unit}]")
             for ax in (ax_c, ax_s):
@@ -353,14 +385,16 @@ def leg_figure(
                 demand = _leg_columns(r, f"leg_{kind}_utilisation[{{}}]")
                 if single:
                     for j in range(6):
-                        ax.plot(
+                        _plot(
+                            ax,
                             t,
                             demand[:, j],
                             color=LEG_COLORS[j],
                             lw=0.9,
                             label=f"leg {j + 1} (demand)",
                         )
-                    ax.plot(
+                    _plot(
+                        ax,
                         t,
                         achieved[kind].max(axis=1),
                         color=CAR_COLOR,
@@ -369,7 +403,7 @@ def leg_figure(
                         label="achieved, largest over legs",
                     )
                 else:
-                    ax.plot(t, demand.max(axis=1), color=c, ls=line_style(label), label=label)
+                    _plot(ax, t, demand.max(axis=1), color=c, ls=line_style(label), label=label)
         for ax, kind in zip(axes, kinds, strict=True):
             ax.axhline(1.0, color=LIMIT_COLOR, ls="--", lw=1.0, label="leg limit (exact)")
             ax.set_ylabel(f"leg {kind} / limit" if single else f"{kind}: largest leg / limit")
@@ -420,11 +454,11 @@ def lap_figure(
         ax_x = fig.add_subplot(grid[1, 0], sharex=ax_v)
         ax_y = fig.add_subplot(grid[2, 0], sharex=ax_v)
         ax_gg = fig.add_subplot(grid[:, 1])
-        ax_v.plot(d, motion.speed[:end] * 3.6, color=c)
+        _plot(ax_v, d, motion.speed[:end] * 3.6, color=c)
         ax_v.set_ylabel("speed [km/h]")
-        ax_x.plot(d, fx, color=c)
+        _plot(ax_x, d, fx, color=c)
         ax_x.set_ylabel("longitudinal [g]")
-        ax_y.plot(d, fy, color=c)
+        _plot(ax_y, d, fy, color=c)
         ax_y.set_ylabel("lateral [g]")
         ax_y.set_xlabel("lap distance [m]")
         ax_v.set_xlim(d[0], d[-1])

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import datetime as _dt
 import html
-import itertools
 import math
 import zipfile
 from collections.abc import Mapping, Sequence
@@ -31,7 +30,16 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .fileio import atomic_write
-from .report import CAR_COLOR, CHANNELS, LIMIT_COLOR, MIN_SPAN, algorithm_color, line_style
+from .report import (
+    CAR_COLOR,
+    CHANNELS,
+    LIMIT_COLOR,
+    MAX_POINTS,
+    MIN_SPAN,
+    algorithm_color,
+    line_style,
+    thin,
+)
 
 __all__ = [
     "MAX_POINTS",
@@ -44,9 +52,6 @@ __all__ = [
     "run_report",
     "write_report",
 ]
-
-#: Largest number of points drawn per trace.
-MAX_POINTS = 4000
 
 
 @dataclass
@@ -86,21 +91,9 @@ class Plot:
 
 
 def _thin(x: NDArray[np.float64], y: NDArray[np.float64]) -> tuple[list[float], list[float]]:
-    """At most :data:`MAX_POINTS` points: per bucket the first sample and the min and max
-    (in time order), so peaks and limit crossings are kept."""
-    n = x.size
-    if n <= MAX_POINTS:
-        return x.tolist(), y.tolist()
-    n_b = MAX_POINTS // 3
-    edges = np.linspace(0, n, n_b + 1).astype(int)
-    idx: list[int] = []
-    for a, b in itertools.pairwise(edges):
-        seg = y[a:b]
-        pick = sorted({a, a + int(np.argmin(seg)), a + int(np.argmax(seg))})
-        idx.extend(pick)
-    idx.append(n - 1)
-    sel = np.unique(np.asarray(idx))  # sorted, each sample once
-    return x[sel].tolist(), y[sel].tolist()
+    """:func:`cueing.report.thin` as lists, for plotly."""
+    xs, ys = thin(x, y)
+    return xs.tolist(), ys.tolist()
 
 
 def _figure(plot: Plot) -> Any:

@@ -183,26 +183,23 @@ def test_report_is_self_contained(report: Path) -> None:
 
 
 def test_report_renders_in_headless_chromium(report: Path, tmp_path: Path) -> None:
-    dom = render(report, tmp_path, "--dump-dom")
-    assert dom.returncode == 0, dom.stderr[-2000:]
-    assert console_errors(dom.stderr) == []
-    assert drawn_plots(dom.stdout, 7) == list(range(7))
+    """One load: the rendered DOM, the console log and a screenshot."""
     shot = tmp_path / "shot.png"
-    res = render(report, tmp_path, "--window-size=1200,2400", f"--screenshot={shot}")
-    assert res.returncode == 0 and shot.is_file(), res.stderr[-2000:]
-    assert non_blank(shot) > 0.05
+    res = render(report, tmp_path, "--window-size=1200,2400", f"--screenshot={shot}", "--dump-dom")
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert console_errors(res.stderr) == []
+    assert drawn_plots(res.stdout, 7) == list(range(7))
+    assert shot.is_file() and non_blank(shot) > 0.05
 
 
 def test_the_render_checks_can_fail(tmp_path: Path) -> None:
+    """A page with a script error and nothing drawn: each check reports it."""
     bad = tmp_path / "bad.html"
     bad.write_text('<html><body><script>throw new Error("boom")</script></body></html>')
-    res = render(bad, tmp_path, "--dump-dom")
+    shot = tmp_path / "bad.png"
+    res = render(bad, tmp_path, "--window-size=800,600", f"--screenshot={shot}", "--dump-dom")
     assert any("boom" in e for e in console_errors(res.stderr))
     assert drawn_plots(res.stdout, 1) == []
-    blank = tmp_path / "blank.html"
-    blank.write_text("<html><body></body></html>")
-    shot = tmp_path / "blank.png"
-    render(blank, tmp_path, "--window-size=800,600", f"--screenshot={shot}")
     assert non_blank(shot) == 0.0
 
 
