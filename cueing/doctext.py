@@ -29,7 +29,12 @@ __all__ = ["DOC_FILES", "blocks", "main", "replace_blocks"]
 
 ROOT = Path(__file__).resolve().parent.parent
 #: Files holding result blocks.
-DOC_FILES = (ROOT / "README.md", ROOT / "docs" / "results.md", ROOT / "docs" / "metrics.md")
+DOC_FILES = (
+    ROOT / "README.md",
+    ROOT / "docs" / "results.md",
+    ROOT / "docs" / "metrics.md",
+    ROOT / "docs" / "scenarios.md",
+)
 SURGE_THRESHOLD = 0.17  # m/s^2, Reid & Nahon (1985) as in cueing.vestibular
 
 
@@ -189,11 +194,36 @@ def _correlation_text(folder: Path, rows: Rows) -> str:
     )
 
 
+def lap_block(scenario: str | Path = ROOT / "scenarios" / "lap.toml") -> str:
+    """The lap figures of ``docs/scenarios.md``: the lap of ``scenario`` as ``cueing lap``
+    computes it (:func:`cueing.lap.speed_profile`, :func:`cueing.lap.lap_motion`)."""
+    from .lap import lap_motion, speed_profile
+    from .scenario import load_scenario
+
+    sc = load_scenario(scenario)
+    setup = sc.lap_setup()
+    if setup is None:
+        raise ValueError(f"{scenario}: not a source = 'lap' scenario")
+    track, car, _count = setup
+    prof = speed_profile(track, car)
+    motion = lap_motion(track, car, laps=1, dt=sc.step_size)
+    g = 9.80665
+    f = motion.specific_force
+    return (
+        f"{track.length / 1000:.2f} km, lap {prof.lap_time:.2f} s, "
+        f"{prof.speed.min() * 3.6:.1f} to {prof.speed.max() * 3.6:.1f} km/h, up to "
+        f"{-f[:, 0].min() / g:.2f} g braking, {f[:, 0].max() / g:.2f} g acceleration and "
+        f"{np.abs(f[:, 1]).max() / g:.2f} g cornering after smoothing\n"
+    )
+
+
 def blocks(folder: str | Path) -> dict[str, str]:
-    """The text of every result block, from the outputs of ``cueing compare`` in ``folder``."""
+    """The text of every result block, from the outputs of ``cueing compare`` in ``folder``
+    (and the built-in lap, :func:`lap_block`)."""
     folder = Path(folder)
     rows = _rows(folder)
     out = {
+        "lap": lap_block(),
         "braking": _braking_table(rows, _doing_nothing_cost(folder)),
         "correlation": _correlation_text(folder, rows),
     }

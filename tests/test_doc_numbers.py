@@ -9,13 +9,13 @@ from pathlib import Path
 import pytest
 from test_compare import _comparison
 
-from cueing.doctext import DOC_FILES, blocks, replace_blocks
+from cueing.doctext import DOC_FILES, blocks, lap_block, replace_blocks
 
 
 def test_result_numbers_match_a_fresh_comparison(fmu_dir: Path) -> None:
     _cmp, out = _comparison(str(fmu_dir))
     new = blocks(out)
-    assert set(new) == {"braking", "switched", "correlation"}
+    assert set(new) == {"braking", "switched", "correlation", "lap"}
     text_of = {p: p.read_text(encoding="utf-8") for p in DOC_FILES}
     for path, text in text_of.items():
         assert replace_blocks(text, new) == text, (
@@ -34,3 +34,9 @@ def test_replace_blocks() -> None:
     assert replace_blocks(text, {"x": "new\n"}) == text.replace("old", "new")
     with pytest.raises(KeyError, match="'x'"):
         replace_blocks(text, {"y": ""})
+
+
+def test_lap_numbers_match_a_fresh_lap() -> None:
+    """The lap of scenarios/lap.toml in docs/scenarios.md (no FMU needed: seconds)."""
+    text = DOC_FILES[3].read_text(encoding="utf-8")
+    assert f"<!-- results:lap:begin -->\n{lap_block()}<!-- results:lap:end -->" in text
