@@ -31,7 +31,7 @@ from pathlib import Path
 
 from .runner import REPO_ROOT
 
-__all__ = ["main"]
+__all__ = ["build_parser", "main"]
 
 DEFAULT_SCENARIO = REPO_ROOT / "scenarios" / "braking.toml"
 LAP_SCENARIO = REPO_ROOT / "scenarios" / "lap.toml"
@@ -258,7 +258,8 @@ class _HelpFormatter(argparse.HelpFormatter):
         return f"{text} (default: {d})"
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
+    """The ``cueing`` argument parser (every argument has a help text)."""
     fmt = _HelpFormatter
     parser = argparse.ArgumentParser(
         prog="cueing", description="Motion cueing toolkit", formatter_class=fmt
@@ -357,7 +358,11 @@ def main(argv: list[str] | None = None) -> int:
         "--force", action="store_true", help="rebuild even if the FMUs are up to date"
     )
     build.set_defaults(func=_cmd_build)
+    return parser
 
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
     args = parser.parse_args(argv)
     return int(args.func(args))
 

@@ -115,10 +115,10 @@ def print_run_summary(
 
 #: (column of comparison.csv, header, format)
 _COMPARISON = (
-    ("rms_perceived_error", "RMS error [m/s²]", ".3g"),
+    ("rms_perceived_error", "RMS error [m/s²]", ".2f"),
     ("correlation", "corr.", ".2f"),
-    ("peak_false_cue_perceived", "peak false cue", ".3g"),
-    ("peak_miscue", "peak miscue", ".3g"),
+    ("peak_false_cue_perceived", "peak false cue", ".2f"),
+    ("peak_miscue", "peak miscue", ".2f"),
     ("noc_cost", "eq. (12) cost", ".1f"),
     ("velocity_utilisation_demand", "leg vel. use", ".2f"),
     ("n_limit_violations", "violations", "d"),
