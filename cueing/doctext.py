@@ -60,6 +60,9 @@ def _columns(path: Path, names: Sequence[str]) -> dict[str, np.ndarray]:
     return {n: data[:, i] for i, n in enumerate(names)}
 
 
+_NAMES = {"classical": "classical washout", "lqg": "LQG", "mpc": "MPC", "noc": "NOC"}
+
+
 def _f(v: float | str, fmt: str) -> str:
     if isinstance(v, str):
         return v
@@ -113,9 +116,20 @@ def _braking_table(
     for label, col, fmt in spec:
         cells = [_f(rows[(m, "baseline")][col], fmt) for m in methods]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    worse = [m for m in methods if float(rows[(m, "baseline")]["noc_cost"]) > nothing]
+    worse_text = ""
+    if worse:
+        names = " and ".join(_NAMES[m] for m in worse)
+        costs = " and ".join(f"{float(rows[(m, 'baseline')]['noc_cost']):.1f}" for m in worse)
+        worse_text = (
+            f" The {names} cost{'s' if len(worse) == 1 else ''} more than that ({costs}): "
+            "the wrong-way cue after the onset adds more perceived error than the onset "
+            "cue removes, the same effect as the negative correlation."
+        )
     lines.append("")
     lines.append(
-        f"Eq. (12) cost of doing nothing (simulator at rest): {nothing:.1f} (m/s²)² s. "
+        f"Eq. (12) cost of doing nothing (simulator at rest): {nothing:.1f} (m/s²)² s."
+        f"{worse_text} "
         "Delay: lag of the largest cross-correlation within ±0.5 s, 'not found' when it "
         "lies on the window edge (cueing.metrics)."
     )
