@@ -161,7 +161,7 @@ COLUMNS: dict[str, tuple[str, str]] = {
     "rms_perceived_error": ("m/s2", "RMS perceived surge specific-force error"),
     "peak_perceived_error": ("m/s2", "peak perceived surge specific-force error"),
     "correlation": ("1", "correlation of perceived surge, simulator vs car"),
-    "delay": ("s", "lag of the perceived surge cue behind the car's"),
+    "delay": ("s", "lag of the perceived surge cue behind the car's (n/a: not found)"),
     "peak_false_cue_perceived": ("m/s2", "peak wrong-way perceived surge cue"),
     "peak_false_cue_cab": ("m/s2", "peak wrong-way cab surge specific force"),
     "false_cue_duration": ("s", "time the perceived false cue is above the threshold"),
