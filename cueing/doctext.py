@@ -1,6 +1,6 @@
 """The result numbers of the README and ``docs/``, written from a comparison's outputs.
 
-Every number of the braking results in ``README.md`` and ``docs/results.md`` sits between
+Every number of the braking results in ``README.md`` and ``docs/comparison.md`` sits between
 markers ``<!-- results:NAME:begin -->`` / ``<!-- results:NAME:end -->`` and is written by
 this module from the files of ``cueing compare scenarios/braking.toml`` (``comparison.csv``
 and the classical run's ``results.csv``); ``tests/test_doc_numbers.py`` checks that the text
@@ -31,7 +31,7 @@ ROOT = Path(__file__).resolve().parent.parent
 #: Files holding result blocks.
 DOC_FILES = (
     ROOT / "README.md",
-    ROOT / "docs" / "results.md",
+    ROOT / "docs" / "comparison.md",
     ROOT / "docs" / "metrics.md",
     ROOT / "docs" / "scenarios.md",
 )
