@@ -1,8 +1,11 @@
 """The ``cueing`` command.
 
-``cueing run [SCENARIO] [--out DIR] [--check]``
-    Run a scenario file through the FMU chain (default ``scenarios/braking.toml``).
-    Exit status: 0 success, 1 constraint violation with ``--check``, 2 error.
+``cueing run [SCENARIO] [--out DIR] [--check] [--format F] [--output-interval S] [--realtime]``
+    Run a scenario file through the FMU chain (default ``scenarios/braking.toml``): results
+    (Parquet, or CSV with ``--format csv``; rows every ``--output-interval`` seconds),
+    ``metrics.json`` (from every step), ``figure1.png``; ``--realtime`` paces the chain to
+    the wall clock and reports its deadline misses. Exit status: 0 success, 1 constraint
+    violation with ``--check``, 2 error, 3 a fault mode entered.
 ``cueing noc [SCENARIO] [--out FILE]``
     Precompute the NOC trajectory for the scenario's vehicle motion and platform (the
     formulation of :func:`cueing.compare.comparison_noc_parameters`) and write it
@@ -29,7 +32,8 @@ import os
 import sys
 from pathlib import Path
 
-from .runner import REPO_ROOT
+from .fileio import RESULT_FORMATS
+from .runner import DEFAULT_OUTPUT_INTERVAL, REPO_ROOT
 
 __all__ = ["build_parser", "main"]
 
@@ -46,8 +50,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
     try:
         scenario = load_scenario(args.scenario)
         out = args.out or Path("results") / scenario.name
-        run = run_scenario(scenario, out, fmu_dir=args.fmu_dir, progress=not args.quiet)
-    except (ScenarioError, TelemetryError, CosimError) as exc:
+        run = run_scenario(
+            scenario,
+            out,
+            fmu_dir=args.fmu_dir,
+            progress=not args.quiet,
+            output_interval=args.output_interval or None,
+            results_format=args.format,
+            realtime=args.realtime,
+        )
+    except (ScenarioError, TelemetryError, CosimError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     from .summary import print_run_summary
@@ -243,6 +255,19 @@ def _cmd_lap(args: argparse.Namespace) -> int:
     return 0
 
 
+def _seconds(text: str) -> float:
+    """A time of the command line [s]: finite and >= 0."""
+    import math
+
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value >= 0.0):
+        raise argparse.ArgumentTypeError(f"got {text!r}, expected a time >= 0 in seconds")
+    return value
+
+
 class _HelpFormatter(argparse.HelpFormatter):
     """Shows "(default: X)" for every argument with a default that its help does not
     already state (flags and "no default" are left out); paths relative to the checkout."""
@@ -275,6 +300,26 @@ def build_parser() -> argparse.ArgumentParser:
         "--fmu-dir", type=Path, help="use the FMUs in this folder (default: build/fmu, built)"
     )
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument(
+        "--format",
+        choices=RESULT_FORMATS,
+        default="parquet",
+        help="results file format: results.parquet or results.csv (default parquet)",
+    )
+    run.add_argument(
+        "--output-interval",
+        type=_seconds,
+        default=DEFAULT_OUTPUT_INTERVAL,
+        metavar="S",
+        help=f"time between the results file's rows [s], rounded up to a multiple of the step "
+        f"(default {DEFAULT_OUTPUT_INTERVAL:g}; 0: every step); the metrics use every step",
+    )
+    run.add_argument(
+        "--realtime",
+        action="store_true",
+        help="pace the chain to the wall clock at its step; metrics.json reports the "
+        "deadline misses and the step-time distribution",
+    )
     run.set_defaults(func=_cmd_run)
 
     noc = sub.add_parser(

@@ -3,8 +3,8 @@
 Every number of the braking results in ``README.md`` and ``docs/comparison.md`` sits between
 markers ``<!-- results:NAME:begin -->`` / ``<!-- results:NAME:end -->`` and is written by
 this module from the files of ``cueing compare scenarios/braking.toml`` (``comparison.csv``
-and the classical run's ``results.csv``); ``tests/test_doc_numbers.py`` checks that the text
-in the files equals what a fresh comparison gives.
+and the classical run's results file, on a 10 ms grid); ``tests/test_doc_numbers.py``
+checks that the text in the files equals what a fresh comparison gives.
 
 Usage::
 
@@ -52,12 +52,22 @@ def _rows(folder: Path) -> dict[tuple[str, str], dict[str, float | str]]:
     return out
 
 
-def _columns(path: Path, names: Sequence[str]) -> dict[str, np.ndarray]:
-    with path.open(newline="") as f:
-        header = next(csv.reader(f))
-    idx = [header.index(n) for n in names]
-    data = np.loadtxt(path, delimiter=",", skiprows=1, usecols=idx, ndmin=2)
-    return {n: data[:, i] for i, n in enumerate(names)}
+#: Grid of every number computed from a results file [s]: the comparison's 100 Hz cost grid,
+#: which every results file holds whatever its output interval (a multiple of it).
+GRID = 0.01
+
+
+def _columns(folder: Path, names: Sequence[str]) -> dict[str, np.ndarray]:
+    """Columns of a run's results file (:func:`cueing.fileio.read_results`) on the
+    :data:`GRID` (rows at whole multiples of it), so that the text does not depend on the
+    run's output interval."""
+    from .fileio import read_results
+
+    r = read_results(folder)
+    t = np.asarray(r["time"], dtype=float)
+    k = np.round(t / GRID)
+    on_grid = np.abs(t - k * GRID) <= 1e-9
+    return {n: np.asarray(r[n], dtype=float)[on_grid] for n in names}
 
 
 _NAMES = {"classical": "classical washout", "lqg": "LQG", "mpc": "MPC", "noc": "NOC"}
@@ -79,9 +89,7 @@ def _doing_nothing_cost(folder: Path) -> float:
     """Eq. (12) with the simulator at rest (perceived surge 0), on the comparison's grid."""
     from .compare import perceived_cost
 
-    cols = _columns(
-        folder / "classical" / "results.csv", ("time", "car.perceived_specific_force.x")
-    )
+    cols = _columns(folder / "classical", ("time", "car.perceived_specific_force.x"))
     r = np.zeros(
         cols["time"].size,
         dtype=[
@@ -161,7 +169,7 @@ Rows = Mapping[tuple[str, str], Mapping[str, float | str]]
 def _correlation_text(folder: Path, rows: Rows) -> str:
     r = rows[("classical", "baseline")]
     cols = _columns(
-        folder / "classical" / "results.csv",
+        folder / "classical",
         ("time", "car.perceived_specific_force.x", "sim.perceived_specific_force.x"),
     )
     t = cols["time"]

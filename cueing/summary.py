@@ -99,6 +99,20 @@ def print_run_summary(
             f"{s['fault_samples']} fault samples, "
             f"largest leg acceleration correction {s['max_leg_correction']:.3g} m/s²"
         )
+    tm = metrics.get("timing")
+    if tm is not None:
+        st = tm["step_time_s"]
+        line = (
+            f"step time median {st['median'] * 1e3:.3f} ms, p99 {st['p99'] * 1e3:.3f} ms, "
+            f"max {st['max'] * 1e3:.3f} ms; real-time factor {tm['real_time_factor']:.2f}"
+        )
+        if tm.get("realtime"):
+            line += (
+                f"; real time at {sc['step_size'] * 1e3:g} ms: "
+                f"{tm['deadline_misses']} of {tm['n_steps']} deadlines missed, "
+                f"worst lateness {tm['lateness_s']['max'] * 1e3:.3f} ms"
+            )
+        con.print(line)
     for path in files:
         con.print(f"wrote {path}")
     if violations:

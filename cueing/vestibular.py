@@ -55,6 +55,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.signal import lfilter
 
+from . import kernels
 from .frames import STANDARD_GRAVITY
 
 __all__ = [
@@ -63,6 +64,7 @@ __all__ = [
     "REID_NAHON_1985",
     "REID_NAHON_1985_THRESHOLDS",
     "REST_STIMULUS",
+    "TILT_RATE_THRESHOLD",
     "CanalParameters",
     "OtolithParameters",
     "PerceptionThresholds",
@@ -251,6 +253,16 @@ REID_NAHON_1985_THRESHOLDS = PerceptionThresholds(
     specific_force=(0.17, 0.17, 0.28),
     angular_velocity=(math.radians(3.0), math.radians(3.6), math.radians(2.6)),
 )
+
+#: Tilt-rate perception threshold [rad/s]: 3 deg/s. A cab tilted (roll or pitch) at a rate
+#: below it is not perceived as a rotation by the semicircular canals, so tilt coordination
+#: (gravity in the cab's x-y plane standing in for a sustained acceleration) goes unnoticed.
+#: Sources: Groen, E.L. & Bles, W. (2004), "How to use body tilt for the simulation of linear
+#: self motion", Journal of Vestibular Research 14(5), 375-385 (tilt rates up to 3 deg/s
+#: not noticed); Reid & Nahon (1985), UTIAS Report 296 (the 3 deg/s tilt-rate limit of the
+#: classical washout's tilt channel). Second-hand, like the thresholds above: the value is
+#: the one commonly quoted from both; neither report was readable through the search.
+TILT_RATE_THRESHOLD: float = math.radians(3.0)
 
 #: Reid & Nahon (1985) vestibular model, UTIAS Report 296 ([Rei1]); see comments above for
 #: which values were confirmed and how.
@@ -500,15 +512,14 @@ class VestibularFilter:
         self.B: FloatArray = np.ascontiguousarray(discrete.B, dtype=np.float64)
         self.C: FloatArray = np.ascontiguousarray(discrete.C, dtype=np.float64)
         self.D: FloatArray = np.ascontiguousarray(discrete.D, dtype=np.float64)
-        n, m = self.B.shape
+        n = self.B.shape[0]
         # Steady state per unit constant input: x = A x + B u  <=>  x = (I - A)^-1 B u.
         self._steady_state_gain: FloatArray = np.asarray(
             np.linalg.solve(np.eye(n) - self.A, self.B), dtype=np.float64
         )
-        # step(): one matrix-vector product [x_{k+1}; y_k] = [[A, B], [C, D]] [x_k; u_k] on a
-        # preallocated buffer; that is what keeps the per-sample cost at a few microseconds.
-        self._M: FloatArray = np.block([[self.A, self.B], [self.C, self.D]])
-        self._xu: FloatArray = np.zeros(n + m)
+        # step(): one matrix-vector product [x_{k+1}; y_k] = [[A, B], [C, D]] [x_k; u_k]
+        # (a compiled kernel); that is what keeps the per-sample cost at a microsecond.
+        self._M: FloatArray = np.ascontiguousarray(np.block([[self.A, self.B], [self.C, self.D]]))
         self._modal = self._modal_form(params)
         self.state: FloatArray = np.zeros(n)
 
@@ -545,7 +556,7 @@ class VestibularFilter:
         return len(self._indices)
 
     def _check_input(self, u: ArrayLike, name: str) -> FloatArray:
-        arr = np.asarray(u, dtype=np.float64)
+        arr = np.ascontiguousarray(u, dtype=np.float64)
         if arr.shape != (self.n_channels,):
             raise ValueError(
                 f"{name}: got shape {arr.shape}, expected ({self.n_channels},) "
@@ -587,14 +598,16 @@ class VestibularFilter:
         numpy.ndarray, shape (n_channels,)
             Perceived specific force [m/s^2] / angular velocity [rad/s] at ``t_k``.
         """
-        uk = self._check_input(u, "u")
-        n = self.state.shape[0]
-        xu = self._xu
-        xu[:n] = self.state
-        xu[n:] = uk
-        z = self._M.dot(xu)
-        self.state = z[:n].copy()
-        y: FloatArray = z[n:]
+        return self.step_unchecked(self._check_input(u, "u"))
+
+    def step_unchecked(self, u: FloatArray) -> FloatArray:
+        """:meth:`step` without the input check, for callers whose ``u`` is known to be a
+        finite float64 array of shape ``(n_channels,)`` (the Platform's cab motion)."""
+        # [x_{k+1}; y_k] = M [x_k; u_k], compiled (cueing.kernels.ss_step)
+        state = np.empty(self.state.shape[0])
+        y: FloatArray = np.empty(u.shape[0])
+        kernels.ss_step(self._M, np.ascontiguousarray(self.state), u, state, y)
+        self.state = state
         return y
 
     def simulate(self, u: ArrayLike) -> FloatArray:
