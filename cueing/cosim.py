@@ -32,7 +32,7 @@ is recorded in :attr:`CoSimulation.discards` (time, FMU, the messages it logged 
 call) and the run goes on. That is only right for FMUs whose Discard means "computed to
 the end of the step, but something is wrong", not for FMUs that stop short of the step end.
 An ``fmi2Warning`` of ``doStep`` or ``exitInitializationMode`` (our FMUs' status for the
-call that enters a fault mode, README "Safety") never stops the run; it is recorded in
+call that enters a fault mode, docs/safety.md) never stops the run; it is recorded in
 :attr:`CoSimulation.discards` too, with ``status`` 1.
 """
 

@@ -44,11 +44,14 @@ __all__ = [
     "fault_metrics",
     "run_scenario",
     "safety_metrics",
+    "write_run_figures",
 ]
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 #: The files of a run with the default results format.
-OUTPUT_FILES = ("results.parquet", "metrics.json", "figure1.png")
+#: Figures and report of a run (docs/reports.md).
+FIGURE_FILES = ("figure1.png", "channels.png", "legs.png", "report.html")
+OUTPUT_FILES = ("results.parquet", "metrics.json", *FIGURE_FILES)
 #: Results files of every format (all removed when a run starts).
 RESULT_FILES = tuple(f"results.{fmt}" for fmt in RESULT_FORMATS)
 #: Default interval of the rows of a results file [s]: at 100 Hz the built-in 83.6 s lap's
@@ -237,7 +240,7 @@ def safety_metrics(result: NDArray[np.void]) -> dict[str, Any] | None:
 
 
 def fault_metrics(result: NDArray[np.void], discards: list[Discard]) -> dict[str, Any]:
-    """The fault modes a run entered (README, "Safety").
+    """The fault modes a run entered (docs/safety.md).
 
     ``fmi_discards``: every ``fmi2Discard`` of ``doStep`` the master went on from (time,
     FMU, its message: the step that entered a fault mode); ``cueing_fault_code`` and
@@ -296,6 +299,40 @@ def _sanitize(obj: Any) -> Any:
     return obj
 
 
+def write_run_figures(
+    folder: Path,
+    result: NDArray[np.void],
+    metrics: dict[str, Any],
+    scenario: Scenario,
+    fmus: dict[str, Path] | None = None,
+) -> None:
+    """``figure1.png`` (surge, paper's Figure 1), ``channels.png`` (the six perceived
+    channels), ``legs.png`` (leg space) and ``report.html`` of a run, into ``folder``."""
+    from .hexapod import hexapod_from_parameters
+    from .report import channels_figure, figure1, leg_figure
+    from .report_html import run_report
+
+    algorithm = metrics["scenario"]["algorithm"]
+    title = f"{scenario.name}: {algorithm}"
+    hx = hexapod_from_parameters(scenario.hexapod_parameters)
+    env = hx.single_axis_envelope()
+    vel = hx.single_axis_velocity_limits()
+    acc = hx.single_axis_acceleration_limits()
+    figure1(
+        {algorithm: result},
+        folder / "figure1.png",
+        limits={
+            "displacement": (float(env[0, 0]), float(env[0, 1])),
+            "velocity": (-float(vel[0]), float(vel[0])),
+            "acceleration": (-float(acc[0]), float(acc[0])),
+        },
+        title=title,
+    )
+    channels_figure({algorithm: result}, folder / "channels.png", title=title)
+    leg_figure({algorithm: result}, folder / "legs.png", metrics["limits"], title=title)
+    run_report(folder / "report.html", result, metrics, fmus)
+
+
 def run_scenario(
     scenario: Scenario,
     out_dir: str | Path,
@@ -315,8 +352,6 @@ def run_scenario(
     distribution, and the deadline misses in real-time mode.
     """
     from fmpy import read_model_description
-
-    from .report import figure1
 
     if results_format not in RESULT_FORMATS:
         raise ScenarioError(
@@ -431,23 +466,8 @@ def run_scenario(
             json.dumps(_sanitize(metrics), indent=2, default=_json_default) + "\n"
         )
         if plot:
-            from .hexapod import hexapod_from_parameters
-
-            hx = hexapod_from_parameters(scenario.hexapod_parameters)
-            env = hx.single_axis_envelope()
-            vel = hx.single_axis_velocity_limits()
-            acc = hx.single_axis_acceleration_limits()
-            figure1(
-                {metrics["scenario"]["algorithm"]: result},
-                stage / "figure1.png",
-                limits={
-                    "displacement": (float(env[0, 0]), float(env[0, 1])),
-                    "velocity": (-float(vel[0]), float(vel[0])),
-                    "acceleration": (-float(acc[0]), float(acc[0])),
-                },
-                title=f"{scenario.name}: {metrics['scenario']['algorithm']}",
-            )
-        for name in (results_name, "metrics.json", "figure1.png"):
+            write_run_figures(stage, result, metrics, scenario, fmus)
+        for name in (results_name, "metrics.json", *FIGURE_FILES):
             src = stage / name
             if src.exists():
                 os.replace(src, out / name)

@@ -1,0 +1,298 @@
+"""The result numbers of the README and ``docs/``, written from a comparison's outputs.
+
+Every number of the braking results in ``README.md`` and ``docs/comparison.md`` sits between
+markers ``<!-- results:NAME:begin -->`` / ``<!-- results:NAME:end -->`` and is written by
+this module from the files of ``cueing compare scenarios/braking.toml`` (``comparison.csv``
+and the classical run's results file, on a 10 ms grid); ``tests/test_doc_numbers.py``
+checks that the text in the files equals what a fresh comparison gives.
+
+Usage::
+
+    python -m cueing.doctext DIR            # DIR: output folder of `cueing compare` (both)
+    python -m cueing.doctext DIR --check    # exit 1 if a file's numbers differ
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import os
+import re
+import sys
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["DOC_FILES", "blocks", "main", "replace_blocks"]
+
+ROOT = Path(__file__).resolve().parent.parent
+#: Files holding result blocks.
+DOC_FILES = (
+    ROOT / "README.md",
+    ROOT / "docs" / "comparison.md",
+    ROOT / "docs" / "metrics.md",
+    ROOT / "docs" / "scenarios.md",
+)
+SURGE_THRESHOLD = 0.17  # m/s^2, Reid & Nahon (1985) as in cueing.vestibular
+
+
+def _rows(folder: Path) -> dict[tuple[str, str], dict[str, float | str]]:
+    out: dict[tuple[str, str], dict[str, float | str]] = {}
+    with (folder / "comparison.csv").open(newline="") as f:
+        for r in csv.DictReader(f):
+            row: dict[str, float | str] = {}
+            for k, v in r.items():
+                try:
+                    row[k] = float(v)
+                except ValueError:
+                    row[k] = v
+            out[(r["algorithm"], r["strategy"])] = row
+    return out
+
+
+#: Grid of every number computed from a results file [s]: the comparison's 100 Hz cost grid,
+#: which every results file holds whatever its output interval (a multiple of it).
+GRID = 0.01
+
+
+def _columns(folder: Path, names: Sequence[str]) -> dict[str, np.ndarray]:
+    """Columns of a run's results file (:func:`cueing.fileio.read_results`) on the
+    :data:`GRID` (rows at whole multiples of it), so that the text does not depend on the
+    run's output interval."""
+    from .fileio import read_results
+
+    r = read_results(folder)
+    t = np.asarray(r["time"], dtype=float)
+    k = np.round(t / GRID)
+    on_grid = np.abs(t - k * GRID) <= 1e-9
+    return {n: np.asarray(r[n], dtype=float)[on_grid] for n in names}
+
+
+_NAMES = {"classical": "classical washout", "lqg": "LQG", "mpc": "MPC", "noc": "NOC"}
+
+
+def _f(v: float | str, fmt: str) -> str:
+    if isinstance(v, str):
+        return v
+    if not math.isfinite(v):
+        return "not found" if fmt == "delay" else "—"
+    if fmt == "delay":
+        return f"{v:.3f} s"
+    if fmt == "%":
+        return f"{100 * v:.0f} %"
+    return format(v, fmt)
+
+
+def _doing_nothing_cost(folder: Path) -> float:
+    """Eq. (12) with the simulator at rest (perceived surge 0), on the comparison's grid."""
+    from .compare import perceived_cost
+
+    cols = _columns(folder / "classical", ("time", "car.perceived_specific_force.x"))
+    r = np.zeros(
+        cols["time"].size,
+        dtype=[
+            (n, "f8")
+            for n in ("time", "car.perceived_specific_force.x", "sim.perceived_specific_force.x")
+        ],
+    )
+    r["time"] = cols["time"]
+    r["car.perceived_specific_force.x"] = cols["car.perceived_specific_force.x"]
+    return perceived_cost(r)
+
+
+def _braking_table(
+    rows: Mapping[tuple[str, str], Mapping[str, float | str]], nothing: float
+) -> str:
+    methods = [m for m in ("classical", "lqg", "mpc", "noc") if (m, "baseline") in rows]
+    spec = (
+        ("eq. (12) cost [(m/s²)² s]", "noc_cost", ".1f"),
+        ("RMS perceived surge error [m/s²]", "rms_perceived_error", ".2f"),
+        ("correlation, perceived surge", "correlation", ".3f"),
+        ("delay, perceived surge", "delay", "delay"),
+        ("peak slowing miscue, demand [m/s²]", "peak_miscue", ".2f"),
+        ("peak false cue, perceived [m/s²]", "peak_false_cue_perceived", ".2f"),
+        ("peak false cue, cab [m/s²]", "peak_false_cue_cab", ".2f"),
+        ("rearward excursion used", "excursion_used", "%"),
+        ("leg velocity use (demand)", "velocity_utilisation_demand", ".2f"),
+        ("actuator limit violations", "n_limit_violations", ".0f"),
+    )
+    head = "| | " + " | ".join(m if m != "lqg" else "LQG" for m in methods) + " |"
+    head = head.replace("mpc", "MPC").replace("noc", "NOC")
+    lines = [head, "|---" * (len(methods) + 1) + "|"]
+    for label, col, fmt in spec:
+        cells = [_f(rows[(m, "baseline")][col], fmt) for m in methods]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    worse = [m for m in methods if float(rows[(m, "baseline")]["noc_cost"]) > nothing]
+    worse_text = ""
+    if worse:
+        names = " and ".join(_NAMES[m] for m in worse)
+        costs = " and ".join(f"{float(rows[(m, 'baseline')]['noc_cost']):.1f}" for m in worse)
+        worse_text = (
+            f" The {names} cost{'s' if len(worse) == 1 else ''} more than that ({costs}): "
+            "the wrong-way cue after the onset adds more perceived error than the onset "
+            "cue removes, the same effect as the negative correlation."
+        )
+    lines.append("")
+    lines.append(
+        f"Eq. (12) cost of doing nothing (simulator at rest): {nothing:.1f} (m/s²)² s."
+        f"{worse_text} "
+        "Delay: lag of the largest cross-correlation within ±0.5 s, 'not found' when it "
+        "lies on the window edge (cueing.metrics)."
+    )
+    return "\n".join(lines) + "\n"
+
+
+def _switched_table(rows: Mapping[tuple[str, str], Mapping[str, float | str]]) -> str:
+    lines = [
+        "| | peak miscue [m/s²] | onset RMS error [m/s²] | excursion used | first switch |",
+        "|---|---|---|---|---|",
+    ]
+    for m in ("lqg", "mpc", "noc"):
+        for st in ("baseline", "switched"):
+            if (m, st) not in rows:
+                continue
+            r = rows[(m, st)]
+            sw = r["first_switch_time"]
+            lines.append(
+                f"| {m.upper()} {st} | {_f(r['peak_miscue'], '.2f')} | "
+                f"{_f(r['onset_rms_error'], '.2f')} | {_f(r['excursion_used'], '.2f')} | "
+                f"{'—' if not math.isfinite(float(sw)) else f'{float(sw):.3f} s'} |"
+            )
+    return "\n".join(lines) + "\n"
+
+
+Rows = Mapping[tuple[str, str], Mapping[str, float | str]]
+
+
+def _correlation_text(folder: Path, rows: Rows) -> str:
+    r = rows[("classical", "baseline")]
+    cols = _columns(
+        folder / "classical",
+        ("time", "car.perceived_specific_force.x", "sim.perceived_specific_force.x"),
+    )
+    t = cols["time"]
+    car = cols["car.perceived_specific_force.x"]
+    sim = cols["sim.perceived_specific_force.x"]
+    h = float(t[1] - t[0])
+    braking = car < -SURGE_THRESHOLD
+    wrong = braking & (sim > SURGE_THRESHOLD)
+    k_min = int(np.argmin(sim))
+    k_max = int(np.argmax(np.where(braking, sim, -np.inf)))
+    corr = float(r["correlation"])
+    n_lag = round(0.5 / h)
+    c0, s0 = car - car.mean(), sim - sim.mean()
+    xc = [
+        float(np.dot(c0[: car.size - k], s0[k:]))
+        if k >= 0
+        else float(np.dot(c0[-k:], s0[: car.size + k]))
+        for k in range(-n_lag, n_lag + 1)
+    ]
+    if math.isfinite(float(r["delay"])):
+        delay = f"The delay is {float(r['delay']):.3f} s."
+    elif max(xc) <= 0.0:
+        delay = (
+            "The delay is not found: the cross-correlation is negative at every lag within "
+            "±0.5 s, so no lag can be read from it."
+        )
+    else:
+        delay = (
+            "The delay is not found: the cross-correlation within ±0.5 s is largest on the "
+            "window's edge, so no lag can be read from it."
+        )
+    return (
+        f"The classical washout's perceived surge cue correlates at {corr:.3f} with the "
+        f"car's (Pearson, whole run). This is what a washout does to a sustained input: "
+        f"it answers the braking onset (the simulator driver perceives {sim[k_min]:.2f} m/s² "
+        f"at {t[k_min]:.2f} s) and then its high-pass filters bring the platform back while "
+        f"the car still brakes: of the {np.count_nonzero(braking) * h:.2f} s in which the car "
+        f"driver perceives braking (beyond the {SURGE_THRESHOLD} m/s² threshold), the "
+        f"simulator driver perceives a *forward* push for "
+        f"{np.count_nonzero(braking & (sim > 0.0)) * h:.2f} s, above the threshold for "
+        f"{np.count_nonzero(wrong) * h:.2f} s (up to {sim[k_max]:.2f} m/s² at "
+        f"{t[k_max]:.2f} s), while the car's cue is at its largest. The correlation weighs "
+        f"that long sustained part, not the onset, hence its sign. {delay}\n"
+    )
+
+
+def lap_block(scenario: str | Path = ROOT / "scenarios" / "lap.toml") -> str:
+    """The lap figures of ``docs/scenarios.md``: the lap of ``scenario`` as ``cueing lap``
+    computes it (:func:`cueing.lap.speed_profile`, :func:`cueing.lap.lap_motion`)."""
+    from .lap import lap_motion, speed_profile
+    from .scenario import load_scenario
+
+    sc = load_scenario(scenario)
+    setup = sc.lap_setup()
+    if setup is None:
+        raise ValueError(f"{scenario}: not a source = 'lap' scenario")
+    track, car, _count = setup
+    prof = speed_profile(track, car)
+    motion = lap_motion(track, car, laps=1, dt=sc.step_size)
+    g = 9.80665
+    f = motion.specific_force
+    return (
+        f"{track.length / 1000:.2f} km, lap {prof.lap_time:.2f} s, "
+        f"{prof.speed.min() * 3.6:.1f} to {prof.speed.max() * 3.6:.1f} km/h, up to "
+        f"{-f[:, 0].min() / g:.2f} g braking, {f[:, 0].max() / g:.2f} g acceleration and "
+        f"{np.abs(f[:, 1]).max() / g:.2f} g cornering after smoothing\n"
+    )
+
+
+def blocks(folder: str | Path) -> dict[str, str]:
+    """The text of every result block, from the outputs of ``cueing compare`` in ``folder``
+    (and the built-in lap, :func:`lap_block`)."""
+    folder = Path(folder)
+    rows = _rows(folder)
+    out = {
+        "lap": lap_block(),
+        "braking": _braking_table(rows, _doing_nothing_cost(folder)),
+        "correlation": _correlation_text(folder, rows),
+    }
+    if any(st == "switched" for _, st in rows):
+        out["switched"] = _switched_table(rows)
+    return out
+
+
+_BLOCK = re.compile(
+    r"(<!-- results:(?P<name>[a-z-]+):begin -->\n)(?P<body>.*?)(<!-- results:(?P=name):end -->)",
+    re.S,
+)
+
+
+def replace_blocks(text: str, new: Mapping[str, str]) -> str:
+    """``text`` with the body of every marked block replaced by ``new[name]`` (unknown
+    names raise ``KeyError`` naming the block)."""
+
+    def sub(m: re.Match[str]) -> str:
+        name = m.group("name")
+        if name not in new:
+            raise KeyError(f"result block {name!r}: no such block (have {sorted(new)})")
+        return m.group(1) + new[name] + m.group(4)
+
+    return _BLOCK.sub(sub, text)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m cueing.doctext", description=__doc__)
+    parser.add_argument("folder", type=Path, help="output folder of `cueing compare`")
+    parser.add_argument("--check", action="store_true", help="exit 1 if a file differs")
+    args = parser.parse_args(argv)
+    new = blocks(args.folder)
+    stale = []
+    for path in DOC_FILES:
+        text = path.read_text(encoding="utf-8")
+        updated = replace_blocks(text, new)
+        if updated != text:
+            stale.append(path)
+            if not args.check:
+                tmp = path.with_suffix(".md.partial")
+                tmp.write_text(updated, encoding="utf-8")
+                os.replace(tmp, path)
+    for p in stale:
+        print(f"{'stale' if args.check else 'updated'}: {p}")
+    return 1 if (args.check and stale) else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
