@@ -84,6 +84,7 @@ def source_hash(spec: FmuSpec) -> str:
     files = [FMU_SRC / spec.source, FMU_SRC / "fmu_common.py", ROOT / "pyproject.toml"]
     files.append(SHIM_SOURCE)
     files += sorted(p for p in LIBRARY.rglob("*.py") if "__pycache__" not in p.parts)
+    files += sorted(LIBRARY.rglob("*.c"))  # the compiled kernels' source
     for path in files:
         h.update(str(path.relative_to(ROOT)).encode())
         h.update(path.read_bytes())
@@ -208,6 +209,35 @@ def compile_shim(model: str, dest: Path) -> None:
         raise BuildError(f"{model}: compiling the FMI shim failed:\n{' '.join(cmd)}\n{proc.stderr}")
 
 
+#: Flags of the compiled kernels, as in setup.py (no fused multiply-add: both builds round
+#: alike, so the library and the FMUs agree).
+KERNEL_CFLAGS = ("-O2", "-std=c99", "-ffp-contract=off")
+KERNEL_SOURCE = LIBRARY / "kernels" / "_ckernels.c"
+
+
+def compile_kernels(dest_dir: Path) -> Path:
+    """Compile ``cueing/kernels/_ckernels.c`` into ``dest_dir`` as a CPython extension.
+
+    Ahead of time, at build: loading the FMU then costs a ``dlopen``, not a compilation
+    (hosts unpack the FMU into a fresh folder on every load). Returns the module's path.
+    """
+    cc = c_compiler()
+    if cc is None:
+        raise BuildError(
+            "no C compiler found (set CC or install gcc): it builds the compiled kernels "
+            "(cueing/kernels/_ckernels.c) of the FMU"
+        )
+    suffix = sysconfig.get_config_var("EXT_SUFFIX") or ".so"
+    dest = dest_dir / f"_ckernels{suffix}"
+    include = sysconfig.get_paths()["include"]
+    cmd = [cc, *KERNEL_CFLAGS, "-shared", "-fPIC", f"-I{include}", "-o", str(dest)]
+    cmd += [str(KERNEL_SOURCE), "-lm"]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise BuildError(f"compiling the kernels failed:\n{' '.join(cmd)}\n{proc.stderr}")
+    return dest
+
+
 def install_shim(fmu: Path, model: str, workdir: Path) -> None:
     """Rename pythonfmu's linux64 binary in ``fmu`` and put the compiled shim in its place."""
     binary = f"binaries/linux64/{model}.so"
@@ -268,8 +298,11 @@ def build_one(spec: FmuSpec, out: Path = DEFAULT_OUT) -> Path:
         stage = Path(tmp) / "stage"
         stage.mkdir()
         shutil.copytree(
-            LIBRARY, stage / lib_name, ignore=shutil.ignore_patterns(*_LIBRARY_EXCLUDE, "*.pyc")
+            LIBRARY,
+            stage / lib_name,
+            ignore=shutil.ignore_patterns(*_LIBRARY_EXCLUDE, "*.pyc", "*.so"),
         )
+        compile_kernels(stage / lib_name / "kernels")
         shutil.copy2(FMU_SRC / "fmu_common.py", stage / f"{common_name}.py")
         if spec.model == "Cueing":
             _write_bumpless_designs(stage / lib_name / "algorithms")
@@ -369,26 +402,27 @@ def variable_table(fmu: Path) -> str:
     return "\n".join(lines)
 
 
-README = ROOT / "README.md"
+#: The reference page holding the FMU variable tables (between the markers below).
+FMU_DOC = ROOT / "docs" / "fmus.md"
 _TABLES_BEGIN = "<!-- fmu-tables:begin -->"
 _TABLES_END = "<!-- fmu-tables:end -->"
 
 
 def tables_markdown(paths: list[Path]) -> str:
-    """The README's FMU section: one variable table per FMU."""
+    """The FMU variable tables of ``docs/fmus.md``: one table per FMU."""
     parts = []
     for path in paths:
         spec = next(s for s in FMUS if s.model == path.stem)
-        parts.append(f"### {spec.model}.fmu — {spec.description}\n\n{variable_table(path)}\n")
+        parts.append(f"## {spec.model}.fmu — {spec.description}\n\n{variable_table(path)}\n")
     return "\n".join(parts)
 
 
-def readme_with_tables(readme: str, tables: str) -> str:
-    """``readme`` with the text between the FMU-table markers replaced by ``tables``."""
-    head, sep, rest = readme.partition(_TABLES_BEGIN)
+def doc_with_tables(doc: str, tables: str) -> str:
+    """``doc`` with the text between the FMU-table markers replaced by ``tables``."""
+    head, sep, rest = doc.partition(_TABLES_BEGIN)
     _, sep2, tail = rest.partition(_TABLES_END)
     if not sep or not sep2:
-        raise BuildError(f"README.md lacks the markers {_TABLES_BEGIN} ... {_TABLES_END}")
+        raise BuildError(f"{FMU_DOC.name} lacks the markers {_TABLES_BEGIN} ... {_TABLES_END}")
     return f"{head}{_TABLES_BEGIN}\n{tables}{_TABLES_END}{tail}"
 
 
@@ -397,11 +431,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output folder")
     parser.add_argument("--only", nargs="+", help="build only these FMUs")
     parser.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    parser.add_argument("--tables", action="store_true", help="print the FMU variable tables")
     parser.add_argument(
-        "--tables", action="store_true", help="print the README's FMU variable tables"
-    )
-    parser.add_argument(
-        "--update-readme", action="store_true", help="write the FMU tables into README.md"
+        "--update-docs",
+        "--update-readme",
+        dest="update_docs",
+        action="store_true",
+        help="write the FMU tables into docs/fmus.md (--update-readme: the former name)",
     )
     parser.add_argument(
         "--references",
@@ -422,11 +458,11 @@ def main(argv: list[str] | None = None) -> int:
             folders = write_references({p.stem: p for p in paths}, args.references)
             for folder in folders.values():
                 print(f"wrote {folder}")
-        if args.update_readme:
-            text = readme_with_tables(README.read_text(encoding="utf-8"), tables_markdown(paths))
-            tmp = README.with_suffix(".md.partial")
+        if args.update_docs:
+            text = doc_with_tables(FMU_DOC.read_text(encoding="utf-8"), tables_markdown(paths))
+            tmp = FMU_DOC.with_suffix(".md.partial")
             tmp.write_text(text, encoding="utf-8")
-            os.replace(tmp, README)
+            os.replace(tmp, FMU_DOC)
     except BuildError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1

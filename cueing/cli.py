@@ -12,9 +12,11 @@
     atomically (default ``results/<name>/noc_trajectory.npz``); replay it with
     ``[cueing] algorithm = "noc"`` and ``noc.trajectory_file``. Exit 2 (and no file: a stale one
     at the output path is removed) if the solver does not converge, with IPOPT's status.
-``cueing compare [SCENARIO] --out DIR``
-    Classical, LQG, MPC and NOC on one scenario through the FMU chain: ``comparison.csv``,
-    ``comparison.md``, ``comparison.png`` and one subfolder per run. Exit 2 on an error.
+``cueing compare [SCENARIO] [--out DIR]``
+    Classical, LQG, MPC and NOC on one scenario through the FMU chain (default
+    ``results/<name>/``): ``comparison.csv``, ``comparison.md``, the figures,
+    ``report.html`` and one subfolder per run; a compact summary on the terminal. Exit 2
+    on an error.
 ``cueing ssp [SCENARIO] [--out FILE] [--stop-time T]``
     Write the scenario's FMU chain as an SSP 1.0 archive for other masters (fmpy's SSP
     runner, libcosim; see :mod:`cueing.ssp`), default ``results/<name>/<name>.ssp``.
@@ -30,6 +32,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 from pathlib import Path
@@ -37,7 +40,7 @@ from pathlib import Path
 from .fileio import RESULT_FORMATS
 from .runner import DEFAULT_OUTPUT_INTERVAL, REPO_ROOT
 
-__all__ = ["main"]
+__all__ = ["build_parser", "main"]
 
 DEFAULT_SCENARIO = REPO_ROOT / "scenarios" / "braking.toml"
 LAP_SCENARIO = REPO_ROOT / "scenarios" / "lap.toml"
@@ -64,60 +67,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except (ScenarioError, TelemetryError, CosimError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    from .summary import print_run_summary
+
     m = run.metrics
-    ax = m["axes"]["perceived_specific_force.x"]
-    print(f"scenario {scenario.name}: {m['scenario']['n_steps']} steps in {run.wall_time:.2f} s")
-    print(
-        f"  surge perceived error: rms {ax['rms_error']:.3f} m/s², "
-        f"peak {ax['peak_error']:.3f} m/s², "
-        f"correlation {ax['correlation']:.3f}, peak false cue {ax['peak_false_cue']:.3f} m/s²"
-    )
-    u = m["utilisation_demand"]
-    print(
-        f"  leg demand utilisation: stroke {u['stroke']:.0%}, velocity {u['velocity']:.0%}, "
-        f"acceleration {u['acceleration']:.0%}"
-    )
-    s = m["safety"]
-    if s is not None:
-        first = (
-            "" if s["first_active_time"] is None else f", first at t={s['first_active_time']:.3f} s"
-        )
-        print(
-            f"  safety layer: active at {s['active_samples']} samples{first}, "
-            f"{s['fault_samples']} fault samples, "
-            f"largest leg acceleration correction {s['max_leg_correction']:.3g} m/s²"
-        )
-    tm = m["timing"]
-    st = tm["step_time_s"]
-    line = (
-        f"  step time median {st['median'] * 1e3:.3f} ms, p99 {st['p99'] * 1e3:.3f} ms, "
-        f"max {st['max'] * 1e3:.3f} ms; real-time factor {tm['real_time_factor']:.2f}"
-    )
-    if tm["realtime"]:
-        line += (
-            f"; real time at {m['scenario']['step_size'] * 1e3:g} ms: "
-            f"{tm['deadline_misses']} of {tm['n_steps']} deadlines missed, "
-            f"worst lateness {tm['lateness_s']['max'] * 1e3:.3f} ms"
-        )
-    print(line)
-    for _name, path in run.files.items():
-        print(f"  wrote {path}")
-    if run.violations:
-        print(f"  {len(run.violations)} actuator limit violation(s):")
-        for v in run.violations:
-            print(
-                f"    leg {v.leg} {v.limit}: first at t={v.first_time:.3f} s, worst "
-                f"{v.worst_value:.4g} at t={v.worst_time:.3f} s (limit {v.limit_value:.4g}), "
-                f"{v.n_samples} samples"
-            )
-    else:
-        print("  no actuator limit violation of the demand")
-    a = m["utilisation_achieved"]
-    print(
-        f"  achieved leg motion: stroke {a['stroke']:.0%}, velocity {a['velocity']:.0%}, "
-        f"acceleration {a['acceleration']:.0%} of the limits, "
-        f"{m['end_stop_hits']} end-stop hit(s)"
-    )
+    print_run_summary(m, run.files.values(), run.violations, run.wall_time)
     for v in m["achieved_limit_violations"]:
         print(
             f"    achieved leg {v['leg']} {v['limit']}: first at t={v['first_time']:.3f} s, "
@@ -184,9 +137,10 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
     try:
         scenario = load_scenario(args.scenario)
+        out = args.out or Path("results") / scenario.name
         cmp = run_comparison(
             scenario,
-            args.out,
+            out,
             fmu_dir=args.fmu_dir,
             progress=not args.quiet,
             log=log,
@@ -195,9 +149,9 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     except (ScenarioError, TelemetryError, CosimError, NOCSolverError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    print((args.out / "comparison.md").read_text())
-    for path in cmp.files.values():
-        print(f"wrote {path}")
+    from .summary import print_comparison_summary
+
+    print_comparison_summary(cmp.rows, cmp.files.values(), out / "comparison.md")
     return 0
 
 
@@ -272,6 +226,8 @@ def _cmd_lap(args: argparse.Namespace) -> int:
     from .scenario import ScenarioError, load_scenario
     from .vehicle import write_telemetry_csv
 
+    if args.scenario.suffix.lower() == ".csv":
+        return _cmd_lap_track_file(args)
     try:
         scenario = load_scenario(args.scenario)
         setup = scenario.lap_setup()
@@ -390,15 +346,191 @@ def _seconds(text: str) -> float:
     return value
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="cueing", description="Motion cueing toolkit")
-    sub = parser.add_subparsers(dest="command", required=True)
+def _cmd_lap_track_file(args: argparse.Namespace) -> int:
+    """``cueing lap TRACK.csv``: the lap of a TUMFTM centre or racing line, ``lap.json``."""
+    import json
 
-    run = sub.add_parser("run", help="run a scenario through the FMU chain")
-    run.add_argument("scenario", nargs="?", type=Path, default=DEFAULT_SCENARIO)
-    run.add_argument("--out", type=Path, help="output folder (default results/<name>)")
+    from .fileio import atomic_write
+    from .io.tracks import read_tumftm_csv, track_from_points
+    from .lap import CARS, TrackError, braking_switch_distances, lap_motion, speed_profile
+    from .report import lap_figure
+
+    car = CARS[args.car]
+    try:
+        points = read_tumftm_csv(args.scenario)
+        track, fit = track_from_points(points, position_noise=args.position_noise)
+        prof = speed_profile(track, car)
+        motion = lap_motion(track, car, laps=1, dt=0.001)
+        schedule = braking_switch_distances(motion, track.length, args.onset_duration)
+        sensitivity = {
+            str(factor): speed_profile(
+                track_from_points(points, factor, args.position_noise)[0], car
+            ).lap_time
+            for factor in (0.5, 2.0)
+        }
+        out = args.out or Path("results") / track.name
+        out.mkdir(parents=True, exist_ok=True)
+        fig = lap_figure(motion, track.name, out / "lap.png", schedule)
+        f = motion.specific_force
+        summary = {
+            "track": track.name,
+            "track_file": str(Path(args.scenario).resolve()),
+            "car": args.car,
+            "length": track.length,
+            "lap_time": prof.lap_time,
+            "top_speed": float(prof.speed.max()),
+            "min_speed": float(prof.speed.min()),
+            "peak_braking": float(-f[:, 0].min()),
+            "peak_longitudinal_acceleration": float(f[:, 0].max()),
+            "peak_lateral_acceleration": float(abs(f[:, 1]).max()),
+            "units": {
+                "lap_time": "s", "length": "m", "top_speed": "m/s", "min_speed": "m/s",
+                "peak_braking": "m/s2", "peak_longitudinal_acceleration": "m/s2",
+                "peak_lateral_acceleration": "m/s2",
+            },
+            "accelerations": f"of the lap motion smoothed at {car.smoothing_frequency:g} Hz",
+            "smoothing": {
+                "criterion": fit.criterion,
+                "lam": fit.lam,
+                "degrees_of_freedom": fit.degrees_of_freedom,
+                "points": int(points.x.size),
+                "residual_rms": fit.residual_rms,
+                "lap_time_at_lam_factor": sensitivity,
+            },
+            "switch_distances": list(schedule),
+        }  # fmt: skip
+        with atomic_write(out / "lap.json", "w", encoding="utf-8") as fh:
+            json.dump(summary, fh, indent=2)
+            fh.write("\n")
+        written = [fig, out / "lap.json"]
+        if args.csv:
+            from .vehicle import write_telemetry_csv
+
+            write_telemetry_csv(motion, out / "lap_telemetry.csv")
+            written.append(out / "lap_telemetry.csv")
+    except (TrackError, OSError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    g = 9.80665
+    print(
+        f"track {track.name}: {track.length:.1f} m; car {args.car}: lap {prof.lap_time:.3f} s, "
+        f"top speed {prof.speed.max() * 3.6:.1f} km/h"
+    )
+    print(
+        f"  peak braking {summary['peak_braking'] / g:.2f} g, acceleration "
+        f"{summary['peak_longitudinal_acceleration'] / g:.2f} g, lateral "
+        f"{summary['peak_lateral_acceleration'] / g:.2f} g (smoothed at "
+        f"{car.smoothing_frequency:g} Hz)"
+    )
+    print(
+        f"  curvature: {fit.criterion} smoothing spline, lam {fit.lam:.3g} m^3, "
+        f"{fit.degrees_of_freedom:.0f} dof of {points.x.size} points, residual "
+        f"{fit.residual_rms:.3g} m; lap at lam x0.5 {sensitivity['0.5']:.3f} s, "
+        f"x2 {sensitivity['2.0']:.3f} s"
+    )
+    for p in written:
+        print(f"  wrote {p}")
+    return 0
+
+
+def _cmd_telemetry(args: argparse.Namespace) -> int:
+    """``cueing telemetry FILE --out tel.csv``: raw telemetry into the replay CSV."""
+    from .io.telemetry import import_telemetry
+    from .vehicle import TelemetryError, write_telemetry_csv
+
+    out = args.out or Path("results") / Path(args.file).stem / "telemetry.csv"
+    try:
+        imp = import_telemetry(args.file, dt=args.dt)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        write_telemetry_csv(imp.motion, out)
+    except (TelemetryError, OSError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    m, g = imp.motion, 9.80665
+    raw = imp.raw
+    steps = [float(s) for s in (raw.time[1:] - raw.time[:-1])]
+    print(
+        f"{args.file}: {raw.time.size} samples over {raw.time[-1] - raw.time[0]:.2f} s, steps "
+        f"{min(steps):.3g}-{max(steps):.3g} s; resampled at {args.dt:g} s"
+    )
+    print(
+        f"  speed spline: GCV lam {imp.speed.lam:.3g} s^3, {imp.speed.degrees_of_freedom:.0f} "
+        f"dof, noise {imp.speed.noise_rms:.3g} m/s; path spline: lam {imp.path.lam:.3g} s^3, "
+        f"{imp.path.degrees_of_freedom:.0f} dof, noise {imp.path.noise_rms:.3g} m"
+    )
+    f = m.specific_force
+    print(
+        f"  peak braking {-f[:, 0].min() / g:.2f} g, acceleration {f[:, 0].max() / g:.2f} g, "
+        f"lateral {abs(f[:, 1]).max() / g:.2f} g, yaw rate "
+        f"{abs(m.angular_velocity[:, 2]).max():.3f} rad/s"
+    )
+    print(f"  wrote {out}")
+    return 0
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    """``cueing sweep SWEEP.toml --out DIR``: the cases on Dask, one row each."""
+    from .cosim import CosimError
+    from .sweep import SweepError, load_sweep, run_sweep
+
+    try:
+        sweep = load_sweep(args.sweep)
+        out = args.out or Path("results") / sweep.name
+        result = run_sweep(
+            sweep,
+            out,
+            scheduler=args.scheduler,
+            n_workers=args.workers,
+            fmu_dir=args.fmu_dir,
+            progress=not args.quiet,
+        )
+    except (SweepError, CosimError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(
+        f"sweep {sweep.name}: {len(result.rows)} cases ({result.n_run} run, "
+        f"{result.n_skipped} already done), {result.n_failed} failed, "
+        f"{result.wall_time:.1f} s"
+    )
+    for r in result.rows:
+        if r["status"] != "ok":
+            print(f"  case {r['case']} failed: {r['error']}", file=sys.stderr)
+    for path in result.files.values():
+        print(f"  wrote {path}")
+    return 1 if result.n_failed else 0
+
+
+class _HelpFormatter(argparse.HelpFormatter):
+    """Shows "(default: X)" for every argument with a default that its help does not
+    already state (flags and "no default" are left out); paths relative to the checkout."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        d = action.default
+        if "(default" in text or d is None or d is False or d is argparse.SUPPRESS:
+            return text
+        if isinstance(d, Path):
+            with contextlib.suppress(ValueError):
+                d = d.relative_to(REPO_ROOT)
+        return f"{text} (default: {d})"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``cueing`` argument parser (every argument has a help text)."""
+    fmt = _HelpFormatter
+    parser = argparse.ArgumentParser(
+        prog="cueing", description="Motion cueing toolkit", formatter_class=fmt
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    scenario_help = "scenario TOML file (docs/scenarios.md)"
+
+    run = sub.add_parser("run", help="run a scenario through the FMU chain", formatter_class=fmt)
+    run.add_argument("scenario", nargs="?", type=Path, default=DEFAULT_SCENARIO, help=scenario_help)
+    run.add_argument("--out", type=Path, help="output folder (default: results/<scenario name>)")
     run.add_argument("--check", action="store_true", help="exit 1 on an actuator limit violation")
-    run.add_argument("--fmu-dir", type=Path, help="use these built FMUs instead of building")
+    run.add_argument(
+        "--fmu-dir", type=Path, help="use the FMUs in this folder (default: build/fmu, built)"
+    )
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument(
         "--format",
@@ -422,55 +554,96 @@ def main(argv: list[str] | None = None) -> int:
     )
     run.set_defaults(func=_cmd_run)
 
-    noc = sub.add_parser("noc", help="precompute the NOC trajectory of a scenario")
-    noc.add_argument("scenario", nargs="?", type=Path, default=DEFAULT_SCENARIO)
-    noc.add_argument("--out", type=Path, help="trajectory file (default results/<name>/...)")
+    noc = sub.add_parser(
+        "noc", help="precompute the NOC trajectory of a scenario", formatter_class=fmt
+    )
+    noc.add_argument("scenario", nargs="?", type=Path, default=DEFAULT_SCENARIO, help=scenario_help)
+    noc.add_argument(
+        "--out",
+        type=Path,
+        help="trajectory file (default: results/<scenario name>/noc_trajectory.npz)",
+    )
     noc.add_argument("--quiet", action="store_true", help="no progress bar")
     noc.set_defaults(func=_cmd_noc)
 
-    cmp = sub.add_parser("compare", help="compare classical, LQG, MPC and NOC on a scenario")
-    cmp.add_argument("scenario", nargs="?", type=Path, default=DEFAULT_SCENARIO)
-    cmp.add_argument("--out", type=Path, required=True, help="output folder")
-    cmp.add_argument("--fmu-dir", type=Path, help="use these built FMUs instead of building")
+    cmp = sub.add_parser(
+        "compare", help="compare classical, LQG, MPC and NOC on a scenario", formatter_class=fmt
+    )
+    cmp.add_argument("scenario", nargs="?", type=Path, default=DEFAULT_SCENARIO, help=scenario_help)
+    cmp.add_argument("--out", type=Path, help="output folder (default: results/<scenario name>)")
+    cmp.add_argument(
+        "--fmu-dir", type=Path, help="use the FMUs in this folder (default: build/fmu, built)"
+    )
     cmp.add_argument("--quiet", action="store_true", help="no progress output")
     cmp.add_argument(
         "--strategy",
         choices=("baseline", "switched", "both"),
         default="both",
-        help="section 4 baseline runs, section 5 miscue-reduction (switched) runs, or both "
-        "(default)",
+        help="section 4 baseline runs, section 5 miscue-reduction (switched) runs, or both",
     )
     cmp.set_defaults(func=_cmd_compare)
 
     val = sub.add_parser(
-        "validate", help="re-simulate FMUs and compare with their cross-check references"
+        "validate",
+        help="re-simulate FMUs and compare with their cross-check references",
+        formatter_class=fmt,
     )
     val.add_argument("path", type=Path, help="an .fmu in a cross-check folder, or such folders")
     val.add_argument(
         "--set",
         action="append",
         metavar="NAME=VALUE",
-        help="start value for a parameter (e.g. to check the check)",
+        help="start value for a parameter (e.g. to check the check); repeatable",
     )
     val.add_argument("--verbose", action="store_true", help="print passing signals too")
     val.set_defaults(func=_cmd_validate)
 
-    ssp = sub.add_parser("ssp", help="write the scenario's FMU chain as an .ssp archive")
-    ssp.add_argument("scenario", nargs="?", type=Path, default=DEFAULT_SCENARIO)
-    ssp.add_argument("--out", type=Path, help="the .ssp file (default results/<name>/<name>.ssp)")
-    ssp.add_argument("--stop-time", type=float, help="DefaultExperiment stop time [s]")
-    ssp.add_argument("--fmu-dir", type=Path, help="use these built FMUs instead of building")
+    ssp = sub.add_parser(
+        "ssp", help="write the scenario's FMU chain as an .ssp archive", formatter_class=fmt
+    )
+    ssp.add_argument("scenario", nargs="?", type=Path, default=DEFAULT_SCENARIO, help=scenario_help)
+    ssp.add_argument(
+        "--out", type=Path, help="the .ssp file (default: results/<scenario name>/<name>.ssp)"
+    )
+    ssp.add_argument(
+        "--stop-time", type=float, help="DefaultExperiment stop time [s] (default: the scenario's)"
+    )
+    ssp.add_argument(
+        "--fmu-dir", type=Path, help="use the FMUs in this folder (default: build/fmu, built)"
+    )
     ssp.set_defaults(func=_cmd_ssp)
 
-    lp = sub.add_parser("lap", help="the lap of a source = 'lap' scenario: figures, schedule")
-    lp.add_argument("scenario", nargs="?", type=Path, default=LAP_SCENARIO)
-    lp.add_argument("--out", type=Path, help="output folder (default results/<name>)")
+    lp = sub.add_parser(
+        "lap",
+        formatter_class=fmt,
+        help="the lap of a source = 'lap' scenario or of a TUMFTM track CSV: figures, "
+        "schedule (and lap.json for a CSV)",
+    )
+    lp.add_argument(
+        "scenario", nargs="?", type=Path, default=LAP_SCENARIO, help="scenario TOML or track CSV"
+    )
+    lp.add_argument(
+        "--car",
+        choices=("f1_2024", "default"),
+        default="f1_2024",
+        help="car of a track CSV's lap (cueing.lap.CARS)",
+    )
+    lp.add_argument(
+        "--position-noise",
+        type=float,
+        help="track CSV: position noise [m] for the discrepancy principle (default: GCV)",
+    )
+    lp.add_argument(
+        "--out",
+        type=Path,
+        help="output folder (default: results/<scenario name>; a track CSV: results/<track name>)",
+    )
     lp.add_argument("--csv", action="store_true", help="also write it as a telemetry CSV")
     lp.add_argument(
         "--onset-duration",
         type=float,
         default=0.25,
-        help="time into each braking zone of the miscue switch [s] (default 0.25)",
+        help="time into each braking zone of the miscue switch [s]",
     )
     lp.set_defaults(func=_cmd_lap)
 
@@ -489,6 +662,53 @@ def main(argv: list[str] | None = None) -> int:
     build.add_argument("--force", action="store_true")
     build.set_defaults(func=_cmd_build)
 
+    tel = sub.add_parser(
+        "telemetry",
+        formatter_class=fmt,
+        help="raw telemetry (CSV with units, archive JSON) into a replay telemetry CSV",
+    )
+    tel.add_argument("file", type=Path, help="telemetry CSV (units in the header) or JSON")
+    tel.add_argument(
+        "--out",
+        type=Path,
+        help="the replay CSV to write (default: results/<scenario name>/telemetry.csv, "
+        "the name being the file's stem)",
+    )
+    tel.add_argument("--dt", type=float, default=0.01, help="output sample time [s]")
+    tel.set_defaults(func=_cmd_telemetry)
+
+    sw = sub.add_parser(
+        "sweep", help="run a sweep of scenario overrides on Dask", formatter_class=fmt
+    )
+    sw.add_argument("sweep", type=Path, help="sweep TOML (see cueing.sweep)")
+    sw.add_argument(
+        "--out",
+        type=Path,
+        help="output folder (default: results/<scenario name>, the sweep's name)",
+    )
+    sw.add_argument(
+        "--scheduler", help="address of a running Dask scheduler (default: a LocalCluster)"
+    )
+    sw.add_argument(
+        "--workers", type=int, help="LocalCluster worker processes (default: one per core)"
+    )
+    sw.add_argument(
+        "--fmu-dir", type=Path, help="use the FMUs in this folder (default: build/fmu, built)"
+    )
+    sw.add_argument("--quiet", action="store_true", help="no progress bar")
+    sw.set_defaults(func=_cmd_sweep)
+
+    build = sub.add_parser("build", help="build the FMUs", formatter_class=fmt)
+    build.add_argument("--out", type=Path, help="output folder (default: build/fmu)")
+    build.add_argument(
+        "--force", action="store_true", help="rebuild even if the FMUs are up to date"
+    )
+    build.set_defaults(func=_cmd_build)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
     args = parser.parse_args(argv)
     return int(args.func(args))
 
@@ -497,7 +717,7 @@ def entry() -> None:
     """The ``cueing`` command: :func:`main`, then exit without interpreter finalisation.
 
     An FMU run loads pythonfmu binaries into this process; their library destructors at
-    normal interpreter exit can corrupt the heap (README, "Known gaps"). The exit status
+    normal interpreter exit can corrupt the heap (docs/known-gaps.md). The exit status
     is main's; output is flushed first. Tests call :func:`main` directly."""
     code = main()
     sys.stdout.flush()

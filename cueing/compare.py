@@ -99,6 +99,9 @@ COMPARISON_FILES: tuple[str, ...] = (
     "comparison.md",
     "comparison.png",
     "comparison_switched.png",
+    "comparison_channels.png",
+    "comparison_legs.png",
+    "report.html",
 )
 #: ``strategy`` choices of :func:`run_comparison`.
 STRATEGIES: tuple[str, ...] = ("baseline", "switched", "both")
@@ -146,6 +149,9 @@ SWITCHED_SETTINGS: dict[str, dict[str, Any]] = {
     },
     "noc": {},
 }
+#: Window and overlap of the lap NOC's receding windows [s] (:func:`lap_noc_parameters`).
+LAP_NOC_WINDOW = 10.0
+LAP_NOC_OVERLAP = 3.0
 #: Start/end of the comparison's NOC as a fraction of the single-axis excursions [-].
 NOC_PREPOSITION_FRACTION = 0.999
 #: |f_x| above which the car is braking, for the braking onset [m/s^2].
@@ -158,7 +164,7 @@ COLUMNS: dict[str, tuple[str, str]] = {
     "rms_perceived_error": ("m/s2", "RMS perceived surge specific-force error"),
     "peak_perceived_error": ("m/s2", "peak perceived surge specific-force error"),
     "correlation": ("1", "correlation of perceived surge, simulator vs car"),
-    "delay": ("s", "lag of the perceived surge cue behind the car's"),
+    "delay": ("s", "lag of the perceived surge cue behind the car's (n/a: not found)"),
     "peak_false_cue_perceived": ("m/s2", "peak wrong-way perceived surge cue"),
     "peak_false_cue_cab": ("m/s2", "peak wrong-way cab surge specific force"),
     "false_cue_duration": ("s", "time the perceived false cue is above the threshold"),
@@ -204,11 +210,18 @@ def noc_motion(scenario: Scenario) -> Any:
 
     ``source = "braking"``: :func:`cueing.vehicle.braking_manoeuvre` with the scenario's
     ``braking.*`` parameters, at the Vehicle FMU's ``dt``; ``"telemetry"``:
-    :func:`cueing.vehicle.load_telemetry_csv`.
+    :func:`cueing.vehicle.load_telemetry_csv`; ``"lap"``: :func:`cueing.lap.lap_motion` of
+    the scenario's track, car and lap count (:meth:`Scenario.lap_setup`).
     """
     from . import vehicle
 
     table = scenario.parameters.get("Vehicle", {})
+    setup = scenario.lap_setup()
+    if setup is not None:
+        from .lap import lap_motion
+
+        track, car, count = setup
+        return lap_motion(track, car, laps=count, dt=float(table.get("dt", 1e-3)))
     if table.get("source", "braking") == "telemetry":
         assert scenario.telemetry_file is not None
         return vehicle.load_telemetry_csv(scenario.telemetry_file)
@@ -255,6 +268,24 @@ def comparison_noc_parameters(motion: Any) -> Any:
     )
 
 
+def lap_noc_parameters() -> Any:
+    """NOC formulation of a lap (``source = "lap"``): all six freedoms, the tilt-rate limit,
+    at rest at the front stroke at the start (prepositioning), at rest at the end, 100 Hz,
+    receding windows of :data:`LAP_NOC_WINDOW` s overlapping by :data:`LAP_NOC_OVERLAP` s
+    (their loss against one solve: docs/noc6.md), compiled derivatives."""
+    from .hexapod import POSE_AXES
+    from .noc import NOCParameters
+
+    return NOCParameters(
+        sample_time=COST_SAMPLE_TIME,
+        freedoms=POSE_AXES,
+        end_condition="at_rest",
+        window=LAP_NOC_WINDOW,
+        overlap=LAP_NOC_OVERLAP,
+        compiled=True,
+    )
+
+
 def solve_scenario_noc(scenario: Scenario, params: Any = None, progress: bool = False) -> Any:
     """Solve the NOC for the scenario's motion and platform (``[hexapod]`` table).
 
@@ -270,7 +301,12 @@ def solve_scenario_noc(scenario: Scenario, params: Any = None, progress: bool = 
         )
     motion = noc_motion(scenario)
     if params is None:
-        params = dataclasses.replace(comparison_noc_parameters(motion), **scenario.noc)
+        base = (
+            lap_noc_parameters()
+            if scenario.lap_setup() is not None
+            else comparison_noc_parameters(motion)
+        )
+        params = dataclasses.replace(base, **scenario.noc)
     try:
         hexapod = hexapod_from_parameters(scenario.hexapod_parameters)
         lim = hexapod.limits
@@ -467,8 +503,9 @@ def run_comparison(
     """
     from .algorithms.mpc import prepositioned_pose
     from .hexapod import hexapod_from_parameters
-    from .report import figure1
-    from .runner import run_scenario
+    from .report import channels_figure, figure1, leg_figure
+    from .report_html import comparison_report
+    from .runner import ensure_fmus, run_scenario
 
     say = log or (lambda _msg: None)
     unknown = [a for a in algorithms if a not in COMPARISON_ALGORITHMS]
@@ -565,7 +602,7 @@ def run_comparison(
                 {a: runs[a].result for a in base},
                 stage / "comparison.png",
                 limits=limits,
-                title=f"{scenario.name}: {', '.join(base)} (limits at neutral, dotted red)",
+                title=f"{scenario.name}: {', '.join(base)}",
             )
             written.append("comparison.png")
         switched = [a for a, st in plan if st == "switched"]
@@ -585,6 +622,27 @@ def run_comparison(
                 switches={a: [first[a]] for a in switched if math.isfinite(first[a])},
             )
             written.append("comparison_switched.png")
+        results = {label: r.result for label, r in runs.items()}
+        channels_figure(
+            results,
+            stage / "comparison_channels.png",
+            title=f"{scenario.name}: perceived motion per channel, every run",
+        )
+        leg_figure(
+            results,
+            stage / "comparison_legs.png",
+            next(iter(runs.values())).metrics["limits"],
+            title=f"{scenario.name}: leg space, every run",
+        )
+        comparison_report(
+            stage / "report.html",
+            f"Cueing comparison: {scenario.name}",
+            rows,
+            runs,
+            fmus=ensure_fmus(fmu_dir, quiet=True),
+            scenario_file=str(scenario.path) if scenario.path else None,
+        )
+        written += ["comparison_channels.png", "comparison_legs.png", "report.html"]
         for name in written:
             os.replace(stage / name, out / name)
             files[name] = out / name

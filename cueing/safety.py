@@ -206,6 +206,7 @@ from enum import IntEnum
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import kernels
 from .algorithms.base import CueingAlgorithm, PlatformDemand
 from .frames import STANDARD_GRAVITY
 from .hexapod import Hexapod
@@ -232,10 +233,6 @@ LIMIT_KINDS: tuple[str, ...] = ("acceleration", "velocity", "stroke")
 #: Planning tightening of the velocity limit and stopping deceleration [-] (verification
 #: uses the untightened values; this only makes the first candidate pass more often).
 _PLAN_TIGHTENING = 0.01
-#: Column permutations: ``y @ _P1 = y[:, [1, 2, 0]]``, ``y @ _P2 = y[:, [2, 0, 1]]``, so
-#: that ``b x y = b[:, [1, 2, 0]] * y @ _P2 - b[:, [2, 0, 1]] * y @ _P1`` row-wise.
-_P1 = np.eye(3)[:, [1, 2, 0]]
-_P2 = np.eye(3)[:, [2, 0, 1]]
 
 
 #: Distance kept from the end stops by the planner [m] (absorbs round-off of the exact IK).
@@ -377,8 +374,6 @@ class SafetyLayer:
         self.latch_faults = latch_faults
         geo = hexapod.geometry
         self._b = np.array(geo.platform_joints, dtype=float)
-        self._b1 = self._b[:, [1, 2, 0]]
-        self._b2 = self._b[:, [2, 0, 1]]
         self._h_minus_a = np.array([0.0, 0.0, geo.neutral_height]) - geo.base_joints
         quarter = 0.25 * (lim.max_length - lim.min_length)
         if not (
@@ -402,9 +397,18 @@ class SafetyLayer:
         self._a_plan = self.a_brake
         self._v_plan = (1.0 - _PLAN_TIGHTENING) * self._v_max
         self._a_sp = (1.0 - _PLAN_TIGHTENING) * self.a_stop
+        #: Parameters of the compiled kernels (cueing.kernels.safety_*).
+        self._bounds_params = np.array(
+            [self.dt, self._l_min, self._l_max, _PLAN_LENGTH_MARGIN, self._a_sp,
+             self._v_plan, self._a_plan, self.a_brake]
+        )  # fmt: skip
+        self._evaluate_params = np.array(
+            [self.dt, self._l_min, self._l_max, self._v_max, self._a_max, self.a_stop]
+        )
         p = math.exp(-2.0 * math.pi * self.tracking_bandwidth * self.dt)
         self._kq = (1.0 - p) ** 2 / self.dt**2
         self._kv = 2.0 * p * (1.0 - p) / self.dt
+        self._track_params = np.array([self.dt, self._kq, self._kv, self.consistency_tol])
         self.singularity_margin = float(singularity_margin)
         _, J0, _ = self._kinematics(np.zeros(6), np.zeros(6))
         sigma0 = float(np.linalg.svd(J0, compute_uv=False)[-1])
@@ -548,40 +552,21 @@ class SafetyLayer:
 
         The formulas of :meth:`Hexapod.leg_lengths`, :meth:`Hexapod.jacobian` and
         :meth:`Hexapod.leg_accelerations` (zero pose acceleration; see
-        :mod:`cueing.hexapod`), specialised to one (6,) sample with the cross products
-        written as 3x3 matrix products and without input validation (several times
-        cheaper); ``tests/test_safety.py`` checks them against the Hexapod to 1e-12.
+        :mod:`cueing.hexapod`), specialised to one (6,) sample without input validation:
+        the compiled :func:`cueing.kernels.kinematics` (readable numpy twin
+        :func:`cueing.kernels.reference.kinematics`); ``tests/test_safety.py`` checks them
+        against the Hexapod to 1e-12.
         """
-        b = self._b
-        cr, sr = math.cos(q[3]), math.sin(q[3])
-        cp, sp = math.cos(q[4]), math.sin(q[4])
-        cy, sy = math.cos(q[5]), math.sin(q[5])
-        # rotation_matrix, euler_rate_matrix(_derivative) of cueing.frames, with scalars
-        R = np.array(
-            [
-                [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                [-sp, cp * sr, cp * cr],
-            ]
+        legs, J, c = np.empty(6), np.empty((6, 6)), np.empty(6)
+        kernels.kinematics(
+            np.ascontiguousarray(q, dtype=np.float64),
+            np.ascontiguousarray(qd, dtype=np.float64),
+            self._b,
+            self._h_minus_a,
+            legs,
+            J,
+            c,
         )
-        T = np.array([[1.0, 0.0, -sp], [0.0, cr, sr * cp], [0.0, -sr, cr * cp]])
-        L = q[:3] + b @ R.T + self._h_minus_a
-        legs = np.sqrt((L * L).sum(axis=1))
-        u = L / legs[:, None]
-        y = u @ R  # rows R^T u_i
-        rot = (self._b1 * (y @ _P2) - self._b2 * (y @ _P1)) @ T  # rows (b_i x R^T u_i)^T T
-        J = np.concatenate((u, rot), axis=1)
-        rd, pd, yd = float(qd[3]), float(qd[4]), float(qd[5])
-        w0, w1, w2 = rd - sp * yd, cr * pd + sr * cp * yd, -sr * pd + cr * cp * yd
-        d0 = -cp * pd * yd  # T_dot @ euler_rates
-        d1 = -sr * rd * pd + (cr * cp * rd - sr * sp * pd) * yd
-        d2 = -cr * rd * pd + (-sr * cp * rd - cr * sp * pd) * yd
-        W = np.array([[0.0, -w2, w1], [w2, 0.0, -w0], [-w1, w0, 0.0]])
-        Wd = np.array([[0.0, -d2, d1], [d2, 0.0, -d0], [-d1, d0, 0.0]])
-        Ld = qd[:3] + b @ (R @ W).T  # p_dot + R (w x b_i)
-        Ldd = b @ (R @ (W @ W + Wd)).T  # R (w x (w x b_i) + w_dot x b_i)
-        ld = (u * Ld).sum(axis=1)
-        c = (u * Ldd).sum(axis=1) + ((Ld * Ld).sum(axis=1) - ld * ld) / legs
         return legs, J, c
 
     def _evaluate(
@@ -593,25 +578,16 @@ class SafetyLayer:
         any other sample ``sigma_min(J) >= sigma_min`` and, when ``sigma_min(J) <
         sigma_check_stop``, the same at the stop pose of its leg brake (``_stop_regular``).
         """
-        if not (np.isfinite(q).all() and np.isfinite(qd).all() and np.isfinite(qdd).all()):
+        legs, v, w, J, c = np.empty(6), np.empty(6), np.empty(6), np.empty((6, 6)), np.empty(6)
+        # the leg-limit checks, compiled (readable twin: cueing.kernels.reference)
+        status = kernels.safety_evaluate(
+            q, qd, qdd, self._l, self._w, self._b, self._h_minus_a, self._evaluate_params,
+            legs, v, w, J, c,
+        )  # fmt: skip
+        if status < 0:
             z = np.full(6, np.nan)
             return False, z, z, z, np.full((6, 6), np.nan), z
-        legs, J, c = self._kinematics(q, qd)
-        v = J @ qd
-        acc = J @ qdd + c
-        w = (legs - self._l) / self.dt
-        fd_acc = (w - self._w) / self.dt
-        vm, am = self._v_max, self._a_max
-        d = np.where(w >= 0.0, self._l_max - legs, legs - self._l_min)
-        ok = bool(
-            legs.min() >= self._l_min
-            and legs.max() <= self._l_max
-            and np.abs(v).max() <= vm
-            and np.abs(w).max() <= vm
-            and np.abs(acc).max() <= am
-            and np.abs(fd_acc).max() <= am
-            and (2.0 * self.a_stop * d - w * w).min() >= 0.0
-        )
+        ok = status == 1
         if ok and self.sigma_min > 0.0:
             ok = self._regular(q, legs, w, J, brake)
         return ok, legs, v, w, J, c
@@ -624,8 +600,7 @@ class SafetyLayer:
         difference per call; the SVD only runs when the bound is below ``level`` (then
         ``J`` becomes the new reference).
         """
-        dJ = J - self._sig_ref_J
-        bound = self._sig_ref - math.sqrt(float(np.einsum("ij,ij->", dJ, dJ)))
+        bound = self._sig_ref - kernels.frobenius_distance(J, self._sig_ref_J)
         if bound >= level:
             return bound
         sig = float(np.linalg.svd(J, compute_uv=False)[-1])
@@ -710,7 +685,10 @@ class SafetyLayer:
         return k_lo if k_lo <= k_hi else None
 
     def _pose_acc(self, leg_acc: FloatArray) -> FloatArray:
-        return np.asarray(np.linalg.solve(self._J, leg_acc - self._c), dtype=float)
+        x = np.empty(6)
+        if kernels.solve6(self._J, np.ascontiguousarray(leg_acc - self._c), x) != 0:
+            raise np.linalg.LinAlgError("Singular matrix: leg Jacobian of the tracked state")
+        return x
 
     def _emit_brake(self) -> PlatformDemand:
         """Try the brake at a_brake, then at a_max; emit the first that verifies."""
@@ -811,16 +789,18 @@ class SafetyLayer:
         ValueError
             If a field of ``demand`` does not have shape (6,).
         """
-        qd_d = np.asarray(demand.velocity, dtype=float)
-        q_d = np.asarray(demand.pose, dtype=float)
-        qdd_d = np.asarray(demand.acceleration, dtype=float)
+        qd_d = np.ascontiguousarray(demand.velocity, dtype=np.float64)
+        q_d = np.ascontiguousarray(demand.pose, dtype=np.float64)
+        qdd_d = np.ascontiguousarray(demand.acceleration, dtype=np.float64)
         for name, arr in (("pose", q_d), ("velocity", qd_d), ("acceleration", qdd_d)):
             if arr.shape != (6,):
                 raise ValueError(f"demand.{name}: got shape {arr.shape}, expected (6,)")
         self.n_steps += 1
         self._sing_hit = False
-        finite = bool(np.all(np.isfinite(q_d)) and np.all(np.isfinite(qd_d)))
-        finite = finite and bool(np.all(np.isfinite(qdd_d)))
+        # consistency test and tracking reference, compiled (cueing.kernels.safety_track)
+        a_ref = np.empty(6)
+        track = kernels.safety_track(q_d, qd_d, qdd_d, self._q, self._qd, self._track_params, a_ref)
+        finite = track >= 0
         if not finite or self._latched:
             self._latched = self._latched or (self.latch_faults and not finite)
             self.active, self.fault, self.consistent = True, not finite, finite
@@ -829,12 +809,7 @@ class SafetyLayer:
             self.last_scale = 0.0
             return self._emit_brake()
 
-        dt = self.dt
-        qd_pred = self._qd + qdd_d * dt
-        e_v = qd_d - qd_pred
-        e_q = q_d - (self._q + qd_pred * dt)
-        tol = self.consistency_tol
-        self.consistent = bool(np.max(np.abs(e_q)) <= tol and np.max(np.abs(e_v)) <= tol)
+        self.consistent = track == 1
         self.fault = False
         if self.consistent:
             parts = self._evaluate(q_d, qd_d, qdd_d)
@@ -848,7 +823,7 @@ class SafetyLayer:
         else:
             self.n_inconsistent_steps += 1
 
-        out = self._limit(qdd_d + self._kq * e_q + self._kv * e_v, q_d, qdd_d)
+        out = self._limit(a_ref, q_d, qdd_d)
         # A consistent demand that failed its own check is a limit intervention too.
         self.active = self.active or self.consistent or self._sing_hit
         if self.active:
@@ -858,29 +833,14 @@ class SafetyLayer:
 
     def _limit(self, a_ref: FloatArray, q_d: FloatArray, qdd_d: FloatArray) -> PlatformDemand:
         """Scale the reference towards the admissible anchor, verify, back off."""
-        dt = self.dt
-        legs, v, J, c = self._l, self._w, self._J, self._c
-        lam_ref = J @ a_ref + c
-        # Per-leg admissible interval of the leg acceleration (one-step leg model).
-        a_sp = self._a_sp
-        d_up = np.maximum(self._l_max - _PLAN_LENGTH_MARGIN - legs, 0.0)
-        d_dn = np.maximum(legs - self._l_min - _PLAN_LENGTH_MARGIN, 0.0)
-        ad = a_sp * dt
-        cap_up = -ad + np.sqrt(ad * ad + 2.0 * a_sp * d_up)
-        cap_dn = -ad + np.sqrt(ad * ad + 2.0 * a_sp * d_dn)
-        vhi = np.minimum(self._v_plan, cap_up)
-        vlo = np.maximum(-self._v_plan, -cap_dn)
-        lo = np.maximum(-self._a_plan, (vlo - v) / dt)
-        hi = np.minimum(self._a_plan, (vhi - v) / dt)
-        lam_b = self._brake_leg_acc(self.a_brake)
-        lo = np.minimum(lo, lam_b)
-        hi = np.maximum(hi, lam_b)
-
-        # Which limit kinds the reference would break, per leg (reporting only).
-        v_ref = v + lam_ref * dt
-        hit_acc = np.abs(lam_ref) > self._a_plan
-        hit_vel = np.abs(v_ref) > self._v_plan
-        hit_str = (v_ref > cap_up) | (v_ref < -cap_dn)
+        legs, J, c = self._l, self._J, self._c
+        # Per-leg admissible interval of the leg acceleration (one-step leg model), the
+        # reference and the leg brake, compiled (cueing.kernels.safety_bounds).
+        lam_ref, lo, hi, lam_b = np.empty(6), np.empty(6), np.empty(6), np.empty(6)
+        inside, hits = kernels.safety_bounds(
+            legs, self._w, J, c, a_ref, self._bounds_params, lam_ref, lo, hi, lam_b
+        )
+        within = inside == 1
 
         def reach(p: FloatArray, q: FloatArray) -> float:
             """Largest t in [0, 1] with p + t (q - p) inside [lo, hi] (p inside)."""
@@ -891,7 +851,6 @@ class SafetyLayer:
             t = float(min(np.min(t_hi), np.min(t_lo), 1.0))
             return max(t, 0.0) if math.isfinite(t) else 0.0
 
-        within = bool(np.all(lam_ref >= lo) and np.all(lam_ref <= hi))
         try:
             a_b = self._pose_acc(lam_b)
         except np.linalg.LinAlgError:
@@ -925,14 +884,15 @@ class SafetyLayer:
                 candidates += [(0.0, 0.5 * t, (1.0 - 0.5 * t) * a_b)]
         self.active = not within
         if not within:
-            self.limit_counts["acceleration"] += hit_acc
-            self.limit_counts["velocity"] += hit_vel
-            self.limit_counts["stroke"] += hit_str
+            # Which limit kinds the reference would break, per leg (reporting only).
+            for k, kind in enumerate(("acceleration", "velocity", "stroke")):
+                self.limit_counts[kind] += (hits >> (6 * k + np.arange(6))) & 1
         chosen: PlatformDemand | None = None
         self._check_stop = not within  # R2 at every sigma only while limiting
         for k, (sk, _tk, anchor) in enumerate(candidates):
-            qdd = anchor + sk * (a_ref - anchor)
-            q, qd = self._integrate(qdd)
+            # qdd = anchor + sk (a_ref - anchor), integrated (cueing.kernels.safety_candidate)
+            qdd, q, qd = np.empty(6), np.empty(6), np.empty(6)
+            kernels.safety_candidate(anchor, sk, a_ref, self._q, self._qd, self.dt, qdd, q, qd)
             parts = self._evaluate(q, qd, qdd)
             if parts[0]:
                 if k > 0:
@@ -946,14 +906,14 @@ class SafetyLayer:
             self.active = True
             self.last_scale = 0.0
             chosen = self._emit_brake()
-        self.last_correction = chosen.acceleration - qdd_d
-        self.last_leg_correction = (J @ chosen.acceleration + c) - lam_ref
-        self.last_deviation = chosen.pose - q_d
-        np.maximum(self.max_correction, np.abs(self.last_correction), out=self.max_correction)
-        self.max_leg_correction = max(
-            self.max_leg_correction, float(np.max(np.abs(self.last_leg_correction)))
-        )
-        np.maximum(self.max_deviation, np.abs(self.last_deviation), out=self.max_deviation)
+        self.last_correction, self.last_leg_correction = np.empty(6), np.empty(6)
+        self.last_deviation = np.empty(6)
+        largest = kernels.safety_report(
+            chosen.acceleration, chosen.pose, qdd_d, q_d, J, c, lam_ref, self.last_correction,
+            self.last_leg_correction, self.last_deviation, self.max_correction,
+            self.max_deviation,
+        )  # fmt: skip
+        self.max_leg_correction = max(self.max_leg_correction, largest)
         return chosen
 
 
@@ -1255,10 +1215,12 @@ class SafeCueing:
                 self._enter(code, message)
             else:
                 demand = self.algorithm.step(specific_force, angular_velocity)
-                # one float sum is NaN/inf if any entry is (or, harmlessly, on overflow)
-                total = demand.pose.sum() + demand.velocity.sum() + demand.acceleration.sum()
-                finite = math.isfinite(float(total))
-                if finite:
+                # every entry finite (compiled: cueing.kernels.all_finite)
+                if kernels.all_finite(
+                    np.ascontiguousarray(demand.pose, dtype=np.float64),
+                    np.ascontiguousarray(demand.velocity, dtype=np.float64),
+                    np.ascontiguousarray(demand.acceleration, dtype=np.float64),
+                ):
                     out = self.layer.step(demand)
                     if not self.layer.fault:
                         self.n_steps += 1
