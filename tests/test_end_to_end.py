@@ -14,8 +14,8 @@ from cueing.cli import main
 from cueing.cosim import CosimError, CoSimulation
 from cueing.fileio import read_results
 from cueing.runner import OUTPUT_FILES, RESULT_FILES, run_scenario
-from cueing.scenario import load_scenario
-from cueing.vehicle import TelemetryError, braking_manoeuvre, write_telemetry_csv
+from cueing.scenario import ScenarioError, load_scenario
+from cueing.vehicle import braking_manoeuvre, write_telemetry_csv
 
 ROOT = Path(__file__).resolve().parent.parent
 DOFS = ("surge", "sway", "heave", "roll", "pitch", "yaw")
@@ -184,9 +184,11 @@ def test_bad_telemetry_column_is_named(fmu_dir: Path, tmp_path: Path) -> None:
     scenario.write_text(
         "[scenario]\nname='x'\n[vehicle]\nsource='telemetry'\ntelemetry_file='bad.csv'\n"
     )
-    with pytest.raises(TelemetryError) as err:
+    # refused when the scenario is loaded (the telemetry import checks the columns), before
+    # any FMU work, naming the file and the column
+    with pytest.raises(ScenarioError) as err:
         run_scenario(load_scenario(scenario), tmp_path / "o", fmu_dir=fmu_dir, progress=False)
-    assert "bad.csv" in str(err.value)
+    assert "bad.csv" in str(err.value) and "specific_force_x" in str(err.value)
 
 
 def test_fault_mode_run_goes_on_records_the_return_and_exits_3(
