@@ -78,12 +78,15 @@ __all__ = [
     "COMPARISON_ALGORITHMS",
     "COMPARISON_FILES",
     "COMPARISON_SETTINGS",
+    "LAP_COLUMNS",
+    "LAP_RUNS",
     "NOC_LIMIT_MARGINS",
     "STRATEGIES",
     "SWITCHED_SETTINGS",
     "Comparison",
     "braking_onset",
     "comparison_noc_parameters",
+    "lap_noc_cost",
     "noc_motion",
     "perceived_cost",
     "run_comparison",
@@ -218,7 +221,16 @@ def noc_motion(scenario: Scenario) -> Any:
         from .lap import lap_motion
 
         track, car, count = setup
-        return lap_motion(track, car, laps=count, dt=float(table.get("dt", 1e-3)))
+        motion = lap_motion(track, car, laps=count, dt=float(table.get("dt", 1e-3)))
+        if scenario.stop_time is not None:  # a lap segment [0, stop_time]
+            k = np.asarray(motion.time) <= scenario.stop_time + 1e-9
+            cut: dict[str, Any] = {
+                f.name: np.asarray(getattr(motion, f.name))[k]
+                for f in dataclasses.fields(motion)
+                if np.ndim(getattr(motion, f.name)) >= 1 and len(getattr(motion, f.name)) == k.size
+            }
+            motion = dataclasses.replace(motion, **cut)
+        return motion
     if table.get("source", "braking") == "telemetry":
         assert scenario.telemetry_file is not None
         return vehicle.load_telemetry_csv(scenario.telemetry_file)
@@ -503,6 +515,12 @@ def run_comparison(
     from .report import figure1
     from .runner import run_scenario
 
+    if scenario.lap_setup() is not None:  # a lap: the six-DOF comparison
+        if strategy != "baseline":
+            raise ValueError(
+                f"strategy: got {strategy!r}, a lap comparison has the baseline strategy only"
+            )
+        return run_lap_comparison(scenario, out_dir, fmu_dir, progress, log=log)
     say = log or (lambda _msg: None)
     unknown = [a for a in algorithms if a not in COMPARISON_ALGORITHMS]
     if unknown:
@@ -624,3 +642,164 @@ def run_comparison(
         with contextlib.suppress(OSError):
             shutil.rmtree(stage)
     return Comparison(rows, runs, nocs.get("baseline"), files, nocs.get("switched"))
+
+
+# ------------------------------------------------------------------ laps (six DOF)
+#: The lap comparison's runs: label -> (Cueing FMU algorithm, extra FMU parameters).
+#: Classical with tilt coordination (library default), LQG with the coupled six-freedom
+#: ``LAP_TUNING`` (docs/lqg-six-dof.md), the coupled MPC in all six freedoms with the
+#: constant reference (eq. 5) and with the lap preview (docs/mpc-6dof.md), the six-DOF NOC.
+LAP_RUNS: dict[str, tuple[str, dict[str, Any]]] = {
+    "classical": ("classical", {}),
+    "lqg": ("lqg", {}),  # LAP_TUNING added in _lap_settings
+    "mpc": ("mpc", {"mpc.freedoms": "all"}),
+    "mpc-preview": ("mpc", {"mpc.freedoms": "all", "mpc.preview": "lap"}),
+    "noc": ("noc", {}),
+}
+#: Perceived channels of the lap table: name -> metrics axis (cueing.runner metrics).
+LAP_CHANNELS: dict[str, str] = {
+    "x": "perceived_specific_force.x",
+    "y": "perceived_specific_force.y",
+    "z": "perceived_specific_force.z",
+    "roll": "perceived_angular_velocity.x",
+    "pitch": "perceived_angular_velocity.y",
+    "yaw": "perceived_angular_velocity.z",
+}
+LAP_COLUMNS: dict[str, tuple[str, str]] = {
+    "algorithm": ("", "cueing run (mpc-preview: MPC with the lap preview)"),
+    **{
+        k: v
+        for ch, axis in LAP_CHANNELS.items()
+        for k, v in (
+            (
+                f"rms_perceived_error_{ch}",
+                ("m/s2" if ch in "xyz" else "rad/s", f"RMS error of {axis}"),
+            ),
+            (f"correlation_{ch}", ("1", f"correlation of {axis}, simulator vs car")),
+            (
+                f"peak_false_cue_{ch}",
+                ("m/s2" if ch in "xyz" else "rad/s", f"peak wrong-way {axis}"),
+            ),
+        )
+    },
+    "n_limit_violations": ("1", "(leg, limit) pairs exceeded by the demand"),
+    "end_stop_hits": ("1", "platform end-stop hits"),
+    "stroke_utilisation_achieved": ("1", "max leg stroke use, achieved"),
+    "noc_cost": (
+        "(m/s2)2 s",
+        "six-channel eq. (12), cueing.noc.noc_cost: weight 1 on x, y, z, ROTATION_WEIGHT "
+        "= 10.54 (m/s2)2/(rad/s)2 on roll, pitch, yaw; 100 Hz grid",
+    ),
+}
+
+
+def lap_noc_cost(result: NDArray[np.void], sample_time: float = COST_SAMPLE_TIME) -> float:
+    """Six-channel eq. (12) of a recorded run (:func:`cueing.noc.noc_cost`, its channel
+    weights) on the run's samples at multiples of ``sample_time``."""
+    from .noc import noc_cost
+
+    t = np.asarray(result["time"], dtype=float)
+    stride = round(sample_time / float(t[1] - t[0]))
+    if stride < 1:
+        raise ValueError(f"sample_time: got {sample_time!r} s, shorter than the run's step")
+    names = [f"perceived_specific_force.{a}" for a in "xyz"]
+    names += [f"perceived_angular_velocity.{a}" for a in "xyz"]
+    ref = np.column_stack([result[f"car.{n}"] for n in names])[::stride]
+    ach = np.column_stack([result[f"sim.{n}"] for n in names])[::stride]
+    return noc_cost(t[::stride], ref, ach)
+
+
+def _lap_row(label: str, metrics: dict[str, Any], result: NDArray[np.void]) -> dict[str, Any]:
+    row: dict[str, Any] = {"algorithm": label}
+    for ch, axis in LAP_CHANNELS.items():
+        m = metrics["axes"][axis]
+        row[f"rms_perceived_error_{ch}"] = m["rms_error"]
+        row[f"correlation_{ch}"] = m["correlation"]
+        row[f"peak_false_cue_{ch}"] = m["peak_false_cue"]
+    row["n_limit_violations"] = int(metrics["n_limit_violations"])
+    row["end_stop_hits"] = int(metrics["end_stop_hits"])
+    row["stroke_utilisation_achieved"] = metrics["utilisation_achieved"]["stroke"]
+    row["noc_cost"] = lap_noc_cost(result)
+    return row
+
+
+def _lap_settings(label: str) -> tuple[str, dict[str, Any]]:
+    from .algorithms.lqg import LAP_TUNING
+
+    algorithm, extra = LAP_RUNS[label]
+    extra = dict(extra)
+    if label == "lqg":
+        extra.update({f"lqg.{k}": v for k, v in LAP_TUNING.items()})
+    return algorithm, extra
+
+
+def run_lap_comparison(
+    scenario: Scenario,
+    out_dir: str | Path,
+    fmu_dir: Path | None = None,
+    progress: bool = True,
+    runs: Sequence[str] = tuple(LAP_RUNS),
+    log: Callable[[str], None] | None = None,
+) -> Comparison:
+    """The six-DOF comparison on a lap scenario (``source = "lap"``; a segment ``[0,
+    stop_time]`` if ``stop_time`` is set): :data:`LAP_RUNS` through the FMU chain, one row
+    per run with :data:`LAP_COLUMNS`; writes ``<run>/results.parquet``, ``metrics.json``,
+    ``noc_trajectory.npz``, ``comparison.csv`` and ``comparison.md`` (moved into place only
+    when every run has succeeded)."""
+    from .runner import run_scenario
+
+    say = log or (lambda _msg: None)
+    unknown = [r for r in runs if r not in LAP_RUNS]
+    if unknown:
+        raise ValueError(f"runs: got {unknown}, expected any of {tuple(LAP_RUNS)}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    for name in COMPARISON_FILES:
+        (out / name).unlink(missing_ok=True)
+    noc = None
+    if "noc" in runs:
+        say("solving the six-DOF lap NOC problem ...")
+        noc = solve_scenario_noc(scenario, progress=progress)
+        noc.save(out / "noc_trajectory.npz")
+        say(f"NOC: {noc.status}, cost {noc.tracking_cost:.4g}")
+    results: dict[str, Any] = {}
+    rows: list[dict[str, Any]] = []
+    for label in runs:
+        algorithm, extra = _lap_settings(label)
+        if label == "noc":
+            extra["noc.trajectory_file"] = str((out / "noc_trajectory.npz").resolve())
+        scn = _scenario_for(scenario, algorithm, extra)
+        scn = dataclasses.replace(scn, name=f"{scenario.name}-{label}")
+        run = run_scenario(scn, out / label, fmu_dir=fmu_dir, progress=progress, plot=False)
+        if run.metrics["faults"]["fmi_discards"]:
+            d = run.metrics["faults"]["fmi_discards"][0]
+            raise ScenarioError(
+                f"comparison run {label} entered a fault mode at t = {d['time']:.6g} s "
+                f"(FMU {d['fmu']}: {d['message']}): no comparison from a faulted run"
+            )
+        results[label] = run
+        rows.append(_lap_row(label, run.metrics, run.result))
+        say(f"{label}: done in {run.wall_time:.1f} s")
+    stage = Path(tempfile.mkdtemp(prefix=".compare-", dir=out))
+    files: dict[str, Path] = {}
+    try:
+        buf = io.StringIO()
+        w = csv.DictWriter(buf, fieldnames=list(LAP_COLUMNS), lineterminator="\n")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in r.items()})
+        (stage / "comparison.csv").write_text(buf.getvalue())
+        head = [f"{c} [{u}]" if u else c for c, (u, _) in LAP_COLUMNS.items()]
+        lines = [f"# Six-DOF lap comparison: {scenario.name}\n", "| " + " | ".join(head) + " |"]
+        lines.append("|" + "---|" * len(head))
+        lines += ["| " + " | ".join(_fmt(r[c]) for c in LAP_COLUMNS) + " |" for r in rows]
+        lines.append("")
+        lines += [f"- `{c}`{f' [{u}]' if u else ''}: {d}" for c, (u, d) in LAP_COLUMNS.items()]
+        (stage / "comparison.md").write_text("\n".join(lines) + "\n")
+        for name in ("comparison.csv", "comparison.md"):
+            os.replace(stage / name, out / name)
+            files[name] = out / name
+    finally:
+        with contextlib.suppress(OSError):
+            shutil.rmtree(stage)
+    return Comparison(rows, results, noc, files)
