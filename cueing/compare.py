@@ -224,12 +224,13 @@ def noc_motion(scenario: Scenario) -> Any:
         motion = lap_motion(track, car, laps=count, dt=float(table.get("dt", 1e-3)))
         if scenario.stop_time is not None:  # a lap segment [0, stop_time]
             k = np.asarray(motion.time) <= scenario.stop_time + 1e-9
-            cut: dict[str, Any] = {
-                f.name: np.asarray(getattr(motion, f.name))[k]
-                for f in dataclasses.fields(motion)
-                if np.ndim(getattr(motion, f.name)) >= 1 and len(getattr(motion, f.name)) == k.size
-            }
-            motion = dataclasses.replace(motion, **cut)
+            motion = vehicle.VehicleMotion(
+                np.asarray(motion.time)[k],
+                np.asarray(motion.specific_force)[k],
+                np.asarray(motion.angular_velocity)[k],
+                np.asarray(motion.lap_distance)[k],
+                np.asarray(motion.speed)[k],
+            )
         return motion
     if table.get("source", "braking") == "telemetry":
         assert scenario.telemetry_file is not None
