@@ -32,7 +32,7 @@ is recorded in :attr:`CoSimulation.discards` (time, FMU, the messages it logged 
 call) and the run goes on. That is only right for FMUs whose Discard means "computed to
 the end of the step, but something is wrong", not for FMUs that stop short of the step end.
 An ``fmi2Warning`` of ``doStep`` or ``exitInitializationMode`` (our FMUs' status for the
-call that enters a fault mode, README "Safety") never stops the run; it is recorded in
+call that enters a fault mode, docs/safety.md) never stops the run; it is recorded in
 :attr:`CoSimulation.discards` too, with ``status`` 1.
 """
 
@@ -334,9 +334,13 @@ class CoSimulation:
             inst = self.instances[name]
             for pname in values:
                 if pname not in inst.parameters:
+                    from .fmu_messages import closest
+
+                    near = closest(pname, inst.parameters)
+                    hint = f"did you mean {' or '.join(map(repr, near))}" if near else "none close"
                     raise CosimError(
-                        f"FMU {name}: unknown parameter {pname!r}; "
-                        f"parameters: {', '.join(sorted(inst.parameters))}"
+                        f"FMU {name}: unknown parameter {pname!r}; {hint} "
+                        f"({len(inst.parameters)} parameters in its modelDescription)"
                     )
         self.connections = self._connect()
         self.order = self._topological_order()

@@ -44,11 +44,14 @@ __all__ = [
     "fault_metrics",
     "run_scenario",
     "safety_metrics",
+    "write_run_figures",
 ]
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 #: The files of a run with the default results format.
-OUTPUT_FILES = ("results.parquet", "metrics.json", "figure1.png")
+#: Figures and report of a run (docs/reports.md).
+FIGURE_FILES = ("figure1.png", "channels.png", "legs.png", "report.html")
+OUTPUT_FILES = ("results.parquet", "metrics.json", *FIGURE_FILES)
 #: Results files of every format (all removed when a run starts).
 RESULT_FILES = tuple(f"results.{fmt}" for fmt in RESULT_FORMATS)
 #: Default interval of the rows of a results file [s]: at 100 Hz the built-in 83.6 s lap's
@@ -169,6 +172,19 @@ def compute_metrics(
         lim.max_acceleration,
     )
     length = _columns(result, "platform.leg_length[{}]")
+    # The achieved motion (the Platform FMU's legs), against the same limits: a leg in its
+    # end stop shows as an end-stop hit (the stop clamps the length to the limit) and as an
+    # acceleration far above the limit (the stop zeroes the velocity in one sample).
+    achieved_v = check_limits(
+        t,
+        length,
+        _columns(result, "platform.leg_velocity[{}]"),
+        _columns(result, "platform.leg_acceleration[{}]"),
+        lim.min_length,
+        lim.max_length,
+        lim.max_velocity,
+        lim.max_acceleration,
+    )
     half = 0.5 * (lim.max_length - lim.min_length)
     mid = 0.5 * (lim.max_length + lim.min_length)
     utilisation = {
@@ -192,6 +208,8 @@ def compute_metrics(
         "limit_violations": [v.as_dict() for v in demand_v],
         "n_limit_violations": len(demand_v),
         "end_stop_hits": int(result["platform.end_stop_hits"][-1]),
+        "achieved_limit_violations": [v.as_dict() for v in achieved_v],
+        "n_achieved_limit_violations": len(achieved_v),
         "limits": {
             "min_length": lim.min_length,
             "max_length": lim.max_length,
@@ -237,10 +255,12 @@ def safety_metrics(result: NDArray[np.void]) -> dict[str, Any] | None:
 
 
 def fault_metrics(result: NDArray[np.void], discards: list[Discard]) -> dict[str, Any]:
-    """The fault modes a run entered (README, "Safety").
+    """The fault modes a run entered (docs/safety.md).
 
-    ``fmi_discards``: every ``fmi2Discard`` of ``doStep`` the master went on from (time,
-    FMU, its message: the step that entered a fault mode); ``cueing_fault_code`` and
+    ``fmi_warnings``: every ``fmi2Warning`` of ``doStep`` or ``exitInitializationMode``
+    (time, FMU, its message: the call that entered a fault mode, our FMUs' status for it);
+    ``fmi_discards``: every ``fmi2Discard`` of ``doStep`` the master went on from (same
+    fields; a third-party FMU's Discard); ``cueing_fault_code`` and
     ``cueing_fault_time``: the Cueing FMU's ``fault.code`` at the end and the first recorded
     time with ``fault.active`` (None if none); ``hexapod_fault_samples``: the Hexapod FMU's
     ``leg_demand_fault_count`` at the end (samples with a non-finite or unreachable pose
@@ -249,7 +269,14 @@ def fault_metrics(result: NDArray[np.void], discards: list[Discard]) -> dict[str
     names = result.dtype.names or ()
     out: dict[str, Any] = {
         "fmi_discards": [
-            {"time": d.time, "fmu": d.instance, "message": d.message} for d in discards
+            {"time": d.time, "fmu": d.instance, "message": d.message}
+            for d in discards
+            if d.status == 2
+        ],
+        "fmi_warnings": [
+            {"time": d.time, "fmu": d.instance, "message": d.message}
+            for d in discards
+            if d.status == 1
         ],
         "cueing_fault_code": None,
         "cueing_fault_time": None,
@@ -296,6 +323,59 @@ def _sanitize(obj: Any) -> Any:
     return obj
 
 
+def _instances(fmus: dict[str, Path]) -> dict[str, Any]:
+    """FMU instance -> an object with ``parameters`` (its parameter names), from the
+    modelDescriptions (only read when a scenario names an unknown parameter)."""
+    from types import SimpleNamespace
+
+    from fmpy import read_model_description
+
+    return {
+        name: SimpleNamespace(
+            parameters=[
+                v.name
+                for v in read_model_description(str(path)).modelVariables
+                if v.causality == "parameter"
+            ]
+        )
+        for name, path in fmus.items()
+    }
+
+
+def write_run_figures(
+    folder: Path,
+    result: NDArray[np.void],
+    metrics: dict[str, Any],
+    scenario: Scenario,
+    fmus: dict[str, Path] | None = None,
+) -> None:
+    """``figure1.png`` (surge, paper's Figure 1), ``channels.png`` (the six perceived
+    channels), ``legs.png`` (leg space) and ``report.html`` of a run, into ``folder``."""
+    from .hexapod import hexapod_from_parameters
+    from .report import channels_figure, figure1, leg_figure
+    from .report_html import run_report
+
+    algorithm = metrics["scenario"]["algorithm"]
+    title = f"{scenario.name}: {algorithm}"
+    hx = hexapod_from_parameters(scenario.hexapod_parameters)
+    env = hx.single_axis_envelope()
+    vel = hx.single_axis_velocity_limits()
+    acc = hx.single_axis_acceleration_limits()
+    figure1(
+        {algorithm: result},
+        folder / "figure1.png",
+        limits={
+            "displacement": (float(env[0, 0]), float(env[0, 1])),
+            "velocity": (-float(vel[0]), float(vel[0])),
+            "acceleration": (-float(acc[0]), float(acc[0])),
+        },
+        title=title,
+    )
+    channels_figure({algorithm: result}, folder / "channels.png", title=title)
+    leg_figure({algorithm: result}, folder / "legs.png", metrics["limits"], title=title)
+    run_report(folder / "report.html", result, metrics, fmus)
+
+
 def run_scenario(
     scenario: Scenario,
     out_dir: str | Path,
@@ -316,8 +396,6 @@ def run_scenario(
     """
     from fmpy import read_model_description
 
-    from .report import figure1
-
     if results_format not in RESULT_FORMATS:
         raise ScenarioError(
             f"results format: got {results_format!r}, expected one of {list(RESULT_FORMATS)}"
@@ -327,8 +405,7 @@ def run_scenario(
             f"output interval: got {output_interval!r} s, expected a finite value > 0 s"
         )
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    for name in (*OUTPUT_FILES, *RESULT_FILES):
+    for name in (*OUTPUT_FILES, *RESULT_FILES):  # no stale result survives a failed run
         (out / name).unlink(missing_ok=True)
 
     t_start = _time.perf_counter()
@@ -358,14 +435,23 @@ def run_scenario(
             raise ScenarioError(f"{scenario.path}: [scenario] stop_time missing and no default")
         stop = float(de.stopTime)
 
-    sim = CoSimulation(
-        fmus,
-        parameters={k: v for k, v in scenario.parameters.items() if v},
-        step_size=scenario.step_size,
-        stop_time=stop,
-        start_time=scenario.start_time,
-        continue_on_discard=True,  # our FMUs' Discard: a fault mode entered, step computed
-    )
+    from .fmu_messages import check_parameter_names, parameter_problem
+
+    try:
+        sim = CoSimulation(
+            fmus,
+            parameters={k: v for k, v in scenario.parameters.items() if v},
+            step_size=scenario.step_size,
+            stop_time=stop,
+            start_time=scenario.start_time,
+            continue_on_discard=True,  # our FMUs' Discard: a fault mode entered, step computed
+        )
+    except CosimError as exc:  # an unknown key: named in the file's words, nearest names
+        known = {n: list(inst.parameters) for n, inst in _instances(fmus).items()}
+        unknown = check_parameter_names(scenario.parameters, known, scenario.path)
+        if unknown is not None:
+            raise ScenarioError(unknown) from exc
+        raise
     bar = None
     callback = None
     if progress:
@@ -387,6 +473,11 @@ def run_scenario(
             every_step=sim.output_names(),  # the metrics read every step of these
             realtime=realtime,
         )
+    except CosimError as exc:
+        problem = parameter_problem(exc.instance or "", exc.fmu_log, scenario.path)
+        if problem is not None:  # the FMU found a bad value: say it in the file's words
+            raise ScenarioError(problem) from exc
+        raise
     finally:
         if bar is not None:
             bar.close()
@@ -412,6 +503,7 @@ def run_scenario(
     }
     metrics["timing"] = sim.timing
 
+    out.mkdir(parents=True, exist_ok=True)  # only now: a run that failed leaves no folder
     stage = Path(out) / f".partial-{os.getpid()}"
     shutil.rmtree(stage, ignore_errors=True)
     stage.mkdir()
@@ -431,23 +523,8 @@ def run_scenario(
             json.dumps(_sanitize(metrics), indent=2, default=_json_default) + "\n"
         )
         if plot:
-            from .hexapod import hexapod_from_parameters
-
-            hx = hexapod_from_parameters(scenario.hexapod_parameters)
-            env = hx.single_axis_envelope()
-            vel = hx.single_axis_velocity_limits()
-            acc = hx.single_axis_acceleration_limits()
-            figure1(
-                {metrics["scenario"]["algorithm"]: result},
-                stage / "figure1.png",
-                limits={
-                    "displacement": (float(env[0, 0]), float(env[0, 1])),
-                    "velocity": (-float(vel[0]), float(vel[0])),
-                    "acceleration": (-float(acc[0]), float(acc[0])),
-                },
-                title=f"{scenario.name}: {metrics['scenario']['algorithm']}",
-            )
-        for name in (results_name, "metrics.json", "figure1.png"):
+            write_run_figures(stage, result, metrics, scenario, fmus)
+        for name in (results_name, "metrics.json", *FIGURE_FILES):
             src = stage / name
             if src.exists():
                 os.replace(src, out / name)

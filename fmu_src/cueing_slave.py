@@ -55,6 +55,7 @@ import cueing.algorithms as algorithms
 import cueing.hexapod as hexapod
 import cueing.noc as _noc  # noqa: F401  (imported now, see below)
 import cueing.phases as phases
+import cueing.platform as motion_system
 from cueing.safety import (
     MAX_ANGULAR_VELOCITY,
     MAX_SPECIFIC_FORCE,
@@ -118,6 +119,16 @@ class Cueing(CueingSlave):
             "Safety layer: smallest singular value of the leg Jacobian kept, as a fraction "
             "in [0, 1) of neutral's (0: off)",
             0.2,
+        )
+        self.add_parameter(
+            "safety.stroke_margin",
+            "m",
+            "Safety layer: stroke kept free at both ends of every leg (>= 0, < a quarter of "
+            "the stroke) for the motion system's tracking error; default from the default "
+            "servo and hexapod (cueing.platform.servo_tracking_margin)",
+            motion_system.servo_tracking_margin(
+                motion_system.ServoParameters(), hexapod.default_hexapod().limits.max_velocity
+            ),
         )
         self.add_string_parameter(
             "phase.rule",
@@ -256,9 +267,7 @@ class Cueing(CueingSlave):
 
     def initialise(self) -> None:
         name = self.params["algorithm"]
-        self.require(
-            "algorithm", name in algorithms.ALGORITHMS, f"one of {sorted(algorithms.ALGORITHMS)}"
-        )
+        self.require_choice("algorithm", sorted(algorithms.ALGORITHMS))
         # Every algorithm's tuning is range-checked, not only the selected one's (a bad
         # value must not wait for the day its algorithm is selected).
         for other in algorithms.ALGORITHMS:
@@ -300,7 +309,12 @@ class Cueing(CueingSlave):
         start = np.asarray(getattr(self.algorithm, "initial_pose", pose0), dtype=float)
         try:
             self.layer = SafetyLayer(
-                platform, self.dt, margin=margin, initial_pose=start, singularity_margin=sing
+                platform,
+                self.dt,
+                margin=margin,
+                initial_pose=start,
+                singularity_margin=sing,
+                stroke_margin=self._stroke_margin(),
             )
         except ValueError as exc:
             moved = [f"initial_pose.{d}" for d, q in zip(DOF_NAMES, pose0, strict=True) if q]
@@ -323,9 +337,20 @@ class Cueing(CueingSlave):
             raise ParameterError(f"parameter fault.{exc}") from exc
         self.sample()
 
+    def _stroke_margin(self) -> float:
+        value = self.params["safety.stroke_margin"]
+        lim = hexapod.hexapod_from_parameters(hexapod_parameter_values(self)).limits
+        quarter = 0.25 * (lim.max_length - lim.min_length)
+        self.require(
+            "safety.stroke_margin",
+            math.isfinite(value) and 0.0 <= value < quarter,
+            f"a length in [0, {quarter:.6g}) m (a quarter of the stroke)",
+        )
+        return value
+
     def _phase_switcher(self, name: str, platform: hexapod.Hexapod) -> phases.PhaseSwitcher:
         rule = self.params["phase.rule"]
-        self.require("phase.rule", rule in phases.PHASE_RULES, f"one of {list(phases.PHASE_RULES)}")
+        self.require_choice("phase.rule", list(phases.PHASE_RULES))
         try:
             schedule = phases.PhaseSchedule(
                 rule=rule,

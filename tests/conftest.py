@@ -9,9 +9,16 @@ import sys
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
 
 ROOT = Path(__file__).resolve().parent.parent
 _EXIT_STATUS = pytest.StashKey[int]()
+
+# HYPOTHESIS_PROFILE=long: the nightly profile (tests/hypothesis_profiles.py sets the
+# example counts of the property tests, which name their own counts in CI).
+settings.register_profile("ci", deadline=None)
+settings.register_profile("long", deadline=None, print_blob=True)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 
 def _build_module():
@@ -69,7 +76,7 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
 
 @pytest.hookimpl(trylast=True)
 def pytest_unconfigure(config: pytest.Config) -> None:
-    """End the test process without interpreter finalisation (README, "Known gaps"): the
+    """End the test process without interpreter finalisation (docs/known-gaps.md): the
     pythonfmu binaries loaded by the FMU tests stay in the process, and their library
     destructors at exit tear down Python state of a still-finalising interpreter, which
     now and then aborts with "corrupted double-linked list" *after* every test has passed

@@ -151,6 +151,62 @@ def test_unknown_fmu_parameter_is_named(fmus) -> None:
         CoSimulation(fmus, parameters={"Cueing": {"classical.nope": 1.0}}, stop_time=0.01)
 
 
+@pytest.mark.parametrize(
+    ("table", "expected"),
+    [
+        (
+            "[cueing]\nalgorithm = 'washout'\n",
+            "{path}: [cueing] algorithm: got 'washout', expected one of "
+            "['classical', 'lqg', 'mpc', 'noc']\n",
+        ),
+        (
+            "[cueing]\nclassical.surge_gian = 0.5\n",
+            "{path}: [cueing] classical.surge_gian: unknown parameter of the Cueing FMU; "
+            "did you mean 'classical.surge_gain'\n",
+        ),
+        (
+            "[cueing]\nalgorithm = 'lqq'\n",
+            "{path}: [cueing] algorithm: got 'lqq', expected one of "
+            "['classical', 'lqg', 'mpc', 'noc']; did you mean 'lqg'?\n",
+        ),
+        (
+            "[hexapod]\nmax_velocty = 0.5\n",
+            "{path}: [hexapod] max_velocty: unknown parameter of the Cueing FMU; "
+            "did you mean 'max_velocity'\n",
+        ),
+        (
+            "[hexapod]\nmax_velocity = -0.5\n",
+            "{path}: [hexapod] max_velocity: got -0.5, expected a finite value > 0 (the "
+            "safety layer brakes within it)\n",
+        ),
+    ],
+    ids=["unknown-choice", "misspelt-key", "close-choice", "misspelt-hexapod", "bad-hexapod"],
+)
+def test_problems_found_in_an_fmu_are_told_in_the_scenario_files_words(
+    fmu_dir: Path, tmp_path: Path, capsys, table: str, expected: str
+) -> None:
+    """The user's message names the scenario file, table and key (not the FMU's internals,
+    no "Fatal py exception", no list of every parameter), unknown names get the closest
+    ones, and the failed run leaves no output folder behind."""
+    import subprocess
+    import sys
+
+    scenario = tmp_path / "x.toml"
+    scenario.write_text("[scenario]\nname='x'\nstop_time=0.1\n" + table)
+    out = tmp_path / "results" / "x"
+    # In a process of its own: a series of in-process FMU instances that failed their
+    # initialisation was seen to corrupt the heap of the test process (segfault in a later
+    # test; pythonfmu 0.7's exception path, under investigation, see the issue note).
+    done = subprocess.run(
+        [sys.executable, "-m", "cueing.cli", "run", str(scenario), "--out", str(out),
+         "--fmu-dir", str(fmu_dir), "--quiet"],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert done.returncode == 2, done.stderr
+    assert done.stderr == "error: " + expected.format(path=scenario), done.stderr
+    assert not out.exists()
+
+
 def test_telemetry_replay_matches_the_built_in_manoeuvre(fmu_dir: Path, tmp_path: Path) -> None:
     """The braking manoeuvre written as telemetry and replayed gives the same chain output."""
     csv = tmp_path / "braking.csv"
@@ -193,10 +249,11 @@ def test_fault_mode_run_goes_on_records_the_return_and_exits_3(
     fmu_dir: Path, fmus, tmp_path: Path, capsys
 ) -> None:
     """A Cueing FMU told that more than 2 g is absurd (``fault.max_specific_force``) enters
-    its fault mode at the braking onset. ``cueing run`` records the Discard, steps on to the
-    stop time, writes all files with the fault response (the demand back at neutral, inside
-    the limits) and exits 3 naming the FMU and the fault; metrics.json lists it. Our master
-    without ``continue_on_discard`` stops with an error naming the same message."""
+    its fault mode at the braking onset. ``cueing run`` records the fmi2Warning, steps on to
+    the stop time, writes all files with the fault response (the demand back at neutral,
+    inside the limits) and exits 3 naming the FMU and the fault; metrics.json lists it. Our
+    master without ``continue_on_discard`` records it just the same (a Warning never stops
+    a run)."""
     scenario = tmp_path / "fault.toml"
     scenario.write_text(
         "[scenario]\nname='fault'\nstop_time=5.0\n[cueing]\nfault.max_specific_force=19.6133\n"
@@ -209,8 +266,9 @@ def test_fault_mode_run_goes_on_records_the_return_and_exits_3(
     assert all((out / n).is_file() for n in OUTPUT_FILES)
     metrics = json.loads((out / "metrics.json").read_text())
     faults = metrics["faults"]
-    assert [d["fmu"] for d in faults["fmi_discards"]] == ["Cueing"]
-    t_fault = faults["fmi_discards"][0]["time"]
+    assert faults["fmi_discards"] == []
+    assert [d["fmu"] for d in faults["fmi_warnings"]] == ["Cueing"]
+    t_fault = faults["fmi_warnings"][0]["time"]
     assert 1.0 < t_fault < 1.2  # the braking onset is at 1.0 s; 2 g is passed ~10 ms later
     assert faults["cueing_fault_code"] == 2  # specific force too large
     assert faults["cueing_fault_time"] == pytest.approx(t_fault + 1e-3, abs=1.5e-3)
@@ -222,7 +280,9 @@ def test_fault_mode_run_goes_on_records_the_return_and_exits_3(
     neutral = np.array([r[f"demand.pose.{d}"][0] for d in DOFS])
     end = np.array([r[f"demand.pose.{d}"][-1] for d in DOFS])
     assert np.abs(end - neutral).max() < 1e-3
-    with pytest.raises(CosimError, match=r"doStep.*discard.*specific_force"):
-        CoSimulation(
-            fmus, parameters={"Cueing": {"fault.max_specific_force": 19.6133}}, stop_time=1.5
-        ).run()
+    sim = CoSimulation(
+        fmus, parameters={"Cueing": {"fault.max_specific_force": 19.6133}}, stop_time=1.5
+    )
+    sim.run()
+    assert [(d.time, d.instance, d.status) for d in sim.discards] == [(t_fault, "Cueing", 1)]
+    assert "specific_force" in sim.discards[0].message
