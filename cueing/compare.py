@@ -798,8 +798,9 @@ def run_lap_comparison(
         scn = _scenario_for(scenario, algorithm, extra)
         scn = dataclasses.replace(scn, name=f"{scenario.name}-{label}")
         run = run_scenario(scn, out / label, fmu_dir=fmu_dir, progress=progress, plot=False)
-        if run.metrics["faults"]["fmi_discards"]:
-            d = run.metrics["faults"]["fmi_discards"][0]
+        faulted = run.metrics["faults"]["fmi_warnings"] + run.metrics["faults"]["fmi_discards"]
+        if faulted:
+            d = faulted[0]
             raise ScenarioError(
                 f"comparison run {label} entered a fault mode at t = {d['time']:.6g} s "
                 f"(FMU {d['fmu']}: {d['message']}): no comparison from a faulted run"
