@@ -13,6 +13,10 @@ import pytest
 from cueing.compare import LAP_CHANNELS, LAP_RUNS, run_comparison
 from cueing.scenario import load_scenario
 
+# Slow (the six-DOF NOC of the segment alone took > 10 min on the loaded development
+# machine): outside the README's test command, run by `pytest -m slow` (benchmarks/).
+pytestmark = pytest.mark.slow
+
 # 0-13 s of the built-in lap: acceleration, a 5.5 g braking at 9 s, turn-in of a 1.7 g
 # left-hand corner at about 11.8 s
 SEGMENT = """[scenario]
