@@ -648,7 +648,9 @@ def build_parser() -> argparse.ArgumentParser:
     lp.set_defaults(func=_cmd_lap)
 
     fenv = sub.add_parser(
-        "fmu-env", help="prepare or check a Python environment for the FMUs on this machine"
+        "fmu-env",
+        help="prepare or check a Python environment for the FMUs on this machine",
+        formatter_class=fmt,
     )
     fenv.add_argument("dir", type=Path, help="the environment (created if missing)")
     fenv.add_argument("--check", action="store_true", help="only check, install nothing")
@@ -656,11 +658,6 @@ def build_parser() -> argparse.ArgumentParser:
         "--fmu", type=Path, help="FMU whose requirements to install (default build/fmu/Cueing.fmu)"
     )
     fenv.set_defaults(func=_cmd_fmu_env)
-
-    build = sub.add_parser("build", help="build the FMUs")
-    build.add_argument("--out", type=Path, help="output folder (default build/fmu)")
-    build.add_argument("--force", action="store_true")
-    build.set_defaults(func=_cmd_build)
 
     tel = sub.add_parser(
         "telemetry",
