@@ -22,6 +22,7 @@ interpreter without clashing.
 from __future__ import annotations
 
 import ctypes
+import importlib
 import io
 import math
 import pickle
@@ -234,10 +235,14 @@ N_LEGS = 6
 
 
 def _messages() -> Any:
-    """This FMU's copy of :mod:`cueing.fmu_messages` (plain numbers, closest names)."""
-    import importlib
+    """This FMU's copy of :mod:`cueing.fmu_messages` (plain numbers, closest names).
 
-    return importlib.import_module(f"{_LIBRARY_PACKAGE}.fmu_messages")
+    Imported when this module is (:data:`_MESSAGES`), not on the first error: a later
+    instance of the same build in one process finds the vendored package in
+    ``sys.modules`` with the resources folder of the first instance, which the host may
+    have removed since (fmpy does), so a submodule imported only then is not found.
+    """
+    return _MESSAGES
 
 
 def _number(value: Any) -> str:
@@ -324,6 +329,7 @@ STATE_ERROR_CATEGORY = "logStateError"
 #: and the name of the vendored library package next to it.
 _BUILD = __name__.removeprefix("fmu_common").lstrip("_") or "source"
 _LIBRARY_PACKAGE = "cueing" + (f"_{_BUILD}" if _BUILD != "source" else "")
+_MESSAGES = importlib.import_module(f"{_LIBRARY_PACKAGE}.fmu_messages")
 
 
 class StateError(ValueError):
