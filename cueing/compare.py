@@ -128,11 +128,15 @@ COST_SAMPLE_TIME = 0.01
 NOC_LIMIT_MARGINS: tuple[float, float, float] = (1e-4, 0.02, 0.12)
 #: Cueing FMU parameters of each method in the comparison (module docstring), on top of
 #: the scenario's ``[cueing]`` table.
+#: ``safety.stroke_margin = 0`` in every run: the paper's study uses the whole stroke (the
+#: NOC starts at 0.999 of the front excursion, inside the servo-tracking margin the
+#: safety layer keeps by default), so that its numbers stay those of section 4.
+_FULL_STROKE: dict[str, Any] = {"safety.stroke_margin": 0.0}
 COMPARISON_SETTINGS: dict[str, dict[str, Any]] = {
-    "classical": {"classical.enable_tilt": False},
-    "lqg": {},
-    "mpc": {"mpc.n_prediction": 10, "mpc.n_control": 10},
-    "noc": {},
+    "classical": {"classical.enable_tilt": False, **_FULL_STROKE},
+    "lqg": {**_FULL_STROKE},
+    "mpc": {"mpc.n_prediction": 10, "mpc.n_control": 10, **_FULL_STROKE},
+    "noc": {**_FULL_STROKE},
 }
 #: Extra Cueing FMU parameters of the switched strategy (section 5), per causal method:
 #: phase switching at the velocity limit (cueing.phases), and the method's miscue setting
