@@ -29,6 +29,7 @@ import pickle
 import sys
 import traceback
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any, ClassVar
 from xml.etree.ElementTree import Element, SubElement
 
@@ -496,6 +497,31 @@ def _non_finite(value: Any, allow_nan: bool = False) -> str | None:
     return None
 
 
+def _rebase_library(resources: str | None) -> None:
+    """Point the vendored library's loaded packages at this instance's resources folder.
+
+    pythonfmu shares one interpreter per process: a second instance of the same build finds
+    the library in ``sys.modules`` with the ``__path__`` of the first instance's resources
+    folder, which the host may have removed since (fmpy does when it frees an instance). A
+    submodule imported only later (e.g. the coupled MPC) would then not be found. Packages
+    whose folders are all gone are pointed at the same package in ``resources``.
+    """
+    if not resources:
+        return
+    base = Path(resources) / _LIBRARY_PACKAGE
+    if not base.is_dir():
+        return
+    for name, module in list(sys.modules.items()):
+        if name != _LIBRARY_PACKAGE and not name.startswith(_LIBRARY_PACKAGE + "."):
+            continue
+        path = getattr(module, "__path__", None)
+        if path is None or any(Path(p).is_dir() for p in path):
+            continue
+        folder = base.joinpath(*name.split(".")[1:])
+        if folder.is_dir():
+            module.__path__ = [str(folder)]
+
+
 class CueingSlave(Fmi2Slave):
     """Base class of our slaves: units, validation, whole-state save/restore."""
 
@@ -521,6 +547,7 @@ class CueingSlave(Fmi2Slave):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
+        _rebase_library(getattr(self, "resources", None))
         self._units: dict[int, str] = {}
         self._input_stores: list[Any] = []  # arrays the host's inputs write into
         # vector variables: value reference -> (array or array source, index); get_real and

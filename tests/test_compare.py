@@ -78,7 +78,9 @@ def test_noc_cost_not_above_any_other_method(comparison, algorithm) -> None:
 
 
 def test_comparison_classical_has_tilt_off() -> None:
-    assert COMPARISON_SETTINGS["classical"] == {"classical.enable_tilt": False}
+    assert COMPARISON_SETTINGS["classical"]["classical.enable_tilt"] is False
+    # and the whole stroke for every method (the NOC starts at the front stroke limit)
+    assert all(s["safety.stroke_margin"] == 0.0 for s in COMPARISON_SETTINGS.values())
 
 
 # (e) and (a): no actuator limit violation
