@@ -66,6 +66,7 @@ def test_cueing_fmu_is_the_library_composition(instance, tuning, max_velocity) -
     f, w = motion.specific_force[: n + 1], motion.angular_velocity[: n + 1]
     inst = instance("Cueing")
     inst.set_named({f"classical.{k}": v for k, v in tuning.items()})
+    inst.set_named({"safety.stroke_margin": 0.0})  # as the library layer below
     if max_velocity is not None:
         inst.set_named({"hexapod.max_velocity": max_velocity})
     hx = hexapod_from_parameters({} if max_velocity is None else {"max_velocity": max_velocity})
