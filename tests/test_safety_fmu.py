@@ -179,6 +179,7 @@ def test_roll_back_with_the_layer_active_replays_bit_identically(instance) -> No
                 "initial_pose.surge": -0.2754,
                 "initial_pose.heave": -0.125,
                 "initial_pose.pitch": 0.0905,
+                "safety.stroke_margin": 0.0,  # inside the whole stroke, not the margin's
             },
             r"parameter initial_pose.surge, initial_pose.heave, initial_pose.pitch: .* near "
             "a singular pose",
