@@ -146,7 +146,8 @@ def test_master_output_interval_rows_are_the_every_step_rows(fmus) -> None:
     for name in full.dtype.names:
         np.testing.assert_array_equal(s2.every_step_result[name], full[name], err_msg=name)
     assert s1.timing["n_steps"] == 1070 and not s1.timing["realtime"]
-    assert [(d.instance, d.status) for d in s1.discards] == [("Cueing", 2)]
+    # the Cueing fault is an fmi2Warning (issue 15), recorded with status 1
+    assert [(d.instance, d.status) for d in s1.discards] == [("Cueing", 1)]
     with pytest.raises(CosimError, match=r"output_interval: got 0\.0015 s, expected a whole"):
         CoSimulation(fmus, stop_time=0.05).run(output_interval=0.0015)
     with pytest.raises(CosimError, match=r"every_step: unknown output\(s\) \['nope'\]"):
