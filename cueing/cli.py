@@ -144,7 +144,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
             fmu_dir=args.fmu_dir,
             progress=not args.quiet,
             log=log,
-            strategy=args.strategy,
+            strategy=args.strategy or ("baseline" if scenario.lap_setup() else "both"),
         )
     except (ScenarioError, TelemetryError, CosimError, NOCSolverError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -578,8 +578,9 @@ def build_parser() -> argparse.ArgumentParser:
     cmp.add_argument(
         "--strategy",
         choices=("baseline", "switched", "both"),
-        default="both",
-        help="section 4 baseline runs, section 5 miscue-reduction (switched) runs, or both",
+        default=None,
+        help="section 4 baseline runs, section 5 miscue-reduction (switched) runs, or both "
+        "(default: both; a lap scenario has the baseline runs only)",
     )
     cmp.set_defaults(func=_cmd_compare)
 

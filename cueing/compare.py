@@ -79,14 +79,18 @@ __all__ = [
     "COMPARISON_FILES",
     "COMPARISON_SETTINGS",
     "LAP_COLUMNS",
+    "LAP_COMPARISON_FILES",
     "LAP_RUNS",
+    "LAP_SEGMENTS",
     "NOC_LIMIT_MARGINS",
     "STRATEGIES",
     "SWITCHED_SETTINGS",
     "Comparison",
+    "LapSegment",
     "braking_onset",
     "comparison_noc_parameters",
     "lap_noc_cost",
+    "lap_stroke_margin",
     "noc_motion",
     "perceived_cost",
     "run_comparison",
@@ -229,8 +233,11 @@ def noc_motion(scenario: Scenario) -> Any:
 
         track, car, count = setup
         motion = lap_motion(track, car, laps=count, dt=float(table.get("dt", 1e-3)))
-        if scenario.stop_time is not None:  # a lap segment [0, stop_time]
-            k = np.asarray(motion.time) <= scenario.stop_time + 1e-9
+        t = np.asarray(motion.time)
+        stop = math.inf if scenario.stop_time is None else scenario.stop_time
+        if scenario.start_time > float(t[0]) or stop < float(t[-1]):
+            # a lap segment [start_time, stop_time] (the FMU chain's time span)
+            k = (t >= scenario.start_time - 1e-9) & (t <= stop + 1e-9)
             motion = vehicle.VehicleMotion(
                 np.asarray(motion.time)[k],
                 np.asarray(motion.specific_force)[k],
@@ -303,6 +310,19 @@ def lap_noc_parameters() -> Any:
     )
 
 
+def lap_stroke_margin(scenario: Scenario) -> float:
+    """The stroke margin [m] of the scenario's Cueing FMU: its ``safety.stroke_margin``, or
+    the FMU's default (:func:`cueing.platform.servo_tracking_margin` of the default servo
+    and hexapod, 7.4 mm)."""
+    from .hexapod import default_hexapod
+    from .platform import ServoParameters, servo_tracking_margin
+
+    value = scenario.parameters.get("Cueing", {}).get("safety.stroke_margin")
+    if value is not None:
+        return float(value)
+    return servo_tracking_margin(ServoParameters(), default_hexapod().limits.max_velocity)
+
+
 def solve_scenario_noc(scenario: Scenario, params: Any = None, progress: bool = False) -> Any:
     """Solve the NOC for the scenario's motion and platform (``[hexapod]`` table).
 
@@ -311,11 +331,20 @@ def solve_scenario_noc(scenario: Scenario, params: Any = None, progress: bool = 
     from .hexapod import hexapod_from_parameters
     from .noc import solve_noc
 
-    if scenario.start_time != 0.0:
+    if scenario.start_time != 0.0 and scenario.lap_setup() is None:
         raise ScenarioError(
             f"{scenario.path}: [scenario] start_time: got {scenario.start_time!r}, the NOC "
-            "replay starts at the motion's first sample and needs start_time = 0"
+            "replay starts at the motion's first sample and needs start_time = 0 (a lap "
+            "segment may start later: its motion is cut at start_time)"
         )
+    if scenario.lap_setup() is not None:
+        k = scenario.start_time / COST_SAMPLE_TIME
+        if abs(k - round(k)) > 1e-6:
+            raise ScenarioError(
+                f"{scenario.path}: [scenario] start_time: got {scenario.start_time!r}, a lap "
+                f"segment's NOC needs a multiple of its {COST_SAMPLE_TIME} s grid (the replay "
+                "starts at the first node)"
+            )
     motion = noc_motion(scenario)
     if params is None:
         base = (
@@ -328,6 +357,10 @@ def solve_scenario_noc(scenario: Scenario, params: Any = None, progress: bool = 
         hexapod = hexapod_from_parameters(scenario.hexapod_parameters)
         lim = hexapod.limits
         stroke_m, vel_f, acc_f = NOC_LIMIT_MARGINS
+        if scenario.lap_setup() is not None:
+            # a lap runs with the Cueing FMU's stroke margin (the comparison's causal runs
+            # keep it): the NOC plans inside the same envelope
+            stroke_m = max(stroke_m, lap_stroke_margin(scenario))
         tightened = hexapod_from_parameters(
             {
                 **scenario.hexapod_parameters,
@@ -714,14 +747,103 @@ LAP_COLUMNS: dict[str, tuple[str, str]] = {
         )
     },
     "n_limit_violations": ("1", "(leg, limit) pairs exceeded by the demand"),
+    "n_achieved_limit_violations": ("1", "(leg, limit) pairs exceeded by the achieved motion"),
     "end_stop_hits": ("1", "platform end-stop hits"),
     "stroke_utilisation_achieved": ("1", "max leg stroke use, achieved"),
+    "safety_active_samples": ("1", "samples at which the Cueing FMU's safety layer acted"),
+    "safety_singularity_samples": (
+        "1",
+        "of those, samples held off a near-singular pose (safety.singularity_margin)",
+    ),
     "noc_cost": (
         "(m/s2)2 s",
         "six-channel eq. (12), cueing.noc.noc_cost: weight 1 on x, y, z, ROTATION_WEIGHT "
         "= 10.54 (m/s2)2/(rad/s)2 on roll, pitch, yaw; 100 Hz grid",
     ),
+    "planned_cost": (
+        "(m/s2)2 s",
+        "noc row: the same cost of the NOC's own solution (its perception of the planned "
+        "motion, before the FMU chain and its safety layer); n/a for the causal runs",
+    ),
 }
+
+
+#: Files of a lap comparison (:func:`run_lap_comparison`), beside each run's folder.
+LAP_COMPARISON_FILES: tuple[str, ...] = (
+    "comparison.csv",
+    "comparison.md",
+    "comparison_lap.png",
+    "comparison_channels.png",
+    "comparison_legs.png",
+    "report.html",
+)
+
+
+def _span(runs: dict[str, Any]) -> str:
+    t = next(iter(runs.values())).result["time"]
+    return f"{float(t[0]):.2f}-{float(t[-1]):.2f} s"
+
+
+@dataclass(frozen=True)
+class LapSegment:
+    """A lap segment of the six-DOF findings (:data:`LAP_SEGMENTS`): ``[start, stop]`` s of
+    the first flying lap of a circuit, chosen to start on a straight (car and simulator
+    driver both at rest in the perception's steady state) and to hold real cornering."""
+
+    circuit: str  # "" = the built-in track; else a racing line <circuit>_raceline.csv
+    start: float  # [s], a multiple of the NOC grid
+    stop: float  # [s]
+    what: str
+    car: str = ""  # a cueing.lap.CARS name; "" = the LapCar defaults
+
+    def scenario_text(self, name: str, noc: dict[str, Any] | None = None) -> str:
+        """The segment as a scenario file (TOML); a real circuit's racing line is found in
+        :func:`cueing.io.track_data_dir` (ScenarioError if there is none)."""
+        from .io import track_data_dir
+
+        lines = [
+            "[scenario]",
+            f'name = "{name}"',
+            "step_size = 0.001",
+            f"start_time = {self.start!r}",
+            f"stop_time = {self.stop!r}",
+            "[vehicle]",
+            'source = "lap"',
+            "lap.count = 1",
+        ]
+        if self.car:
+            lines.append(f'lap.car = "{self.car}"')
+        if self.circuit:
+            folder = track_data_dir()
+            path = None if folder is None else folder / f"{self.circuit}_raceline.csv"
+            if path is None or not path.is_file():
+                raise ScenarioError(
+                    f"lap segment {name}: no racing line {self.circuit}_raceline.csv "
+                    "(set CUEING_TRACK_DATA to the folder of the circuit files)"
+                )
+            lines.append(f"lap.track_file = {str(path)!r}".replace("'", '"'))
+        lines += ["[cueing]", "[hexapod]", "[platform]"]
+        if noc:
+            lines.append("[noc]")
+            lines += [f"{k} = {v!r}" for k, v in noc.items()]
+        return "\n".join(lines) + "\n"
+
+
+#: The segments of the six-DOF findings (README, tests/test_compare_lap.py): the built-in
+#: lap's sweeper and chicane, and the first braking-and-cornering sequence of each real
+#: circuit (TUMFTM racing lines, the 2024 F1 car). Times on the lap of cueing.lap.lap_motion.
+LAP_SEGMENTS: dict[str, LapSegment] = {
+    "sweeper": LapSegment("", 33.8, 38.3, "built-in lap: 250 m sweeper at 345 km/h, 3.9 g"),
+    "chicane": LapSegment("", 17.5, 23.5, "built-in lap: braking into the chicane, 1.9 g"),
+    "monza": LapSegment("Monza", 8.0, 13.0, "Monza: braking into the first chicane", "f1_2024"),
+    "catalunya": LapSegment("Catalunya", 7.5, 12.5, "Catalunya: turns 1-3", "f1_2024"),
+    "suzuka": LapSegment("Suzuka", 6.0, 10.5, "Suzuka: turns 1-2, 3.9 g", "f1_2024"),
+}
+#: NOC settings of the findings' segments (the scenario's ``[noc]`` table): receding
+#: windows of 1.5 s overlapping by 0.5 s, IPOPT tolerance 1e-6. Measured on the sweeper
+#: (library, default hexapod): tolerance 1e-8 took 857 IPOPT iterations / 129 s CPU for a
+#: cost of 2618.59, 1e-6 took 225 / 31 s for 2622.16 (+0.14 %).
+SEGMENT_NOC: dict[str, Any] = {"window": 1.5, "overlap": 0.5, "tolerance": 1e-6}
 
 
 def lap_noc_cost(result: NDArray[np.void], sample_time: float = COST_SAMPLE_TIME) -> float:
@@ -748,10 +870,24 @@ def _lap_row(label: str, metrics: dict[str, Any], result: NDArray[np.void]) -> d
         row[f"correlation_{ch}"] = m["correlation"]
         row[f"peak_false_cue_{ch}"] = m["peak_false_cue"]
     row["n_limit_violations"] = int(metrics["n_limit_violations"])
+    row["n_achieved_limit_violations"] = int(metrics["n_achieved_limit_violations"])
     row["end_stop_hits"] = int(metrics["end_stop_hits"])
     row["stroke_utilisation_achieved"] = metrics["utilisation_achieved"]["stroke"]
+    row["safety_active_samples"] = int(metrics["safety"]["active_samples"] or 0)
+    row["safety_singularity_samples"] = int(metrics["safety"]["singularity_samples"] or 0)
     row["noc_cost"] = lap_noc_cost(result)
+    row["planned_cost"] = math.nan
     return row
+
+
+def noc_planned_cost(noc: Any) -> float:
+    """The six-channel cost (:func:`cueing.noc.noc_cost`) of a NOC solution as planned: its
+    reference and achieved perception on its own grid."""
+    from .noc import noc_cost
+
+    if noc.reference_perception is None or noc.achieved_perception is None:
+        return math.nan  # a file of format v1 holds no six-channel perception
+    return noc_cost(noc.time, noc.reference_perception, noc.achieved_perception)
 
 
 def _lap_settings(label: str) -> tuple[str, dict[str, Any]]:
@@ -776,8 +912,13 @@ def run_lap_comparison(
     stop_time]`` if ``stop_time`` is set): :data:`LAP_RUNS` through the FMU chain, one row
     per run with :data:`LAP_COLUMNS`; writes ``<run>/results.parquet``, ``metrics.json``,
     ``noc_trajectory.npz``, ``comparison.csv`` and ``comparison.md`` (moved into place only
-    when every run has succeeded)."""
-    from .runner import run_scenario
+    when every run has succeeded), with the figures ``comparison_lap.png`` (each channel:
+    the car driver's perceived cue against every run's, and the error),
+    ``comparison_channels.png``, ``comparison_legs.png`` and ``report.html``
+    (:data:`LAP_COMPARISON_FILES`)."""
+    from .report import channels_figure, lap_comparison_figure, leg_figure
+    from .report_html import comparison_report
+    from .runner import ensure_fmus, run_scenario
 
     say = log or (lambda _msg: None)
     unknown = [r for r in runs if r not in LAP_RUNS]
@@ -785,7 +926,7 @@ def run_lap_comparison(
         raise ValueError(f"runs: got {unknown}, expected any of {tuple(LAP_RUNS)}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    for name in COMPARISON_FILES:
+    for name in (*COMPARISON_FILES, *LAP_COMPARISON_FILES):
         (out / name).unlink(missing_ok=True)
     noc = None
     if "noc" in runs:
@@ -811,6 +952,8 @@ def run_lap_comparison(
             )
         results[label] = run
         rows.append(_lap_row(label, run.metrics, run.result))
+        if label == "noc":
+            rows[-1]["planned_cost"] = noc_planned_cost(noc)
         say(f"{label}: done in {run.wall_time:.1f} s")
     stage = Path(tempfile.mkdtemp(prefix=".compare-", dir=out))
     files: dict[str, Path] = {}
@@ -828,7 +971,33 @@ def run_lap_comparison(
         lines.append("")
         lines += [f"- `{c}`{f' [{u}]' if u else ''}: {d}" for c, (u, d) in LAP_COLUMNS.items()]
         (stage / "comparison.md").write_text("\n".join(lines) + "\n")
-        for name in ("comparison.csv", "comparison.md"):
+        recorded = {label: r.result for label, r in results.items()}
+        segment = f"{scenario.name} ({_span(results)})"
+        lap_comparison_figure(
+            recorded,
+            stage / "comparison_lap.png",
+            title=f"{segment}: perceived motion, car driver against each method",
+        )
+        channels_figure(
+            recorded,
+            stage / "comparison_channels.png",
+            title=f"{segment}: perceived motion and platform pose per channel",
+        )
+        leg_figure(
+            recorded,
+            stage / "comparison_legs.png",
+            next(iter(results.values())).metrics["limits"],
+            title=f"{segment}: leg space, every run",
+        )
+        comparison_report(
+            stage / "report.html",
+            f"Six-DOF lap comparison: {segment}",
+            rows,
+            results,
+            fmus=ensure_fmus(fmu_dir, quiet=True),
+            scenario_file=str(scenario.path) if scenario.path else None,
+        )
+        for name in LAP_COMPARISON_FILES:
             os.replace(stage / name, out / name)
             files[name] = out / name
     finally:

@@ -10,6 +10,8 @@ Usage::
 
     python -m cueing.doctext DIR            # DIR: output folder of `cueing compare` (both)
     python -m cueing.doctext DIR --check    # exit 1 if a file's numbers differ
+    python -m cueing.doctext --laps LAPS    # the six-DOF lap findings (README), from the
+                                            # lap comparisons of benchmarks/lap_findings.py
 """
 
 from __future__ import annotations
@@ -25,7 +27,14 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["DOC_FILES", "blocks", "main", "replace_blocks"]
+__all__ = [
+    "DOC_FILES",
+    "blocks",
+    "lap_findings_block",
+    "lap_nothing_cost",
+    "main",
+    "replace_blocks",
+]
 
 ROOT = Path(__file__).resolve().parent.parent
 #: Files holding result blocks.
@@ -239,6 +248,226 @@ def lap_block(scenario: str | Path = ROOT / "scenarios" / "lap.toml") -> str:
     )
 
 
+#: Runs of the lap findings, in table order, with their names in the text.
+LAP_NAMES = {
+    "classical": "classical",
+    "lqg": "LQG",
+    "mpc": "MPC",
+    "mpc-preview": "MPC + preview",
+    "noc": "NOC",
+}
+#: MPC with preview within this factor of the NOC's cost (issue 11, item 6).
+PREVIEW_FACTOR = 1.2
+
+
+def lap_rows(folder: str | Path) -> dict[str, dict[str, float | str]]:
+    """The rows of a lap comparison's ``comparison.csv``, by run label."""
+    out: dict[str, dict[str, float | str]] = {}
+    with (Path(folder) / "comparison.csv").open(newline="") as f:
+        for r in csv.DictReader(f):
+            row: dict[str, float | str] = {}
+            for k, v in r.items():
+                try:
+                    row[k] = float(v)
+                except ValueError:
+                    row[k] = v
+            out[str(r["algorithm"])] = row
+    return out
+
+
+def lap_nothing_cost(folder: str | Path) -> float:
+    """Six-channel cost of doing nothing (simulator at rest at neutral: its perceived
+    motion the at-rest perception, f = [0, 0, g] steady) on a lap comparison's segment, on
+    the comparison's 100 Hz grid (:func:`cueing.compare.lap_noc_cost`)."""
+    from .compare import lap_noc_cost
+    from .vestibular import perceived
+
+    names = [f"perceived_specific_force.{a}" for a in "xyz"]
+    names += [f"perceived_angular_velocity.{a}" for a in "xyz"]
+    cols = _columns(Path(folder) / "classical", ["time", *(f"car.{n}" for n in names)])
+    t = cols["time"]
+    at_rest = np.hstack(
+        perceived(t, np.tile([0.0, 0.0, 9.80665], (t.size, 1)), np.zeros((t.size, 3)))
+    )
+    r = np.zeros(
+        t.size, dtype=[("time", "f8")] + [(p + n, "f8") for p in ("car.", "sim.") for n in names]
+    )
+    r["time"] = t
+    for i, n in enumerate(names):
+        r[f"car.{n}"] = cols[f"car.{n}"]
+        r[f"sim.{n}"] = at_rest[:, i]
+    return lap_noc_cost(r)
+
+
+def _lap_table_rows(
+    name: str, rows: Mapping[str, Mapping[str, float | str]], nothing: float
+) -> tuple[str, str]:
+    from .compare import LAP_SEGMENTS
+
+    seg = LAP_SEGMENTS[name]
+    label = f"{seg.what}, {seg.start:g}-{seg.stop:g} s"
+    runs = [r for r in LAP_NAMES if r in rows]
+    cost = [float(rows[r]["noc_cost"]) for r in runs]
+    ratio = (
+        _f(float(rows["mpc-preview"]["noc_cost"]) / float(rows["noc"]["noc_cost"]), ".3f")
+        if "noc" in rows and "mpc-preview" in rows
+        else "—"
+    )
+    row1 = f"| {label} | {nothing:.1f} | " + " | ".join(f"{c:.1f}" for c in cost) + f" | {ratio} |"
+    causal = [r for r in runs if r != "noc"]
+    rms = [_f(rows[r]["rms_perceived_error_y"], ".3f") for r in causal]
+    corr = [_f(rows[r]["correlation_y"], ".3f") for r in causal]
+    bad = sum(
+        int(rows[r][k])
+        for r in runs
+        for k in ("n_limit_violations", "n_achieved_limit_violations", "end_stop_hits")
+    )
+    row2 = f"| {label} | " + " | ".join(rms) + " | " + " | ".join(corr) + f" | {bad} |"
+    return row1, row2
+
+
+def lap_findings_block(folders: Mapping[str, str | Path]) -> str:
+    """The six-DOF lap findings of the README: two tables (six-channel cost; lateral
+    perceived error) with one row per segment (:data:`cueing.compare.LAP_SEGMENTS`, the
+    output folders of their lap comparisons in ``folders``) and one sentence per finding of
+    issue 11 item 6 saying on which segments it holds and, where not, the numbers."""
+    tables = {n: lap_rows(f) for n, f in folders.items()}
+    nothing = {n: lap_nothing_cost(f) for n, f in folders.items()}
+    head1 = (
+        "| segment | doing nothing | " + " | ".join(LAP_NAMES.values()) + " | MPC + preview / NOC |"
+    )
+    causal = [v for k, v in LAP_NAMES.items() if k != "noc"]
+    head2 = (
+        "| segment | "
+        + " | ".join(f"RMS f_y error, {v} [m/s²]" for v in causal)
+        + " | "
+        + " | ".join(f"f_y correlation, {v}" for v in causal)
+        + " | limit violations + end-stop hits |"
+    )
+    rows = {n: _lap_table_rows(n, tables[n], nothing[n]) for n in tables}
+    lines = [
+        "Six-channel cost [(m/s²)² s] (`noc_cost`):",
+        "",
+        head1,
+        "|---" * (len(LAP_NAMES) + 3) + "|",
+    ]
+    lines += [r[0] for r in rows.values()]
+    lines += [
+        "",
+        "Lateral perceived specific force (f_y):",
+        "",
+        head2,
+        "|---" * (2 * len(causal) + 2) + "|",
+    ]
+    lines += [r[1] for r in rows.values()]
+    lines += ["", *lap_findings_text(tables, nothing)]
+    return "\n".join(lines) + "\n"
+
+
+def _where(ok: Mapping[str, bool]) -> str:
+    n = sum(ok.values())
+    return "on every segment" if n == len(ok) else f"on {n} of {len(ok)} segments"
+
+
+def lap_findings_text(
+    tables: Mapping[str, Mapping[str, Mapping[str, float | str]]], nothing: Mapping[str, float]
+) -> list[str]:
+    """One line per finding of issue 11 item 6, with the numbers where it does not hold."""
+
+    def v(n: str, run: str, col: str) -> float:
+        return float(tables[n][run][col])
+
+    out = []
+    lowest = {n: min(t, key=lambda r: float(t[r]["noc_cost"])) == "noc" for n, t in tables.items()}
+    miss = [
+        f"{n}: {LAP_NAMES[min(t, key=lambda r: float(t[r]['noc_cost']))]} "
+        f"{min(float(r['noc_cost']) for r in t.values()):.1f} against the NOC's "
+        f"{v(n, 'noc', 'noc_cost'):.1f}"
+        for n, t in tables.items()
+        if not lowest[n]
+    ]
+    out.append(
+        f"- The NOC has the lowest six-channel cost {_where(lowest)}"
+        + (f" (not on {'; '.join(miss)})." if miss else ".")
+    )
+    planned = {
+        n: v(n, "noc", "planned_cost")
+        for n, t in tables.items()
+        if math.isfinite(v(n, "noc", "planned_cost"))
+    }
+    causal_best = {n: min(v(n, r, "noc_cost") for r in tables[n] if r != "noc") for n in planned}
+    if planned:
+        out.append(
+            "- The NOC as planned (its own solution, before the FMU chain) costs "
+            + ", ".join(
+                f"{n} {c:.1f} (lowest: {'yes' if c < causal_best[n] else 'no'})"
+                for n, c in planned.items()
+            )
+            + "; through the chain the Cueing FMU's safety layer acted at "
+            + ", ".join(
+                f"{n} {int(v(n, 'noc', 'safety_active_samples'))} samples "
+                f"({int(v(n, 'noc', 'safety_singularity_samples'))} for the singularity margin)"
+                for n in planned
+            )
+            + " of the NOC replay: the NOC's formulation has the leg limits but not the "
+            "layer's singularity margin (sigma_min(J) >= 0.2 of neutral's), and its plan "
+            "passes near-singular poses."
+        )
+    ratio = {n: v(n, "mpc-preview", "noc_cost") / v(n, "noc", "noc_cost") for n in tables}
+    share = {
+        n: (nothing[n] - v(n, "mpc-preview", "noc_cost")) / (nothing[n] - v(n, "noc", "noc_cost"))
+        for n in tables
+    }
+    within = {n: r <= PREVIEW_FACTOR for n, r in ratio.items()}
+    out.append(
+        f"- The MPC with preview is within {PREVIEW_FACTOR}x of the NOC's cost "
+        f"{_where(within)} ({', '.join(f'{n} {r:.3f}x' for n, r in ratio.items())}); "
+        "the cost is dominated by the sustained cornering no platform can give, so the "
+        "ratio is close to 1 for every method: of the NOC's reduction from doing nothing the "
+        f"MPC with preview achieves {', '.join(f'{n} {100 * s:.0f} %' for n, s in share.items())}."
+    )
+    for run in ("mpc", "lqg"):
+        both = {}
+        bad = []
+        for n in tables:
+            rms = v(n, run, "rms_perceived_error_y") < v(n, "classical", "rms_perceived_error_y")
+            corr = v(n, run, "correlation_y") > v(n, "classical", "correlation_y")
+            both[n] = rms and corr
+            if not rms:
+                bad.append(
+                    f"{n}: RMS {v(n, run, 'rms_perceived_error_y'):.3f} against "
+                    f"{v(n, 'classical', 'rms_perceived_error_y'):.3f}"
+                )
+            if not corr:
+                bad.append(
+                    f"{n}: correlation {v(n, run, 'correlation_y'):.3f} against "
+                    f"{v(n, 'classical', 'correlation_y'):.3f}"
+                )
+        out.append(
+            f"- The {LAP_NAMES[run]} (without preview) beats the classical washout's lateral "
+            f"RMS error and correlation {_where(both)}"
+            + (f"; not on {'; '.join(bad)}." if bad else ".")
+        )
+    hits = {
+        n: sum(
+            int(float(r[k]))
+            for r in t.values()
+            for k in ("n_limit_violations", "n_achieved_limit_violations", "end_stop_hits")
+        )
+        for n, t in tables.items()
+    }
+    clean = {n: h == 0 for n, h in hits.items()}
+    out.append(
+        f"- No leg-limit violation (demand or achieved) and no end-stop hit {_where(clean)}"
+        + (
+            " (" + ", ".join(f"{n}: {h}" for n, h in hits.items() if h) + ")."
+            if not all(clean.values())
+            else "."
+        )
+    )
+    return out
+
+
 def blocks(folder: str | Path) -> dict[str, str]:
     """The text of every result block, from the outputs of ``cueing compare`` in ``folder``
     (and the built-in lap, :func:`lap_block`)."""
@@ -260,12 +489,14 @@ _BLOCK = re.compile(
 )
 
 
-def replace_blocks(text: str, new: Mapping[str, str]) -> str:
-    """``text`` with the body of every marked block replaced by ``new[name]`` (unknown
-    names raise ``KeyError`` naming the block)."""
+def replace_blocks(text: str, new: Mapping[str, str], keep_unknown: bool = False) -> str:
+    """``text`` with the body of every marked block replaced by ``new[name]`` (a block not
+    in ``new`` raises ``KeyError`` naming it, or is kept as it is with ``keep_unknown``)."""
 
     def sub(m: re.Match[str]) -> str:
         name = m.group("name")
+        if name not in new and keep_unknown:
+            return m.group(0)
         if name not in new:
             raise KeyError(f"result block {name!r}: no such block (have {sorted(new)})")
         return m.group(1) + new[name] + m.group(4)
@@ -275,14 +506,31 @@ def replace_blocks(text: str, new: Mapping[str, str]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m cueing.doctext", description=__doc__)
-    parser.add_argument("folder", type=Path, help="output folder of `cueing compare`")
+    parser.add_argument(
+        "folder", type=Path, nargs="?", help="output folder of `cueing compare` (braking)"
+    )
+    parser.add_argument(
+        "--laps",
+        type=Path,
+        help="folder holding one lap comparison per segment of cueing.compare.LAP_SEGMENTS, "
+        "in <folder>/<segment> (benchmarks/lap_findings.py): the README's lap findings",
+    )
     parser.add_argument("--check", action="store_true", help="exit 1 if a file differs")
     args = parser.parse_args(argv)
-    new = blocks(args.folder)
+    if args.folder is None and args.laps is None:
+        parser.error("give a comparison folder, --laps FOLDER, or both")
+    new = blocks(args.folder) if args.folder is not None else {}
+    if args.laps is not None:
+        from .compare import LAP_SEGMENTS
+
+        missing = [n for n in LAP_SEGMENTS if not (args.laps / n / "comparison.csv").is_file()]
+        if missing:
+            parser.error(f"--laps {args.laps}: no comparison.csv for segment(s) {missing}")
+        new["lap-findings"] = lap_findings_block({n: args.laps / n for n in LAP_SEGMENTS})
     stale = []
     for path in DOC_FILES:
         text = path.read_text(encoding="utf-8")
-        updated = replace_blocks(text, new)
+        updated = replace_blocks(text, new, keep_unknown=True)
         if updated != text:
             stale.append(path)
             if not args.check:

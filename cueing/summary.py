@@ -147,14 +147,19 @@ def print_comparison_summary(
     from rich.table import Table
 
     con = _console()
+    lap = bool(rows) and "rms_perceived_error_y" in rows[0]
     table = Table(
-        title="comparison (surge; all columns in comparison.csv)",
+        title=(
+            "six-DOF lap comparison (all columns in comparison.csv)"
+            if lap
+            else "comparison (surge; all columns in comparison.csv)"
+        ),
         box=None,
         title_justify="left",
         pad_edge=False,
     )
     table.add_column("run", justify="left")
-    cols = [c for c in _COMPARISON if rows and c[0] in rows[0]]
+    cols = [c for c in (_LAP_COMPARISON if lap else _COMPARISON) if rows and c[0] in rows[0]]
     for _, head, _fmt in cols:
         table.add_column(head, justify="right")
     for r in rows:
@@ -169,3 +174,16 @@ def print_comparison_summary(
         con.print(f"full table with the column legend: {table_file}")
     for path in files:
         con.print(f"wrote {path}")
+
+
+#: (column of a lap comparison.csv, header, format)
+_LAP_COMPARISON = (
+    ("rms_perceived_error_x", "RMS f_x [m/s²]", ".2f"),
+    ("rms_perceived_error_y", "RMS f_y [m/s²]", ".2f"),
+    ("correlation_y", "corr. f_y", ".2f"),
+    ("rms_perceived_error_yaw", "RMS ω_z [rad/s]", ".3f"),
+    ("correlation_yaw", "corr. ω_z", ".2f"),
+    ("noc_cost", "six-channel cost", ".1f"),
+    ("n_limit_violations", "violations", "d"),
+    ("end_stop_hits", "end-stop hits", "d"),
+)

@@ -1,58 +1,165 @@
-"""The six-DOF comparison on a lap segment (issue 11, item 5): ``cueing compare`` on a
+"""The six-DOF comparison on lap segments (issue 11, items 5 and 6): ``cueing compare`` on a
 ``source = "lap"`` scenario runs classical (tilt), LQG (six DOF), MPC with and without the
-lap preview (six DOF) and the six-DOF NOC through the FMU chain."""
+lap preview (six DOF) and the six-DOF NOC through the FMU chain.
+
+The fast test runs the built-in lap's sweeper (:data:`cueing.compare.LAP_SEGMENTS`,
+4.5 s: straight, 3.9 g corner, straight) with the segments' short NOC windows; the others
+(the built-in chicane and the three real circuits) are marked slow. The findings of item 6
+are asserted per segment with margins, as they were measured: a finding that does not hold
+on a segment is asserted not to hold (the README says so with the numbers, written by
+:func:`cueing.doctext.lap_findings_block`).
+"""
 
 from __future__ import annotations
 
 import csv
+import functools
 import math
+import tempfile
 from pathlib import Path
 
 import pytest
 
-from cueing.compare import LAP_CHANNELS, LAP_RUNS, run_comparison
+from cueing.compare import (
+    LAP_CHANNELS,
+    LAP_COMPARISON_FILES,
+    LAP_RUNS,
+    LAP_SEGMENTS,
+    SEGMENT_NOC,
+    run_comparison,
+)
+from cueing.doctext import DOC_FILES, PREVIEW_FACTOR, lap_findings_block, lap_nothing_cost
+from cueing.io import track_data_dir
 from cueing.scenario import load_scenario
 
-# Slow (the six-DOF NOC of the segment alone took > 10 min on the loaded development
-# machine): outside the README's test command, run by `pytest -m slow` (benchmarks/).
-pytestmark = pytest.mark.slow
+#: Relative margins of the findings' comparisons [-]: a finding holds when it holds by at
+#: least this much, fails when it fails by at least this much; closer is a test failure
+#: (too close to call on this segment: say so instead).
+COST_MARGIN = 0.002
+RMS_MARGIN = 0.001
+CORR_MARGIN = 0.01
 
-# 0-13 s of the built-in lap: acceleration, a 5.5 g braking at 9 s, turn-in of a 1.7 g
-# left-hand corner at about 11.8 s
-SEGMENT = """[scenario]
-name = "lap-segment"
-step_size = 0.001
-stop_time = 13.0
-[vehicle]
-source = "lap"
-lap.count = 1
-[cueing]
-[hexapod]
-[platform]
-"""
+#: The findings as measured on each segment (True: holds; False: does not, see README).
+#: Keys: NOC lowest cost, MPC + preview within 1.2x of the NOC, MPC beats the classical
+#: lateral RMS, MPC beats its lateral correlation, same for the LQG.
+EXPECTED: dict[str, dict[str, bool]] = {
+    "sweeper": {
+        "noc_lowest": True,
+        "preview_within": True,
+        "mpc_rms": False,
+        "mpc_corr": True,
+        "lqg_rms": True,
+        "lqg_corr": True,
+    },
+}
+
+
+@functools.cache
+def lap_study(name: str, fmu_dir: str) -> Path:
+    """The lap comparison of segment ``name`` (once per session), its output folder."""
+    seg = LAP_SEGMENTS[name]
+    if seg.circuit and track_data_dir() is None:
+        pytest.skip("no circuit files (shared/data/tracks or CUEING_TRACK_DATA)")
+    d = Path(tempfile.mkdtemp(prefix=f"lapcmp-{name}-"))
+    path = d / f"{name}.toml"
+    path.write_text(seg.scenario_text(f"lap-{name}", SEGMENT_NOC))
+    run_comparison(load_scenario(path), d / "out", fmu_dir=Path(fmu_dir), progress=False)
+    return d / "out"
 
 
 @pytest.fixture(scope="module")
-def study(tmp_path_factory, fmu_dir):
-    d = tmp_path_factory.mktemp("lapcmp")
-    path = d / "seg.toml"
-    path.write_text(SEGMENT)
-    cmp = run_comparison(load_scenario(path), d / "out", fmu_dir=fmu_dir, progress=False)
-    return cmp, d / "out"
+def sweeper(fmu_dir: Path) -> Path:
+    return lap_study("sweeper", str(fmu_dir))
 
 
-def test_lap_table_columns_finite(study) -> None:
-    _cmp, out = study
+def _rows(out: Path) -> dict[str, dict[str, str]]:
     with open(out / "comparison.csv") as fh:
-        rows = list(csv.DictReader(fh))
-    assert [r["algorithm"] for r in rows] == list(LAP_RUNS)
-    for r in rows:
+        return {r["algorithm"]: r for r in csv.DictReader(fh)}
+
+
+def test_lap_outputs(sweeper: Path) -> None:
+    out = sweeper
+    for name in LAP_COMPARISON_FILES:
+        assert (out / name).is_file() and (out / name).stat().st_size > 0, name
+    assert not list(out.glob(".compare-*"))
+    rows = _rows(out)
+    assert list(rows) == list(LAP_RUNS)
+    for label, r in rows.items():
         for ch in LAP_CHANNELS:
             for k in ("rms_perceived_error", "peak_false_cue"):
-                assert math.isfinite(float(r[f"{k}_{ch}"])), (r["algorithm"], k, ch)
+                assert math.isfinite(float(r[f"{k}_{ch}"])), (label, k, ch)
         for ch in ("x", "y", "yaw"):  # roll/pitch: the lap car does not roll or pitch
-            assert math.isfinite(float(r[f"correlation_{ch}"])), (r["algorithm"], ch)
+            assert math.isfinite(float(r[f"correlation_{ch}"])), (label, ch)
         assert math.isfinite(float(r["noc_cost"]))
-        assert int(r["n_limit_violations"]) == 0, r["algorithm"]
-        assert int(r["end_stop_hits"]) == 0, r["algorithm"]
-    assert Path(out / "comparison.md").exists()
+    html = (out / "report.html").read_text()
+    for label in LAP_RUNS:
+        assert label in html
+    # the segment is the scenario's time span, not the lap's start
+    t0 = LAP_SEGMENTS["sweeper"].start
+    assert f"{t0:.2f}" in (out / "report.html").read_text()
+
+
+def _check_findings(name: str, out: Path) -> None:
+    rows = _rows(out)
+
+    def v(run: str, col: str) -> float:
+        return float(rows[run][col])
+
+    exp = EXPECTED[name]
+    cost = {r: v(r, "noc_cost") for r in rows}
+    others = min(c for r, c in cost.items() if r != "noc")
+    # NOC lowest six-channel cost, by the margin (or the other way)
+    if exp["noc_lowest"]:
+        assert cost["noc"] < (1 - COST_MARGIN) * others, cost
+    else:
+        assert cost["noc"] > (1 + COST_MARGIN) * others, cost
+    ratio = cost["mpc-preview"] / cost["noc"]
+    assert (ratio <= PREVIEW_FACTOR * (1 - COST_MARGIN)) == exp["preview_within"], ratio
+    # every run does better than doing nothing would (cost below the idle platform's)
+    nothing = lap_nothing_cost(out)
+    assert cost["noc"] < nothing
+    for run in ("mpc", "lqg"):
+        rms, rms_c = v(run, "rms_perceived_error_y"), v("classical", "rms_perceived_error_y")
+        if exp[f"{run}_rms"]:
+            assert rms < (1 - RMS_MARGIN) * rms_c, (run, rms, rms_c)
+        else:
+            assert rms > (1 + RMS_MARGIN) * rms_c, (run, rms, rms_c)
+        corr, corr_c = v(run, "correlation_y"), v("classical", "correlation_y")
+        if exp[f"{run}_corr"]:
+            assert corr > corr_c + CORR_MARGIN, (run, corr, corr_c)
+        else:
+            assert corr < corr_c - CORR_MARGIN, (run, corr, corr_c)
+    for run, r in rows.items():
+        assert int(r["n_limit_violations"]) == 0, run
+        assert int(r["n_achieved_limit_violations"]) == 0, run
+        assert int(r["end_stop_hits"]) == 0, run
+
+
+def test_lap_findings_sweeper(sweeper: Path) -> None:
+    _check_findings("sweeper", sweeper)
+
+
+def test_lap_findings_rows_in_readme(sweeper: Path) -> None:
+    """The sweeper's rows of the README's findings tables are those of a fresh run (the
+    whole block, all segments: tests marked slow)."""
+    block = lap_findings_block({"sweeper": sweeper})
+    readme = DOC_FILES[0].read_text(encoding="utf-8")
+    rows = [line for line in block.splitlines() if line.startswith("| built-in lap: 250 m")]
+    assert len(rows) == 2
+    for line in rows:
+        assert line in readme, f"README lap findings row differs from a fresh run:\n{line}"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", [n for n in LAP_SEGMENTS if n != "sweeper"])
+def test_lap_findings_slow(name: str, fmu_dir: Path) -> None:
+    _check_findings(name, lap_study(name, str(fmu_dir)))
+
+
+@pytest.mark.slow
+def test_lap_findings_block_in_readme(fmu_dir: Path) -> None:
+    from cueing.doctext import replace_blocks
+
+    block = lap_findings_block({n: lap_study(n, str(fmu_dir)) for n in LAP_SEGMENTS})
+    readme = DOC_FILES[0].read_text(encoding="utf-8")
+    assert replace_blocks(readme, {"lap-findings": block}, keep_unknown=True) == readme

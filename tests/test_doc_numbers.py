@@ -18,12 +18,13 @@ def test_result_numbers_match_a_fresh_comparison(fmu_dir: Path) -> None:
     assert set(new) == {"braking", "switched", "correlation", "lap"}
     text_of = {p: p.read_text(encoding="utf-8") for p in DOC_FILES}
     for path, text in text_of.items():
-        assert replace_blocks(text, new) == text, (
+        # the lap findings (all segments) are checked by tests/test_compare_lap.py
+        assert replace_blocks(text, new, keep_unknown=True) == text, (
             f"{path.name}: result numbers differ from a fresh run; run "
             "`cueing compare scenarios/braking.toml --out DIR && python -m cueing.doctext DIR`"
         )
     every = "".join(text_of.values())
-    for name in new:
+    for name in (*new, "lap-findings"):
         assert f"<!-- results:{name}:begin -->\n" in every  # each block is shown somewhere
     readme = text_of[DOC_FILES[0]]
     assert "| eq. (12) cost" in readme and "correlates at" in readme

@@ -205,8 +205,12 @@ def test_fmu_equals_library(instance) -> None:
     n = 1200
     inst = instance("Cueing", "mpc6")
     inst.set_named(
-        {"algorithm": "mpc", "mpc.freedoms": "all", "mpc.preview": "lap",
-         "safety.stroke_margin": 0.0}  # the library layer below: its default, no margin
+        {
+            "algorithm": "mpc",
+            "mpc.freedoms": "all",
+            "mpc.preview": "lap",
+            "safety.stroke_margin": 0.0,
+        }  # the library layer below: its default, no margin
     )
 
     def inputs(k: int) -> None:

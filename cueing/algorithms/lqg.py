@@ -637,9 +637,7 @@ def precompute_bumpless_designs(params: LQGParameters | None = None) -> list[Bum
     """
     p = dataclasses.replace(params or _DEFAULTS, strategy="switched", bumpless=True)
     algo = LQGCueing(0.001, p)
-    designs = {
-        algo.bumpless_design(a).key: algo.bumpless_design(a) for a in algo.switched_freedoms
-    }
+    designs = {algo.bumpless_design(a).key: algo.bumpless_design(a) for a in algo.switched_freedoms}
     return list(designs.values())
 
 
@@ -723,8 +721,7 @@ class LQGCueing(CueingAlgorithm):
             self._blocks.append(d)
         self._block_of = {f: d for d in self._blocks for f in d.freedoms}
         fastest = max(
-            float(np.max(np.abs(np.linalg.eigvals(np.asarray(d.filter.A)))))
-            for d in self._blocks
+            float(np.max(np.abs(np.linalg.eigvals(np.asarray(d.filter.A))))) for d in self._blocks
         )
         nyquist = math.pi / self.dt
         if fastest >= nyquist:
