@@ -172,3 +172,26 @@ def test_lap_findings_block_in_readme(fmu_dir: Path) -> None:
     block = lap_findings_block({n: lap_study(n, str(fmu_dir)) for n in LAP_SEGMENTS})
     readme = DOC_FILES[0].read_text(encoding="utf-8")
     assert replace_blocks(readme, {"lap-findings": block}, keep_unknown=True) == readme
+
+
+def test_segment_motion_is_the_chain_span(tmp_path: Path) -> None:
+    """A lap segment's NOC motion is the lap cut at [start_time, stop_time] (what the
+    Vehicle FMU gives the chain over that span); a start off the NOC grid is refused."""
+    import numpy as np
+
+    from cueing.compare import noc_motion, solve_scenario_noc
+    from cueing.lap import default_track, lap_motion
+    from cueing.scenario import ScenarioError
+
+    seg = LAP_SEGMENTS["sweeper"]
+    path = tmp_path / "seg.toml"
+    path.write_text(seg.scenario_text("seg"))
+    m = noc_motion(load_scenario(path))
+    assert m.time[0] == pytest.approx(seg.start, abs=1e-9)
+    assert m.time[-1] == pytest.approx(seg.stop, abs=1e-9)
+    full = lap_motion(default_track(), load_scenario(path).lap_setup()[1], laps=1, dt=0.001)
+    k = int(np.argmin(np.abs(np.asarray(full.time) - seg.start)))
+    np.testing.assert_array_equal(m.specific_force[0], full.specific_force[k])
+    path.write_text(seg.scenario_text("seg").replace("start_time = 33.8", "start_time = 33.805"))
+    with pytest.raises(ScenarioError, match=r"start_time: got 33\.805"):
+        solve_scenario_noc(load_scenario(path))
