@@ -414,17 +414,25 @@ def lap_findings_text(
             "passes near-singular poses."
         )
     ratio = {n: v(n, "mpc-preview", "noc_cost") / v(n, "noc", "noc_cost") for n in tables}
+
+    def best_noc(n: str) -> float:  # the NOC's plan where known, else its replay
+        p = v(n, "noc", "planned_cost")
+        return p if math.isfinite(p) else v(n, "noc", "noc_cost")
+
+    to_plan = {n: v(n, "mpc-preview", "noc_cost") / best_noc(n) for n in tables}
     share = {
-        n: (nothing[n] - v(n, "mpc-preview", "noc_cost")) / (nothing[n] - v(n, "noc", "noc_cost"))
+        n: (nothing[n] - v(n, "mpc-preview", "noc_cost")) / (nothing[n] - best_noc(n))
         for n in tables
     }
     within = {n: r <= PREVIEW_FACTOR for n, r in ratio.items()}
     out.append(
-        f"- The MPC with preview is within {PREVIEW_FACTOR}x of the NOC's cost "
-        f"{_where(within)} ({', '.join(f'{n} {r:.3f}x' for n, r in ratio.items())}); "
-        "the cost is dominated by the sustained cornering no platform can give, so the "
-        "ratio is close to 1 for every method: of the NOC's reduction from doing nothing the "
-        f"MPC with preview achieves {', '.join(f'{n} {100 * s:.0f} %' for n, s in share.items())}."
+        f"- The MPC with preview is within {PREVIEW_FACTOR}x of the NOC's cost through the "
+        f"chain {_where(within)} ({', '.join(f'{n} {r:.3f}x' for n, r in ratio.items())}; "
+        f"of the NOC's plan: {', '.join(f'{n} {r:.3f}x' for n, r in to_plan.items())}). "
+        "The cost is dominated by the sustained cornering no platform can give, so every "
+        "ratio is close to 1; of the reduction from doing nothing that the NOC's plan "
+        "achieves, the MPC with preview achieves "
+        f"{', '.join(f'{n} {100 * s:.0f} %' for n, s in share.items())}."
     )
     for run in ("mpc", "lqg"):
         both = {}
@@ -444,7 +452,8 @@ def lap_findings_text(
                     f"{v(n, 'classical', 'correlation_y'):.3f}"
                 )
         out.append(
-            f"- The {LAP_NAMES[run]} (without preview) beats the classical washout's lateral "
+            f"- The {'MPC without preview' if run == 'mpc' else 'LQG'} beats the classical "
+            "washout's lateral "
             f"RMS error and correlation {_where(both)}"
             + (f"; not on {'; '.join(bad)}." if bad else ".")
         )

@@ -55,6 +55,15 @@ EXPECTED: dict[str, dict[str, bool]] = {
         "lqg_rms": True,
         "lqg_corr": True,
     },
+    "chicane": {
+        "noc_lowest": False,
+        "noc_planned_lowest": True,
+        "preview_within": True,
+        "mpc_rms": False,
+        "mpc_corr": False,
+        "lqg_rms": False,
+        "lqg_corr": True,
+    },
 }
 
 
