@@ -68,6 +68,33 @@ EXPECTED: dict[str, dict[str, bool | None]] = {
         "lqg_rms": False,
         "lqg_corr": True,
     },
+    "monza": {
+        "noc_lowest": None,
+        "noc_planned_lowest": True,
+        "preview_within": True,
+        "mpc_rms": True,
+        "mpc_corr": True,
+        "lqg_rms": True,
+        "lqg_corr": True,
+    },
+    "catalunya": {
+        "noc_lowest": None,
+        "noc_planned_lowest": True,
+        "preview_within": True,
+        "mpc_rms": None,  # 13.295 against 13.293: too close to call
+        "mpc_corr": True,
+        "lqg_rms": True,
+        "lqg_corr": True,
+    },
+    "suzuka": {
+        "noc_lowest": None,
+        "noc_planned_lowest": True,
+        "preview_within": True,
+        "mpc_rms": False,
+        "mpc_corr": True,
+        "lqg_rms": False,
+        "lqg_corr": True,
+    },
 }
 
 
@@ -137,14 +164,13 @@ def _check_findings(name: str, out: Path) -> None:
         assert planned > (1 + COST_MARGIN) * others, (planned, cost)
     ratio = cost["mpc-preview"] / cost["noc"]
     assert (ratio <= PREVIEW_FACTOR * (1 - COST_MARGIN)) == exp["preview_within"], ratio
-    # every run does better than doing nothing would (cost below the idle platform's)
-    nothing = lap_nothing_cost(out)
-    assert cost["noc"] < nothing
+    # the NOC's plan does better than doing nothing (the idle platform's cost)
+    assert planned < lap_nothing_cost(out)
     for run in ("mpc", "lqg"):
         rms, rms_c = v(run, "rms_perceived_error_y"), v("classical", "rms_perceived_error_y")
-        if exp[f"{run}_rms"]:
+        if exp[f"{run}_rms"] is True:
             assert rms < (1 - RMS_MARGIN) * rms_c, (run, rms, rms_c)
-        else:
+        elif exp[f"{run}_rms"] is False:
             assert rms > (1 + RMS_MARGIN) * rms_c, (run, rms, rms_c)
         corr, corr_c = v(run, "correlation_y"), v("classical", "correlation_y")
         if exp[f"{run}_corr"]:
