@@ -250,3 +250,11 @@ def test_segment_motion_is_the_chain_span(tmp_path: Path) -> None:
     path.write_text(seg.scenario_text("seg").replace("start_time = 33.8", "start_time = 33.805"))
     with pytest.raises(ScenarioError, match=r"start_time: got 33\.805"):
         solve_scenario_noc(load_scenario(path))
+
+
+def test_scenario_file_is_the_ci_segment() -> None:
+    """scenarios/lap_segment.toml (the README's figure) is the sweeper of the findings."""
+    s = load_scenario(Path(__file__).resolve().parent.parent / "scenarios" / "lap_segment.toml")
+    seg = LAP_SEGMENTS["sweeper"]
+    assert (s.start_time, s.stop_time, s.noc) == (seg.start, seg.stop, SEGMENT_NOC)
+    assert s.lap_setup() is not None and not s.parameters["Vehicle"].get("lap.track_file")
