@@ -4,29 +4,33 @@
 Usage::
 
     python benchmarks/noc_solve_time.py [--repeats 3] [--release-time T]   # surge braking
-    python benchmarks/noc_solve_time.py --lap [--duration 90]              # six-DOF lap
-    python benchmarks/noc_solve_time.py --window-loss [--duration 20]      # windows vs one
+    python benchmarks/noc_solve_time.py --lap [--start 0] [--duration 90]  # six-DOF lap
+    python benchmarks/noc_solve_time.py --window-loss [--start 10] [--duration 20]
 
 Surge braking: per repeat the wall time of :func:`cueing.noc.solve_noc` (problem build +
 IPOPT), IPOPT's own wall time and iteration count, then the median and max. Target: <= 5 s.
 
 ``--lap``: the lap formulation of ``cueing noc scenarios/lap.toml``
 (:func:`cueing.compare.lap_noc_parameters`, six DOF, receding windows, compiled
-derivatives) on ``--duration`` seconds of flying laps of the built-in circuit at 100 Hz
-(90 s: 9001 nodes). Prints wall and CPU time (``time.process_time``, this process), the
-peak resident memory (``getrusage`` ``ru_maxrss``) and the windows. Target: <= 120 s and
-<= 8 GiB (aim 60 s). The wall time is only meaningful on an idle machine: the ratio of CPU
-to wall time is printed with it.
+derivatives, pieces between the braking onsets solved by two worker processes, the
+lap's IPOPT settings) on ``--duration`` seconds of flying laps of the built-in circuit
+from ``--start`` at 100 Hz (90 s: 9001 nodes). Prints wall time, CPU time (this process
+and its workers, ``getrusage``), the peak resident memory (``ru_maxrss`` of this process
+and of the largest worker; their sum with two workers bounds the total), the load average
+(``os.getloadavg``) and every window's iterations. Target: <= 120 s and <= 8 GiB (aim
+60 s). The wall time is only meaningful on an idle machine: CPU time and load are printed
+with it.
 
-``--window-loss``: a ``--duration`` s segment (from ``--start``) solved once and with the
-lap's windows; prints both six-channel costs and the relative loss.
+``--window-loss``: a ``--duration`` s segment (from ``--start``) solved with the lap's
+settings and with the reference settings (one solve, no rest points, tolerance 1e-8,
+IPOPT's defaults); prints both six-channel costs, iterations and the relative loss.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
+import os
 import resource
 import statistics
 import sys
@@ -57,25 +61,40 @@ def _lap(duration: float, start: float = 0.0) -> VehicleMotion:
     )
 
 
-def lap_benchmark(duration: float) -> None:
-    motion = _lap(duration)
+def _cpu() -> tuple[float, float]:
+    me = resource.getrusage(resource.RUSAGE_SELF)
+    ch = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime, ch.ru_utime + ch.ru_stime
+
+
+def lap_benchmark(duration: float, start: float) -> None:
+    motion = _lap(duration, start)
     params = lap_noc_parameters()
-    wall0, cpu0 = time.perf_counter(), time.process_time()
+    load0 = os.getloadavg()[0]
+    wall0, (cpu0, ch0) = time.perf_counter(), _cpu()
     res = solve_noc(motion, default_hexapod(), params, progress=True)
-    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+    wall = time.perf_counter() - wall0
+    cpu1, ch1 = _cpu()
+    cpu, cpu_ch = cpu1 - cpu0, ch1 - ch0
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20  # KiB -> GiB
+    rss_ch = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 2**20
+    its = [w["iterations"] for w in res.metadata["windows"]]
     print(
-        f"six-DOF lap: {res.time.size} nodes, {len(res.metadata['windows'])} windows of "
-        f"{params.window} s (overlap {params.overlap} s), {res.iterations} IPOPT iterations"
+        f"six-DOF lap [{start}, {start + duration}] s: {res.time.size} nodes, "
+        f"{len(its)} windows (pieces between the braking onsets, windows of {params.window} s "
+        f"overlapping by {params.overlap} s inside longer pieces), {params.workers} workers, "
+        f"{res.iterations} IPOPT iterations (per window {its})"
     )
     for w in res.metadata["windows"]:
         print(
             f"  [{w['start']:6.2f}, {w['end']:6.2f}] s: {w['iterations']} it, "
-            f"{w['ipopt_time']:.1f} s, {w['status']}"
+            f"IPOPT {w['ipopt_time']:.1f} s wall, {w['status']}"
         )
     print(
-        f"wall {wall:.1f} s, CPU {cpu:.1f} s (CPU/wall {cpu / wall:.2f}), "
-        f"IPOPT {res.metadata['ipopt_time']:.1f} s, peak RSS {rss:.2f} GiB"
+        f"wall {wall:.1f} s; CPU {cpu + cpu_ch:.1f} s (this process {cpu:.1f}, workers "
+        f"{cpu_ch:.1f}); load average {load0:.1f} -> {os.getloadavg()[0]:.1f} on "
+        f"{os.cpu_count()} cores; peak RSS {rss:.2f} GiB here, {rss_ch:.2f} GiB the largest "
+        f"worker"
     )
     per = channel_costs(res.time, res.reference_perception, res.achieved_perception)
     print(
@@ -84,26 +103,31 @@ def lap_benchmark(duration: float) -> None:
     )
     print(
         f"target <= 120 s wall: {'met' if wall <= 120 else 'MISSED'}; "
-        f"<= 8 GiB: {'met' if rss <= 8 else 'MISSED'}"
+        f"<= 8 GiB: {'met' if rss + params.workers * rss_ch <= 8 else 'MISSED'}"
     )
 
 
 def window_loss(duration: float, start: float) -> None:
     motion = _lap(duration, start)
-    windowed = lap_noc_parameters()
-    full = dataclasses.replace(windowed, window=None)
+    fast = lap_noc_parameters()
+    reference = NOCParameters(freedoms=fast.freedoms, end_condition=fast.end_condition,
+                              compiled=True)  # fmt: skip
     rows = []
-    for name, p in (("one solve", full), ("windows", windowed)):
+    for name, p in (("reference (one solve, tol 1e-8)", reference), ("lap settings", fast)):
         t0 = time.perf_counter()
+        c0 = sum(_cpu())
         res = solve_noc(motion, default_hexapod(), p, progress=True)
-        rows.append((name, res.cost, time.perf_counter() - t0, res.iterations))
+        wall, cpu = time.perf_counter() - t0, sum(_cpu()) - c0
+        rows.append(res.cost)
         print(
-            f"{name}: cost {res.cost:.8g}, {time.perf_counter() - t0:.1f} s, "
-            f"{res.iterations} iterations",
+            f"{name}: cost {res.cost:.8g}, wall {wall:.1f} s, CPU {cpu:.1f} s, "
+            f"{res.iterations} iterations "
+            f"{[w['iterations'] for w in res.metadata['windows']]}, load "
+            f"{os.getloadavg()[0]:.1f}",
             flush=True,
         )
-    loss = rows[1][1] / rows[0][1] - 1.0
-    print(f"segment [{start}, {start + duration}] s: window loss {100 * loss:+.3f} %")
+    loss = rows[1] / rows[0] - 1.0
+    print(f"segment [{start}, {start + duration}] s: loss of the lap settings {100 * loss:+.3f} %")
 
 
 def main() -> None:
@@ -115,8 +139,9 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=None, help="[s]")
     parser.add_argument("--start", type=float, default=10.0, help="segment start [s]")
     args = parser.parse_args()
+    args.start_given = any(a.startswith("--start") for a in sys.argv[1:])
     if args.lap:
-        lap_benchmark(args.duration or 90.0)
+        lap_benchmark(args.duration or 90.0, args.start if args.start_given else 0.0)
         return
     if args.window_loss:
         window_loss(args.duration or 20.0, args.start)

@@ -159,6 +159,21 @@ SWITCHED_SETTINGS: dict[str, dict[str, Any]] = {
 #: Window and overlap of the lap NOC's receding windows [s] (:func:`lap_noc_parameters`).
 LAP_NOC_WINDOW = 10.0
 LAP_NOC_OVERLAP = 3.0
+#: IPOPT optimality tolerance of the lap NOC (scaled per window): 1e-6 instead of the
+#: braking study's 1e-8 cut the iterations of a 2 s lap segment from 114 to 28 for +0.013 %
+#: of its six-channel cost (docs/noc6.md).
+LAP_NOC_TOLERANCE = 1e-6
+#: IPOPT settings of the lap NOC: no MUMPS scaling and the approximate-minimum-fill
+#: ordering (on a 2 s six-DOF segment they cut IPOPT's linear-system time per iteration
+#: about 5x against the defaults, with the same iterates) and the adaptive barrier update
+#: (fewer iterations and a slightly lower cost than the monotone one on both segments
+#: measured). Figures: docs/noc6.md.
+LAP_NOC_IPOPT_OPTIONS: dict[str, Any] = {
+    "mumps_scaling": 0,
+    "mumps_permuting_scaling": 0,
+    "mumps_pivot_order": 2,
+    "mu_strategy": "adaptive",
+}
 #: Start/end of the comparison's NOC as a fraction of the single-axis excursions [-].
 NOC_PREPOSITION_FRACTION = 0.999
 #: |f_x| above which the car is braking, for the braking onset [m/s^2].
@@ -287,9 +302,12 @@ def comparison_noc_parameters(motion: Any) -> Any:
 
 def lap_noc_parameters() -> Any:
     """NOC formulation of a lap (``source = "lap"``): all six freedoms, the tilt-rate limit,
-    at rest at the front stroke at the start (prepositioning), at rest at the end, 100 Hz,
-    receding windows of :data:`LAP_NOC_WINDOW` s overlapping by :data:`LAP_NOC_OVERLAP` s
-    (their loss against one solve: docs/noc6.md), compiled derivatives."""
+    at rest at the front stroke at the start (prepositioning), at rest at the end, 100 Hz;
+    split at the braking onsets into independent pieces from and to rest at the front
+    (``rest_points = "braking"``), solved by two worker processes; receding windows of
+    :data:`LAP_NOC_WINDOW` s overlapping by :data:`LAP_NOC_OVERLAP` s inside a longer piece;
+    :data:`LAP_NOC_TOLERANCE`, :data:`LAP_NOC_IPOPT_OPTIONS`, compiled derivatives (the
+    losses of each choice against one tight solve: docs/noc6.md)."""
     from .hexapod import POSE_AXES
     from .noc import NOCParameters
 
@@ -300,6 +318,10 @@ def lap_noc_parameters() -> Any:
         window=LAP_NOC_WINDOW,
         overlap=LAP_NOC_OVERLAP,
         compiled=True,
+        rest_points="braking",
+        workers=2,
+        tolerance=LAP_NOC_TOLERANCE,
+        ipopt_options=dict(LAP_NOC_IPOPT_OPTIONS),
     )
 
 

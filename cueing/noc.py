@@ -105,10 +105,12 @@ from .vestibular import (
 )
 
 __all__ = [
+    "BRAKING_ONSET",
     "COSTS",
     "END_CONDITIONS",
     "FILE_FORMAT",
     "FILE_VERSION",
+    "MIN_PIECE",
     "ROTATION_WEIGHT",
     "SUCCESS_STATUSES",
     "TILT_RATE_LIMIT",
@@ -288,6 +290,24 @@ class NOCParameters:
         derivatives, after a one-off compilation of about a minute per problem structure
         (hexapod, vestibular model, freedoms, step, weights). Default False (CasADi's
         virtual machine; no compiler needed).
+    rest_points : tuple of float or str
+        Times [s] at which the platform is held at rest at the start pose (the prepositioned
+        front, no rotation): they split the manoeuvre into independent pieces, each solved
+        from rest to rest (by windows if :attr:`window` is set), which :attr:`workers`
+        processes solve in parallel. ``"braking"``: the braking onsets of the motion (the car's
+        longitudinal specific force falls below :data:`BRAKING_ONSET`), where the paper's
+        prepositioning puts the platform at the front at rest anyway. Points closer than
+        :data:`MIN_PIECE` to each other or to the ends are dropped. Default ``()`` (one piece).
+        The perception is re-simulated over the whole manoeuvre afterwards; each piece was
+        optimised with the driver's vestibular state at rest at its start (the loss against
+        one solve is measured in docs/noc6.md).
+    workers : int
+        Processes solving the pieces in parallel (``multiprocessing`` ``spawn``), >= 1.
+        Default 1 (in this process).
+    ipopt_options : dict
+        Further IPOPT options (names without the ``ipopt.`` prefix, e.g.
+        ``{"mu_strategy": "adaptive"}``), applied after the ones :func:`solve_noc` sets.
+        Default none.
     """
 
     sample_time: float = 0.01
@@ -309,6 +329,9 @@ class NOCParameters:
     window: float | None = None
     overlap: float = 5.0
     compiled: bool = False
+    rest_points: tuple[float, ...] | str = ()
+    workers: int = 1
+    ipopt_options: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         fr = self.freedoms
@@ -399,6 +422,36 @@ class NOCParameters:
         mi = self.max_iter
         if not (isinstance(mi, int) and not isinstance(mi, bool) and mi >= 0):
             raise ValueError(f"NOCParameters.max_iter: got {mi!r}, expected an integer >= 0")
+        rp = self.rest_points
+        if isinstance(rp, str):
+            if rp != "braking":
+                raise ValueError(
+                    f'NOCParameters.rest_points: got {rp!r}, expected "braking" or a list of '
+                    "times [s]"
+                )
+        else:
+            ok = isinstance(rp, (tuple, list)) and all(
+                isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+                for x in rp
+            )
+            if not ok:
+                raise ValueError(
+                    f'NOCParameters.rest_points: got {rp!r}, expected "braking" or a list of '
+                    "finite times [s]"
+                )
+            object.__setattr__(self, "rest_points", tuple(sorted(float(x) for x in rp)))
+        wk = self.workers
+        if not (isinstance(wk, int) and not isinstance(wk, bool) and wk >= 1):
+            raise ValueError(f"NOCParameters.workers: got {wk!r}, expected an integer >= 1")
+        io = self.ipopt_options
+        if not isinstance(io, dict) or not all(
+            isinstance(k, str) and isinstance(v, (str, int, float)) for k, v in io.items()
+        ):
+            raise ValueError(
+                f"NOCParameters.ipopt_options: got {io!r}, expected a table of IPOPT option "
+                "names (str) to values (str, int or float)"
+            )
+        object.__setattr__(self, "ipopt_options", dict(io))
         for flag in ("verbose", "compiled"):
             if not isinstance(getattr(self, flag), bool):
                 raise ValueError(
@@ -411,6 +464,8 @@ class NOCParameters:
         if not math.isfinite(d["release_time"]):
             d["release_time"] = None
         d["freedoms"] = list(self.freedoms)
+        if not isinstance(self.rest_points, str):
+            d["rest_points"] = list(self.rest_points)
         return d
 
 
@@ -1159,6 +1214,7 @@ class _WindowSolver:
             "print_time": bool(params.verbose),
             "error_on_fail": False,
         }
+        opts.update({f"ipopt.{k}": v for k, v in params.ipopt_options.items()})
         if callback is not None:
             opts["iteration_callback"] = callback(self.n_w, self.n_g)
         jac_g, hess_lag = _derivatives(model, n, w, p, g, scale, switched, params.compiled)
@@ -1417,9 +1473,230 @@ class _ProgressBar:
         self._keep = cb  # the callback must outlive the solver call
         return cb
 
+    def window_done(self, t_end: float, iterations: int) -> None:
+        """One window solved (ends at `t_end` [s], after `iterations` IPOPT iterations)."""
+        self.bar.update(1)
+        self.bar.set_postfix(t=f"{t_end:.1f}s", iterations=iterations, refresh=False)
+
     def close(self, status: str) -> None:
         self.bar.set_postfix_str(status)
         self.bar.close()
+
+
+# ======================================================================================
+# Pieces and windows
+# ======================================================================================
+#: Car longitudinal specific force below which a braking zone starts [m/s^2] (0.5 g), for
+#: ``NOCParameters.rest_points = "braking"``.
+BRAKING_ONSET: float = -0.5 * 9.80665
+#: Shortest piece of a split manoeuvre [s] (``NOCParameters.rest_points``): rest points
+#: closer than this to each other or to the ends are dropped.
+MIN_PIECE: float = 2.0
+
+_MODELS: dict[bytes, _Model] = {}
+
+
+def _model_for(hexapod: Hexapod, vestibular: VestibularParameters, params: NOCParameters) -> _Model:
+    """The transcription of `params` on `hexapod`, built once per process."""
+    import pickle
+
+    key = pickle.dumps((hexapod, vestibular, dataclasses.replace(params, window=None)))
+    if key not in _MODELS:
+        _MODELS[key] = _build_model(hexapod, vestibular, params)
+    return _MODELS[key]
+
+
+def _simulate(model: _Model, x_a: FloatArray, u: FloatArray) -> FloatArray:
+    """States (nx, len(u) + 1) from `x_a` under the controls `u` (len(u), nf)."""
+    k = u.shape[0]
+    if k == 0:
+        return np.asarray(x_a, dtype=np.float64)[:, None]
+    rest_x = np.asarray(model.dynamics.mapaccum(k)(x_a, u.T), dtype=np.float64)
+    return np.hstack([np.asarray(x_a, dtype=np.float64)[:, None], rest_x.reshape(model.nx, k)])
+
+
+def _rest_nodes(t: FloatArray, motion: VehicleMotion, params: NOCParameters) -> list[int]:
+    """Node indices of the rest points of ``params.rest_points`` (see :class:`NOCParameters`)."""
+    rp = params.rest_points
+    if isinstance(rp, str):  # "braking"
+        fx = np.asarray(motion.specific_force, dtype=np.float64)[:, 0]
+        braking = fx < BRAKING_ONSET
+        times = [float(t[k]) for k in np.flatnonzero(braking[1:] & ~braking[:-1]) + 1]
+    else:
+        times = sorted(float(x) for x in rp)
+    T = float(t[1] - t[0])  # the uniform solve grid
+    nodes: list[int] = []
+    last = float(t[0])
+    for x in times:
+        k = round((x - float(t[0])) / T)
+        if k <= 0 or k >= t.size - 1:
+            continue
+        if t[k] - last >= MIN_PIECE - 1e-9 and t[-1] - t[k] >= MIN_PIECE - 1e-9:
+            nodes.append(k)
+            last = float(t[k])
+    return nodes
+
+
+@dataclass(frozen=True, eq=False)
+class _Span:
+    """One independent piece of the manoeuvre (picklable, solved in any process): nodes
+    ``offset .. offset + len(time) - 1`` of the grid, from the rest state ``x_start``."""
+
+    hexapod: Hexapod
+    vestibular: VestibularParameters
+    params: NOCParameters
+    offset: int
+    time: FloatArray
+    reference: FloatArray  # (n, n_active)
+    node_switch: FloatArray  # (n,) w(t_k)
+    mid_switch: FloatArray  # (n - 1,) w at the interval midpoints
+    held: NDArray[np.bool_]  # (n - 1,)
+    x_start: FloatArray
+    end_condition: str
+    end_pose: FloatArray
+    u_guess: FloatArray  # (n - 1, nf)
+    y_rest: FloatArray
+    scale: float | None  # objective scale of one solve; None: each window its own
+
+    def window_plan(self) -> tuple[int, int]:
+        """``(n_win, commit)``: intervals per window and committed per window."""
+        T = float(self.params.sample_time)
+        n_int = self.time.size - 1
+        w = self.params.window
+        if w is None or w >= (n_int - 1e-9) * T:
+            return n_int, n_int
+        n_win = max(2, round(w / T))
+        return n_win, max(1, n_win - round(self.params.overlap / T))
+
+    def n_windows(self) -> int:
+        n_win, commit = self.window_plan()
+        n_int, a, count = self.time.size - 1, 0, 1
+        while n_int - a > n_win + commit // 2:
+            a += commit
+            count += 1
+        return count
+
+
+@dataclass(frozen=True)
+class _SpanOutcome:
+    u: FloatArray
+    windows: list[dict[str, Any]]
+    ipopt_time: float
+    iterations: int
+    status: str
+    ok: bool
+    message: str
+    n_variables: int
+    n_constraints: int
+
+
+def _solve_span(span: _Span, report: Any = None, callback: Any = None) -> _SpanOutcome:
+    """Solve one piece by receding windows (one window if ``params.window`` is None).
+
+    Each window is solved from the exactly re-integrated state at its first node; all but
+    the last end at rest and commit their first ``window - overlap`` seconds (the rest warm
+    starts the next window). `report(t_end, iterations)` is called after each window.
+    """
+    params = span.params
+    model = _model_for(span.hexapod, span.vestibular, params)
+    nx, nf = model.nx, model.nf
+    t = span.time
+    n_int = t.size - 1
+    n_win, commit = span.window_plan()
+    windowed = n_win < n_int
+    switched = params.cost == "switched"
+    solvers: dict[int, _WindowSolver] = {}
+    u_all = np.array(span.u_guess, dtype=np.float64)
+    windows: list[dict[str, Any]] = []
+    a, x_a = 0, np.asarray(span.x_start, dtype=np.float64)
+    ipopt_time, iterations, status = 0.0, 0, "unknown"
+    while True:
+        last = not windowed or n_int - a <= n_win + commit // 2
+        b = n_int if last else a + n_win
+        n = b - a + 1
+        if n not in solvers:
+            solvers[n] = _WindowSolver(
+                model, n, span.hexapod, params, 1.0 if span.scale is None else span.scale,
+                switched, callback,
+            )  # fmt: skip
+        solver = solvers[n]
+        end_condition = span.end_condition if last else "at_rest"
+        lbx, ubx = _window_bounds(
+            model, n, x_a, end_condition, span.end_pose, span.held[a:b], params
+        )
+        node_w = _trapezoid_weights(n)
+        if switched:
+            node_w = params.error_weight * node_w * span.node_switch[a : b + 1]
+        ref = span.reference[a : b + 1]
+        ctrl_w = 1.0 - span.mid_switch[a:b]
+        if span.scale is None:  # this window's own conditioning (see solve_noc)
+            energy = float(
+                model.T * np.sum(node_w * np.sum(model.weights * (ref - span.y_rest) ** 2, axis=1))
+            )
+            w_scale = 1.0 / energy if energy > 1e-12 else 1.0
+            node_w = w_scale * node_w
+            ctrl_w = w_scale * ctrl_w
+        p_parts = [ref.ravel(), node_w]
+        if switched:
+            p_parts.append(ctrl_w)
+        u0w = u_all[a:b]
+        x0w = _simulate(model, x_a, u0w)
+        w0 = np.concatenate([x0w.T.ravel(), u0w.ravel()])
+        sol, status, its, elapsed, ok = solver.solve(w0, np.concatenate(p_parts), lbx, ubx)
+        ipopt_time += elapsed
+        iterations += its
+        t_a, t_b = float(t[a]), float(t[b])
+        windows.append(
+            {"start": t_a, "end": t_b, "iterations": its, "status": status, "ipopt_time": elapsed}
+        )
+        if report is not None:
+            report(t_b, its)
+        if not ok:
+            where = f" in the window [{t_a:.3f}, {t_b:.3f}] s" if windowed or span.offset else ""
+            return _SpanOutcome(
+                u_all, windows, ipopt_time, iterations, status, False,
+                f"no trajectory is returned{where}", solvers[n].n_w, solvers[n].n_g,
+            )  # fmt: skip
+        u_win = sol[nx * n :].reshape(n - 1, nf)
+        u_all[a:b] = u_win  # committed part, and the warm start of the overlap
+        if last:
+            break
+        x_a = _simulate(model, x_a, u_win[:commit])[:, -1]
+        a += commit
+    return _SpanOutcome(
+        u_all, windows, ipopt_time, iterations, status, True, "",
+        max(s.n_w for s in solvers.values()), max(s.n_g for s in solvers.values()),
+    )  # fmt: skip
+
+
+def _span_worker(span: _Span, queue: Any) -> _SpanOutcome:
+    """Process-pool entry point: solve `span`, reporting each window on `queue`."""
+    return _solve_span(span, report=lambda t_end, its: queue.put((t_end, its)))
+
+
+def _solve_spans_parallel(spans: list[_Span], workers: int, bar: Any) -> list[_SpanOutcome]:
+    """Solve independent pieces in `workers` processes (``spawn``), longest first."""
+    import concurrent.futures
+    import multiprocessing
+    import queue as queue_mod
+
+    ctx = multiprocessing.get_context("spawn")
+    with ctx.Manager() as manager:
+        q = manager.Queue()
+        with concurrent.futures.ProcessPoolExecutor(workers, mp_context=ctx) as pool:
+            order = sorted(range(len(spans)), key=lambda i: -spans[i].time.size)
+            futures = {i: pool.submit(_span_worker, spans[i], q) for i in order}
+            pending = set(futures.values())
+            while pending:
+                _, pending = concurrent.futures.wait(pending, timeout=0.2)
+                while True:
+                    try:
+                        t_end, its = q.get_nowait()
+                    except queue_mod.Empty:
+                        break
+                    if bar is not None:
+                        bar.window_done(t_end, its)
+            return [futures[i].result() for i in range(len(spans))]
 
 
 # ======================================================================================
@@ -1492,8 +1769,8 @@ def solve_noc(
     t = np.asarray(m.time)
     N = t.size  # nodes; N - 1 intervals
 
-    model = _build_model(hexa, vestibular, params)
-    free, nf, nx, nz = model.free, model.nf, model.nx, model.nz
+    model = _model_for(hexa, vestibular, params)
+    free, nf, nz = model.free, model.nf, model.nz
     active = list(model.active)
 
     # Reference perception (car driver), six channels, scaled about the at-rest perception.
@@ -1549,33 +1826,35 @@ def solve_noc(
             u_guess[:, free.index(_SURGE)] = u0
     u_guess[held] = 0.0
 
-    # Windows: [a, b] node ranges; each but the last commits its first `commit` intervals.
-    if params.window is None or params.window >= t[-1] - t[0] - 1e-9 * T:
-        n_win = N - 1
-        commit = N - 1
-    else:
-        n_win = max(2, round(params.window / T))
-        commit = max(1, n_win - round(params.overlap / T))
-    windowed = n_win < N - 1
-    solvers: dict[int, _WindowSolver] = {}
-    sims: dict[int, Any] = {}
-
-    def simulate(x_a: FloatArray, u: FloatArray) -> FloatArray:
-        """States (nx, len(u) + 1) from x_a under the controls u (len(u), nf)."""
-        k = u.shape[0]
-        if k not in sims:
-            sims[k] = model.dynamics.mapaccum(k)
-        rest_x = np.asarray(sims[k](x_a, u.T), dtype=np.float64).reshape(nx, k)
-        return np.hstack([x_a[:, None], rest_x])
-
-    n_windows = 1
-    if windowed:
-        a_, n_windows = 0, 0
-        while True:
-            n_windows += 1
-            if N - 1 - a_ <= n_win + commit // 2:
-                break
-            a_ += commit
+    # Pieces (independent: each starts and ends at rest at the start pose, at the rest
+    # points) and, inside each, receding windows.
+    cuts = _rest_nodes(t, m, params)
+    bounds_ = [0, *cuts, N - 1]
+    spans: list[_Span] = []
+    for i in range(len(bounds_) - 1):
+        a0, b0 = bounds_[i], bounds_[i + 1]
+        last_piece = i == len(bounds_) - 2
+        spans.append(
+            _Span(
+                hexapod=hexa,
+                vestibular=vestibular,
+                params=params,
+                offset=a0,
+                time=t[a0 : b0 + 1],
+                reference=ref_act[a0 : b0 + 1],
+                node_switch=wk[a0 : b0 + 1],
+                mid_switch=wm[a0:b0],
+                held=held[a0:b0],
+                x_start=x_start,
+                end_condition=params.end_condition if last_piece else "rear_at_rest",
+                end_pose=end_pose if last_piece else start_pose,
+                u_guess=u_guess[a0:b0] if len(bounds_) == 2 else np.zeros((b0 - a0, nf)),
+                y_rest=y_rest,
+                scale=scale if params.window is None and len(bounds_) == 2 else None,
+            )
+        )
+    n_windows = sum(s.n_windows() for s in spans)
+    windowed = n_windows > 1
     bar = None
     if progress:
         bar = (
@@ -1583,56 +1862,39 @@ def solve_noc(
             if windowed
             else _ProgressBar(params.max_iter)
         )
-    u_all = u_guess.copy()
+    workers = min(params.workers, len(spans))
+    outcomes: list[_SpanOutcome] = []
+    try:
+        if workers <= 1:
+            for span in spans:
+                cb = bar.callback if (bar is not None and not windowed) else None
+                outcome = _solve_span(span, report=bar.window_done if windowed and bar else None,
+                                      callback=cb)  # fmt: skip
+                outcomes.append(outcome)
+                if not outcome.ok:
+                    break
+        else:
+            outcomes = _solve_spans_parallel(spans, workers, bar)
+    finally:
+        if bar is not None:
+            bar.close(outcomes[-1].status if outcomes else "unknown")
+    u_all = np.zeros((N - 1, nf))
     windows: list[dict[str, Any]] = []
-    a = 0
-    x_a = x_start
     ipopt_time = 0.0
     iterations = 0
     status = "unknown"
-    try:
-        while True:
-            last = N - 1 - a <= n_win + commit // 2 or not windowed
-            b = N - 1 if last else a + n_win
-            n = b - a + 1
-            if n not in solvers:
-                cb = bar.callback if (bar is not None and not windowed) else None
-                solvers[n] = _WindowSolver(model, n, hexa, params, scale, switched, cb)
-            solver = solvers[n]
-            end_condition = params.end_condition if last else "at_rest"
-            lbx, ubx = _window_bounds(model, n, x_a, end_condition, end_pose, held[a:b], params)
-            node_w = _trapezoid_weights(n)
-            if switched:
-                node_w = params.error_weight * node_w * wk[a : b + 1]
-            p_parts = [ref_act[a : b + 1].ravel(), node_w]
-            if switched:
-                p_parts.append(1.0 - wm[a:b])
-            u0w = u_all[a:b]
-            x0w = simulate(x_a, u0w)
-            w0 = np.concatenate([x0w.T.ravel(), u0w.ravel()])
-            sol, status, its, elapsed, ok = solver.solve(w0, np.concatenate(p_parts), lbx, ubx)
-            ipopt_time += elapsed
-            iterations += its
-            windows.append(
-                {"start": float(t[a]), "end": float(t[b]), "iterations": its, "status": status,
-                 "ipopt_time": elapsed}
-            )  # fmt: skip
-            if bar is not None and windowed:
-                bar.bar.update(1)
-                bar.bar.set_postfix(t=f"{t[b]:.1f}s", iterations=its, refresh=False)
-            if not ok:
-                where = f" in the window [{t[a]:.3f}, {t[b]:.3f}] s" if windowed else ""
-                raise NOCSolverError(status, iterations, f"no trajectory is returned{where}")
-            u_win = sol[nx * n :].reshape(n - 1, nf)
-            if last:
-                u_all[a:b] = u_win
-                break
-            u_all[a:b] = u_win  # committed part, and the warm start of the overlap
-            x_a = simulate(x_a, u_win[:commit])[:, -1]
-            a += commit
-    finally:
-        if bar is not None:
-            bar.close(status)
+    for span, outcome in zip(spans, outcomes, strict=False):
+        windows.extend(outcome.windows)
+        ipopt_time += outcome.ipopt_time
+        iterations += outcome.iterations
+        status = outcome.status
+        if not outcome.ok:
+            raise NOCSolverError(outcome.status, iterations, outcome.message)
+        u_all[span.offset : span.offset + span.time.size - 1] = outcome.u
+    if len(outcomes) < len(spans):  # pragma: no cover - a failed piece raised above
+        raise NOCSolverError(status, iterations, "a piece was not solved")
+    n_variables = max((o.n_variables for o in outcomes), default=0)
+    n_constraints = max((o.n_constraints for o in outcomes), default=0)
 
     # Re-integrate exactly from the solved controls (consistency to rounding).
     acc = np.zeros((N, 6))
@@ -1643,7 +1905,7 @@ def solve_noc(
     for k in range(N - 1):
         vel[k + 1] = vel[k] + acc[k] * T
         pose[k + 1] = pose[k] + vel[k] * T + (0.5 * T * T) * acc[k]
-    xs = simulate(x_start, u_all)
+    xs = _simulate(model, x_start, u_all)
     achieved6 = np.tile(model.dc_gain * model.held_stimulus, (N, 1))
     if nz:
         achieved6[:, active] = (model.Cv @ xs[:nz]).T
@@ -1673,7 +1935,6 @@ def solve_noc(
             T * (np.sum(params.error_weight * trap_np * wk * e2) + np.sum((1.0 - wm) * u2))
         )
     o = vestibular.otolith_x
-    first = solvers[min(solvers)] if solvers else None
     metadata = {
         "start_surge": front,
         "end_surge": rear if params.end_condition == "rear_at_rest" else None,
@@ -1695,8 +1956,8 @@ def solve_noc(
         },
         "ipopt_time": ipopt_time,
         "objective_scale": scale,
-        "n_variables": max(s.n_w for s in solvers.values()) if first else 0,
-        "n_constraints": max(s.n_g for s in solvers.values()) if first else 0,
+        "n_variables": n_variables,
+        "n_constraints": n_constraints,
         "windows": windows,
     }
     return NOCResult(

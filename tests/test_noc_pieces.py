@@ -1,0 +1,124 @@
+"""Lap NOC speed-ups (issue 11, item 4): independent pieces between rest points, their
+parallel solve, per-window IPOPT options, and the lap's faster IPOPT settings against the
+tight reference optimum.
+
+The problems are short (surge-only segments and a 0.6 s six-DOF corner) so that each test
+runs in seconds; the lap-scale figures are in docs/noc6.md (benchmarks/noc_solve_time.py).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from cueing.compare import LAP_NOC_IPOPT_OPTIONS, LAP_NOC_TOLERANCE, lap_noc_parameters
+from cueing.hexapod import POSE_AXES, default_hexapod
+from cueing.lap import lap_motion
+from cueing.noc import (
+    BRAKING_ONSET,
+    MIN_PIECE,
+    NOCParameters,
+    NOCSolverError,
+    _rest_nodes,
+    solve_noc,
+)
+from cueing.vehicle import VehicleMotion, braking_manoeuvre, resample
+
+T = 0.01
+
+
+def segment(lap: VehicleMotion, t0: float, t1: float) -> VehicleMotion:
+    k = (lap.time >= t0 - 1e-9) & (lap.time <= t1 + 1e-9)
+    return VehicleMotion(
+        lap.time[k] - lap.time[k][0],
+        lap.specific_force[k],
+        lap.angular_velocity[k],
+        lap.lap_distance[k],
+        lap.speed[k],
+    )
+
+
+def two_brakings() -> VehicleMotion:
+    """Two default braking manoeuvres one after the other (surge only), 100 Hz."""
+    one = braking_manoeuvre(dt=T)
+    return VehicleMotion(
+        np.concatenate([one.time, one.time[-1] + T + one.time]),
+        np.vstack([one.specific_force, one.specific_force]),
+        np.vstack([one.angular_velocity, one.angular_velocity]),
+        np.concatenate([one.lap_distance, one.lap_distance]),
+        np.concatenate([one.speed, one.speed]),
+    )
+
+
+def test_rest_points_at_the_braking_onsets() -> None:
+    m = two_brakings()
+    t = m.time
+    nodes = _rest_nodes(t, m, NOCParameters(rest_points="braking"))
+    fx = m.specific_force[:, 0]
+    # one rest point: the second onset (the first is closer than MIN_PIECE to the start)
+    onsets = np.flatnonzero((fx[1:] < BRAKING_ONSET) & (fx[:-1] >= BRAKING_ONSET)) + 1
+    assert t[onsets[0]] < MIN_PIECE <= t[onsets[1]]
+    assert nodes == [int(onsets[1])]
+    # explicit times, rounded to the grid; too close to each other or to the ends: dropped
+    assert _rest_nodes(t, m, NOCParameters(rest_points=(3.004, 4.0, t[-1] - 1.0))) == [300]
+    assert _rest_nodes(t, m, NOCParameters()) == []
+
+
+def test_pieces_are_rest_to_rest_and_parallel_equals_serial() -> None:
+    """Two pieces (20 Hz grid) split at the second braking onset: the platform is at rest
+    at the start pose there, the cost is never below one solve and the loss is small (the
+    front-at-rest start is what the paper's prepositioning does anyway); two worker
+    processes give bit for bit the serial result."""
+    m = two_brakings()
+    base = NOCParameters(end_condition="at_rest", sample_time=0.05)
+    whole = solve_noc(m, params=base)
+    serial = solve_noc(m, params=dataclasses.replace(base, rest_points="braking"))
+    (k,) = _rest_nodes(serial.time, resample(m, 0.05), NOCParameters(rest_points="braking"))
+    np.testing.assert_allclose(serial.pose[k], serial.pose[0], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(serial.velocity[k], 0.0, atol=1e-6)
+    assert len(serial.metadata["windows"]) == 2
+    assert whole.cost * (1 - 1e-6) <= serial.cost <= 1.05 * whole.cost, (whole.cost, serial.cost)
+    parallel = solve_noc(m, params=dataclasses.replace(base, rest_points="braking", workers=2))
+    np.testing.assert_array_equal(parallel.acceleration, serial.acceleration)
+    assert parallel.cost == serial.cost
+
+
+def test_ipopt_options_reach_ipopt_and_are_validated() -> None:
+    m = braking_manoeuvre(dt=T)
+    with pytest.raises(NOCSolverError, match="Maximum_Iterations_Exceeded"):
+        solve_noc(m, params=NOCParameters(ipopt_options={"max_iter": 2}))
+    for bad in ({1: 2}, {"tol": [1]}, "tol=1"):
+        with pytest.raises(ValueError, match="ipopt_options: got"):
+            NOCParameters(ipopt_options=bad)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="rest_points: got"):
+        NOCParameters(rest_points="corners")
+    with pytest.raises(ValueError, match="rest_points: got"):
+        NOCParameters(rest_points=(1.0, float("nan")))
+    with pytest.raises(ValueError, match="workers: got"):
+        NOCParameters(workers=0)
+    d = NOCParameters(rest_points=[2, 1], ipopt_options={"mu_strategy": "adaptive"}).as_dict()
+    assert d["rest_points"] == [1.0, 2.0] and d["ipopt_options"] == {"mu_strategy": "adaptive"}
+
+
+def test_lap_settings_reach_the_tight_optimum_on_a_short_corner() -> None:
+    """The lap's IPOPT settings (tolerance 1e-6, MUMPS without scaling, AMF ordering) on a
+    0.6 s six-DOF corner against the braking study's tight settings (1e-8, MUMPS defaults):
+    within 0.1 % of its cost (measured +0.013 % on a 2 s segment, docs/noc6.md), and both
+    within every limit."""
+    lap = lap_motion(dt=T)
+    fy = np.abs(lap.specific_force[:, 1])
+    t0 = float(lap.time[int(np.argmax(fy > 2.0 * 9.80665))]) - 0.2
+    seg = segment(lap, t0, t0 + 0.6)
+    tight = NOCParameters(freedoms=POSE_AXES, end_condition="at_rest")
+    fast = dataclasses.replace(
+        tight, tolerance=LAP_NOC_TOLERANCE, ipopt_options=dict(LAP_NOC_IPOPT_OPTIONS)
+    )
+    ref = solve_noc(seg, default_hexapod(), tight)
+    res = solve_noc(seg, default_hexapod(), fast)
+    assert res.succeeded and ref.succeeded
+    assert abs(res.cost / ref.cost - 1.0) <= 1e-3, (res.cost, ref.cost)
+    p = lap_noc_parameters()
+    assert p.rest_points == "braking" and p.workers == 2 and p.freedoms == POSE_AXES
+    assert p.ipopt_options == LAP_NOC_IPOPT_OPTIONS and p.tolerance == LAP_NOC_TOLERANCE
