@@ -1754,7 +1754,10 @@ def solve_noc(
     ``params.verbose``). The primal start is a cosine transfer from the start to the end
     position over the manoeuvre (feasible for the default platform), integrated exactly
     through the dynamics; the objective is divided by the weighted energy of the reference
-    about the at-rest perception for conditioning (the reported costs are unscaled).
+    about the at-rest perception for conditioning (the reported costs are unscaled; in
+    windows and pieces each window by its own). With ``params.rest_points`` the manoeuvre is
+    split into independent pieces from rest to rest at the start pose (primal start: at
+    rest), solved by ``params.workers`` processes; ``params.ipopt_options`` are applied last.
     """
     wall0 = _time.perf_counter()
     if not isinstance(motion, VehicleMotion):
@@ -1848,7 +1851,11 @@ def solve_noc(
                 x_start=x_start,
                 end_condition=params.end_condition if last_piece else "rear_at_rest",
                 end_pose=end_pose if last_piece else start_pose,
-                u_guess=u_guess[a0:b0] if len(bounds_) == 2 else np.zeros((b0 - a0, nf)),
+                u_guess=(
+                    u_guess[a0:b0]
+                    if initial_guess is not None or len(bounds_) == 2
+                    else np.zeros((b0 - a0, nf))  # at rest: feasible from rest to rest
+                ),
                 y_rest=y_rest,
                 scale=scale if params.window is None and len(bounds_) == 2 else None,
             )
