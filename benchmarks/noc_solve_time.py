@@ -11,15 +11,15 @@ Surge braking: per repeat the wall time of :func:`cueing.noc.solve_noc` (problem
 IPOPT), IPOPT's own wall time and iteration count, then the median and max. Target: <= 5 s.
 
 ``--lap``: the lap formulation of ``cueing noc scenarios/lap.toml``
-(:func:`cueing.compare.lap_noc_parameters`, six DOF, receding windows, compiled
-derivatives, pieces between the braking onsets solved by two worker processes, the
-lap's IPOPT settings) on ``--duration`` seconds of flying laps of the built-in circuit
-from ``--start`` at 100 Hz (90 s: 9001 nodes). Prints wall time, CPU time (this process
-and its workers, ``getrusage``), the peak resident memory (``ru_maxrss`` of this process
-and of the largest worker; their sum with two workers bounds the total), the load average
-(``os.getloadavg``) and every window's iterations. Target: <= 120 s and <= 8 GiB (aim
-60 s). The wall time is only meaningful on an idle machine: CPU time and load are printed
-with it.
+(:func:`cueing.compare.lap_noc_parameters`, six DOF, receding windows, compiled derivatives,
+the lap's IPOPT settings; with ``--pieces`` also independent pieces between the braking
+onsets solved by two worker processes) on ``--duration`` seconds of flying laps of the
+built-in circuit from ``--start`` at 100 Hz (90 s: 9001 nodes). Prints wall time, CPU time
+(this process and its workers, ``getrusage``), the peak resident memory (``ru_maxrss`` of
+this process and of the largest worker; their sum with two workers bounds the total), the
+load average (``os.getloadavg``) and every window's iterations. Target: <= 120 s and <= 8
+GiB (aim 60 s). The wall time is only meaningful on an idle machine: CPU time and load are
+printed with it.
 
 ``--window-loss``: a ``--duration`` s segment (from ``--start``) solved with the lap's
 settings and with the reference settings (one solve, no rest points, tolerance 1e-8,
@@ -29,6 +29,7 @@ IPOPT's defaults); prints both six-channel costs, iterations and the relative lo
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 import resource
@@ -67,9 +68,14 @@ def _cpu() -> tuple[float, float]:
     return me.ru_utime + me.ru_stime, ch.ru_utime + ch.ru_stime
 
 
-def lap_benchmark(duration: float, start: float) -> None:
+def _lap_params(pieces: bool) -> NOCParameters:
+    p = lap_noc_parameters()
+    return dataclasses.replace(p, rest_points="braking", workers=2) if pieces else p
+
+
+def lap_benchmark(duration: float, start: float, pieces: bool) -> None:
     motion = _lap(duration, start)
-    params = lap_noc_parameters()
+    params = _lap_params(pieces)
     load0 = os.getloadavg()[0]
     wall0, (cpu0, ch0) = time.perf_counter(), _cpu()
     res = solve_noc(motion, default_hexapod(), params, progress=True)
@@ -81,8 +87,8 @@ def lap_benchmark(duration: float, start: float) -> None:
     its = [w["iterations"] for w in res.metadata["windows"]]
     print(
         f"six-DOF lap [{start}, {start + duration}] s: {res.time.size} nodes, "
-        f"{len(its)} windows (pieces between the braking onsets, windows of {params.window} s "
-        f"overlapping by {params.overlap} s inside longer pieces), {params.workers} workers, "
+        f"{len(its)} windows (rest points {params.rest_points!r}, windows of {params.window} s "
+        f"overlapping by {params.overlap} s), {params.workers} worker(s), "
         f"{res.iterations} IPOPT iterations (per window {its})"
     )
     for w in res.metadata["windows"]:
@@ -107,9 +113,9 @@ def lap_benchmark(duration: float, start: float) -> None:
     )
 
 
-def window_loss(duration: float, start: float) -> None:
+def window_loss(duration: float, start: float, pieces: bool) -> None:
     motion = _lap(duration, start)
-    fast = lap_noc_parameters()
+    fast = _lap_params(pieces)
     reference = NOCParameters(freedoms=fast.freedoms, end_condition=fast.end_condition,
                               compiled=True)  # fmt: skip
     rows = []
@@ -136,15 +142,18 @@ def main() -> None:
     parser.add_argument("--release-time", type=float, default=-math.inf)
     parser.add_argument("--lap", action="store_true", help="six-DOF lap benchmark")
     parser.add_argument("--window-loss", action="store_true", help="windows against one solve")
+    parser.add_argument(
+        "--pieces", action="store_true", help="pieces at the braking onsets on two workers"
+    )
     parser.add_argument("--duration", type=float, default=None, help="[s]")
     parser.add_argument("--start", type=float, default=10.0, help="segment start [s]")
     args = parser.parse_args()
     args.start_given = any(a.startswith("--start") for a in sys.argv[1:])
     if args.lap:
-        lap_benchmark(args.duration or 90.0, args.start if args.start_given else 0.0)
+        lap_benchmark(args.duration or 90.0, args.start if args.start_given else 0.0, args.pieces)
         return
     if args.window_loss:
-        window_loss(args.duration or 20.0, args.start)
+        window_loss(args.duration or 20.0, args.start, args.pieces)
         return
     motion = braking_manoeuvre()
     hexapod = default_hexapod()

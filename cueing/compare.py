@@ -302,12 +302,13 @@ def comparison_noc_parameters(motion: Any) -> Any:
 
 def lap_noc_parameters() -> Any:
     """NOC formulation of a lap (``source = "lap"``): all six freedoms, the tilt-rate limit,
-    at rest at the front stroke at the start (prepositioning), at rest at the end, 100 Hz;
-    split at the braking onsets into independent pieces from and to rest at the front
-    (``rest_points = "braking"``), solved by two worker processes; receding windows of
-    :data:`LAP_NOC_WINDOW` s overlapping by :data:`LAP_NOC_OVERLAP` s inside a longer piece;
+    at rest at the front stroke at the start (prepositioning), at rest at the end, 100 Hz,
+    receding windows of :data:`LAP_NOC_WINDOW` s overlapping by :data:`LAP_NOC_OVERLAP` s,
     :data:`LAP_NOC_TOLERANCE`, :data:`LAP_NOC_IPOPT_OPTIONS`, compiled derivatives (the
-    losses of each choice against one tight solve: docs/noc6.md)."""
+    losses of each choice against one tight solve: docs/noc6.md). Independent pieces at the
+    braking onsets on two processes (``rest_points = "braking"``, ``workers = 2`` in a
+    scenario's ``[noc]`` table) halve the wall time but cost +9 % on the segment measured,
+    so they are not the default."""
     from .hexapod import POSE_AXES
     from .noc import NOCParameters
 
@@ -318,8 +319,6 @@ def lap_noc_parameters() -> Any:
         window=LAP_NOC_WINDOW,
         overlap=LAP_NOC_OVERLAP,
         compiled=True,
-        rest_points="braking",
-        workers=2,
         tolerance=LAP_NOC_TOLERANCE,
         ipopt_options=dict(LAP_NOC_IPOPT_OPTIONS),
     )

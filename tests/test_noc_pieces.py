@@ -120,5 +120,5 @@ def test_lap_settings_reach_the_tight_optimum_on_a_short_corner() -> None:
     assert res.succeeded and ref.succeeded
     assert abs(res.cost / ref.cost - 1.0) <= 1e-3, (res.cost, ref.cost)
     p = lap_noc_parameters()
-    assert p.rest_points == "braking" and p.workers == 2 and p.freedoms == POSE_AXES
+    assert p.rest_points == () and p.freedoms == POSE_AXES  # pieces: +9 % (docs/noc6.md)
     assert p.ipopt_options == LAP_NOC_IPOPT_OPTIONS and p.tolerance == LAP_NOC_TOLERANCE
