@@ -23,7 +23,8 @@ printed with it.
 
 ``--window-loss``: a ``--duration`` s segment (from ``--start``) solved with the lap's
 settings and with the reference settings (one solve, no rest points, tolerance 1e-8,
-IPOPT's defaults); prints both six-channel costs, iterations and the relative loss.
+adaptive barrier, up to 3000 iterations); prints both six-channel costs, iterations and
+the relative loss.
 """
 
 from __future__ import annotations
@@ -116,8 +117,12 @@ def lap_benchmark(duration: float, start: float, pieces: bool) -> None:
 def window_loss(duration: float, start: float, pieces: bool) -> None:
     motion = _lap(duration, start)
     fast = _lap_params(pieces)
-    reference = NOCParameters(freedoms=fast.freedoms, end_condition=fast.end_condition,
-                              compiled=True)  # fmt: skip
+    # IPOPT's defaults with tolerance 1e-8 did not converge in 500 iterations on [6.5, 11] s
+    # (docs/noc6.md): the reference is tight but has the adaptive barrier and 3000 iterations
+    reference = NOCParameters(
+        freedoms=fast.freedoms, end_condition=fast.end_condition, compiled=True,
+        max_iter=3000, ipopt_options={"mu_strategy": "adaptive"},
+    )  # fmt: skip
     rows = []
     for name, p in (("reference (one solve, tol 1e-8)", reference), ("lap settings", fast)):
         t0 = time.perf_counter()
