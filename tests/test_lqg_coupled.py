@@ -183,11 +183,6 @@ def test_lap_segment_tilts_within_limits_and_beats_classical_laterally(segment) 
 
 
 # ---------------------------------------------------------------- parameters
-def test_switched_with_tilt_is_refused_naming_the_parameter() -> None:
-    with pytest.raises(ValueError, match=r"^strategy: got 'switched' with the coupled design"):
-        LQGCueing(DT, LQGParameters(roll_tilt=True, strategy="switched"))
-
-
 def test_rest_gives_initial_pose_in_six_freedoms(lap_algo: LQGCueing) -> None:
     a = copy.deepcopy(lap_algo)
     a.reset()

@@ -189,6 +189,8 @@ FloatArray = NDArray[np.float64]
 
 _TRANSLATIONAL_AXES = ("surge", "sway", "heave")
 _ROTATIONAL_AXES = ("roll", "pitch", "yaw")
+#: The tilt freedoms (free with ``roll_tilt`` / ``pitch_tilt``).
+_TILTS = ("roll", "pitch")
 #: The coupled designs: freedoms designed together (the tilt freedom only if it is free).
 _BLOCKS: tuple[tuple[str, ...], ...] = (("surge", "pitch"), ("sway", "roll"), ("heave",), ("yaw",))
 #: The axis whose error weight, shaping filter and reference gain a channel takes.
@@ -391,11 +393,12 @@ class LQGParameters:
                     f"{r3!r}, {r5!r}, expected at least one > 0 (else the platform position "
                     "is not penalised and the closed loop has a pole at 0)"
                 )
-            if self.strategy == "switched" and not r5 > 0.0:
+            coupled = (axis == "surge" and self.pitch_tilt) or (axis == "sway" and self.roll_tilt)
+            if self.strategy == "switched" and not r5 > 0.0 and not coupled:
                 raise ValueError(
                     f"{axis}_displacement_integral_weight: got {r5!r}, expected > 0 for the "
-                    "switched strategy (the bumpless return to the LQG filter sets its "
-                    "displacement-integral state)"
+                    "switched strategy with the tilt held (the bumpless return to the LQG "
+                    "filter sets its displacement-integral state)"
                 )
         if self.bumpless_band_high_omega <= self.bumpless_band_low_omega:
             raise ValueError(
@@ -638,7 +641,9 @@ def precompute_bumpless_designs(params: LQGParameters | None = None) -> list[Bum
     p = dataclasses.replace(params or _DEFAULTS, strategy="switched", bumpless=True)
     algo = LQGCueing(0.001, p)
     designs = {
-        algo.bumpless_design(a).key: algo.bumpless_design(a) for a in algo.switched_freedoms
+        algo.bumpless_design(a).key: algo.bumpless_design(a)
+        for a in algo.switched_freedoms
+        if len(algo.design(a).freedoms) == 1  # a coupled block has no Gm (module notes)
     }
     return list(designs.values())
 
@@ -740,13 +745,6 @@ class LQGCueing(CueingAlgorithm):
         self.phases = (Phase.ONSET, Phase.MISCUE) if self._switched else (Phase.ONSET,)
         self._bumpless: dict[str, BumplessDesign] = {}
         if self._switched:
-            coupled = [d.freedoms for d in self._blocks if len(d.freedoms) > 1]
-            if coupled:
-                raise ValueError(
-                    f"strategy: got 'switched' with the coupled design {coupled[0]} "
-                    "(pitch_tilt or roll_tilt), expected 'baseline': the two-filter strategy "
-                    "is implemented for the one-freedom designs only (the tilt held)"
-                )
             self._build_switched()
         self.reset()
 
@@ -847,147 +845,231 @@ class LQGCueing(CueingAlgorithm):
     # ------------------------------------------------------------------ switched strategy
     @property
     def switched_freedoms(self) -> tuple[str, ...]:
-        """The freedoms of the two-filter strategy (every free freedom)."""
-        return self.freedoms
+        """The freedoms that switch to the miscue controller in ``Phase.MISCUE``: every free
+        freedom but a free tilt (which stays on the optimal filter and its rate limiter in
+        both phases; module notes, "Switched strategy with a free tilt")."""
+        return tuple(f for f in self.freedoms if f not in _TILTS)
 
     def bumpless_design(self, axis: str) -> BumplessDesign:
-        """The H-infinity bumpless-transfer filter ``Gm`` of one freedom (switched strategy)."""
-        self._check_axis(axis)
+        """The H-infinity bumpless-transfer filter ``Gm`` of one freedom (switched strategy,
+        one-freedom design)."""
+        d = self._check_axis(axis)
         if not self._switched:
             raise ValueError(
                 f"strategy: got {self.params.strategy!r}, expected 'switched' (the baseline "
                 "strategy has no bumpless-transfer filter)"
+            )
+        if len(d.freedoms) > 1:
+            raise ValueError(
+                f"axis: got {axis!r}, which is in the coupled design {d.freedoms}: its "
+                "bumpless transfer is the conditioned filter and a released bias, no Gm "
+                "(module notes, 'Switched strategy with a free tilt')"
             )
         return self._bumpless[axis]
 
     def _build_switched(self) -> None:
         """Bumpless designs and the two discrete systems of the switched strategy.
 
-        Per freedom the state is ``X = [z_F (n_F), x_G (n_G), m (4)]``: the LQG filter, the
-        H-infinity filter ``Gm`` and the miscue controller ``m = [s, v, b, b']`` (platform
-        displacement from ``initial_pose`` and velocity, bumpless bias and its rate).
-        Outputs per freedom ``[s, v, a]`` of the demand and ``[s_F, v_F, a_F]`` of the LQG
-        filter. Each phase is one LTI system with the car input held over a sample,
-        discretised exactly (zero-order hold).
+        One unit per block, in block order. A one-freedom block: state ``X = [z_F (n_F),
+        x_G (n_G), m (4)]``, the LQG filter, the H-infinity filter ``Gm`` and the miscue
+        controller ``m = [s, v, b, b']`` (platform displacement from ``initial_pose`` and
+        velocity, bumpless bias and its rate). A coupled block (free tilt): state ``X = [z
+        (n_F), b, b']``, the block's one filter state and the bias of its translational
+        freedom (module notes). Outputs per freedom of a unit ``[s, v, a]`` of the demand
+        and ``[s_F, v_F, a_F]`` of the LQG filter. Each phase is one LTI system with the car
+        input held over a sample, discretised exactly (zero-order hold).
         """
+        units: list[tuple[int, list[int], tuple[str, ...], dict[str, tuple[FloatArray, ...]]]]
+        units = []
+        #: per one-freedom unit: (start, n_F, n_G, v index, s index, sigma index, channel,
+        #: output group)
+        self._axis_slices: list[tuple[int, int, int, int, int, int, int, int]] = []
+        #: per coupled unit: (start, n_F, input columns, A_F, B_F, b_u, c_a, d_a, c_M)
+        self._coupled: list[tuple[int, int, list[int], FloatArray, FloatArray, FloatArray,
+                                  FloatArray, FloatArray, FloatArray]] = []  # fmt: skip
+        #: ("single" | "coupled", index into _axis_slices / _coupled), in block order
+        self._units: list[tuple[str, int]] = []
+        self._sw_freedoms = self.switched_freedoms
+        self._cont = []
+        self._bumpless_cg = []
+        start, group = 0, 0
+        for d in self._blocks:
+            if len(d.freedoms) == 1:
+                n, cols, mats = self._single_unit(d.freedoms[0], start, group)
+                self._units.append(("single", len(self._axis_slices) - 1))
+            else:
+                n, cols, mats = self._coupled_unit(d, start)
+                self._units.append(("coupled", len(self._coupled) - 1))
+            units.append((n, cols, d.freedoms, mats))
+            start += n
+            group += len(d.freedoms)
+        sw: dict[str, tuple[FloatArray, ...]] = {}
+        for key in ("on", "mi"):
+            A = block_diag(*[u[3][key][0] for u in units])
+            C = block_diag(*[u[3][key][2] for u in units])
+            B = np.zeros((A.shape[0], 6))
+            D = np.zeros((C.shape[0], 6))
+            st, row = 0, 0
+            for n, cols, free, mats in units:
+                _a, b, _c, dd = mats[key]
+                B[st : st + n, cols] = b
+                D[row : row + 6 * len(free), cols] = dd
+                st += n
+                row += 6 * len(free)
+            sw[key] = tuple(np.ascontiguousarray(m) for m in (A, B, C, D))
+        self._sw = sw
+        self._sw_rows = [3 * FREEDOMS.index(f) for u in units for f in u[2]]
+
+    def _single_unit(
+        self, axis: str, start: int, group: int
+    ) -> tuple[int, list[int], dict[str, tuple[FloatArray, ...]]]:
+        """The switched unit of a one-freedom block: both phases' discrete matrices."""
         p = self.params
         k1, k2, wr = p.miscue_position_gain, p.miscue_velocity_gain, p.miscue_release_omega
         use_gm = p.bumpless
         names = "bumpless_lambda, bumpless_beta, bumpless_band_low_omega, bumpless_band_high_omega"
-        mats: dict[str, list[list[FloatArray]]] = {"on": [[], [], [], []], "mi": [[], [], [], []]}
-        #: per switched freedom: (start, n_F, n_G, v index, s index, sigma index, channel)
-        self._axis_slices: list[tuple[int, int, int, int, int, int, int]] = []
-        self._sw_freedoms = self.switched_freedoms
-        self._cont = []
-        self._bumpless_cg = []
-        start = 0
-        for axis in self._sw_freedoms:
-            d = self._block_of[axis]
-            F = self.filter_ss(axis, outputs="all")
-            AF, BF, CF, DF = (np.asarray(m, dtype=float) for m in (F.A, F.B, F.C, F.D))
-            if use_gm:
-                w = self.params.axis_weights(axis)
-                oto = self.vestibular.channel(FREEDOMS.index(axis))
-                oto_values = tuple(float(v) for v in astuple(oto))
-                # name the inputs of the design that differ from the defaults (inside the
-                # FMU only the defaults' designs are available)
-                inputs = [f"{axis}_{n}" for n in (*_WEIGHTS, "shaping_omega")]
-                inputs += [n.strip() for n in names.split(",")]
-                changed = [n for n in inputs if getattr(p, n) != getattr(_DEFAULTS, n)]
-                names_axis = ", ".join(changed) if changed else ", ".join(inputs)
-                gm = design_bumpless(
-                    self.filter_ss(axis), p.bumpless_lambda, p.bumpless_beta,
-                    p.bumpless_band_low_omega, p.bumpless_band_high_omega,
-                    key_inputs=_bumpless_key(axis, w, oto_values), parameter_names=names_axis,
-                )  # fmt: skip
-                self._bumpless[axis] = gm
-                AG, BG, CG, DG = gm.A, gm.B, gm.C, gm.D
-            else:
-                AG, BG, CG, DG = (
-                    np.zeros((0, 0)),
-                    np.zeros((0, 1)),
-                    np.zeros((1, 0)),
-                    np.zeros((1, 1)),
-                )
-            nF, nG = AF.shape[0], AG.shape[0]
-            n = nF + nG + 4
-            iF, iG, iM = slice(0, nF), slice(nF, nF + nG), slice(nF + nG, n)
-            ca, da = CF[2:3], float(DF[2, 0])
-            # miscue controller: s' = v, v' = a_M = -k1 s - k2 v + b, b'' = -2 wr b' - wr^2 b
-            AM = np.array(
-                [[0.0, 1.0, 0.0, 0.0], [-k1, -k2, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0],
-                 [0.0, 0.0, -wr * wr, -2.0 * wr]]
+        mats: dict[str, tuple[FloatArray, ...]] = {}
+        d = self._block_of[axis]
+        F = self.filter_ss(axis, outputs="all")
+        AF, BF, CF, DF = (np.asarray(m, dtype=float) for m in (F.A, F.B, F.C, F.D))
+        if use_gm:
+            w = self.params.axis_weights(axis)
+            oto = self.vestibular.channel(FREEDOMS.index(axis))
+            oto_values = tuple(float(v) for v in astuple(oto))
+            # name the inputs of the design that differ from the defaults (inside the
+            # FMU only the defaults' designs are available)
+            inputs = [f"{axis}_{n}" for n in (*_WEIGHTS, "shaping_omega")]
+            inputs += [n.strip() for n in names.split(",")]
+            changed = [n for n in inputs if getattr(p, n) != getattr(_DEFAULTS, n)]
+            names_axis = ", ".join(changed) if changed else ", ".join(inputs)
+            gm = design_bumpless(
+                self.filter_ss(axis), p.bumpless_lambda, p.bumpless_beta,
+                p.bumpless_band_low_omega, p.bumpless_band_high_omega,
+                key_inputs=_bumpless_key(axis, w, oto_values), parameter_names=names_axis,
             )  # fmt: skip
-            cM = AM[1:2]  # a_M = cM m
-            # onset: F active, a_sim = a_F, Gm input 0, u = CG x_G; m frozen
+            self._bumpless[axis] = gm
+            AG, BG, CG, DG = gm.A, gm.B, gm.C, gm.D
+        else:
+            AG, BG, CG, DG = (
+                np.zeros((0, 0)),
+                np.zeros((0, 1)),
+                np.zeros((1, 0)),
+                np.zeros((1, 1)),
+            )
+        nF, nG = AF.shape[0], AG.shape[0]
+        n = nF + nG + 4
+        iF, iG, iM = slice(0, nF), slice(nF, nF + nG), slice(nF + nG, n)
+        ca, da = CF[2:3], float(DF[2, 0])
+        # miscue controller: s' = v, v' = a_M = -k1 s - k2 v + b, b'' = -2 wr b' - wr^2 b
+        AM = np.array(
+            [[0.0, 1.0, 0.0, 0.0], [-k1, -k2, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0],
+             [0.0, 0.0, -wr * wr, -2.0 * wr]]
+        )  # fmt: skip
+        cM = AM[1:2]  # a_M = cM m
+        # onset: F active, a_sim = a_F, Gm input 0, u = CG x_G; m frozen
+        A = np.zeros((n, n))
+        B = np.zeros((n, 1))
+        A[iF, iF] = AF
+        A[iF, iG] = BF @ CG
+        A[iG, iG] = AG
+        B[iF] = BF
+        C = np.zeros((6, n))
+        D = np.zeros((6, 1))
+        C[0:3, iF] = CF
+        C[0:3, iG] = DF @ CG
+        D[0:3] = DF
+        C[3:6] = C[0:3]
+        D[3:6] = D[0:3]
+        mats["on"] = (*_zoh(A, B, self.dt), C, D)
+        # miscue: M active; y = a_F - a_M, u = CG x_G + DG y, a_F = ca z + da (f + u)
+        g = 1.0 / (1.0 - float(DG[0, 0]) * da)
+        # u = g (CG x_G + DG ca z + DG da f - DG cM m)
+        Ux = np.zeros((1, n))
+        Ux[:, iG] = g * CG
+        Ux[:, iF] = g * float(DG[0, 0]) * ca
+        Ux[:, iM] = -g * float(DG[0, 0]) * cM
+        Uf = g * float(DG[0, 0]) * da
+        # y = ca z + da (f + u) - cM m
+        Yx = da * Ux
+        Yx[:, iF] += ca
+        Yx[:, iM] -= cM
+        Yf = da * (1.0 + Uf)
+        A = np.zeros((n, n))
+        B = np.zeros((n, 1))
+        A[iF] = BF @ Ux
+        A[iF, iF] += AF
+        B[iF] = BF * (1.0 + Uf)
+        A[iG] = BG @ Yx
+        A[iG, iG] += AG
+        B[iG] = BG * Yf
+        A[iM, iM] = AM
+        C = np.zeros((6, n))
+        D = np.zeros((6, 1))
+        C[0, iM.start] = 1.0
+        C[1, iM.start + 1] = 1.0
+        C[2, iM] = cM[0]
+        C[3:6, iF] = CF
+        C[3:6] += DF @ Ux
+        D[3:6] = DF * (1.0 + Uf)
+        mats["mi"] = (*_zoh(A, B, self.dt), C, D)
+        nv = d.n_vestibular
+        i = d.freedoms.index(axis)
+        iv, i_s, i_sig = (nv + k if k >= 0 else -1 for k in d.platform_slices[i])
+        channel = CHANNELS.index(CHANNELS[FREEDOMS.index(axis)])
+        self._axis_slices.append((start, nF, nG, iv, i_s, i_sig, channel, group))
+        self._cont.append((AF, BF, CF[2], float(DF[2, 0])))
+        self._bumpless_cg.append(self._bumpless[axis].C[0] if use_gm else np.zeros(0))
+        return n, [channel], mats
+
+    def _coupled_unit(
+        self, d: CoupledLQGDesign, start: int
+    ) -> tuple[int, list[int], dict[str, tuple[FloatArray, ...]]]:
+        """The switched unit of a coupled block (a free tilt): one filter state ``z`` for
+        the block, conditioned on the applied acceleration of its translational freedom,
+        and that freedom's bumpless bias ``[b, b']`` (module notes)."""
+        p = self.params
+        k1, k2, wr = p.miscue_position_gain, p.miscue_velocity_gain, p.miscue_release_omega
+        sw = [f for f in d.freedoms if f in self._sw_freedoms]
+        if len(sw) != 1:  # the blocks are (translation, tilt)
+            raise ValueError(f"freedoms: got the coupled design {d.freedoms}, expected one "
+                             "translational freedom and its tilt")  # fmt: skip
+        i = d.freedoms.index(sw[0])
+        filt = d.filter
+        AF, BF, CF, DF = (np.asarray(m, dtype=float) for m in (filt.A, filt.B, filt.C, filt.D))
+        nF, nch, m = AF.shape[0], len(d.channels), len(d.freedoms)
+        # the block's control inputs in filter coordinates [x_vc, x_c] (design state minus
+        # the shaping states): z' = A_F z + B_F d + B_u (a_applied - a_LQ)
+        bu = np.asarray(d.B, dtype=float)[nch:, i]
+        nv = d.n_vestibular
+        iv, i_s = nv + d.platform_slices[i][0], nv + d.platform_slices[i][1]
+        ca, da = CF[3 * i + 2].copy(), DF[3 * i + 2].copy()
+        cM = np.zeros(nF)
+        cM[i_s], cM[iv] = -k1, -k2
+        n = nF + 2
+        iz, ib = slice(0, nF), nF
+        Ab = np.array([[0.0, 1.0], [-wr * wr, -2.0 * wr]])  # b'' = -2 wr b' - wr^2 b
+        mats: dict[str, tuple[FloatArray, ...]] = {}
+        for key, c_phase, d_phase in (("on", ca, da), ("mi", cM, np.zeros(nch))):
+            # applied a_i = c_phase z + d_phase d + b
             A = np.zeros((n, n))
-            B = np.zeros((n, 1))
-            A[iF, iF] = AF
-            A[iF, iG] = BF @ CG
-            A[iG, iG] = AG
-            B[iF] = BF
-            C = np.zeros((6, n))
-            D = np.zeros((6, 1))
-            C[0:3, iF] = CF
-            C[0:3, iG] = DF @ CG
-            D[0:3] = DF
-            C[3:6] = C[0:3]
-            D[3:6] = D[0:3]
-            for lst, m in zip(mats["on"], (*_zoh(A, B, self.dt), C, D), strict=True):
-                lst.append(m)
-            # miscue: M active; y = a_F - a_M, u = CG x_G + DG y, a_F = ca z + da (f + u)
-            g = 1.0 / (1.0 - float(DG[0, 0]) * da)
-            # u = g (CG x_G + DG ca z + DG da f - DG cM m)
-            Ux = np.zeros((1, n))
-            Ux[:, iG] = g * CG
-            Ux[:, iF] = g * float(DG[0, 0]) * ca
-            Ux[:, iM] = -g * float(DG[0, 0]) * cM
-            Uf = g * float(DG[0, 0]) * da
-            # y = ca z + da (f + u) - cM m
-            Yx = da * Ux
-            Yx[:, iF] += ca
-            Yx[:, iM] -= cM
-            Yf = da * (1.0 + Uf)
-            A = np.zeros((n, n))
-            B = np.zeros((n, 1))
-            A[iF] = BF @ Ux
-            A[iF, iF] += AF
-            B[iF] = BF * (1.0 + Uf)
-            A[iG] = BG @ Yx
-            A[iG, iG] += AG
-            B[iG] = BG * Yf
-            A[iM, iM] = AM
-            C = np.zeros((6, n))
-            D = np.zeros((6, 1))
-            C[0, iM.start] = 1.0
-            C[1, iM.start + 1] = 1.0
-            C[2, iM] = cM[0]
-            C[3:6, iF] = CF
-            C[3:6] += DF @ Ux
-            D[3:6] = DF * (1.0 + Uf)
-            for lst, m in zip(mats["mi"], (*_zoh(A, B, self.dt), C, D), strict=True):
-                lst.append(m)
-            nv = d.n_vestibular
-            i = d.freedoms.index(axis)
-            iv, i_s, i_sig = (nv + k if k >= 0 else -1 for k in d.platform_slices[i])
-            channel = CHANNELS.index(CHANNELS[FREEDOMS.index(axis)])
-            self._axis_slices.append((start, nF, nG, iv, i_s, i_sig, channel))
-            self._cont.append((AF, BF, CF[2], float(DF[2, 0])))
-            self._bumpless_cg.append(self._bumpless[axis].C[0] if use_gm else np.zeros(0))
-            start += n
-        sw: dict[str, tuple[FloatArray, ...]] = {}
-        for key, (As, Bs, Cs, Ds) in mats.items():
-            A = block_diag(*As)
-            C = block_diag(*Cs)
-            B = np.zeros((A.shape[0], 6))
-            D = np.zeros((C.shape[0], 6))
-            for k, (sl, b, dd) in enumerate(zip(self._axis_slices, Bs, Ds, strict=True)):
-                st, nF, nG = sl[0], sl[1], sl[2]
-                B[st : st + nF + nG + 4, sl[6]] = b[:, 0]
-                D[6 * k : 6 * k + 6, sl[6]] = dd[:, 0]
-            sw[key] = tuple(np.ascontiguousarray(m) for m in (A, B, C, D))
-        self._sw = sw
-        self._sw_rows = [3 * FREEDOMS.index(a) for a in self._sw_freedoms]
+            B = np.zeros((n, nch))
+            A[iz, iz] = AF + np.outer(bu, c_phase - ca)
+            A[iz, ib] = bu
+            A[ib:, ib:] = Ab
+            B[iz] = BF + np.outer(bu, d_phase - da)
+            C = np.zeros((6 * m, n))
+            D = np.zeros((6 * m, nch))
+            for j in range(m):
+                rows, frows = slice(6 * j, 6 * j + 3), slice(6 * j + 3, 6 * j + 6)
+                C[rows, iz], D[rows] = CF[3 * j : 3 * j + 3], DF[3 * j : 3 * j + 3]
+                C[frows, iz], D[frows] = CF[3 * j : 3 * j + 3], DF[3 * j : 3 * j + 3]
+                if j == i:  # the demand's acceleration is the applied one
+                    C[6 * j + 2, iz], D[6 * j + 2] = c_phase, d_phase
+                    C[6 * j + 2, ib] = 1.0
+            mats[key] = (*_zoh(A, B, self.dt), C, D)
+        cols = [CHANNELS.index(c) for c in d.channels]
+        self._coupled.append((start, nF, cols, AF, BF, bu, ca, da, cM))
+        return n, cols, mats
 
     def _enter_phase(self, phase: Phase) -> None:
         """Remember the switch; :meth:`step` does it with the next sample's input."""
@@ -997,54 +1079,93 @@ class LQGCueing(CueingAlgorithm):
         """Bumpless transfer of every switched freedom into ``phase`` at the current sample.
 
         ``u`` is the filter input of this sample (the six channels). Records the
-        mismatches the compensation removed in :attr:`last_transfer`.
+        mismatches the compensation removed in :attr:`last_transfer` (one entry per switched
+        freedom; for a coupled block ``da`` is the acceleration step the bias removes and
+        ``ds``, ``dv``, ``dsigma`` are 0: its filter state is the platform's).
         """
+        record: dict[str, list[float]] = {"ds": [], "dv": [], "da": [], "dsigma": []}
+        for kind, k in self._units:
+            if kind == "single":
+                self._transfer_single(phase, u, k, record)
+            else:
+                self._transfer_coupled(phase, u, k, record)
+        self.last_transfer: dict[str, FloatArray] = {key: np.array(v) for key, v in record.items()}
+
+    def _transfer_coupled(
+        self, phase: Phase, u: FloatArray, k: int, record: dict[str, list[float]]
+    ) -> None:
+        """Coupled block: keep the applied acceleration and its rate continuous through the
+        bias, ``b+ = a - c_Q z - d_Q d``, ``b'+ = a' - c_Q z'`` (``Q`` the new phase); the
+        filter state is not touched."""
+        start, nF, cols, AF, BF, bu, ca, da, cM = self._coupled[k]
+        X = self._x
+        z = X[start : start + nF]
+        d = u[cols]
+        b, bdot = float(X[start + nF]), float(X[start + nF + 1])
+        a_lq = float(ca @ z) + float(da @ d)
+        a_mi = float(cM @ z)
+        old_raw, new_raw = (a_mi, a_lq) if phase == Phase.ONSET else (a_lq, a_mi)
+        c_old, c_new = (cM, ca) if phase == Phase.ONSET else (ca, cM)
+        a = old_raw + b
+        zdot = AF @ z + BF @ d + bu * (a - a_lq)
+        if self.params.bumpless:
+            X[start + nF] = a - new_raw
+            X[start + nF + 1] = float(c_old @ zdot) + bdot - float(c_new @ zdot)
+        else:
+            X[start + nF] = X[start + nF + 1] = 0.0
+        record["ds"].append(0.0)
+        record["dv"].append(0.0)
+        record["da"].append(new_raw - a)
+        record["dsigma"].append(0.0)
+
+    def _transfer_single(
+        self, phase: Phase, u: FloatArray, k: int, record: dict[str, list[float]]
+    ) -> None:
+        """One-freedom block (module notes, "Switched strategy")."""
         p = self.params
         k1, k2 = p.miscue_position_gain, p.miscue_velocity_gain
         X = self._x
-        record: dict[str, list[float]] = {"ds": [], "dv": [], "da": [], "dsigma": []}
-        for k, (start, nF, nG, iv, i_s, i_sig, channel) in enumerate(self._axis_slices):
-            AF, BF, ca, da = self._cont[k]
-            z = X[start : start + nF]
-            xg = X[start + nF : start + nF + nG]
-            m = X[start + nF + nG : start + nF + nG + 4]
-            ug = float(self._bumpless_cg[k] @ xg) if nG else 0.0
-            uin = u[channel] + ug
-            a_f = float(ca @ z) + da * uin
-            if phase == Phase.MISCUE:
-                # the controller takes over the platform where it is
-                s, v = float(z[i_s]), float(z[iv])
-                pd = -k1 * s - k2 * v
-                if p.bumpless:
-                    jerk = float(ca @ (AF @ z + BF[:, 0] * uin))
-                    b, bdot = a_f - pd, jerk + k1 * v + k2 * a_f
-                else:
-                    b, bdot = 0.0, 0.0
-                m[:] = (s, v, b, bdot)
-                xg[:] = 0.0
-                record["ds"].append(0.0)
-                record["dv"].append(0.0)
-                record["da"].append(pd + b - a_f)
-                record["dsigma"].append(0.0)
+        start, nF, nG, iv, i_s, i_sig, channel, group = self._axis_slices[k]
+        AF, BF, ca, da = self._cont[k]
+        z = X[start : start + nF]
+        xg = X[start + nF : start + nF + nG]
+        m = X[start + nF + nG : start + nF + nG + 4]
+        ug = float(self._bumpless_cg[k] @ xg) if nG else 0.0
+        uin = u[channel] + ug
+        a_f = float(ca @ z) + da * uin
+        if phase == Phase.MISCUE:
+            # the controller takes over the platform where it is
+            s, v = float(z[i_s]), float(z[iv])
+            pd = -k1 * s - k2 * v
+            if p.bumpless:
+                jerk = float(ca @ (AF @ z + BF[:, 0] * uin))
+                b, bdot = a_f - pd, jerk + k1 * v + k2 * a_f
             else:
-                s_m, v_m = float(m[0]), float(m[1])
-                a_m = -k1 * s_m - k2 * v_m + float(m[2])
-                record["ds"].append(float(z[i_s]) - s_m)
-                record["dv"].append(float(z[iv]) - v_m)
-                record["da"].append(a_f - a_m)
-                if p.bumpless:
-                    # continue the demand with its last increment
-                    a_m = 2.0 * self._a_hist[k, 1] - self._a_hist[k, 0]
-                    # the filter's platform model takes the platform's state; its
-                    # displacement-integral state absorbs the acceleration mismatch
-                    z[iv], z[i_s] = v_m, s_m
-                    a_f = float(ca @ z) + da * uin
-                    dsig = (a_m - a_f) / float(ca[i_sig])
-                    z[i_sig] += dsig
-                    record["dsigma"].append(dsig)
-                else:
-                    record["dsigma"].append(0.0)
-        self.last_transfer: dict[str, FloatArray] = {key: np.array(v) for key, v in record.items()}
+                b, bdot = 0.0, 0.0
+            m[:] = (s, v, b, bdot)
+            xg[:] = 0.0
+            record["ds"].append(0.0)
+            record["dv"].append(0.0)
+            record["da"].append(pd + b - a_f)
+            record["dsigma"].append(0.0)
+        else:
+            s_m, v_m = float(m[0]), float(m[1])
+            a_m = -k1 * s_m - k2 * v_m + float(m[2])
+            record["ds"].append(float(z[i_s]) - s_m)
+            record["dv"].append(float(z[iv]) - v_m)
+            record["da"].append(a_f - a_m)
+            if p.bumpless:
+                # continue the demand with its last increment
+                a_m = 2.0 * self._a_hist[group, 1] - self._a_hist[group, 0]
+                # the filter's platform model takes the platform's state; its
+                # displacement-integral state absorbs the acceleration mismatch
+                z[iv], z[i_s] = v_m, s_m
+                a_f = float(ca @ z) + da * uin
+                dsig = (a_m - a_f) / float(ca[i_sig])
+                z[i_sig] += dsig
+                record["dsigma"].append(dsig)
+            else:
+                record["dsigma"].append(0.0)
 
     def reset(self) -> None:
         """Return to the initial state: at ``initial_pose``, at rest, filters empty, ONSET."""
@@ -1058,8 +1179,8 @@ class LQGCueing(CueingAlgorithm):
         if self._switched:
             self._x: FloatArray = np.zeros(self._sw["on"][0].shape[0])
             self.last_transfer = {}
-            #: demand acceleration at k-2, k-1 per switched freedom
-            self._a_hist: FloatArray = np.zeros((len(self._sw_freedoms), 2))
+            #: demand acceleration at k-2, k-1 per output group (freedom of a unit)
+            self._a_hist: FloatArray = np.zeros((len(self._sw_rows), 2))
             #: LQG filter outputs ``[s, v, a]`` per pose freedom (rows) at the last sample.
             self.filter_output: FloatArray = np.zeros((6, 3))
 
