@@ -137,7 +137,49 @@ Switched strategy (``strategy="switched"``, Salisbury & Limebeer 5.3)
       increment (the integrator reset of PI bumpless transfer); ``Gm``'s state decays.
 
     Each phase is one LTI system (filter, ``Gm``, controller) discretised exactly by ZOH.
-    Until the first switch the demand is the baseline's (to rounding).
+    Until the first switch the demand is the baseline's (to rounding). ``miscue_freedoms``
+    chooses the freedoms that switch (default all: surge, sway, heave, yaw); the others stay
+    on their LQG filter in both phases.
+
+Switched strategy with a free tilt (coupled surge-pitch / sway-roll blocks)
+    What switches: the translation (surge, sway) goes to the miscue controller of eq. (19)
+    in ``Phase.MISCUE``; the tilt stays on the optimal filter and its rate limiter in both
+    phases. The miscue phase is where the translation has run out of stroke; the tilt is
+    what carries the sustained part of the cue then (the car still brakes or corners), so
+    returning it would throw that cue away, and the tilt has its own washout and 3 deg/s
+    limiter already.
+
+    One filter state per block: the block's filter ``z = [x_vc, x_vs, (v, s, sigma) per
+    freedom]`` is a model of the car driver, of the simulator driver and of the platform,
+    shared by the translation and the tilt. It is *conditioned* on the applied translation
+    acceleration (the conditioning technique of Hanus, Kinnaert & Henrotte 1987, the
+    observer form of Edwards & Postlethwaite's framework [Edw1]): ``z' = A_F z + B_F d +
+    b_u (a - a_LQ)``, ``a`` the applied and ``a_LQ = c_a z + d_a d`` the filter's own
+    acceleration of the translation, ``b_u`` its control column. In ``Phase.ONSET`` (no
+    bias) this is the filter itself; in ``Phase.MISCUE`` the platform states ``s, v`` of
+    the translation in ``z`` *are* the miscue controller's (``a = -K1 s - K2 v + b``), so
+    there is no second copy of them that could drift, the simulator-otolith model sees the
+    miscue as it is, and the tilt is the LQ feedback on the true state (it keeps lowering
+    the perceived error that the miscue creates). The car-driver model only ever sees the
+    car.
+
+    Why no ``Gm`` here: the paper's ``Gm`` feeds the inactive filter a fictitious car
+    input ``u`` (|Gm| of several hundred in the band, module :mod:`.bumpless`); in a
+    coupled block that input would drive the tilt, which shares the state. With the state
+    conditioned there is nothing left for ``Gm`` to track in ``s, v``: it is exact.
+
+    Bumpless transfer, both directions: a bias ``b`` with ``b'' = -2 wr b' - wr^2 b``
+    (``miscue_release_omega``) is added to the translation's acceleration in either phase;
+    at a switch from phase P to Q, ``b+ = a - a_Q(z, d)`` and ``b'+ = a' - c_Q z'`` with
+    ``a, a'`` the acceleration and rate P would give at this sample, so the applied
+    acceleration and its rate are continuous and the filter state is not touched (no jump
+    in the tilt either). For onset -> miscue this is the one-freedom rule (``b0 = a_F -
+    (-K1 s - K2 v)``, ``b0'`` from the filter's jerk); for miscue -> onset it replaces the
+    displacement-integral reset, so the block needs no ``R5 > 0`` (``LAP_TUNING``'s sway
+    has ``R5 = 0``). ``bumpless = False`` zeroes the bias at a switch (a hard switch of the
+    acceleration only: the state is shared, so displacement and velocity never jump).
+    The heave and yaw blocks (and a block whose tilt is held) keep the one-freedom scheme
+    with ``Gm`` above.
 
 Discretisation
     Each axis filter is discretised with ``control.c2d(F, dt, method="zoh")``: the
@@ -191,6 +233,8 @@ _TRANSLATIONAL_AXES = ("surge", "sway", "heave")
 _ROTATIONAL_AXES = ("roll", "pitch", "yaw")
 #: The tilt freedoms (free with ``roll_tilt`` / ``pitch_tilt``).
 _TILTS = ("roll", "pitch")
+#: The freedoms that can switch to the miscue controller.
+_MISCUE_FREEDOMS = ("surge", "sway", "heave", "yaw")
 #: The coupled designs: freedoms designed together (the tilt freedom only if it is free).
 _BLOCKS: tuple[tuple[str, ...], ...] = (("surge", "pitch"), ("sway", "roll"), ("heave",), ("yaw",))
 #: The axis whose error weight, shaping filter and reference gain a channel takes.
@@ -255,6 +299,11 @@ class LQGParameters:
     strategy : str
         Miscue strategy: "baseline" (one LQG filter) or "switched" (two-filter LQG of
         Salisbury & Limebeer 5.3: the algorithm accepts Phase.MISCUE, see LQGCueing).
+    miscue_freedoms : str
+        The freedoms that switch to the miscue controller in the miscue phase (switched
+        strategy): "all" (every free translation and yaw, default) or a comma-separated
+        subset of surge, sway, heave, yaw; the others (and a free tilt, always) stay on the
+        LQG filter in both phases.
     miscue_position_gain : float
         K1 of the miscue controller (paper equation 19), a = -K1 s - K2 v about initial_pose [1/s2],
         > 0; default 0.81 (natural frequency 0.9 rad/s).
@@ -345,6 +394,7 @@ class LQGParameters:
     tilt_acceleration_limit: float = 1.0
     tilt_tracking_omega: float = 20.0
     strategy: str = "baseline"
+    miscue_freedoms: str = "all"
     miscue_position_gain: float = 0.81
     miscue_velocity_gain: float = 1.8
     miscue_release_omega: float = 8.0
@@ -357,12 +407,13 @@ class LQGParameters:
     def __post_init__(self) -> None:
         if self.strategy not in STRATEGIES:
             raise ValueError(f"strategy: got {self.strategy!r}, expected one of {STRATEGIES}")
+        self.miscue_freedom_names()  # raises on a bad miscue_freedoms
         for name in _BOOL_FIELDS:
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name}: got {getattr(self, name)!r}, expected True or False")
         for f in fields(self):
             name = f.name
-            if name == "strategy" or name in _BOOL_FIELDS:
+            if name in ("strategy", "miscue_freedoms") or name in _BOOL_FIELDS:
                 continue
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, numbers.Real):
@@ -394,7 +445,8 @@ class LQGParameters:
                     "is not penalised and the closed loop has a pole at 0)"
                 )
             coupled = (axis == "surge" and self.pitch_tilt) or (axis == "sway" and self.roll_tilt)
-            if self.strategy == "switched" and not r5 > 0.0 and not coupled:
+            switches = self.strategy == "switched" and axis in self.miscue_freedom_names()
+            if switches and not r5 > 0.0 and not coupled:
                 raise ValueError(
                     f"{axis}_displacement_integral_weight: got {r5!r}, expected > 0 for the "
                     "switched strategy with the tilt held (the bumpless return to the LQG "
@@ -405,6 +457,26 @@ class LQGParameters:
                 f"bumpless_band_high_omega: got {self.bumpless_band_high_omega!r}, expected "
                 f"> bumpless_band_low_omega ({self.bumpless_band_low_omega!r})"
             )
+
+    def miscue_freedom_names(self) -> tuple[str, ...]:
+        """The freedoms named by ``miscue_freedoms`` (pose order; "all" gives surge, sway,
+        heave, yaw)."""
+        value = self.miscue_freedoms
+        if not isinstance(value, str):
+            raise ValueError(f"miscue_freedoms: got {value!r}, expected a string")
+        if value.strip() == "all":
+            return _MISCUE_FREEDOMS
+        names = [n.strip() for n in value.split(",")]
+        if (
+            not names
+            or any(n not in _MISCUE_FREEDOMS for n in names)
+            or len(set(names)) != len(names)
+        ):
+            raise ValueError(
+                f"miscue_freedoms: got {value!r}, expected 'all' or distinct names of "
+                f"{list(_MISCUE_FREEDOMS)} separated by commas (a tilt stays on the LQG filter)"
+            )
+        return tuple(f for f in _MISCUE_FREEDOMS if f in names)
 
     def free_freedoms(self) -> tuple[str, ...]:
         """The pose freedoms the filter moves (pose order): surge, sway, heave and yaw,
@@ -617,7 +689,7 @@ _DEFAULTS = LQGParameters()
 #: eventually be tilted against; the braking zones of a lap end long before). Use it as
 #: ``LQGParameters(**LAP_TUNING)`` or as the scenario keys ``lqg.<name>``. The defaults of
 #: :class:`LQGParameters` stay the paper's braking tuning with the tilt held.
-LAP_TUNING: dict[str, float | bool] = {
+LAP_TUNING: dict[str, float | bool | str] = {
     "pitch_tilt": True,
     "roll_tilt": True,
     "sway_shaping_omega": 0.3,
@@ -629,6 +701,8 @@ LAP_TUNING: dict[str, float | bool] = {
     "pitch_displacement_weight": 100.0,
     "roll_velocity_weight": 4000.0,
     "roll_displacement_weight": 100.0,
+    "miscue_position_gain": 2.25,
+    "miscue_velocity_gain": 3.0,
 }
 
 
@@ -728,8 +802,7 @@ class LQGCueing(CueingAlgorithm):
             self._blocks.append(d)
         self._block_of = {f: d for d in self._blocks for f in d.freedoms}
         fastest = max(
-            float(np.max(np.abs(np.linalg.eigvals(np.asarray(d.filter.A)))))
-            for d in self._blocks
+            float(np.max(np.abs(np.linalg.eigvals(np.asarray(d.filter.A))))) for d in self._blocks
         )
         nyquist = math.pi / self.dt
         if fastest >= nyquist:
@@ -848,7 +921,8 @@ class LQGCueing(CueingAlgorithm):
         """The freedoms that switch to the miscue controller in ``Phase.MISCUE``: every free
         freedom but a free tilt (which stays on the optimal filter and its rate limiter in
         both phases; module notes, "Switched strategy with a free tilt")."""
-        return tuple(f for f in self.freedoms if f not in _TILTS)
+        names = self.params.miscue_freedom_names()
+        return tuple(f for f in self.freedoms if f in names)
 
     def bumpless_design(self, axis: str) -> BumplessDesign:
         """The H-infinity bumpless-transfer filter ``Gm`` of one freedom (switched strategy,
@@ -894,12 +968,14 @@ class LQGCueing(CueingAlgorithm):
         self._bumpless_cg = []
         start, group = 0, 0
         for d in self._blocks:
-            if len(d.freedoms) == 1:
+            sw = [f for f in d.freedoms if f in self._sw_freedoms]
+            if len(d.freedoms) == 1 and sw:
                 n, cols, mats = self._single_unit(d.freedoms[0], start, group)
                 self._units.append(("single", len(self._axis_slices) - 1))
             else:
                 n, cols, mats = self._coupled_unit(d, start)
-                self._units.append(("coupled", len(self._coupled) - 1))
+                if sw:
+                    self._units.append(("coupled", len(self._coupled) - 1))
             units.append((n, cols, d.freedoms, mats))
             start += n
             group += len(d.freedoms)
@@ -1030,13 +1106,26 @@ class LQGCueing(CueingAlgorithm):
         p = self.params
         k1, k2, wr = p.miscue_position_gain, p.miscue_velocity_gain, p.miscue_release_omega
         sw = [f for f in d.freedoms if f in self._sw_freedoms]
-        if len(sw) != 1:  # the blocks are (translation, tilt)
+        if len(sw) > 1:  # the blocks are (translation, tilt)
             raise ValueError(f"freedoms: got the coupled design {d.freedoms}, expected one "
                              "translational freedom and its tilt")  # fmt: skip
-        i = d.freedoms.index(sw[0])
         filt = d.filter
         AF, BF, CF, DF = (np.asarray(m, dtype=float) for m in (filt.A, filt.B, filt.C, filt.D))
         nF, nch, m = AF.shape[0], len(d.channels), len(d.freedoms)
+        if not sw:  # no freedom of the block switches: its LQG filter in both phases
+            n = nF + 2
+            A = np.zeros((n, n))
+            B = np.zeros((n, nch))
+            A[:nF, :nF], B[:nF] = AF, BF
+            C = np.zeros((6 * m, n))
+            D = np.zeros((6 * m, nch))
+            for j in range(m):
+                for r0 in (6 * j, 6 * j + 3):
+                    C[r0 : r0 + 3, :nF] = CF[3 * j : 3 * j + 3]
+                    D[r0 : r0 + 3] = DF[3 * j : 3 * j + 3]
+            on = (*_zoh(A, B, self.dt), C, D)
+            return n, [CHANNELS.index(c) for c in d.channels], {"on": on, "mi": on}
+        i = d.freedoms.index(sw[0])
         # the block's control inputs in filter coordinates [x_vc, x_c] (design state minus
         # the shaping states): z' = A_F z + B_F d + B_u (a_applied - a_LQ)
         bu = np.asarray(d.B, dtype=float)[nch:, i]
