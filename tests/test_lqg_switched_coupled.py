@@ -2,15 +2,15 @@
 sway-roll blocks of :data:`cueing.algorithms.lqg.LAP_TUNING` with ``strategy = "switched"``.
 
 Scenario: the built-in lap, t = 34-43 s, at 1 ms: a 4 g left-hand corner, then a 5.7 g
-braking zone; the phases by lap distance (``phase.rule = "distance"``): the track's
-schedule (``braking_switch_distances``: miscue at 40.10 s, onset at 41.42 s) and one more
-miscue phase at the corner entry (34.55-36.0 s, the sway past its turn-in peak), the algorithm followed
-by the safety layer as in the Cueing FMU. Surge and sway switch (``miscue_freedoms``; heave
-and yaw stay on their filters here, so no H-infinity synthesis runs). Design under test
-(module notes of :mod:`cueing.algorithms.lqg`, "Switched strategy with a free tilt"): the
-translation switches to the miscue controller on the block's one filter state, the tilt
-stays on the optimal filter and its rate limiter, a released bias keeps the acceleration
-continuous.
+braking zone. Phases by lap distance (``phase.rule = "distance"``): the track's schedule
+(``braking_switch_distances``: miscue at 40.10 s, onset at 41.42 s) and one more miscue
+phase at the corner entry (34.55-36.0 s, the sway past its turn-in peak). The algorithm is
+followed by the safety layer as in the Cueing FMU. Surge and sway switch
+(``miscue_freedoms``; heave and yaw stay on their filters here, so no H-infinity synthesis
+runs). Design under test (module notes of :mod:`cueing.algorithms.lqg`, "Switched strategy
+with a free tilt"): the translation switches to the miscue controller on the block's one
+filter state, the tilt stays on the optimal filter and its rate limiter, a released bias
+keeps the acceleration continuous.
 """
 
 from __future__ import annotations
@@ -159,9 +159,9 @@ def test_bumpless_transfer_in_the_coupled_blocks(runs, freedom: int) -> None:
 def test_miscue_phase_follows_the_miscue_controller(runs, freedom: int) -> None:
     """In each miscue phase the translation is eq. (19) plus the bumpless bias: ``b = a +
     K1 s + K2 v`` is the critically damped release ``b(t) = (b0 + (b0' + wr b0) t)
-    e^(-wr t)`` (the closed form, ``b0'`` from the second sample), to 1e-9 of its peak (it decays to eq. (19) itself); the
-    LQ filter's displacement and velocity of the freedom are the demand's (one shared
-    state, bit for bit)."""
+    e^(-wr t)`` (the closed form, ``b0'`` from the second sample), to 1e-9 of its peak (it
+    decays to eq. (19) itself); the LQ filter's displacement and velocity of the freedom are
+    the demand's (one shared state, bit for bit)."""
     p = SWITCHED
     r = runs["bumpless"]
     wr = p.miscue_release_omega
