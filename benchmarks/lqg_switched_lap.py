@@ -9,8 +9,10 @@ velocity) the metrics of the lap comparison (:mod:`cueing.compare`, the same row
 violations and end-stop hits of the run; the six-channel cost.
 
 Run: ``python benchmarks/lqg_switched_lap.py [--stop-time 26] [--out DIR]
-[--variant NAME:KEY=VALUE,...]`` (a few minutes on the 2-core machine: two chain runs of
-26 s at 1 ms). docs/lqg-six-dof.md quotes its table.
+[--variant NAME:KEY=VALUE,...]`` (two chain runs of 26 s at 1 ms, plus one per variant:
+3-8 min each on the loaded 2-core machine). docs/lqg-six-dof.md quotes its table, run with
+``--variant all:lqg.miscue_freedoms=all --variant
+all-paper-gains:lqg.miscue_freedoms=all,lqg.miscue_position_gain=0.81,lqg.miscue_velocity_gain=1.8``.
 """
 
 from __future__ import annotations

@@ -689,6 +689,13 @@ _DEFAULTS = LQGParameters()
 #: eventually be tilted against; the braking zones of a lap end long before). Use it as
 #: ``LQGParameters(**LAP_TUNING)`` or as the scenario keys ``lqg.<name>``. The defaults of
 #: :class:`LQGParameters` stay the paper's braking tuning with the tilt held.
+#: For ``strategy = "switched"`` with the track's braking-zone schedule
+#: (:func:`cueing.lap.braking_switch_distances`) only the surge switches
+#: (``miscue_freedoms``): the schedule marks the surge's miscue; switching sway and yaw
+#: with it held them through the trail-braking corner entries (yaw correlation 0.19 ->
+#: 0.01 on the lap's first 26 s, benchmarks/lqg_switched_lap.py). The miscue controller is
+#: critically damped at 1.5 rad/s (K1 = 2.25, K2 = 3.0): the default 0.9 rad/s took the
+#: platform 0.31 m back on the 5.7 g braking at 40 s, past the 0.24 m stroke.
 LAP_TUNING: dict[str, float | bool | str] = {
     "pitch_tilt": True,
     "roll_tilt": True,
@@ -701,6 +708,7 @@ LAP_TUNING: dict[str, float | bool | str] = {
     "pitch_displacement_weight": 100.0,
     "roll_velocity_weight": 4000.0,
     "roll_displacement_weight": 100.0,
+    "miscue_freedoms": "surge",
     "miscue_position_gain": 2.25,
     "miscue_velocity_gain": 3.0,
 }
