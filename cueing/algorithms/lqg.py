@@ -972,17 +972,17 @@ class LQGCueing(CueingAlgorithm):
         #: ("single" | "coupled", index into _axis_slices / _coupled), in block order
         self._units: list[tuple[str, int]] = []
         self._sw_freedoms = self.switched_freedoms
-        self._cont = []
-        self._bumpless_cg = []
+        self._cont: list[tuple[FloatArray, FloatArray, FloatArray, float]] = []
+        self._bumpless_cg: list[FloatArray] = []
         start, group = 0, 0
         for d in self._blocks:
-            sw = [f for f in d.freedoms if f in self._sw_freedoms]
-            if len(d.freedoms) == 1 and sw:
+            switching = [f for f in d.freedoms if f in self._sw_freedoms]
+            if len(d.freedoms) == 1 and switching:
                 n, cols, mats = self._single_unit(d.freedoms[0], start, group)
                 self._units.append(("single", len(self._axis_slices) - 1))
             else:
                 n, cols, mats = self._coupled_unit(d, start)
-                if sw:
+                if switching:
                     self._units.append(("coupled", len(self._coupled) - 1))
             units.append((n, cols, d.freedoms, mats))
             start += n
