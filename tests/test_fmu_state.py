@@ -33,6 +33,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from test_fmus import Instance
 
+from cueing.algorithms.lqg import LAP_TUNING
 from cueing.hexapod import default_hexapod
 from cueing.noc import NOCParameters, solve_noc
 from cueing.vehicle import BrakingManoeuvre, braking_manoeuvre, write_telemetry_csv
@@ -204,6 +205,12 @@ def _tilts(s: Slave, record: np.ndarray) -> None:
     assert np.ptp(s.output(record, "demand.pose.pitch")) > 1e-3
 
 
+def _phases_switch_and_tilts(s: Slave, record: np.ndarray) -> None:
+    """Phase switches as :func:`_phases_switch`, and the pitch tilts in the window."""
+    _phases_switch(s, record)
+    assert np.ptp(s.output(record, "demand.pose.pitch")) > 1e-4
+
+
 def _in_miscue(s: Slave, record: np.ndarray) -> None:
     assert np.all(s.output(record, "phase") == 1.0)
     assert np.ptp(s.output(record, "demand.acceleration.surge")) > 0.5
@@ -266,6 +273,22 @@ def _cases(noc_file: Path, telemetry_file: Path) -> dict[str, Case]:
             700,
             _phases_switch,
         ),
+        # the same with free tilts (LAP_TUNING): the coupled blocks' shared filter state
+        # and bumpless bias, the tilt limiter
+        "cueing-lqg6-switched": Case(
+            "Cueing",
+            {
+                "algorithm": "lqg",
+                **{f"lqg.{k}": v for k, v in LAP_TUNING.items()},
+                "lqg.strategy": "switched",
+                "phase.rule": "time",
+                "phase.switch_times": "0.3, 0.45, 0.6",
+            },
+            car,
+            350,
+            700,
+            _phases_switch_and_tilts,
+        ),
         # the window holds a switch into the miscue phase (other horizons, by the
         # velocity rule, at 0.555 s) and back (0.762 s)
         "cueing-mpc": Case("Cueing", MPC, car, 260, 800, _phases_switch),
@@ -295,8 +318,8 @@ def _cases(noc_file: Path, telemetry_file: Path) -> dict[str, Case]:
 
 CASES = (
     "vehicle-braking", "vehicle-telemetry", "hexapod", "platform", "cueing-classical",
-    "cueing-lqg", "cueing-lqg-switched", "cueing-mpc", "cueing-mpc-limits", "cueing-mpc6",
-    "cueing-noc",
+    "cueing-lqg", "cueing-lqg-switched", "cueing-lqg6-switched", "cueing-mpc",
+    "cueing-mpc-limits", "cueing-mpc6", "cueing-noc",
 )  # fmt: skip
 
 
