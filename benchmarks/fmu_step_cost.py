@@ -4,6 +4,7 @@
 Usage::
 
     python benchmarks/fmu_step_cost.py [--steps 3000] [--repeats 1] [--no-scenario]
+                                       [--calls fmpy|master] [--baseline-fmu-dir DIR]
 
 Each FMU is driven on its own with the inputs it receives in the default braking scenario
 (recorded once through the full chain), timing ``setReal(inputs) + doStep +
@@ -19,11 +20,22 @@ the instantiation time (the first instance of an FMU imports its Python modules)
 median and max wall time of the whole default scenario over ``--repeats`` runs
 (instantiation included, FMU build excluded), unless ``--no-scenario`` (which then records
 the inputs with one run).
+
+``--calls fmpy`` (default; the issue-12 definition of the targets): fmpy's ``setReal``,
+``doStep`` and ``getReal`` wrappers (which convert Python lists to ctypes arrays on every
+call). ``--calls master``: the calls as :mod:`cueing.cosim` makes them, the C functions with
+ctypes arguments made once, and with ``fmi2GetInteger``/``fmi2GetBoolean`` of the Integer and
+Boolean outputs as well (the master reads them every step).
+
+``--baseline-fmu-dir DIR``: FMUs of another build (e.g. the previous commit's, built with
+its ``build_fmu.py``) stepped in the same loop, printed as ``old <name>``: old and new
+measured in the same run.
 """
 
 from __future__ import annotations
 
 import argparse
+import ctypes
 import statistics
 import sys
 import tempfile
@@ -87,7 +99,12 @@ class Driven:
     """One FMU instance fed with recorded inputs, timing one communication step at a time."""
 
     def __init__(
-        self, fmu: Path, recorded: np.ndarray | None, name: str, strings: dict[str, str]
+        self,
+        fmu: Path,
+        recorded: np.ndarray | None,
+        name: str,
+        strings: dict[str, str],
+        calls: str = "fmpy",
     ) -> None:
         md = read_model_description(str(fmu))
         by_name = {v.name: v for v in md.modelVariables}
@@ -95,6 +112,15 @@ class Driven:
         outputs = [v for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
         self.in_vr = [v.valueReference for v in inputs]
         self.out_vr = [v.valueReference for v in outputs]
+        self.discrete = {
+            kind: [
+                v.valueReference
+                for v in md.modelVariables
+                if v.causality == "output" and v.type == kind
+            ]
+            for kind in ("Integer", "Boolean")
+        }
+        self.calls = calls
         self.values = (
             np.column_stack([recorded[v.name] for v in inputs])
             if inputs and recorded is not None
@@ -117,8 +143,54 @@ class Driven:
             self.slave.setReal(self.in_vr, self.values[0].tolist())
         self.slave.enterInitializationMode()
         self.slave.exitInitializationMode()
+        if calls == "master":
+            self._master_calls()
+
+    def _master_calls(self) -> None:
+        """The C functions and their ctypes arguments, made once (as cueing.cosim does)."""
+        dll, c_uint, c_double, c_int = self.slave.dll, ctypes.c_uint, ctypes.c_double, ctypes.c_int
+        comp = ctypes.c_void_p(self.slave.component)
+
+        def fn(name: str):
+            f = dll[name]
+            f.restype = c_int
+            return f
+
+        def vrs(refs: list[int]) -> ctypes.Array:
+            return (c_uint * max(len(refs), 1))(*refs)
+
+        self._in_c = (c_double * max(len(self.in_vr), 1))()
+        self._in_np = np.ctypeslib.as_array(self._in_c)[: len(self.in_vr)]
+        self._t_c, self._h_c = c_double(0.0), c_double(1e-3)
+        calls = []
+        if self.in_vr:
+            calls.append((fn("fmi2SetReal"), (comp, vrs(self.in_vr), len(self.in_vr), self._in_c)))
+        calls.append((fn("fmi2DoStep"), (comp, self._t_c, self._h_c, c_int(1))))
+        out = (c_double * max(len(self.out_vr), 1))()
+        calls.append((fn("fmi2GetReal"), (comp, vrs(self.out_vr), len(self.out_vr), out)))
+        for kind, refs in self.discrete.items():
+            if refs:
+                buf = (c_int * len(refs))()
+                calls.append((fn(f"fmi2Get{kind}"), (comp, vrs(refs), len(refs), buf)))
+        self._calls = calls
+        self._keep = (out,)
 
     def step(self, k: int) -> float:
+        if self.calls == "master":
+            return self._master_step(k)
+        return self._fmpy_step(k)
+
+    def _master_step(self, k: int) -> float:
+        if self.values is not None:
+            self._in_np[:] = self.values[min(k + 1, len(self.values) - 1)]
+        self._t_c.value = k * 1e-3
+        t0 = time.perf_counter()
+        for f, args in self._calls:
+            if f(*args) > 1:
+                raise RuntimeError(f"{self.name}: an FMI call failed at step {k}")
+        return time.perf_counter() - t0
+
+    def _fmpy_step(self, k: int) -> float:
         row = None if self.values is None else self.values[min(k + 1, len(self.values) - 1)]
         rowlist = None if row is None else row.tolist()
         s = self.slave
@@ -139,6 +211,18 @@ def main() -> int:
     parser.add_argument("--steps", type=int, default=3000)
     parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument("--no-scenario", action="store_true", help="skip the wall-time runs")
+    parser.add_argument(
+        "--calls",
+        choices=("fmpy", "master"),
+        default="fmpy",
+        help="fmpy's wrappers (the targets' definition) or the master's direct C calls",
+    )
+    parser.add_argument(
+        "--baseline-fmu-dir",
+        type=Path,
+        default=None,
+        help="FMUs of another build, stepped in the same loop as 'old <name>'",
+    )
     args = parser.parse_args()
 
     fmus = ensure_fmus(quiet=True)
@@ -154,11 +238,19 @@ def main() -> int:
         assert recorded is not None
         empty = build_empty_fmu(Path(tmp))
         n_steps = min(args.steps, recorded.size - 1)
-        driven = [Driven(empty, None, "empty", {})]
-        driven += [Driven(fmus["Vehicle"], recorded, "Vehicle", {})]
-        driven += [Driven(fmus["Cueing"], recorded, "Cueing", {})]
-        driven += [Driven(fmus["Cueing"], recorded, "Cueing/lqg", {"algorithm": "lqg"})]
-        driven += [Driven(fmus[n], recorded, n, {}) for n in ("Hexapod", "Platform")]
+        c = args.calls
+        driven = [Driven(empty, None, "empty", {}, c)]
+        sets = [("", fmus)]
+        if args.baseline_fmu_dir is not None:
+            sets.append(("old ", ensure_fmus(args.baseline_fmu_dir)))
+        for prefix, paths in sets:
+            driven += [Driven(paths["Vehicle"], recorded, prefix + "Vehicle", {}, c)]
+            driven += [Driven(paths["Cueing"], recorded, prefix + "Cueing", {}, c)]
+            lqg = {"algorithm": "lqg"}
+            driven += [Driven(paths["Cueing"], recorded, prefix + "Cueing/lqg", lqg, c)]
+            driven += [
+                Driven(paths[n], recorded, prefix + n, {}, c) for n in ("Hexapod", "Platform")
+            ]
         cost = np.empty((len(driven), n_steps))
         for k in range(n_steps):
             for j, d in enumerate(driven):
@@ -167,32 +259,36 @@ def main() -> int:
             d.free()
     cost *= 1e6
     med0, p990 = float(np.median(cost[0])), float(np.percentile(cost[0], 99))
+    how = (
+        "setReal + doStep + getReal through fmpy's wrappers"
+        if args.calls == "fmpy"
+        else "setReal + doStep + getReal/Integer/Boolean as the master calls them"
+    )
     print(
-        f"per-step cost (setReal + doStep + getReal) through fmpy, {n_steps} steps of 1 ms, "
-        "braking inputs, all FMUs stepped in turn"
+        f"per-step cost ({how}), {n_steps} steps of 1 ms, braking inputs, all FMUs stepped in turn"
     )
     head = (
-        f"{'FMU':<11} {'median':>8} {'p99':>8} {'max':>8}  {'median/empty':>12} "
+        f"{'FMU':<15} {'median':>8} {'p99':>8} {'max':>8}  {'median/empty':>12} "
         f"{'p99/empty':>10}  {'target':>6}  {'met':>3}  {'1st load [s]':>12}"
     )
     print(head)
-    print(f"{'':<11} {'[us]':>8} {'[us]':>8} {'[us]':>8}")
+    print(f"{'':<15} {'[us]':>8} {'[us]':>8} {'[us]':>8}")
     sum_median = 0.0
     for j, d in enumerate(driven):
         c = cost[j]
         med, p99 = float(np.median(c)), float(np.percentile(c, 99))
-        if j:
+        if d.name in ("Vehicle", "Cueing", "Hexapod", "Platform"):
             sum_median += med
-        target = TARGETS.get(d.name)
+        target = TARGETS.get(d.name)  # none for "old ..."
         met = "" if target is None else ("yes" if med / med0 <= target else "no")
         tgt = "" if target is None else f"{target:.1f}x"
         print(
-            f"{d.name:<11} {med:8.1f} {p99:8.1f} {c.max():8.0f}  {med / med0:11.2f}x "
+            f"{d.name:<15} {med:8.1f} {p99:8.1f} {c.max():8.0f}  {med / med0:11.2f}x "
             f"{p99 / p990:9.2f}x  {tgt:>6}  {met:>3}  {d.instantiate_time:12.3f}"
         )
     print(
         f"chain (Vehicle + Cueing + Hexapod + Platform) median sum "
-        f"{sum_median - float(np.median(cost[3])):.0f} us per 1 ms step"
+        f"{sum_median:.0f} us per 1 ms step ({sum_median / med0:.1f} x empty)"
     )
     if not args.no_scenario:
         print(

@@ -155,14 +155,12 @@ class Cueing(CueingSlave):
             ("min_dwell", "s", "Rule 'velocity': shortest time in a phase"),
         ):
             self.add_parameter(f"phase.{name}", unit, text, getattr(defaults, name))
-        self.lap_distance = 0.0
-        self.add_real(
+        self.lap_distance = np.zeros(1)  # an input store: read as self.lap_distance[0]
+        self.add_scalar_input(
             "car.lap_distance",
-            Fmi2Causality.input,
+            self.lap_distance,
             "m",
             "Lap distance (for phase.rule = 'distance' and mpc.preview = 'lap')",
-            getter=lambda: self.lap_distance,
-            setter=lambda v: setattr(self, "lap_distance", float(v)),
         )
         self.phase = 0
         self.add_int_output(
@@ -376,10 +374,11 @@ class Cueing(CueingSlave):
 
     def sample(self) -> None:
         # the library composition (cueing.safety.SafeCueing with its phase switcher)
+        distance = float(self.lap_distance[0])
         set_lap_distance = getattr(self.algorithm, "set_lap_distance", None)
         if set_lap_distance is not None:  # the MPC's lap preview (mpc.preview = "lap")
-            set_lap_distance(self.lap_distance)
-        self.out = self.chain.step(self.f, self.w, self.time, self.lap_distance)
+            set_lap_distance(distance)
+        self.out = self.chain.step(self.f, self.w, self.time, distance)
         self.phase = int(self.chain.phase)
         if self.chain.fault_entered:
             self.report_fault(self.chain.fault_message)

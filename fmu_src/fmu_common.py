@@ -522,8 +522,43 @@ def _rebase_library(resources: str | None) -> None:
             module.__path__ = [str(folder)]
 
 
-class CueingSlave(Fmi2Slave):
-    """Base class of our slaves: units, validation, whole-state save/restore."""
+#: Name of the ``sys`` attribute through which a new instance meets the FMU's binary shim:
+#: a dict thread id -> weak reference to the instance created last in that thread (the
+#: shim takes it right after pythonfmu's ``fmi2Instantiate``/``fmi2Reset`` returns in the
+#: same thread, see fmu_src/shim/fmi2_shim.c, "Direct value access").
+FAST_IO_REGISTRY = "_cueing_fmi2_fast_io"
+
+#: Capacity of an instance's output buffers (Real; Integer and Boolean): more outputs are
+#: refused at registration.
+_REAL_OUTPUT_CAPACITY = 256
+_INT_OUTPUT_CAPACITY = 64
+
+#: Kinds of an entry of the direct-access table (:meth:`CueingSlave._fmi2_fast_table`).
+_FAST_REAL_OUT, _FAST_REAL_IN, _FAST_INTEGER, _FAST_BOOLEAN = 1, 2, 3, 4
+
+
+class _SlaveType(type(Fmi2Slave)):  # type: ignore[misc]
+    """Metaclass of :class:`CueingSlave`: once a subclass's ``__init__`` has registered
+    every variable, the output buffers are filled and the instance is offered to the shim."""
+
+    def __call__(cls, *args: Any, **kwargs: Any) -> Any:
+        obj = super().__call__(*args, **kwargs)
+        obj._variables_registered()
+        return obj
+
+
+class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
+    """Base class of our slaves: units, validation, whole-state save/restore.
+
+    Output values live in two preallocated buffers (``_y``: Real; ``_yi``: Integer and
+    Boolean as 0/1), filled by :meth:`_publish` from the registered getters at the end of
+    every call that can change them (construction, ``fmi2ExitInitializationMode``,
+    ``fmi2DoStep``, ``fmi2SetFMUstate``); every FMI read of an output reads these buffers,
+    and inputs are written straight into their numpy stores. That is what lets the FMU's
+    binary shim serve ``fmi2GetReal``/``fmi2GetInteger``/``fmi2GetBoolean`` of outputs and
+    inputs and ``fmi2SetReal`` of inputs from C, without entering Python
+    (:meth:`_fmi2_fast_table`); both paths read and write the same memory.
+    """
 
     author = "cueing toolkit"
     license = "MIT"
@@ -543,6 +578,8 @@ class CueingSlave(Fmi2Slave):
     _NOT_STATE: ClassVar[frozenset[str]] = frozenset(
         {"vars", "log_queue", "instance_name", "resources", "visible", "guid", "_units"}
         | {"_in_blocks", "_out_blocks", "_get_plans", "_set_plans", "_input_stores"}
+        | {"_y", "_yi", "_n_y", "_n_yi", "_pub_vectors", "_pub_reals", "_pub_ints"}
+        | {"_fast_entries", "_y_source", "_step_cache"}
     )
 
     def __init__(self, **kwargs: Any) -> None:
@@ -556,6 +593,20 @@ class CueingSlave(Fmi2Slave):
         self._out_blocks: dict[int, tuple[Callable[[], Any], int]] = {}
         self._get_plans: dict[tuple[int, ...], Callable[[], list[float]]] = {}
         self._set_plans: dict[tuple[int, ...], Callable[[Sequence[float]], None]] = {}
+        import numpy as np
+
+        # output buffers (see the class docstring) and what fills them
+        self._y = np.zeros(_REAL_OUTPUT_CAPACITY)
+        self._yi = np.zeros(_INT_OUTPUT_CAPACITY, dtype=np.int32)
+        self._n_y = 0
+        self._n_yi = 0
+        self._y_source: Callable[[], Any] = lambda: self._y
+        self._pub_vectors: list[tuple[int, int, Callable[[], Any]]] = []
+        self._pub_reals: list[tuple[int, Callable[[], float]]] = []
+        self._pub_ints: list[tuple[int, Callable[[], Any]]] = []
+        # (value reference, kind, array, index) of every variable the shim may serve
+        self._fast_entries: list[tuple[int, int, Any, int]] = []
+        self._step_cache: tuple[float, float, int] = (math.nan, math.nan, 0)
         self.params: dict[str, Any] = {}
         self.dt = 0.001
         self.start_time = 0.0
@@ -585,6 +636,9 @@ class CueingSlave(Fmi2Slave):
             variability = variability or Fmi2Variability.fixed
         elif causality == Fmi2Causality.output:
             initial = Fmi2Initial.calculated
+            k = self._real_slots(1)
+            self._pub_reals.append((k, getter))
+            getter = self._buffer_getter(k)
         var = Real(
             name,
             causality=causality,
@@ -596,6 +650,21 @@ class CueingSlave(Fmi2Slave):
         )
         self.register_variable(var)
         self._units[var.value_reference] = unit
+        if causality == Fmi2Causality.output:
+            self._out_blocks[var.value_reference] = (self._y_source, k)
+            self._fast_entries.append((var.value_reference, _FAST_REAL_OUT, self._y, k))
+
+    def _real_slots(self, n: int) -> int:
+        """Reserve ``n`` consecutive entries of the Real output buffer; the first index."""
+        first = self._n_y
+        if first + n > self._y.size:
+            raise ValueError(f"more than {self._y.size} Real outputs")
+        self._n_y += n
+        return first
+
+    def _buffer_getter(self, k: int) -> Callable[[], float]:
+        y = self._y
+        return lambda: float(y[k])
 
     def add_parameter(self, name: str, unit: str, description: str, default: float) -> None:
         """Register a fixed Real parameter stored in ``self.params[name]``."""
@@ -649,6 +718,7 @@ class CueingSlave(Fmi2Slave):
         )
 
     def add_bool_output(self, name: str, description: str, getter: Callable[[], bool]) -> None:
+        yi, k = self._yi, self._int_slot(getter)
         self.register_variable(
             Boolean(
                 name,
@@ -656,11 +726,13 @@ class CueingSlave(Fmi2Slave):
                 variability=Fmi2Variability.discrete,
                 initial=Fmi2Initial.calculated,
                 description=description,
-                getter=getter,
+                getter=lambda: bool(yi[k]),
             )
         )
+        self._fast_entries.append((self._last_reference(), _FAST_BOOLEAN, yi, k))
 
     def add_int_output(self, name: str, description: str, getter: Callable[[], int]) -> None:
+        yi, k = self._yi, self._int_slot(getter)
         self.register_variable(
             Integer(
                 name,
@@ -668,9 +740,19 @@ class CueingSlave(Fmi2Slave):
                 variability=Fmi2Variability.discrete,
                 initial=Fmi2Initial.calculated,
                 description=description,
-                getter=getter,
+                getter=lambda: int(yi[k]),
             )
         )
+        self._fast_entries.append((self._last_reference(), _FAST_INTEGER, yi, k))
+
+    def _int_slot(self, getter: Callable[[], Any]) -> int:
+        """Reserve one entry of the Integer/Boolean output buffer, filled from ``getter``."""
+        k = self._n_yi
+        if k >= self._yi.size:
+            raise ValueError(f"more than {self._yi.size} Integer and Boolean outputs")
+        self._n_yi += 1
+        self._pub_ints.append((k, getter))
+        return k
 
     def add_vector_inputs(
         self, names: Sequence[str], store: Any, unit: str | Sequence[str], description: str
@@ -688,6 +770,24 @@ class CueingSlave(Fmi2Slave):
                 setter=lambda v, i=i: store.__setitem__(i, v),
             )
             self._in_blocks[self._last_reference()] = (store, i)
+            self._fast_entries.append((self._last_reference(), _FAST_REAL_IN, store, i))
+
+    def add_scalar_input(self, name: str, store: Any, unit: str, description: str) -> None:
+        """Register one Real input written into the one-element numpy array ``store``
+        (``description`` as given; read the value as ``store[0]``)."""
+        if getattr(store, "shape", None) != (1,):
+            raise ValueError(f"{name}: the store of a scalar input is a one-element array")
+        self._input_stores.append(store)
+        self.add_real(
+            name,
+            Fmi2Causality.input,
+            unit,
+            description,
+            getter=lambda: float(store[0]),
+            setter=lambda v: store.__setitem__(0, v),
+        )
+        self._in_blocks[self._last_reference()] = (store, 0)
+        self._fast_entries.append((self._last_reference(), _FAST_REAL_IN, store, 0))
 
     def add_vector_outputs(
         self,
@@ -698,7 +798,9 @@ class CueingSlave(Fmi2Slave):
     ) -> None:
         """Register outputs read from element ``i`` of the array returned by ``source()``."""
         units = [unit] * len(names) if isinstance(unit, str) else list(unit)
+        first = self._n_y
         for i, name in enumerate(names):
+            # add_real reserves entry first + i of the buffer; one publisher for the vector
             self.add_real(
                 name,
                 Fmi2Causality.output,
@@ -706,7 +808,58 @@ class CueingSlave(Fmi2Slave):
                 f"{description} ({name.rsplit('.', 1)[-1]})",
                 getter=lambda i=i: float(source()[i]),
             )
-            self._out_blocks[self._last_reference()] = (source, i)
+            self._pub_reals.pop()
+        self._pub_vectors.append((first, self._n_y, source))
+
+    def _variables_registered(self) -> None:
+        """After the subclass's ``__init__``: fill the output buffers and offer the
+        instance to the shim (:data:`FAST_IO_REGISTRY`)."""
+        import threading
+        import weakref
+
+        self._publish()
+        registry = sys.__dict__.setdefault(FAST_IO_REGISTRY, {})
+        registry[threading.get_ident()] = weakref.ref(self)
+
+    def _publish(self) -> None:
+        """Fill the output buffers from the registered getters (the state is what it is
+        now: called at the end of every call that changes it)."""
+        y = self._y
+        for first, stop, source in self._pub_vectors:
+            y[first:stop] = source()
+        for k, getter in self._pub_reals:
+            y[k] = getter()
+        yi = self._yi
+        for k, getter in self._pub_ints:
+            yi[k] = getter()
+
+    def _fmi2_fast_table(self) -> tuple[bytes, tuple[Any, ...]]:
+        """The variables the shim may read or write in memory, for fmu_src/shim/fmi2_shim.c:
+        a little-endian uint32 count, then per variable uint32 value reference, uint32 kind
+        (1 Real output, 2 Real input: read and write, 3 Integer output, 4 Boolean output as
+        int32 0/1) and uint64 address; and the arrays holding them (the shim keeps a
+        reference to each while it uses the addresses). Only float64/int32 C-contiguous
+        arrays that own their memory or are views of one that does are listed."""
+        import struct
+
+        import numpy as np
+
+        rows = []
+        keep: dict[int, Any] = {}
+        for vr, kind, array, index in self._fast_entries:
+            dtype = np.int32 if kind in (_FAST_INTEGER, _FAST_BOOLEAN) else np.float64
+            if not (
+                isinstance(array, np.ndarray)
+                and array.dtype == dtype
+                and array.ndim == 1
+                and array.flags.c_contiguous
+                and array.flags.writeable
+                and 0 <= index < array.size
+            ):
+                continue
+            rows.append(struct.pack("<IIQ", vr, kind, array.ctypes.data + index * array.itemsize))
+            keep[id(array)] = array
+        return struct.pack("<I", len(rows)) + b"".join(rows), tuple(keep.values())
 
     def _last_reference(self) -> int:
         """Value reference of the variable registered last."""
@@ -928,6 +1081,7 @@ class CueingSlave(Fmi2Slave):
             self.dt = self.params["dt"]
             self.initialise()
             self.initialised = True
+            self._publish()
         except ParameterError as exc:
             self.log(
                 f"{self.instance_name}: {_messages().plain_numbers(str(exc))}",
@@ -947,20 +1101,25 @@ class CueingSlave(Fmi2Slave):
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         try:
-            n = round(step_size / self.dt)
-            if n < 1 or not math.isclose(n * self.dt, step_size, rel_tol=1e-9, abs_tol=1e-12):
-                self.log(
-                    f"{self.instance_name}: communication step {step_size!r} s is not a "
-                    f"positive integer multiple of the internal sample time dt={self.dt!r} s",
-                    Fmi2Status.error,
-                )
-                return False
+            last_step, last_dt, n = self._step_cache
+            if step_size != last_step or self.dt != last_dt:
+                n = round(step_size / self.dt)
+                if n < 1 or not math.isclose(n * self.dt, step_size, rel_tol=1e-9, abs_tol=1e-12):
+                    self.log(
+                        f"{self.instance_name}: communication step {step_size!r} s is not a "
+                        f"positive integer multiple of the internal sample time "
+                        f"dt={self.dt!r} s",
+                        Fmi2Status.error,
+                    )
+                    return False
+                self._step_cache = (step_size, self.dt, n)
             for _ in range(n):
                 self.n_steps += 1
                 # From the sample count, not the master's time: results do not depend on
                 # how a master represents or accumulates its communication points.
                 self.time = self.start_time + self.n_steps * self.dt
                 self.sample()
+            self._publish()
             return True
         except Exception:
             self.log(
@@ -1100,6 +1259,7 @@ class CueingSlave(Fmi2Slave):
                     current[...] = value
                 else:
                     setattr(self, key, value)
+            self._publish()
         except Exception:
             self._log_exception("fmi2SetFMUstate")
             raise

@@ -48,6 +48,20 @@
  *     step) but something is wrong: fmi2OK becomes fmi2Warning. pythonfmu 0.7 can return
  *     only fmi2OK, fmi2Discard or fmi2Fatal from Python.
  *
+ * Direct value access (the per-step fast path): right after pythonfmu's fmi2Instantiate
+ * (and fmi2Reset, which makes a new Python instance) the shim asks the new slave, in the
+ * same thread, for a table of its variables that live in numpy arrays
+ * (CueingSlave._fmi2_fast_table in fmu_src/fmu_common.py: Real outputs and inputs,
+ * Integer and Boolean outputs) and keeps a reference to those arrays. A fmi2GetReal,
+ * fmi2GetInteger or fmi2GetBoolean whose value references are all in the table, and a
+ * fmi2SetReal of inputs only, is then served here from that memory without entering
+ * Python (fmi2OK, nothing logged, as pythonfmu's path would); any other call, or one with
+ * a value reference outside the table, goes to pythonfmu unchanged. The slave keeps its
+ * outputs in those buffers at the end of every call that changes them and reads its inputs
+ * from those arrays, so both paths see the same values. CUEING_FMU_FAST_IO=0 in the
+ * environment at instantiation switches the fast path off for that instance, also after
+ * fmi2Reset (everything through pythonfmu).
+ *
  * Neither library is ever dlclose()d: unloading pythonfmu's binary while its interpreter
  * state lives corrupts the heap.
  */
@@ -55,6 +69,7 @@
 #include <dlfcn.h>
 #include <pthread.h>
 #include <stdarg.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -270,6 +285,16 @@ typedef struct {
     char *text;
 } Message;
 
+/* Direct value access: per value reference, where the value lives (NULL: not served here). */
+typedef struct {
+    fmi2ValueReference n;           /* table size: max value reference + 1 (0: off) */
+    double **real_get;              /* Real outputs and inputs */
+    double **real_set;              /* Real inputs */
+    int **int_get;                  /* Integer outputs (int32) */
+    int **bool_get;                 /* Boolean outputs (int32 0/1) */
+    void *keep;                     /* PyObject*: the arrays holding them (a reference) */
+} Fast;
+
 typedef struct {
     fmi2Component real;             /* pythonfmu's instance */
     fmi2CallbackFunctions host;     /* the host's callbacks (copy) */
@@ -282,6 +307,8 @@ typedef struct {
     char **categories;
     Message *messages;              /* buffered during the current call */
     size_t n_messages, cap_messages;
+    Fast fast;
+    int fast_off;                   /* CUEING_FMU_FAST_IO=0 at instantiation */
 } Shim;
 
 static char *copy_text(const char *text)
@@ -385,6 +412,205 @@ static void free_categories(Shim *s)
     s->n_categories = 0;
 }
 
+
+/* ------------------------------------------------------------------ direct value access */
+/* The few Python C API functions used, resolved from the global scope (no Python.h: the
+ * shim is built without Python headers; every object is a void*). */
+typedef struct {
+    int ok;
+    int (*gil_ensure)(void);
+    void (*gil_release)(int);
+    void *(*import_module)(const char *);
+    void *(*get_attr)(void *, const char *);
+    void *(*dict_get)(void *, void *);           /* borrowed */
+    int (*dict_del)(void *, void *);
+    void *(*long_from_ulong)(unsigned long);
+    unsigned long (*thread_ident)(void);
+    void *(*call_no_args)(void *);
+    void *(*tuple_get)(void *, long);            /* borrowed */
+    int (*bytes_as)(void *, char **, long *);
+    void (*incref)(void *);
+    void (*decref)(void *);
+    void (*err_clear)(void);
+    int (*is_initialized)(void);
+} PyApi;
+
+static PyApi py;
+static pthread_once_t py_once = PTHREAD_ONCE_INIT;
+
+#define PY_RESOLVE(field, name)                                                        \
+    do {                                                                               \
+        *(void **)(&py.field) = dlsym(RTLD_DEFAULT, name);                             \
+        if (!py.field)                                                                 \
+            return;                                                                    \
+    } while (0)
+
+static void resolve_python(void)
+{
+    PY_RESOLVE(gil_ensure, "PyGILState_Ensure");
+    PY_RESOLVE(gil_release, "PyGILState_Release");
+    PY_RESOLVE(import_module, "PyImport_ImportModule");
+    PY_RESOLVE(get_attr, "PyObject_GetAttrString");
+    PY_RESOLVE(dict_get, "PyDict_GetItem");
+    PY_RESOLVE(dict_del, "PyDict_DelItem");
+    PY_RESOLVE(long_from_ulong, "PyLong_FromUnsignedLong");
+    PY_RESOLVE(thread_ident, "PyThread_get_thread_ident");
+    PY_RESOLVE(call_no_args, "PyObject_CallNoArgs");
+    PY_RESOLVE(tuple_get, "PyTuple_GetItem");
+    PY_RESOLVE(bytes_as, "PyBytes_AsStringAndSize");
+    PY_RESOLVE(incref, "Py_IncRef");
+    PY_RESOLVE(decref, "Py_DecRef");
+    PY_RESOLVE(err_clear, "PyErr_Clear");
+    PY_RESOLVE(is_initialized, "Py_IsInitialized");
+    py.ok = 1;
+}
+
+static void fast_free_tables(Fast *f)
+{
+    free(f->real_get);
+    free(f->real_set);
+    free(f->int_get);
+    free(f->bool_get);
+    memset(f, 0, sizeof *f);
+}
+
+/* Drop the table and the reference to the arrays (before pythonfmu frees or replaces the
+ * instance). */
+static void fast_drop(Shim *s)
+{
+    void *keep = s->fast.keep;
+    fast_free_tables(&s->fast);
+    if (keep && py.ok && py.is_initialized()) {
+        int gil = py.gil_ensure();
+        py.decref(keep);
+        py.gil_release(gil);
+    }
+}
+
+static uint32_t le32(const unsigned char *p)
+{
+    return (uint32_t)p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16 | (uint32_t)p[3] << 24;
+}
+
+static uint64_t le64(const unsigned char *p)
+{
+    return (uint64_t)le32(p) | (uint64_t)le32(p + 4) << 32;
+}
+
+/* Build the table from the table bytes of CueingSlave._fmi2_fast_table (see there). */
+static int fast_parse(Fast *f, const unsigned char *data, long size)
+{
+    uint32_t count, max_vr = 0;
+    if (size < 4)
+        return 0;
+    count = le32(data);
+    if ((long)(4 + 16 * (long)count) != size || count == 0)
+        return 0;
+    for (uint32_t i = 0; i < count; i++) {
+        uint32_t vr = le32(data + 4 + 16 * i);
+        if (vr > max_vr)
+            max_vr = vr;
+    }
+    if (max_vr >= 1u << 20)
+        return 0;
+    f->n = max_vr + 1;
+    f->real_get = (double **)calloc(f->n, sizeof(double *));
+    f->real_set = (double **)calloc(f->n, sizeof(double *));
+    f->int_get = (int **)calloc(f->n, sizeof(int *));
+    f->bool_get = (int **)calloc(f->n, sizeof(int *));
+    if (!f->real_get || !f->real_set || !f->int_get || !f->bool_get)
+        return 0;
+    for (uint32_t i = 0; i < count; i++) {
+        const unsigned char *row = data + 4 + 16 * i;
+        uint32_t vr = le32(row), kind = le32(row + 4);
+        void *address = (void *)(uintptr_t)le64(row + 8);
+        switch (kind) {
+        case 1: f->real_get[vr] = (double *)address; break;
+        case 2: f->real_get[vr] = f->real_set[vr] = (double *)address; break;
+        case 3: f->int_get[vr] = (int *)address; break;
+        case 4: f->bool_get[vr] = (int *)address; break;
+        default: return 0;
+        }
+    }
+    return 1;
+}
+
+/* After pythonfmu made a Python instance in this thread: take it from the registry
+ * (fmu_common.FAST_IO_REGISTRY) and its table. Any failure leaves the fast path off for
+ * this instance (every call then goes through pythonfmu). */
+static void fast_attach(Shim *s)
+{
+    void *sys, *registry, *key, *ref, *slave = NULL, *method = NULL, *result = NULL;
+    int gil;
+
+    pthread_once(&py_once, resolve_python);
+    if (!py.ok || !py.is_initialized())
+        return;
+    gil = py.gil_ensure();
+    sys = py.import_module("sys");
+    registry = sys ? py.get_attr(sys, "_cueing_fmi2_fast_io") : NULL;
+    key = py.long_from_ulong(py.thread_ident());
+    ref = registry && key ? py.dict_get(registry, key) : NULL;
+    if (ref)
+        slave = py.call_no_args(ref); /* the weak reference's object, or None */
+    if (registry && key && ref)
+        py.dict_del(registry, key);  /* taken: never offered twice */
+    if (slave && !s->fast_off)
+        method = py.get_attr(slave, "_fmi2_fast_table");
+    if (method)
+        result = py.call_no_args(method);
+    if (result) {
+        void *table = py.tuple_get(result, 0), *keep = py.tuple_get(result, 1);
+        char *data = NULL;
+        long size = 0;
+        if (table && keep && py.bytes_as(table, &data, &size) == 0 &&
+            fast_parse(&s->fast, (const unsigned char *)data, size)) {
+            py.incref(keep);
+            s->fast.keep = keep;
+        } else {
+            fast_free_tables(&s->fast);
+        }
+    }
+    py.err_clear(); /* a failure here is no error of the FMU: the slow path serves */
+    if (result) py.decref(result);
+    if (method) py.decref(method);
+    if (slave) py.decref(slave);
+    if (key) py.decref(key);
+    if (registry) py.decref(registry);
+    if (sys) py.decref(sys);
+    py.gil_release(gil);
+}
+
+#define FAST_GET(fname, field, type)                                                   \
+    static int fname(const Fast *f, const fmi2ValueReference vr[], size_t nvr, type v[]) \
+    {                                                                                  \
+        if (!f->n || (nvr && !vr))                                                     \
+            return 0;                                                                  \
+        for (size_t i = 0; i < nvr; i++) {                                             \
+            if (vr[i] >= f->n || !f->field[vr[i]])                                     \
+                return 0;                                                              \
+            v[i] = *f->field[vr[i]];                                                   \
+        }                                                                              \
+        return 1;                                                                      \
+    }
+
+FAST_GET(fast_get_real, real_get, fmi2Real)
+FAST_GET(fast_get_integer, int_get, fmi2Integer)
+FAST_GET(fast_get_boolean, bool_get, fmi2Boolean)
+
+static int fast_set_real(const Fast *f, const fmi2ValueReference vr[], size_t nvr,
+                         const fmi2Real v[])
+{
+    if (!f->n || (nvr && (!vr || !v)))
+        return 0;
+    for (size_t i = 0; i < nvr; i++)
+        if (vr[i] >= f->n || !f->real_set[vr[i]])
+            return 0;
+    for (size_t i = 0; i < nvr; i++)
+        *f->real_set[vr[i]] = v[i];
+    return 1;
+}
+
 #define SHIM(c) ((Shim *)(c))
 #define BEGIN(c) (SHIM(c)->parameter_error = 0, SHIM(c)->warning = 0)
 
@@ -427,6 +653,11 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         free(s);
         return NULL;
     }
+    {
+        const char *env = getenv("CUEING_FMU_FAST_IO");
+        s->fast_off = env && strcmp(env, "0") == 0;
+    }
+    fast_attach(s);
     return s;
 }
 
@@ -434,6 +665,7 @@ void fmi2FreeInstance(fmi2Component c)
 {
     if (!c)
         return;
+    fast_drop(SHIM(c));
     api.freeInstance(SHIM(c)->real);
     flush_messages(SHIM(c), SHIM(c)->instance_name);
     free_categories(SHIM(c));
@@ -485,8 +717,18 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
 FORWARD0(fmi2EnterInitializationMode, enterInitializationMode)
 FORWARD0(fmi2ExitInitializationMode, exitInitializationMode)
 FORWARD0(fmi2Terminate, terminate)
-FORWARD0(fmi2Reset, reset)
 FORWARD0(fmi2CancelStep, cancelStep)
+
+/* pythonfmu's reset makes a new Python instance: the table is taken anew from it. */
+fmi2Status fmi2Reset(fmi2Component c)
+{
+    fmi2Status status;
+    BEGIN(c);
+    fast_drop(SHIM(c));
+    status = mapped(SHIM(c), api.reset(SHIM(c)->real));
+    fast_attach(SHIM(c));
+    return status;
+}
 
 #define FORWARD_VALUES(name, field, type)                                              \
     fmi2Status name(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, type value[]) \
@@ -495,11 +737,22 @@ FORWARD0(fmi2CancelStep, cancelStep)
         return mapped(SHIM(c), api.field(SHIM(c)->real, vr, nvr, value));              \
     }
 
-FORWARD_VALUES(fmi2GetReal, getReal, fmi2Real)
-FORWARD_VALUES(fmi2GetInteger, getInteger, fmi2Integer)
-FORWARD_VALUES(fmi2GetBoolean, getBoolean, fmi2Boolean)
+/* Served from memory when every value reference is in the table (see "Direct value
+ * access"), else by pythonfmu. */
+#define FAST_VALUES(name, field, type, serve)                                          \
+    fmi2Status name(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, type value[]) \
+    {                                                                                  \
+        if (serve(&SHIM(c)->fast, vr, nvr, value))                                     \
+            return fmi2OK;                                                             \
+        BEGIN(c);                                                                      \
+        return mapped(SHIM(c), api.field(SHIM(c)->real, vr, nvr, value));              \
+    }
+
+FAST_VALUES(fmi2GetReal, getReal, fmi2Real, fast_get_real)
+FAST_VALUES(fmi2GetInteger, getInteger, fmi2Integer, fast_get_integer)
+FAST_VALUES(fmi2GetBoolean, getBoolean, fmi2Boolean, fast_get_boolean)
+FAST_VALUES(fmi2SetReal, setReal, const fmi2Real, fast_set_real)
 FORWARD_VALUES(fmi2GetString, getString, fmi2String)
-FORWARD_VALUES(fmi2SetReal, setReal, const fmi2Real)
 FORWARD_VALUES(fmi2SetInteger, setInteger, const fmi2Integer)
 FORWARD_VALUES(fmi2SetBoolean, setBoolean, const fmi2Boolean)
 FORWARD_VALUES(fmi2SetString, setString, const fmi2String)
