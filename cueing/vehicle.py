@@ -31,6 +31,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import solve_ivp
 
+from . import kernels
 from .fileio import atomic_write
 from .frames import STANDARD_GRAVITY
 
@@ -210,28 +211,24 @@ class VehicleMotion:
         -----
         O(1) on a uniform grid (index arithmetic), O(log N) otherwise (``searchsorted``).
         """
+        row = np.empty(8)
+        self.sample_into(t, row)
+        return row[0:3], row[3:6], float(row[6]), float(row[7])
+
+    def sample_into(self, t: float, out: FloatArray) -> None:
+        """:meth:`sample` written into ``out`` (float64, shape (8,): specific force, angular
+        velocity, lap distance, speed) by one compiled call (:func:`cueing.kernels.
+        motion_sample`), without allocating.
+
+        Raises
+        ------
+        ValueError
+            If `t` is not finite.
+        """
         t = float(t)
         if not math.isfinite(t):
             raise ValueError(f"t: got {t!r}, expected a finite time [s]")
-        table = self._table
-        if t <= self._t0 or t >= self._t_end:
-            row = table[0] if t <= self._t0 else table[-1]
-            return row[0:3].copy(), row[3:6].copy(), float(row[6]), float(row[7])
-        time = self.time
-        last = time.shape[0] - 2
-        if self._uniform:
-            i = min(int((t - self._t0) / self._step), last)
-            # The grid is uniform only to a relative 1e-6 of a step: fix an off-by-one.
-            if t < time[i] and i > 0:
-                i -= 1
-            elif t > time[i + 1] and i < last:
-                i += 1
-        else:
-            i = min(int(np.searchsorted(time, t, side="right")) - 1, last)
-        t_i = time[i]
-        w = (t - t_i) / (time[i + 1] - t_i)
-        row = table[i] + w * (table[i + 1] - table[i])
-        return row[0:3], row[3:6], float(row[6]), float(row[7])
+        kernels.motion_sample(self.time, self._table, t, self._uniform, self._t0, self._step, out)
 
 
 # --------------------------------------------------------------------------------------

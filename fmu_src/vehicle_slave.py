@@ -80,18 +80,18 @@ class Vehicle(CueingSlave):
         self.add_int_parameter("lap.count", "Number of consecutive flying laps", 1)
         self._add_fields("lap", lap.LapCar, _LAP_UNITS, "Lap car")
         self.motion = None
-        self.f = np.array([0.0, 0.0, 9.80665])
-        self.w = np.zeros(3)
-        self.distance = 0.0
-        self.speed = 0.0
+        # this sample's specific force, angular velocity, lap distance and speed (written
+        # in place by Motion.sample_into)
+        self.row = np.array([0.0, 0.0, 9.80665, 0.0, 0.0, 0.0, 0.0, 0.0])
+        row = self.row
         self.add_vector_outputs(
             car_specific_force(),
-            lambda: self.f,
+            lambda: row[0:3],
             "m/s2",
             "Car specific force f = a - g at the driver's head",
         )
         self.add_vector_outputs(
-            car_angular_velocity(), lambda: self.w, "rad/s", "Car angular velocity, vehicle axes"
+            car_angular_velocity(), lambda: row[3:6], "rad/s", "Car angular velocity, vehicle axes"
         )
         from pythonfmu import Fmi2Causality
 
@@ -100,11 +100,9 @@ class Vehicle(CueingSlave):
             Fmi2Causality.output,
             "m",
             "Distance along the track",
-            getter=lambda: self.distance,
+            getter=lambda: row[6],
         )
-        self.add_real(
-            "car.speed", Fmi2Causality.output, "m/s", "Car speed", getter=lambda: self.speed
-        )
+        self.add_real("car.speed", Fmi2Causality.output, "m/s", "Car speed", getter=lambda: row[7])
 
     def _add_fields(self, prefix: str, cls: type, units: dict[str, str], label: str) -> None:
         """One Real parameter ``<prefix>.<field>`` per field of the dataclass ``cls``."""
@@ -165,7 +163,7 @@ class Vehicle(CueingSlave):
         self._sample()
 
     def _sample(self) -> None:
-        self.f, self.w, self.distance, self.speed = self.motion.sample(self.time)
+        self.motion.sample_into(self.time, self.row)
 
     def sample(self) -> None:
-        self._sample()
+        self.motion.sample_into(self.time, self.row)

@@ -277,6 +277,39 @@ def test_frobenius_distance_and_solve6() -> None:
     assert compiled.solve6(singular, b, xc) == reference.solve6(singular, b, xn) == -1
 
 
+def test_motion_sample_matches_reference() -> None:
+    """The Vehicle's table sample: equal to the reference bit for bit (the same three
+    operations per entry), on a uniform grid with its off-by-one fix, on a non-uniform
+    grid (binary search = searchsorted), at and beyond both ends."""
+    from cueing.vehicle import BrakingManoeuvre, braking_manoeuvre
+
+    rng = np.random.default_rng(12)
+    m = braking_manoeuvre(BrakingManoeuvre(), dt=1e-3)
+    assert m.is_uniform
+    t_u = np.concatenate([rng.uniform(-1.0, m.time[-1] + 1.0, 500), m.time[:20], m.time[-3:]])
+    t_n = np.sort(rng.uniform(0.0, 10.0, 200))
+    t_n[50] = t_n[49]  # a repeated time: searchsorted's side matters
+    table_n = rng.normal(size=(200, 8))
+    cases = [(m.time, m._table, t, True, m._t0, m._step) for t in t_u]
+    cases += [(t_n, table_n, t, False, t_n[0], 0.05) for t in rng.uniform(-1.0, 11.0, 500)]
+    cases += [(t_n, table_n, t, False, t_n[0], 0.05) for t in t_n]
+    for time, table, t, uniform, t0, step in cases:
+        a, b = np.empty(8), np.empty(8)
+        compiled.motion_sample(time, table, float(t), uniform, t0, step, a)
+        reference.motion_sample(time, table, float(t), uniform, t0, step, b)
+        np.testing.assert_array_equal(a, b)
+    # Motion.sample_into is the kernel, Motion.sample its copy
+    out = np.empty(8)
+    m.sample_into(1.2345, out)
+    f, w, d, v = m.sample(1.2345)
+    np.testing.assert_array_equal(out, np.concatenate([f, w, [d, v]]))
+    i = int(np.searchsorted(m.time, 1.2345)) - 1
+    expected = m._table[i] + (1.2345 - m.time[i]) / 1e-3 * (m._table[i + 1] - m._table[i])
+    np.testing.assert_allclose(out, expected, rtol=1e-12, atol=1e-9)
+    with pytest.raises(ValueError, match="t: got nan"):
+        m.sample_into(float("nan"), out)
+
+
 def test_bad_arguments_are_clear_errors() -> None:
     legs, J, c = np.empty(6), np.empty((6, 6)), np.empty(6)
     with pytest.raises(ValueError, match="kinematics: argument 0: expected 6 float64"):
@@ -294,7 +327,7 @@ def test_bad_arguments_are_clear_errors() -> None:
 _NAMES = ("kinematics", "forward_kinematics", "leg_demand", "platform_step", "safety_evaluate")
 _NAMES += ("safety_track", "safety_bounds", "safety_report", "classical_advance")
 _NAMES += ("safety_candidate", "all_finite")
-_NAMES += ("frobenius_distance", "solve6", "ss_step")
+_NAMES += ("frobenius_distance", "solve6", "ss_step", "motion_sample")
 
 
 def test_every_kernel_has_its_reference_twin() -> None:

@@ -11,7 +11,8 @@ leg-acceleration intervals (:func:`safety_bounds`), its candidates
 :func:`frobenius_distance` for its singular-value bound and :func:`solve6`), and the
 discrete state-space updates of the vestibular and classical washout filters
 (:func:`ss_step`) and the washout's tilt coordination and Euler-rate integration
-(:func:`classical_advance`) -- is one call into the C extension ``_ckernels`` (``_ckernels.c``)
+(:func:`classical_advance`), and the Vehicle's sample of its motion table
+(:func:`motion_sample`) -- is one call into the C extension ``_ckernels`` (``_ckernels.c``)
 instead of tens of small numpy operations.
 
 Every kernel has a numpy twin of the same name and signature in :mod:`.reference`, the
@@ -49,6 +50,7 @@ __all__ = [
     "frobenius_distance",
     "kinematics",
     "leg_demand",
+    "motion_sample",
     "platform_step",
     "reference",
     "safety_bounds",
@@ -100,3 +102,4 @@ safety_report = _impl.safety_report
 frobenius_distance = _impl.frobenius_distance
 solve6 = _impl.solve6
 ss_step = _impl.ss_step
+motion_sample = _impl.motion_sample

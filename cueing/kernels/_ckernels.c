@@ -717,6 +717,75 @@ static PyObject *py_solve6(PyObject *self, PyObject *const *args, Py_ssize_t nar
     return PyLong_FromLong(s);
 }
 
+
+/* motion_sample(time, table, t, uniform, t0, step, out) -> None: one row of a motion table
+ * (cueing.vehicle.Motion) at time t, linearly interpolated, held at the ends. time: (N,),
+ * table: (N, m), out: (m,). */
+static PyObject *py_motion_sample(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    static const char FN[] = "motion_sample";
+    if (check_nargs(nargs, 7, FN)) return NULL;
+    Buffers bufs = {.n = 0};
+    Py_buffer *tv = &bufs.view[0];
+    if (PyObject_GetBuffer(args[0], tv, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) != 0) return NULL;
+    bufs.n = 1;
+    Py_ssize_t n = tv->len / 8;
+    if (strcmp(tv->format, "d") != 0 || n < 2) {
+        release(&bufs);
+        PyErr_Format(PyExc_ValueError, "%s: argument 0: expected >= 2 float64 times", FN);
+        return NULL;
+    }
+    Py_buffer *ov = &bufs.view[1];
+    if (PyObject_GetBuffer(args[6], ov, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | PyBUF_WRITABLE) != 0) {
+        release(&bufs);
+        return NULL;
+    }
+    bufs.n = 2;
+    Py_ssize_t m = ov->len / 8;
+    if (strcmp(ov->format, "d") != 0 || m < 1) {
+        release(&bufs);
+        PyErr_Format(PyExc_ValueError, "%s: argument 6: expected float64 values", FN);
+        return NULL;
+    }
+    const double *time = (const double *)tv->buf;
+    double *out = (double *)ov->buf;
+    ARR(table, 1, n * m, 0)
+    double t = PyFloat_AsDouble(args[2]);
+    int uniform = PyObject_IsTrue(args[3]);
+    double t0 = PyFloat_AsDouble(args[4]), step = PyFloat_AsDouble(args[5]);
+    if (PyErr_Occurred() || uniform < 0) { release(&bufs); return NULL; }
+    double t_first = time[0], t_end = time[n - 1];
+    if (t <= t_first || t >= t_end) {
+        const double *row = table + (t <= t_first ? 0 : (n - 1) * m);
+        memcpy(out, row, sizeof(double) * m);
+        release(&bufs);
+        Py_RETURN_NONE;
+    }
+    Py_ssize_t last = n - 2, i;
+    if (uniform) {
+        i = (Py_ssize_t)((t - t0) / step); /* t > t0: truncation = int() */
+        if (i > last) i = last;
+        /* The grid is uniform only to a relative 1e-6 of a step: fix an off-by-one. */
+        if (t < time[i] && i > 0) i -= 1;
+        else if (t > time[i + 1] && i < last) i += 1;
+    } else {
+        /* searchsorted(time, t, side="right") - 1: the last index with time <= t */
+        Py_ssize_t lo = 0, hi = n;
+        while (lo < hi) {
+            Py_ssize_t mid = lo + (hi - lo) / 2;
+            if (time[mid] <= t) lo = mid + 1; else hi = mid;
+        }
+        i = lo - 1;
+        if (i > last) i = last;
+    }
+    double t_i = time[i];
+    double w = (t - t_i) / (time[i + 1] - t_i);
+    const double *a = table + i * m, *b = a + m;
+    for (Py_ssize_t j = 0; j < m; j++) out[j] = a[j] + w * (b[j] - a[j]);
+    release(&bufs);
+    Py_RETURN_NONE;
+}
+
 static PyMethodDef methods[] = {
     {"kinematics", (PyCFunction)(void (*)(void))py_kinematics, METH_FASTCALL, NULL},
     {"forward_kinematics", (PyCFunction)(void (*)(void))py_forward_kinematics, METH_FASTCALL, NULL},
@@ -732,6 +801,7 @@ static PyMethodDef methods[] = {
     {"all_finite", (PyCFunction)(void (*)(void))py_all_finite, METH_FASTCALL, NULL},
     {"frobenius_distance", (PyCFunction)(void (*)(void))py_frobenius_distance, METH_FASTCALL, NULL},
     {"solve6", (PyCFunction)(void (*)(void))py_solve6, METH_FASTCALL, NULL},
+    {"motion_sample", (PyCFunction)(void (*)(void))py_motion_sample, METH_FASTCALL, NULL},
     {NULL, NULL, 0, NULL},
 };
 

@@ -36,6 +36,7 @@ __all__ = [
     "frobenius_distance",
     "kinematics",
     "leg_demand",
+    "motion_sample",
     "platform_step",
     "safety_bounds",
     "safety_candidate",
@@ -520,3 +521,34 @@ def solve6(A: FloatArray, b: FloatArray, x: FloatArray) -> int:
     except np.linalg.LinAlgError:
         return -1
     return 0
+
+
+def motion_sample(
+    time: FloatArray,
+    table: FloatArray,
+    t: float,
+    uniform: bool,
+    t0: float,
+    step: float,
+    out: FloatArray,
+) -> None:
+    """One row of a motion table (:class:`cueing.vehicle.Motion`) at time ``t`` into
+    ``out``: linear interpolation between the samples around ``t``, the first/last row
+    outside ``[time[0], time[-1]]``. On a uniform grid (``t0 + k step`` to a relative 1e-6
+    of a step) the index is found by arithmetic, else by ``searchsorted``."""
+    if t <= time[0] or t >= time[-1]:
+        out[:] = table[0] if t <= time[0] else table[-1]
+        return
+    last = time.shape[0] - 2
+    if uniform:
+        i = min(int((t - t0) / step), last)
+        # The grid is uniform only to a relative 1e-6 of a step: fix an off-by-one.
+        if t < time[i] and i > 0:
+            i -= 1
+        elif t > time[i + 1] and i < last:
+            i += 1
+    else:
+        i = min(int(np.searchsorted(time, t, side="right")) - 1, last)
+    t_i = time[i]
+    w = (t - t_i) / (time[i + 1] - t_i)
+    out[:] = table[i] + w * (table[i + 1] - table[i])
