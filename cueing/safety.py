@@ -886,7 +886,7 @@ class SafetyLayer:
         if not within:
             # Which limit kinds the reference would break, per leg (reporting only).
             for k, kind in enumerate(("acceleration", "velocity", "stroke")):
-                self.limit_counts[kind] += (hits >> (6 * k + np.arange(6))) & 1
+                self.limit_counts[kind] += (hits >> _HIT_SHIFTS[k]) & 1
         chosen: PlatformDemand | None = None
         self._check_stop = not within  # R2 at every sigma only while limiting
         for k, (sk, _tk, anchor) in enumerate(candidates):
@@ -918,6 +918,10 @@ class SafetyLayer:
 
 
 # ---------------------------------------------------------------------------- fault mode
+#: Bit positions of each leg's limit hits in safety_bounds' mask, per limit kind.
+_HIT_SHIFTS = tuple(6 * k + np.arange(6) for k in range(3))
+
+
 class FaultCode(IntEnum):
     """Why :class:`SafeCueing` entered its fault mode (the cueing FMU's ``fault.code``).
 
@@ -971,7 +975,7 @@ def check_car_motion(
     """
     f = np.asarray(specific_force, dtype=float)
     w = np.asarray(angular_velocity, dtype=float)
-    f2, w2 = float(f @ f), float(w @ w)  # NaN or inf if an entry is (the fast path)
+    f2, w2 = float(f.dot(f)), float(w.dot(w))  # NaN or inf if an entry is (the fast path)
     if not (math.isfinite(f2) and math.isfinite(w2)) and not (
         np.isfinite(f).all() and np.isfinite(w).all()  # else: finite, squares overflowed
     ):
@@ -1153,7 +1157,8 @@ class SafeCueing:
         if self.switcher is not None and self.fault == FaultCode.NONE:
             assert time is not None
             next_phase = self.switcher.update(time, specific_force, out, lap_distance)
-            self.algorithm.set_phase(next_phase)
+            if next_phase != self.phase:  # set_phase is a no-op for the current phase
+                self.algorithm.set_phase(next_phase)
         return out
 
     def simulate(

@@ -202,15 +202,13 @@ class Cueing(CueingSlave):
             car_specific_force(), self.f, "m/s2", "Car specific force at the driver's head"
         )
         self.add_vector_inputs(car_angular_velocity(), self.w, "rad/s", "Car angular velocity")
+        self.add_vector_outputs(demand("pose"), "out.pose", dof_units("pose"), "Pose demand")
         self.add_vector_outputs(
-            demand("pose"), lambda: self.out.pose, dof_units("pose"), "Pose demand"
-        )
-        self.add_vector_outputs(
-            demand("velocity"), lambda: self.out.velocity, dof_units("velocity"), "Pose rate demand"
+            demand("velocity"), "out.velocity", dof_units("velocity"), "Pose rate demand"
         )
         self.add_vector_outputs(
             demand("acceleration"),
-            lambda: self.out.acceleration,
+            "out.acceleration",
             dof_units("acceleration"),
             "Pose acceleration demand",
         )

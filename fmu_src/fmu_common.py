@@ -579,6 +579,7 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
         {"vars", "log_queue", "instance_name", "resources", "visible", "guid", "_units"}
         | {"_in_blocks", "_out_blocks", "_get_plans", "_set_plans", "_input_stores"}
         | {"_y", "_yi", "_n_y", "_n_yi", "_pub_vectors", "_pub_reals", "_pub_ints"}
+        | {"_pub_paths", "_pub_parts"}
         | {"_fast_entries", "_y_source", "_step_cache"}
     )
 
@@ -602,6 +603,8 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
         self._n_yi = 0
         self._y_source: Callable[[], Any] = lambda: self._y
         self._pub_vectors: list[tuple[int, int, Callable[[], Any]]] = []
+        self._pub_paths: list[tuple[int, int, Callable[[Any], Any]]] = []
+        self._pub_parts: list[tuple[int, int, Callable[[Any], Any], Any]] = []
         self._pub_reals: list[tuple[int, Callable[[], float]]] = []
         self._pub_ints: list[tuple[int, Callable[[], Any]]] = []
         # (value reference, kind, array, index) of every variable the shim may serve
@@ -792,13 +795,34 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
     def add_vector_outputs(
         self,
         names: Sequence[str],
-        source: Callable[[], Any],
+        source: Callable[[], Any] | str,
         unit: str | Sequence[str],
         description: str,
+        index: Any = None,
     ) -> None:
-        """Register outputs read from element ``i`` of the array returned by ``source()``."""
+        """Register outputs read from element ``i`` of the array ``source()``.
+
+        ``source`` may also be the dotted path of an attribute of the slave holding the
+        array (e.g. ``"model.pose"``), and ``index`` (a slice or an integer) then picks
+        the part of that array: read by ``operator.attrgetter`` at every publish, without
+        a Python call (the cheaper form for outputs published every step)."""
         units = [unit] * len(names) if isinstance(unit, str) else list(unit)
         first = self._n_y
+        if isinstance(source, str):
+            import operator
+
+            path, part = operator.attrgetter(source), index
+            if part is None:
+                self._pub_paths.append((first, first + len(names), path))
+                source = lambda: path(self)  # noqa: E731
+            else:
+                self._pub_parts.append((first, first + len(names), path, part))
+                source = lambda: path(self)[part]  # noqa: E731
+        else:
+            if index is not None:
+                raise ValueError(f"{names[0]}: index is for a source given as a path")
+            self._pub_vectors.append((first, first + len(names), source))
+        vector = source
         for i, name in enumerate(names):
             # add_real reserves entry first + i of the buffer; one publisher for the vector
             self.add_real(
@@ -806,10 +830,9 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
                 Fmi2Causality.output,
                 units[i],
                 f"{description} ({name.rsplit('.', 1)[-1]})",
-                getter=lambda i=i: float(source()[i]),
+                getter=lambda i=i: float(vector()[i]),
             )
             self._pub_reals.pop()
-        self._pub_vectors.append((first, self._n_y, source))
 
     def _variables_registered(self) -> None:
         """After the subclass's ``__init__``: fill the output buffers and offer the
@@ -825,6 +848,10 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
         """Fill the output buffers from the registered getters (the state is what it is
         now: called at the end of every call that changes it)."""
         y = self._y
+        for first, stop, path in self._pub_paths:
+            y[first:stop] = path(self)
+        for first, stop, path, part in self._pub_parts:
+            y[first:stop] = path(self)[part]
         for first, stop, source in self._pub_vectors:
             y[first:stop] = source()
         for k, getter in self._pub_reals:

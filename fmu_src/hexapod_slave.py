@@ -76,19 +76,18 @@ class Hexapod(CueingSlave):
             dof_units("acceleration"),
             "Pose acceleration demand",
         )
-        self.add_vector_outputs(leg("length_demand"), lambda: self.length, "m", "Leg length demand")
+        self.add_vector_outputs(leg("length_demand"), "length", "m", "Leg length demand")
+        self.add_vector_outputs(leg("velocity_demand"), "velocity", "m/s", "Leg velocity demand")
         self.add_vector_outputs(
-            leg("velocity_demand"), lambda: self.velocity, "m/s", "Leg velocity demand"
-        )
-        self.add_vector_outputs(
-            leg("acceleration_demand"), lambda: self.acceleration, "m/s2", "Leg acceleration demand"
+            leg("acceleration_demand"), "acceleration", "m/s2", "Leg acceleration demand"
         )
         for k, what in enumerate(("stroke", "velocity", "acceleration")):
             self.add_vector_outputs(
                 leg(f"{what}_utilisation"),
-                lambda k=k: self.utilisation[k],
+                "utilisation",
                 "1",
                 f"Fraction of the leg {what} limit used by the demand (>1: violation)",
+                index=k,
             )
         self.add_bool_output(
             "limit_violation",

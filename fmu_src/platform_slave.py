@@ -74,63 +74,65 @@ class Platform(CueingSlave):
         m = lambda: self.model  # noqa: E731
         self.add_vector_outputs(
             [f"platform.pose.{d}" for d in DOF_NAMES],
-            lambda: m().pose,
+            "model.pose",
             dof_units("pose"),
             "Achieved pose",
         )
         self.add_vector_outputs(
             [f"platform.velocity.{d}" for d in DOF_NAMES],
-            lambda: m().pose_rate,
+            "model.pose_rate",
             dof_units("velocity"),
             "Achieved pose rate",
         )
         self.add_vector_outputs(
             [f"platform.acceleration.{d}" for d in DOF_NAMES],
-            lambda: m().pose_acc,
+            "model.pose_acc",
             dof_units("acceleration"),
             "Achieved pose acceleration",
         )
         self.add_vector_outputs(
             [f"platform.leg_length[{i}]" for i in range(1, 7)],
-            lambda: m().length,
+            "model.length",
             "m",
             "Achieved leg length",
         )
         self.add_vector_outputs(
             [f"platform.leg_velocity[{i}]" for i in range(1, 7)],
-            lambda: m().velocity,
+            "model.velocity",
             "m/s",
             "Achieved leg velocity",
         )
         self.add_vector_outputs(
             [f"platform.leg_acceleration[{i}]" for i in range(1, 7)],
-            lambda: m().acceleration,
+            "model.acceleration",
             "m/s2",
             "Achieved leg acceleration",
         )
         self.add_vector_outputs(
             [f"cab.specific_force.{a}" for a in AXES],
-            lambda: m().specific_force,
+            "model.specific_force",
             "m/s2",
             "Specific force at the driver's head, cab axes (gravity tilt included)",
         )
         self.add_vector_outputs(
             [f"cab.angular_velocity.{a}" for a in AXES],
-            lambda: m().angular_velocity,
+            "model.angular_velocity",
             "rad/s",
             "Angular velocity of the cab, cab axes",
         )
         self.add_vector_outputs(
             [f"sim.perceived_specific_force.{a}" for a in AXES],
-            lambda: m().perceived[:3],
+            "model.perceived",
             "m/s2",
             "Specific force perceived by the simulator driver (otolith model)",
+            index=slice(0, 3),
         )
         self.add_vector_outputs(
             [f"sim.perceived_angular_velocity.{a}" for a in AXES],
-            lambda: m().perceived[3:],
+            "model.perceived",
             "rad/s",
             "Angular velocity perceived by the simulator driver (canal model)",
+            index=slice(3, 6),
         )
         self.add_int_output(
             "platform.end_stop_hits",
@@ -140,7 +142,7 @@ class Platform(CueingSlave):
         self.add_bool_output(
             "platform.saturated",
             "True while any actuator saturates (acceleration, velocity or stroke)",
-            lambda: bool(np.any(m().saturated)),
+            lambda: bool(m().saturated.any()),
         )
 
     def initialise(self) -> None:

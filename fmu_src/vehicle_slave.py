@@ -86,12 +86,17 @@ class Vehicle(CueingSlave):
         row = self.row
         self.add_vector_outputs(
             car_specific_force(),
-            lambda: row[0:3],
+            "row",
             "m/s2",
             "Car specific force f = a - g at the driver's head",
+            index=slice(0, 3),
         )
         self.add_vector_outputs(
-            car_angular_velocity(), lambda: row[3:6], "rad/s", "Car angular velocity, vehicle axes"
+            car_angular_velocity(),
+            "row",
+            "rad/s",
+            "Car angular velocity, vehicle axes",
+            index=slice(3, 6),
         )
         from pythonfmu import Fmi2Causality
 
