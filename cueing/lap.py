@@ -74,6 +74,8 @@ __all__ = [
     "TrackError",
     "TrackSegment",
     "braking_switch_distances",
+    "car_from_spec",
+    "car_spec",
     "default_track",
     "lap_motion",
     "load_track",
@@ -383,6 +385,48 @@ F1_2024 = LapCar(
 
 #: Named cars of the scenario key ``lap.car`` and ``cueing lap --car``.
 CARS: dict[str, LapCar] = {"default": LapCar(), "f1_2024": F1_2024}
+
+
+def car_spec(car: LapCar) -> str:
+    """``car`` as a one-line text that :func:`car_from_spec` turns back into the same car
+    (every field as ``name=value``, exact: ``repr`` of each float); the form a lap car takes
+    as one FMU string parameter (the Cueing FMU's ``mpc.preview_car``)."""
+    return ",".join(f"{f.name}={float(getattr(car, f.name))!r}" for f in fields(car))
+
+
+def car_from_spec(text: str) -> LapCar:
+    """A :class:`LapCar` from a text: empty (the defaults), a name of :data:`CARS`, and/or
+    comma-separated ``field=value`` entries over it (``"f1_2024"``, ``"f1_2024, mass=810"``,
+    ``"mass=810, power=7e5"``; :func:`car_spec` writes the last form).
+
+    Raises ``ValueError`` naming the entry: an unknown car or field, a value that is not a
+    number, or a value the car refuses (:class:`LapCar`'s own message).
+    """
+    if not isinstance(text, str):
+        raise ValueError(f"got {text!r}, expected a text (a car name and/or field=value)")
+    entries = [e.strip() for e in text.split(",") if e.strip()]
+    base = LapCar()
+    if entries and "=" not in entries[0]:
+        name = entries.pop(0)
+        if name not in CARS:
+            raise ValueError(f"car {name!r} is not one of {sorted(CARS)}")
+        base = CARS[name]
+    names = {f.name for f in fields(LapCar)}
+    values: dict[str, float] = {}
+    for entry in entries:
+        key, sep, value = (x.strip() for x in entry.partition("="))
+        if not sep:
+            raise ValueError(f"entry {entry!r}: expected field=value (a car name comes first)")
+        if key not in names:
+            raise ValueError(f"entry {entry!r}: unknown field {key!r}, expected one of "
+                             f"{sorted(names)}")  # fmt: skip
+        try:
+            values[key] = float(value)
+        except ValueError:
+            raise ValueError(f"entry {entry!r}: {value!r} is not a number") from None
+    kwargs = {f.name: getattr(base, f.name) for f in fields(LapCar)}
+    kwargs.update(values)
+    return LapCar(**kwargs)
 
 
 @dataclass(frozen=True)

@@ -21,6 +21,9 @@ A scenario names the run's timing and the parameters of each FMU of the chain::
     lap.car = "f1_2024"              # a named car (cueing.lap.CARS) as the defaults of the
                                      # lap.<field> keys; default: the LapCar defaults
     lap.count = 3                    # flying laps; stop_time default: their duration
+                                     # (source = "lap" also sets the Cueing FMU's
+                                     # mpc.preview_car and mpc.preview_track_file to this
+                                     # car and track unless [cueing] sets them)
 
     [cueing]                         # parameters of the Cueing FMU
     algorithm = "classical"
@@ -311,9 +314,20 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None) -> 
                     raise _err(path, "[vehicle] lap.track_file", f"file {tpath} not found")
                 vehicle["lap.track_file"] = str(tpath)
         _lap_car_preset(path, vehicle)
-        _lap_setup(path, vehicle)  # the track and car errors now, naming the file and key
+        lap_car = _lap_setup(path, vehicle)[1]  # track and car errors now, file and key named
 
     cueing = parameters["Cueing"]
+    preview_track = cueing.get("mpc.preview_track_file")
+    if isinstance(preview_track, str) and preview_track:  # relative to the scenario file
+        cueing["mpc.preview_track_file"] = str((path.parent / preview_track).resolve())
+    if source == "lap":
+        # the MPC's lap preview (mpc.preview = "lap") looks ahead on the scenario's own lap:
+        # its track and car, unless the [cueing] table names others
+        from .lap import car_spec
+
+        cueing.setdefault("mpc.preview_car", car_spec(lap_car))
+        if vehicle.get("lap.track_file"):
+            cueing.setdefault("mpc.preview_track_file", vehicle["lap.track_file"])
     noc_file = cueing.get("noc.trajectory_file")
     if noc_file is not None:
         if not isinstance(noc_file, str) or not noc_file:

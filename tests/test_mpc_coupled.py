@@ -18,15 +18,18 @@ import numpy as np
 import pytest
 
 from cueing import lap
+from cueing.algorithms import make_algorithm
 from cueing.algorithms.classical import ClassicalWashout
 from cueing.algorithms.mpc import MPCCueing, MPCParameters, parse_freedoms, prepositioned_pose
 from cueing.algorithms.mpc.constraints import leg_rows
 from cueing.algorithms.mpc.coupled import CoupledMPCCueing
 from cueing.algorithms.mpc.preview import LapPreview
 from cueing.hexapod import default_hexapod
+from cueing.io import track_data_dir
 from cueing.metrics import axis_metrics, check_limits
 from cueing.perception import TILT_RATE_THRESHOLD, cab_stimulus
 from cueing.safety import SafetyLayer
+from cueing.scenario import load_scenario
 from cueing.vehicle import braking_manoeuvre
 from cueing.vestibular import perceived
 
@@ -169,6 +172,40 @@ def test_lap_preview_matches_the_lap_motion() -> None:
     np.testing.assert_allclose(f[1], m.specific_force[k], atol=1e-6)  # one lap later
 
 
+@pytest.mark.skipif(track_data_dir() is None, reason="shared/data/tracks not found")
+def test_lap_preview_follows_the_scenario_car_and_track(tmp_path) -> None:
+    """A lap scenario with another car and a TUMFTM track: the scenario hands both to the
+    MPC's preview (``mpc.preview_car``, ``mpc.preview_track_file``), whose lap is then the
+    Vehicle FMU's motion sample for sample (before: always the built-in car)."""
+    csv = track_data_dir() / "Monza_raceline.csv"  # type: ignore[operator]
+    path = tmp_path / "monza.toml"
+    path.write_text(
+        f'[scenario]\nname = "monza"\n[vehicle]\nsource = "lap"\nlap.track_file = "{csv}"\n'
+        'lap.car = "f1_2024"\n[cueing]\nalgorithm = "mpc"\nmpc.freedoms = "all"\n'
+        'mpc.preview = "lap"\n'
+    )
+    scenario = load_scenario(path)
+    cue = scenario.parameters["Cueing"]
+    assert cue["mpc.preview_car"] == lap.car_spec(lap.F1_2024)
+    assert cue["mpc.preview_track_file"] == str(csv.resolve())
+    alg = make_algorithm("mpc", DT, {k[4:]: v for k, v in cue.items() if k.startswith("mpc.")})
+    setup = scenario.lap_setup()
+    assert setup is not None
+    track, car, _count = setup
+    m = lap.lap_motion(track, car, dt=DT)  # what the Vehicle FMU plays
+    pv = alg.lap_preview
+    for t in (5.0, 31.0, 62.0):
+        k = round(t / DT)
+        assert pv.time_at(m.lap_distance[k]) == pytest.approx(m.time[k], abs=2 * DT)
+        f, w = pv.motion(np.array([m.time[k]]))
+        np.testing.assert_allclose(f[0], m.specific_force[k], atol=1e-9)
+        np.testing.assert_allclose(w[0], m.angular_velocity[k], atol=1e-9)
+    # the default car laps Monza measurably slower (what the preview used before)
+    assert LapPreview.from_lap(track, lap.LapCar(), dt=DT).lap_time > pv.lap_time + 1.0
+    with pytest.raises(ValueError, match="preview_car: got 'mass=-1'"):
+        MPCParameters(freedoms="all", preview="lap", preview_car="mass=-1")
+
+
 def test_surge_only_coupled_problem_reproduces_the_paper_braking() -> None:
     """The coupled formulation with surge alone (held freedoms: the other five) against the
     surge problem on the default braking: same cue to within a few per cent (the surge
@@ -200,13 +237,21 @@ def test_surge_only_coupled_problem_reproduces_the_paper_braking() -> None:
 
 def test_fmu_equals_library(instance) -> None:
     """The Cueing FMU with ``mpc.freedoms = all`` and the lap preview by
-    ``car.lap_distance`` gives the library's demand (safety layer included) to 1e-12."""
-    _t, f, w, d = _segment()
+    ``car.lap_distance`` gives the library's demand (safety layer included) to 1e-12; the
+    car is the 2024 F1 car (``mpc.preview_car``, the lap the inputs come from)."""
+    m = lap.lap_motion(lap.default_track(), lap.F1_2024, dt=DT)
+    k0 = round(T0 / DT)
+    f, w, d = (x[k0 : k0 + N] for x in (m.specific_force, m.angular_velocity, m.lap_distance))
     n = 1200
     inst = instance("Cueing", "mpc6")
     inst.set_named(
-        {"algorithm": "mpc", "mpc.freedoms": "all", "mpc.preview": "lap",
-         "safety.stroke_margin": 0.0}  # the library layer below: its default, no margin
+        {
+            "algorithm": "mpc",
+            "mpc.freedoms": "all",
+            "mpc.preview": "lap",
+            "mpc.preview_car": "f1_2024",
+            "safety.stroke_margin": 0.0,
+        }  # the library layer below: its default, no margin
     )
 
     def inputs(k: int) -> None:
@@ -224,7 +269,9 @@ def test_fmu_equals_library(instance) -> None:
         inputs(k)
         inst.fmu.doStep((k - 1) * DT, DT)
         got.append(inst.get(*names))
-    alg = MPCCueing(DT, MPCParameters(freedoms="all", preview="lap"))
+    alg = MPCCueing(DT, MPCParameters(freedoms="all", preview="lap", preview_car="f1_2024"))
+    f1_lap = lap.speed_profile(lap.default_track(), lap.F1_2024).lap_time
+    assert alg.lap_preview.lap_time == pytest.approx(f1_lap, rel=1e-12)
     layer = SafetyLayer(default_hexapod(), DT, initial_pose=alg.initial_pose)
     want = []
     for k in range(n):
@@ -259,3 +306,41 @@ def test_miscue_phase_switches_horizons_and_cost() -> None:
     assert np.sqrt(np.mean(a_mis**2)) < np.sqrt(np.mean(a_on**2))
     miscue.set_phase(Phase.ONSET)
     assert (miscue.n_prediction, miscue.n_control) == (params.n_prediction, params.n_control)
+
+
+def test_end_of_sample_check_scales_an_acceleration_that_breaks_a_leg_limit() -> None:
+    """The applied accelerations are checked at the sample's exact end state: a surge
+    acceleration that carries a leg past its velocity limit within the 40 ms sample is
+    scaled to the largest fraction that keeps every limit (independent check: the
+    hexapod's numpy kinematics); a harmless one passes unchanged."""
+    alg = CoupledMPCCueing(DT, MPCParameters(freedoms="all"))
+    hx = alg.hexapod
+    alg._q = np.zeros(6)
+    alg._qd = np.array([0.45, 0.0, 0.0, 0.0, 0.0, 0.0])  # fast surge, legs inside limits
+    T = alg._T
+
+    def utilisation(u: np.ndarray) -> float:
+        q1 = alg.initial_pose + alg._q + alg._qd * T + 0.5 * u * T * T
+        v1 = alg._qd + u * T
+        start = alg.initial_pose + alg._q
+        end = hx.limit_utilisation(
+            hx.leg_lengths(q1), hx.leg_velocities(q1, v1), hx.leg_accelerations(q1, v1, u)
+        )
+        acc0 = hx.limit_utilisation(
+            hx.leg_lengths(start), accelerations=hx.leg_accelerations(start, v1, u)
+        ).acceleration
+        return float(max(end.stroke.max(), end.velocity.max(), end.acceleration.max(), acc0.max()))
+
+    u = np.array([6.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    assert utilisation(np.zeros(6)) < 1.0 < 1.05 < utilisation(u)
+    got = alg._limit_sample_acceleration(u)
+    assert (alg.sample_limited, alg.sample_unresolved) == (1, 0)
+    scale = got[0] / u[0]
+    assert 0.0 < scale < 1.0
+    np.testing.assert_array_equal(got, scale * u)
+    assert utilisation(got) <= 1.0 + 1e-9
+    assert utilisation(got * (1.0 + 1e-6)) > 1.0  # the largest fraction (bisection, 2^-30)
+    small = np.array([0.05, 0.0, 0.0, 0.0, 0.0, 0.0])
+    assert utilisation(small) < 1.0
+    assert alg._limit_sample_acceleration(small) is small
+    assert alg.sample_limited == 1

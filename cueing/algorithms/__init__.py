@@ -111,6 +111,7 @@ _UNIT_BY_SUFFIX: tuple[tuple[str, str], ...] = (
     ("_cost", ""),
     ("_freedoms", ""),
     ("_preview", ""),
+    ("_car", ""),
     ("_gain", "1"),
     ("_zeta", "1"),
     ("_order", "1"),

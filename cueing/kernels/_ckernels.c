@@ -717,6 +717,151 @@ static PyObject *py_solve6(PyObject *self, PyObject *const *args, Py_ssize_t nar
     return PyLong_FromLong(s);
 }
 
+/* ------------------------------------------------------------------------ coupled MPC rows */
+
+/* A C-contiguous buffer of any length: float64 (ints = 0) or int64 (ints = 1); its number
+ * of items in *n. */
+static void *arg_any(Buffers *bufs, PyObject *obj, Py_ssize_t *n, int writable, int ints,
+                     const char *fn, int pos)
+{
+    Py_buffer *v = &bufs->view[bufs->n];
+    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
+    if (PyObject_GetBuffer(obj, v, flags) != 0) {
+        PyErr_Format(PyExc_TypeError, "%s: argument %d: expected a C-contiguous%s %s array",
+                     fn, pos, writable ? " writable" : "", ints ? "int64" : "float64");
+        return NULL;
+    }
+    bufs->n++;
+    const char *f = v->format ? v->format : "?";
+    int ok = v->itemsize == 8 &&
+             (ints ? (strcmp(f, "l") == 0 || strcmp(f, "q") == 0 || strcmp(f, "=q") == 0 ||
+                      strcmp(f, "<q") == 0)
+                   : strcmp(f, "d") == 0);
+    if (!ok) {
+        PyErr_Format(PyExc_ValueError, "%s: argument %d: expected %s values, got format %s",
+                     fn, pos, ints ? "int64" : "float64", f);
+        return NULL;
+    }
+    *n = v->len / 8;
+    return v->buf;
+}
+
+/* mpc_leg_rows(pose, rate, b, hma, free, init, fq, fv, stroke_k, gam_stroke, rate_k,
+ *              gam_rate, acc_k, acc_sel, bounds, A, lower, upper) -> None
+ * (the per-leg rows of the coupled MPC; formulas and the compact (i, f, block) layout of
+ * the maps in reference.mpc_leg_rows) */
+static PyObject *py_mpc_leg_rows(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    static const char FN[] = "mpc_leg_rows";
+    if (check_nargs(nargs, 18, FN)) return NULL;
+    Buffers bufs = {.n = 0};
+    Py_ssize_t np6, nr6, nf, nfq, nfv, ns, ngs, nr, ngr, na, nga, nA, nlo, nup;
+    double *pose = arg_any(&bufs, args[0], &np6, 0, 0, FN, 0);
+    if (!pose) goto fail;
+    double *rate = arg_any(&bufs, args[1], &nr6, 0, 0, FN, 1);
+    if (!rate) goto fail;
+    ARR(b, 2, 18, 0) ARR(hma, 3, 18, 0)
+    long long *free_ = arg_any(&bufs, args[4], &nf, 0, 1, FN, 4);
+    if (!free_) goto fail;
+    ARR(init, 5, 6, 0)
+    double *fq = arg_any(&bufs, args[6], &nfq, 0, 0, FN, 6);
+    if (!fq) goto fail;
+    double *fv = arg_any(&bufs, args[7], &nfv, 0, 0, FN, 7);
+    if (!fv) goto fail;
+    long long *sk = arg_any(&bufs, args[8], &ns, 0, 1, FN, 8);
+    if (!sk) goto fail;
+    double *gs = arg_any(&bufs, args[9], &ngs, 0, 0, FN, 9);
+    if (!gs) goto fail;
+    long long *rk = arg_any(&bufs, args[10], &nr, 0, 1, FN, 10);
+    if (!rk) goto fail;
+    double *gr = arg_any(&bufs, args[11], &ngr, 0, 0, FN, 11);
+    if (!gr) goto fail;
+    long long *ak = arg_any(&bufs, args[12], &na, 0, 1, FN, 12);
+    if (!ak) goto fail;
+    double *ga = arg_any(&bufs, args[13], &nga, 0, 0, FN, 13);
+    if (!ga) goto fail;
+    ARR(bounds, 14, 4, 0)
+    double *A = arg_any(&bufs, args[15], &nA, 1, 0, FN, 15);
+    if (!A) goto fail;
+    double *lower = arg_any(&bufs, args[16], &nlo, 1, 0, FN, 16);
+    if (!lower) goto fail;
+    double *upper = arg_any(&bufs, args[17], &nup, 1, 0, FN, 17);
+    if (!upper) goto fail;
+    Py_ssize_t n = np6 / 6, rows = 6 * (ns + nr + na);
+    Py_ssize_t nvar = rows > 0 ? nA / rows : 0, nb = nf > 0 ? nvar / nf : 0;
+    if (n < 2 || np6 != 6 * n || nr6 != np6 || nf < 1 || nf > 6 || nfq != (n - 1) * nf ||
+        nfv != nfq || rows == 0 || nb < 1 || nA != rows * nvar || nvar != nb * nf ||
+        nlo != rows || nup != rows || ngs != ns * nf * nb || ngr != nr * nf * nb ||
+        nga != na * nf * nb) {
+        PyErr_Format(PyExc_ValueError, "%s: inconsistent array sizes (poses %zd, freedoms %zd, "
+                     "rows %zd, A %zd values)", FN, n, nf, rows, nA);
+        goto fail;
+    }
+    for (Py_ssize_t i = 0; i < nf; i++)
+        if (free_[i] < 0 || free_[i] > 5) {
+            PyErr_Format(PyExc_ValueError, "%s: free coordinate %lld outside 0..5", FN, free_[i]);
+            goto fail;
+        }
+    for (Py_ssize_t i = 0; i < ns + nr + na; i++) {
+        long long k = i < ns ? sk[i] : (i < ns + nr ? rk[i - ns] : ak[i - ns - nr]);
+        if (k < (i < ns + nr ? 1 : 0) || k >= n) {
+            PyErr_Format(PyExc_ValueError, "%s: sample index %lld outside the trajectory "
+                         "(%zd poses)", FN, k, n);
+            goto fail;
+        }
+    }
+    double *legs = PyMem_Malloc(sizeof(double) * n * 48);
+    if (!legs) { PyErr_NoMemory(); goto fail; }
+    double *J = legs + 6 * n, *c = legs + 42 * n;
+    for (Py_ssize_t k = 0; k < n; k++)
+        kin(pose + 6 * k, rate + 6 * k, b, hma, legs + 6 * k, J + 36 * k, c + 6 * k);
+    double lmin = bounds[0], lmax = bounds[1], vmax = bounds[2], amax = bounds[3];
+    Py_ssize_t row = 0;
+    /* three blocks: stroke, velocity, acceleration */
+    for (int blk = 0; blk < 3; blk++) {
+        Py_ssize_t m = blk == 0 ? ns : (blk == 1 ? nr : na);
+        const long long *ks = blk == 0 ? sk : (blk == 1 ? rk : ak);
+        const double *G = blk == 0 ? gs : (blk == 1 ? gr : ga);
+        for (Py_ssize_t i = 0; i < m; i++) {
+            long long s = ks[i];
+            const double *Js = J + 36 * s, *Gi = G + i * nf * nb;
+            double vec[6]; /* stroke: init + fq - q_bar; velocity: fv */
+            for (Py_ssize_t f = 0; f < nf; f++) {
+                if (blk == 0)
+                    vec[f] = init[free_[f]] + fq[(s - 1) * nf + f] - pose[6 * s + free_[f]];
+                else if (blk == 1)
+                    vec[f] = fv[(s - 1) * nf + f];
+            }
+            for (int leg = 0; leg < 6; leg++, row++) {
+                const double *Jl = Js + 6 * leg;
+                double *Ar = A + row * nvar;
+                double base = 0.0;
+                for (Py_ssize_t f = 0; f < nf; f++) {
+                    double jf = Jl[free_[f]];
+                    const double *Gf = Gi + f * nb; /* variable (block k, freedom f) */
+                    for (Py_ssize_t k = 0; k < nb; k++) Ar[k * nf + f] = jf * Gf[k];
+                    if (blk < 2) base += jf * vec[f];
+                }
+                if (blk == 0) {
+                    base += legs[6 * s + leg];
+                    lower[row] = lmin - base; upper[row] = lmax - base;
+                } else if (blk == 1) {
+                    lower[row] = -vmax - base; upper[row] = vmax - base;
+                } else {
+                    double ca = c[6 * s + leg];
+                    lower[row] = -amax - ca; upper[row] = amax - ca;
+                }
+            }
+        }
+    }
+    PyMem_Free(legs);
+    release(&bufs);
+    Py_RETURN_NONE;
+fail:
+    release(&bufs);
+    return NULL;
+}
+
 static PyMethodDef methods[] = {
     {"kinematics", (PyCFunction)(void (*)(void))py_kinematics, METH_FASTCALL, NULL},
     {"forward_kinematics", (PyCFunction)(void (*)(void))py_forward_kinematics, METH_FASTCALL, NULL},
@@ -732,6 +877,7 @@ static PyMethodDef methods[] = {
     {"all_finite", (PyCFunction)(void (*)(void))py_all_finite, METH_FASTCALL, NULL},
     {"frobenius_distance", (PyCFunction)(void (*)(void))py_frobenius_distance, METH_FASTCALL, NULL},
     {"solve6", (PyCFunction)(void (*)(void))py_solve6, METH_FASTCALL, NULL},
+    {"mpc_leg_rows", (PyCFunction)(void (*)(void))py_mpc_leg_rows, METH_FASTCALL, NULL},
     {NULL, NULL, 0, NULL},
 };
 

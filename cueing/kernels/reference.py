@@ -36,6 +36,7 @@ __all__ = [
     "frobenius_distance",
     "kinematics",
     "leg_demand",
+    "mpc_leg_rows",
     "platform_step",
     "safety_bounds",
     "safety_candidate",
@@ -520,3 +521,86 @@ def solve6(A: FloatArray, b: FloatArray, x: FloatArray) -> int:
     except np.linalg.LinAlgError:
         return -1
     return 0
+
+
+def mpc_leg_rows(
+    pose: FloatArray,
+    rate: FloatArray,
+    b: FloatArray,
+    hma: FloatArray,
+    free: NDArray[np.intp],
+    init: FloatArray,
+    fq: FloatArray,
+    fv: FloatArray,
+    stroke_k: NDArray[np.intp],
+    gam_stroke: FloatArray,
+    rate_k: NDArray[np.intp],
+    gam_rate: FloatArray,
+    acc_k: NDArray[np.intp],
+    acc_sel: FloatArray,
+    bounds: FloatArray,
+    A: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+) -> None:
+    """Per-leg constraint rows of the coupled MPC (:mod:`cueing.algorithms.mpc.coupled`,
+    module notes "Constraints") along its linearisation trajectory, in place.
+
+    ``pose``, ``rate`` (N, 6): the trajectory ``q_bar_k, q'_bar_k`` (k = 0..N-1); ``free``
+    (nf,) the planned pose coordinates; ``init`` (6,) the initial pose; ``fq``, ``fv``
+    (N-1, nf) the free response of the pose deviation and rate at samples 1..N-1;
+    ``stroke_k`` (ns,) with ``gam_stroke`` (ns, nf, nb), ``rate_k`` (nr,) with ``gam_rate``
+    (nr, nf, nb): the samples of the stroke and velocity rows and the maps from the QP
+    variables to the deviation / rate of each freedom there; ``acc_k`` (na,) with
+    ``acc_sel`` (na, nf, nb): the sample each acceleration row block acts at and the map to
+    its input; ``bounds`` = (min_length + margin, max_length - margin, velocity limit,
+    acceleration limit).
+
+    The maps are compact: the QP variables are ``z[k nf + f]``, the input of freedom ``f``
+    over input block ``k`` (``nvar = nb nf``), and freedom ``f`` depends only on its own
+    inputs (the pose model is one double integrator per freedom), so ``G[i, f, k]`` is
+    the dense map's entry ``(f, k nf + f)``; its other entries are zero.
+
+    Writes ``A`` (6 (ns + nr + na), nvar) and ``lower``, ``upper``: row block by row
+    block (stroke, velocity, acceleration), six legs per sample, with ``J`` the leg
+    Jacobian's free columns, ``l`` the leg lengths and ``c = J' q'`` at the trajectory::
+
+        stroke        J_s G_s z  in [lmin - base, lmax - base]
+                      base = l_s + J_s (init + fq_s - q_bar_s)
+        velocity      J_s G_s z  in [-vmax - J_s fv_s, vmax - J_s fv_s]
+        acceleration  J_s S_i z  in [-amax - c_s, amax - c_s]
+    """
+    n = pose.shape[0]
+    legs, jac, cen = np.empty((n, 6)), np.empty((n, 6, 6)), np.empty((n, 6))
+    for k in range(n):
+        kinematics(pose[k], rate[k], b, hma, legs[k], jac[k], cen[k])
+    js = jac[:, :, free]
+    nf, nvar = free.size, A.shape[1]
+    nb = nvar // nf
+
+    def dense(g: FloatArray) -> FloatArray:  # (m, nf, nb) compact -> (m, nf, nvar)
+        out = np.zeros((g.shape[0], nf, nb, nf))
+        for f in range(nf):
+            out[:, f, :, f] = g[:, f, :]
+        return out.reshape(g.shape[0], nf, nvar)
+
+    lmin, lmax, vmax, amax = (float(x) for x in bounds)
+    ks, kv, ka = stroke_k, rate_k, acc_k
+    dq = init[free] + fq[ks - 1] - pose[ks][:, free]
+    base = legs[ks] + (js[ks] @ dq[:, :, None])[:, :, 0]
+    base_v = (js[kv] @ fv[kv - 1][:, :, None])[:, :, 0]
+    base_a = cen[ka]
+    rows = np.vstack(
+        (
+            (js[ks] @ dense(gam_stroke)).reshape(-1, nvar),
+            (js[kv] @ dense(gam_rate)).reshape(-1, nvar),
+            (js[ka] @ dense(acc_sel)).reshape(-1, nvar),
+        )
+    )
+    A[:] = rows
+    lower[:] = np.concatenate(
+        ((lmin - base).ravel(), (-vmax - base_v).ravel(), (-amax - base_a).ravel())
+    )
+    upper[:] = np.concatenate(
+        ((lmax - base).ravel(), (vmax - base_v).ravel(), (amax - base_a).ravel())
+    )

@@ -85,10 +85,13 @@ Miscue phase
     ``n_control_miscue``, and with ``miscue_cost = "acceleration"`` the cost becomes
     ``sum |u_j|^2 + |u_j - u_{j-1}|^2``.
 
-Not done here (the surge problem has them): the exact per-sample check of the applied
-acceleration over the coming sample (:meth:`~.surge.MPCCueing._limit_sample_acceleration`)
-and the feasibility check of the shifted-plan fallback; the cueing chain's safety layer
-enforces the leg limits on the emitted demand.
+End of sample
+    The accelerations applied over the coming sample (the plan's first input, or a
+    fallback's) are checked against the actuator limits at the sample's exact end state
+    with the exact kinematics and scaled down by bisection if they fail (the surge
+    problem's check, :meth:`CoupledMPCCueing._limit_sample_acceleration`). Not done here
+    (the surge problem has it): the feasibility check of the shifted-plan fallback; the
+    cueing chain's safety layer enforces the leg limits on the emitted demand.
 """
 
 from __future__ import annotations
@@ -104,13 +107,13 @@ import osqp
 from numpy.typing import ArrayLike, NDArray
 from scipy import sparse
 
-from ... import lap
+from ... import kernels, lap
 from ...frames import STANDARD_GRAVITY
 from ...hexapod import Hexapod, default_hexapod
+from ...io.tracks import load_any_track
 from ...perception import linearise
 from ...vestibular import REID_NAHON_1985, vestibular_ss
 from ..base import CueingAlgorithm, Phase, PlatformDemand, initial_pose_array
-from .constraints import leg_rows
 from .preview import LapPreview
 from .surge import (
     DAQP_STATUS,
@@ -130,6 +133,22 @@ FloatArray = NDArray[np.float64]
 _SOLVE_TIME_BUFFER = 200_000
 _REST = np.array([0.0, 0.0, STANDARD_GRAVITY, 0.0, 0.0, 0.0])
 _ACCEPT_TOL = 1e-3  # relative constraint violation accepted from a solver (as surge)
+
+
+def _compact(g: FloatArray, nf: int) -> FloatArray:
+    """``(m, nf, nb nf)`` map from the QP variables (input of freedom ``f`` over block
+    ``k`` at ``k nf + f``) to per-freedom quantities, as ``(m, nf, nb)``: its entries
+    ``(f, k nf + f)``. The others are zero (each freedom is its own double integrator);
+    checked, exactly."""
+    m, _, nvar = g.shape
+    g4 = g.reshape(m, nf, nvar // nf, nf)
+    out = np.ascontiguousarray(np.diagonal(g4, axis1=1, axis2=3).transpose(0, 2, 1))
+    rest = g4.copy()
+    for f in range(nf):
+        rest[:, f, :, f] = 0.0
+    if np.any(rest != 0.0):
+        raise AssertionError("coupled MPC: a freedom's pose depends on another's input")
+    return out
 
 
 class _CoupledQP:
@@ -200,6 +219,23 @@ class _CoupledQP:
         self.stroke_k = np.array(sorted(set(range(1, hu + 1)) | {hp}), dtype=np.intp)
         self.acc_sel = sel[np.array(acc_b, dtype=np.intp)]
         self.hp, self.hu, self.nvar, self.cost = hp, hu, nvar, cost
+        # constant parts of the constraint rows (:meth:`CoupledMPCCueing._constraints`):
+        # the maps at the row samples, contiguous for the compiled kernel; the tilt-rate
+        # rows (constant rows, only their bounds change); the free response map
+        self.gam_stroke = _compact(self.gam_q[self.stroke_k - 1], nf)
+        self.gam_rate = _compact(self.gam_v[self.rate_k - 1], nf)
+        self.acc_compact = _compact(self.acc_sel, nf)
+        tilt = owner._tilt_rows
+        self.tilt_rows = np.ascontiguousarray(
+            self.gam_v[self.tilt_k - 1][:, tilt, :].transpose(1, 0, 2).reshape(-1, nvar)
+        )
+        # fv.ravel() index of each tilt row's rate: freedom j (tilt_rows order) at tilt_k
+        self.tilt_flat = (
+            (self.tilt_k[None, :] - 1) * nf + np.array(tilt, dtype=np.intp)[:, None]
+        ).ravel()
+        self.n_leg_rows = 6 * (self.stroke_k.size + self.rate_k.size + self.acc_k.size)
+        self.n_rows = self.n_leg_rows + self.tilt_rows.shape[0]
+        self.phi_qv = np.concatenate((self.phi_q, self.phi_v)).reshape(2 * hp * nf, -1)
         self.sense: NDArray[np.intc] | None = None  # DAQP warm start (active set)
 
 
@@ -217,6 +253,12 @@ class CoupledMPCCueing(MPCCueing):
         The lap the reference is previewed from (``preview = "lap"``).
     relaxed_solves : int
         MPC samples whose plan came from the relaxed retry (module notes, "Solver").
+    sample_limited : int
+        MPC samples whose applied accelerations the end-of-sample check scaled down
+        (:meth:`_limit_sample_acceleration`).
+    sample_unresolved : int
+        MPC samples where the check failed even for zero acceleration (``u`` applied as
+        planned; the safety layer enforces the limits).
     """
 
     name = "mpc"
@@ -270,20 +312,27 @@ class CoupledMPCCueing(MPCCueing):
         self._qp_cache: dict[tuple[int, int, str], _CoupledQP] = {}  # type: ignore[assignment]
         self._preview6: tuple[FloatArray, FloatArray, FloatArray] | None = None
         self._ref_maps6: dict[int, tuple[FloatArray, FloatArray]] = {}
+        self._taus: dict[int, FloatArray] = {}
         self.lap_preview: LapPreview | None = None
         if params.preview == "lap":
             try:
                 track = (
-                    lap.load_track(params.preview_track_file)
+                    load_any_track(params.preview_track_file)
                     if params.preview_track_file
                     else lap.default_track()
                 )
-            except (lap.TrackError, OSError) as exc:
+            except (lap.TrackError, OSError, ValueError) as exc:
                 raise ValueError(
                     f"preview_track_file: got {params.preview_track_file!r}, expected a "
-                    f"readable track TOML ({exc})"
+                    f"readable track TOML or TUMFTM CSV ({exc})"
                 ) from None
-            self.lap_preview = LapPreview.from_lap(track, lap.LapCar(), dt=self.dt)
+            car = lap.car_from_spec(params.preview_car)  # valid: MPCParameters checked it
+            try:
+                self.lap_preview = LapPreview.from_lap(track, car, dt=self.dt)
+            except ValueError as exc:  # a car that the lap refuses (e.g. against dt)
+                raise ValueError(
+                    f"preview_car: got {params.preview_car!r}: no lap of the preview track ({exc})"
+                ) from None
         self.lap_distance = 0.0
         self.reset()
 
@@ -335,6 +384,27 @@ class CoupledMPCCueing(MPCCueing):
             ]
         )
         self._tilt_rows = [j for j, i in enumerate(idx) if i in (3, 4)]
+        # the compiled row kernel's fixed arguments: free coordinates, leg geometry
+        # (platform joints b_i and h e_z - a_i), bounds of the stroke/velocity/acceleration rows
+        geo, lim = self.hexapod.geometry, self.hexapod.limits
+        self._free = np.array(idx, dtype=np.intp)
+        # end-of-sample check (:meth:`_sample_violation`): actuator limits and buffers
+        self._limits = np.array(
+            [lim.min_length, lim.max_length, lim.max_velocity, lim.max_acceleration]
+        )
+        self._eos_buf = (*(np.zeros(6) for _ in range(7)), np.empty((3, 6)))
+        self._joints = np.ascontiguousarray(geo.platform_joints, dtype=float)
+        self._h_minus_a = np.ascontiguousarray(
+            np.array([0.0, 0.0, geo.neutral_height]) - geo.base_joints, dtype=float
+        )
+        self._row_bounds = np.array(
+            [
+                lim.min_length + p.leg_length_margin,
+                lim.max_length - p.leg_length_margin,
+                p.velocity_limit_fraction * lim.max_velocity,
+                p.acceleration_limit_fraction * lim.max_acceleration,
+            ]
+        )
         self._M_car = np.hstack((self._Avc, self._Bvc * self._gains))
         self._c_car = -self._Bvc @ (self._gains * _REST)
         self._xu_car = np.zeros(self._M_car.shape[1])
@@ -420,6 +490,7 @@ class CoupledMPCCueing(MPCCueing):
         self.last_fallback = "none"
         self.fallback_counts = {"shifted plan": 0, "brake": 0}
         self.sample_limited = 0
+        self.sample_unresolved = 0
         self.failure_counts: dict[str, int] = {}
         self.last_solution: FloatArray | None = None
         self._phase = Phase.ONSET
@@ -439,19 +510,30 @@ class CoupledMPCCueing(MPCCueing):
         if self.lap_preview is None and self._preview6 is None:
             r_now = self._Cv @ self._x_car - self._offset
             return np.tile(r_now, (hp, 1))
-        tau = (np.arange(hp) + 0.5) * self._T
+        tau = self._tau(hp)
         if self.lap_preview is not None:
-            f, w = self.lap_preview.motion(self.lap_preview.time_at(self.lap_distance) + tau)
+            fw = self.lap_preview.stimulus(self.lap_preview.time_at(self.lap_distance) + tau)
         else:
             assert self._preview6 is not None
             t, fp, wp = self._preview6
             ts = self._k * self.dt + tau
-            f = np.column_stack([np.interp(ts, t, fp[:, i]) for i in range(3)])
-            w = np.column_stack([np.interp(ts, t, wp[:, i]) for i in range(3)])
-        u = (np.hstack((f, w)) - _REST) * self._gains  # (hp, 6)
+            fw = np.column_stack(
+                [np.interp(ts, t, fp[:, i]) for i in range(3)]
+                + [np.interp(ts, t, wp[:, i]) for i in range(3)]
+            )
+        u = (fw - _REST) * self._gains  # (hp, 6)
         phi, gam = self._reference_maps(hp)
         out: FloatArray = (phi @ self._x_car + gam @ u.reshape(-1)).reshape(hp, 6)
         return out - self._offset
+
+    def _tau(self, hp: int) -> FloatArray:
+        """Preview times ahead, mid-sample: ``(k + 0.5) T``, k = 0..hp-1 (cached per hp)."""
+        tau = self._taus.get(hp)
+        if tau is None:
+            tau = np.arange(hp, dtype=float) + 0.5
+            tau *= self._T
+            self._taus[hp] = tau
+        return tau
 
     def _reference_maps(self, hp: int) -> tuple[FloatArray, FloatArray]:
         """Condensed car vestibular response at T: ``r = phi x + gam u`` (cached per hp)."""
@@ -476,9 +558,13 @@ class CoupledMPCCueing(MPCCueing):
 
     def _linearisation_trajectory(self, hp: int) -> tuple[FloatArray, FloatArray]:
         """Full poses and pose rates ``q_bar_k, q'_bar_k``, k = 0..hp, (hp + 1, 6)."""
-        nf = len(self.freedoms)
-        q = np.empty((hp + 1, nf))
-        qd = np.empty((hp + 1, nf))
+        pose = np.empty((hp + 1, 6))
+        pose[:] = self.initial_pose
+        rate = np.zeros((hp + 1, 6))
+        sel = self._sel
+        # views when the freedoms are contiguous (written in place), copies otherwise
+        q = pose[:, sel] if isinstance(sel, slice) else np.empty((hp + 1, len(self.freedoms)))
+        qd = rate[:, sel] if isinstance(sel, slice) else np.empty_like(q)
         q[0], qd[0] = self._q, self._qd
         if self._plan_q is None or self._plan_qd is None:
             q[1:], qd[1:] = self._q, self._qd
@@ -487,12 +573,38 @@ class CoupledMPCCueing(MPCCueing):
             m = min(hp, pq.shape[0])
             q[1 : m + 1], qd[1 : m + 1] = pq[:m], pv[:m]
             q[m + 1 :], qd[m + 1 :] = q[m], qd[m]
-        pose = np.tile(self.initial_pose, (hp + 1, 1))
-        rate = np.zeros((hp + 1, 6))
-        idx = list(self.freedoms)
-        pose[:, idx] += q
-        rate[:, idx] = qd
+        q += self.initial_pose[sel]  # initial_pose + deviation
+        if not isinstance(sel, slice):
+            pose[:, sel], rate[:, sel] = q, qd
         return pose, rate
+
+    def _constraints(
+        self, qp: _CoupledQP, x0: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Constraint rows ``A``, ``lower``, ``upper`` of the QP at state ``x0`` (module
+        notes, "Constraints"), and the free response ``fq``, ``fv`` (hp, nf) of the pose
+        deviation and rate. The per-leg rows come from one compiled kernel
+        (:func:`cueing.kernels.mpc_leg_rows`; numpy twin in :mod:`cueing.kernels.reference`),
+        the tilt-rate rows are constant (only their bounds change)."""
+        p = self.params
+        hp, nf = qp.hp, len(self.freedoms)
+        free = qp.phi_qv @ x0
+        fq, fv = free[: hp * nf].reshape(hp, nf), free[hp * nf :].reshape(hp, nf)
+        pose, rate = self._linearisation_trajectory(hp)
+        a_mat = np.empty((qp.n_rows, qp.nvar))
+        lower, upper = np.empty(qp.n_rows), np.empty(qp.n_rows)
+        nl = qp.n_leg_rows
+        kernels.mpc_leg_rows(
+            pose, rate, self._joints, self._h_minus_a, self._free, self.initial_pose,
+            fq, fv, qp.stroke_k, qp.gam_stroke, qp.rate_k, qp.gam_rate, qp.acc_k, qp.acc_compact,
+            self._row_bounds, a_mat[:nl], lower[:nl], upper[:nl],
+        )  # fmt: skip
+        if nl < qp.n_rows:
+            a_mat[nl:] = qp.tilt_rows
+            ft = fv.ravel()[qp.tilt_flat]
+            lower[nl:] = -p.tilt_rate_limit - ft
+            upper[nl:] = p.tilt_rate_limit - ft
+        return a_mat, lower, upper, fq, fv
 
     def solve_qp(self, raise_on_failure: bool = False) -> dict[str, Any]:
         """Set up and solve the QP for the current state (no state change besides stats).
@@ -508,50 +620,9 @@ class CoupledMPCCueing(MPCCueing):
         qp = self._qp()
         p = self.params
         hp, hu = qp.hp, qp.hu
-        idx = list(self.freedoms)
-        nf = len(idx)
-        lim = self.hexapod.limits
+        nf = len(self.freedoms)
         x0 = np.concatenate((self._x_sim, self._q, self._qd))
-        pose, rate = self._linearisation_trajectory(hp)
-        lengths, jac_full, cen = leg_rows(self.hexapod, pose, rate)  # (hp+1, 6 legs, ...)
-        jac = jac_full[:, :, idx]  # (hp+1, 6 legs, nf)
-        fq = qp.phi_q @ x0  # (hp, nf) free response
-        fv = qp.phi_v @ x0
-        ks, kv = qp.stroke_k, qp.rate_k  # sample indices (1..hp) of the rows
-        mlen = p.leg_length_margin
-        # stroke rows: l_bar + J (q0 + dq - q_bar) in [lmin + m, lmax - m]
-        js = jac[ks]
-        dq = self.initial_pose[idx] + fq[ks - 1] - pose[ks][:, idx]
-        base = lengths[ks] + (js @ dq[:, :, None])[:, :, 0]
-        a_s = js @ qp.gam_q[ks - 1]
-        # velocity rows
-        jv = jac[kv]
-        base_v = (jv @ fv[kv - 1][:, :, None])[:, :, 0]
-        a_v = jv @ qp.gam_v[kv - 1]
-        # acceleration rows: each input block at every sample it acts at
-        a_a = jac[qp.acc_k] @ qp.acc_sel  # (rows, 6, nvar)
-        base_a = cen[qp.acc_k]
-        vmax = p.velocity_limit_fraction * lim.max_velocity
-        amax = p.acceleration_limit_fraction * lim.max_acceleration
-        rows = [a_s.reshape(-1, qp.nvar), a_v.reshape(-1, qp.nvar), a_a.reshape(-1, qp.nvar)]
-        lo = [
-            (lim.min_length + mlen - base).ravel(),
-            (-vmax - base_v).ravel(),
-            (-amax - base_a).ravel(),
-        ]
-        hi = [
-            (lim.max_length - mlen - base).ravel(),
-            (vmax - base_v).ravel(),
-            (amax - base_a).ravel(),
-        ]
-        kt = qp.tilt_k
-        for j in self._tilt_rows:
-            rows.append(qp.gam_v[kt - 1, j, :])
-            lo.append(-p.tilt_rate_limit - fv[kt - 1, j])
-            hi.append(p.tilt_rate_limit - fv[kt - 1, j])
-        a_mat = np.ascontiguousarray(np.vstack(rows))
-        lower = np.concatenate(lo)
-        upper = np.concatenate(hi)
+        a_mat, lower, upper, fq, fv = self._constraints(qp, x0)
         r = self._reference(hp)
         g = qp.g_x @ x0 + qp.g_r @ r.reshape(-1) + qp.g_uprev @ self._u
         result: dict[str, Any] = {
@@ -675,7 +746,7 @@ class CoupledMPCCueing(MPCCueing):
             self._plan = res["x"]
             self._plan_q, self._plan_qd = res["q"], res["qd"]
             self.last_solution = res["x"]
-            self._u = np.array(res["x"][0], dtype=float)
+            self._u = self._limit_sample_acceleration(np.array(res["x"][0], dtype=float))
             self.fallback_active = False
             return
         self.solver_failures += 1
@@ -692,6 +763,58 @@ class CoupledMPCCueing(MPCCueing):
             self._u = -self._qd / self._T
             self.last_fallback = "brake"
         self.fallback_counts[self.last_fallback] += 1
+        self._u = self._limit_sample_acceleration(self._u)
+
+    def _sample_violation(self, u: FloatArray) -> float:
+        """Largest utilisation of an actuator limit (not the plan's fractions of them) over
+        the coming sample with the accelerations ``u`` held, minus 1 (<= 0 inside): every
+        leg's length and velocity at the sample's exact end state, its acceleration at the
+        start and the end pose with the end rate (exact kinematics, one compiled
+        :func:`cueing.kernels.leg_demand` call per pose)."""
+        T = self._T
+        sel = self._sel
+        q0, q1, rate, acc, legs, vel, lacc, util = self._eos_buf
+        q0[sel] = self._q
+        q0 += self.initial_pose
+        q1[sel] = self._q + self._qd * T + 0.5 * u * (T * T)
+        q1 += self.initial_pose
+        rate[sel] = self._qd + u * T
+        acc[sel] = u
+        b, hma, limits = self._joints, self._h_minus_a, self._limits
+        kernels.leg_demand(q0, rate, acc, b, hma, limits, legs, vel, lacc, util)
+        worst = float(util[2].max())
+        kernels.leg_demand(q1, rate, acc, b, hma, limits, legs, vel, lacc, util)
+        return max(worst, float(util.max())) - 1.0
+
+    def _limit_sample_acceleration(self, u: FloatArray) -> FloatArray:
+        """The applied accelerations, inside the actuator limits over the whole coming
+        sample (the surge problem's exact end-of-sample check, for the coupled problem).
+
+        The plan's rows are linearised along the previous plan; the accelerations held
+        over the sample are checked at its exact end state (:meth:`_sample_violation`,
+        tolerance 1e-9) and, if they fail, scaled towards zero by bisection (30 halvings)
+        to the largest fraction that passes, counted in :attr:`sample_limited`. If coasting
+        (zero acceleration) fails too, nothing on that line is better and ``u`` is kept
+        (counted in :attr:`sample_unresolved`; the safety layer downstream is the guarantee,
+        as for every algorithm). The stored plan is left as solved (the next solve
+        re-linearises from the state actually reached).
+        """
+        tol = 1e-9
+        if not self._sample_violation(u) > tol:  # (NaN: not this check's business)
+            return u
+        if self._sample_violation(np.zeros_like(u)) > tol:
+            self.sample_unresolved += 1
+            return u
+        lo, hi = 0.0, 1.0  # feasible, infeasible fraction of u
+        for _ in range(30):
+            mid = 0.5 * (lo + hi)
+            if self._sample_violation(mid * u) <= tol:
+                lo = mid
+            else:
+                hi = mid
+        self.sample_limited += 1
+        out: FloatArray = lo * u
+        return out
 
     # ------------------------------------------------------------------ stepping
     def step(

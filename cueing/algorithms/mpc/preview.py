@@ -86,15 +86,24 @@ class LapPreview:
         Linear interpolation; between the lap's last sample and ``lap_time`` towards the
         first sample (the next lap's start).
         """
-        tau = np.mod(np.asarray(times, dtype=float), self.lap_time)
-        t, y = self._closed
-        i = np.clip(np.searchsorted(t, tau, side="right") - 1, 0, t.size - 2)
-        s = ((tau - t[i]) / (t[i + 1] - t[i]))[:, None]
-        out = y[i] * (1.0 - s) + y[i + 1] * s
+        out = self.stimulus(np.asarray(times, dtype=float))
         return out[:, :3], out[:, 3:]
 
+    def stimulus(self, times: FloatArray) -> FloatArray:
+        """``[f, omega]`` (N, 6) at the times (float array, N,) into the lap: :meth:`motion`
+        in one array, with as few array operations as the per-solve lookup allows."""
+        t, y, dy, inv = self._closed
+        tau = np.mod(times, self.lap_time)
+        i = np.minimum(np.searchsorted(t, tau, side="right") - 1, t.size - 2)
+        s = (tau - t[i]) * inv[i]
+        out: FloatArray = y[i] + dy[i] * s[:, None]
+        return out
+
     @functools.cached_property
-    def _closed(self) -> tuple[FloatArray, FloatArray]:
-        """Samples with the first appended at ``lap_time`` (one period, closed)."""
+    def _closed(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Samples with the first appended at ``lap_time`` (one period, closed), their
+        differences and the inverse time steps."""
         y = np.hstack((self.specific_force, self.angular_velocity))
-        return np.append(self.time, self.lap_time), np.vstack((y, y[:1]))
+        t = np.append(self.time, self.lap_time)
+        y = np.vstack((y, y[:1]))
+        return t, y, np.diff(y, axis=0), 1.0 / np.diff(t)

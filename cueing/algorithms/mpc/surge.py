@@ -188,6 +188,7 @@ from scipy import sparse
 from scipy.linalg import expm
 
 from ...hexapod import Hexapod, default_hexapod
+from ...lap import car_from_spec
 from ...perception import freedom_indices
 from ...vestibular import REID_NAHON_1985, TILT_RATE_THRESHOLD, otolith_ss
 from ..base import CueingAlgorithm, Phase, PlatformDemand, initial_pose_array
@@ -381,11 +382,20 @@ class MPCParameters:
         Coupled problem: reference over the horizon, ``"none"`` (default) or ``"lap"``
         (the flying lap of ``preview_track_file`` looked up by ``car.lap_distance``).
         ``"none"``: the current perceived car motion held (eq. 5), or a time series given
-        by :meth:`set_preview`; ``"lap"``: the future car motion of the lap with the
-        default lap car (:class:`cueing.algorithms.mpc.preview.LapPreview`), at the car's
-        lap distance (:meth:`set_lap_distance`, the cueing FMU's ``car.lap_distance``).
+        by :meth:`set_preview`; ``"lap"``: the future car motion of the flying lap of
+        ``preview_track_file`` with ``preview_car``
+        (:class:`cueing.algorithms.mpc.preview.LapPreview`), at the car's lap distance
+        (:meth:`set_lap_distance`, the cueing FMU's ``car.lap_distance``). A scenario with
+        ``source = "lap"`` sets both to its own track and car (:mod:`cueing.scenario`).
     preview_track_file : str
-        Track TOML of the lap preview (absolute path); empty: the built-in track.
+        Track of the lap preview (absolute path): a track TOML or a TUMFTM centre/racing
+        line CSV (:func:`cueing.io.tracks.load_any_track`, as the Vehicle FMU's
+        ``lap.track_file``); empty: the built-in track.
+    preview_car : str
+        Car of the lap preview: empty (the :class:`cueing.lap.LapCar` defaults), a name of
+        :data:`cueing.lap.CARS` and/or ``field=value`` entries
+        (:func:`cueing.lap.car_from_spec`; the Vehicle FMU's ``lap.<field>`` values as
+        :func:`cueing.lap.car_spec` writes them).
     """
 
     sample_time: float = 0.04
@@ -418,6 +428,7 @@ class MPCParameters:
     n_move_block: int = 4
     preview: str = "none"
     preview_track_file: str = ""
+    preview_car: str = ""
 
     def __post_init__(self) -> None:
         if self.solver not in SOLVERS:
@@ -430,6 +441,12 @@ class MPCParameters:
             name = f.name
             value = getattr(self, name)
             if name in ("solver", "miscue_cost", "preview_track_file"):
+                continue
+            if name == "preview_car":
+                try:
+                    car_from_spec(value)
+                except ValueError as exc:
+                    raise ValueError(f"preview_car: got {value!r}: {exc}") from None
                 continue
             if name == "freedoms":
                 parse_freedoms(value)
