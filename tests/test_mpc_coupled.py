@@ -333,7 +333,7 @@ def test_end_of_sample_check_scales_an_acceleration_that_breaks_a_leg_limit() ->
 
     u = np.array([6.0, 0.0, 0.0, 0.0, 0.0, 0.0])
     assert utilisation(np.zeros(6)) < 1.0 < 1.05 < utilisation(u)
-    got = alg._limit_sample_acceleration(u)
+    got = alg._limit_sample_accelerations(u)
     assert (alg.sample_limited, alg.sample_unresolved) == (1, 0)
     scale = got[0] / u[0]
     assert 0.0 < scale < 1.0
@@ -342,5 +342,5 @@ def test_end_of_sample_check_scales_an_acceleration_that_breaks_a_leg_limit() ->
     assert utilisation(got * (1.0 + 1e-6)) > 1.0  # the largest fraction (bisection, 2^-30)
     small = np.array([0.05, 0.0, 0.0, 0.0, 0.0, 0.0])
     assert utilisation(small) < 1.0
-    assert alg._limit_sample_acceleration(small) is small
+    assert alg._limit_sample_accelerations(small) is small
     assert alg.sample_limited == 1

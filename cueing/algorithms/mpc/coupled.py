@@ -89,7 +89,7 @@ End of sample
     The accelerations applied over the coming sample (the plan's first input, or a
     fallback's) are checked against the actuator limits at the sample's exact end state
     with the exact kinematics and scaled down by bisection if they fail (the surge
-    problem's check, :meth:`CoupledMPCCueing._limit_sample_acceleration`). Not done here
+    problem's check, :meth:`CoupledMPCCueing._limit_sample_accelerations`). Not done here
     (the surge problem has it): the feasibility check of the shifted-plan fallback; the
     cueing chain's safety layer enforces the leg limits on the emitted demand.
 """
@@ -255,7 +255,7 @@ class CoupledMPCCueing(MPCCueing):
         MPC samples whose plan came from the relaxed retry (module notes, "Solver").
     sample_limited : int
         MPC samples whose applied accelerations the end-of-sample check scaled down
-        (:meth:`_limit_sample_acceleration`).
+        (:meth:`_limit_sample_accelerations`).
     sample_unresolved : int
         MPC samples where the check failed even for zero acceleration (``u`` applied as
         planned; the safety layer enforces the limits).
@@ -746,7 +746,7 @@ class CoupledMPCCueing(MPCCueing):
             self._plan = res["x"]
             self._plan_q, self._plan_qd = res["q"], res["qd"]
             self.last_solution = res["x"]
-            self._u = self._limit_sample_acceleration(np.array(res["x"][0], dtype=float))
+            self._u = self._limit_sample_accelerations(np.array(res["x"][0], dtype=float))
             self.fallback_active = False
             return
         self.solver_failures += 1
@@ -763,7 +763,7 @@ class CoupledMPCCueing(MPCCueing):
             self._u = -self._qd / self._T
             self.last_fallback = "brake"
         self.fallback_counts[self.last_fallback] += 1
-        self._u = self._limit_sample_acceleration(self._u)
+        self._u = self._limit_sample_accelerations(self._u)
 
     def _sample_violation(self, u: FloatArray) -> float:
         """Largest utilisation of an actuator limit (not the plan's fractions of them) over
@@ -786,7 +786,7 @@ class CoupledMPCCueing(MPCCueing):
         kernels.leg_demand(q1, rate, acc, b, hma, limits, legs, vel, lacc, util)
         return max(worst, float(util.max())) - 1.0
 
-    def _limit_sample_acceleration(self, u: FloatArray) -> FloatArray:
+    def _limit_sample_accelerations(self, u: FloatArray) -> FloatArray:
         """The applied accelerations, inside the actuator limits over the whole coming
         sample (the surge problem's exact end-of-sample check, for the coupled problem).
 
