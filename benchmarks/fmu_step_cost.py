@@ -11,11 +11,16 @@ getReal(outputs)`` per communication step (1 ms), which is what the master pays 
 step. An *empty* pythonfmu FMU (one parameter, no inputs or outputs, ``do_step`` returns at
 once; built here with pythonfmu) is the yardstick: what any pythonfmu slave costs through
 fmpy before doing any work. All slaves are instantiated together and stepped in turn, step
-by step (empty, Vehicle, Cueing with classical washout, Cueing with LQG, Hexapod, Platform,
-empty, ...), so that the machine's speed drift (1.6x on this VM) moves every figure alike.
+by step (empty, Vehicle, Cueing with classical washout, with LQG, with the MPC in surge and
+in six freedoms, Hexapod, Platform, empty, ...), so that the machine's speed drift (1.6x
+on this VM) moves every figure alike.
 Prints, per FMU, the median, p99 and max [us], the ratios ``median / median(empty)`` and
 ``p99 / p99(empty)``, the issue-12 target on the median ratio and whether it is met, and
-the instantiation time (the first instance of an FMU imports its Python modules); then the
+the instantiation time (the first instance of an FMU imports its Python modules) and the
+ratio of the means (the Cueing FMU with the MPC, rows ``Cueing/mpc`` and ``Cueing/mpc6``,
+is judged on it: target ``m6x``, a solve every 40 steps), and the ratio of the mean process
+CPU times (every FMU runs in this process; on a loaded machine the wall time includes the
+waits for a core, the CPU time does not); then the
 median and max wall time of the whole default scenario over ``--repeats`` runs
 (instantiation included, FMU build excluded), unless ``--no-scenario`` (which then records
 the inputs with one run).
@@ -53,6 +58,11 @@ TARGETS: dict[str, float] = {
     "Hexapod": 2.0,
     "Platform": 3.0,
 }
+#: Issue 12 target of the Cueing FMU with the MPC, on the *mean* per-step cost (a solve
+#: every 40 steps, the other steps only integrate the held plan): <= 6x the empty FMU's mean.
+#: ``Cueing/mpc`` is the paper's surge problem, ``Cueing/mpc6`` the coupled six-freedom one
+#: (``mpc.freedoms = "all"``, no preview: the braking inputs carry no lap distance).
+MEAN_TARGETS: dict[str, float] = {"Cueing/mpc": 6.0, "Cueing/mpc6": 6.0}
 
 _EMPTY_SLAVE = textwrap.dedent(
     '''
@@ -101,6 +111,7 @@ class Driven:
             else None
         )
         self.name = name
+        self.cpu: list[float] = []  # process CPU time per step [s] (the FMU runs in-process)
         self.slave = FMU2Slave(
             guid=md.guid,
             unzipDirectory=extract(str(fmu)),
@@ -122,12 +133,15 @@ class Driven:
         row = None if self.values is None else self.values[min(k + 1, len(self.values) - 1)]
         rowlist = None if row is None else row.tolist()
         s = self.slave
+        c0 = time.process_time()
         t0 = time.perf_counter()
         if rowlist is not None:
             s.setReal(self.in_vr, rowlist)
         s.doStep(k * 1e-3, 1e-3)
         s.getReal(self.out_vr)
-        return time.perf_counter() - t0
+        wall = time.perf_counter() - t0
+        self.cpu.append(time.process_time() - c0)
+        return wall
 
     def free(self) -> None:
         self.slave.terminate()
@@ -158,6 +172,9 @@ def main() -> int:
         driven += [Driven(fmus["Vehicle"], recorded, "Vehicle", {})]
         driven += [Driven(fmus["Cueing"], recorded, "Cueing", {})]
         driven += [Driven(fmus["Cueing"], recorded, "Cueing/lqg", {"algorithm": "lqg"})]
+        driven += [Driven(fmus["Cueing"], recorded, "Cueing/mpc", {"algorithm": "mpc"})]
+        mpc6 = {"algorithm": "mpc", "mpc.freedoms": "all"}
+        driven += [Driven(fmus["Cueing"], recorded, "Cueing/mpc6", mpc6)]
         driven += [Driven(fmus[n], recorded, n, {}) for n in ("Hexapod", "Platform")]
         cost = np.empty((len(driven), n_steps))
         for k in range(n_steps):
@@ -167,13 +184,16 @@ def main() -> int:
             d.free()
     cost *= 1e6
     med0, p990 = float(np.median(cost[0])), float(np.percentile(cost[0], 99))
+    mean0 = float(np.mean(cost[0]))
+    cpu_mean0 = float(np.mean(driven[0].cpu))
     print(
         f"per-step cost (setReal + doStep + getReal) through fmpy, {n_steps} steps of 1 ms, "
         "braking inputs, all FMUs stepped in turn"
     )
     head = (
         f"{'FMU':<11} {'median':>8} {'p99':>8} {'max':>8}  {'median/empty':>12} "
-        f"{'p99/empty':>10}  {'target':>6}  {'met':>3}  {'1st load [s]':>12}"
+        f"{'p99/empty':>10}  {'target':>6}  {'met':>3}  {'1st load [s]':>12}  "
+        f"{'mean/empty':>10}  {'CPU mean/empty':>14}"
     )
     print(head)
     print(f"{'':<11} {'[us]':>8} {'[us]':>8} {'[us]':>8}")
@@ -184,15 +204,21 @@ def main() -> int:
         if j:
             sum_median += med
         target = TARGETS.get(d.name)
+        mean_ratio = float(np.mean(c)) / mean0
         met = "" if target is None else ("yes" if med / med0 <= target else "no")
         tgt = "" if target is None else f"{target:.1f}x"
+        mean_target = MEAN_TARGETS.get(d.name)
+        if mean_target is not None:  # judged on the mean (module notes)
+            met = "yes" if mean_ratio <= mean_target else "no"
+            tgt = f"m{mean_target:.0f}x"
         print(
             f"{d.name:<11} {med:8.1f} {p99:8.1f} {c.max():8.0f}  {med / med0:11.2f}x "
-            f"{p99 / p990:9.2f}x  {tgt:>6}  {met:>3}  {d.instantiate_time:12.3f}"
+            f"{p99 / p990:9.2f}x  {tgt:>6}  {met:>3}  {d.instantiate_time:12.3f}  "
+            f"{mean_ratio:9.2f}x  {float(np.mean(d.cpu)) / cpu_mean0:13.2f}x"
         )
     print(
         f"chain (Vehicle + Cueing + Hexapod + Platform) median sum "
-        f"{sum_median - float(np.median(cost[3])):.0f} us per 1 ms step"
+        f"{sum_median - sum(float(np.median(cost[j])) for j in (3, 4, 5)):.0f} us per 1 ms step"
     )
     if not args.no_scenario:
         print(

@@ -109,15 +109,14 @@ from scipy import sparse
 
 from ... import kernels, lap
 from ...frames import STANDARD_GRAVITY
-from ...hexapod import Hexapod, default_hexapod
+from ...hexapod import Hexapod
 from ...io.tracks import load_any_track
 from ...perception import linearise
 from ...vestibular import REID_NAHON_1985, vestibular_ss
-from ..base import CueingAlgorithm, Phase, PlatformDemand, initial_pose_array
+from ..base import Phase, PlatformDemand
 from .preview import LapPreview
 from .surge import (
     DAQP_STATUS,
-    SOLVERS,
     MPCCueing,
     MPCParameters,
     MPCSolverError,
@@ -271,36 +270,11 @@ class CoupledMPCCueing(MPCCueing):
         hexapod: Hexapod | None = None,
         solver: str | None = None,
     ) -> None:
-        CueingAlgorithm.__init__(self, dt)
-        if params is None:
-            params = MPCParameters(freedoms="all")
-        if not isinstance(params, MPCParameters):
-            raise ValueError(f"params: got {type(params).__name__}, expected MPCParameters")
-        solver = params.solver if solver is None else solver
-        if solver not in SOLVERS:
-            raise ValueError(f"solver: got {solver!r}, expected one of {list(SOLVERS)}")
-        self.solver = solver
-        self.params = params
-        n_sub = round(params.sample_time / self.dt)
-        if n_sub < 1 or abs(n_sub * self.dt - params.sample_time) > 1e-9 * params.sample_time:
-            raise ValueError(
-                f"sample_time: got {params.sample_time!r} s, expected an integer multiple "
-                f"of dt = {self.dt!r} s"
-            )
-        self.n_substeps = int(n_sub)
-        self._T = n_sub * self.dt
-        self.initial_pose = initial_pose_array(initial_pose)
-        hexapod = default_hexapod() if hexapod is None else hexapod
-        if not isinstance(hexapod, Hexapod):
-            raise ValueError(f"hexapod: got {type(hexapod).__name__}, expected Hexapod")
-        self.hexapod = hexapod
-        lim = hexapod.limits
-        if not params.leg_length_margin < lim.half_stroke:
-            raise ValueError(
-                f"leg_length_margin: got {params.leg_length_margin!r} m, expected less than "
-                f"half the stroke ({lim.half_stroke:.4g} m)"
-            )
-        l0 = hexapod.leg_lengths(self.initial_pose)
+        self._configure(
+            dt, params, initial_pose, hexapod, solver, lambda: MPCParameters(freedoms="all")
+        )
+        params, lim = self.params, self.hexapod.limits
+        l0 = self.hexapod.leg_lengths(self.initial_pose)
         m = params.leg_length_margin
         if np.any(l0 < lim.min_length + m) or np.any(l0 > lim.max_length - m):
             raise ValueError(

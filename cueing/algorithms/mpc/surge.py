@@ -710,9 +710,30 @@ class MPCCueing(CueingAlgorithm):
         hexapod: Hexapod | None = None,
         solver: str | None = None,
     ) -> None:
-        super().__init__(dt)
+        self._configure(dt, params, initial_pose, hexapod, solver, MPCParameters)
+        self._build_models()
+        self._build_leg_tables()
+        self._qp_cache: dict[tuple[int, int, str], _QPData] = {}
+        self._preview: tuple[FloatArray, FloatArray] | None = None
+        self._ref_maps: dict[int, tuple[FloatArray, FloatArray]] = {}
+        self.reset()
+
+    def _configure(
+        self,
+        dt: float,
+        params: MPCParameters | None,
+        initial_pose: ArrayLike | None,
+        hexapod: Hexapod | None,
+        solver: str | None,
+        default: type[MPCParameters] | Any,
+    ) -> None:
+        """The constructor arguments, checked and stored; shared by the surge and the
+        coupled problem (:class:`~.coupled.CoupledMPCCueing`): loop step, ``params``
+        (``default()`` if None), solver, MPC sample as a whole number of loop steps,
+        initial pose, hexapod, and a leg margin smaller than half the stroke."""
+        CueingAlgorithm.__init__(self, dt)
         if params is None:
-            params = MPCParameters()
+            params = default()
         if not isinstance(params, MPCParameters):
             raise ValueError(f"params: got {type(params).__name__}, expected MPCParameters")
         if solver is None:
@@ -741,12 +762,6 @@ class MPCCueing(CueingAlgorithm):
                 f"leg_length_margin: got {params.leg_length_margin!r} m, expected less than "
                 f"half the stroke ({lim.half_stroke:.4g} m)"
             )
-        self._build_models()
-        self._build_leg_tables()
-        self._qp_cache: dict[tuple[int, int, str], _QPData] = {}
-        self._preview: tuple[FloatArray, FloatArray] | None = None
-        self._ref_maps: dict[int, tuple[FloatArray, FloatArray]] = {}
-        self.reset()
 
     # ------------------------------------------------------------------ construction
     def _build_models(self) -> None:
