@@ -294,7 +294,7 @@ def test_bad_arguments_are_clear_errors() -> None:
 _NAMES = ("kinematics", "forward_kinematics", "leg_demand", "platform_step", "safety_evaluate")
 _NAMES += ("safety_track", "safety_bounds", "safety_report", "classical_advance")
 _NAMES += ("safety_candidate", "all_finite")
-_NAMES += ("frobenius_distance", "solve6", "ss_step")
+_NAMES += ("frobenius_distance", "solve6", "ss_step", "mpc_leg_rows", "mpc_advance")
 
 
 def test_every_kernel_has_its_reference_twin() -> None:

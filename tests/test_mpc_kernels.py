@@ -152,3 +152,53 @@ def test_kernel_refuses_inconsistent_arguments() -> None:
     bad[4] = free.astype(float)
     with pytest.raises(ValueError, match="argument 4: expected int64"):
         kernels.mpc_leg_rows(*bad)
+
+
+def test_advance_equals_the_numpy_twin() -> None:
+    rng = np.random.default_rng(5)
+    init = rng.normal(size=6) * 0.1
+    free = np.array([4, 0, 2], dtype=np.intp)
+    q0, qd0, u = rng.normal(size=3), rng.normal(size=3), rng.normal(size=3)
+    out = []
+    for impl in (kernels, reference):
+        q, qd = q0.copy(), qd0.copy()
+        pose, vel, acc = np.full(6, np.nan), np.full(6, np.nan), np.full(6, np.nan)
+        impl.mpc_advance(q, qd, u, 0.001, free, init, pose, vel, acc)
+        out.append((q, qd, pose, vel, acc))
+    for c, r in zip(*out, strict=True):
+        np.testing.assert_allclose(c, r, rtol=0, atol=1e-15)
+    q, qd, pose, vel, acc = out[0]
+    want_pose = init.copy()
+    want_pose[free] += q0
+    np.testing.assert_array_equal(pose, want_pose)  # the demand of the step: before it
+    np.testing.assert_array_equal(vel[[1, 3, 5]], 0.0)
+    np.testing.assert_array_equal(acc[free], u)
+    np.testing.assert_allclose(q, q0 + qd0 * 0.001 + 0.5 * u * 1e-6, rtol=0, atol=1e-15)
+    with pytest.raises(ValueError, match="mpc_advance: 3 pose deviations for 2 free"):
+        kernels.mpc_advance(q, qd, u, 0.001, free[:2], init, pose, vel, acc)
+
+
+def test_coupled_run_equals_the_numpy_backend(monkeypatch) -> None:
+    """600 loop steps (15 solves) of the six-freedom MPC on the lap's cornering segment,
+    compiled kernels against their numpy twins (the MPC's own state feeds every solve):
+    the same demands to 1e-12."""
+    from cueing import lap
+
+    m = lap.lap_motion(dt=DT)
+    k0 = 18_500
+    f, w = m.specific_force[k0 : k0 + 600], m.angular_velocity[k0 : k0 + 600]
+
+    def run() -> np.ndarray:
+        alg = MPCCueing(DT, MPCParameters(freedoms="all"))
+        rows = []
+        for k in range(len(f)):
+            d = alg.step(f[k], w[k])
+            rows.append(np.concatenate((d.pose, d.velocity, d.acceleration)))
+        return np.array(rows)
+
+    compiled = run()
+    for name in ("mpc_leg_rows", "mpc_advance", "ss_step", "leg_demand"):
+        monkeypatch.setattr(coupled_module.kernels, name, getattr(reference, name))
+    twin = run()
+    assert np.abs(compiled[:, 3]).max() > 1e-3  # the corner is cued in roll
+    np.testing.assert_allclose(compiled, twin, rtol=0, atol=1e-12)

@@ -12,7 +12,8 @@ leg-acceleration intervals (:func:`safety_bounds`), its candidates
 discrete state-space updates of the vestibular and classical washout filters
 (:func:`ss_step`) and the washout's tilt coordination and Euler-rate integration
 (:func:`classical_advance`), and the coupled MPC's per-leg constraint rows along its plan
-(:func:`mpc_leg_rows`) -- is one call into the C extension ``_ckernels`` (``_ckernels.c``)
+(:func:`mpc_leg_rows`) and its loop steps between solves (:func:`mpc_advance`) --
+is one call into the C extension ``_ckernels`` (``_ckernels.c``)
 instead of tens of small numpy operations.
 
 Every kernel has a numpy twin of the same name and signature in :mod:`.reference`, the
@@ -50,6 +51,7 @@ __all__ = [
     "frobenius_distance",
     "kinematics",
     "leg_demand",
+    "mpc_advance",
     "mpc_leg_rows",
     "platform_step",
     "reference",
@@ -93,6 +95,7 @@ classical_advance = _impl.classical_advance
 forward_kinematics = _impl.forward_kinematics
 leg_demand = _impl.leg_demand
 mpc_leg_rows = _impl.mpc_leg_rows
+mpc_advance = _impl.mpc_advance
 platform_step = _impl.platform_step
 safety_evaluate = _impl.safety_evaluate
 safety_track = _impl.safety_track

@@ -862,6 +862,46 @@ fail:
     return NULL;
 }
 
+/* mpc_advance(q, qd, u, dt, free, init, pose, vel, acc) -> None
+ * (one loop step of the coupled MPC between solves; reference.mpc_advance) */
+static PyObject *py_mpc_advance(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    static const char FN[] = "mpc_advance";
+    if (check_nargs(nargs, 9, FN)) return NULL;
+    double dt = PyFloat_AsDouble(args[3]);
+    if (dt == -1.0 && PyErr_Occurred()) return NULL;
+    Buffers bufs = {.n = 0};
+    Py_ssize_t nf, nfree;
+    double *q = arg_any(&bufs, args[0], &nf, 1, 0, FN, 0);
+    if (!q) goto fail;
+    long long *free_ = arg_any(&bufs, args[4], &nfree, 0, 1, FN, 4);
+    if (!free_) goto fail;
+    if (nf < 1 || nf > 6 || nfree != nf) {
+        PyErr_Format(PyExc_ValueError, "%s: %zd pose deviations for %zd free coordinates "
+                     "(expected 1..6 of each)", FN, nf, nfree);
+        goto fail;
+    }
+    for (Py_ssize_t i = 0; i < nf; i++)
+        if (free_[i] < 0 || free_[i] > 5) {
+            PyErr_Format(PyExc_ValueError, "%s: free coordinate %lld outside 0..5", FN, free_[i]);
+            goto fail;
+        }
+    ARR(qd, 1, nf, 1) ARR(u, 2, nf, 0) ARR(init, 5, 6, 0)
+    ARR(pose, 6, 6, 1) ARR(vel, 7, 6, 1) ARR(acc, 8, 6, 1)
+    for (int j = 0; j < 6; j++) { pose[j] = init[j]; vel[j] = 0.0; acc[j] = 0.0; }
+    for (Py_ssize_t i = 0; i < nf; i++) {
+        long long j = free_[i];
+        pose[j] += q[i]; vel[j] = qd[i]; acc[j] = u[i];
+        q[i] = q[i] + qd[i] * dt + 0.5 * u[i] * dt * dt;
+        qd[i] = qd[i] + u[i] * dt;
+    }
+    release(&bufs);
+    Py_RETURN_NONE;
+fail:
+    release(&bufs);
+    return NULL;
+}
+
 static PyMethodDef methods[] = {
     {"kinematics", (PyCFunction)(void (*)(void))py_kinematics, METH_FASTCALL, NULL},
     {"forward_kinematics", (PyCFunction)(void (*)(void))py_forward_kinematics, METH_FASTCALL, NULL},
@@ -878,6 +918,7 @@ static PyMethodDef methods[] = {
     {"frobenius_distance", (PyCFunction)(void (*)(void))py_frobenius_distance, METH_FASTCALL, NULL},
     {"solve6", (PyCFunction)(void (*)(void))py_solve6, METH_FASTCALL, NULL},
     {"mpc_leg_rows", (PyCFunction)(void (*)(void))py_mpc_leg_rows, METH_FASTCALL, NULL},
+    {"mpc_advance", (PyCFunction)(void (*)(void))py_mpc_advance, METH_FASTCALL, NULL},
     {NULL, NULL, 0, NULL},
 };
 

@@ -36,6 +36,7 @@ __all__ = [
     "frobenius_distance",
     "kinematics",
     "leg_demand",
+    "mpc_advance",
     "mpc_leg_rows",
     "platform_step",
     "safety_bounds",
@@ -604,3 +605,28 @@ def mpc_leg_rows(
     upper[:] = np.concatenate(
         ((lmax - base).ravel(), (vmax - base_v).ravel(), (amax - base_a).ravel())
     )
+
+
+def mpc_advance(
+    q: FloatArray,
+    qd: FloatArray,
+    u: FloatArray,
+    dt: float,
+    free: NDArray[np.intp],
+    init: FloatArray,
+    pose: FloatArray,
+    vel: FloatArray,
+    acc: FloatArray,
+) -> None:
+    """One loop step of the coupled MPC between solves, in place: the demand of this step
+    (``pose = init`` with ``q`` added at the ``free`` coordinates, ``vel`` = ``qd`` and
+    ``acc`` = ``u`` there, zero elsewhere), then the exact integration of the held
+    accelerations over ``dt``: ``q += qd dt + u dt^2 / 2``, ``qd += u dt``."""
+    pose[:] = init
+    pose[free] += q
+    vel[:] = 0.0
+    vel[free] = qd
+    acc[:] = 0.0
+    acc[free] = u
+    q[:] = q + qd * dt + 0.5 * u * dt * dt
+    qd[:] = qd + u * dt

@@ -379,9 +379,12 @@ class CoupledMPCCueing(MPCCueing):
                 p.acceleration_limit_fraction * lim.max_acceleration,
             ]
         )
-        self._M_car = np.hstack((self._Avc, self._Bvc * self._gains))
-        self._c_car = -self._Bvc @ (self._gains * _REST)
-        self._xu_car = np.zeros(self._M_car.shape[1])
+        c_car = -self._Bvc @ (self._gains * _REST)
+        self._M_car1 = np.ascontiguousarray(
+            np.hstack((self._Avc, self._Bvc * self._gains, c_car[:, None]))
+        )
+        self._fw1 = np.ones(7)  # [f; w; 1]
+        self._no_output = np.empty(0)
         contiguous = list(idx) == list(range(idx[0], idx[-1] + 1))
         self._sel: slice | NDArray[np.intp] = (
             slice(idx[0], idx[-1] + 1) if contiguous else np.array(idx, dtype=np.intp)
@@ -817,24 +820,21 @@ class CoupledMPCCueing(MPCCueing):
                 f"specific_force, angular_velocity: got shapes {f.shape}, {w.shape}, "
                 "expected (3,) and (3,)"
             )
-        # car driver's vestibular state: x <- A x + B diag(gains) ([f; w] - rest)
-        xu, n = self._xu_car, self._x_car.size
-        xu[:n] = self._x_car
-        xu[n : n + 3] = f
-        xu[n + 3 :] = w
-        self._x_car = self._M_car.dot(xu) + self._c_car
+        # car driver's vestibular state: x <- A x + B diag(gains) ([f; w] - rest), as
+        # [A, B diag(gains), c] [x; f; w; 1] (compiled ss_step, in place)
+        fw1 = self._fw1
+        fw1[:3] = f
+        fw1[3:6] = w
+        kernels.ss_step(self._M_car1, self._x_car, fw1, self._x_car, self._no_output)
         if self._k % self.n_substeps == 0:
             self._mpc_update()
-        q, qd, a = self._q, self._qd, self._u
-        dt = self.dt
-        self._q = q + qd * dt + 0.5 * a * dt * dt
-        self._qd = qd + a * dt
+        # the demand of this step, then q, q' integrated exactly over dt (compiled)
+        demand = PlatformDemand(pose=np.empty(6), velocity=np.empty(6), acceleration=np.empty(6))
+        kernels.mpc_advance(
+            self._q, self._qd, self._u, self.dt, self._free, self.initial_pose,
+            demand.pose, demand.velocity, demand.acceleration,
+        )  # fmt: skip
         self._k += 1
-        idx = self._sel
-        demand = PlatformDemand(pose=self.initial_pose.copy())
-        demand.pose[idx] += q
-        demand.velocity[idx] = qd
-        demand.acceleration[idx] = a
         return demand
 
     def perceived_error(self, specific_force: ArrayLike, acceleration: ArrayLike) -> FloatArray:
