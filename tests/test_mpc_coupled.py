@@ -204,6 +204,15 @@ def test_lap_preview_follows_the_scenario_car_and_track(tmp_path) -> None:
     assert LapPreview.from_lap(track, lap.LapCar(), dt=DT).lap_time > pv.lap_time + 1.0
     with pytest.raises(ValueError, match="preview_car: got 'mass=-1'"):
         MPCParameters(freedoms="all", preview="lap", preview_car="mass=-1")
+    # a [cueing] table that names the preview's car and track keeps them (the track
+    # relative to the scenario file)
+    (tmp_path / "own.csv").write_bytes(csv.read_bytes())
+    path.write_text(
+        path.read_text() + 'mpc.preview_car = "default"\nmpc.preview_track_file = "own.csv"\n'
+    )
+    cue = load_scenario(path).parameters["Cueing"]
+    assert cue["mpc.preview_car"] == "default"
+    assert cue["mpc.preview_track_file"] == str((tmp_path / "own.csv").resolve())
 
 
 def test_surge_only_coupled_problem_reproduces_the_paper_braking() -> None:
