@@ -73,7 +73,7 @@ def test_units_of_the_new_parameters() -> None:
         "vertical_reference_gain": "1", "angular_reference_gain": "1",
         "angular_velocity_error_weight": "1", "rotation_velocity_weight": "1/s2",
         "rotation_displacement_weight": "1/s4", "tilt_rate_limit": "rad/s",
-        "n_move_block": "1", "preview": "", "preview_track_file": "",
+        "n_move_block": "1", "preview": "", "preview_track_file": "", "preview_car": "",
     }  # fmt: skip
 
 
