@@ -11,6 +11,7 @@ error and correlation as cueing.metrics defines them (simulator minus car, unsca
 from __future__ import annotations
 
 import copy
+import dataclasses
 import functools
 import math
 
@@ -202,6 +203,10 @@ def test_lap_preview_follows_the_scenario_car_and_track(tmp_path) -> None:
         np.testing.assert_allclose(w[0], m.angular_velocity[k], atol=1e-9)
     # the default car laps Monza measurably slower (what the preview used before)
     assert LapPreview.from_lap(track, lap.LapCar(), dt=DT).lap_time > pv.lap_time + 1.0
+    assert lap.car_from_spec(lap.car_spec(lap.F1_2024)) == lap.F1_2024  # exact round trip
+    assert lap.car_from_spec("f1_2024, mass=810") == dataclasses.replace(lap.F1_2024, mass=810)
+    with pytest.raises(ValueError, match="unknown field 'weight'"):
+        lap.car_from_spec("f1_2024, weight=810")
     with pytest.raises(ValueError, match="preview_car: got 'mass=-1'"):
         MPCParameters(freedoms="all", preview="lap", preview_car="mass=-1")
     # a [cueing] table that names the preview's car and track keeps them (the track
