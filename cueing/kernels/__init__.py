@@ -11,8 +11,10 @@ leg-acceleration intervals (:func:`safety_bounds`), its candidates
 :func:`frobenius_distance` for its singular-value bound and :func:`solve6`), and the
 discrete state-space updates of the vestibular and classical washout filters
 (:func:`ss_step`) and the washout's tilt coordination and Euler-rate integration
-(:func:`classical_advance`), and the Vehicle's sample of its motion table
-(:func:`motion_sample`) -- is one call into the C extension ``_ckernels`` (``_ckernels.c``)
+(:func:`classical_advance`), the Vehicle's sample of its motion table
+(:func:`motion_sample`), and the coupled MPC's per-leg constraint rows along its plan
+(:func:`mpc_leg_rows`) and its loop steps between solves (:func:`mpc_advance`) --
+is one call into the C extension ``_ckernels`` (``_ckernels.c``)
 instead of tens of small numpy operations.
 
 Every kernel has a numpy twin of the same name and signature in :mod:`.reference`, the
@@ -51,6 +53,8 @@ __all__ = [
     "kinematics",
     "leg_demand",
     "motion_sample",
+    "mpc_advance",
+    "mpc_leg_rows",
     "platform_step",
     "reference",
     "safety_bounds",
@@ -92,6 +96,8 @@ kinematics = _impl.kinematics
 classical_advance = _impl.classical_advance
 forward_kinematics = _impl.forward_kinematics
 leg_demand = _impl.leg_demand
+mpc_leg_rows = _impl.mpc_leg_rows
+mpc_advance = _impl.mpc_advance
 platform_step = _impl.platform_step
 safety_evaluate = _impl.safety_evaluate
 safety_track = _impl.safety_track
