@@ -784,6 +784,8 @@ static PyObject *py_motion_sample(PyObject *self, PyObject *const *args, Py_ssiz
     for (Py_ssize_t j = 0; j < m; j++) out[j] = a[j] + w * (b[j] - a[j]);
     release(&bufs);
     Py_RETURN_NONE;
+}
+
 /* ------------------------------------------------------------------------ coupled MPC rows */
 
 /* A C-contiguous buffer of any length: float64 (ints = 0) or int64 (ints = 1); its number
