@@ -41,6 +41,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import math
+import re
 import time as _time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -251,6 +252,13 @@ def _distribution(x: NDArray[np.float64]) -> dict[str, float | None]:
     }
 
 
+def _guid(model_description: Path) -> str | None:
+    """The ``guid`` attribute of a modelDescription.xml (its root element opens the file)."""
+    with model_description.open("rb") as fh:
+        m = re.search(rb'\sguid="([^"]*)"', fh.read(8192))
+    return m.group(1).decode() if m else None
+
+
 class CoSimulation:
     """A fixed-step co-simulation of FMI 2.0 co-simulation FMUs connected by name.
 
@@ -272,6 +280,12 @@ class CoSimulation:
     continue_on_discard
         Go on after an ``fmi2Discard`` of ``doStep`` (recorded in :attr:`discards`) instead
         of raising :class:`CosimError` (module docstring).
+    unzip_dirs
+        Instance name -> a folder holding that FMU already extracted (:func:`fmpy.extract`
+        of the same file), used as it is and kept after the run. Others are extracted per
+        :meth:`run` into a temporary folder, removed after it. Reusing one folder per FMU
+        (as a sweep's worker does) saves the extraction and loads the FMU's binary once
+        per process instead of once per run.
     """
 
     def __init__(
@@ -283,10 +297,19 @@ class CoSimulation:
         start_time: float = 0.0,
         coupling: str = "gauss-seidel",
         continue_on_discard: bool = False,
+        unzip_dirs: Mapping[str, str | Path] | None = None,
     ) -> None:
         from fmpy import read_model_description
 
         self.continue_on_discard = bool(continue_on_discard)
+        self.unzip_dirs = {k: str(v) for k, v in (unzip_dirs or {}).items()}
+        for name, folder in self.unzip_dirs.items():
+            if name not in fmus:
+                raise CosimError(f"unzip_dirs: {name!r} is not an FMU of {sorted(fmus)}")
+            if not (Path(folder) / "modelDescription.xml").is_file():
+                raise CosimError(
+                    f"unzip_dirs: {name}: {folder} holds no extracted FMU (no modelDescription.xml)"
+                )
         self.discards: list[Discard] = []
         #: Set by :meth:`run`: every step's outputs named in ``every_step``, the wall time
         #: of each step [s], the step loop's wall and CPU time [s] and their figures.
@@ -316,6 +339,14 @@ class CoSimulation:
             md = read_model_description(str(path))
             if md.coSimulation is None:
                 raise CosimError(f"FMU {name}: {path} has no co-simulation interface")
+            unzipped = self.unzip_dirs.get(name)
+            if unzipped is not None:
+                guid = _guid(Path(unzipped) / "modelDescription.xml")
+                if guid != md.guid:
+                    raise CosimError(
+                        f"unzip_dirs: {name}: {unzipped} holds another FMU than {path} "
+                        f"(guid {guid} != {md.guid})"
+                    )
             inst = _Instance(name, path, md)
             for v in md.modelVariables:
                 if v.causality == "input":
@@ -529,8 +560,10 @@ class CoSimulation:
         try:
             for name in self.order:
                 inst = self.instances[name]
-                unzipdir = extract(str(inst.path))
-                unzipdirs.append(unzipdir)
+                unzipdir = self.unzip_dirs.get(name)
+                if unzipdir is None:
+                    unzipdir = extract(str(inst.path))
+                    unzipdirs.append(unzipdir)  # ours: removed after the run
                 md = inst.model_description
                 inst.fmu = FMU2Slave(
                     guid=md.guid,

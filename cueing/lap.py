@@ -46,6 +46,7 @@ which each braking zone's onset cue is over, and where the zone ends, for
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 import sys
@@ -422,43 +423,79 @@ def speed_profile(
     n = max(1, round(length / step))
     ds = length / n
     mid = (np.arange(3 * n, dtype=float) + 0.5) * ds  # three laps, step midpoints
-    kappa = track.curvature(mid)
+    kappa = np.ascontiguousarray(track.curvature(mid), dtype=np.float64)
+    # The profile is a function of the curvature samples, the grid and the car alone: kept
+    # per process (a sweep's worker or an FMU's process runs one circuit many times)
+    key = (hashlib.blake2b(kappa.tobytes(), digest_size=20).digest(), n, ds, car)
+    hit = _PROFILE_CACHE.get(key)
+    if hit is None:
+        hit = _qss_profile(kappa, n, ds, car, track.name)
+        _PROFILE_CACHE[key] = hit
+        while len(_PROFILE_CACHE) > _PROFILE_CACHE_SIZE:
+            _PROFILE_CACHE.pop(next(iter(_PROFILE_CACHE)))
+    return LapProfile(*(a.copy() for a in hit))
+
+
+#: Speed profiles computed in this process (:func:`speed_profile`), oldest first.
+_PROFILE_CACHE: dict[tuple[Any, ...], tuple[FloatArray, ...]] = {}
+_PROFILE_CACHE_SIZE = 8
+
+
+def _qss_profile(
+    kappa: FloatArray, n: int, ds: float, car: LapCar, name: str
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """The QSS passes of :func:`speed_profile` on three laps of step curvatures ``kappa``
+    (``3 n`` steps of ``ds``): distance, speed, time, acceleration, curvature of the
+    middle lap."""
     v_apex = np.minimum(car.apex_speed(kappa), car.top_speed())
     kl, kd = car._aero()
     m, mu, g, power = car.mass, car.friction_coefficient, STANDARD_GRAVITY, car.power
 
     sens = car.load_sensitivity
     n0 = m * g
-
-    def grip_left(v2: float, k: float) -> float:
-        """Longitudinal grip force left by the lateral acceleration [N]."""
-        load = m * g + kl * v2
-        n_force = mu * load if sens == 0.0 else mu * n0 * (load / n0) ** (1.0 - sens)
-        lat = m * v2 * abs(k)
-        return math.sqrt(max(n_force * n_force - lat * lat, 0.0))
-
-    cap2 = np.minimum(v_apex, 1e9) ** 2  # per step, finite
+    expo = 1.0 - sens
+    mu_n0 = mu * n0
+    # The passes are scalar recurrences: Python floats from lists (not numpy scalars) and
+    # the grip left by the lateral acceleration (friction circle) written out inline,
+    # ``sqrt(max(F_grip^2 - (m v^2 |kappa|)^2, 0))``, keep them ~3x faster; the arithmetic
+    # is the same operation for operation.
+    abs_k = np.abs(kappa).tolist()
+    cap2 = (np.minimum(v_apex, 1e9) ** 2).tolist()  # per step, finite
+    n3 = 3 * n
+    sqrt = math.sqrt
     # forward (acceleration) pass over the three laps, starting at the first apex speed
-    fwd = np.empty(3 * n + 1)
-    fwd[0] = cap2[0]
-    for i in range(3 * n):
-        v2 = fwd[i]
-        v = math.sqrt(v2)
-        drive = grip_left(v2, kappa[i]) if v == 0.0 else min(power / v, grip_left(v2, kappa[i]))
+    fwd = [0.0] * (n3 + 1)
+    v2 = cap2[0]
+    fwd[0] = v2
+    for i in range(n3):
+        load = n0 + kl * v2
+        grip = mu * load if sens == 0.0 else mu_n0 * (load / n0) ** expo
+        lat = m * v2 * abs_k[i]
+        left = sqrt(max(grip * grip - lat * lat, 0.0))
+        v = sqrt(v2)
+        drive = left if v == 0.0 else min(power / v, left)
         a = (drive - kd * v2) / m
         nxt = max(v2 + 2.0 * a * ds, 0.0)
-        fwd[i + 1] = min(nxt, cap2[i], cap2[i + 1] if i + 1 < 3 * n else cap2[i])
+        c = cap2[i]
+        v2 = min(nxt, c, cap2[i + 1] if i + 1 < n3 else c)
+        fwd[i + 1] = v2
     # backward (braking) pass
-    bwd = np.empty(3 * n + 1)
-    bwd[-1] = fwd[-1]
-    for i in range(3 * n - 1, -1, -1):
-        v2 = bwd[i + 1]
-        a = (grip_left(v2, kappa[i]) + kd * v2) / m
-        bwd[i] = min(v2 + 2.0 * a * ds, cap2[i], cap2[i - 1] if i > 0 else cap2[i])
-    v2 = np.minimum(fwd, bwd)[n : 2 * n + 1]
+    bwd = [0.0] * (n3 + 1)
+    v2 = fwd[-1]
+    bwd[-1] = v2
+    for i in range(n3 - 1, -1, -1):
+        load = n0 + kl * v2
+        grip = mu * load if sens == 0.0 else mu_n0 * (load / n0) ** expo
+        lat = m * v2 * abs_k[i]
+        left = sqrt(max(grip * grip - lat * lat, 0.0))
+        a = (left + kd * v2) / m
+        c = cap2[i]
+        v2 = min(v2 + 2.0 * a * ds, c, cap2[i - 1] if i > 0 else c)
+        bwd[i] = v2
+    v2 = np.minimum(np.array(fwd), np.array(bwd))[n : 2 * n + 1]
     if not np.all(v2 < 1e16):  # the 1e9 m/s cap: nothing limits the speed
         raise ValueError(
-            f"track {track.name!r}: the car's speed is unbounded (no corner limits it and "
+            f"track {name!r}: the car's speed is unbounded (no corner limits it and "
             f"drag_area = {car.drag_area!r} gives no top speed)"
         )
     speed = np.sqrt(v2)
@@ -466,7 +503,7 @@ def speed_profile(
     dt = 2.0 * ds / (speed[:-1] + speed[1:])
     time = np.concatenate(([0.0], np.cumsum(dt)))
     grid = np.arange(n + 1, dtype=float) * ds
-    return LapProfile(grid, speed, time, acc, kappa[n : 2 * n])
+    return grid, speed, time, acc, kappa[n : 2 * n].copy()
 
 
 def lap_motion(

@@ -11,11 +11,15 @@ metrics, and for a comparison. Long traces are thinned to :data:`MAX_POINTS` poi
 trace (a min/max envelope per bucket, so peaks survive) to keep the page light; the metrics
 are always computed from every sample.
 
+:func:`cueing.sweep.sweep_report` builds the report of a sweep from these (its table,
+``sweep.png`` embedded, one plot per metric against the swept parameter).
+
 The file is written atomically.
 """
 
 from __future__ import annotations
 
+import base64
 import datetime as _dt
 import html
 import math
@@ -75,6 +79,7 @@ class Trace:
     dash: str | None = None  # "dash", "dot", ...
     row: int = 1
     show_legend: bool = True
+    mode: str = "lines"  # plotly scatter mode: "lines", "markers", "lines+markers"
 
 
 @dataclass
@@ -103,13 +108,15 @@ def _figure(plot: Plot) -> Any:
     fig = make_subplots(rows=n_rows, cols=1, shared_xaxes=True, vertical_spacing=0.04)
     ranges: dict[int, tuple[float, float]] = {}
     for t in plot.traces:
-        x = np.asarray(t.x, dtype=float)
         y = np.asarray(t.y, dtype=float)
         finite = y[np.isfinite(y)]
         if finite.size:
             lo, hi = ranges.get(t.row, (math.inf, -math.inf))
             ranges[t.row] = (min(lo, float(finite.min())), max(hi, float(finite.max())))
-        xs, ys = _thin(x, y)
+        try:
+            xs, ys = _thin(np.asarray(t.x, dtype=float), y)
+        except ValueError:  # categories (a sweep's algorithms, ...): short, as they are
+            xs, ys = [str(v) for v in t.x], y.tolist()
         line: dict[str, Any] = {"width": 1.3}
         if t.color:
             line["color"] = t.color
@@ -119,7 +126,7 @@ def _figure(plot: Plot) -> Any:
             x=xs,
             y=ys,
             name=t.name,
-            mode="lines",
+            mode=t.mode,
             line=line,
             row=t.row,
             col=1,
@@ -192,7 +199,7 @@ table{border-collapse:collapse;font-size:.85em;margin:.5em 0}
 th,td{border:1px solid #ccc;padding:3px 8px;text-align:right}
 th{background:#f3f3f3}td{white-space:nowrap}td:first-child,th:first-child{text-align:left}
 .notes{font-size:.8em;color:#555;max-width:1100px}.plot{margin:1em 0}
-.scroll{overflow-x:auto;max-width:100%}
+.scroll{overflow-x:auto;max-width:100%}.figure{max-width:100%;height:auto}
 """
 
 
@@ -202,6 +209,7 @@ def write_report(
     tables: Sequence[Table],
     figures: Sequence[Any],
     metadata: Mapping[str, Any],
+    images: Sequence[tuple[str, str | Path]] = (),
 ) -> Path:
     """Write a self-contained HTML report and return its path.
 
@@ -214,6 +222,7 @@ def write_report(
         ``plotly.graph_objects.Figure``), in order, after the tables.
     metadata : key → value, shown first (e.g. scenario, FMU versions); a value that is a
         mapping is shown as ``k=v`` pairs.
+    images : ``(title, PNG file)`` pairs, embedded in the page (base64) after the tables.
     """
     import plotly
     from plotly.offline import get_plotlyjs
@@ -227,6 +236,12 @@ def write_report(
     parts.append(_table_html(Table("Run", ("", ""), meta_rows)))
     for t in tables:
         parts.append(_table_html(t if isinstance(t, Table) else Table(**t)))
+    for caption, png in images:
+        data = base64.b64encode(Path(png).read_bytes()).decode("ascii")
+        parts.append(
+            f"<h2>{html.escape(caption)}</h2>"
+            f'<img class="figure" alt="{html.escape(caption)}" src="data:image/png;base64,{data}">'
+        )
     for i, f in enumerate(figures):
         if isinstance(f, Mapping):
             f = Plot(

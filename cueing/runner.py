@@ -385,6 +385,7 @@ def run_scenario(
     output_interval: float | None = DEFAULT_OUTPUT_INTERVAL,
     results_format: str = "parquet",
     realtime: bool = False,
+    unzip_dirs: dict[str, Path] | None = None,
 ) -> RunResult:
     """Run ``scenario`` and write its outputs into ``out_dir`` (see module docstring).
 
@@ -392,7 +393,9 @@ def run_scenario(
     of the step size; ``None``: every step). ``results_format``: ``"parquet"`` or
     ``"csv"``. ``realtime``: pace the chain to the wall clock at its step
     (:meth:`cueing.cosim.CoSimulation.run`); ``metrics["timing"]`` has the step-time
-    distribution, and the deadline misses in real-time mode.
+    distribution, and the deadline misses in real-time mode. ``unzip_dirs``: FMU name ->
+    a folder with that FMU already extracted (:class:`cueing.cosim.CoSimulation`), e.g. a
+    sweep's worker reusing one extraction for all its cases.
     """
     from fmpy import read_model_description
 
@@ -417,8 +420,8 @@ def run_scenario(
         motion = load_telemetry_csv(scenario.telemetry_file)
         if stop is None:
             stop = float(motion.time[-1])
-    setup = scenario.lap_setup()
-    if stop is None and setup is not None:
+    setup = scenario.lap_setup() if stop is None else None  # (the track loaded only if needed)
+    if setup is not None:
         from .lap import speed_profile
 
         track, car, count = setup
@@ -445,6 +448,7 @@ def run_scenario(
             stop_time=stop,
             start_time=scenario.start_time,
             continue_on_discard=True,  # our FMUs' Discard: a fault mode entered, step computed
+            unzip_dirs=unzip_dirs,
         )
     except CosimError as exc:  # an unknown key: named in the file's words, nearest names
         known = {n: list(inst.parameters) for n, inst in _instances(fmus).items()}

@@ -52,6 +52,7 @@ import itertools
 import json
 import math
 import os
+import shutil
 import sys
 import time
 import traceback
@@ -77,16 +78,23 @@ __all__ = [
     "load_sweep",
     "run_case",
     "run_sweep",
+    "summary_figure",
+    "sweep_report",
 ]
 
 #: Start of a ``*_file`` value that means the shared circuit folder
 #: (:func:`cueing.io.track_data_dir`), wherever the checkout is.
 TRACKS_PLACEHOLDER = "{tracks}"
 
+#: Folder of ``DIR`` into which the FMUs are extracted once for all cases, removed at the
+#: end of :func:`run_sweep`.
+UNZIP_FOLDER = ".fmus"
+
 #: Metric of the summary figure unless the sweep names one.
 DEFAULT_METRIC = "perceived_specific_force.x.rms_error"
 _SWEEP_KEYS = {"name", "scenario", "mode", "figure", "description"}
 _CIRCUIT_KEYS = ("vehicle.lap.track_file", "vehicle.telemetry_file")
+_TIMES = ("wall_time", "cpu_time")  # [s] per case, measured in the worker
 
 
 class SweepError(ValueError):
@@ -275,11 +283,17 @@ def flatten_metrics(metrics: dict[str, Any]) -> dict[str, float]:
 
 
 def run_case(
-    scenario: str, overrides: dict[str, Any], out_dir: str, fmu_dir: str, cid: str = ""
+    scenario: str,
+    overrides: dict[str, Any],
+    out_dir: str,
+    fmu_dir: str,
+    cid: str = "",
+    unzip_dirs: dict[str, str] | None = None,
 ) -> dict[str, Any]:
     """One case, in a worker: the scenario with its overrides through the FMU chain
-    (FMUs instantiated here from ``fmu_dir``). Never raises: a failure is the row's
-    ``status = "failed"`` with the error. ``cid``: the case id (default
+    (FMUs instantiated here from ``fmu_dir``, or from the extracted folders
+    ``unzip_dirs``: FMU name -> folder, shared by all cases). Never raises: a failure is
+    the row's ``status = "failed"`` with the error. ``cid``: the case id (default
     :func:`case_id` of the overrides alone)."""
     from .runner import run_scenario
     from .scenario import load_scenario
@@ -287,10 +301,16 @@ def run_case(
     cid = cid or case_id(overrides)
     row: dict[str, Any] = {"case": cid, **overrides}
     t0 = time.perf_counter()
+    c0 = time.process_time()
     try:
         sc = load_scenario(scenario, overrides)
         run = run_scenario(
-            sc, Path(out_dir) / "cases" / cid, fmu_dir=Path(fmu_dir), progress=False, plot=False
+            sc,
+            Path(out_dir) / "cases" / cid,
+            fmu_dir=Path(fmu_dir),
+            progress=False,
+            plot=False,
+            unzip_dirs={k: Path(v) for k, v in (unzip_dirs or {}).items()},
         )
         row.update(flatten_metrics(run.metrics))
         row["status"] = "ok"
@@ -303,6 +323,7 @@ def run_case(
         where = f" (at {Path(last[0].filename).name}:{last[0].lineno})" if last else ""
         row["error"] = f"{type(exc).__name__}: {exc}{where}"
     row["wall_time"] = time.perf_counter() - t0
+    row["cpu_time"] = time.process_time() - c0  # of the worker process, all its threads
     return row
 
 
@@ -319,10 +340,8 @@ def _write_tables(rows: list[dict[str, Any]], keys: tuple[str, ...], out: Path) 
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    metric_cols = sorted(
-        {k for r in rows for k in r} - {"case", "status", "error", "wall_time", *keys}
-    )
-    cols = ["case", *keys, "status", "error", *metric_cols, "wall_time"]
+    metric_cols = sorted({k for r in rows for k in r} - {"case", "status", "error", *_TIMES, *keys})
+    cols = ["case", *keys, "status", "error", *metric_cols, *_TIMES]
     with atomic_write(out / "sweep.csv", "w", newline="", encoding="utf-8") as fh:
         w = csv.DictWriter(fh, fieldnames=cols, lineterminator="\n")
         w.writeheader()
@@ -332,7 +351,7 @@ def _write_tables(rows: list[dict[str, Any]], keys: tuple[str, ...], out: Path) 
     def column(c: str) -> list[Any]:
         vals = [r.get(c) for r in rows]
         vals = [None if v == "" else v for v in vals]
-        if c in metric_cols or c == "wall_time":
+        if c in metric_cols or c in _TIMES:
             return [None if v is None else float(v) for v in vals]
         if all(isinstance(v, int | float) and not isinstance(v, bool) for v in vals):
             return vals
@@ -378,6 +397,8 @@ def run_sweep(
     fmus = ensure_fmus(fmu_dir, quiet=not progress)
     folder = str(next(iter(fmus.values())).parent)
     if todo:
+        unzipped = out / UNZIP_FOLDER
+        unzip_dirs = _extract_fmus(fmus, unzipped)
         cluster = None
         if scheduler is None:
             workers = n_workers or os.cpu_count() or 1
@@ -392,7 +413,7 @@ def run_sweep(
         try:
             futures = [
                 client.submit(
-                    run_case, str(sweep.scenario), c, str(out), folder, cid,
+                    run_case, str(sweep.scenario), c, str(out), folder, cid, unzip_dirs,
                     key=f"case-{cid}", pure=False,
                 )
                 for c, cid in zip(todo, [sweep.case_id(c) for c in todo], strict=True)
@@ -409,7 +430,7 @@ def run_sweep(
                     case = next(c for c in todo if sweep.case_id(c) == cid)
                     error = f"{type(exc).__name__}: {exc}"
                     row = {"case": cid, **case, "status": "failed", "error": error}
-                    row["wall_time"] = math.nan
+                    row["wall_time"] = row["cpu_time"] = math.nan
                 rows[row["case"]] = row
                 _write_tables([rows[i] for i in ids if i in rows], sweep.keys, out)
                 if bar is not None:
@@ -420,15 +441,29 @@ def run_sweep(
             client.close()
             if cluster is not None:
                 cluster.close()
+            shutil.rmtree(unzipped, ignore_errors=True)
     ordered = [rows[i] for i in ids if i in rows]
     _write_tables(ordered, sweep.keys, out)
     files = {"csv": out / "sweep.csv", "parquet": out / "sweep.parquet"}
     fig = summary_figure(ordered, sweep, out / "sweep.png")
     if fig is not None:
         files["figure"] = fig
-    return SweepResult(
+    result = SweepResult(
         ordered, files, time.perf_counter() - t0, n_run=len(todo), n_skipped=len(done)
     )
+    files["report"] = sweep_report(out / "report.html", sweep, result, fmus)
+    return result
+
+
+def _extract_fmus(fmus: dict[str, Path], folder: Path) -> dict[str, str]:
+    """Each FMU extracted once into ``folder/<name>``, for every case and worker of the
+    sweep (:class:`cueing.cosim.CoSimulation` ``unzip_dirs``); the client removes the
+    folder when the sweep ends."""
+    from fmpy import extract
+
+    shutil.rmtree(folder, ignore_errors=True)
+    folder.mkdir(parents=True)
+    return {n: str(extract(str(p), unzipdir=str(folder / n))) for n, p in fmus.items()}
 
 
 def _circuit(row: dict[str, Any]) -> str:
@@ -442,43 +477,68 @@ def _circuit(row: dict[str, Any]) -> str:
     return "scenario"
 
 
-def summary_figure(rows: list[dict[str, Any]], sweep: Sweep, path: Path) -> Path | None:
-    """The sweep's metric against its parameter (the named one, else the first swept key
-    with numbers, else the first key), one line per circuit and per value of the other
-    swept keys; failed cases left out. None if no case succeeded."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    ok = [r for r in rows if r.get("status") == "ok" and sweep.figure_metric in r]
-    if not ok:
-        return None
+def _series(
+    rows: list[dict[str, Any]], sweep: Sweep, metric: str
+) -> tuple[str, list[str], dict[str, tuple[list[Any], list[float]]]]:
+    """The lines of a metric against the sweep's parameter (the named one, else the first
+    swept key with numbers, else the first key): ``(parameter, categories, {label: (x,
+    y)})``, one line per circuit and per value of the other swept keys, sorted along the
+    parameter; failed cases and cases without the metric are left out. ``categories`` is
+    empty for a numeric parameter, else the sorted values (``x`` are then their indices)."""
+    ok = [r for r in rows if r.get("status") == "ok" and _finite(r.get(metric))]
     keys = list(sweep.keys)
     param = sweep.figure_parameter
     if param is None:
         numeric = [
             k for k in keys if k not in _CIRCUIT_KEYS
-            and all(isinstance(r.get(k), int | float) for r in ok)
+            and all(isinstance(r.get(k), int | float) for r in rows)
         ]  # fmt: skip
         param = numeric[0] if numeric else keys[0]
     others = [k for k in keys if k != param and k not in _CIRCUIT_KEYS]
+    categorical = not all(isinstance(r.get(param), int | float) for r in ok)
+    cats = sorted({str(r.get(param)) for r in ok}) if categorical else []
     groups: dict[str, list[dict[str, Any]]] = {}
     for r in ok:
         label = _circuit(r) + "".join(f", {k.split('.')[-1]}={r.get(k)}" for k in others)
         groups.setdefault(label, []).append(r)
-    fig, ax = plt.subplots(figsize=(7.0, 4.2))
-    categorical = not all(isinstance(r.get(param), int | float) for r in ok)
-    cats = sorted({str(r.get(param)) for r in ok}) if categorical else []
+    lines = {}
     for label, rs in sorted(groups.items()):
-        rs = sorted(rs, key=lambda r: cats.index(str(r[param])) if categorical else r[param])
         xs = [cats.index(str(r[param])) if categorical else r[param] for r in rs]
-        ax.plot(xs, [float(r[sweep.figure_metric]) for r in rs], "o-", label=label)
-    if categorical:
+        order = sorted(range(len(rs)), key=lambda i: xs[i])
+        lines[label] = ([xs[i] for i in order], [float(rs[i][metric]) for i in order])
+    return param, cats, lines
+
+
+def _finite(v: Any) -> bool:
+    try:
+        return math.isfinite(float(v))
+    except (TypeError, ValueError):
+        return False
+
+
+def summary_figure(rows: list[dict[str, Any]], sweep: Sweep, path: Path) -> Path | None:
+    """The sweep's metric against its parameter (:func:`_series`: one line per circuit and
+    per value of the other swept keys); failed cases left out. None if no case
+    succeeded."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    param, cats, lines = _series(rows, sweep, sweep.figure_metric)
+    if not lines:
+        return None
+    n_ok = sum(len(x) for x, _ in lines.values())
+    from .report import algorithm_color
+
+    fig, ax = plt.subplots(figsize=(7.0, 4.2))
+    for i, (label, (xs, ys)) in enumerate(lines.items()):  # colours as in report.html
+        ax.plot(xs, ys, "o-", label=label, color=algorithm_color(label, i))
+    if cats:
         ax.set_xticks(range(len(cats)), cats)
     ax.set_xlabel(param)
     ax.set_ylabel(sweep.figure_metric)
-    ax.set_title(f"sweep {sweep.name}: {len(ok)} of {len(rows)} cases")
+    ax.set_title(f"sweep {sweep.name}: {n_ok} of {len(rows)} cases")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7)
     fig.tight_layout()
@@ -486,3 +546,152 @@ def summary_figure(rows: list[dict[str, Any]], sweep: Sweep, path: Path) -> Path
         fig.savefig(fh, format="png", dpi=110)
     plt.close(fig)
     return path
+
+
+#: Per-metric plots of the sweep report: (title, metric name suffixes, unit); a panel per
+#: metric the rows have (``<axis>.<suffix>`` for the per-channel metrics).
+_REPORT_PLOTS: tuple[tuple[str, str], ...] = (
+    ("RMS perceived error per channel", "rms_error"),
+    ("Correlation of perceived motion per channel", "correlation"),
+    ("Peak false cue per channel", "peak_false_cue"),
+)
+_CHANNEL_LABELS = {
+    "perceived_specific_force": ("f", "m/s²"),
+    "perceived_angular_velocity": ("ω", "rad/s"),
+}
+_LEG_METRICS = tuple(f"utilisation_demand.{k}" for k in ("stroke", "velocity", "acceleration"))
+
+
+def sweep_report(
+    path: Path, sweep: Sweep, result: SweepResult, fmus: dict[str, Path] | None = None
+) -> Path:
+    """``report.html`` of a sweep (:func:`cueing.report_html.write_report`): the sweep, its
+    cases (overrides, status, headline metrics, times), the failed cases' errors, every
+    metric of every case, ``sweep.png`` embedded, and interactive plots of each metric
+    against the swept parameter (one line per circuit, as :func:`summary_figure`)."""
+    from .report_html import Table, _package_version, fmu_versions, write_report
+
+    rows = result.rows
+    keys = list(sweep.keys)
+    metrics = sorted({k for r in rows for k in r} - {"case", "status", "error", *_TIMES, *keys})
+    headline = [sweep.figure_metric, *_LEG_METRICS, "n_limit_violations", "end_stop_hits"]
+    headline = list(dict.fromkeys(m for m in headline if m in metrics))
+
+    def num(v: Any) -> Any:
+        return float(v) if _finite(v) else (None if v in (None, "") else v)
+
+    cases = Table(
+        "Cases",
+        ["case", *keys, "status", *headline, *_TIMES],
+        [
+            [
+                r["case"],
+                *(_short(r.get(k)) for k in keys),
+                r.get("status"),
+                *(num(r.get(m)) for m in headline),
+                *(num(r.get(t)) for t in _TIMES),
+            ]
+            for r in rows
+        ],
+        notes="Overrides of each case (file paths by name), its status, the summary metric, "
+        "the largest leg use (demand, 1 = limit), limit violations and end-stop hits, and the "
+        "case's wall and CPU time in its worker [s]. All metrics: the table below and "
+        "sweep.csv / sweep.parquet.",
+    )
+    tables = [cases]
+    failed = [r for r in rows if r.get("status") != "ok"]
+    if failed:
+        errors = [[r["case"], r["error"]] for r in failed]
+        tables.append(Table("Failed cases", ["case", "error"], errors))
+    tables.append(
+        Table(
+            "All metrics (one column per case)",
+            ["metric", *(r["case"] for r in rows)],
+            [[m, *(num(r.get(m)) for r in rows)] for m in metrics],
+            notes="Names as in sweep.csv: <channel>.<metric> (cueing.metrics, units of the "
+            "channel), utilisation_* (largest fraction of a leg limit), peak.*.",
+        )
+    )
+    figures = []
+    param = ""
+    for title, suffix in _REPORT_PLOTS:
+        names = [m for m in metrics if m.endswith("." + suffix) and m.count(".") == 2]
+        names.sort(key=lambda m: (m.split(".")[0] != "perceived_specific_force", m))  # f first
+        plot = _metric_plot(rows, sweep, title, names)
+        if plot is not None:
+            figures.append(plot)
+    leg_metrics = [m for m in _LEG_METRICS if m in metrics]
+    legs = _metric_plot(rows, sweep, "Largest leg use (demand; 1 = the limit)", leg_metrics)
+    if legs is not None:
+        figures.append(legs)
+    if figures:
+        param = figures[0].x_label
+    n_ok = sum(r.get("status") == "ok" for r in rows)
+    meta: dict[str, Any] = {
+        "sweep": sweep.name,
+        "sweep file": str(sweep.path),
+        "base scenario": str(sweep.scenario),
+        "swept keys": keys,
+        "cases": f"{len(rows)} ({n_ok} ok, {len(rows) - n_ok} failed; {result.n_run} run now, "
+        f"{result.n_skipped} from an earlier run)",
+        "wall time of this run [s]": round(result.wall_time, 1),
+        "plotted against": param or None,
+        "cueing package": _package_version(),
+    }
+    for name, v in fmu_versions(fmus or {}).items():
+        meta[f"{name}.fmu"] = v
+    png = result.files.get("figure")
+    images = [(f"sweep.png: {sweep.figure_metric}", png)] if png is not None else []
+    return write_report(path, f"sweep {sweep.name}", tables, figures, meta, images=images)
+
+
+def _short(v: Any) -> Any:
+    """A file path as its name (a sweep's table stays readable); other values as given."""
+    if isinstance(v, str) and os.sep in v:
+        return Path(v).name
+    return v
+
+
+def _panel_label(metric: str) -> str:
+    """``perceived_specific_force.x.rms_error`` -> ``f_x [m/s²]``; others as they are."""
+    parts = metric.split(".")
+    if len(parts) == 3 and parts[0] in _CHANNEL_LABELS:
+        symbol, unit = _CHANNEL_LABELS[parts[0]]
+        return f"{symbol}_{parts[1]}" + ("" if parts[2] == "correlation" else f" [{unit}]")
+    return metric.removeprefix("utilisation_demand.")
+
+
+def _metric_plot(rows: list[dict[str, Any]], sweep: Sweep, title: str, metrics: list[str]) -> Any:
+    """One panel per metric against the swept parameter (:func:`_series`); None if no
+    metric has a finite value."""
+    from .report import algorithm_color
+    from .report_html import Plot, Trace
+
+    traces = []
+    y_labels = []
+    param, cats = "", list[str]()
+    labels: list[str] = []
+    for metric in metrics:
+        param, cats, lines = _series(rows, sweep, metric)
+        if not lines:
+            continue
+        y_labels.append(_panel_label(metric))
+        for label, (xs, ys) in lines.items():
+            if label not in labels:
+                labels.append(label)
+            i = labels.index(label)  # one colour per line in every panel and in sweep.png
+            traces.append(
+                Trace(
+                    label,
+                    [cats[x] for x in xs] if cats else xs,
+                    ys,
+                    algorithm_color(label, i),
+                    row=len(y_labels),
+                    show_legend=len(y_labels) == 1,
+                    mode="lines+markers",
+                )
+            )
+    if not traces:
+        return None
+    height = 170 * len(y_labels) + 160
+    return Plot(f"{title} against {param}", traces, x_label=param, y_labels=y_labels, height=height)

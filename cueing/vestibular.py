@@ -46,6 +46,8 @@ Parameter provenance (checked with the project's search tool, see each constant)
 
 from __future__ import annotations
 
+import copy
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
@@ -452,6 +454,76 @@ class _ModalBlock:
     d: float  # D_jj
 
 
+@dataclass(frozen=True)
+class _DiscreteModel:
+    """The zero-order-hold discretisation of a channel selection (``_discrete_model``)."""
+
+    A: FloatArray
+    B: FloatArray
+    C: FloatArray
+    D: FloatArray
+    steady_state_gain: FloatArray  # x = (I - A)^-1 B u for a constant input u
+    M: FloatArray  # [[A, B], [C, D]]
+    modal: list[_ModalBlock] | None
+
+
+@functools.lru_cache(maxsize=32)
+def _discrete_model(
+    dt: float, params: VestibularParameters, indices: tuple[int, ...]
+) -> _DiscreteModel:
+    """The discrete model of :class:`VestibularFilter`, computed once per process for each
+    ``(dt, params, channels)`` (python-control's realisation and ``c2d`` cost ~0.1-0.3 s,
+    paid by every FMU instance and every run otherwise); callers copy the arrays."""
+    continuous = vestibular_ss(params, indices)
+    discrete = control.c2d(continuous, dt, method="zoh")
+    A = np.ascontiguousarray(discrete.A, dtype=np.float64)
+    B = np.ascontiguousarray(discrete.B, dtype=np.float64)
+    C = np.ascontiguousarray(discrete.C, dtype=np.float64)
+    D = np.ascontiguousarray(discrete.D, dtype=np.float64)
+    n = B.shape[0]
+    # Steady state per unit constant input: x = A x + B u  <=>  x = (I - A)^-1 B u.
+    gain = np.asarray(np.linalg.solve(np.eye(n) - A, B), dtype=np.float64)
+    M = np.ascontiguousarray(np.block([[A, B], [C, D]]))
+    return _DiscreteModel(A, B, C, D, gain, M, _modal_form(A, B, C, D, params, indices))
+
+
+def _modal_form(
+    A: FloatArray,
+    B: FloatArray,
+    C: FloatArray,
+    D: FloatArray,
+    params: VestibularParameters,
+    indices: tuple[int, ...],
+) -> list[_ModalBlock] | None:
+    """Per-channel eigen-decompositions ``A_j = V_j diag(lam_j) V_j^-1`` for
+    :meth:`VestibularFilter.simulate`.
+
+    The channels are decoupled (``A`` block diagonal, one block per channel) and each is a
+    cascade of real first-order sections, so all poles are real. The modal form is used
+    only if every block is well conditioned (distinct poles); otherwise ``None`` and
+    :meth:`VestibularFilter.simulate` falls back to the state-space recursion.
+    """
+    blocks: list[_ModalBlock] = []
+    start = 0
+    for j, i in enumerate(indices):
+        size = _channel_ss(params, i).nstates
+        sl = slice(start, start + size)
+        start += size
+        lam, V = np.linalg.eig(A[sl, sl])
+        if np.iscomplexobj(lam) or np.iscomplexobj(V):
+            # numpy >= 2.5 returns complex eigenpairs even for real ones: real poles
+            # (imaginary parts exactly zero) are used as they are
+            if np.any(np.imag(lam) != 0.0) or np.any(np.imag(V) != 0.0):
+                return None
+            lam, V = np.real(lam), np.real(V)
+        if np.linalg.cond(V) > 1e6:
+            return None
+        b = np.linalg.solve(V, B[sl, j])
+        c = C[j, sl] @ V
+        blocks.append(_ModalBlock(sl, lam, V, b, c, float(D[j, j])))
+    return blocks
+
+
 class VestibularFilter:
     """Discrete-time vestibular model for fixed-step simulation and FMUs.
 
@@ -506,50 +578,17 @@ class VestibularFilter:
         self.params = params
         self._indices = _channel_indices(channels)
         self.channels: tuple[str, ...] = tuple(CHANNELS[i] for i in self._indices)
-        continuous = vestibular_ss(params, self._indices)
-        discrete = control.c2d(continuous, self.dt, method="zoh")
-        self.A: FloatArray = np.ascontiguousarray(discrete.A, dtype=np.float64)
-        self.B: FloatArray = np.ascontiguousarray(discrete.B, dtype=np.float64)
-        self.C: FloatArray = np.ascontiguousarray(discrete.C, dtype=np.float64)
-        self.D: FloatArray = np.ascontiguousarray(discrete.D, dtype=np.float64)
-        n = self.B.shape[0]
-        # Steady state per unit constant input: x = A x + B u  <=>  x = (I - A)^-1 B u.
-        self._steady_state_gain: FloatArray = np.asarray(
-            np.linalg.solve(np.eye(n) - self.A, self.B), dtype=np.float64
-        )
+        d = _discrete_model(self.dt, params, self._indices)
+        self.A: FloatArray = d.A.copy()
+        self.B: FloatArray = d.B.copy()
+        self.C: FloatArray = d.C.copy()
+        self.D: FloatArray = d.D.copy()
+        self._steady_state_gain: FloatArray = d.steady_state_gain.copy()
         # step(): one matrix-vector product [x_{k+1}; y_k] = [[A, B], [C, D]] [x_k; u_k]
         # (a compiled kernel); that is what keeps the per-sample cost at a microsecond.
-        self._M: FloatArray = np.ascontiguousarray(np.block([[self.A, self.B], [self.C, self.D]]))
-        self._modal = self._modal_form(params)
-        self.state: FloatArray = np.zeros(n)
-
-    def _modal_form(self, params: VestibularParameters) -> list[_ModalBlock] | None:
-        """Per-channel eigen-decompositions ``A_j = V_j diag(lam_j) V_j^-1`` for :meth:`simulate`.
-
-        The channels are decoupled (``A`` block diagonal, one block per channel) and each is a
-        cascade of real first-order sections, so all poles are real. The modal form is used
-        only if every block is well conditioned (distinct poles); otherwise ``None`` and
-        :meth:`simulate` falls back to the state-space recursion.
-        """
-        blocks: list[_ModalBlock] = []
-        start = 0
-        for j, i in enumerate(self._indices):
-            size = _channel_ss(params, i).nstates
-            sl = slice(start, start + size)
-            start += size
-            lam, V = np.linalg.eig(self.A[sl, sl])
-            if np.iscomplexobj(lam) or np.iscomplexobj(V):
-                # numpy >= 2.5 returns complex eigenpairs even for real ones: real poles
-                # (imaginary parts exactly zero) are used as they are
-                if np.any(np.imag(lam) != 0.0) or np.any(np.imag(V) != 0.0):
-                    return None
-                lam, V = np.real(lam), np.real(V)
-            if np.linalg.cond(V) > 1e6:
-                return None
-            b = np.linalg.solve(V, self.B[sl, j])
-            c = self.C[j, sl] @ V
-            blocks.append(_ModalBlock(sl, lam, V, b, c, float(self.D[j, j])))
-        return blocks
+        self._M: FloatArray = d.M.copy()
+        self._modal = copy.deepcopy(d.modal)
+        self.state: FloatArray = np.zeros(self.B.shape[0])
 
     @property
     def n_states(self) -> int:

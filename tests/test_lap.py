@@ -137,6 +137,35 @@ def test_default_lap_figures(default_lap) -> None:
     assert 0.0 < p.acceleration.max() < 2.5 * G
 
 
+def test_speed_profile_cache_returns_independent_equal_profiles() -> None:
+    """speed_profile keeps its results per process (cueing.lap._PROFILE_CACHE): a repeat is
+    the same profile in fresh arrays (mutating one changes no later result), and a changed
+    car or track is computed anew, not served from the cache."""
+    import cueing.lap as lap
+
+    track = default_track()
+    lap._PROFILE_CACHE.clear()
+    first = speed_profile(track, CAR)
+    assert len(lap._PROFILE_CACHE) == 1
+    first.speed[:] = 0.0
+    again = speed_profile(track, CAR)
+    assert len(lap._PROFILE_CACHE) == 1 and again.speed.min() > 0.0
+    lap._PROFILE_CACHE.clear()
+    fresh = speed_profile(track, CAR)
+    for f in ("distance", "speed", "time", "acceleration", "curvature"):
+        np.testing.assert_array_equal(getattr(again, f), getattr(fresh, f))
+    heavier = speed_profile(track, LapCar(mass=CAR.mass + 50.0))
+    assert heavier.lap_time > fresh.lap_time and len(lap._PROFILE_CACHE) == 2
+    i = next(k for k, seg in enumerate(track.segments) if seg.curvature != 0.0)
+    seg = track.segments[i]
+    bent = TrackSegment(seg.length, 1.1 * seg.curvature)  # same name, a tighter corner
+    tighter = Track(track.name, (*track.segments[:i], bent, *track.segments[i + 1 :]))
+    assert speed_profile(tighter, CAR).lap_time != fresh.lap_time
+    for i in range(2 * lap._PROFILE_CACHE_SIZE):  # bounded
+        speed_profile(track, LapCar(mass=700.0 + i))
+    assert len(lap._PROFILE_CACHE) == lap._PROFILE_CACHE_SIZE
+
+
 def test_lap_motion_signals_are_consistent() -> None:
     """Two laps at 1 kHz: lap distance restarts once, speed integrates to twice the lap
     length, f_y = v r (lateral acceleration = speed x yaw rate), f_z = g, the smoothed f_x

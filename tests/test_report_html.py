@@ -264,3 +264,77 @@ def test_figures_are_written(tmp_path: Path) -> None:
     ):
         assert path.stat().st_size > 20_000
         assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def _sweep_rows(tmp: Path, parameter: str, values: list) -> tuple:
+    """A sweep file over ``parameter`` x two circuits and its rows: the metrics of the
+    synthetic run with the simulator's surge cue scaled per case (cueing.sweep.flatten_
+    metrics of cueing.metrics.axis_metrics, as a worker computes them), one case failed."""
+    from cueing.sweep import SweepResult, flatten_metrics, load_sweep, summary_figure
+
+    (tmp / "base.toml").write_text('[scenario]\nname = "b"\n')
+    circuits = [str(tmp / "Monza_raceline.csv"), str(tmp / "Suzuka_raceline.csv")]
+    text = ", ".join(repr(v) if isinstance(v, str) else str(v) for v in values)
+    (tmp / "s.toml").write_text(
+        '[sweep]\nname = "gains"\nscenario = "base.toml"\n[parameters]\n'
+        f'"{parameter}" = [{text.replace(chr(39), chr(34))}]\n'
+        f'"vehicle.lap.track_file" = ["{circuits[0]}", "{circuits[1]}"]\n'
+    )
+    sweep = load_sweep(tmp / "s.toml")
+    r, metrics = synthetic_run()
+    dt = float(r["time"][1] - r["time"][0])
+    rows = []
+    for k, case in enumerate(sweep.cases):
+        scale = 0.5 + 0.4 * k
+        m = dict(metrics)
+        m["axes"] = dict(metrics["axes"])
+        m["axes"]["perceived_specific_force.x"] = axis_metrics(
+            r["car.perceived_specific_force.x"], scale * r["sim.perceived_specific_force.x"],
+            dt, 0.17,
+        ).as_dict()  # fmt: skip
+        row = {"case": sweep.case_id(case), **case, "status": "ok", "error": ""}
+        row.update(flatten_metrics(m))
+        row.update(wall_time=2.0 + k, cpu_time=0.5 + 0.1 * k)
+        rows.append(row)
+    rows[-1] = {"case": rows[-1]["case"], **sweep.cases[-1], "status": "failed",
+                "error": "ScenarioError: surge_gain: got -1.0", "wall_time": 0.1,
+                "cpu_time": 0.1}  # fmt: skip
+    png = summary_figure(rows, sweep, tmp / "sweep.png")
+    result = SweepResult(rows, {"figure": png}, wall_time=12.5, n_run=len(rows))
+    return sweep, result
+
+
+def test_sweep_report_renders_in_headless_chromium(tmp_path: Path) -> None:
+    """The sweep's report.html: the cases table (overrides by file name, the failed case
+    and its error), sweep.png embedded, four metric plots (RMS error, correlation, peak
+    false cue per channel; leg use) drawn with no script error, the page not blank."""
+    import base64
+
+    from cueing.sweep import sweep_report
+
+    sweep, result = _sweep_rows(tmp_path, "cueing.classical.surge_gain", [0.1, 0.2, 0.3])
+    page = sweep_report(tmp_path / "report.html", sweep, result)
+    text = page.read_text(encoding="utf-8")
+    assert "<td>Monza_raceline.csv</td>" in text and "<td>failed</td>" in text
+    assert "ScenarioError: surge_gain: got -1.0" in text
+    data = re.search(r'<img class="figure"[^>]*src="data:image/png;base64,([^"]+)"', text)
+    assert data and base64.b64decode(data.group(1)) == (tmp_path / "sweep.png").read_bytes()
+    assert text.count('class="plot"') == 4
+    shot = tmp_path / "shot.png"
+    res = render(page, tmp_path, "--window-size=1200,3000", f"--screenshot={shot}", "--dump-dom")
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert console_errors(res.stderr) == []
+    assert drawn_plots(res.stdout, 4) == list(range(4))
+    assert shot.is_file() and non_blank(shot) > 0.05
+
+
+def test_sweep_report_of_a_categorical_parameter(tmp_path: Path) -> None:
+    """Algorithms as the swept parameter: categories on the x axis, in the plots' data."""
+    from cueing.sweep import _series, sweep_report
+
+    sweep, result = _sweep_rows(tmp_path, "cueing.algorithm", ["classical", "lqg", "mpc"])
+    param, cats, lines = _series(result.rows, sweep, "perceived_specific_force.x.rms_error")
+    assert param == "cueing.algorithm" and cats == ["classical", "lqg", "mpc"]
+    assert lines["Monza"][0] == [0, 1, 2] and lines["Suzuka"][0] == [0, 1]  # one failed
+    text = sweep_report(tmp_path / "report.html", sweep, result).read_text(encoding="utf-8")
+    assert '"x":["classical","lqg","mpc"]' in text
