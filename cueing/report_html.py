@@ -113,10 +113,11 @@ def _figure(plot: Plot) -> Any:
         if finite.size:
             lo, hi = ranges.get(t.row, (math.inf, -math.inf))
             ranges[t.row] = (min(lo, float(finite.min())), max(hi, float(finite.max())))
+        xs: list[Any]
         try:
             xs, ys = _thin(np.asarray(t.x, dtype=float), y)
         except ValueError:  # categories (a sweep's algorithms, ...): short, as they are
-            xs, ys = [str(v) for v in t.x], y.tolist()
+            xs, ys = [str(v) for v in np.asarray(t.x).tolist()], y.tolist()
         line: dict[str, Any] = {"width": 1.3}
         if t.color:
             line["color"] = t.color
