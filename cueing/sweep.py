@@ -25,9 +25,13 @@ the checkout).
 
 Each case runs in a Dask worker (:func:`run_case`): it loads the base scenario with its
 overrides and runs it with :func:`cueing.runner.run_scenario` into ``DIR/cases/<id>``,
-building its FMU instances inside the worker from the FMU files (FMU objects are never
-pickled). The FMU files are built (or checked) once by the client before the cases are
-submitted. Default cluster: a :class:`dask.distributed.LocalCluster` with one worker
+building its FMU instances inside the worker (FMU objects are never pickled). The FMU
+files are built (or checked) once by the client, and extracted once into ``DIR/.fmus/``
+(removed when the sweep ends), before the cases are submitted: every case of every worker
+instantiates from those folders, so a worker loads each FMU's binary and imports its
+library once, and its later cases pay neither the extraction nor the imports. The lap's
+speed profile (:func:`cueing.lap.speed_profile`) and the vestibular models' discretisation
+are kept per process, so a worker's later cases on the same circuit skip them too. Default cluster: a :class:`dask.distributed.LocalCluster` with one worker
 process per core and one thread each (pythonfmu runs one Python interpreter per process,
 so two FMU instances of one process must not run concurrently); ``scheduler`` (``cueing
 sweep --scheduler ADDRESS``) uses an existing cluster, whose workers must see the same
@@ -36,12 +40,16 @@ files.
 Results: one row per case in ``DIR/sweep.csv`` and ``DIR/sweep.parquet`` (pyarrow): the
 case id, its overrides (one column per swept key), ``status`` (``ok`` / ``failed``),
 ``error`` (the exception of a failed case), the run's metrics flattened
-(``perceived_specific_force.x.rms_error``, ``utilisation_demand.stroke``, ...) and its
-wall time. Both files are rewritten atomically after every finished case, so an
+(``perceived_specific_force.x.rms_error``, ``utilisation_demand.stroke``, ...), its wall
+time and CPU time [s] (``wall_time``, ``cpu_time``: of the case in its worker). Both files are rewritten atomically after every finished case, so an
 interrupted sweep keeps what it finished; a rerun skips the cases already ``ok`` (the case
 id is a hash of its overrides and of the base scenario file) and retries the failed ones.
 ``DIR/sweep.png``: a metric against a swept parameter, one line per circuit (per
 ``vehicle.lap.track_file`` or ``vehicle.telemetry_file`` value, else one line).
+``DIR/report.html`` (:func:`sweep_report`, self-contained): the sweep, the cases table,
+the failed cases' errors, every metric of every case, ``sweep.png``, and interactive plots
+of the per-channel RMS error, correlation and peak false cue and of the leg use against
+the swept parameter.
 """
 
 from __future__ import annotations
@@ -336,7 +344,7 @@ def _read_rows(path: Path) -> list[dict[str, Any]]:
 
 def _write_tables(rows: list[dict[str, Any]], keys: tuple[str, ...], out: Path) -> None:
     """sweep.csv and sweep.parquet, atomically; columns: case, overrides, status, error,
-    metrics (sorted), wall_time."""
+    metrics (sorted), wall_time, cpu_time."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 

@@ -58,7 +58,14 @@ def test_2x2x2_sweep_on_a_local_cluster_and_resume(tmp_path, cluster, fmu_dir) -
     res = run_sweep(sweep, out, scheduler=cluster.scheduler_address, fmu_dir=fmu_dir,
                     progress=False)  # fmt: skip
     assert res.n_run == 8 and res.n_failed == 0, [r["error"] for r in res.rows]
-    print(f"2x2x2 sweep wall time {res.wall_time:.1f} s")
+    wall = sorted(r["wall_time"] for r in res.rows)
+    cpu = sorted(r["cpu_time"] for r in res.rows)
+    print(f"2x2x2 sweep wall time {res.wall_time:.1f} s; per case wall {wall[0]:.2f}-"
+          f"{wall[-1]:.2f} s (median {np.median(wall):.2f}), CPU {cpu[0]:.2f}-{cpu[-1]:.2f} s "
+          f"(median {np.median(cpu):.2f})")  # fmt: skip
+    assert all(0.0 < c <= w + 1.0 for c, w in zip(cpu, wall, strict=True))
+    assert (out / "report.html").is_file() and res.files["report"] == out / "report.html"
+    assert not (out / ".fmus").exists()  # the FMUs extracted once for the sweep: removed
     import pyarrow.parquet as pq
 
     table = pq.read_table(out / "sweep.parquet").to_pydict()
@@ -105,6 +112,22 @@ def test_a_failed_case_is_recorded_and_the_others_kept(tmp_path, cluster, fmu_di
     assert "surge_gain" in res.rows[1]["error"]
     assert "lap.track_file" in res.rows[2]["error"] and "not found" in res.rows[2]["error"]
     assert res.rows[0]["perceived_specific_force.x.rms_error"] > 0.0
+
+
+def test_unzip_dirs_are_checked(tmp_path, fmus) -> None:
+    """CoSimulation's reused extraction folders: a folder without an FMU, or with another
+    FMU than the file, is refused before anything runs."""
+    from fmpy import extract
+
+    from cueing.cosim import CosimError, CoSimulation
+
+    with pytest.raises(CosimError, match="holds no extracted FMU"):
+        CoSimulation(fmus, unzip_dirs={"Vehicle": tmp_path})
+    other = extract(str(fmus["Hexapod"]), unzipdir=str(tmp_path / "hexapod"))
+    with pytest.raises(CosimError, match="holds another FMU"):
+        CoSimulation(fmus, unzip_dirs={"Vehicle": other})
+    with pytest.raises(CosimError, match="not an FMU of"):
+        CoSimulation(fmus, unzip_dirs={"Car": other})
 
 
 def test_run_case_never_raises(tmp_path) -> None:
