@@ -228,6 +228,12 @@ def _cmd_lap(args: argparse.Namespace) -> int:
 
     if args.scenario.suffix.lower() == ".csv":
         return _cmd_lap_track_file(args)
+    if args.layout:
+        print(
+            "error: --layout edits a track CSV; a scenario sets [vehicle] lap.track_layout",
+            file=sys.stderr,
+        )
+        return 2
     try:
         scenario = load_scenario(args.scenario)
         setup = scenario.lap_setup()
@@ -351,6 +357,7 @@ def _cmd_lap_track_file(args: argparse.Namespace) -> int:
     import json
 
     from .fileio import atomic_write
+    from .io.layouts import DATABASE_LAYOUTS, apply_layout, pole_for
     from .io.tracks import read_tumftm_csv, track_from_points
     from .lap import CARS, TrackError, braking_switch_distances, lap_motion, speed_profile
     from .report import lap_figure
@@ -358,6 +365,9 @@ def _cmd_lap_track_file(args: argparse.Namespace) -> int:
     car = CARS[args.car]
     try:
         points = read_tumftm_csv(args.scenario)
+        circuit = points.name
+        if args.layout:
+            points = apply_layout(points, args.layout)
         track, fit = track_from_points(points, position_noise=args.position_noise)
         prof = speed_profile(track, car)
         motion = lap_motion(track, car, laps=1, dt=0.001)
@@ -399,6 +409,16 @@ def _cmd_lap_track_file(args: argparse.Namespace) -> int:
             },
             "switch_distances": list(schedule),
         }  # fmt: skip
+        layout = args.layout or DATABASE_LAYOUTS.get(circuit)
+        summary["layout"] = layout
+        try:  # the pole on the same layout, where cueing.io.layouts knows one
+            pole = pole_for(circuit, layout)
+            summary["pole"] = {
+                "season": pole.season, "layout": pole.layout, "time": pole.time,
+                "driver": pole.driver, "difference": prof.lap_time / pole.time - 1.0,
+            }  # fmt: skip
+        except ValueError:
+            summary["pole"] = None
         with atomic_write(out / "lap.json", "w", encoding="utf-8") as fh:
             json.dump(summary, fh, indent=2)
             fh.write("\n")
@@ -422,6 +442,12 @@ def _cmd_lap_track_file(args: argparse.Namespace) -> int:
         f"{summary['peak_lateral_acceleration'] / g:.2f} g (smoothed at "
         f"{car.smoothing_frequency:g} Hz)"
     )
+    pole = summary["pole"]
+    if pole is not None:
+        print(
+            f"  layout {summary['layout']}: {pole['season']} pole {pole['time']:.3f} s "
+            f"({pole['driver']}), lap {100 * pole['difference']:+.1f} %"
+        )
     print(
         f"  curvature: {fit.criterion} smoothing spline, lam {fit.lam:.3g} m^3, "
         f"{fit.degrees_of_freedom:.0f} dof of {points.x.size} points, residual "
@@ -637,6 +663,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--out",
         type=Path,
         help="output folder (default: results/<scenario name>; a track CSV: results/<track name>)",
+    )
+    lp.add_argument(
+        "--layout",
+        help="track CSV: edit the database line to another season's layout "
+        "(cueing.io.layouts: '2023' removes Catalunya's turn-14/15 chicane)",
     )
     lp.add_argument("--csv", action="store_true", help="also write it as a telemetry CSV")
     lp.add_argument(

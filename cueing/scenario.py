@@ -142,6 +142,40 @@ def _lap_setup(path: Path, vehicle: dict[str, Any]) -> tuple[Any, Any, int]:
     return track, car, count
 
 
+def _edited_track(path: Path, track_file: Any, layout: Any) -> Path:
+    """The TUMFTM file ``track_file`` edited to ``layout`` (:func:`cueing.io.layouts.
+    apply_layout`), written once into a cache folder (``$TMPDIR/cueing-tracks/<hash>/``, the
+    hash of the file, the layout and its edit) as a TUMFTM file the FMUs read as any other."""
+    import hashlib
+    import tempfile
+
+    from .io.layouts import LAYOUT_EDITS
+    from .io.tracks import load_any_track, read_tumftm_csv, write_tumftm_csv
+    from .lap import TrackError
+
+    key = "[vehicle] lap.track_layout"
+    if not isinstance(layout, str) or not layout:
+        raise _err(path, key, f"got {layout!r}, expected a layout name (e.g. '2023')")
+    if not isinstance(track_file, str) or not track_file.lower().endswith(".csv"):
+        raise _err(path, key, f"{layout!r} needs a TUMFTM .csv lap.track_file, got {track_file!r}")
+    src = Path(track_file)
+    try:
+        points = read_tumftm_csv(src)
+        edit = LAYOUT_EDITS.get((points.name, layout))
+        digest = hashlib.sha256(src.read_bytes() + repr((layout, edit)).encode()).hexdigest()
+        kind = src.stem.removeprefix(points.name)  # "_raceline", "_centreline", ...
+        out = Path(tempfile.gettempdir()) / "cueing-tracks" / digest[:24]
+        out = out / f"{points.name}-{layout}{kind}.csv"
+        if not out.is_file():
+            from .io.layouts import apply_layout
+
+            write_tumftm_csv(apply_layout(points, layout), out)
+        load_any_track(out)  # errors of the edited line now
+    except (TrackError, ValueError) as exc:
+        raise _err(path, key, str(exc)) from exc
+    return out
+
+
 def _replay_telemetry(path: Path, tpath: Path) -> Path:
     """``tpath`` itself if it is a replay CSV, else its import (:mod:`cueing.io.telemetry`:
     raw CSV with units, archive JSON) written once as a replay CSV into a cache folder
@@ -310,6 +344,10 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None) -> 
                 if not tpath.is_file():
                     raise _err(path, "[vehicle] lap.track_file", f"file {tpath} not found")
                 vehicle["lap.track_file"] = str(tpath)
+        layout = vehicle.pop("lap.track_layout", None)  # not an FMU parameter
+        if layout is not None:
+            edited = _edited_track(path, vehicle.get("lap.track_file"), layout)
+            vehicle["lap.track_file"] = str(edited)
         _lap_car_preset(path, vehicle)
         _lap_setup(path, vehicle)  # the track and car errors now, naming the file and key
 

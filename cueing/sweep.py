@@ -31,7 +31,8 @@ files are built (or checked) once by the client, and extracted once into ``DIR/.
 instantiates from those folders, so a worker loads each FMU's binary and imports its
 library once, and its later cases pay neither the extraction nor the imports. The lap's
 speed profile (:func:`cueing.lap.speed_profile`) and the vestibular models' discretisation
-are kept per process, so a worker's later cases on the same circuit skip them too. Default cluster: a :class:`dask.distributed.LocalCluster` with one worker
+are kept per process, so a worker's later cases on the same circuit skip them too.
+Default cluster: a :class:`dask.distributed.LocalCluster` with one worker
 process per core and one thread each (pythonfmu runs one Python interpreter per process,
 so two FMU instances of one process must not run concurrently); ``scheduler`` (``cueing
 sweep --scheduler ADDRESS``) uses an existing cluster, whose workers must see the same
@@ -41,7 +42,8 @@ Results: one row per case in ``DIR/sweep.csv`` and ``DIR/sweep.parquet`` (pyarro
 case id, its overrides (one column per swept key), ``status`` (``ok`` / ``failed``),
 ``error`` (the exception of a failed case), the run's metrics flattened
 (``perceived_specific_force.x.rms_error``, ``utilisation_demand.stroke``, ...), its wall
-time and CPU time [s] (``wall_time``, ``cpu_time``: of the case in its worker). Both files are rewritten atomically after every finished case, so an
+time and CPU time [s] (``wall_time``, ``cpu_time``: of the case in its worker). Both
+files are rewritten atomically after every finished case, so an
 interrupted sweep keeps what it finished; a rerun skips the cases already ``ok`` (the case
 id is a hash of its overrides and of the base scenario file) and retries the failed ones.
 ``DIR/sweep.png``: a metric against a swept parameter, one line per circuit (per

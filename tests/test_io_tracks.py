@@ -13,6 +13,7 @@ import pytest
 
 from cueing.cli import main
 from cueing.io import track_data_dir
+from cueing.io.layouts import DATABASE_LAYOUTS, LAYOUT_EDITS, apply_layout, bridge, pole_for
 from cueing.io.tracks import (
     fit_curvature,
     load_any_track,
@@ -27,12 +28,6 @@ HERE = Path(__file__).resolve().parent
 ELLIPSE = HERE / "data" / "Ellipse_centreline.csv"  # x = 300 cos t, y = 200 sin t, 60 points
 DATA = track_data_dir()
 needs_data = pytest.mark.skipif(DATA is None, reason="shared/data/tracks not found")
-
-#: 2024 Formula 1 qualifying pole laps [s] (shared/data/tracks/README.md).
-POLES_2024 = {"Monza": 79.327, "Catalunya": 71.383, "Suzuka": 88.197}
-#: 2022 Spanish GP pole (C. Leclerc, 1:18.750), the last on the layout with the turn-14/15
-#: chicane, which the database's Catalunya (2021) still has; removed for 2023.
-CATALUNYA_CHICANE_POLE = 78.750
 
 
 def _ellipse_curvature(t: np.ndarray, a: float = 300.0, b: float = 200.0) -> np.ndarray:
@@ -172,27 +167,94 @@ def test_every_circuit_file_loads_as_a_closed_loop() -> None:
 
 
 @needs_data
-@pytest.mark.parametrize("circuit", ["Monza", "Suzuka"])
-def test_f1_2024_car_laps_within_3_percent_of_the_2024_pole(circuit: str) -> None:
-    """The racing-line lap of the 2024 F1 car within 3 % of the 2024 pole (a calibration on
-    these two laps, cueing.lap.F1_2024), and insensitive to the smoothing (x0.5, x2 of the
-    GCV lam: under 0.05 s)."""
-    pts = read_tumftm_csv(DATA / f"{circuit}_raceline.csv")
+@pytest.mark.parametrize(
+    ("circuit", "layout"),
+    [
+        ("Monza", None),
+        ("Suzuka", None),
+        pytest.param(
+            "Catalunya",
+            "2023",
+            marks=pytest.mark.xfail(
+                strict=True,
+                reason="NOT MET: 77.86 s on the 2023-layout edit, +9.1 % off the 2024 pole "
+                "(docs/io.md); the chicane's removal gains 1.8 s of the 8.3 s gap",
+            ),
+        ),
+    ],
+)
+def test_f1_2024_car_laps_within_3_percent_of_the_2024_pole(circuit: str, layout) -> None:
+    """The issue's criterion, per circuit: the racing-line lap of the 2024 F1 car within 3 %
+    of the 2024 pole on the 2024 layout (Catalunya: the database's 2007-2022 line edited to
+    the 2023 layout, cueing.io.layouts), and insensitive to the smoothing (x0.5, x2 of the
+    GCV lam: under 0.05 s). Monza and Suzuka are the calibration laps (cueing.lap.F1_2024)."""
+    pole = pole_for(circuit, layout)
+    assert pole.season == 2024
+    path = DATA / f"{circuit}_raceline.csv"
+    pts = read_tumftm_csv(path)
+    if layout:
+        pts = apply_layout(pts, layout)
     t = speed_profile(track_from_points(pts)[0], F1_2024).lap_time
-    assert abs(t / POLES_2024[circuit] - 1) < 0.03
     for factor in (0.5, 2.0):
         t_f = speed_profile(track_from_points(pts, factor)[0], F1_2024).lap_time
         assert abs(t_f - t) < 0.05
+    assert abs(t / pole.time - 1) < 0.03, f"{circuit}: {t:.2f} s vs {pole.time} s"
+
+
+def test_bridge_of_a_circle_is_the_circle() -> None:
+    """A 150 m circle of 5 m chords with a 12 m bump (a "chicane") in a 120 m section:
+    bridging the section gives back the circle: curvature within 1.5 % of 1/R (3e-4
+    without the bump; with it, 0.96 %: the interpolating spline's end derivatives, 6 points
+    from the bump, still feel it), length within 0.05 m, every other point unchanged. The
+    derivative length is the arc length of the chord and turning angle: with the chord
+    alone (tangent_scale 1/1.027) the curvature error is 6 %."""
+    from cueing.io.tracks import TrackPoints
+
+    r = 150.0
+    n = round(2 * math.pi * r / 5.0)
+    t = np.arange(n) * 2 * math.pi / n
+    bump = np.zeros(n)
+    bump[50:62] = 12.0 * np.sin(np.linspace(0, math.pi, 12))
+    pts = TrackPoints("Circle", (r + bump) * np.cos(t), (r + bump) * np.sin(t))
+    out = bridge(pts, 44, 68)
+    assert abs(out.x.size - n) <= 3 and np.array_equal(out.x[:45], pts.x[:45])
+    assert np.array_equal(out.y[-(n - 68) :], pts.y[68:])
+    fit = fit_curvature(out.x, out.y)
+    assert fit.length == pytest.approx(2 * math.pi * r, abs=0.05)
+    assert np.max(np.abs(fit.curvature * r - 1.0)) < 0.015
+    chord_only = fit_curvature(*(lambda q: (q.x, q.y))(bridge(pts, 44, 68, 1 / 1.0273)))
+    assert np.max(np.abs(chord_only.curvature * r - 1.0)) > 0.03
+    with pytest.raises(ValueError, match="tangent_scale"):
+        bridge(pts, 44, 68, 0.0)
 
 
 @needs_data
-def test_f1_2024_car_on_catalunya_is_within_3_percent_of_its_layouts_pole() -> None:
-    """The database's Catalunya has the turn-14/15 chicane (removed in 2023): within 3 % of
-    the 2022 pole on that layout, and (honestly) more than 3 % off the 2024 pole."""
-    pts = read_tumftm_csv(DATA / "Catalunya_raceline.csv")
-    t = speed_profile(track_from_points(pts)[0], F1_2024).lap_time
-    assert abs(t / CATALUNYA_CHICANE_POLE - 1) < 0.03
-    assert t / POLES_2024["Catalunya"] - 1 > 0.03
+def test_catalunya_2023_layout_edit() -> None:
+    """The database's Catalunya (2007-2022 layout) edited to 2023 (cueing.io.layouts): the
+    centre line 22.7 m shorter against the official 18 m (the database's line is itself
+    0.5 % short of the official length; tolerance 6 m), the chicane gone (no radius under
+    80 m on the racing line between turn 13 and the last corner, 27 m before), widths kept
+    positive, the start line where it was; other circuits and layouts refused by name; the
+    layout record and the poles it is compared with."""
+    centre = read_tumftm_csv(DATA / "Catalunya_centreline.csv")
+    edited = apply_layout(centre, "2023")
+    assert edited.name == "Catalunya-2023" and edited.x[0] == centre.x[0]
+    change = fit_curvature(edited.x, edited.y).length - fit_curvature(centre.x, centre.y).length
+    edit = LAYOUT_EDITS[("Catalunya", "2023")]
+    assert abs(change - edit.official_length_change) < 6.0, change
+    assert edited.width_left is not None and np.all(edited.width_left > 4.0)
+    race = read_tumftm_csv(DATA / "Catalunya_raceline.csv")
+    for pts, r_min in ((race, 27.0), (apply_layout(race, "2023"), 80.0)):
+        fit = fit_curvature(pts.x, pts.y)
+        s = 0.5 * (fit.distance[1:] + fit.distance[:-1])
+        sector = (s > 4030.0) & (s < 4130.0)  # turn 13 exit to the last corner's entry
+        assert 1.0 / np.max(np.abs(fit.curvature[sector])) == pytest.approx(r_min, rel=0.5)
+    with pytest.raises(ValueError, match=r"no edit for circuit 'Monza'"):
+        apply_layout(read_tumftm_csv(DATA / "Monza_raceline.csv"), "2023")
+    assert DATABASE_LAYOUTS["Catalunya"] == "2007-2022"
+    assert pole_for("Catalunya").time == 78.750 and pole_for("Catalunya", "2023").time == 71.383
+    assert {k: pole_for(k).time for k in ("Monza", "Suzuka")} == {"Monza": 79.327,
+                                                                 "Suzuka": 88.197}  # fmt: skip
 
 
 @needs_data
@@ -241,3 +303,27 @@ def test_cli_lap_of_a_bad_csv_exits_2(tmp_path: Path, capsys: pytest.CaptureFixt
     assert main(["lap", str(p), "--out", str(tmp_path / "o")]) == 2
     assert "line 1" in capsys.readouterr().err
     assert not (tmp_path / "o" / "lap.json").exists()
+
+
+@needs_data
+def test_scenario_track_layout_key(tmp_path: Path) -> None:
+    """``[vehicle] lap.track_layout = "2023"``: the Vehicle FMU gets the edited line as an
+    ordinary TUMFTM file (no FMU parameter of its own), the same track as `cueing lap
+    --layout`; a layout without an edit, or on a TOML track, is named."""
+    sc = tmp_path / "cat.toml"
+    src = DATA / "Catalunya_raceline.csv"
+    sc.write_text(
+        f'[scenario]\nname = "cat"\n[vehicle]\nsource = "lap"\nlap.car = "f1_2024"\n'
+        f'lap.track_file = "{src}"\nlap.track_layout = "2023"\n'
+    )
+    scenario = load_scenario(sc)
+    v = scenario.parameters["Vehicle"]
+    assert "lap.track_layout" not in v and Path(v["lap.track_file"]).name == (
+        "Catalunya-2023_raceline.csv"
+    )
+    edited = track_from_points(apply_layout(read_tumftm_csv(src), "2023"))[0]
+    assert load_any_track(v["lap.track_file"]).length == pytest.approx(edited.length, rel=1e-12)
+    assert load_any_track(src, layout="2023").length == pytest.approx(edited.length, rel=1e-12)
+    sc.write_text(sc.read_text().replace('"2023"', '"1991"'))
+    with pytest.raises(ScenarioError, match=r"lap.track_layout: layout '1991': no edit"):
+        load_scenario(sc)

@@ -72,6 +72,7 @@ __all__ = [
     "read_tumftm_csv",
     "track_from_points",
     "track_from_xy",
+    "write_tumftm_csv",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -226,6 +227,25 @@ def read_tumftm_csv(path: str | os.PathLike[str]) -> TrackPoints:
     return TrackPoints(name, x.copy(), y.copy(), wr, wl)
 
 
+def write_tumftm_csv(points: TrackPoints, path: str | os.PathLike[str]) -> Path:
+    """Write ``points`` as a TUMFTM-format CSV (the columns :func:`read_tumftm_csv` reads,
+    widths when the points have them; every value exact, ``repr``), atomically."""
+    from ..fileio import atomic_write
+
+    cols = [points.x, points.y]
+    header = "# x_m,y_m"
+    if points.width_right is not None and points.width_left is not None:
+        cols += [points.width_right, points.width_left]
+        header += ",w_tr_right_m,w_tr_left_m"
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_write(p, "w", encoding="utf-8") as fh:
+        fh.write(header + "\n")
+        for row in zip(*(c.tolist() for c in cols), strict=True):
+            fh.write(",".join(repr(float(v)) for v in row) + "\n")
+    return p
+
+
 def fit_curvature(
     x: FloatArray,
     y: FloatArray,
@@ -344,11 +364,24 @@ def track_from_points(
     return track_from_xy(points.name, points.x, points.y, smoothing_factor, position_noise)
 
 
-def load_any_track(path: str | os.PathLike[str], smoothing_factor: float = 1.0) -> Track:
+def load_any_track(
+    path: str | os.PathLike[str], smoothing_factor: float = 1.0, layout: str | None = None
+) -> Track:
     """A track from a file: a track TOML (:func:`cueing.lap.load_track`) or, for a ``.csv``
     suffix, a TUMFTM centre or racing line (:func:`read_tumftm_csv`, curvature by
-    :func:`fit_curvature`)."""
+    :func:`fit_curvature`), edited to ``layout`` if given
+    (:func:`cueing.io.layouts.apply_layout`: ``"2023"`` removes Catalunya's chicane)."""
     p = Path(path)
     if p.suffix.lower() == ".csv":
-        return track_from_points(read_tumftm_csv(p), smoothing_factor)[0]
+        points = read_tumftm_csv(p)
+        if layout:
+            from .layouts import apply_layout
+
+            try:
+                points = apply_layout(points, layout)
+            except ValueError as exc:
+                raise TrackError(f"{p}: {exc}") from exc
+        return track_from_points(points, smoothing_factor)[0]
+    if layout:
+        raise TrackError(f"{p}: layout {layout!r}: layouts edit TUMFTM .csv lines only")
     return load_track(p)
