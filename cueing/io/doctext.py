@@ -1,6 +1,7 @@
 """The lap-time numbers of ``docs/io.md``, computed afresh (:mod:`cueing.doctext` pattern).
 
-Every number of the circuit tables in ``docs/io.md`` sits between markers
+Every number of the circuit tables in ``docs/io.md`` (and the README's lap summary) sits
+between markers
 ``<!-- laps:NAME:begin -->`` / ``<!-- laps:NAME:end -->`` and is written by this module from
 fast deterministic computations (the QSS laps of the 2024 F1 car on the shared circuit
 files, :mod:`cueing.io.tracks`, :mod:`cueing.io.layouts`); ``tests/test_doc_numbers_io.py``
@@ -25,9 +26,12 @@ from . import track_data_dir
 from .layouts import DATABASE_LAYOUTS, LAYOUT_EDITS, apply_layout, pole_for
 from .tracks import fit_curvature, read_tumftm_csv, track_from_points
 
-__all__ = ["DOC_FILE", "blocks", "main", "replace_blocks"]
+__all__ = ["DOC_FILE", "DOC_FILES", "blocks", "main", "replace_blocks"]
 
-DOC_FILE = Path(__file__).resolve().parent.parent.parent / "docs" / "io.md"
+_ROOT = Path(__file__).resolve().parent.parent.parent
+DOC_FILE = _ROOT / "docs" / "io.md"
+#: Files holding ``laps`` blocks.
+DOC_FILES = (DOC_FILE, _ROOT / "README.md")
 CIRCUITS = ("Monza", "Catalunya", "Suzuka")
 NOISES = (0.1, 0.25, 0.5)  # [m], the discrepancy principle's assumed position noise
 FACTORS = (0.5, 1.0, 2.0)  # lam multipliers
@@ -124,7 +128,23 @@ def blocks(data: Path | None = None) -> dict[str, str]:
         "smoothing": _smoothing_table(folder),
         "poles": _pole_table(folder),
         "catalunya": _catalunya_text(folder),
+        "summary": _summary(folder),
     }
+
+
+def _summary(data: Path) -> str:
+    """The README's line: each circuit's lap against the 2024 pole on the 2024 layout."""
+    parts = []
+    for c in ("Monza", "Suzuka"):
+        t = _lap(read_tumftm_csv(data / f"{c}_raceline.csv"))
+        parts.append(f"{c} {t:.2f} s ({100 * (t / pole_for(c).time - 1):+.1f} %)")
+    t = _lap(apply_layout(read_tumftm_csv(data / "Catalunya_raceline.csv"), "2023"))
+    d = 100 * (t / pole_for("Catalunya", "2023").time - 1)
+    verdict = "met" if abs(d) <= 3.0 else "not met"
+    return (
+        f"{parts[0]}, {parts[1]}, Catalunya {t:.2f} s on the 2023 layout\n"
+        f"(`--layout 2023`, the database's chicane removed; {d:+.1f} %: {verdict}).\n"
+    )
 
 
 _BLOCK = re.compile(
@@ -149,19 +169,21 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m cueing.io.doctext", description=__doc__)
     parser.add_argument("--check", action="store_true", help="exit 1 if the file differs")
     args = parser.parse_args(argv)
-    text = DOC_FILE.read_text(encoding="utf-8")
-    updated = replace_blocks(text, blocks())
-    if updated == text:
-        return 0
-    if args.check:
-        print(f"stale: {DOC_FILE}")
-        return 1
     from ..fileio import atomic_write
 
-    with atomic_write(DOC_FILE, "w", encoding="utf-8") as fh:
-        fh.write(updated)
-    print(f"updated: {DOC_FILE}")
-    return 0
+    new = blocks()
+    stale = []
+    for path in DOC_FILES:
+        text = path.read_text(encoding="utf-8")
+        updated = replace_blocks(text, new)
+        if updated != text:
+            stale.append(path)
+            if not args.check:
+                with atomic_write(path, "w", encoding="utf-8") as fh:
+                    fh.write(updated)
+    for p in stale:
+        print(f"{'stale' if args.check else 'updated'}: {p}")
+    return 1 if (args.check and stale) else 0
 
 
 if __name__ == "__main__":
