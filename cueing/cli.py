@@ -46,6 +46,22 @@ DEFAULT_SCENARIO = REPO_ROOT / "scenarios" / "braking.toml"
 LAP_SCENARIO = REPO_ROOT / "scenarios" / "lap.toml"
 
 
+def _error(exc: BaseException) -> int:
+    """A command's failure: the message on stderr, exit status 2."""
+    print(f"error: {exc}", file=sys.stderr)
+    return 2
+
+
+def _add_fmu_dir(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--fmu-dir", type=Path, help="use the FMUs in this folder (default: build/fmu, built)"
+    )
+
+
+def _add_quiet(parser: argparse.ArgumentParser, what: str = "no progress bar") -> None:
+    parser.add_argument("--quiet", action="store_true", help=what)
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from .cosim import CosimError
     from .runner import run_scenario
@@ -65,8 +81,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             realtime=args.realtime,
         )
     except (ScenarioError, TelemetryError, CosimError, OSError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return _error(exc)
     from .summary import print_run_summary
 
     m = run.metrics
@@ -114,8 +129,7 @@ def _cmd_noc(args: argparse.Namespace) -> int:
         print(f"error: {exc}; no trajectory written{stale}", file=sys.stderr)
         return 2
     except (ScenarioError, TelemetryError, OSError, ValueError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return _error(exc)
     print(
         f"NOC {scenario.name}: {result.status} after {result.iterations} iterations in "
         f"{result.solve_time:.1f} s, cost {result.tracking_cost:.4g} (m/s²)² s"
@@ -168,8 +182,7 @@ def _cmd_ssp(args: argparse.Namespace) -> int:
         fmus = ensure_fmus(args.fmu_dir, quiet=True)
         write_ssp(scenario, fmus, out, stop_time=args.stop_time)
     except (ScenarioError, TelemetryError, CosimError, SSPError, OSError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return _error(exc)
     print(f"wrote {out}")
     return 0
 
@@ -181,8 +194,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
     try:
         build.build_all(args.out or default_fmu_dir(), force=args.force)
     except build.BuildError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return _error(exc)
     return 0
 
 
@@ -202,8 +214,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     try:
         verdicts = validate_folder(args.path, start_values)
     except (ValidationError, OSError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return _error(exc)
     failed = [v for v in verdicts if not v.passed]
     for v in verdicts:
         if args.verbose or not v.passed:
@@ -255,8 +266,7 @@ def _cmd_lap(args: argparse.Namespace) -> int:
             write_telemetry_csv(motion, out / "lap_telemetry.csv")
             written.append(out / "lap_telemetry.csv")
     except (ScenarioError, OSError, ValueError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return _error(exc)
     g = 9.80665
     f = motion.specific_force
     print(
@@ -429,8 +439,7 @@ def _cmd_lap_track_file(args: argparse.Namespace) -> int:
             write_telemetry_csv(motion, out / "lap_telemetry.csv")
             written.append(out / "lap_telemetry.csv")
     except (TrackError, OSError, ValueError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return _error(exc)
     g = 9.80665
     print(
         f"track {track.name}: {track.length:.1f} m; car {args.car}: lap {prof.lap_time:.3f} s, "
@@ -470,8 +479,7 @@ def _cmd_telemetry(args: argparse.Namespace) -> int:
         out.parent.mkdir(parents=True, exist_ok=True)
         write_telemetry_csv(imp.motion, out)
     except (TelemetryError, OSError, ValueError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return _error(exc)
     m, g = imp.motion, 9.80665
     raw = imp.raw
     steps = [float(s) for s in (raw.time[1:] - raw.time[:-1])]
@@ -511,8 +519,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             progress=not args.quiet,
         )
     except (SweepError, CosimError, OSError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return _error(exc)
     print(
         f"sweep {sweep.name}: {len(result.rows)} cases ({result.n_run} run, "
         f"{result.n_skipped} already done), {result.n_failed} failed, "
@@ -554,10 +561,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("scenario", nargs="?", type=Path, default=DEFAULT_SCENARIO, help=scenario_help)
     run.add_argument("--out", type=Path, help="output folder (default: results/<scenario name>)")
     run.add_argument("--check", action="store_true", help="exit 1 on an actuator limit violation")
-    run.add_argument(
-        "--fmu-dir", type=Path, help="use the FMUs in this folder (default: build/fmu, built)"
-    )
-    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_fmu_dir(run)
+    _add_quiet(run)
     run.add_argument(
         "--format",
         choices=RESULT_FORMATS,
@@ -589,7 +594,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=Path,
         help="trajectory file (default: results/<scenario name>/noc_trajectory.npz)",
     )
-    noc.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_quiet(noc)
     noc.set_defaults(func=_cmd_noc)
 
     cmp = sub.add_parser(
@@ -634,9 +639,7 @@ def build_parser() -> argparse.ArgumentParser:
     ssp.add_argument(
         "--stop-time", type=float, help="DefaultExperiment stop time [s] (default: the scenario's)"
     )
-    ssp.add_argument(
-        "--fmu-dir", type=Path, help="use the FMUs in this folder (default: build/fmu, built)"
-    )
+    _add_fmu_dir(ssp)
     ssp.set_defaults(func=_cmd_ssp)
 
     lp = sub.add_parser(
@@ -720,10 +723,8 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument(
         "--workers", type=int, help="LocalCluster worker processes (default: one per core)"
     )
-    sw.add_argument(
-        "--fmu-dir", type=Path, help="use the FMUs in this folder (default: build/fmu, built)"
-    )
-    sw.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_fmu_dir(sw)
+    _add_quiet(sw)
     sw.set_defaults(func=_cmd_sweep)
 
     build = sub.add_parser("build", help="build the FMUs", formatter_class=fmt)

@@ -103,6 +103,17 @@ def non_blank(png: Path) -> float:
     return float(np.mean(np.any(np.abs(img - background) > 0.02, axis=-1)))
 
 
+def assert_renders(page: Path, tmp: Path, n_plots: int, height: int) -> None:
+    """One load in headless Chromium: exit 0, no script error in the console log, plots
+    ``plot0 .. plot{n_plots-1}`` drawn in the DOM, a screenshot that is not blank."""
+    shot = tmp / f"shot-{page.stem}.png"
+    res = render(page, tmp, f"--window-size=1200,{height}", f"--screenshot={shot}", "--dump-dom")
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert console_errors(res.stderr) == []
+    assert drawn_plots(res.stdout, n_plots) == list(range(n_plots))
+    assert shot.is_file() and non_blank(shot) > 0.05
+
+
 def synthetic_run(n: int = 3000, dt: float = 0.002) -> tuple[np.ndarray, dict]:
     """A result array with the columns a report reads, and its metrics."""
     t = np.arange(n) * dt
@@ -184,12 +195,7 @@ def test_report_is_self_contained(report: Path) -> None:
 
 def test_report_renders_in_headless_chromium(report: Path, tmp_path: Path) -> None:
     """One load: the rendered DOM, the console log and a screenshot."""
-    shot = tmp_path / "shot.png"
-    res = render(report, tmp_path, "--window-size=1200,2400", f"--screenshot={shot}", "--dump-dom")
-    assert res.returncode == 0, res.stderr[-2000:]
-    assert console_errors(res.stderr) == []
-    assert drawn_plots(res.stdout, 7) == list(range(7))
-    assert shot.is_file() and non_blank(shot) > 0.05
+    assert_renders(report, tmp_path, 7, 2400)
 
 
 def test_the_render_checks_can_fail(tmp_path: Path) -> None:
@@ -320,12 +326,7 @@ def test_sweep_report_renders_in_headless_chromium(tmp_path: Path) -> None:
     data = re.search(r'<img class="figure"[^>]*src="data:image/png;base64,([^"]+)"', text)
     assert data and base64.b64decode(data.group(1)) == (tmp_path / "sweep.png").read_bytes()
     assert text.count('class="plot"') == 4
-    shot = tmp_path / "shot.png"
-    res = render(page, tmp_path, "--window-size=1200,3000", f"--screenshot={shot}", "--dump-dom")
-    assert res.returncode == 0, res.stderr[-2000:]
-    assert console_errors(res.stderr) == []
-    assert drawn_plots(res.stdout, 4) == list(range(4))
-    assert shot.is_file() and non_blank(shot) > 0.05
+    assert_renders(page, tmp_path, 4, 3000)
 
 
 def test_sweep_report_of_a_categorical_parameter(tmp_path: Path) -> None:
