@@ -21,6 +21,9 @@ A scenario names the run's timing and the parameters of each FMU of the chain::
     lap.car = "f1_2024"              # a named car (cueing.lap.CARS) as the defaults of the
                                      # lap.<field> keys; default: the LapCar defaults
     lap.count = 3                    # flying laps; stop_time default: their duration
+                                     # (source = "lap" also sets the Cueing FMU's
+                                     # mpc.preview_car and mpc.preview_track_file to this
+                                     # car and track unless [cueing] sets them)
 
     [cueing]                         # parameters of the Cueing FMU
     algorithm = "classical"
@@ -140,6 +143,40 @@ def _lap_setup(path: Path, vehicle: dict[str, Any]) -> tuple[Any, Any, int]:
     except (TrackError, ValueError) as exc:
         raise _err(path, "[vehicle] lap.track_file", str(exc)) from exc
     return track, car, count
+
+
+def _edited_track(path: Path, track_file: Any, layout: Any) -> Path:
+    """The TUMFTM file ``track_file`` edited to ``layout`` (:func:`cueing.io.layouts.
+    apply_layout`), written once into a cache folder (``$TMPDIR/cueing-tracks/<hash>/``, the
+    hash of the file, the layout and its edit) as a TUMFTM file the FMUs read as any other."""
+    import hashlib
+    import tempfile
+
+    from .io.layouts import LAYOUT_EDITS
+    from .io.tracks import load_any_track, read_tumftm_csv, write_tumftm_csv
+    from .lap import TrackError
+
+    key = "[vehicle] lap.track_layout"
+    if not isinstance(layout, str) or not layout:
+        raise _err(path, key, f"got {layout!r}, expected a layout name (e.g. '2023')")
+    if not isinstance(track_file, str) or not track_file.lower().endswith(".csv"):
+        raise _err(path, key, f"{layout!r} needs a TUMFTM .csv lap.track_file, got {track_file!r}")
+    src = Path(track_file)
+    try:
+        points = read_tumftm_csv(src)
+        edit = LAYOUT_EDITS.get((points.name, layout))
+        digest = hashlib.sha256(src.read_bytes() + repr((layout, edit)).encode()).hexdigest()
+        kind = src.stem.removeprefix(points.name)  # "_raceline", "_centreline", ...
+        out = Path(tempfile.gettempdir()) / "cueing-tracks" / digest[:24]
+        out = out / f"{points.name}-{layout}{kind}.csv"
+        if not out.is_file():
+            from .io.layouts import apply_layout
+
+            write_tumftm_csv(apply_layout(points, layout), out)
+        load_any_track(out)  # errors of the edited line now
+    except (TrackError, ValueError) as exc:
+        raise _err(path, key, str(exc)) from exc
+    return out
 
 
 def _replay_telemetry(path: Path, tpath: Path) -> Path:
@@ -310,10 +347,25 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None) -> 
                 if not tpath.is_file():
                     raise _err(path, "[vehicle] lap.track_file", f"file {tpath} not found")
                 vehicle["lap.track_file"] = str(tpath)
+        layout = vehicle.pop("lap.track_layout", None)  # not an FMU parameter
+        if layout is not None:
+            edited = _edited_track(path, vehicle.get("lap.track_file"), layout)
+            vehicle["lap.track_file"] = str(edited)
         _lap_car_preset(path, vehicle)
-        _lap_setup(path, vehicle)  # the track and car errors now, naming the file and key
+        lap_car = _lap_setup(path, vehicle)[1]  # track and car errors now, file and key named
 
     cueing = parameters["Cueing"]
+    preview_track = cueing.get("mpc.preview_track_file")
+    if isinstance(preview_track, str) and preview_track:  # relative to the scenario file
+        cueing["mpc.preview_track_file"] = str((path.parent / preview_track).resolve())
+    if source == "lap":
+        # the MPC's lap preview (mpc.preview = "lap") looks ahead on the scenario's own lap:
+        # its track and car, unless the [cueing] table names others
+        from .lap import car_spec
+
+        cueing.setdefault("mpc.preview_car", car_spec(lap_car))
+        if vehicle.get("lap.track_file"):
+            cueing.setdefault("mpc.preview_track_file", vehicle["lap.track_file"])
     noc_file = cueing.get("noc.trajectory_file")
     if noc_file is not None:
         if not isinstance(noc_file, str) or not noc_file:
