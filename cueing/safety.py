@@ -211,6 +211,7 @@ from .algorithms.base import CueingAlgorithm, PlatformDemand
 from .frames import STANDARD_GRAVITY
 from .hexapod import Hexapod
 from .phases import PhaseSwitcher
+from .platform import ServoParameters, servo_tracking_margin
 
 __all__ = [
     "LIMIT_KINDS",
@@ -278,8 +279,13 @@ class SafetyLayer:
         Length [m] kept free at both ends of every leg's stroke, finite, >= 0 and less than
         a quarter of the stroke: the demand stays inside ``[min_length + stroke_margin,
         max_length - stroke_margin]``, so that the motion system's tracking error does not
-        carry a leg into its end stop (the Cueing FMU's default is derived from the servo
-        model: :func:`cueing.platform.servo_tracking_margin`). Default 0.
+        carry a leg into its end stop. Default (None): derived from the servo model,
+        :func:`cueing.platform.servo_tracking_margin` of ``servo`` and the hexapod's
+        ``max_velocity`` (7.4 mm for the default servo and hexapod), the Cueing FMU's
+        default too. 0 uses the whole stroke.
+    servo : ServoParameters, optional
+        The motion system's servo loop the default ``stroke_margin`` is derived from;
+        default :class:`cueing.platform.ServoParameters` (the Platform FMU's default).
 
     Attributes
     ----------
@@ -325,7 +331,8 @@ class SafetyLayer:
         latch_faults: bool = False,
         initial_pose: NDArray[np.float64] | None = None,
         singularity_margin: float = 0.2,
-        stroke_margin: float = 0.0,
+        stroke_margin: float | None = None,
+        servo: ServoParameters | None = None,
     ) -> None:
         if not isinstance(hexapod, Hexapod):
             raise ValueError(f"hexapod: got {type(hexapod).__name__}, expected a Hexapod")
@@ -376,6 +383,17 @@ class SafetyLayer:
         self._b = np.array(geo.platform_joints, dtype=float)
         self._h_minus_a = np.array([0.0, 0.0, geo.neutral_height]) - geo.base_joints
         quarter = 0.25 * (lim.max_length - lim.min_length)
+        if stroke_margin is None:
+            if servo is not None and not isinstance(servo, ServoParameters):
+                raise ValueError(f"servo: got {servo!r}, expected a ServoParameters")
+            derived = servo_tracking_margin(servo or ServoParameters(), lim.max_velocity)
+            if not derived < quarter:
+                raise ValueError(
+                    f"stroke_margin: the servo's tracking margin {derived:.6g} m (servo "
+                    f"bandwidth, damping and hexapod max_velocity) is not below a quarter of "
+                    f"the stroke, {quarter:.6g} m: set stroke_margin explicitly"
+                )
+            stroke_margin = derived
         if not (
             isinstance(stroke_margin, int | float)
             and not isinstance(stroke_margin, bool)

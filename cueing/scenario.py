@@ -107,6 +107,10 @@ class Scenario:
         return _lap_setup(self.path or Path("<scenario>"), v)
 
 
+#: [platform] keys the Cueing FMU takes as well (its default safety.stroke_margin).
+_SERVO_OF_CUEING = ("servo.bandwidth", "servo.damping")
+
+
 def _flatten(table: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     """``{"a": {"b": 1}}`` -> ``{"a.b": 1}`` (TOML dotted keys are FMU variable names)."""
     out: dict[str, Any] = {}
@@ -277,9 +281,12 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None) -> 
     # kinematic model), the Platform FMU (the stand-in motion system) and the Cueing FMU
     # (the MPC plans against the actuator limits) all take them.
     geometry = {f"hexapod.{k}": v for k, v in tables["hexapod"].items()}
+    # The servo loop of [platform] also sets the Cueing FMU's default stroke margin
+    # (safety.stroke_margin, cueing.platform.servo_tracking_margin).
+    servo = {k: v for k, v in tables["platform"].items() if k in _SERVO_OF_CUEING}
     parameters: dict[str, dict[str, Any]] = {
         "Vehicle": tables["vehicle"],
-        "Cueing": {**geometry, **tables["cueing"]},
+        "Cueing": {**geometry, **servo, **tables["cueing"]},
         "Hexapod": dict(geometry),
         "Platform": {**geometry, **tables["platform"]},
     }

@@ -124,11 +124,25 @@ class Cueing(CueingSlave):
             "safety.stroke_margin",
             "m",
             "Safety layer: stroke kept free at both ends of every leg (>= 0, < a quarter of "
-            "the stroke) for the motion system's tracking error; default from the default "
-            "servo and hexapod (cueing.platform.servo_tracking_margin)",
-            motion_system.servo_tracking_margin(
-                motion_system.ServoParameters(), hexapod.default_hexapod().limits.max_velocity
-            ),
+            "the stroke) for the motion system's tracking error; negative (the default): "
+            "derived from servo.bandwidth, servo.damping and hexapod.max_velocity "
+            "(cueing.platform.servo_tracking_margin, 7.4 mm for the defaults)",
+            -1.0,
+        )
+        servo = motion_system.ServoParameters()
+        self.add_parameter(
+            "servo.bandwidth",
+            "Hz",
+            "The motion system's actuator position-loop natural frequency (the Platform "
+            "FMU's servo.bandwidth): sets the default safety.stroke_margin",
+            servo.bandwidth,
+        )
+        self.add_parameter(
+            "servo.damping",
+            "1",
+            "The motion system's actuator position-loop damping ratio (the Platform FMU's "
+            "servo.damping): sets the default safety.stroke_margin",
+            servo.damping,
         )
         self.add_string_parameter(
             "phase.rule",
@@ -307,6 +321,7 @@ class Cueing(CueingSlave):
             raise ParameterError(f"parameter {name}.{exc}") from exc
         self.switcher = self._phase_switcher(name, platform)
         start = np.asarray(getattr(self.algorithm, "initial_pose", pose0), dtype=float)
+        stroke_margin = self._stroke_margin(platform)
         try:
             self.layer = SafetyLayer(
                 platform,
@@ -314,7 +329,7 @@ class Cueing(CueingSlave):
                 margin=margin,
                 initial_pose=start,
                 singularity_margin=sing,
-                stroke_margin=self._stroke_margin(),
+                stroke_margin=stroke_margin,
             )
         except ValueError as exc:
             moved = [f"initial_pose.{d}" for d, q in zip(DOF_NAMES, pose0, strict=True) if q]
@@ -337,14 +352,32 @@ class Cueing(CueingSlave):
             raise ParameterError(f"parameter fault.{exc}") from exc
         self.sample()
 
-    def _stroke_margin(self) -> float:
+    def _stroke_margin(self, platform: hexapod.Hexapod) -> float:
+        """safety.stroke_margin, or the servo's tracking margin if it is negative."""
         value = self.params["safety.stroke_margin"]
-        lim = hexapod.hexapod_from_parameters(hexapod_parameter_values(self)).limits
+        lim = platform.limits
         quarter = 0.25 * (lim.max_length - lim.min_length)
+        if math.isfinite(value) and value < 0.0:
+            try:
+                servo = motion_system.ServoParameters(
+                    bandwidth=self.params["servo.bandwidth"], damping=self.params["servo.damping"]
+                )
+            except ValueError as exc:
+                raise ParameterError(f"parameter servo.{exc}") from exc
+            value = motion_system.servo_tracking_margin(servo, lim.max_velocity)
+            self.require(
+                "safety.stroke_margin",
+                value < quarter,
+                f"set explicitly: the servo's tracking margin {value:.6g} m (servo.bandwidth, "
+                f"servo.damping, hexapod.max_velocity) is not below a quarter of the stroke, "
+                f"{quarter:.6g} m",
+            )
+            return value
         self.require(
             "safety.stroke_margin",
             math.isfinite(value) and 0.0 <= value < quarter,
-            f"a length in [0, {quarter:.6g}) m (a quarter of the stroke)",
+            f"a length in [0, {quarter:.6g}) m (a quarter of the stroke), or negative for the "
+            "servo's tracking margin",
         )
         return value
 

@@ -23,9 +23,7 @@ from __future__ import annotations
 
 import ctypes
 import importlib
-import io
 import math
-import pickle
 import sys
 import traceback
 from collections.abc import Callable, Sequence
@@ -299,30 +297,10 @@ def _balance_pythonfmu_refcounts(slave: Fmi2Slave) -> None:
         ctypes.pythonapi.Py_IncRef(ctypes.py_object(obj))
 
 
-def _rebuild_state_space(a: Any, b: Any, c: Any, d: Any, dt: Any) -> Any:
-    import control
-
-    return control.StateSpace(a, b, c, d, dt)
-
-
-class _StatePickler(pickle.Pickler):
-    """Pickler of a slave's state: python-control's ``StateSpace`` holds two lambdas
-    (``updfcn``, ``outfcn``) that pickle refuses; it is rebuilt from its matrices by its
-    constructor (which makes those lambdas anew) and then given the rest of its attributes
-    as they were."""
-
-    def reducer_override(self, obj: Any) -> Any:
-        control = sys.modules.get("control")
-        if control is not None and type(obj) is control.StateSpace:
-            rest = {k: v for k, v in obj.__dict__.items() if k not in ("updfcn", "outfcn")}
-            return _rebuild_state_space, (obj.A, obj.B, obj.C, obj.D, obj.dt), rest
-        return NotImplemented
-
-
 # ---------------------------------------------------------------------- saved FMU state
 #: Saved FMU state: format name and version (docs/fmu-vendor.md, "Saved FMU state").
 STATE_FORMAT = "cueing-fmu-state"
-STATE_VERSION = 1
+STATE_VERSION = 2  # 2: pickle protocol 4 read by cueing.state_format (1: protocol 5)
 _STATE_MAGIC = b"CUEING-FMU-STATE\n"
 #: Log category of a refused FMU state (fmi2SetFMUstate): the shim returns fmi2Error.
 STATE_ERROR_CATEGORY = "logStateError"
@@ -333,91 +311,12 @@ _LIBRARY_PACKAGE = "cueing" + (f"_{_BUILD}" if _BUILD != "source" else "")
 _MESSAGES = importlib.import_module(f"{_LIBRARY_PACKAGE}.fmu_messages")
 
 
-class StateError(ValueError):
-    """A saved FMU state that is refused (never executed: see :class:`_StateUnpickler`)."""
-
-
-_ADMITTED: dict[tuple[str, str], Any] = {}
-
-
-def _admitted_globals() -> dict[tuple[str, str], Any]:
-    """The only callables and types outside our own library a saved state may name."""
-    if not _ADMITTED:
-        _ADMITTED.update(_find_admitted_globals())
-    return _ADMITTED
-
-
-def _find_admitted_globals() -> dict[tuple[str, str], Any]:
-    import collections
-    import copyreg
-
-    import numpy as np
-
-    admitted: dict[tuple[str, str], Any] = {
-        ("builtins", "slice"): slice,
-        ("builtins", "complex"): complex,
-        ("builtins", "set"): set,
-        ("builtins", "frozenset"): frozenset,
-        ("builtins", "bytearray"): bytearray,
-        ("builtins", "object"): object,
-        ("collections", "deque"): collections.deque,
-        ("collections", "OrderedDict"): collections.OrderedDict,
-        ("copyreg", "_reconstructor"): copyreg._reconstructor,  # type: ignore[attr-defined]
-        ("numpy", "ndarray"): np.ndarray,
-        ("numpy", "dtype"): np.dtype,
-        (__name__, "_rebuild_state_space"): _rebuild_state_space,
-    }
-    for core in ("numpy._core", "numpy.core"):  # numpy 2 / numpy 1 module names
-        for module, name in (("multiarray", "_reconstruct"), ("multiarray", "scalar")):
-            mod = sys.modules.get(f"{core}.{module}")
-            if mod is not None and hasattr(mod, name):
-                admitted[(f"{core}.{module}", name)] = getattr(mod, name)
-        numeric = sys.modules.get(f"{core}.numeric")
-        if numeric is not None and hasattr(numeric, "_frombuffer"):
-            admitted[(f"{core}.numeric", "_frombuffer")] = numeric._frombuffer
-    for name in dir(np):  # numpy's dtype classes (np.dtypes.Float64DType, ...) and scalars
-        obj = getattr(np, name, None)
-        if isinstance(obj, type) and issubclass(obj, np.generic):
-            admitted[("numpy", name)] = obj
-    dtypes = getattr(np, "dtypes", None)
-    for name in dir(dtypes) if dtypes is not None else ():
-        obj = getattr(dtypes, name)
-        if isinstance(obj, type) and issubclass(obj, np.dtype):
-            admitted[("numpy.dtypes", name)] = obj
-    return admitted
-
-
-class _StateUnpickler(pickle.Unpickler):
-    """Unpickler of a saved state that can name nothing but data types.
-
-    A pickle runs code by naming a callable (``find_class``) and calling it (REDUCE).
-    Here ``find_class`` admits only: the classes (types, never functions) defined in this
-    FMU's own library package (the vendored ``cueing`` of this build) and already imported
-    by the slave; numpy arrays, dtypes and scalars with numpy's own array reconstructors;
-    a few builtin containers; and the StateSpace rebuild above. Anything else (``os.system``,
-    ``builtins.eval``, another build's modules, ...) is refused before it is looked up.
-    """
-
-    def __init__(self, data: bytes) -> None:
-        super().__init__(io.BytesIO(data))
-        self._admitted = _admitted_globals()
-
-    def find_class(self, module: str, name: str) -> Any:
-        found = self._admitted.get((module, name))
-        if found is not None:
-            return found
-        if module == _LIBRARY_PACKAGE or module.startswith(_LIBRARY_PACKAGE + "."):
-            mod = sys.modules.get(module)  # imported by the slave: nothing is imported here
-            obj = getattr(mod, name, None) if mod is not None and "." not in name else None
-            if isinstance(obj, type) and obj.__module__ == module:
-                return obj
-        raise StateError(f"the state names {module}.{name}, which is not a type of this FMU")
-
-
-def _dump_state(state: dict[str, Any]) -> bytes:
-    buffer = io.BytesIO()
-    _StatePickler(buffer, protocol=pickle.HIGHEST_PROTOCOL).dump(state)
-    return buffer.getvalue()
+#: The state format (cueing/state_format.py: data only, read without running code).
+_STATE = importlib.import_module(f"{_LIBRARY_PACKAGE}.state_format")
+StateError = _STATE.StateError
+#: Per slave class: the attribute kinds its library objects were seen with in this
+#: process (cueing.state_format.schema_of), the schema a loaded state is checked against.
+_SCHEMAS: dict[str, Any] = {}
 
 
 def _state_header(model: str, payload: bytes) -> dict[str, Any]:
@@ -982,13 +881,14 @@ class CueingSlave(Fmi2Slave):
     # ------------------------------------------------------------------ FMU state
     # Saved state (docs/fmu-vendor.md, "Saved FMU state"): the slave's attributes pickled
     # with _StatePickler behind a header (format, version, model, build, size, sha256).
-    # Loading checks the header, unpickles with _StateUnpickler (data types only) and
+    # Loading checks the header, reads with cueing.state_format (data only, no code) and
     # checks the content against this instance before anything is changed; a refused
     # state is fmi2Error with the reason logged, and the instance is left as it was.
     def _get_fmu_state(self) -> dict[str, Any]:
         try:
             state = {k: v for k, v in self.__dict__.items() if k not in self._NOT_STATE}
-            payload = _dump_state(state)
+            payload = _STATE.dump_state(state)
+            _STATE.schema_of(state, _SCHEMAS.setdefault(type(self).__name__, {}))
             return {"header": _state_header(type(self).__name__, payload), "payload": payload}
         except Exception:
             self._log_exception("fmi2GetFMUstate")
@@ -1034,12 +934,7 @@ class CueingSlave(Fmi2Slave):
             )
         if header.get("sha256") != hashlib.sha256(payload).hexdigest():
             raise StateError("its data does not match the header's SHA-256 (corrupted)")
-        try:
-            restored = _StateUnpickler(payload).load()
-        except StateError:
-            raise
-        except Exception as exc:
-            raise StateError(f"unreadable data ({type(exc).__name__}: {exc})") from exc
+        restored = _STATE.load_state(payload)
         self._check_state_content(restored)
         return restored
 
@@ -1057,8 +952,13 @@ class CueingSlave(Fmi2Slave):
             missing, extra = sorted(expected - set(restored)), sorted(set(restored) - expected)
             raise StateError(f"other attributes than this FMU's: missing {missing}, extra {extra}")
         stores = {id(a) for a in self._input_stores}
+        schema = _SCHEMAS.setdefault(type(self).__name__, {})
+        current_state = {k: v for k, v in self.__dict__.items() if k not in self._NOT_STATE}
+        _STATE.schema_of(current_state, schema)
+        classes = _STATE.library_classes()
         for key, value in restored.items():
             current = self.__dict__[key]
+            _STATE.check_kind(key, value, {_STATE.kind(current, classes)}, classes)
             if isinstance(current, np.ndarray) and not (
                 isinstance(value, np.ndarray)
                 and value.shape == current.shape
@@ -1077,6 +977,7 @@ class CueingSlave(Fmi2Slave):
             where = _non_finite(value, allow_nan=id(current) in stores)
             if where is not None:
                 raise StateError(f"{key}{where}: a non-finite number")
+        _STATE.check_types(restored, schema)
 
     def _set_fmu_state(self, state: Any) -> None:
         try:

@@ -692,6 +692,18 @@ class _Payload:
         return (os.system, (f"touch {self.marker}",))
 
 
+def _call(module: str, name: str, arg: Any) -> bytes:
+    """A pickle (protocol 4, written opcode by opcode) calling ``module.name(arg)``."""
+    text = [m.encode() for m in (module, name)]
+    glob = b"".join(b"\x8c" + bytes([len(t)]) + t for t in text) + b"\x93"
+    if isinstance(arg, int):
+        value = b"\x8a\x08" + arg.to_bytes(8, "little")  # LONG1
+    else:
+        t = str(arg).encode()
+        value = b"X" + len(t).to_bytes(4, "little") + t  # BINUNICODE
+    return b"\x80\x04" + glob + value + b"\x85R."  # TUPLE1 REDUCE STOP
+
+
 def _refused(s: Slave, blob: bytes) -> str:
     """Load ``blob`` into ``s``: fmi2Error (never Fatal), the logged reason returned."""
     n = len(s.log)
@@ -708,10 +720,12 @@ def _refused(s: Slave, blob: bytes) -> str:
 
 def test_crafted_states_are_refused_and_run_nothing(slave, cases, tmp_path: Path) -> None:
     """A saved state is data: a pickle payload that would run a function (behind a valid
-    header, or in the old ``{"__pickle__": ...}`` form), truncated or corrupted data,
-    another FMU's state, a state of another build, another format version, wrong shapes or
-    parameter types and non-finite numbers are each refused with fmi2Error and a logged
-    reason; nothing ran, the instance is unchanged and still restores a genuine state."""
+    header, or in the old ``{"__pickle__": ...}`` form), a constructor of one of the FMU's
+    own classes called through REDUCE, ``copyreg._reconstructor``, ``bytearray(10**12)``,
+    truncated or corrupted data, another FMU's state, a state of another build, another
+    format version, wrong shapes, parameter types or attribute kinds and non-finite numbers
+    are each refused with fmi2Error and a logged reason; nothing ran, the instance is
+    unchanged and still restores a genuine state."""
     import base64
     import json
     import pickle
@@ -722,9 +736,10 @@ def test_crafted_states_are_refused_and_run_nothing(slave, cases, tmp_path: Path
     a.run(case.inputs, 0, case.k0)
     genuine = bytes(a.fmu.serializeFMUstate(a.fmu.getFMUstate()))
     header, payload = _split(genuine)
-    assert header["format"] == "cueing-fmu-state" and header["version"] == 1
+    assert header["format"] == "cueing-fmu-state" and header["version"] == 2
     assert header["model"] == "Cueing" and header["build"].startswith("cueing_")
     reference = a.run(case.inputs, case.k0, case.k0 + 20)
+    package = "cueing_" + header["build"]  # the FMU's vendored library
 
     marker = tmp_path / "payload-ran"
     evil = pickle.dumps(_Payload(marker))
@@ -737,7 +752,12 @@ def test_crafted_states_are_refused_and_run_nothing(slave, cases, tmp_path: Path
         "corrupted": _refused(a, genuine[:-1] + bytes([genuine[-1] ^ 1])),
         "header-cut": _refused(a, genuine[: len(_MAGIC) + 10]),
         "other-build": _refused(a, _join({**header, "build": "cueing_0123456789"}, payload)),
-        "version": _refused(a, _join({**header, "version": 2}, payload)),
+        "version": _refused(a, _join({**header, "version": 1}, payload)),
+        # one of the FMU's own classes called through REDUCE: its constructor would run
+        # (NOCReplay.__init__ opens the file it is given)
+        "constructor": _refused(a, _join(header, _call(f"{package}.noc", "NOCReplay", marker))),
+        "reconstructor": _refused(a, _join(header, _call("copyreg", "_reconstructor", marker))),
+        "bytearray": _refused(a, _join(header, _call("builtins", "bytearray", 10**12))),
     }
     assert not marker.exists(), "the pickle payload ran"
     assert "posix.system" in reasons["payload"] and "not a type of this FMU" in reasons["payload"]
@@ -745,7 +765,10 @@ def test_crafted_states_are_refused_and_run_nothing(slave, cases, tmp_path: Path
     assert "truncated" in reasons["truncated"] and "SHA-256" in reasons["corrupted"]
     assert "header" in reasons["header-cut"]
     assert "build 'cueing_0123456789'" in reasons["other-build"]
-    assert "version 2" in reasons["version"]
+    assert "version 1" in reasons["version"]
+    assert "call of NOCReplay" in reasons["constructor"]
+    assert "copyreg._reconstructor, which is not a type" in reasons["reconstructor"]
+    assert "builtins.bytearray, which is not a type" in reasons["bytearray"]
 
     # another FMU's state
     h = slave("Hexapod", "h")
@@ -755,16 +778,29 @@ def test_crafted_states_are_refused_and_run_nothing(slave, cases, tmp_path: Path
 
     # well-formed pickles of our own types with wrong content (the FMU's modules are
     # this interpreter's: fmpy runs the FMU in this process)
+    def dumps(x: Any) -> bytes:
+        return pickle.dumps(x, protocol=4)
+
     state = pickle.loads(payload)
     bad_shape = dict(state, f=np.zeros(4))
-    assert "f: expected an array float64(3,)" in _refused(a, _join(header, pickle.dumps(bad_shape)))
+    assert "f: expected an array float64(3,)" in _refused(a, _join(header, dumps(bad_shape)))
     bad_type = dict(state, params={**state["params"], "dt": "0.001"})
-    assert "params['dt']: a str" in _refused(a, _join(header, pickle.dumps(bad_type)))
+    assert "params['dt']: a str" in _refused(a, _join(header, dumps(bad_type)))
     missing = {k: v for k, v in state.items() if k != "chain"}
-    assert "missing ['chain']" in _refused(a, _join(header, pickle.dumps(missing)))
+    assert "missing ['chain']" in _refused(a, _join(header, dumps(missing)))
+    # non-array attributes have their kinds checked: the slave's own and its objects'
+    bad_top = dict(state, chain=[1.0])
+    assert "chain: holds a list, expected a library object" in _refused(
+        a, _join(header, dumps(bad_top))
+    )
+    bad_deep = pickle.loads(payload)
+    bad_deep["chain"].layer.dt = "0.001"
+    assert "SafetyLayer.dt: holds a str, expected a number" in _refused(
+        a, _join(header, dumps(bad_deep))
+    )
     state["algorithm"].__dict__[next(iter(vars(state["algorithm"])))] = float("nan")
-    assert "a non-finite number" in _refused(a, _join(header, pickle.dumps(state)))
-    function = pickle.dumps({"x": braking_manoeuvre})  # a function of the library
+    assert "a non-finite number" in _refused(a, _join(header, dumps(state)))
+    function = dumps({"x": braking_manoeuvre})  # a function of the library
     assert "not a type of this FMU" in _refused(a, _join(header, function))
 
     # nothing changed: the run goes on as if no load had been tried, and the genuine

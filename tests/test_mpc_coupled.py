@@ -204,10 +204,7 @@ def test_fmu_equals_library(instance) -> None:
     _t, f, w, d = _segment()
     n = 1200
     inst = instance("Cueing", "mpc6")
-    inst.set_named(
-        {"algorithm": "mpc", "mpc.freedoms": "all", "mpc.preview": "lap",
-         "safety.stroke_margin": 0.0}  # the library layer below: its default, no margin
-    )
+    inst.set_named({"algorithm": "mpc", "mpc.freedoms": "all", "mpc.preview": "lap"})
 
     def inputs(k: int) -> None:
         values = {f"car.specific_force.{a}": f[k, i] for i, a in enumerate("xyz")}

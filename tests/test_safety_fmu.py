@@ -50,23 +50,32 @@ def _leg_violations(legs, rates, accs, t):
 
 
 @pytest.mark.parametrize(
-    ("tuning", "max_velocity"),
-    [({}, None), (AGGRESSIVE, None), ({"surge_gain": 0.5}, 0.5)],
-    ids=["default", "aggressive", "fast-platform"],
+    ("tuning", "max_velocity", "bandwidth"),
+    [
+        ({}, None, None),
+        (AGGRESSIVE, None, None),
+        ({"surge_gain": 0.5}, 0.5, None),
+        (AGGRESSIVE, None, 4.0),
+    ],
+    ids=["default", "aggressive", "fast-platform", "slow-servo"],
 )
-def test_cueing_fmu_is_the_library_composition(instance, tuning, max_velocity) -> None:
+def test_cueing_fmu_is_the_library_composition(instance, tuning, max_velocity, bandwidth) -> None:
     """Demand and safety outputs (``safety.singularity_count`` too) equal the library's
     algorithm -> layer, over braking, also on the 0.5 m/s platform that breached the
     guarantee before the singular-pose fix (there the pose-space anchor alone keeps it
-    away: the singularity counter stays 0 in these 1.6 s)."""
+    away: the singularity counter stays 0 in these 1.6 s). Both use their default stroke
+    margin, derived from the configured servo and ``max_velocity`` (a 4 Hz servo: 2.5x the
+    default margin)."""
     from cueing.hexapod import hexapod_from_parameters
+    from cueing.platform import ServoParameters
 
     n = 1600
     motion = braking_manoeuvre(dt=DT)
     f, w = motion.specific_force[: n + 1], motion.angular_velocity[: n + 1]
     inst = instance("Cueing")
     inst.set_named({f"classical.{k}": v for k, v in tuning.items()})
-    inst.set_named({"safety.stroke_margin": 0.0})  # as the library layer below
+    if bandwidth is not None:
+        inst.set_named({"servo.bandwidth": bandwidth})
     if max_velocity is not None:
         inst.set_named({"hexapod.max_velocity": max_velocity})
     hx = hexapod_from_parameters({} if max_velocity is None else {"max_velocity": max_velocity})
@@ -74,7 +83,11 @@ def test_cueing_fmu_is_the_library_composition(instance, tuning, max_velocity) -
     inst.set_named({f"car.angular_velocity.{a}": w[0, i] for i, a in enumerate("xyz")})
     inst.init()
     alg = make_algorithm("classical", DT, tuning)
-    layer = SafetyLayer(hx, DT, initial_pose=alg.initial_pose)
+    servo = None if bandwidth is None else ServoParameters(bandwidth=bandwidth)
+    layer = SafetyLayer(hx, DT, initial_pose=alg.initial_pose, servo=servo)
+    assert layer.stroke_margin == pytest.approx(
+        2 * 0.9 * hx.limits.max_velocity / (2 * np.pi * (bandwidth or 10.0)), rel=1e-12
+    )
     got, want, n_active = [], [], 0
     for k in range(n + 1):
         if k > 0:

@@ -1,0 +1,549 @@
+"""Saved FMU state as data: the object graph of a slave written and read without running code.
+
+An FMU's state (``fmi2GetFMUstate`` / ``fmi2SerializeFMUstate``) is the slave's attributes:
+numbers, strings, numpy arrays, containers and the library's own objects (the algorithm,
+the safety layer, the filters). They are written with :mod:`pickle` (protocol 4) and read
+back by :class:`StateUnpickler`, which admits a small subset of pickle in which a blob
+describes data only:
+
+* **objects of our own classes** (:data:`STATE_TYPES`, an explicit list) are created by
+  ``object.__new__`` (never their constructor) and given their attribute dictionary
+  (never their ``__setstate__``); an enum member is looked up by its value;
+* **numpy arrays, dtypes and scalars** through numpy's own reconstructors, numeric dtypes
+  only (no object arrays); python-control's ``StateSpace`` through :func:`_rebuild_state_space`
+  from checked float matrices;
+* **builtin containers** (list, tuple, dict, set, frozenset, ``collections.deque``,
+  ``OrderedDict``), ``complex`` and ``slice`` of such values.
+
+Everything else is refused before it runs: any other global (``os.system``,
+``builtins.eval``, ``copyreg._reconstructor``, ``bytearray``, another build's modules, a
+function of the library), a constructor call (REDUCE) of any class that is not one of the
+data constructors above, the opcodes that call methods of arbitrary objects (APPEND,
+SETITEM, ADDITEMS on anything but a list, dict or set; INST, OBJ, EXT*, persistent ids,
+out-of-band buffers, BYTEARRAY8). A blob is at most :data:`MAX_STATE_BYTES` long, and
+nothing in it allocates more than its own size (no ``bytearray(n)``, no ``numpy.zeros``).
+
+:func:`check_types` then checks every attribute of every object read against the running
+instance (the schema): see its docstring. No FMI import here (library layer rule); the
+header (format, version, FMU, build, SHA-256) is ``fmu_src/fmu_common.py``'s.
+"""
+
+from __future__ import annotations
+
+import collections
+import enum
+import io
+import pickle
+import sys
+from collections.abc import Iterator
+from typing import Any, ClassVar
+
+import numpy as np
+
+__all__ = [
+    "MAX_STATE_BYTES",
+    "STATE_TYPES",
+    "Schema",
+    "StateError",
+    "StateUnpickler",
+    "check_kind",
+    "check_types",
+    "dump_state",
+    "kind",
+    "library_classes",
+    "load_state",
+    "schema_of",
+]
+
+#: Largest serialised state read [bytes] (the largest measured, the MPC with active leg
+#: limits, is 0.3 MB; a coupled six-DOF MPC a few MB).
+MAX_STATE_BYTES = 64 * 2**20
+
+#: This package's name: ``cueing`` or, inside an FMU, the vendored ``cueing_<build>``.
+_PACKAGE = __name__.rpartition(".")[0] or "cueing"
+
+#: The library classes a saved state may hold (module relative to the package, class).
+#: A class missing here makes the roll-back tests (tests/test_fmu_state.py) fail with
+#: "the state names ..., which is not a type of this FMU": add it when a slave keeps one.
+STATE_TYPES: tuple[tuple[str, str], ...] = (
+    ("algorithms.base", "Phase"),
+    ("algorithms.base", "PlatformDemand"),
+    ("algorithms.bumpless", "BumplessDesign"),
+    ("algorithms.classical", "ClassicalWashout"),
+    ("algorithms.classical", "ClassicalWashoutParameters"),
+    ("algorithms.lqg", "LQGCueing"),
+    ("algorithms.lqg", "LQGParameters"),
+    ("algorithms.lqg_coupled", "CoupledLQGDesign"),
+    ("algorithms.mpc.coupled", "CoupledMPCCueing"),
+    ("algorithms.mpc.coupled", "_CoupledQP"),
+    ("algorithms.mpc.surge", "MPCCueing"),
+    ("algorithms.mpc.surge", "MPCParameters"),
+    ("algorithms.mpc.surge", "_QPData"),
+    ("hexapod", "ActuatorLimits"),
+    ("hexapod", "Hexapod"),
+    ("hexapod", "HexapodGeometry"),
+    ("noc", "NOCReplay"),
+    ("noc", "NOCResult"),
+    ("phases", "PhaseSchedule"),
+    ("phases", "PhaseSwitcher"),
+    ("platform", "MotionSystem"),
+    ("platform", "ServoParameters"),
+    ("safety", "FaultCode"),
+    ("safety", "SafeCueing"),
+    ("safety", "SafetyLayer"),
+    ("vehicle", "VehicleMotion"),
+    ("vestibular", "CanalParameters"),
+    ("vestibular", "OtolithParameters"),
+    ("vestibular", "PerceptionThresholds"),
+    ("vestibular", "VestibularFilter"),
+    ("vestibular", "VestibularParameters"),
+    ("vestibular", "_ModalBlock"),
+)
+
+
+class StateError(ValueError):
+    """A saved state that is refused (nothing in it ran)."""
+
+
+def _rebuild_state_space(a: Any, b: Any, c: Any, d: Any, dt: Any) -> Any:
+    """python-control's ``StateSpace`` from its matrices (it holds two lambdas that pickle
+    refuses; its constructor makes them anew). Called by the unpickler only with float
+    matrices of matching shapes (:meth:`StateUnpickler._check_state_space`)."""
+    import control
+
+    return control.StateSpace(a, b, c, d, dt)
+
+
+class _StatePickler(pickle.Pickler):
+    """Pickler of a state: ``StateSpace`` is written as its matrices and attributes."""
+
+    def reducer_override(self, obj: Any) -> Any:
+        control = sys.modules.get("control")
+        if control is not None and type(obj) is control.StateSpace:
+            rest = {k: v for k, v in obj.__dict__.items() if k not in ("updfcn", "outfcn")}
+            return _rebuild_state_space, (obj.A, obj.B, obj.C, obj.D, obj.dt), rest
+        return NotImplemented
+
+
+def dump_state(state: Any) -> bytes:
+    """``state`` (an attribute table) as bytes that :func:`load_state` reads."""
+    buffer = io.BytesIO()
+    _StatePickler(buffer, protocol=4).dump(state)
+    return buffer.getvalue()
+
+
+# ---------------------------------------------------------------------- reading
+_LOOKUP: dict[tuple[str, str], Any] = {}
+
+
+def _data_globals() -> dict[tuple[str, str], Any]:
+    """The only globals outside our classes a state may name: data constructors."""
+    if _LOOKUP:
+        return _LOOKUP
+    found: dict[tuple[str, str], Any] = {
+        ("builtins", "complex"): complex,
+        ("builtins", "slice"): slice,
+        ("builtins", "set"): set,
+        ("builtins", "frozenset"): frozenset,
+        ("collections", "deque"): collections.deque,
+        ("collections", "OrderedDict"): collections.OrderedDict,
+        ("numpy", "dtype"): np.dtype,
+        ("numpy", "ndarray"): np.ndarray,
+        (__name__, "_rebuild_state_space"): _rebuild_state_space,
+    }
+    for core in ("numpy._core", "numpy.core"):  # numpy 2 / numpy 1 module names
+        mod = sys.modules.get(f"{core}.multiarray")
+        for name in ("_reconstruct", "scalar"):
+            if mod is not None and hasattr(mod, name):
+                found[(f"{core}.multiarray", name)] = getattr(mod, name)
+    for name in dir(np.dtypes):  # dtype classes (np.dtypes.Float64DType, ...)
+        obj = getattr(np.dtypes, name)
+        if isinstance(obj, type) and issubclass(obj, np.dtype):
+            found[("numpy.dtypes", name)] = obj
+    _LOOKUP.update(found)
+    return _LOOKUP
+
+
+def _our_classes() -> dict[tuple[str, str], type]:
+    """:data:`STATE_TYPES` of this package, those already imported (nothing is imported
+    while a state is read)."""
+    out: dict[tuple[str, str], type] = {}
+    for module, name in STATE_TYPES:
+        full = f"{_PACKAGE}.{module}"
+        obj = getattr(sys.modules.get(full), name, None)
+        if isinstance(obj, type):
+            out[(full, name)] = obj
+    return out
+
+
+#: Largest dimension of a StateSpace rebuilt from a state (the coupled designs have < 60).
+_MAX_STATE_SPACE = 500
+_NUMERIC_KINDS = "biufc"
+
+
+#: The pure-Python unpickler (typeshed types it as the C one, which has no ``dispatch``).
+_PyUnpickler: Any = pickle._Unpickler
+
+
+class StateUnpickler(_PyUnpickler):
+    """Pickle reader that builds data and never calls code named by the blob (module
+    docstring). The pure-Python unpickler is used because its opcodes can be replaced
+    one by one: the C unpickler offers only ``find_class``, and a class it returns may
+    then be called by REDUCE (its constructor runs)."""
+
+    dispatch: ClassVar[dict[int, Any]] = dict(_PyUnpickler.dispatch)
+
+    def __init__(self, data: bytes) -> None:
+        if len(data) > MAX_STATE_BYTES:
+            raise StateError(f"{len(data)} bytes, more than the {MAX_STATE_BYTES} read")
+        super().__init__(io.BytesIO(data))
+        self._globals = _data_globals()
+        self._classes = _our_classes()
+        self._class_set = set(self._classes.values())
+        self._reconstruct = {v for (m, n), v in self._globals.items() if n == "_reconstruct"}
+        self._scalar = {v for (m, n), v in self._globals.items() if n == "scalar"}
+
+    def find_class(self, module: str, name: str) -> Any:
+        found = self._globals.get((module, name)) or self._classes.get((module, name))
+        if found is None:
+            raise StateError(f"the state names {module}.{name}, which is not a type of this FMU")
+        return found
+
+    # -- opcodes that would call code -----------------------------------------------
+    def _refuse(self, what: str) -> None:
+        raise StateError(f"the state holds a {what}, which a state of this FMU never does")
+
+    def load_reduce(self) -> None:
+        stack = self.stack
+        args = stack.pop()
+        func = stack[-1]
+        if not isinstance(args, tuple):
+            self._refuse("call with non-tuple arguments")
+        stack[-1] = self._call(func, args)
+
+    def _call(self, func: Any, args: tuple[Any, ...]) -> Any:
+        if func in self._reconstruct:  # numpy: _reconstruct(ndarray, (0,), b'b')
+            if len(args) != 3 or args[0] is not np.ndarray or args[1] != (0,):
+                self._refuse("numpy array of another kind")
+            return func(*args)
+        if func in self._scalar:  # numpy scalar(dtype, bytes)
+            if (
+                len(args) != 2
+                or not isinstance(args[0], np.dtype)
+                or args[0].kind not in _NUMERIC_KINDS
+                or not isinstance(args[1], bytes)
+            ):
+                self._refuse("numpy scalar of a non-numeric type")
+            return func(*args)
+        if func is np.dtype:
+            if not (
+                1 <= len(args) <= 3
+                and isinstance(args[0], str)
+                and all(isinstance(a, bool) for a in args[1:])
+            ):
+                self._refuse("numpy dtype of another form")
+            dtype = np.dtype(args[0])
+            if dtype.kind not in _NUMERIC_KINDS:
+                self._refuse(f"non-numeric numpy dtype {args[0]!r}")
+            return func(*args)
+        if func is _rebuild_state_space:
+            self._check_state_space(args)
+            return func(*args)
+        if func in (complex, slice, set, frozenset, collections.OrderedDict, collections.deque):
+            if func is collections.deque:
+                ok = len(args) <= 2 and all(type(a) in (list, tuple) for a in args[:1])
+                ok = ok and (len(args) < 2 or args[1] is None or type(args[1]) is int)
+            elif func in (set, frozenset, collections.OrderedDict):
+                ok = len(args) <= 1 and all(type(a) in (list, tuple) for a in args)
+            else:
+                ok = len(args) <= 3 and all(_is_plain_number(a) or a is None for a in args)
+            if not ok:
+                self._refuse(f"{func.__name__} of other arguments than data")
+            return func(*args)
+        if isinstance(func, type) and func in self._class_set and issubclass(func, enum.Enum):
+            if len(args) != 1 or type(args[0]) not in (int, str):
+                self._refuse(f"{func.__name__} member of another value")
+            return func(args[0])  # a lookup of the member by value
+        name = getattr(func, "__qualname__", type(func).__name__)
+        self._refuse(f"call of {name} (only data is read: an object is never constructed)")
+
+    def _check_state_space(self, args: tuple[Any, ...]) -> None:
+        if len(args) != 5 or not all(
+            isinstance(m, np.ndarray) and m.ndim == 2 and m.dtype == np.float64 for m in args[:4]
+        ):
+            self._refuse("StateSpace of other matrices than float arrays")
+        a, b, c, d = args[:4]
+        n, m, p = a.shape[0], b.shape[1], c.shape[0]
+        if not (
+            a.shape == (n, n)
+            and b.shape == (n, m)
+            and c.shape == (p, n)
+            and d.shape == (p, m)
+            and max(n, m, p) <= _MAX_STATE_SPACE
+        ):
+            self._refuse("StateSpace of inconsistent or too large matrices")
+        if not all(np.isfinite(x).all() for x in args[:4]):
+            self._refuse("StateSpace with a non-finite matrix entry")
+        dt = args[4]
+        if not (dt is None or type(dt) is bool or _is_plain_number(dt)):
+            self._refuse("StateSpace of a non-numeric sample time")
+
+    def load_newobj(self) -> None:
+        args = self.stack.pop()
+        cls = self.stack.pop()
+        self.append(self._new(cls, args, {}))
+
+    def load_newobj_ex(self) -> None:
+        kwargs = self.stack.pop()
+        args = self.stack.pop()
+        cls = self.stack.pop()
+        self.append(self._new(cls, args, kwargs))
+
+    def _new(self, cls: Any, args: Any, kwargs: Any) -> Any:
+        if cls not in self._class_set or issubclass(cls, enum.Enum):
+            self._refuse(f"new object of {getattr(cls, '__qualname__', cls)!r}")
+        if args != () or kwargs != {}:
+            self._refuse(f"new {cls.__qualname__} with arguments")
+        return object.__new__(cls)
+
+    def load_build(self) -> None:
+        stack = self.stack
+        state = stack.pop()
+        inst = stack[-1]
+        if type(inst) is np.ndarray:
+            self._check_array_state(state)
+            inst.__setstate__(state)  # numpy's C code: checks the sizes against the data
+            return
+        if isinstance(inst, np.dtype):
+            getattr(inst, "__setstate__")(state)  # numpy's C code  # noqa: B009
+            return
+        if type(inst) in self._class_set:
+            slots = None
+            if type(state) is tuple and len(state) == 2:
+                state, slots = state
+            for table in (state, slots):
+                if table is None:
+                    continue
+                if type(table) is not dict or not all(type(k) is str for k in table):
+                    self._refuse(f"{type(inst).__qualname__} state that is not a name table")
+            inst.__dict__.update(state or {})
+            for k, v in (slots or {}).items():
+                object.__setattr__(inst, k, v)
+            return
+        if type(inst) is control_state_space():
+            if type(state) is not dict or not all(type(k) is str for k in state):
+                self._refuse("StateSpace state that is not a name table")
+            inst.__dict__.update(state)
+            return
+        self._refuse(f"state for a {type(inst).__qualname__}")
+
+    @staticmethod
+    def _check_array_state(state: Any) -> None:
+        if not (
+            type(state) is tuple
+            and len(state) == 5
+            and isinstance(state[2], np.dtype)
+            and state[2].kind in _NUMERIC_KINDS
+            and type(state[4]) is bytes
+        ):
+            raise StateError("the state holds a numpy array that is not numeric data")
+
+    def load_append(self) -> None:
+        value = self.stack.pop()
+        target = self.stack[-1]
+        if type(target) not in (list, collections.deque):
+            self._refuse(f"append to a {type(target).__qualname__}")
+        target.append(value)
+
+    def load_appends(self) -> None:
+        items = self.pop_mark()
+        target = self.stack[-1]
+        if type(target) not in (list, collections.deque):
+            self._refuse(f"append to a {type(target).__qualname__}")
+        target.extend(items)
+
+    def load_setitem(self) -> None:
+        stack = self.stack
+        value = stack.pop()
+        key = stack.pop()
+        self._set_items(stack[-1], [key, value])
+
+    def load_setitems(self) -> None:
+        items = self.pop_mark()
+        self._set_items(self.stack[-1], items)
+
+    def _set_items(self, target: Any, items: list[Any]) -> None:
+        if type(target) not in (dict, collections.OrderedDict):
+            self._refuse(f"item assignment to a {type(target).__qualname__}")
+        for i in range(0, len(items), 2):
+            key = items[i]
+            if not _is_plain_key(key):
+                self._refuse(f"dictionary key of type {type(key).__qualname__}")
+            target[key] = items[i + 1]
+
+    def load_additems(self) -> None:
+        items = self.pop_mark()
+        target = self.stack[-1]
+        if type(target) is not set:
+            self._refuse(f"set items added to a {type(target).__qualname__}")
+        for item in items:
+            if not _is_plain_key(item):
+                self._refuse(f"set member of type {type(item).__qualname__}")
+        target.update(items)
+
+    def load_frozenset(self) -> None:
+        items = self.pop_mark()
+        if not all(_is_plain_key(i) for i in items):
+            self._refuse("frozenset of other members than plain values")
+        self.append(frozenset(items))
+
+    def _no_code(self) -> None:
+        raise StateError("the state uses a pickle operation that can run code; refused")
+
+
+def control_state_space() -> Any:
+    control = sys.modules.get("control")
+    return None if control is None else control.StateSpace
+
+
+def _is_plain_number(x: Any) -> bool:
+    return type(x) in (int, float) or (isinstance(x, np.generic) and x.dtype.kind in "biuf")
+
+
+def _is_plain_key(x: Any) -> bool:
+    """A dictionary key or set member a state may hold: its hash runs no code of ours."""
+    if x is None or type(x) in (str, bytes, bool, int, float) or isinstance(x, enum.Enum):
+        return True
+    if type(x) is tuple:
+        return all(_is_plain_key(v) for v in x)
+    return isinstance(x, np.generic) and x.dtype.kind in "biuf"
+
+
+_D = StateUnpickler.dispatch
+for _op, _method in (
+    (pickle.REDUCE, StateUnpickler.load_reduce),
+    (pickle.NEWOBJ, StateUnpickler.load_newobj),
+    (pickle.NEWOBJ_EX, StateUnpickler.load_newobj_ex),
+    (pickle.BUILD, StateUnpickler.load_build),
+    (pickle.APPEND, StateUnpickler.load_append),
+    (pickle.APPENDS, StateUnpickler.load_appends),
+    (pickle.SETITEM, StateUnpickler.load_setitem),
+    (pickle.SETITEMS, StateUnpickler.load_setitems),
+    (pickle.ADDITEMS, StateUnpickler.load_additems),
+    (pickle.FROZENSET, StateUnpickler.load_frozenset),
+):
+    _D[_op[0]] = _method
+for _op in (
+    pickle.INST,
+    pickle.OBJ,
+    pickle.EXT1,
+    pickle.EXT2,
+    pickle.EXT4,
+    pickle.PERSID,
+    pickle.BINPERSID,
+    pickle.BYTEARRAY8,
+    pickle.NEXT_BUFFER,
+    pickle.READONLY_BUFFER,
+):
+    _D[_op[0]] = StateUnpickler._no_code
+del _D, _op, _method
+
+
+def load_state(data: bytes) -> Any:
+    """The object graph of ``data`` (raise :class:`StateError` with the reason)."""
+    try:
+        return StateUnpickler(bytes(data)).load()
+    except StateError:
+        raise
+    except RecursionError as exc:
+        raise StateError("its data nests too deep") from exc
+    except Exception as exc:
+        raise StateError(f"unreadable data ({type(exc).__name__}: {exc})") from exc
+
+
+# ---------------------------------------------------------------------- schema
+#: A schema: per library class, attribute name -> the kinds (:func:`kind`) it was seen with.
+Schema = dict[type, dict[str, set[str]]]
+
+
+def kind(x: Any, classes: set[type] | frozenset[type] = frozenset()) -> str:
+    """The schema kind of a value: ``none``, ``bool``, ``number``, ``array <dtype> ndim
+    <n>``, ``enum <class>``, ``library object`` (any of ``classes``: an attribute may hold
+    another algorithm than the instance's) or the builtin type's name."""
+    if x is None:
+        return "none"
+    if type(x) is bool or type(x) is np.bool_:
+        return "bool"
+    if isinstance(x, enum.Enum):
+        return f"enum {type(x).__qualname__}"
+    if _is_plain_number(x):
+        return "number"
+    if isinstance(x, np.ndarray):
+        return f"array {x.dtype.str} ndim {x.ndim}"
+    if type(x) in classes:
+        return "library object"
+    return type(x).__qualname__
+
+
+def _objects(root: Any) -> Iterator[Any]:
+    """Every object of a graph (each once), containers included; arrays are leaves."""
+    seen: set[int] = set()
+    stack = [root]
+    while stack:
+        x = stack.pop()
+        if id(x) in seen or x is None or isinstance(x, (str, bytes, int, float, np.ndarray)):
+            continue
+        seen.add(id(x))
+        yield x
+        if isinstance(x, dict):
+            stack.extend(x.values())
+        elif isinstance(x, (list, tuple, set, frozenset, collections.deque)):
+            stack.extend(x)
+        elif hasattr(x, "__dict__") and not isinstance(x, type):
+            stack.extend(vars(x).values())
+
+
+def library_classes() -> set[type]:
+    """The imported :data:`STATE_TYPES` of this package."""
+    return set(_our_classes().values())
+
+
+def schema_of(root: Any, into: Schema | None = None) -> Schema:
+    """Add the attribute kinds of every library object in the graph ``root`` to ``into``."""
+    schema: Schema = {} if into is None else into
+    classes = library_classes()
+    for x in _objects(root):
+        if type(x) in classes and not isinstance(x, enum.Enum):
+            table = schema.setdefault(type(x), {})
+            for k, v in vars(x).items():
+                table.setdefault(k, set()).add(kind(v, classes))
+    return schema
+
+
+def check_kind(where: str, value: Any, seen: set[str], classes: set[type]) -> None:
+    """``value`` has one of the kinds ``seen`` (``none`` on either side admitted)."""
+    found = kind(value, classes)
+    if found == "none" or "none" in seen or found in seen:
+        return
+    raise StateError(f"{where}: holds a {found}, expected a " + " or a ".join(sorted(seen)))
+
+
+def check_types(restored: Any, schema: Schema) -> None:
+    """Every attribute of every library object in ``restored`` against ``schema`` (the
+    kinds the running instance's objects of that class hold, :func:`schema_of`): a number
+    where a number was, an array of the same dtype and number of dimensions, a str, a
+    library object, ... ``None`` on either side is admitted (optional and lazily set
+    attributes); an attribute the schema has not seen, or a class it has not seen (a
+    state of another algorithm restored into a fresh instance), is checked only as data
+    of the admitted types (the unpickler's rules). Raise :class:`StateError` naming the
+    class, the attribute, the kind found and the kinds expected."""
+    classes = library_classes()
+    for x in _objects(restored):
+        if type(x) not in classes or isinstance(x, enum.Enum):
+            continue
+        table = schema.get(type(x))
+        if table is None:
+            continue
+        for k, v in vars(x).items():
+            if k in table:
+                check_kind(f"{type(x).__qualname__}.{k}", v, table[k], classes)

@@ -1,0 +1,171 @@
+"""Saved FMU state is data (issue 15, item 7): cueing.state_format reads a state without
+running code named by it. Library level (no FMU); the FMU level, with the header and the
+fmi2Error status, is tests/test_fmu_state.py::test_crafted_states_are_refused_and_run_nothing.
+
+Each crafted blob is written opcode by opcode (pickletools' names), as an attacker would,
+so that the test does not depend on what the pickler happens to emit."""
+
+from __future__ import annotations
+
+import os
+import pickle
+import struct
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from cueing import state_format as sf
+from cueing.algorithms import make_algorithm
+from cueing.hexapod import default_hexapod
+from cueing.noc import NOCReplay
+from cueing.safety import SafeCueing, SafetyLayer
+
+DT = 1e-3
+
+
+def _chain(name: str) -> SafeCueing:
+    alg = make_algorithm(name, DT, {}, hexapod=default_hexapod())
+    chain = SafeCueing(alg, SafetyLayer(default_hexapod(), DT, initial_pose=alg.initial_pose))
+    for k in range(60):
+        chain.step(np.array([3.0 * np.sin(0.01 * k), 0.5, 9.81]), np.array([0.0, 0.0, 0.1]))
+    return chain
+
+
+def _u(s: str) -> bytes:  # SHORT_BINUNICODE
+    b = s.encode()
+    return b"\x8c" + bytes([len(b)]) + b
+
+
+def _global(module: str, name: str) -> bytes:  # STACK_GLOBAL
+    return _u(module) + _u(name) + b"\x93"
+
+
+def _blob(body: bytes) -> bytes:
+    return b"\x80\x04" + body + b"."  # PROTO 4 ... STOP
+
+
+def _refused(blob: bytes) -> str:
+    with pytest.raises(sf.StateError) as err:
+        sf.load_state(blob)
+    return str(err.value)
+
+
+@pytest.mark.parametrize("name", ["classical", "lqg", "mpc"])
+def test_a_state_reads_back_bit_identical(name: str) -> None:
+    chain = _chain(name)
+    state = {"chain": chain, "t": 0.06, "buf": np.arange(6.0)}
+    restored = sf.load_state(sf.dump_state(state))
+    sf.check_types(restored, sf.schema_of(state))
+    assert restored["buf"].flags.writeable  # the slave updates arrays in place
+    for k in range(40):
+        f, w = np.array([-4.0, 1.0, 9.81]), np.array([0.0, 0.02 * k, 0.0])
+        a, b = chain.step(f, w), restored["chain"].step(f, w)
+        np.testing.assert_array_equal(a.pose, b.pose)
+        np.testing.assert_array_equal(a.acceleration, b.acceleration)
+
+
+def test_a_payload_is_refused_and_does_not_run(tmp_path: Path) -> None:
+    marker = tmp_path / "ran"
+    evil = _blob(_global("posix", "system") + _u(f"touch {marker}") + b"\x85R")  # TUPLE1 REDUCE
+    assert "posix.system, which is not a type of this FMU" in _refused(evil)
+    assert not marker.exists()
+    for module, name in [
+        ("builtins", "eval"),
+        ("copyreg", "_reconstructor"),
+        ("builtins", "bytearray"),
+        ("numpy", "zeros"),
+        ("cueing.vehicle", "braking_manoeuvre"),
+        ("builtins", "getattr"),
+    ]:
+        reason = _refused(_blob(_global(module, name) + b")R"))  # EMPTY_TUPLE REDUCE
+        assert f"{module}.{name}, which is not a type" in reason
+
+
+def test_no_constructor_of_a_library_class_runs(tmp_path: Path) -> None:
+    """REDUCE on one of our classes would call its constructor (NOCReplay.__init__ opens
+    a file): refused; NEWOBJ with arguments (``cls.__new__(cls, *args)``) too."""
+    target = tmp_path / "opened.npz"
+    target.write_bytes(b"not a trajectory")
+    reduce = _global("cueing.noc", "NOCReplay") + _u(str(target)) + b"G?PbM\xd2\xf1\xa9\xfc\x86R"
+    reason = _refused(_blob(reduce))  # NOCReplay(path, 1e-3)
+    assert "call of NOCReplay" in reason and "never constructed" in reason
+    newobj = _global("cueing.noc", "NOCReplay") + _u(str(target)) + b"\x85\x81"  # NEWOBJ
+    assert "new NOCReplay with arguments" in _refused(_blob(newobj))
+    # the module-level object of NOCReplay was never made, and the file is as it was
+    assert target.read_bytes() == b"not a trajectory"
+    # __new__ without arguments then a dictionary: the legitimate form, no __init__
+    ok = sf.load_state(_blob(_global("cueing.noc", "NOCReplay") + b")\x81}" + _u("x") + b"K\x01sb"))
+    assert type(ok) is NOCReplay and vars(ok) == {"x": 1}
+
+
+def test_memory_exhaustion_is_refused_fast() -> None:
+    """``bytearray(10**12)`` from a 40-byte blob is refused before it allocates; the
+    BYTEARRAY8 opcode, out-of-band buffers and a blob over MAX_STATE_BYTES too."""
+    t0 = time.perf_counter()
+    n = b"\x8a\x06" + (10**12).to_bytes(6, "little")  # LONG1
+    huge = _global("builtins", "bytearray") + n + b"\x85R"
+    assert "bytearray" in _refused(_blob(huge))
+    assert "can run code" in _refused(_blob(b"\x96" + struct.pack("<Q", 10**12)))  # BYTEARRAY8
+    assert "can run code" in _refused(_blob(b"\x97"))  # NEXT_BUFFER
+    assert "more than" in _refused(b"\x80\x04" + b"N" * (sf.MAX_STATE_BYTES + 1))
+    assert time.perf_counter() - t0 < 5.0
+
+
+@pytest.mark.parametrize(
+    ("body", "reason"),
+    [
+        (b"(" + _u("os") + _u("system") + b"i", "can run code"),  # INST
+        (b"\x82\x01", "can run code"),  # EXT1
+        (b"\x8c\x01xQ", "can run code"),  # BINPERSID
+        # APPEND / SETITEM onto a library object would call its methods
+        (_global("cueing.noc", "NOCReplay") + b")\x81" + b"K\x01a", "append to a NOCReplay"),
+        (_global("cueing.noc", "NOCReplay") + b")\x81" + b"K\x01K\x02s", "item assignment"),
+        # an object array (any object inside an array)
+        (_global("numpy._core.multiarray", "_reconstruct") + _global("numpy", "ndarray")
+         + b"K\x00\x85C\x01b\x87R" + b"K\x01K\x01\x85" + _global("numpy", "dtype") + _u("O8")
+         + b"\x89\x88\x87R" + b"\x89]\x8c\x01x\x85\x8c\x01yatb", "numpy dtype 'O8'"),
+        # a dictionary key whose hash would run code of an object
+        (b"}" + _global("cueing.noc", "NOCReplay") + b")\x81K\x01s", "dictionary key of type"),
+        # BUILD into something else than our objects or numpy's
+        (b"]}b", "state for a list"),
+    ],
+    ids=["inst", "ext", "persid", "append", "setitem", "object-array", "key", "build-list"],
+)
+def test_opcodes_that_call_code_are_refused(body: bytes, reason: str) -> None:
+    if b"numpy._core" in body and not hasattr(np, "_core"):
+        body = body.replace(b"\x16numpy._core.multiarray", b"\x15numpy.core.multiarray")
+    assert reason in _refused(_blob(body))
+
+
+def test_truncated_and_garbage_data_are_refused() -> None:
+    blob = sf.dump_state({"chain": _chain("classical")})
+    assert "unreadable data" in _refused(blob[: len(blob) // 2])
+    assert "unreadable data" in _refused(os.urandom(64))
+
+
+def test_attribute_kinds_are_checked_against_the_running_instance() -> None:
+    chain = _chain("classical")
+    schema = sf.schema_of({"chain": chain})
+
+    def bad(edit: Any) -> str:
+        restored = sf.load_state(sf.dump_state({"chain": chain}))
+        edit(restored["chain"])
+        with pytest.raises(sf.StateError) as err:
+            sf.check_types(restored, schema)
+        return str(err.value)
+
+    assert "SafetyLayer.dt: holds a str, expected a number" in bad(
+        lambda c: setattr(c.layer, "dt", "0.001")
+    )
+    assert "holds a array <f4 ndim 1" in bad(
+        lambda c: setattr(c.layer, "_l_min", np.zeros(3, np.float32))
+    )
+    assert "SafeCueing.layer: holds a list" in bad(lambda c: setattr(c, "layer", [1.0]))
+    # None where a value was (an unset optional attribute) and another algorithm class
+    # where an algorithm was are admitted: a state of another run restores
+    restored = sf.load_state(sf.dump_state({"chain": _chain("lqg")}))
+    sf.check_types(restored, schema)
+    assert pickle.loads(sf.dump_state(1.5)) == 1.5  # plain pickle reads it too
