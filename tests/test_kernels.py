@@ -220,6 +220,35 @@ def test_safety_track_bounds_report_match_reference() -> None:
         assert impl.safety_track(nan, nan, nan, nan, nan, layer._track_params, np.empty(6)) == -1
 
 
+def test_safety_bounds_agree_with_reference_on_nan() -> None:
+    """A NaN anywhere in the inputs of safety_bounds (leg state, Jacobian, reference,
+    parameters) gives the reference's outputs, NaN where numpy's minimum/maximum/sign
+    propagate it (the C kernel once clamped a NaN stroke distance to 0 and dropped a NaN
+    from its min/max), and the same (within, hits)."""
+    layer = SafetyLayer(HEX, 1e-3)
+    rng = np.random.default_rng(12)
+    q, qd = rng.normal(0.0, 0.02, 6), rng.normal(0.0, 0.1, 6)
+    legs, J, c = np.empty(6), np.empty((6, 6)), np.empty(6)
+    reference.kinematics(q, qd, B, HMA, legs, J, c)
+    base = (legs, J @ qd, J, c, rng.normal(0.0, 4.0, 6), layer._bounds_params)
+    cases = [(i, j) for i in range(6) for j in (0, 3, 5)]  # argument, entry set to NaN
+    cases += [(5, j) for j in range(8)] + [(2, 7), (2, 30)]
+    nan_outputs = 0
+    for arg, entry in cases:
+        args = [np.array(a, dtype=float) for a in base]
+        args[arg].reshape(-1)[entry] = np.nan
+        res = {}
+        for name, impl in (("c", compiled), ("numpy", reference)):
+            out = [np.empty(6) for _ in range(4)]
+            res[name] = (impl.safety_bounds(*args, *out), out)
+        assert res["c"][0] == res["numpy"][0], (arg, entry)
+        for x, y in zip(res["c"][1], res["numpy"][1], strict=True):
+            np.testing.assert_array_equal(np.isnan(x), np.isnan(y), err_msg=f"{arg}, {entry}")
+            np.testing.assert_allclose(x, y, rtol=1e-12, atol=TOL, equal_nan=True)
+        nan_outputs += any(np.isnan(x).any() for x in res["c"][1])
+    assert nan_outputs == len(cases)  # every case reaches an output
+
+
 def test_classical_advance_matches_reference() -> None:
     algo = ClassicalWashout(1e-3, initial_pose=[0.01, 0.0, -0.02, 0.0, 0.01, 0.0])
     rng = np.random.default_rng(11)

@@ -22,6 +22,12 @@
 
 /* ------------------------------------------------------------------------ C kernels */
 
+/* numpy.minimum / numpy.maximum / numpy.sign of two doubles: a NaN argument gives NaN
+ * (C's `a < b ? a : b` would drop it), so the kernels agree with reference.py on NaN. */
+static double np_min(double a, double b) { return (a != a || b != b) ? a + b : (b < a ? b : a); }
+static double np_max(double a, double b) { return (a != a || b != b) ? a + b : (b > a ? b : a); }
+static double np_sign(double a) { return a != a ? a : (double)((a > 0.0) - (a < 0.0)); }
+
 /* 6x6 (n x n) solve A x = b by Gaussian elimination with partial pivoting (LAPACK gesv's
  * algorithm); A and b are copied. Returns 0, or -1 for an exactly zero pivot (what makes
  * numpy.linalg.solve raise LinAlgError). */
@@ -500,21 +506,17 @@ static PyObject *py_safety_bounds(PyObject *self, PyObject *const *args, Py_ssiz
         double s = 0.0;
         for (int j = 0; j < 6; j++) s += J[6 * i + j] * aref[j];
         lref[i] = s + c[i];
-        double dup = lmax - marg - legs[i], ddn = legs[i] - lmin - marg;
-        dup = dup > 0.0 ? dup : 0.0;
-        ddn = ddn > 0.0 ? ddn : 0.0;
+        double dup = np_max(lmax - marg - legs[i], 0.0);
+        double ddn = np_max(legs[i] - lmin - marg, 0.0);
         double cap_up = -ad + sqrt(ad * ad + 2.0 * asp * dup);
         double cap_dn = -ad + sqrt(ad * ad + 2.0 * asp * ddn);
-        double vhi = vplan < cap_up ? vplan : cap_up;
-        double vlo = -vplan > -cap_dn ? -vplan : -cap_dn;
-        double l_ = (vlo - v[i]) / dt, h_ = (vhi - v[i]) / dt;
-        l_ = -aplan > l_ ? -aplan : l_;
-        h_ = aplan < h_ ? aplan : h_;
-        double sg = (double)((v[i] > 0.0) - (v[i] < 0.0));
-        double mag = fabs(v[i]) / dt;
-        lb[i] = -sg * (abrake < mag ? abrake : mag);
-        lo[i] = l_ < lb[i] ? l_ : lb[i];
-        hi[i] = h_ > lb[i] ? h_ : lb[i];
+        double vhi = np_min(vplan, cap_up);
+        double vlo = np_max(-vplan, -cap_dn);
+        double l_ = np_max(-aplan, (vlo - v[i]) / dt);
+        double h_ = np_min(aplan, (vhi - v[i]) / dt);
+        lb[i] = -np_sign(v[i]) * np_min(abrake, fabs(v[i]) / dt);
+        lo[i] = np_min(l_, lb[i]);
+        hi[i] = np_max(h_, lb[i]);
         double vref = v[i] + lref[i] * dt;
         if (fabs(lref[i]) > aplan) hits |= 1L << i;
         if (fabs(vref) > vplan) hits |= 1L << (6 + i);
