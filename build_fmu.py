@@ -51,8 +51,44 @@ LIBRARY = ROOT / "cueing"
 SHIM_SOURCE = FMU_SRC / "shim" / "fmi2_shim.c"
 DEFAULT_OUT = ROOT / "build" / "fmu"
 
-# Library modules an FMU never needs (they import fmpy, matplotlib or the CLI).
-_LIBRARY_EXCLUDE = {"cosim.py", "cli.py", "report.py", "fmubuild.py", "__pycache__"}
+#: The library files an FMU carries (paths in ``cueing/``), an allow-list: the import
+#: closure of the slaves in ``fmu_src/`` (tests/test_fmu_library_files.py checks it), the
+#: modules ``fmu_common`` imports by name (fmu_messages, state_format) and the kernels' C
+#: source (compiled into the FMU). Nothing else is vendored: the CLI, the fmpy master,
+#: plots, reports and studies stay out, and changing them does not rebuild the FMUs.
+LIBRARY_FILES: tuple[str, ...] = (
+    "__init__.py",
+    "_cache.py",
+    "algorithms/__init__.py",
+    "algorithms/base.py",
+    "algorithms/bumpless.py",
+    "algorithms/classical.py",
+    "algorithms/lqg.py",
+    "algorithms/lqg_coupled.py",
+    "algorithms/mpc/__init__.py",
+    "algorithms/mpc/constraints.py",
+    "algorithms/mpc/coupled.py",
+    "algorithms/mpc/preview.py",
+    "algorithms/mpc/surge.py",
+    "fileio.py",
+    "fmu_messages.py",
+    "frames.py",
+    "hexapod.py",
+    "io/__init__.py",
+    "io/tracks.py",
+    "kernels/__init__.py",
+    "kernels/_ckernels.c",
+    "kernels/reference.py",
+    "lap.py",
+    "noc.py",
+    "perception.py",
+    "phases.py",
+    "platform.py",
+    "safety.py",
+    "state_format.py",
+    "vehicle.py",
+    "vestibular.py",
+)
 # Runtime dependencies of the vendored library (names as in pyproject.toml).
 _RUNTIME_DEPENDENCIES = ("numpy", "scipy", "control", "slycot", "casadi", "osqp", "daqp")
 
@@ -83,8 +119,7 @@ def source_hash(spec: FmuSpec) -> str:
     h = hashlib.sha256()
     files = [FMU_SRC / spec.source, FMU_SRC / "fmu_common.py", ROOT / "pyproject.toml"]
     files.append(SHIM_SOURCE)
-    files += sorted(p for p in LIBRARY.rglob("*.py") if "__pycache__" not in p.parts)
-    files += sorted(LIBRARY.rglob("*.c"))  # the compiled kernels' source
+    files += [LIBRARY / name for name in LIBRARY_FILES]
     for path in files:
         h.update(str(path.relative_to(ROOT)).encode())
         h.update(path.read_bytes())
@@ -297,11 +332,9 @@ def build_one(spec: FmuSpec, out: Path = DEFAULT_OUT) -> Path:
     with tempfile.TemporaryDirectory(prefix=f"build_{spec.model}_") as tmp:
         stage = Path(tmp) / "stage"
         stage.mkdir()
-        shutil.copytree(
-            LIBRARY,
-            stage / lib_name,
-            ignore=shutil.ignore_patterns(*_LIBRARY_EXCLUDE, "*.pyc", "*.so"),
-        )
+        for name in LIBRARY_FILES:
+            (stage / lib_name / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(LIBRARY / name, stage / lib_name / name)
         compile_kernels(stage / lib_name / "kernels")
         shutil.copy2(FMU_SRC / "fmu_common.py", stage / f"{common_name}.py")
         if spec.model == "Cueing":

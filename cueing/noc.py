@@ -1230,11 +1230,9 @@ def _stage_derivatives(model: _Model) -> tuple[Any, Any, Any, Any, Any, Any]:
 
 
 def _cache_dir() -> Path:
-    env = os.environ.get("CUEING_CACHE_DIR")
-    if env:
-        return Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "cueing" / "noc"
+    from ._cache import cache_dir  # private, writable; falls back to a temporary folder
+
+    return cache_dir("noc")
 
 
 def _compiled(fun: Any) -> Any:
@@ -1258,7 +1256,9 @@ def _compiled(fun: Any) -> Any:
     key = hashlib.sha256(code + version.encode()).hexdigest()[:20]
     folder = _cache_dir()
     lib = folder / f"{name}_{key}.so"
-    if not lib.is_file():
+    from ._cache import trusted_file
+
+    if not trusted_file(lib):  # absent, or not this user's alone: compiled anew
         folder.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory(dir=folder) as tmp:
             c_file = Path(tmp) / f"{name}.c"
