@@ -142,11 +142,12 @@ def run_c_host(
     move_environment: bool = False,
     env: Mapping[str, str] | None = None,
     extra_lines: list[str] | None = None,
+    wrapper: list[str] | None = None,
 ) -> subprocess.CompletedProcess[str]:
     """Unzip the FMUs, describe ``sim`` and run the C host with an empty environment (or
     ``env``). ``drop_environment``: without the FMUs' record of their build environment;
     ``move_environment``: with a record naming an environment that does not exist (as on
-    another machine)."""
+    another machine); ``wrapper``: a command the host runs under (e.g. ``unshare``)."""
     unzipdirs = {}
     for name, fmu in fmus.items():
         d = work / name
@@ -166,7 +167,7 @@ def run_c_host(
         with description.open("a", encoding="utf-8") as f:
             f.write("\n".join(extra_lines) + "\n")
     return subprocess.run(
-        [str(exe), str(description), str(work / "result.csv")],
+        [*(wrapper or []), str(exe), str(description), str(work / "result.csv")],
         env=dict(env or {}),  # {} is `env -i`: no PYTHONPATH, PYTHONHOME, VIRTUAL_ENV, PATH
         cwd=work,
         capture_output=True,
