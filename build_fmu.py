@@ -273,26 +273,74 @@ def compile_kernels(dest_dir: Path) -> Path:
     return dest
 
 
+#: The mingw-w64 cross compiler of the win64 shim (``$CC_WIN64`` overrides; Debian package
+#: gcc-mingw-w64-x86-64). Without it the win64 binary stays pythonfmu's own.
+WIN64_CC = "x86_64-w64-mingw32-gcc"
+
+
+def win64_compiler() -> str | None:
+    """The win64 cross compiler: ``$CC_WIN64``, else ``x86_64-w64-mingw32-gcc`` on PATH."""
+    return os.environ.get("CC_WIN64") or shutil.which(WIN64_CC)
+
+
+def compile_shim_win64(model: str, dest: Path) -> bool:
+    """Cross-compile the FMI 2 shim for win64 into ``dest`` (UNTESTED on Windows: see
+    docs/fmu-vendor.md, "Windows"); False, with a note, if there is no cross compiler."""
+    cc = win64_compiler()
+    if cc is None:
+        print(
+            f"note: no {WIN64_CC} (Debian: apt-get install gcc-mingw-w64-x86-64): "
+            f"{model}.fmu keeps pythonfmu's own win64 binary, without the shim",
+            file=sys.stderr,
+        )
+        return False
+    cmd = [
+        cc,
+        "-std=c99",
+        "-O2",
+        "-Wall",
+        "-shared",
+        f"-I{fmi2_headers()}",
+        f'-DSHIM_REAL_BINARY="{model}.pythonfmu.dll"',
+        '-DSHIM_LIBPYTHON_SONAME="python3.dll"',  # what pythonfmu's win64 binary imports
+        "-o",
+        str(dest),
+        str(SHIM_SOURCE),
+    ]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise BuildError(
+            f"{model}: cross-compiling the win64 shim failed:\n{' '.join(cmd)}\n{proc.stderr}"
+        )
+    return True
+
+
 def install_shim(fmu: Path, model: str, workdir: Path) -> None:
-    """Rename pythonfmu's linux64 binary in ``fmu`` and put the compiled shim in its place."""
-    binary = f"binaries/linux64/{model}.so"
-    real = f"binaries/linux64/{model}.pythonfmu.so"
+    """Rename pythonfmu's linux64 (and, with a mingw-w64 cross compiler, win64) binary in
+    ``fmu`` and put the compiled shim in its place."""
+    shims = {}
     shim = workdir / f"{model}.shim.so"
     compile_shim(model, shim)
+    shims[f"binaries/linux64/{model}.so"] = (f"binaries/linux64/{model}.pythonfmu.so", shim)
+    win = workdir / f"{model}.shim.dll"
+    if compile_shim_win64(model, win):
+        shims[f"binaries/win64/{model}.dll"] = (f"binaries/win64/{model}.pythonfmu.dll", win)
     rewritten = fmu.with_suffix(".shim.fmu")
     with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(rewritten, "w", zipfile.ZIP_DEFLATED) as dst:
         names = src.namelist()
-        if binary not in names:
-            raise BuildError(f"{model}: pythonfmu wrote no {binary}")
+        for binary in shims:
+            if binary not in names:
+                raise BuildError(f"{model}: pythonfmu wrote no {binary}")
         for info in src.infolist():
             data = src.read(info)
-            if info.filename == binary:
-                info.filename = real
+            if info.filename in shims:
+                info.filename = shims[info.filename][0]
             dst.writestr(info, data)
-        info = zipfile.ZipInfo(binary, date_time=src.getinfo(binary).date_time)
-        info.external_attr = 0o755 << 16
-        info.compress_type = zipfile.ZIP_DEFLATED
-        dst.writestr(info, shim.read_bytes())
+        for binary, (_real, path) in shims.items():
+            info = zipfile.ZipInfo(binary, date_time=src.getinfo(binary).date_time)
+            info.external_attr = 0o755 << 16
+            info.compress_type = zipfile.ZIP_DEFLATED
+            dst.writestr(info, path.read_bytes())
     os.replace(rewritten, fmu)
 
 

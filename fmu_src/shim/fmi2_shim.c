@@ -50,10 +50,21 @@
  *
  * Neither library is ever dlclose()d: unloading pythonfmu's binary while its interpreter
  * state lives corrupts the heap.
+ *
+ * Windows (win64, cross-compiled with mingw-w64 by build_fmu.py; UNTESTED: no Windows
+ * machine was available): the same steps with LoadLibrary/GetProcAddress. pythonfmu's
+ * win64 binary imports python3.dll (the stable-ABI forwarder); the shim finds the Python
+ * C API in an already loaded SHIM_LIBPYTHON_SONAME (python3.dll: a Python host), else
+ * loads CUEING_FMU_LIBPYTHON or python3.dll through the DLL search path (PATH), and
+ * forwards to SHIM_REAL_BINARY (<model>.pythonfmu.dll) next to itself.
  */
+#ifdef _WIN32
+#include <windows.h>
+#else
 #define _GNU_SOURCE
 #include <dlfcn.h>
 #include <pthread.h>
+#endif
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -77,6 +88,91 @@
 #define SHIM_PARAMETER_CATEGORY "logParameterError"
 #define SHIM_WARNING_CATEGORY "logFaultWarning"
 #define SHIM_STATE_CATEGORY "logStateError"
+
+/* ------------------------------------------------------------------ platform layer */
+#ifdef _WIN32
+typedef HMODULE Library;
+static HMODULE python_library; /* the module holding the Python C API, once found */
+#define DIR_SEPARATORS "\\/"
+
+static const char *library_error(void)
+{
+    static char text[512];
+    DWORD code = GetLastError();
+    if (!FormatMessageA(FORMAT_MESSAGE_FROM_SYSTEM | FORMAT_MESSAGE_IGNORE_INSERTS, NULL, code,
+                        0, text, sizeof text, NULL))
+        snprintf(text, sizeof text, "error %lu", (unsigned long)code);
+    return text;
+}
+
+static Library open_library(const char *path, int global)
+{
+    HMODULE h = LoadLibraryExA(path, NULL, strpbrk(path, "\\/") ? LOAD_WITH_ALTERED_SEARCH_PATH : 0);
+    if (h && global)
+        python_library = h;
+    return h;
+}
+
+static void *library_symbol(Library h, const char *name) { return (void *)GetProcAddress(h, name); }
+
+/* The Python C API of the process: an already loaded Python DLL (a Python host). */
+static void *python_symbol(const char *name)
+{
+    if (!python_library && *SHIM_LIBPYTHON_SONAME)
+        python_library = GetModuleHandleA(SHIM_LIBPYTHON_SONAME);
+    return python_library ? (void *)GetProcAddress(python_library, name) : NULL;
+}
+
+static void own_file(char *out, size_t size)
+{
+    HMODULE self = NULL;
+    out[0] = '\0';
+    if (GetModuleHandleExA(GET_MODULE_HANDLE_EX_FLAG_FROM_ADDRESS |
+                               GET_MODULE_HANDLE_EX_FLAG_UNCHANGED_REFCOUNT,
+                           (LPCSTR)(void *)&own_file, &self)) {
+        DWORD n = GetModuleFileNameA(self, out, (DWORD)size);
+        if (n == 0 || n >= size)
+            out[0] = '\0';
+    }
+}
+
+static void load(void);
+static INIT_ONCE load_once = INIT_ONCE_STATIC_INIT;
+static BOOL CALLBACK load_callback(PINIT_ONCE once, PVOID parameter, PVOID *context)
+{
+    (void)once, (void)parameter, (void)context;
+    load();
+    return TRUE;
+}
+#define LOAD_ONCE() InitOnceExecuteOnce(&load_once, load_callback, NULL, NULL)
+#else
+typedef void *Library;
+#define DIR_SEPARATORS "/"
+
+static const char *library_error(void) { return dlerror(); }
+
+static Library open_library(const char *path, int global)
+{
+    return dlopen(path, RTLD_NOW | (global ? RTLD_GLOBAL : RTLD_LOCAL));
+}
+
+static void *library_symbol(Library h, const char *name) { return dlsym(h, name); }
+
+/* The Python C API of the process: the global symbol scope. */
+static void *python_symbol(const char *name) { return dlsym(RTLD_DEFAULT, name); }
+
+static void own_file(char *out, size_t size)
+{
+    Dl_info info;
+    out[0] = '\0';
+    if (dladdr((void *)&own_file, &info) && info.dli_fname && strlen(info.dli_fname) < size)
+        strcpy(out, info.dli_fname);
+}
+
+static void load(void);
+static pthread_once_t load_once = PTHREAD_ONCE_INIT;
+#define LOAD_ONCE() pthread_once(&load_once, load)
+#endif
 
 /* ------------------------------------------------------------------ the real binary */
 typedef struct {
@@ -115,7 +211,6 @@ typedef struct {
 } RealApi;
 
 static RealApi api;
-static pthread_once_t load_once = PTHREAD_ONCE_INIT;
 static char load_error[2048]; /* empty when loading succeeded */
 
 static void set_error(const char *fmt, ...)
@@ -129,17 +224,17 @@ static void set_error(const char *fmt, ...)
 /* Directory of this shared object (with trailing '/'), or "" if unknown. */
 static void own_directory(char *out, size_t size)
 {
-    Dl_info info;
+    char file[4096];
+    char *end = NULL;
     out[0] = '\0';
-    if (dladdr((void *)&own_directory, &info) && info.dli_fname) {
-        const char *slash = strrchr(info.dli_fname, '/');
-        if (slash) {
-            size_t n = (size_t)(slash - info.dli_fname) + 1;
-            if (n < size) {
-                memcpy(out, info.dli_fname, n);
-                out[n] = '\0';
-            }
-        }
+    own_file(file, sizeof file);
+    for (char *p = file; *p; p++)
+        if (strchr(DIR_SEPARATORS, *p))
+            end = p;
+    if (end && (size_t)(end - file) + 1 < size) {
+        size_t n = (size_t)(end - file) + 1;
+        memcpy(out, file, n);
+        out[n] = '\0';
     }
 }
 
@@ -149,9 +244,9 @@ static void own_directory(char *out, size_t size)
  * crashes the host in the garbage collector (heap corruption, about one exit in five). */
 static int start_interpreter(void)
 {
-    int (*is_initialized)(void) = (int (*)(void))dlsym(RTLD_DEFAULT, "Py_IsInitialized");
-    void (*initialize_ex)(int) = (void (*)(int))dlsym(RTLD_DEFAULT, "Py_InitializeEx");
-    void *(*save_thread)(void) = (void *(*)(void))dlsym(RTLD_DEFAULT, "PyEval_SaveThread");
+    int (*is_initialized)(void) = (int (*)(void))python_symbol("Py_IsInitialized");
+    void (*initialize_ex)(int) = (void (*)(int))python_symbol("Py_InitializeEx");
+    void *(*save_thread)(void) = (void *(*)(void))python_symbol("PyEval_SaveThread");
 
     if (!is_initialized || !initialize_ex || !save_thread) {
         set_error("libpython lacks Py_IsInitialized, Py_InitializeEx or PyEval_SaveThread");
@@ -162,7 +257,7 @@ static int start_interpreter(void)
          * a "python3" found on the host's PATH; if the file is missing the prefix compiled
          * into libpython is used. */
         void (*set_program_name)(const wchar_t *) =
-            (void (*)(const wchar_t *))dlsym(RTLD_DEFAULT, "Py_SetProgramName");
+            (void (*)(const wchar_t *))python_symbol("Py_SetProgramName");
         static wchar_t program[1024];
         if (set_program_name && *SHIM_PYTHON_EXECUTABLE &&
             mbstowcs(program, SHIM_PYTHON_EXECUTABLE, 1023) != (size_t)-1)
@@ -180,7 +275,7 @@ static int load_libpython(void)
     int n = 0;
     const char *env = getenv("CUEING_FMU_LIBPYTHON");
 
-    if (dlsym(RTLD_DEFAULT, "Py_IsInitialized"))
+    if (python_symbol("Py_IsInitialized"))
         return start_interpreter(); /* a Python host, or one that has libpython global */
     if (env && *env)
         candidates[n++] = env;
@@ -189,11 +284,11 @@ static int load_libpython(void)
     if (*SHIM_LIBPYTHON_SONAME)
         candidates[n++] = SHIM_LIBPYTHON_SONAME;
     for (int i = 0; i < n; i++) {
-        if (dlopen(candidates[i], RTLD_NOW | RTLD_GLOBAL))
+        if (open_library(candidates[i], 1))
             return start_interpreter();
         size_t used = strlen(tried);
         snprintf(tried + used, sizeof tried - used, "%s%s (%s)", used ? "; " : "",
-                 candidates[i], dlerror());
+                 candidates[i], library_error());
     }
     set_error("cannot load libpython: tried %s. Install the Python that built this FMU "
               "(%s) or point CUEING_FMU_LIBPYTHON at a compatible libpython",
@@ -203,7 +298,7 @@ static int load_libpython(void)
 
 #define RESOLVE(field, name)                                                           \
     do {                                                                               \
-        *(void **)(&api.field) = dlsym(handle, name);                                  \
+        *(void **)(&api.field) = library_symbol(handle, name);                         \
         if (!api.field) {                                                              \
             set_error("%s: missing symbol %s", path, name);                            \
             return;                                                                    \
@@ -213,7 +308,7 @@ static int load_libpython(void)
 static void load(void)
 {
     char path[4096];
-    void *handle;
+    Library handle;
 
     if (!load_libpython())
         return;
@@ -223,9 +318,9 @@ static void load(void)
         return;
     }
     strcat(path, SHIM_REAL_BINARY);
-    handle = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    handle = open_library(path, 0);
     if (!handle) {
-        set_error("cannot load pythonfmu's binary: %s", dlerror());
+        set_error("cannot load pythonfmu's binary: %s", library_error());
         return;
     }
     RESOLVE(setDebugLogging, "fmi2SetDebugLogging");
@@ -399,7 +494,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
 {
     Shim *s;
 
-    pthread_once(&load_once, load);
+    LOAD_ONCE();
     if (!functions)
         return NULL;
     if (load_error[0] || !api.instantiate) {
@@ -415,7 +510,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     s->mine = *functions;
     s->mine.logger = shim_logger;
     s->mine.componentEnvironment = s;
-    s->instance_name = strdup(instanceName ? instanceName : "");
+    s->instance_name = copy_text(instanceName);
     s->logging_on = loggingOn;
     /* pythonfmu always logs: the host's setting is applied in flush_messages */
     s->real = api.instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, &s->mine,

@@ -1,0 +1,78 @@
+"""The win64 binary of the FMUs (issue 15, item 3): with Debian's mingw-w64 cross compiler
+at build time, ``binaries/win64/<model>.dll`` is our shim (fmu_src/shim/fmi2_shim.c)
+in front of pythonfmu's binary, renamed ``<model>.pythonfmu.dll``. Checked here as a file
+(a PE32+ x86-64 DLL exporting the FMI 2.0 co-simulation API, importing only the Windows
+system libraries, naming the real binary and python3.dll); it has never been run on
+Windows: UNTESTED there (docs/fmu-vendor.md, "Windows")."""
+
+from __future__ import annotations
+
+import shutil
+import struct
+import subprocess
+import zipfile
+from pathlib import Path
+
+import pytest
+
+OBJDUMP = shutil.which("x86_64-w64-mingw32-objdump")
+FMI2_CS = [
+    "fmi2GetTypesPlatform",
+    "fmi2GetVersion",
+    "fmi2SetDebugLogging",
+    "fmi2Instantiate",
+    "fmi2FreeInstance",
+    "fmi2SetupExperiment",
+    "fmi2EnterInitializationMode",
+    "fmi2ExitInitializationMode",
+    "fmi2Terminate",
+    "fmi2Reset",
+    "fmi2GetReal",
+    "fmi2GetInteger",
+    "fmi2GetBoolean",
+    "fmi2GetString",
+    "fmi2SetReal",
+    "fmi2SetInteger",
+    "fmi2SetBoolean",
+    "fmi2SetString",
+    "fmi2GetFMUstate",
+    "fmi2SetFMUstate",
+    "fmi2FreeFMUstate",
+    "fmi2SerializedFMUstateSize",
+    "fmi2SerializeFMUstate",
+    "fmi2DeSerializeFMUstate",
+    "fmi2GetDirectionalDerivative",
+    "fmi2SetRealInputDerivatives",
+    "fmi2GetRealOutputDerivatives",
+    "fmi2DoStep",
+    "fmi2CancelStep",
+    "fmi2GetStatus",
+    "fmi2GetRealStatus",
+    "fmi2GetIntegerStatus",
+    "fmi2GetBooleanStatus",
+    "fmi2GetStringStatus",
+]
+
+
+@pytest.mark.parametrize("model", ["Vehicle", "Cueing", "Hexapod", "Platform"])
+def test_win64_binary_is_the_shim(fmus: dict[str, Path], model: str, tmp_path: Path) -> None:
+    with zipfile.ZipFile(fmus[model]) as z:
+        names = set(z.namelist())
+        if f"binaries/win64/{model}.pythonfmu.dll" not in names:
+            pytest.skip("built without the mingw-w64 cross compiler: pythonfmu's own win64 dll")
+        dll = z.read(f"binaries/win64/{model}.dll")
+        real = z.read(f"binaries/win64/{model}.pythonfmu.dll")
+    pe = struct.unpack_from("<I", dll, 0x3C)[0]
+    assert dll[:2] == b"MZ" and dll[pe : pe + 4] == b"PE\0\0"
+    assert struct.unpack_from("<H", dll, pe + 4)[0] == 0x8664  # x86-64
+    assert f"{model}.pythonfmu.dll".encode() in dll and b"python3.dll" in dll
+    assert b"python3.dll" in real  # pythonfmu's binary imports the stable-ABI forwarder
+    if OBJDUMP is None:
+        pytest.skip("no x86_64-w64-mingw32-objdump to read the export table")
+    path = tmp_path / f"{model}.dll"
+    path.write_bytes(dll)
+    dump = subprocess.run([OBJDUMP, "-p", str(path)], capture_output=True, text=True).stdout
+    exported = {line.split()[-1] for line in dump.splitlines() if "] fmi2" in line}
+    assert exported == set(FMI2_CS)
+    imported = {line.split()[-1].lower() for line in dump.splitlines() if "DLL Name:" in line}
+    assert imported <= {"kernel32.dll", "msvcrt.dll"}, imported
