@@ -277,12 +277,14 @@ def test_adversarial_sequences_stay_within_limits(kinds, amps, seed):
     assert np.abs(np.diff(Q, axis=0) - Qd[1:] * DT).max() <= tol
 
 
-def test_end_stop_chase_at_full_speed():
+@pytest.mark.parametrize("stroke_margin", [0.0, None], ids=["whole-stroke", "default-margin"])
+def test_end_stop_chase_at_full_speed(stroke_margin):
     """A consistent demand driving every axis hard into the end stops (worst case for
-    the stopping condition): legs reach the stroke boundary region and never pass it."""
+    the stopping condition): legs reach the stroke boundary region and never pass it;
+    with the default stroke margin (the servo's, 7.4 mm) the boundary is the margin's."""
     for axis in range(6):
         for sign in (-1.0, 1.0):
-            layer = SafetyLayer(HX, DT)
+            layer = SafetyLayer(HX, DT, stroke_margin=stroke_margin)
             acc = np.zeros((800, 6))
             acc[:, axis] = sign * (10 * STANDARD_GRAVITY if axis < 3 else 50.0)
             P, V, A = consistent_demand(acc)
@@ -291,7 +293,9 @@ def test_end_stop_chase_at_full_speed():
             assert layer.n_guarantee_breaches == 0
             L = HX.leg_lengths(np.array([o.pose for o in out]))
             margin = np.minimum(L - LIM.min_length, LIM.max_length - L).min()
-            assert margin < 1e-3  # it did get to the end stop region (not trivially safe)
+            assert margin >= layer.stroke_margin - 1e-9  # never inside the kept margin
+            # it did get to the end stop region (not trivially safe)
+            assert margin - layer.stroke_margin < 1e-3
 
 
 # ----------------------------------------------------------------------------- (3) stopping
