@@ -72,6 +72,7 @@ STATE_TYPES: tuple[tuple[str, str], ...] = (
     ("algorithms.classical", "ClassicalWashout"),
     ("algorithms.classical", "ClassicalWashoutParameters"),
     ("algorithms.lqg", "LQGCueing"),
+    ("algorithms.lqg", "LQGDesign"),
     ("algorithms.lqg", "LQGParameters"),
     ("algorithms.lqg_coupled", "CoupledLQGDesign"),
     ("algorithms.mpc.coupled", "CoupledMPCCueing"),
