@@ -363,17 +363,18 @@ def test_report_number_of_inputs(capsys) -> None:
 def test_layer_refuses_to_start_near_the_singular_pose() -> None:
     """A start pose inside the stroke but at the singular pose (sigma_min(J) 1e-5, below
     the layer's 0.149) is refused naming it; with ``singularity_margin = 0`` the old
-    behaviour (accepted) remains available."""
+    behaviour (accepted) remains available. The whole stroke is used (stroke_margin 0):
+    the pose is inside it but not inside the default margin's stroke."""
     hx = default_hexapod()
     singular = np.array([-0.2754, 0.0, -0.125, 0.0, 0.0905, 0.0])
     legs = hx.leg_lengths(singular)
     assert legs.min() > hx.limits.min_length and legs.max() < hx.limits.max_length
     with pytest.raises(ValueError, match=r"^initial_pose: .* near a singular pose"):
-        SafetyLayer(hx, DT, initial_pose=singular)
-    layer = SafetyLayer(hx, DT)
+        SafetyLayer(hx, DT, initial_pose=singular, stroke_margin=0.0)
+    layer = SafetyLayer(hx, DT, stroke_margin=0.0)
     with pytest.raises(ValueError, match=r"^pose: .* near a singular pose"):
         layer.reset(singular)
-    SafetyLayer(hx, DT, initial_pose=singular, singularity_margin=0.0)
+    SafetyLayer(hx, DT, initial_pose=singular, singularity_margin=0.0, stroke_margin=0.0)
 
 
 def test_soak_consecutive_laps_no_drift_no_memory_growth() -> None:
