@@ -45,8 +45,13 @@ servo.bandwidth = 8.0
     )
     s = load_scenario(p)
     assert s.parameters["Vehicle"] == {"braking.initial_speed": 70.0}
-    # [hexapod] feeds the Cueing FMU too (the MPC plans against the platform's limits)
-    assert s.parameters["Cueing"] == {"classical.surge_gain": 0.1, "hexapod.max_velocity": 0.3}
+    # [hexapod] feeds the Cueing FMU too (the MPC plans against the platform's limits), and
+    # so does [platform]'s servo loop (the default safety.stroke_margin is derived from it)
+    assert s.parameters["Cueing"] == {
+        "classical.surge_gain": 0.1,
+        "hexapod.max_velocity": 0.3,
+        "servo.bandwidth": 8.0,
+    }
     # [hexapod] goes to both the kinematic model and the motion-system stand-in
     assert s.parameters["Hexapod"] == {"hexapod.max_velocity": 0.3}
     assert s.parameters["Platform"] == {"hexapod.max_velocity": 0.3, "servo.bandwidth": 8.0}
