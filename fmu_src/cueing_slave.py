@@ -357,13 +357,13 @@ class Cueing(CueingSlave):
         value = self.params["safety.stroke_margin"]
         lim = platform.limits
         quarter = 0.25 * (lim.max_length - lim.min_length)
+        try:  # checked whatever the margin: a bad value is refused, never ignored
+            servo = motion_system.ServoParameters(
+                bandwidth=self.params["servo.bandwidth"], damping=self.params["servo.damping"]
+            )
+        except ValueError as exc:
+            raise ParameterError(f"parameter servo.{exc}") from exc
         if math.isfinite(value) and value < 0.0:
-            try:
-                servo = motion_system.ServoParameters(
-                    bandwidth=self.params["servo.bandwidth"], damping=self.params["servo.damping"]
-                )
-            except ValueError as exc:
-                raise ParameterError(f"parameter servo.{exc}") from exc
             value = motion_system.servo_tracking_margin(servo, lim.max_velocity)
             self.require(
                 "safety.stroke_margin",
