@@ -15,8 +15,9 @@ folder is an empty tmpfs, so neither its packages nor its recorded path can be u
   interpreter, to 0.
 
 Marked slow: preparing B installs numpy, scipy, python-control, slycot, CasADi, OSQP and
-DAQP (measured on this 2-core VM under a load of 6-8: about 5 min; a few minutes more for
-the namespace runs). Run with ``pytest -m slow tests/test_portable_fmus.py``. Needs Linux
+DAQP (measured by hand with the same commands on this 2-core VM at load 20: 18 min for
+``cueing fmu-env``, 2 min per fmpy chain run; on an idle machine a few minutes). Run
+with ``pytest -m slow tests/test_portable_fmus.py``. Needs Linux
 with ``unshare`` and mount namespaces (root or user namespaces), else skipped.
 """
 
