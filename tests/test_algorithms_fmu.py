@@ -40,8 +40,10 @@ def _library(algorithm: str, runs) -> np.ndarray:
         alg = make_algorithm("noc", 0.001, {"trajectory_file": path})
     else:
         alg = make_algorithm(algorithm, 0.001)
-    # the Cueing FMU's composition: the safety layer after the algorithm
-    layer = SafetyLayer(default_hexapod(), 0.001, initial_pose=alg.initial_pose)
+    # the Cueing FMU's composition: the safety layer after the algorithm; the braking
+    # comparison's runs use the whole stroke (safety.stroke_margin = 0, cueing.compare:
+    # its NOC starts at 0.999 of the front excursion)
+    layer = SafetyLayer(default_hexapod(), 0.001, initial_pose=alg.initial_pose, stroke_margin=0.0)
     out = [layer.step(alg.step(f[k], w[k])) for k in range(len(f))]
     return np.array([[d.pose[0], d.velocity[0], d.acceleration[0]] for d in out])
 
