@@ -11,7 +11,10 @@ leg-acceleration intervals (:func:`safety_bounds`), its candidates
 :func:`frobenius_distance` for its singular-value bound and :func:`solve6`), and the
 discrete state-space updates of the vestibular and classical washout filters
 (:func:`ss_step`) and the washout's tilt coordination and Euler-rate integration
-(:func:`classical_advance`) -- is one call into the C extension ``_ckernels`` (``_ckernels.c``)
+(:func:`classical_advance`), the Vehicle's sample of its motion table
+(:func:`motion_sample`), and the coupled MPC's per-leg constraint rows along its plan
+(:func:`mpc_leg_rows`) and its loop steps between solves (:func:`mpc_advance`) --
+is one call into the C extension ``_ckernels`` (``_ckernels.c``)
 instead of tens of small numpy operations.
 
 Every kernel has a numpy twin of the same name and signature in :mod:`.reference`, the
@@ -49,6 +52,9 @@ __all__ = [
     "frobenius_distance",
     "kinematics",
     "leg_demand",
+    "motion_sample",
+    "mpc_advance",
+    "mpc_leg_rows",
     "platform_step",
     "reference",
     "safety_bounds",
@@ -90,6 +96,8 @@ kinematics = _impl.kinematics
 classical_advance = _impl.classical_advance
 forward_kinematics = _impl.forward_kinematics
 leg_demand = _impl.leg_demand
+mpc_leg_rows = _impl.mpc_leg_rows
+mpc_advance = _impl.mpc_advance
 platform_step = _impl.platform_step
 safety_evaluate = _impl.safety_evaluate
 safety_track = _impl.safety_track
@@ -100,3 +108,4 @@ safety_report = _impl.safety_report
 frobenius_distance = _impl.frobenius_distance
 solve6 = _impl.solve6
 ss_step = _impl.ss_step
+motion_sample = _impl.motion_sample
