@@ -77,6 +77,7 @@ STATE_TYPES: tuple[tuple[str, str], ...] = (
     ("algorithms.lqg_coupled", "CoupledLQGDesign"),
     ("algorithms.mpc.coupled", "CoupledMPCCueing"),
     ("algorithms.mpc.coupled", "_CoupledQP"),
+    ("algorithms.mpc.preview", "LapPreview"),
     ("algorithms.mpc.surge", "MPCCueing"),
     ("algorithms.mpc.surge", "MPCParameters"),
     ("algorithms.mpc.surge", "_QPData"),

@@ -169,3 +169,26 @@ def test_attribute_kinds_are_checked_against_the_running_instance() -> None:
     restored = sf.load_state(sf.dump_state({"chain": _chain("lqg")}))
     sf.check_types(restored, schema)
     assert pickle.loads(sf.dump_state(1.5)) == 1.5  # plain pickle reads it too
+
+
+def test_a_six_dof_mpc_with_the_lap_preview_reads_back_bit_identical() -> None:
+    """The coupled MPC with ``preview = "lap"`` holds its LapPreview (and its track and
+    car) in the state: admitted, and the restored copy repeats the same solves."""
+    from cueing.algorithms.mpc import MPCCueing, MPCParameters
+
+    params = MPCParameters(freedoms="all", preview="lap", preview_car="f1_2024")
+    alg = MPCCueing(DT, params)
+    chain = SafeCueing(alg, SafetyLayer(default_hexapod(), DT, initial_pose=alg.initial_pose))
+    f, w = np.array([-8.0, 2.0, 9.81]), np.zeros(3)
+    for k in range(30):
+        alg.set_lap_distance(10.0 + k)
+        chain.step(f, w)
+    state = {"chain": chain}
+    restored = sf.load_state(sf.dump_state(state))
+    sf.check_types(restored, sf.schema_of(state))
+    for k in range(20):
+        for c in (chain, restored["chain"]):
+            c.algorithm.set_lap_distance(40.0 + k)
+        a, b = chain.step(f, w), restored["chain"].step(f, w)
+        np.testing.assert_array_equal(a.pose, b.pose)
+        np.testing.assert_array_equal(a.acceleration, b.acceleration)
