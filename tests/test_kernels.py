@@ -399,3 +399,33 @@ def test_models_agree_with_the_reference_backend(monkeypatch: pytest.MonkeyPatch
     slow = _chain(1500)
     assert np.abs(fast).max() > 0.01  # it moved
     np.testing.assert_allclose(fast, slow, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("t", "uniform", "t0", "step"),
+    [
+        (0.5, True, 1e15, 1.0),  # a grid origin far off (a crafted saved state)
+        (0.5, True, -1e15, 1.0),
+        (0.5, True, 0.0, 0.0),  # zero, negative and NaN steps
+        (0.5, True, 0.0, -0.1),
+        (0.5, True, 0.0, float("nan")),
+        (float("nan"), True, 0.0, 0.1),  # NaN time: NaN out, no index from it
+        (float("nan"), False, 0.0, 0.1),
+        (0.55, True, 0.0, 0.1),
+    ],
+)
+def test_motion_sample_index_stays_inside_the_table(t, uniform, t0, step) -> None:
+    """The uniform-grid index comes from the object's ``t0`` and ``step``: whatever they
+    are (a saved state read back), the kernel reads inside the table (the C kernel read
+    ``time[i]`` with a negative or huge ``i`` and crashed the process) and equals its numpy
+    twin; a NaN time gives NaN."""
+    time = np.linspace(0.0, 1.0, 11)
+    table = np.arange(33.0).reshape(11, 3)
+    out_c, out_np = np.empty(3), np.empty(3)
+    kernels.motion_sample(time, table, t, uniform, t0, step, out_c)
+    reference.motion_sample(time, table, t, uniform, t0, step, out_np)
+    np.testing.assert_array_equal(out_c, out_np)
+    if t != t:
+        assert np.isnan(out_c).all()
+    elif (t0, step) == (0.0, 0.1):
+        np.testing.assert_allclose(out_c, [16.5, 17.5, 18.5], rtol=0, atol=1e-12)

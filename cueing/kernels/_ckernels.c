@@ -757,6 +757,11 @@ static PyObject *py_motion_sample(PyObject *self, PyObject *const *args, Py_ssiz
     double t0 = PyFloat_AsDouble(args[4]), step = PyFloat_AsDouble(args[5]);
     if (PyErr_Occurred() || uniform < 0) { release(&bufs); return NULL; }
     double t_first = time[0], t_end = time[n - 1];
+    if (t != t) { /* NaN: NaN out (no index from it) */
+        for (Py_ssize_t j = 0; j < m; j++) out[j] = NAN;
+        release(&bufs);
+        Py_RETURN_NONE;
+    }
     if (t <= t_first || t >= t_end) {
         const double *row = table + (t <= t_first ? 0 : (n - 1) * m);
         memcpy(out, row, sizeof(double) * m);
@@ -765,8 +770,10 @@ static PyObject *py_motion_sample(PyObject *self, PyObject *const *args, Py_ssiz
     }
     Py_ssize_t last = n - 2, i;
     if (uniform) {
-        i = (Py_ssize_t)((t - t0) / step); /* t > t0: truncation = int() */
-        if (i > last) i = last;
+        /* truncation = int(), clamped to [0, last] in double before the cast (t0 and
+         * step come from the object: never an index outside the table) */
+        double k = trunc((t - t0) / step);
+        i = k >= (double)last ? last : (k > 0.0 ? (Py_ssize_t)k : 0);
         /* The grid is uniform only to a relative 1e-6 of a step: fix an off-by-one. */
         if (t < time[i] && i > 0) i -= 1;
         else if (t > time[i + 1] && i < last) i += 1;
@@ -779,6 +786,7 @@ static PyObject *py_motion_sample(PyObject *self, PyObject *const *args, Py_ssiz
         }
         i = lo - 1;
         if (i > last) i = last;
+        if (i < 0) i = 0;
     }
     double t_i = time[i];
     double w = (t - t_i) / (time[i + 1] - t_i);

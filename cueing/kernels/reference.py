@@ -538,19 +538,26 @@ def motion_sample(
     ``out``: linear interpolation between the samples around ``t``, the first/last row
     outside ``[time[0], time[-1]]``. On a uniform grid (``t0 + k step`` to a relative 1e-6
     of a step) the index is found by arithmetic, else by ``searchsorted``."""
+    if t != t:  # NaN: NaN out (no index from it)
+        out[:] = np.nan
+        return
     if t <= time[0] or t >= time[-1]:
         out[:] = table[0] if t <= time[0] else table[-1]
         return
     last = time.shape[0] - 2
     if uniform:
-        i = min(int((t - t0) / step), last)
+        # truncation = int(), clamped to [0, last] (t0 and step come from the object:
+        # never an index outside the table; a zero or NaN step gives inf / NaN here)
+        with np.errstate(all="ignore"):
+            k = np.trunc(np.float64(t - t0) / np.float64(step))
+        i = last if k >= last else (int(k) if k > 0 else 0)
         # The grid is uniform only to a relative 1e-6 of a step: fix an off-by-one.
         if t < time[i] and i > 0:
             i -= 1
         elif t > time[i + 1] and i < last:
             i += 1
     else:
-        i = min(int(np.searchsorted(time, t, side="right")) - 1, last)
+        i = max(min(int(np.searchsorted(time, t, side="right")) - 1, last), 0)
     t_i = time[i]
     w = (t - t_i) / (time[i + 1] - t_i)
     out[:] = table[i] + w * (table[i + 1] - table[i])

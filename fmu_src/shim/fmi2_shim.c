@@ -80,6 +80,7 @@
 #include <pthread.h>
 #endif
 #include <stdarg.h>
+#include <stddef.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -160,6 +161,21 @@ static BOOL CALLBACK load_callback(PINIT_ONCE once, PVOID parameter, PVOID *cont
     return TRUE;
 }
 #define LOAD_ONCE() InitOnceExecuteOnce(&load_once, load_callback, NULL, NULL)
+
+/* One-time initialisation of another function (the direct value access's Python API). */
+typedef INIT_ONCE Once;
+#define ONCE_INIT INIT_ONCE_STATIC_INIT
+static BOOL CALLBACK once_callback(PINIT_ONCE once, PVOID parameter, PVOID *context)
+{
+    (void)once, (void)context;
+    (*(void (**)(void))parameter)();
+    return TRUE;
+}
+#define RUN_ONCE(flag, fn)                                                                 \
+    do {                                                                                   \
+        static void (*once_fn_)(void) = (fn);                                              \
+        InitOnceExecuteOnce(&(flag), once_callback, (PVOID)&once_fn_, NULL);               \
+    } while (0)
 #else
 typedef void *Library;
 #define DIR_SEPARATORS "/"
@@ -187,6 +203,10 @@ static void own_file(char *out, size_t size)
 static void load(void);
 static pthread_once_t load_once = PTHREAD_ONCE_INIT;
 #define LOAD_ONCE() pthread_once(&load_once, load)
+
+typedef pthread_once_t Once;
+#define ONCE_INIT PTHREAD_ONCE_INIT
+#define RUN_ONCE(flag, fn) pthread_once(&(flag), (fn))
 #endif
 
 /* ------------------------------------------------------------------ the real binary */
@@ -522,8 +542,8 @@ typedef struct {
     void *(*long_from_ulong)(unsigned long);
     unsigned long (*thread_ident)(void);
     void *(*call_no_args)(void *);
-    void *(*tuple_get)(void *, long);            /* borrowed */
-    int (*bytes_as)(void *, char **, long *);
+    void *(*tuple_get)(void *, ptrdiff_t);       /* borrowed; Py_ssize_t */
+    int (*bytes_as)(void *, char **, ptrdiff_t *); /* Py_ssize_t */
     void (*incref)(void *);
     void (*decref)(void *);
     void (*err_clear)(void);
@@ -531,11 +551,11 @@ typedef struct {
 } PyApi;
 
 static PyApi py;
-static pthread_once_t py_once = PTHREAD_ONCE_INIT;
+static Once py_once = ONCE_INIT;
 
 #define PY_RESOLVE(field, name)                                                        \
     do {                                                                               \
-        *(void **)(&py.field) = dlsym(RTLD_DEFAULT, name);                             \
+        *(void **)(&py.field) = python_symbol(name);                                   \
         if (!py.field)                                                                 \
             return;                                                                    \
     } while (0)
@@ -593,13 +613,13 @@ static uint64_t le64(const unsigned char *p)
 }
 
 /* Build the table from the table bytes of CueingSlave._fmi2_fast_table (see there). */
-static int fast_parse(Fast *f, const unsigned char *data, long size)
+static int fast_parse(Fast *f, const unsigned char *data, ptrdiff_t size)
 {
     uint32_t count, max_vr = 0;
     if (size < 4)
         return 0;
     count = le32(data);
-    if ((long)(4 + 16 * (long)count) != size || count == 0)
+    if ((ptrdiff_t)4 + 16 * (ptrdiff_t)count != size || count == 0)
         return 0;
     for (uint32_t i = 0; i < count; i++) {
         uint32_t vr = le32(data + 4 + 16 * i);
@@ -638,7 +658,7 @@ static void fast_attach(Shim *s)
     void *sys, *registry, *key, *ref, *slave = NULL, *method = NULL, *result = NULL;
     int gil;
 
-    pthread_once(&py_once, resolve_python);
+    RUN_ONCE(py_once, resolve_python);
     if (!py.ok || !py.is_initialized())
         return;
     gil = py.gil_ensure();
@@ -657,7 +677,7 @@ static void fast_attach(Shim *s)
     if (result) {
         void *table = py.tuple_get(result, 0), *keep = py.tuple_get(result, 1);
         char *data = NULL;
-        long size = 0;
+        ptrdiff_t size = 0;
         if (table && keep && py.bytes_as(table, &data, &size) == 0 &&
             fast_parse(&s->fast, (const unsigned char *)data, size)) {
             py.incref(keep);
