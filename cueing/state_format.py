@@ -319,6 +319,8 @@ class StateUnpickler(_PyUnpickler):
         if isinstance(inst, np.dtype):
             getattr(inst, "__setstate__")(state)  # numpy's C code  # noqa: B009
             return
+        if isinstance(inst, enum.Enum):  # a process-wide singleton: never changed
+            self._refuse(f"state for the enum member {inst!r}")
         if type(inst) in self._class_set:
             slots = None
             if type(state) is tuple and len(state) == 2:
@@ -328,6 +330,14 @@ class StateUnpickler(_PyUnpickler):
                     continue
                 if type(table) is not dict or not all(type(k) is str for k in table):
                     self._refuse(f"{type(inst).__qualname__} state that is not a name table")
+            if slots:
+                names: set[str] = set()
+                for c in type(inst).__mro__:
+                    declared = c.__dict__.get("__slots__", ())
+                    names.update((declared,) if isinstance(declared, str) else declared)
+                unknown = sorted(set(slots) - names)
+                if unknown:
+                    self._refuse(f"{type(inst).__qualname__} slot(s) {unknown} it does not have")
             inst.__dict__.update(state or {})
             for k, v in (slots or {}).items():
                 object.__setattr__(inst, k, v)
@@ -336,6 +346,10 @@ class StateUnpickler(_PyUnpickler):
             if type(state) is not dict or not all(type(k) is str for k in state):
                 self._refuse("StateSpace state that is not a name table")
             inst.__dict__.update(state)
+            # the matrices may come again in the table: checked as the rebuild's were
+            self._check_state_space(
+                (*(getattr(inst, m, None) for m in "ABCD"), getattr(inst, "dt", None))
+            )
             return
         self._refuse(f"state for a {type(inst).__qualname__}")
 
@@ -412,13 +426,29 @@ def _is_plain_number(x: Any) -> bool:
     return type(x) in (int, float) or (isinstance(x, np.generic) and x.dtype.kind in "biuf")
 
 
+#: Largest number of values in one key (a tuple counts its members, nested ones too) and
+#: its deepest tuple nesting: a key built of shared tuples (DUP + TUPLE2 ...) would
+#: otherwise cost exponential time to check and hash for a blob of a hundred bytes.
+MAX_KEY_NODES = 64
+MAX_KEY_DEPTH = 4
+
+
 def _is_plain_key(x: Any) -> bool:
-    """A dictionary key or set member a state may hold: its hash runs no code of ours."""
-    if x is None or type(x) in (str, bytes, bool, int, float) or isinstance(x, enum.Enum):
-        return True
-    if type(x) is tuple:
-        return all(_is_plain_key(v) for v in x)
-    return isinstance(x, np.generic) and x.dtype.kind in "biuf"
+    """A dictionary key or set member a state may hold: its hash runs no code of ours, and
+    it is small (:data:`MAX_KEY_NODES`, :data:`MAX_KEY_DEPTH`)."""
+    budget = [MAX_KEY_NODES]
+
+    def plain(v: Any, depth: int) -> bool:
+        budget[0] -= 1
+        if budget[0] < 0:
+            return False
+        if v is None or type(v) in (str, bytes, bool, int, float) or isinstance(v, enum.Enum):
+            return True
+        if type(v) is tuple:
+            return depth < MAX_KEY_DEPTH and all(plain(e, depth + 1) for e in v)
+        return isinstance(v, np.generic) and v.dtype.kind in "biuf"
+
+    return plain(x, 0)
 
 
 _D = StateUnpickler.dispatch

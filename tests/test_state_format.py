@@ -192,3 +192,26 @@ def test_a_six_dof_mpc_with_the_lap_preview_reads_back_bit_identical() -> None:
         a, b = chain.step(f, w), restored["chain"].step(f, w)
         np.testing.assert_array_equal(a.pose, b.pose)
         np.testing.assert_array_equal(a.acceleration, b.acceleration)
+
+
+
+def test_a_key_of_shared_tuples_is_refused_quickly() -> None:
+    """DUP + TUPLE2 repeated builds a tuple DAG whose walk (and hash) doubles per pair of
+    opcodes: 47 bytes took 6.5 s before the key budget; now it is refused at once."""
+    body = b"}" + b"K\x01" + b"2\x86" * 40 + b"K\x00s"  # {DAG: 0}: DUP, TUPLE2 x 40
+    t0 = time.process_time()
+    assert "key" in _refused(_blob(body))
+    assert time.process_time() - t0 < 1.0
+
+
+def test_build_on_an_enum_member_is_refused_and_changes_nothing() -> None:
+    """An enum member is a process-wide singleton: a BUILD on it is refused, and the member
+    is the same afterwards (a 60-byte blob made Phase.ONSET print as MISCUE)."""
+    from cueing.algorithms.base import Phase
+
+    before = dict(vars(Phase.ONSET))
+    member = _global("cueing.algorithms.base", "Phase") + b"K" + bytes([int(Phase.ONSET)])
+    member += b"\x85R"  # TUPLE1, REDUCE: the member by value
+    body = member + b"}" + _u("_name_") + _u("MISCUE") + b"sb"  # {..}: SETITEM, BUILD
+    assert "enum" in _refused(_blob(body))
+    assert dict(vars(Phase.ONSET)) == before and Phase.ONSET.name == "ONSET"
