@@ -331,7 +331,7 @@ class NOCParameters:
     compiled: bool = False
     rest_points: tuple[float, ...] | str = ()
     workers: int = 1
-    ipopt_options: dict[str, Any] = field(default_factory=dict)
+    ipopt_options: dict[str, Any] = field(default_factory=dict, hash=False)
 
     def __post_init__(self) -> None:
         fr = self.freedoms

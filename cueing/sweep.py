@@ -64,6 +64,7 @@ import math
 import os
 import shutil
 import sys
+import tempfile
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -96,8 +97,10 @@ __all__ = [
 #: (:func:`cueing.io.track_data_dir`), wherever the checkout is.
 TRACKS_PLACEHOLDER = "{tracks}"
 
-#: Folder of ``DIR`` into which the FMUs are extracted once for all cases, removed at the
-#: end of :func:`run_sweep`.
+#: Prefix of the folder of ``DIR`` into which the FMUs are extracted once for all cases,
+#: removed at the end of :func:`run_sweep`; a new name per sweep (``.fmus-<random>``): a
+#: long-lived worker of an external scheduler has the previous sweep's binaries loaded,
+#: and ``dlopen`` of the same path would return them instead of the new build's.
 UNZIP_FOLDER = ".fmus"
 
 #: Metric of the summary figure unless the sweep names one.
@@ -407,7 +410,7 @@ def run_sweep(
     fmus = ensure_fmus(fmu_dir, quiet=not progress)
     folder = str(next(iter(fmus.values())).parent)
     if todo:
-        unzipped = out / UNZIP_FOLDER
+        unzipped = Path(tempfile.mkdtemp(prefix=UNZIP_FOLDER + "-", dir=out))
         unzip_dirs = _extract_fmus(fmus, unzipped)
         cluster = None
         if scheduler is None:
@@ -471,8 +474,7 @@ def _extract_fmus(fmus: dict[str, Path], folder: Path) -> dict[str, str]:
     folder when the sweep ends."""
     from fmpy import extract
 
-    shutil.rmtree(folder, ignore_errors=True)
-    folder.mkdir(parents=True)
+    folder.mkdir(parents=True, exist_ok=True)
     return {n: str(extract(str(p), unzipdir=str(folder / n))) for n, p in fmus.items()}
 
 

@@ -65,7 +65,7 @@ def test_2x2x2_sweep_on_a_local_cluster_and_resume(tmp_path, cluster, fmu_dir) -
           f"(median {np.median(cpu):.2f})")  # fmt: skip
     assert all(0.0 < c <= w + 1.0 for c, w in zip(cpu, wall, strict=True))
     assert (out / "report.html").is_file() and res.files["report"] == out / "report.html"
-    assert not (out / ".fmus").exists()  # the FMUs extracted once for the sweep: removed
+    assert not list(out.glob(".fmus*"))  # the FMUs extracted once for the sweep: removed
     import pyarrow.parquet as pq
 
     table = pq.read_table(out / "sweep.parquet").to_pydict()
