@@ -51,8 +51,44 @@ LIBRARY = ROOT / "cueing"
 SHIM_SOURCE = FMU_SRC / "shim" / "fmi2_shim.c"
 DEFAULT_OUT = ROOT / "build" / "fmu"
 
-# Library modules an FMU never needs (they import fmpy, matplotlib or the CLI).
-_LIBRARY_EXCLUDE = {"cosim.py", "cli.py", "report.py", "fmubuild.py", "__pycache__"}
+#: The library files an FMU carries (paths in ``cueing/``), an allow-list: the import
+#: closure of the slaves in ``fmu_src/`` (tests/test_fmu_library_files.py checks it), the
+#: modules ``fmu_common`` imports by name (fmu_messages, state_format) and the kernels' C
+#: source (compiled into the FMU). Nothing else is vendored: the CLI, the fmpy master,
+#: plots, reports and studies stay out, and changing them does not rebuild the FMUs.
+LIBRARY_FILES: tuple[str, ...] = (
+    "__init__.py",
+    "_cache.py",
+    "algorithms/__init__.py",
+    "algorithms/base.py",
+    "algorithms/bumpless.py",
+    "algorithms/classical.py",
+    "algorithms/lqg.py",
+    "algorithms/lqg_coupled.py",
+    "algorithms/mpc/__init__.py",
+    "algorithms/mpc/constraints.py",
+    "algorithms/mpc/coupled.py",
+    "algorithms/mpc/preview.py",
+    "algorithms/mpc/surge.py",
+    "fileio.py",
+    "fmu_messages.py",
+    "frames.py",
+    "hexapod.py",
+    "io/__init__.py",
+    "io/tracks.py",
+    "kernels/__init__.py",
+    "kernels/_ckernels.c",
+    "kernels/reference.py",
+    "lap.py",
+    "noc.py",
+    "perception.py",
+    "phases.py",
+    "platform.py",
+    "safety.py",
+    "state_format.py",
+    "vehicle.py",
+    "vestibular.py",
+)
 # Runtime dependencies of the vendored library (names as in pyproject.toml).
 _RUNTIME_DEPENDENCIES = ("numpy", "scipy", "control", "slycot", "casadi", "osqp", "daqp")
 
@@ -83,8 +119,7 @@ def source_hash(spec: FmuSpec) -> str:
     h = hashlib.sha256()
     files = [FMU_SRC / spec.source, FMU_SRC / "fmu_common.py", ROOT / "pyproject.toml"]
     files.append(SHIM_SOURCE)
-    files += sorted(p for p in LIBRARY.rglob("*.py") if "__pycache__" not in p.parts)
-    files += sorted(LIBRARY.rglob("*.c"))  # the compiled kernels' source
+    files += [LIBRARY / name for name in LIBRARY_FILES]
     for path in files:
         h.update(str(path.relative_to(ROOT)).encode())
         h.update(path.read_bytes())
@@ -238,26 +273,74 @@ def compile_kernels(dest_dir: Path) -> Path:
     return dest
 
 
+#: The mingw-w64 cross compiler of the win64 shim (``$CC_WIN64`` overrides; Debian package
+#: gcc-mingw-w64-x86-64). Without it the win64 binary stays pythonfmu's own.
+WIN64_CC = "x86_64-w64-mingw32-gcc"
+
+
+def win64_compiler() -> str | None:
+    """The win64 cross compiler: ``$CC_WIN64``, else ``x86_64-w64-mingw32-gcc`` on PATH."""
+    return os.environ.get("CC_WIN64") or shutil.which(WIN64_CC)
+
+
+def compile_shim_win64(model: str, dest: Path) -> bool:
+    """Cross-compile the FMI 2 shim for win64 into ``dest`` (UNTESTED on Windows: see
+    docs/fmu-vendor.md, "Windows"); False, with a note, if there is no cross compiler."""
+    cc = win64_compiler()
+    if cc is None:
+        print(
+            f"note: no {WIN64_CC} (Debian: apt-get install gcc-mingw-w64-x86-64): "
+            f"{model}.fmu keeps pythonfmu's own win64 binary, without the shim",
+            file=sys.stderr,
+        )
+        return False
+    cmd = [
+        cc,
+        "-std=c99",
+        "-O2",
+        "-Wall",
+        "-shared",
+        f"-I{fmi2_headers()}",
+        f'-DSHIM_REAL_BINARY="{model}.pythonfmu.dll"',
+        '-DSHIM_LIBPYTHON_SONAME="python3.dll"',  # what pythonfmu's win64 binary imports
+        "-o",
+        str(dest),
+        str(SHIM_SOURCE),
+    ]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise BuildError(
+            f"{model}: cross-compiling the win64 shim failed:\n{' '.join(cmd)}\n{proc.stderr}"
+        )
+    return True
+
+
 def install_shim(fmu: Path, model: str, workdir: Path) -> None:
-    """Rename pythonfmu's linux64 binary in ``fmu`` and put the compiled shim in its place."""
-    binary = f"binaries/linux64/{model}.so"
-    real = f"binaries/linux64/{model}.pythonfmu.so"
+    """Rename pythonfmu's linux64 (and, with a mingw-w64 cross compiler, win64) binary in
+    ``fmu`` and put the compiled shim in its place."""
+    shims = {}
     shim = workdir / f"{model}.shim.so"
     compile_shim(model, shim)
+    shims[f"binaries/linux64/{model}.so"] = (f"binaries/linux64/{model}.pythonfmu.so", shim)
+    win = workdir / f"{model}.shim.dll"
+    if compile_shim_win64(model, win):
+        shims[f"binaries/win64/{model}.dll"] = (f"binaries/win64/{model}.pythonfmu.dll", win)
     rewritten = fmu.with_suffix(".shim.fmu")
     with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(rewritten, "w", zipfile.ZIP_DEFLATED) as dst:
         names = src.namelist()
-        if binary not in names:
-            raise BuildError(f"{model}: pythonfmu wrote no {binary}")
+        for binary in shims:
+            if binary not in names:
+                raise BuildError(f"{model}: pythonfmu wrote no {binary}")
         for info in src.infolist():
             data = src.read(info)
-            if info.filename == binary:
-                info.filename = real
+            if info.filename in shims:
+                info.filename = shims[info.filename][0]
             dst.writestr(info, data)
-        info = zipfile.ZipInfo(binary, date_time=src.getinfo(binary).date_time)
-        info.external_attr = 0o755 << 16
-        info.compress_type = zipfile.ZIP_DEFLATED
-        dst.writestr(info, shim.read_bytes())
+        for binary, (_real, path) in shims.items():
+            info = zipfile.ZipInfo(binary, date_time=src.getinfo(binary).date_time)
+            info.external_attr = 0o755 << 16
+            info.compress_type = zipfile.ZIP_DEFLATED
+            dst.writestr(info, path.read_bytes())
     os.replace(rewritten, fmu)
 
 
@@ -297,11 +380,9 @@ def build_one(spec: FmuSpec, out: Path = DEFAULT_OUT) -> Path:
     with tempfile.TemporaryDirectory(prefix=f"build_{spec.model}_") as tmp:
         stage = Path(tmp) / "stage"
         stage.mkdir()
-        shutil.copytree(
-            LIBRARY,
-            stage / lib_name,
-            ignore=shutil.ignore_patterns(*_LIBRARY_EXCLUDE, "*.pyc", "*.so"),
-        )
+        for name in LIBRARY_FILES:
+            (stage / lib_name / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(LIBRARY / name, stage / lib_name / name)
         compile_kernels(stage / lib_name / "kernels")
         shutil.copy2(FMU_SRC / "fmu_common.py", stage / f"{common_name}.py")
         if spec.model == "Cueing":

@@ -331,7 +331,7 @@ class NOCParameters:
     compiled: bool = False
     rest_points: tuple[float, ...] | str = ()
     workers: int = 1
-    ipopt_options: dict[str, Any] = field(default_factory=dict)
+    ipopt_options: dict[str, Any] = field(default_factory=dict, hash=False)
 
     def __post_init__(self) -> None:
         fr = self.freedoms
@@ -1286,11 +1286,9 @@ def _stage_derivatives(model: _Model) -> tuple[Any, Any, Any, Any, Any, Any]:
 
 
 def _cache_dir() -> Path:
-    env = os.environ.get("CUEING_CACHE_DIR")
-    if env:
-        return Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "cueing" / "noc"
+    from ._cache import cache_dir  # private, writable; falls back to a temporary folder
+
+    return cache_dir("noc")
 
 
 def _compiled(fun: Any) -> Any:
@@ -1314,7 +1312,9 @@ def _compiled(fun: Any) -> Any:
     key = hashlib.sha256(code + version.encode()).hexdigest()[:20]
     folder = _cache_dir()
     lib = folder / f"{name}_{key}.so"
-    if not lib.is_file():
+    from ._cache import trusted_file
+
+    if not trusted_file(lib):  # absent, or not this user's alone: compiled anew
         folder.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory(dir=folder) as tmp:
             c_file = Path(tmp) / f"{name}.c"

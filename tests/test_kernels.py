@@ -220,6 +220,35 @@ def test_safety_track_bounds_report_match_reference() -> None:
         assert impl.safety_track(nan, nan, nan, nan, nan, layer._track_params, np.empty(6)) == -1
 
 
+def test_safety_bounds_agree_with_reference_on_nan() -> None:
+    """A NaN anywhere in the inputs of safety_bounds (leg state, Jacobian, reference,
+    parameters) gives the reference's outputs, NaN where numpy's minimum/maximum/sign
+    propagate it (the C kernel once clamped a NaN stroke distance to 0 and dropped a NaN
+    from its min/max), and the same (within, hits)."""
+    layer = SafetyLayer(HEX, 1e-3)
+    rng = np.random.default_rng(12)
+    q, qd = rng.normal(0.0, 0.02, 6), rng.normal(0.0, 0.1, 6)
+    legs, J, c = np.empty(6), np.empty((6, 6)), np.empty(6)
+    reference.kinematics(q, qd, B, HMA, legs, J, c)
+    base = (legs, J @ qd, J, c, rng.normal(0.0, 4.0, 6), layer._bounds_params)
+    cases = [(i, j) for i in range(6) for j in (0, 3, 5)]  # argument, entry set to NaN
+    cases += [(5, j) for j in range(8)] + [(2, 7), (2, 30)]
+    nan_outputs = 0
+    for arg, entry in cases:
+        args = [np.array(a, dtype=float) for a in base]
+        args[arg].reshape(-1)[entry] = np.nan
+        res = {}
+        for name, impl in (("c", compiled), ("numpy", reference)):
+            out = [np.empty(6) for _ in range(4)]
+            res[name] = (impl.safety_bounds(*args, *out), out)
+        assert res["c"][0] == res["numpy"][0], (arg, entry)
+        for x, y in zip(res["c"][1], res["numpy"][1], strict=True):
+            np.testing.assert_array_equal(np.isnan(x), np.isnan(y), err_msg=f"{arg}, {entry}")
+            np.testing.assert_allclose(x, y, rtol=1e-12, atol=TOL, equal_nan=True)
+        nan_outputs += any(np.isnan(x).any() for x in res["c"][1])
+    assert nan_outputs == len(cases)  # every case reaches an output
+
+
 def test_classical_advance_matches_reference() -> None:
     algo = ClassicalWashout(1e-3, initial_pose=[0.01, 0.0, -0.02, 0.0, 0.01, 0.0])
     rng = np.random.default_rng(11)
@@ -370,3 +399,33 @@ def test_models_agree_with_the_reference_backend(monkeypatch: pytest.MonkeyPatch
     slow = _chain(1500)
     assert np.abs(fast).max() > 0.01  # it moved
     np.testing.assert_allclose(fast, slow, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("t", "uniform", "t0", "step"),
+    [
+        (0.5, True, 1e15, 1.0),  # a grid origin far off (a crafted saved state)
+        (0.5, True, -1e15, 1.0),
+        (0.5, True, 0.0, 0.0),  # zero, negative and NaN steps
+        (0.5, True, 0.0, -0.1),
+        (0.5, True, 0.0, float("nan")),
+        (float("nan"), True, 0.0, 0.1),  # NaN time: NaN out, no index from it
+        (float("nan"), False, 0.0, 0.1),
+        (0.55, True, 0.0, 0.1),
+    ],
+)
+def test_motion_sample_index_stays_inside_the_table(t, uniform, t0, step) -> None:
+    """The uniform-grid index comes from the object's ``t0`` and ``step``: whatever they
+    are (a saved state read back), the kernel reads inside the table (the C kernel read
+    ``time[i]`` with a negative or huge ``i`` and crashed the process) and equals its numpy
+    twin; a NaN time gives NaN."""
+    time = np.linspace(0.0, 1.0, 11)
+    table = np.arange(33.0).reshape(11, 3)
+    out_c, out_np = np.empty(3), np.empty(3)
+    kernels.motion_sample(time, table, t, uniform, t0, step, out_c)
+    reference.motion_sample(time, table, t, uniform, t0, step, out_np)
+    np.testing.assert_array_equal(out_c, out_np)
+    if t != t:
+        assert np.isnan(out_c).all()
+    elif (t0, step) == (0.0, 0.1):
+        np.testing.assert_allclose(out_c, [16.5, 17.5, 18.5], rtol=0, atol=1e-12)

@@ -264,8 +264,7 @@ def test_fmu_equals_library(instance) -> None:
             "mpc.freedoms": "all",
             "mpc.preview": "lap",
             "mpc.preview_car": "f1_2024",
-            "safety.stroke_margin": 0.0,
-        }  # the library layer below: its default, no margin
+        }  # default stroke margin, as the library layer below
     )
 
     def inputs(k: int) -> None:

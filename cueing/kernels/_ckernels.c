@@ -22,6 +22,12 @@
 
 /* ------------------------------------------------------------------------ C kernels */
 
+/* numpy.minimum / numpy.maximum / numpy.sign of two doubles: a NaN argument gives NaN
+ * (C's `a < b ? a : b` would drop it), so the kernels agree with reference.py on NaN. */
+static double np_min(double a, double b) { return (a != a || b != b) ? a + b : (b < a ? b : a); }
+static double np_max(double a, double b) { return (a != a || b != b) ? a + b : (b > a ? b : a); }
+static double np_sign(double a) { return a != a ? a : (double)((a > 0.0) - (a < 0.0)); }
+
 /* 6x6 (n x n) solve A x = b by Gaussian elimination with partial pivoting (LAPACK gesv's
  * algorithm); A and b are copied. Returns 0, or -1 for an exactly zero pivot (what makes
  * numpy.linalg.solve raise LinAlgError). */
@@ -500,21 +506,17 @@ static PyObject *py_safety_bounds(PyObject *self, PyObject *const *args, Py_ssiz
         double s = 0.0;
         for (int j = 0; j < 6; j++) s += J[6 * i + j] * aref[j];
         lref[i] = s + c[i];
-        double dup = lmax - marg - legs[i], ddn = legs[i] - lmin - marg;
-        dup = dup > 0.0 ? dup : 0.0;
-        ddn = ddn > 0.0 ? ddn : 0.0;
+        double dup = np_max(lmax - marg - legs[i], 0.0);
+        double ddn = np_max(legs[i] - lmin - marg, 0.0);
         double cap_up = -ad + sqrt(ad * ad + 2.0 * asp * dup);
         double cap_dn = -ad + sqrt(ad * ad + 2.0 * asp * ddn);
-        double vhi = vplan < cap_up ? vplan : cap_up;
-        double vlo = -vplan > -cap_dn ? -vplan : -cap_dn;
-        double l_ = (vlo - v[i]) / dt, h_ = (vhi - v[i]) / dt;
-        l_ = -aplan > l_ ? -aplan : l_;
-        h_ = aplan < h_ ? aplan : h_;
-        double sg = (double)((v[i] > 0.0) - (v[i] < 0.0));
-        double mag = fabs(v[i]) / dt;
-        lb[i] = -sg * (abrake < mag ? abrake : mag);
-        lo[i] = l_ < lb[i] ? l_ : lb[i];
-        hi[i] = h_ > lb[i] ? h_ : lb[i];
+        double vhi = np_min(vplan, cap_up);
+        double vlo = np_max(-vplan, -cap_dn);
+        double l_ = np_max(-aplan, (vlo - v[i]) / dt);
+        double h_ = np_min(aplan, (vhi - v[i]) / dt);
+        lb[i] = -np_sign(v[i]) * np_min(abrake, fabs(v[i]) / dt);
+        lo[i] = np_min(l_, lb[i]);
+        hi[i] = np_max(h_, lb[i]);
         double vref = v[i] + lref[i] * dt;
         if (fabs(lref[i]) > aplan) hits |= 1L << i;
         if (fabs(vref) > vplan) hits |= 1L << (6 + i);
@@ -755,6 +757,11 @@ static PyObject *py_motion_sample(PyObject *self, PyObject *const *args, Py_ssiz
     double t0 = PyFloat_AsDouble(args[4]), step = PyFloat_AsDouble(args[5]);
     if (PyErr_Occurred() || uniform < 0) { release(&bufs); return NULL; }
     double t_first = time[0], t_end = time[n - 1];
+    if (t != t) { /* NaN: NaN out (no index from it) */
+        for (Py_ssize_t j = 0; j < m; j++) out[j] = NAN;
+        release(&bufs);
+        Py_RETURN_NONE;
+    }
     if (t <= t_first || t >= t_end) {
         const double *row = table + (t <= t_first ? 0 : (n - 1) * m);
         memcpy(out, row, sizeof(double) * m);
@@ -763,8 +770,10 @@ static PyObject *py_motion_sample(PyObject *self, PyObject *const *args, Py_ssiz
     }
     Py_ssize_t last = n - 2, i;
     if (uniform) {
-        i = (Py_ssize_t)((t - t0) / step); /* t > t0: truncation = int() */
-        if (i > last) i = last;
+        /* truncation = int(), clamped to [0, last] in double before the cast (t0 and
+         * step come from the object: never an index outside the table) */
+        double k = trunc((t - t0) / step);
+        i = k >= (double)last ? last : (k > 0.0 ? (Py_ssize_t)k : 0);
         /* The grid is uniform only to a relative 1e-6 of a step: fix an off-by-one. */
         if (t < time[i] && i > 0) i -= 1;
         else if (t > time[i + 1] && i < last) i += 1;
@@ -777,6 +786,7 @@ static PyObject *py_motion_sample(PyObject *self, PyObject *const *args, Py_ssiz
         }
         i = lo - 1;
         if (i > last) i = last;
+        if (i < 0) i = 0;
     }
     double t_i = time[i];
     double w = (t - t_i) / (time[i + 1] - t_i);
