@@ -332,16 +332,24 @@ def lap_noc_parameters() -> Any:
 
 
 def lap_stroke_margin(scenario: Scenario) -> float:
-    """The stroke margin [m] of the scenario's Cueing FMU: its ``safety.stroke_margin``, or
-    the FMU's default (:func:`cueing.platform.servo_tracking_margin` of the default servo
-    and hexapod, 7.4 mm)."""
-    from .hexapod import default_hexapod
+    """The stroke margin [m] of the scenario's Cueing FMU, as the FMU derives it: its
+    ``safety.stroke_margin`` if >= 0, else (the default, -1) the servo's tracking margin
+    (:func:`cueing.platform.servo_tracking_margin`) of the scenario's ``servo.bandwidth``,
+    ``servo.damping`` and hexapod ``max_velocity`` (7.4 mm for the defaults)."""
+    from .hexapod import hexapod_from_parameters
     from .platform import ServoParameters, servo_tracking_margin
 
-    value = scenario.parameters.get("Cueing", {}).get("safety.stroke_margin")
-    if value is not None:
+    cueing = scenario.parameters.get("Cueing", {})
+    value = cueing.get("safety.stroke_margin")
+    if value is not None and float(value) >= 0.0:
         return float(value)
-    return servo_tracking_margin(ServoParameters(), default_hexapod().limits.max_velocity)
+    defaults = ServoParameters()
+    servo = ServoParameters(
+        bandwidth=float(cueing.get("servo.bandwidth", defaults.bandwidth)),
+        damping=float(cueing.get("servo.damping", defaults.damping)),
+    )
+    max_velocity = hexapod_from_parameters(scenario.hexapod_parameters).limits.max_velocity
+    return servo_tracking_margin(servo, max_velocity)
 
 
 def solve_scenario_noc(scenario: Scenario, params: Any = None, progress: bool = False) -> Any:
@@ -894,8 +902,9 @@ def _lap_row(label: str, metrics: dict[str, Any], result: NDArray[np.void]) -> d
     row["n_achieved_limit_violations"] = int(metrics["n_achieved_limit_violations"])
     row["end_stop_hits"] = int(metrics["end_stop_hits"])
     row["stroke_utilisation_achieved"] = metrics["utilisation_achieved"]["stroke"]
-    row["safety_active_samples"] = int(metrics["safety"]["active_samples"] or 0)
-    row["safety_singularity_samples"] = int(metrics["safety"]["singularity_samples"] or 0)
+    safety = metrics.get("safety") or {}  # None without the safety outputs (older FMUs)
+    row["safety_active_samples"] = int(safety.get("active_samples") or 0)
+    row["safety_singularity_samples"] = int(safety.get("singularity_samples") or 0)
     row["noc_cost"] = lap_noc_cost(result)
     row["planned_cost"] = math.nan
     return row
