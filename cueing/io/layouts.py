@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.interpolate import CubicSpline
 
-from .tracks import TrackPoints
+from .points import TrackPoints
 
 __all__ = [
     "DATABASE_LAYOUTS",

@@ -61,6 +61,8 @@ from scipy.interpolate import CubicSpline
 from scipy.optimize import brentq, minimize_scalar
 
 from ..lap import Track, TrackError, TrackSegment, load_track
+from .layouts import apply_layout
+from .points import TrackPoints
 
 __all__ = [
     "SEGMENT_STEP",
@@ -93,27 +95,6 @@ _X_NAMES = ("x_m", "x")
 _Y_NAMES = ("y_m", "y")
 _WR_NAMES = ("w_tr_right_m",)
 _WL_NAMES = ("w_tr_left_m",)
-
-
-@dataclass(frozen=True, eq=False)
-class TrackPoints:
-    """The points of a closed loop as read (no repeated end point).
-
-    Attributes
-    ----------
-    name : str
-        The circuit name (the file name without ``_centreline``/``_raceline``).
-    x, y : ndarray, shape (N,)
-        Positions [m].
-    width_right, width_left : ndarray, shape (N,) or None
-        Track width to the right and to the left [m] (centre lines only).
-    """
-
-    name: str
-    x: FloatArray
-    y: FloatArray
-    width_right: FloatArray | None = None
-    width_left: FloatArray | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -375,8 +356,6 @@ def load_any_track(
     if p.suffix.lower() == ".csv":
         points = read_tumftm_csv(p)
         if layout:
-            from .layouts import apply_layout
-
             try:
                 points = apply_layout(points, layout)
             except ValueError as exc:

@@ -9,6 +9,7 @@ included), per-leg rows through the full leg Jacobian and the tilt-rate limit
 (:mod:`.coupled`). :mod:`.preview` holds the reference preview from a lap.
 """
 
+from . import coupled as _coupled  # noqa: F401 (registers the coupled problem with MPCCueing)
 from .surge import (
     DAQP_STATUS,
     INACCURATE_ACCEPT_TOL,

@@ -114,6 +114,7 @@ from ...io.tracks import load_any_track
 from ...perception import linearise
 from ...vestibular import REID_NAHON_1985, vestibular_ss
 from ..base import Phase, PlatformDemand
+from . import surge as _surge
 from .preview import LapPreview
 from .surge import (
     DAQP_STATUS,
@@ -844,3 +845,6 @@ class CoupledMPCCueing(MPCCueing):
             "perceived_error is the surge problem's; for the coupled problem use "
             "cueing.perception.cab_stimulus and cueing.vestibular.perceived"
         )
+
+
+_surge.COUPLED_CLASS.append(CoupledMPCCueing)  # MPCCueing(params) with more freedoms builds it

@@ -627,6 +627,12 @@ class _QPData:
         return model
 
 
+#: The class :class:`MPCCueing` builds when its parameters select more freedoms than surge:
+#: :class:`~.coupled.CoupledMPCCueing`, registered by :mod:`.coupled` (which the package
+#: imports), so that this module does not import it back.
+COUPLED_CLASS: list[type] = []
+
+
 class MPCCueing(CueingAlgorithm):
     """Model predictive cueing (surge) with per-leg actuator constraints.
 
@@ -697,9 +703,9 @@ class MPCCueing(CueingAlgorithm):
             and isinstance(params, MPCParameters)
             and parse_freedoms(params.freedoms) != (0,)
         ):
-            from .coupled import CoupledMPCCueing
-
-            return super().__new__(CoupledMPCCueing)
+            if not COUPLED_CLASS:  # pragma: no cover - the package imports .coupled
+                raise RuntimeError("the coupled MPC is not registered: import its package")
+            return super().__new__(COUPLED_CLASS[0])
         return super().__new__(cls)
 
     def __init__(
