@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import csv
 import math
-import os
 import re
 import sys
 from collections.abc import Mapping, Sequence
@@ -47,9 +46,10 @@ DOC_FILES = (
 SURGE_THRESHOLD = 0.17  # m/s^2, Reid & Nahon (1985) as in cueing.vestibular
 
 
-def _rows(folder: Path) -> dict[tuple[str, str], dict[str, float | str]]:
-    out: dict[tuple[str, str], dict[str, float | str]] = {}
-    with (folder / "comparison.csv").open(newline="") as f:
+def _read_rows(folder: str | Path) -> list[dict[str, float | str]]:
+    """The rows of ``folder/comparison.csv``, numbers as floats, the rest as text."""
+    out: list[dict[str, float | str]] = []
+    with (Path(folder) / "comparison.csv").open(newline="") as f:
         for r in csv.DictReader(f):
             row: dict[str, float | str] = {}
             for k, v in r.items():
@@ -57,8 +57,12 @@ def _rows(folder: Path) -> dict[tuple[str, str], dict[str, float | str]]:
                     row[k] = float(v)
                 except ValueError:
                     row[k] = v
-            out[(r["algorithm"], r["strategy"])] = row
+            out.append(row)
     return out
+
+
+def _rows(folder: Path) -> dict[tuple[str, str], dict[str, float | str]]:
+    return {(str(r["algorithm"]), str(r["strategy"])): r for r in _read_rows(folder)}
 
 
 #: Grid of every number computed from a results file [s]: the comparison's 100 Hz cost grid,
@@ -262,17 +266,7 @@ PREVIEW_FACTOR = 1.2
 
 def lap_rows(folder: str | Path) -> dict[str, dict[str, float | str]]:
     """The rows of a lap comparison's ``comparison.csv``, by run label."""
-    out: dict[str, dict[str, float | str]] = {}
-    with (Path(folder) / "comparison.csv").open(newline="") as f:
-        for r in csv.DictReader(f):
-            row: dict[str, float | str] = {}
-            for k, v in r.items():
-                try:
-                    row[k] = float(v)
-                except ValueError:
-                    row[k] = v
-            out[str(r["algorithm"])] = row
-    return out
+    return {str(r["algorithm"]): r for r in _read_rows(folder)}
 
 
 def lap_nothing_cost(folder: str | Path) -> float:
@@ -492,25 +486,55 @@ def blocks(folder: str | Path) -> dict[str, str]:
     return out
 
 
-_BLOCK = re.compile(
-    r"(<!-- results:(?P<name>[a-z-]+):begin -->\n)(?P<body>.*?)(<!-- results:(?P=name):end -->)",
-    re.S,
-)
+def _block_pattern(marker: str) -> re.Pattern[str]:
+    return re.compile(
+        rf"(<!-- {marker}:(?P<name>[a-z-]+):begin -->\n)(?P<body>.*?)"
+        rf"(<!-- {marker}:(?P=name):end -->)",
+        re.S,
+    )
 
 
-def replace_blocks(text: str, new: Mapping[str, str], keep_unknown: bool = False) -> str:
-    """``text`` with the body of every marked block replaced by ``new[name]`` (a block not
-    in ``new`` raises ``KeyError`` naming it, or is kept as it is with ``keep_unknown``)."""
+def replace_blocks(
+    text: str, new: Mapping[str, str], keep_unknown: bool = False, marker: str = "results"
+) -> str:
+    """``text`` with the body of every block marked ``<!-- MARKER:NAME:begin -->`` ...
+    ``<!-- MARKER:NAME:end -->`` replaced by ``new[NAME]`` (a block not in ``new`` raises
+    ``KeyError`` naming it, or is kept as it is with ``keep_unknown``)."""
 
     def sub(m: re.Match[str]) -> str:
         name = m.group("name")
         if name not in new and keep_unknown:
             return m.group(0)
         if name not in new:
-            raise KeyError(f"result block {name!r}: no such block (have {sorted(new)})")
+            raise KeyError(f"{marker} block {name!r}: no such block (have {sorted(new)})")
         return m.group(1) + new[name] + m.group(4)
 
-    return _BLOCK.sub(sub, text)
+    return _block_pattern(marker).sub(sub, text)
+
+
+def update_files(
+    paths: Sequence[Path],
+    new: Mapping[str, str],
+    check: bool,
+    keep_unknown: bool = False,
+    marker: str = "results",
+) -> list[Path]:
+    """:func:`replace_blocks` in every file of ``paths``, each rewritten atomically unless
+    ``check``; prints and returns the files that differed."""
+    from .fileio import atomic_write
+
+    stale = []
+    for path in paths:
+        text = path.read_text(encoding="utf-8")
+        updated = replace_blocks(text, new, keep_unknown, marker)
+        if updated != text:
+            stale.append(path)
+            if not check:
+                with atomic_write(path, "w", encoding="utf-8") as fh:
+                    fh.write(updated)
+    for p in stale:
+        print(f"{'stale' if check else 'updated'}: {p}")
+    return stale
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -536,18 +560,7 @@ def main(argv: list[str] | None = None) -> int:
         if missing:
             parser.error(f"--laps {args.laps}: no comparison.csv for segment(s) {missing}")
         new["lap-findings"] = lap_findings_block({n: args.laps / n for n in LAP_SEGMENTS})
-    stale = []
-    for path in DOC_FILES:
-        text = path.read_text(encoding="utf-8")
-        updated = replace_blocks(text, new, keep_unknown=True)
-        if updated != text:
-            stale.append(path)
-            if not args.check:
-                tmp = path.with_suffix(".md.partial")
-                tmp.write_text(updated, encoding="utf-8")
-                os.replace(tmp, path)
-    for p in stale:
-        print(f"{'stale' if args.check else 'updated'}: {p}")
+    stale = update_files(DOC_FILES, new, args.check, keep_unknown=True)
     return 1 if (args.check and stale) else 0
 
 

@@ -17,11 +17,11 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import re
 import sys
 from collections.abc import Mapping
 from pathlib import Path
 
+from .. import doctext
 from . import track_data_dir
 from .layouts import DATABASE_LAYOUTS, LAYOUT_EDITS, apply_layout, pole_for
 from .tracks import fit_curvature, read_tumftm_csv, track_from_points
@@ -147,42 +147,17 @@ def _summary(data: Path) -> str:
     )
 
 
-_BLOCK = re.compile(
-    r"(<!-- laps:(?P<name>[a-z-]+):begin -->\n)(?P<body>.*?)(<!-- laps:(?P=name):end -->)", re.S
-)
-
-
 def replace_blocks(text: str, new: Mapping[str, str]) -> str:
     """``text`` with the body of every ``laps`` block replaced by ``new[name]`` (an unknown
-    name raises ``KeyError`` naming the block)."""
-
-    def sub(m: re.Match[str]) -> str:
-        name = m.group("name")
-        if name not in new:
-            raise KeyError(f"laps block {name!r}: no such block (have {sorted(new)})")
-        return m.group(1) + new[name] + m.group(4)
-
-    return _BLOCK.sub(sub, text)
+    name raises ``KeyError`` naming the block): :func:`cueing.doctext.replace_blocks`."""
+    return doctext.replace_blocks(text, new, marker="laps")
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m cueing.io.doctext", description=__doc__)
     parser.add_argument("--check", action="store_true", help="exit 1 if the file differs")
     args = parser.parse_args(argv)
-    from ..fileio import atomic_write
-
-    new = blocks()
-    stale = []
-    for path in DOC_FILES:
-        text = path.read_text(encoding="utf-8")
-        updated = replace_blocks(text, new)
-        if updated != text:
-            stale.append(path)
-            if not args.check:
-                with atomic_write(path, "w", encoding="utf-8") as fh:
-                    fh.write(updated)
-    for p in stale:
-        print(f"{'stale' if args.check else 'updated'}: {p}")
+    stale = doctext.update_files(DOC_FILES, blocks(), args.check, marker="laps")
     return 1 if (args.check and stale) else 0
 
 
