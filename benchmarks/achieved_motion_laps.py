@@ -7,7 +7,8 @@ SafetyLayer) with the Cueing FMU's default ``safety.stroke_margin``; Hexapod FMU
 kinematics; Platform FMU = MotionSystem with the default servo), one sample of 1 ms per
 step; the FMUs equal it to 1e-12 (tests/test_safety_fmu.py, tests/test_fmus.py). The runs
 use the lap settings of ``cueing compare`` (``cueing.compare.LAP_RUNS``: classical default,
-LQG ``LAP_TUNING``, MPC ``mpc.freedoms = "all"``).
+LQG ``LAP_TUNING``, MPC ``mpc.freedoms = "all"``; ``mpc-surge``: the MPC's defaults, surge
+only, as a scenario with ``algorithm = "mpc"`` runs it).
 
 Criterion (issue 15): 0 end-stop hits and achieved leg acceleration <= 1.05x the limit.
 
@@ -31,41 +32,48 @@ from cueing.compare import LAP_RUNS
 from cueing.hexapod import default_hexapod
 from cueing.io import track_data_dir
 from cueing.io.tracks import load_any_track
-from cueing.lap import Track, default_track, lap_motion
+from cueing.lap import LapCar, Track, car_from_spec, default_track, lap_motion
 from cueing.platform import MotionSystem
 from cueing.safety import SafeCueing, SafetyLayer
 
 DT = 1e-3
 
 
+#: The runs: ``cueing compare``'s lap settings, and the surge-only MPC (the default
+#: ``mpc.freedoms``) as a scenario with ``algorithm = "mpc"`` runs it.
+RUNS: dict[str, tuple[str, dict[str, Any]]] = {**LAP_RUNS, "mpc-surge": ("mpc", {})}
+
+
 def _settings(label: str) -> dict[str, Any]:
     from cueing.algorithms.lqg import LAP_TUNING
 
-    _, extra = LAP_RUNS[label]
+    _, extra = RUNS[label]
     tuning = {k.split(".", 1)[1]: v for k, v in extra.items()}
     if label == "lqg":
         tuning.update(LAP_TUNING)
     return tuning
 
 
-def _track(name: str) -> Track:
+def _track(name: str) -> tuple[Track, LapCar]:
+    """The lap: the built-in track with the default car, a circuit with the 2024 F1 car
+    (as ``cueing.compare.LAP_SEGMENTS`` runs the circuits)."""
     if name == "built-in":
-        return default_track()
+        return default_track(), LapCar()
     folder = track_data_dir()
     if folder is None:
         raise SystemExit("no shared/data/tracks folder (set CUEING_TRACK_DATA)")
-    return load_any_track(folder / f"{name}_raceline.csv")
+    return load_any_track(folder / f"{name}_raceline.csv"), car_from_spec("f1_2024")
 
 
-def run(track: Track, label: str, segment: tuple[float, float] | None,
+def run(track: Track, car: LapCar, label: str, segment: tuple[float, float] | None,
         margin: float | None) -> dict[str, float]:  # fmt: skip
     hx = default_hexapod()
     lim = hx.limits
-    m = lap_motion(track, dt=DT)
+    m = lap_motion(track, car, dt=DT)
     k0, k1 = 0, m.time.size
     if segment is not None:
         k0, k1 = round(segment[0] / DT), min(m.time.size, round(segment[1] / DT))
-    alg = make_algorithm(label.split("-")[0], DT, _settings(label), hexapod=hx)
+    alg = make_algorithm(RUNS[label][0], DT, _settings(label), hexapod=hx)
     extra = {} if margin is None else {"stroke_margin": margin}
     layer = SafetyLayer(hx, DT, initial_pose=alg.initial_pose, **extra)
     chain = SafeCueing(alg, layer)
@@ -106,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--tracks", nargs="+", default=["built-in", "Monza", "Catalunya", "Suzuka"])
     ap.add_argument("--algorithms", nargs="+", default=["classical", "lqg", "mpc"],
-                    choices=sorted(LAP_RUNS))  # fmt: skip
+                    choices=sorted(RUNS))  # fmt: skip
     ap.add_argument("--segment", nargs=2, type=float, metavar=("T0", "T1"), default=None)
     ap.add_argument("--margin", type=float, default=None,
                     help="safety.stroke_margin [m] (default: the FMU's default)")  # fmt: skip
@@ -117,9 +125,9 @@ def main(argv: list[str] | None = None) -> int:
     print("|---" * 11 + "|")
     failed = 0
     for name in args.tracks:
-        track = _track(name)
+        track, car = _track(name)
         for label in args.algorithms:
-            r = run(track, label, seg, args.margin)  # type: ignore[arg-type]
+            r = run(track, car, label, seg, args.margin)  # type: ignore[arg-type]
             ok = r["end_stop_hits"] == 0 and r["acceleration"] <= 1.05
             failed += not ok
             print(f"| {name} | {label} | {r['duration']:.1f} | {r['margin_mm']:.2f} "

@@ -300,7 +300,7 @@ def _cmd_fmu_env(args: argparse.Namespace) -> int:
 
     env = Path(args.dir).resolve()
     fmu = args.fmu or REPO_ROOT / "build" / "fmu" / "Cueing.fmu"
-    python = env / "bin" / "python"
+    python = env / ("Scripts/python.exe" if os.name == "nt" else "bin/python")  # venv layout
     if not args.check:
         try:
             with zipfile.ZipFile(fmu) as z:

@@ -31,6 +31,7 @@ header (format, version, FMU, build, SHA-256) is ``fmu_src/fmu_common.py``'s.
 from __future__ import annotations
 
 import collections
+import dataclasses
 import enum
 import io
 import pickle
@@ -43,6 +44,7 @@ import numpy as np
 __all__ = [
     "MAX_STATE_BYTES",
     "STATE_TYPES",
+    "ClassSchema",
     "Schema",
     "StateError",
     "StateUnpickler",
@@ -209,7 +211,20 @@ class StateUnpickler(_PyUnpickler):
         found = self._globals.get((module, name)) or self._classes.get((module, name))
         if found is None:
             raise StateError(f"the state names {module}.{name}, which is not a type of this FMU")
+        self.named[id(found)] = f"{module}.{name}"
         return found
+
+    def load(self) -> Any:
+        """The object graph; refused if a class or function it names (to build data) is
+        itself a value in it (an attribute holding ``SafetyLayer`` or ``numpy.ndarray``
+        would be called by the slave's code)."""
+        self.named: dict[int, str] = {}
+        root = super().load()
+        if self.named:
+            for x in _objects(root):
+                if id(x) in self.named:
+                    self._refuse(f"value {self.named[id(x)]} (a class or function, not data)")
+        return root
 
     # -- opcodes that would call code -----------------------------------------------
     def _refuse(self, what: str) -> None:
@@ -345,6 +360,10 @@ class StateUnpickler(_PyUnpickler):
         if type(inst) is control_state_space():
             if type(state) is not dict or not all(type(k) is str for k in state):
                 self._refuse("StateSpace state that is not a name table")
+            # only the attributes its constructor made, never its two functions
+            unknown = sorted(set(state) - (set(vars(inst)) - {"updfcn", "outfcn"}))
+            if unknown:
+                self._refuse(f"StateSpace attribute(s) {unknown} it does not have")
             inst.__dict__.update(state)
             # the matrices may come again in the table: checked as the rebuild's were
             self._check_state_space(
@@ -494,14 +513,23 @@ def load_state(data: bytes) -> Any:
 
 
 # ---------------------------------------------------------------------- schema
-#: A schema: per library class, attribute name -> the kinds (:func:`kind`) it was seen with.
-Schema = dict[type, dict[str, set[str]]]
+@dataclasses.dataclass
+class ClassSchema:
+    """What the objects of one library class held in this process: the attribute-name
+    sets seen and, per attribute, the kinds (:func:`kind`) seen."""
+
+    names: set[frozenset[str]] = dataclasses.field(default_factory=set)
+    kinds: dict[str, set[str]] = dataclasses.field(default_factory=dict)
+
+
+#: A schema: per library class, what its objects held (:func:`schema_of`).
+Schema = dict[type, ClassSchema]
 
 
 def kind(x: Any, classes: set[type] | frozenset[type] = frozenset()) -> str:
-    """The schema kind of a value: ``none``, ``bool``, ``number``, ``array <dtype> ndim
-    <n>``, ``enum <class>``, ``library object`` (any of ``classes``: an attribute may hold
-    another algorithm than the instance's) or the builtin type's name."""
+    """The schema kind of a value: ``none``, ``bool``, ``number``, ``array <dtype> shape
+    <shape>``, ``enum <class>``, ``object <class>`` (a library class of ``classes``),
+    ``StateSpace <n> <m> <p>`` or the builtin type's name."""
     if x is None:
         return "none"
     if type(x) is bool or type(x) is np.bool_:
@@ -511,9 +539,11 @@ def kind(x: Any, classes: set[type] | frozenset[type] = frozenset()) -> str:
     if _is_plain_number(x):
         return "number"
     if isinstance(x, np.ndarray):
-        return f"array {x.dtype.str} ndim {x.ndim}"
+        return f"array {x.dtype.str} shape {x.shape}"
     if type(x) in classes:
-        return "library object"
+        return f"object {type(x).__qualname__}"
+    if control_state_space() is not None and type(x) is control_state_space():
+        return f"StateSpace {x.nstates} {x.ninputs} {x.noutputs}"
     return type(x).__qualname__
 
 
@@ -540,15 +570,21 @@ def library_classes() -> set[type]:
     return set(_our_classes().values())
 
 
+def _is_library_object(x: Any, classes: set[type]) -> bool:
+    return type(x) in classes and not isinstance(x, enum.Enum)
+
+
 def schema_of(root: Any, into: Schema | None = None) -> Schema:
-    """Add the attribute kinds of every library object in the graph ``root`` to ``into``."""
+    """Add the attribute names and kinds of every library object in the graph ``root`` to
+    ``into``."""
     schema: Schema = {} if into is None else into
     classes = library_classes()
     for x in _objects(root):
-        if type(x) in classes and not isinstance(x, enum.Enum):
-            table = schema.setdefault(type(x), {})
+        if _is_library_object(x, classes):
+            table = schema.setdefault(type(x), ClassSchema())
+            table.names.add(frozenset(vars(x)))
             for k, v in vars(x).items():
-                table.setdefault(k, set()).add(kind(v, classes))
+                table.kinds.setdefault(k, set()).add(kind(v, classes))
     return schema
 
 
@@ -560,22 +596,118 @@ def check_kind(where: str, value: Any, seen: set[str], classes: set[type]) -> No
     raise StateError(f"{where}: holds a {found}, expected a " + " or a ".join(sorted(seen)))
 
 
-def check_types(restored: Any, schema: Schema) -> None:
-    """Every attribute of every library object in ``restored`` against ``schema`` (the
-    kinds the running instance's objects of that class hold, :func:`schema_of`): a number
-    where a number was, an array of the same dtype and number of dimensions, a str, a
-    library object, ... ``None`` on either side is admitted (optional and lazily set
-    attributes); an attribute the schema has not seen, or a class it has not seen (a
-    state of another algorithm restored into a fresh instance), is checked only as data
-    of the admitted types (the unpickler's rules). Raise :class:`StateError` naming the
-    class, the attribute, the kind found and the kinds expected."""
-    classes = library_classes()
-    for x in _objects(restored):
-        if type(x) not in classes or isinstance(x, enum.Enum):
-            continue
-        table = schema.get(type(x))
-        if table is None:
-            continue
-        for k, v in vars(x).items():
-            if k in table:
-                check_kind(f"{type(x).__qualname__}.{k}", v, table[k], classes)
+def _is_finite_number(x: Any) -> bool:
+    return not (isinstance(x, (float, np.floating)) and not np.isfinite(x))
+
+
+class _Checker:
+    """The structural comparison of :func:`check_types`."""
+
+    def __init__(self, schema: Schema, classes: set[type]) -> None:
+        self.schema = schema
+        self.classes = classes
+        self.done: set[tuple[int, int]] = set()
+        self.by_schema: set[int] = set()
+
+    def like(self, where: str, new: Any, cur: Any) -> None:
+        """``new`` (restored) has the form of ``cur`` (the running instance's value)."""
+        if new is None:  # an optional attribute left unset in the saved run
+            return
+        pair = (id(new), id(cur))
+        if pair in self.done:
+            return
+        self.done.add(pair)
+        classes = self.classes
+        if cur is None:  # nothing to compare with here: the schema's kinds
+            self.data(where, new)
+            return
+        found, expected = kind(new, classes), kind(cur, classes)
+        if _is_library_object(cur, classes):
+            if type(new) is type(cur):
+                self.same_attributes(where, new, set(vars(cur)))
+                for k, v in vars(new).items():
+                    self.like(_attribute(where, k), v, vars(cur)[k])
+            elif _is_library_object(new, classes):
+                self.data(where, new)  # another class where one was (another algorithm)
+            else:
+                raise StateError(f"{where}: holds a {found}, expected a {expected}")
+            return
+        if found != expected:
+            raise StateError(f"{where}: holds a {found}, expected a {expected}")
+        finite_here = isinstance(cur, (float, np.floating)) and np.isfinite(cur)
+        if finite_here and not _is_finite_number(new):
+            raise StateError(f"{where}: {new!r}, a non-finite number where this FMU's is finite")
+        if isinstance(cur, dict):
+            for k, v in new.items():
+                self.like(_item(where, k), v, cur.get(k))
+        elif isinstance(cur, (list, tuple, collections.deque)):
+            if len(new) == len(cur):
+                for i, (v, c) in enumerate(zip(new, cur, strict=True)):
+                    self.like(f"{where}[{i}]", v, c)
+            elif type(cur) is tuple:
+                raise StateError(f"{where}: a tuple of {len(new)} values, expected {len(cur)}")
+            else:
+                for i, v in enumerate(new):
+                    self.data(f"{where}[{i}]", v)
+
+    def same_attributes(self, where: str, new: Any, names: set[str]) -> None:
+        have = set(vars(new))
+        if have != names:
+            missing, extra = sorted(names - have), sorted(have - names)
+            raise StateError(
+                f"{where}: a {type(new).__qualname__} with other attributes than this FMU's "
+                f"(missing {missing}, extra {extra})"
+            )
+
+    def data(self, where: str, new: Any) -> None:
+        """``new`` where the running instance has nothing to compare with: its library
+        objects (each once) against the schema of their class."""
+        classes = self.classes
+        for x in _objects(new):
+            if not _is_library_object(x, classes) or id(x) in self.by_schema:
+                continue
+            self.by_schema.add(id(x))
+            name = type(x).__qualname__
+            table = self.schema.get(type(x))
+            if table is None:
+                raise StateError(
+                    f"{where}: holds a {name}, which this FMU instance neither holds nor "
+                    "saved: restore into an instance set up as the saved run (its "
+                    "parameters, e.g. the algorithm)"
+                )
+            names = frozenset(vars(x))
+            if names not in table.names:
+                known = min(table.names, key=lambda n: len(n ^ names))
+                missing, extra = sorted(known - names), sorted(names - known)
+                raise StateError(
+                    f"{where}: a {name} with other attributes than this FMU's "
+                    f"(missing {missing}, extra {extra})"
+                )
+            for k, v in vars(x).items():
+                check_kind(f"{where} ({name}.{k})", v, table.kinds[k], classes)
+
+
+def _attribute(where: str, name: str) -> str:
+    return f"{where}.{name}" if where else name
+
+
+def _item(where: str, key: Any) -> str:
+    """``where[key]``; a key of the top-level attribute table is the attribute's name."""
+    return f"{where}[{key!r}]" if where else str(key)
+
+
+def check_types(restored: Any, current: Any, schema: Schema) -> None:
+    """``restored`` (a loaded state) against ``current`` (the running instance's state)
+    and ``schema`` (:func:`schema_of` of the running instance and of the states saved by
+    this process). Compared path by path with the running instance: a library object of
+    the same class has the same attribute names; an array the same shape and dtype; a
+    number, str, bool, enum, container the same kind; a tuple the same length; a float
+    finite where the running instance's is. Where the running instance holds ``None`` or
+    another library class (a state of another algorithm restored into a fresh instance),
+    or a list or dictionary of another length: every library object there is checked
+    against the schema of its class (a class the schema has not seen is refused; an
+    attribute-name set it has not seen is refused; each attribute's kind, array shapes
+    included, one seen). ``None`` in the state is admitted (an optional attribute left
+    unset). Raise :class:`StateError` naming the class or path, the attribute, the kind
+    found and the kinds expected."""
+    _Checker(schema, library_classes()).like("", restored, current)

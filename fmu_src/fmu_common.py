@@ -1141,10 +1141,8 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
         schema = _SCHEMAS.setdefault(type(self).__name__, {})
         current_state = {k: v for k, v in self.__dict__.items() if k not in self._NOT_STATE}
         _STATE.schema_of(current_state, schema)
-        classes = _STATE.library_classes()
         for key, value in restored.items():
             current = self.__dict__[key]
-            _STATE.check_kind(key, value, {_STATE.kind(current, classes)}, classes)
             if isinstance(current, np.ndarray) and not (
                 isinstance(value, np.ndarray)
                 and value.shape == current.shape
@@ -1163,7 +1161,7 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
             where = _non_finite(value, allow_nan=id(current) in stores)
             if where is not None:
                 raise StateError(f"{key}{where}: a non-finite number")
-        _STATE.check_types(restored, schema)
+        _STATE.check_types(restored, current_state, schema)
 
     def _set_fmu_state(self, state: Any) -> None:
         try:

@@ -80,3 +80,34 @@ def test_library_default_margin_is_the_servo_margin() -> None:
     assert SafetyLayer(hx, DT, stroke_margin=0.0, servo=slow).stroke_margin == 0.0
     with pytest.raises(ValueError, match="not below a quarter of the stroke"):
         SafetyLayer(hx, DT, servo=ServoParameters(bandwidth=0.1))
+
+
+def test_check_fails_on_an_end_stop_hit(fmu_dir, tmp_path, capsys) -> None:
+    """Through the FMU chain and ``cueing run --check``: the same braking with
+    ``safety.stroke_margin = 0`` keeps the demand inside every limit (no demand violation)
+    while the Platform FMU's legs hit their end stops: exit 1, the hits in metrics.json
+    and in the summary; with the default margin the same run passes."""
+    import json
+
+    from cueing.cli import main
+
+    def run(name: str, margin: str) -> tuple[int, dict, str]:
+        scenario = tmp_path / f"{name}.toml"
+        scenario.write_text(
+            f"[scenario]\nname='{name}'\nstop_time={T_END}\n"
+            "[vehicle]\nsource='braking'\nbraking.cruise_time=0.1\n"
+            f"[cueing]\nalgorithm='classical'\nclassical.surge_gain=1.0\n{margin}"
+        )
+        out = tmp_path / name
+        code = main(["run", str(scenario), "--out", str(out), "--check",
+                     "--fmu-dir", str(fmu_dir), "--quiet"])  # fmt: skip
+        text = capsys.readouterr().out
+        return code, json.loads((out / "metrics.json").read_text()), text
+
+    code, metrics, text = run("no-margin", "safety.stroke_margin=0.0\n")
+    assert metrics["n_limit_violations"] == 0  # the demand is inside the limits
+    assert metrics["end_stop_hits"] > 0, metrics["end_stop_hits"]
+    assert code == 1, text
+    assert f"end-stop hits {metrics['end_stop_hits']}" in text
+    code, metrics, text = run("default-margin", "")
+    assert (code, metrics["end_stop_hits"], metrics["n_achieved_limit_violations"]) == (0, 0, 0)

@@ -825,6 +825,30 @@ def test_crafted_states_are_refused_and_run_nothing(slave, cases, tmp_path: Path
     assert "a non-finite number" in _refused(a, _join(header, dumps(state)))
     function = dumps({"x": braking_manoeuvre})  # a function of the library
     assert "not a type of this FMU" in _refused(a, _join(header, function))
+    # the structure of the running instance: an extra attribute, an array of another
+    # shape deep in the chain, a class as a value, an object of a class never held
+    import importlib
+
+    extra = pickle.loads(payload)
+    extra["chain"].layer.extra = 1.0
+    assert "chain.layer: a SafetyLayer with other attributes than this FMU's" in _refused(
+        a, _join(header, dumps(extra))
+    )
+    deep = pickle.loads(payload)
+    name = next(k for k, v in vars(deep["chain"].layer).items() if isinstance(v, np.ndarray))
+    setattr(deep["chain"].layer, name, np.zeros(getattr(deep["chain"].layer, name).size + 1))
+    assert f"chain.layer.{name}: holds a array <f8 shape" in _refused(a, _join(header, dumps(deep)))
+    library = importlib.import_module(f"{package}.safety")
+    as_value = dict(pickle.loads(payload), time=library.SafetyLayer)
+    assert "safety.SafetyLayer (a class or function, not data)" in _refused(
+        a, _join(header, dumps(as_value))
+    )
+    unseen = pickle.loads(payload)
+    servo = importlib.import_module(f"{package}.platform").ServoParameters()
+    unseen["chain"].switcher = servo  # a library object the Cueing FMU never holds
+    assert "holds a ServoParameters, which this FMU instance neither holds nor saved" in (
+        _refused(a, _join(header, dumps(unseen)))
+    )
 
     # nothing changed: the run goes on as if no load had been tried, and the genuine
     # state still restores

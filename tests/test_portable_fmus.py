@@ -76,7 +76,10 @@ def test_the_prepared_environment_holds_the_requirements_only(prepared: Path) ->
     python = str(prepared / "bin" / "python")
     names = ["cueing", "pythonfmu", "numpy", "casadi", "control"]
     code = f"import importlib.util as u; print([u.find_spec(m) is not None for m in {names!r}])"
-    out = subprocess.run(_hidden([python, "-c", code]), capture_output=True, text=True)
+    # run outside the source tree: ``python -c`` puts the working folder on sys.path
+    out = subprocess.run(
+        _hidden([python, "-c", code]), capture_output=True, text=True, cwd=prepared
+    )
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[False, False, True, True, True]"  # FMUs vendor the rest
 

@@ -58,7 +58,7 @@ def test_a_state_reads_back_bit_identical(name: str) -> None:
     chain = _chain(name)
     state = {"chain": chain, "t": 0.06, "buf": np.arange(6.0)}
     restored = sf.load_state(sf.dump_state(state))
-    sf.check_types(restored, sf.schema_of(state))
+    sf.check_types(restored, state, sf.schema_of(state))
     assert restored["buf"].flags.writeable  # the slave updates arrays in place
     for k in range(40):
         f, w = np.array([-4.0, 1.0, 9.81]), np.array([0.0, 0.02 * k, 0.0])
@@ -146,29 +146,127 @@ def test_truncated_and_garbage_data_are_refused() -> None:
     assert "unreadable data" in _refused(os.urandom(64))
 
 
+def _check_refused(restored: Any, current: Any, schema: sf.Schema) -> str:
+    with pytest.raises(sf.StateError) as err:
+        sf.check_types(restored, current, schema)
+    return str(err.value)
+
+
 def test_attribute_kinds_are_checked_against_the_running_instance() -> None:
     chain = _chain("classical")
-    schema = sf.schema_of({"chain": chain})
+    state = {"chain": chain}
+    schema = sf.schema_of(state)
 
     def bad(edit: Any) -> str:
-        restored = sf.load_state(sf.dump_state({"chain": chain}))
+        restored = sf.load_state(sf.dump_state(state))
         edit(restored["chain"])
-        with pytest.raises(sf.StateError) as err:
-            sf.check_types(restored, schema)
-        return str(err.value)
+        return _check_refused(restored, state, schema)
 
-    assert "SafetyLayer.dt: holds a str, expected a number" in bad(
+    assert "chain.layer.dt: holds a str, expected a number" in bad(
         lambda c: setattr(c.layer, "dt", "0.001")
     )
-    assert "holds a array <f4 ndim 1" in bad(
-        lambda c: setattr(c.layer, "_l_min", np.zeros(3, np.float32))
+    assert "chain.layer: holds a list, expected a object SafetyLayer" in bad(
+        lambda c: setattr(c, "layer", [1.0])
     )
-    assert "SafeCueing.layer: holds a list" in bad(lambda c: setattr(c, "layer", [1.0]))
-    # None where a value was (an unset optional attribute) and another algorithm class
-    # where an algorithm was are admitted: a state of another run restores
-    restored = sf.load_state(sf.dump_state({"chain": _chain("lqg")}))
-    sf.check_types(restored, schema)
+    # a float that is finite in the running instance stays finite
+    assert "chain.layer.dt: inf, a non-finite number" in bad(
+        lambda c: setattr(c.layer, "dt", float("inf"))
+    )
+    # None where a value was (an unset optional attribute) is admitted
+    restored = sf.load_state(sf.dump_state(state))
+    restored["chain"].switcher = None
+    sf.check_types(restored, state, schema)
     assert pickle.loads(sf.dump_state(1.5)) == 1.5  # plain pickle reads it too
+
+
+def test_array_shapes_and_dtypes_are_those_of_the_running_instance() -> None:
+    chain = _chain("lqg")
+    state = {"chain": chain}
+    schema = sf.schema_of(state)
+    name, value = next(
+        (k, v) for k, v in vars(chain.algorithm).items() if isinstance(v, np.ndarray) and v.size
+    )
+    where = f"chain.algorithm.{name}"
+    for wrong, found in [
+        (np.zeros(value.size + 1), f"array <f8 shape ({value.size + 1},)"),
+        (value.astype(np.float32), f"array <f4 shape {value.shape}"),
+        (value.reshape(1, -1), f"array <f8 shape (1, {value.size})"),
+    ]:
+        restored = sf.load_state(sf.dump_state(state))
+        setattr(restored["chain"].algorithm, name, wrong)
+        reason = _check_refused(restored, state, schema)
+        assert f"{where}: holds a {found}, expected a array <f8 shape {value.shape}" in reason
+
+
+def test_attribute_sets_are_those_of_the_running_instance() -> None:
+    """An extra attribute (which a method may later read instead of its class's default)
+    or a missing one is refused, on the instance's own objects and, by the schema, on
+    objects of another class."""
+    chain = _chain("classical")
+    state = {"chain": chain}
+    schema = sf.schema_of(state)
+    restored = sf.load_state(sf.dump_state(state))
+    restored["chain"].layer.extra = 1.0
+    assert "extra ['extra']" in _check_refused(restored, state, schema)
+    restored = sf.load_state(sf.dump_state(state))
+    del restored["chain"].layer.dt
+    assert "missing ['dt']" in _check_refused(restored, state, schema)
+
+    # another algorithm's state where this one's runs: checked by the schema of its class
+    lqg = {"chain": _chain("lqg")}
+    sf.schema_of(lqg, schema)
+    restored = sf.load_state(sf.dump_state(lqg))
+    sf.check_types(restored, state, schema)  # another run's state: admitted
+    restored["chain"].algorithm.extra = 1.0
+    reason = _check_refused(restored, state, schema)
+    assert "a LQGCueing with other attributes" in reason and "extra ['extra']" in reason
+
+
+def test_an_object_of_a_class_the_schema_has_not_seen_is_refused() -> None:
+    """A state of the LQG where the running instance holds a classical washout and this
+    process never saved an LQG: nothing to check its objects against, refused."""
+    state = {"chain": _chain("classical")}
+    restored = sf.load_state(sf.dump_state({"chain": _chain("lqg")}))
+    reason = _check_refused(restored, state, sf.schema_of(state))
+    assert "chain.algorithm: holds a LQGCueing, which this FMU instance neither holds" in reason
+    # hidden where the running instance holds None, or in a list of another length
+    noc_state = {"x": None, "y": [1.0]}
+    for key in ("x", "y"):
+        value = sf.load_state(sf.dump_state(_chain("classical")))
+        restored = {**noc_state, key: value if key == "x" else [1.0, value]}
+        reason = _check_refused(restored, noc_state, {})
+        assert "holds a SafeCueing, which this FMU instance neither holds" in reason
+
+
+@pytest.mark.parametrize(
+    ("value", "name"),
+    [
+        (_global("cueing.safety", "SafetyLayer"), "cueing.safety.SafetyLayer"),
+        (_global("numpy", "ndarray"), "numpy.ndarray"),
+        (_global("cueing.state_format", "_rebuild_state_space"),
+         "cueing.state_format._rebuild_state_space"),
+        (_global("builtins", "set"), "builtins.set"),
+    ],
+    ids=["library-class", "numpy-type", "rebuild-function", "builtin"],
+)
+def test_a_class_or_function_as_a_value_is_refused(value: bytes, name: str) -> None:
+    """The unpickler hands out classes and functions to build data; one kept as a value
+    (an attribute holding SafetyLayer would make the slave call it) is refused."""
+    obj = _global("cueing.noc", "NOCReplay") + b")\x81}" + _u("source") + value + b"sb"
+    assert f"value {name} (a class or function, not data)" in _refused(_blob(obj))
+    assert f"value {name}" in _refused(_blob(b"]" + value + b"a"))  # in a list
+
+
+def test_a_state_space_gets_only_its_own_attributes() -> None:
+    import control
+
+    system = control.ss([[-1.0]], [[1.0]], [[1.0]], [[0.0]])
+    system.extra = 1.0
+    assert "StateSpace attribute(s) ['extra']" in _refused(sf.dump_state(system))
+    clean = control.ss([[-1.0]], [[1.0]], [[1.0]], [[0.0]])
+    back = sf.load_state(sf.dump_state(clean))
+    np.testing.assert_array_equal(back.A, clean.A)
+    assert callable(back.updfcn)  # made by its constructor, not read
 
 
 def test_a_six_dof_mpc_with_the_lap_preview_reads_back_bit_identical() -> None:
@@ -185,7 +283,7 @@ def test_a_six_dof_mpc_with_the_lap_preview_reads_back_bit_identical() -> None:
         chain.step(f, w)
     state = {"chain": chain}
     restored = sf.load_state(sf.dump_state(state))
-    sf.check_types(restored, sf.schema_of(state))
+    sf.check_types(restored, state, sf.schema_of(state))
     for k in range(20):
         for c in (chain, restored["chain"]):
             c.algorithm.set_lap_distance(40.0 + k)

@@ -78,3 +78,13 @@ def test_win64_binary_is_the_shim(fmus: dict[str, Path], model: str, tmp_path: P
     assert exported == set(FMI2_CS)
     imported = {line.split()[-1].lower() for line in dump.splitlines() if "DLL Name:" in line}
     assert imported <= {"kernel32.dll", "msvcrt.dll"}, imported
+    # the Python lookup (docs/fmu-vendor.md, "Windows"): the DLL loaded by path from the
+    # environments named by these variables (pyvenv.cfg's home for a virtual environment)
+    # or python.exe's folder on PATH, the interpreter's program name next to it
+    functions = {line.split()[-1] for line in dump.splitlines() if line.startswith("\t")}
+    assert {"LoadLibraryExA", "GetModuleHandleA", "SearchPathA", "GetFileAttributesA",
+            "GetModuleFileNameW"} <= functions  # fmt: skip
+    for text in (b"CUEING_FMU_LIBPYTHON", b"CUEING_FMU_PYTHON_ENV", b"VIRTUAL_ENV",
+                 b"CONDA_PREFIX", b"pyvenv.cfg", b"python.exe"):  # fmt: skip
+        assert text in dll, text
+    assert "python.exe".encode("utf-16-le") in dll  # the program name (wide)

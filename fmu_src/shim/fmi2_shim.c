@@ -69,8 +69,13 @@
  * machine was available): the same steps with LoadLibrary/GetProcAddress. pythonfmu's
  * win64 binary imports python3.dll (the stable-ABI forwarder); the shim finds the Python
  * C API in an already loaded SHIM_LIBPYTHON_SONAME (python3.dll: a Python host), else
- * loads CUEING_FMU_LIBPYTHON or python3.dll through the DLL search path (PATH), and
- * forwards to SHIM_REAL_BINARY (<model>.pythonfmu.dll) next to itself.
+ * loads, by path, the first python3.dll of: CUEING_FMU_LIBPYTHON (a DLL), the Python of
+ * CUEING_FMU_PYTHON_ENV, VIRTUAL_ENV, CONDA_PREFIX (DIR\python3.dll, or for a virtual
+ * environment the "home" of DIR\pyvenv.cfg), the folder of python.exe on PATH; last
+ * python3.dll through the DLL search path (no build environment is recorded: the win64
+ * shim is cross-compiled). The interpreter's program name is python.exe next to the DLL
+ * loaded (its standard library). It forwards to SHIM_REAL_BINARY (<model>.pythonfmu.dll)
+ * next to itself.
  */
 #ifdef _WIN32
 #include <windows.h>
@@ -139,6 +144,72 @@ static void *python_symbol(const char *name)
     return python_library ? (void *)GetProcAddress(python_library, name) : NULL;
 }
 
+/* DIR\python3.dll if it exists: DIR a Python installation or conda environment, or the
+ * "home" (base Python) of DIR\pyvenv.cfg for a virtual environment. */
+static int prefix_python_dll(const char *prefix, char *out, size_t size)
+{
+    char cfg[MAX_PATH], line[1024];
+    FILE *f;
+    int found = 0;
+
+    if (!prefix || !*prefix)
+        return 0;
+    snprintf(out, size, "%s\\python3.dll", prefix);
+    if (GetFileAttributesA(out) != INVALID_FILE_ATTRIBUTES)
+        return 1;
+    snprintf(cfg, sizeof cfg, "%s\\pyvenv.cfg", prefix);
+    if (!(f = fopen(cfg, "r")))
+        return 0;
+    while (!found && fgets(line, sizeof line, f)) {
+        char *p = line + strspn(line, " \t");
+        size_t end;
+        if (strncmp(p, "home", 4) != 0)
+            continue;
+        p += 4 + strspn(p + 4, " \t");
+        if (*p++ != '=')
+            continue;
+        p += strspn(p, " \t");
+        end = strcspn(p, "\r\n");
+        while (end > 0 && (p[end - 1] == ' ' || p[end - 1] == '\t'))
+            end--;
+        p[end] = '\0';
+        snprintf(out, size, "%s\\python3.dll", p);
+        found = GetFileAttributesA(out) != INVALID_FILE_ATTRIBUTES;
+    }
+    fclose(f);
+    return found;
+}
+
+/* The located Python DLLs to try, in the documented order (after CUEING_FMU_LIBPYTHON). */
+static int python_candidates(const char **out)
+{
+    static char found[4][MAX_PATH];
+    static const char *variables[] = {"CUEING_FMU_PYTHON_ENV", "VIRTUAL_ENV", "CONDA_PREFIX"};
+    char exe[MAX_PATH], *name;
+    int n = 0;
+
+    for (int i = 0; i < 3; i++)
+        if (prefix_python_dll(getenv(variables[i]), found[n], MAX_PATH))
+            out[n] = found[n], n++;
+    if (SearchPathA(NULL, "python.exe", NULL, MAX_PATH, exe, &name) && name > exe) {
+        name[-1] = '\0'; /* its folder */
+        if (prefix_python_dll(exe, found[n], MAX_PATH))
+            out[n] = found[n], n++;
+    }
+    return n;
+}
+
+/* python.exe next to the Python DLL loaded (Python derives its prefix from it). */
+static int program_name(wchar_t *out, size_t size)
+{
+    wchar_t *slash;
+    DWORD n = python_library ? GetModuleFileNameW(python_library, out, (DWORD)size) : 0;
+    if (n == 0 || n >= size || !(slash = wcsrchr(out, L'\\')) || slash + 12 > out + size)
+        return 0;
+    wcscpy(slash + 1, L"python.exe");
+    return 1;
+}
+
 static void own_file(char *out, size_t size)
 {
     HMODULE self = NULL;
@@ -191,6 +262,15 @@ static void *library_symbol(Library h, const char *name) { return dlsym(h, name)
 
 /* The Python C API of the process: the global symbol scope. */
 static void *python_symbol(const char *name) { return dlsym(RTLD_DEFAULT, name); }
+
+/* No located candidates: the build environment's libpython is recorded (SHIM_LIBPYTHON). */
+static int python_candidates(const char **out) { (void)out; return 0; }
+
+/* The recorded interpreter (Python derives its prefix from it). */
+static int program_name(wchar_t *out, size_t size)
+{
+    return *SHIM_PYTHON_EXECUTABLE && mbstowcs(out, SHIM_PYTHON_EXECUTABLE, size - 1) != (size_t)-1;
+}
 
 static void own_file(char *out, size_t size)
 {
@@ -294,8 +374,7 @@ static int start_interpreter(void)
         void (*set_program_name)(const wchar_t *) =
             (void (*)(const wchar_t *))python_symbol("Py_SetProgramName");
         static wchar_t program[1024];
-        if (set_program_name && *SHIM_PYTHON_EXECUTABLE &&
-            mbstowcs(program, SHIM_PYTHON_EXECUTABLE, 1023) != (size_t)-1)
+        if (set_program_name && program_name(program, 1024))
             set_program_name(program);
         initialize_ex(0);
         save_thread(); /* release the GIL: pythonfmu takes it with PyGILState_Ensure */
@@ -305,8 +384,8 @@ static int start_interpreter(void)
 
 static int load_libpython(void)
 {
-    const char *candidates[3];
-    char tried[1500] = "";
+    const char *candidates[8];
+    char tried[3000] = "";
     int n = 0;
     const char *env = getenv("CUEING_FMU_LIBPYTHON");
 
@@ -314,6 +393,7 @@ static int load_libpython(void)
         return start_interpreter(); /* a Python host, or one that has libpython global */
     if (env && *env)
         candidates[n++] = env;
+    n += python_candidates(candidates + n);
     if (*SHIM_LIBPYTHON)
         candidates[n++] = SHIM_LIBPYTHON;
     if (*SHIM_LIBPYTHON_SONAME)
