@@ -520,6 +520,8 @@ class ClassSchema:
 
     names: set[frozenset[str]] = dataclasses.field(default_factory=set)
     kinds: dict[str, set[str]] = dataclasses.field(default_factory=dict)
+    #: the float attributes seen holding an infinity (a sentinel such as "never": -inf)
+    infinite: set[str] = dataclasses.field(default_factory=set)
 
 
 #: A schema: per library class, what its objects held (:func:`schema_of`).
@@ -528,7 +530,7 @@ Schema = dict[type, ClassSchema]
 
 def kind(x: Any, classes: set[type] | frozenset[type] = frozenset()) -> str:
     """The schema kind of a value: ``none``, ``bool``, ``number``, ``array <dtype> shape
-    <shape>``, ``enum <class>``, ``object <class>`` (a library class of ``classes``),
+    <shape>``, ``enum <class>``, ``library object <class>`` (of ``classes``),
     ``StateSpace <n> <m> <p>`` or the builtin type's name."""
     if x is None:
         return "none"
@@ -541,7 +543,7 @@ def kind(x: Any, classes: set[type] | frozenset[type] = frozenset()) -> str:
     if isinstance(x, np.ndarray):
         return f"array {x.dtype.str} shape {x.shape}"
     if type(x) in classes:
-        return f"object {type(x).__qualname__}"
+        return f"library object {type(x).__qualname__}"
     if control_state_space() is not None and type(x) is control_state_space():
         return f"StateSpace {x.nstates} {x.ninputs} {x.noutputs}"
     return type(x).__qualname__
@@ -585,6 +587,8 @@ def schema_of(root: Any, into: Schema | None = None) -> Schema:
             table.names.add(frozenset(vars(x)))
             for k, v in vars(x).items():
                 table.kinds.setdefault(k, set()).add(kind(v, classes))
+                if isinstance(v, (float, np.floating)) and np.isinf(v):
+                    table.infinite.add(k)
     return schema
 
 
@@ -603,14 +607,17 @@ def _is_finite_number(x: Any) -> bool:
 class _Checker:
     """The structural comparison of :func:`check_types`."""
 
-    def __init__(self, schema: Schema, classes: set[type]) -> None:
+    def __init__(self, schema: Schema, classes: set[type], same_setup: bool) -> None:
         self.schema = schema
         self.classes = classes
+        self.same_setup = same_setup
         self.done: set[tuple[int, int]] = set()
         self.by_schema: set[int] = set()
 
-    def like(self, where: str, new: Any, cur: Any) -> None:
-        """``new`` (restored) has the form of ``cur`` (the running instance's value)."""
+    def like(self, where: str, new: Any, cur: Any, infinite: bool = False) -> None:
+        """``new`` (restored) has the form of ``cur`` (the running instance's value);
+        ``infinite``: an infinity is admitted where ``cur`` is finite (the attribute is
+        a sentinel the schema has seen infinite)."""
         if new is None:  # an optional attribute left unset in the saved run
             return
         pair = (id(new), id(cur))
@@ -623,19 +630,24 @@ class _Checker:
             return
         found, expected = kind(new, classes), kind(cur, classes)
         if _is_library_object(cur, classes):
-            if type(new) is type(cur):
+            if type(new) is type(cur) and self.same_setup:
                 self.same_attributes(where, new, set(vars(cur)))
+                table = self.schema.get(type(cur))
+                sentinels = set() if table is None else table.infinite
                 for k, v in vars(new).items():
-                    self.like(_attribute(where, k), v, vars(cur)[k])
+                    self.like(_attribute(where, k), v, vars(cur)[k], k in sentinels)
             elif _is_library_object(new, classes):
                 self.data(where, new)  # another class where one was (another algorithm)
             else:
                 raise StateError(f"{where}: holds a {found}, expected a {expected}")
             return
+        if isinstance(cur, np.ndarray) and not self.same_setup:  # the setup sets sizes
+            found, expected = (f"array {x.dtype.str} ndim {x.ndim}" for x in (new, cur))
         if found != expected:
             raise StateError(f"{where}: holds a {found}, expected a {expected}")
         finite_here = isinstance(cur, (float, np.floating)) and np.isfinite(cur)
-        if finite_here and not _is_finite_number(new):
+        sentinel = infinite and isinstance(new, (float, np.floating)) and np.isinf(new)
+        if finite_here and not _is_finite_number(new) and not sentinel:
             raise StateError(f"{where}: {new!r}, a non-finite number where this FMU's is finite")
         if isinstance(cur, dict):
             for k, v in new.items():
@@ -696,7 +708,7 @@ def _item(where: str, key: Any) -> str:
     return f"{where}[{key!r}]" if where else str(key)
 
 
-def check_types(restored: Any, current: Any, schema: Schema) -> None:
+def check_types(restored: Any, current: Any, schema: Schema, same_setup: bool = True) -> None:
     """``restored`` (a loaded state) against ``current`` (the running instance's state)
     and ``schema`` (:func:`schema_of` of the running instance and of the states saved by
     this process). Compared path by path with the running instance: a library object of
@@ -707,7 +719,10 @@ def check_types(restored: Any, current: Any, schema: Schema) -> None:
     or a list or dictionary of another length: every library object there is checked
     against the schema of its class (a class the schema has not seen is refused; an
     attribute-name set it has not seen is refused; each attribute's kind, array shapes
-    included, one seen). ``None`` in the state is admitted (an optional attribute left
-    unset). Raise :class:`StateError` naming the class or path, the attribute, the kind
-    found and the kinds expected."""
-    _Checker(schema, library_classes()).like("", restored, current)
+    included, one seen). ``same_setup`` False (the state was saved with other parameters
+    than the running instance's, which set sizes: a manoeuvre's length, an LQG's order, an
+    MPC's horizons): every library object is checked against the schema of its class, and
+    the arrays outside library objects by dtype and number of dimensions. ``None`` in the
+    state is admitted (an optional attribute left unset). Raise :class:`StateError` naming
+    the class or path, the attribute, the kind found and the kinds expected."""
+    _Checker(schema, library_classes(), same_setup).like("", restored, current)

@@ -1161,7 +1161,9 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
             where = _non_finite(value, allow_nan=id(current) in stores)
             if where is not None:
                 raise StateError(f"{key}{where}: a non-finite number")
-        _STATE.check_types(restored, current_state, schema)
+        # the same parameters: the running instance is the template of every size
+        same = restored["params"] == current_state["params"]
+        _STATE.check_types(restored, current_state, schema, same_setup=same)
 
     def _set_fmu_state(self, state: Any) -> None:
         try:

@@ -818,7 +818,7 @@ def test_crafted_states_are_refused_and_run_nothing(slave, cases, tmp_path: Path
     )
     bad_deep = pickle.loads(payload)
     bad_deep["chain"].layer.dt = "0.001"
-    assert "SafetyLayer.dt: holds a str, expected a number" in _refused(
+    assert "chain.layer.dt: holds a str, expected a number" in _refused(
         a, _join(header, dumps(bad_deep))
     )
     state["algorithm"].__dict__[next(iter(vars(state["algorithm"])))] = float("nan")

@@ -165,7 +165,7 @@ def test_attribute_kinds_are_checked_against_the_running_instance() -> None:
     assert "chain.layer.dt: holds a str, expected a number" in bad(
         lambda c: setattr(c.layer, "dt", "0.001")
     )
-    assert "chain.layer: holds a list, expected a object SafetyLayer" in bad(
+    assert "chain.layer: holds a list, expected a library object SafetyLayer" in bad(
         lambda c: setattr(c, "layer", [1.0])
     )
     # a float that is finite in the running instance stays finite
@@ -313,3 +313,41 @@ def test_build_on_an_enum_member_is_refused_and_changes_nothing() -> None:
     body = member + b"}" + _u("_name_") + _u("MISCUE") + b"sb"  # {..}: SETITEM, BUILD
     assert "enum" in _refused(_blob(body))
     assert dict(vars(Phase.ONSET)) == before and Phase.ONSET.name == "ONSET"
+
+
+def test_a_state_of_another_setup_is_checked_by_the_class_schema() -> None:
+    """Parameters set sizes (a manoeuvre's length): a state saved with other parameters
+    than the running instance's has its library objects checked against the schema of
+    their class (shapes the process has seen), not against the instance's shapes."""
+    from cueing.vehicle import BrakingManoeuvre, braking_manoeuvre
+
+    def motion(cruise: float) -> dict[str, Any]:
+        return {"motion": braking_manoeuvre(BrakingManoeuvre(cruise_time=cruise), dt=DT)}
+
+    state, other = motion(0.1), motion(0.5)
+    n, n_other = state["motion"].time.size, other["motion"].time.size
+    schema = sf.schema_of(state)
+    restored = sf.load_state(sf.dump_state(other))
+    assert f"motion.time: holds a array <f8 shape ({n_other},), expected a array <f8 shape " \
+        f"({n},)" in _check_refused(restored, state, schema)  # the same setup: exact shapes
+    with pytest.raises(sf.StateError, match=r"VehicleMotion\.time\): holds a array <f8 shape"):
+        sf.check_types(restored, state, schema, same_setup=False)  # a shape never seen
+    sf.schema_of(other, schema)  # this process saved a state of that setup
+    sf.check_types(restored, state, schema, same_setup=False)
+
+
+def test_an_infinity_is_admitted_only_where_the_schema_has_seen_one() -> None:
+    """A sentinel such as the phase switcher's "never" time (-inf) may come back where the
+    running instance's is finite; an infinity in an attribute never seen infinite may not."""
+    from cueing.noc import NOCReplay
+
+    def holder(since: float, dt: float) -> dict[str, Any]:
+        x = object.__new__(NOCReplay)
+        x.__dict__.update(since=since, dt=dt)
+        return {"x": x}
+
+    state = holder(1.5, 1e-3)
+    schema = sf.schema_of(holder(-np.inf, 1e-3), sf.schema_of(state))
+    sf.check_types(sf.load_state(sf.dump_state(holder(-np.inf, 1e-3))), state, schema)
+    reason = _check_refused(sf.load_state(sf.dump_state(holder(1.5, np.inf))), state, schema)
+    assert "x.dt: inf, a non-finite number where this FMU's is finite" in reason
