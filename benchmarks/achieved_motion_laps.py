@@ -81,23 +81,27 @@ def run(track: Track, car: LapCar, label: str, segment: tuple[float, float] | No
     platform.reset(hx.leg_lengths(alg.initial_pose))
     half = 0.5 * (lim.max_length - lim.min_length)
     mid = 0.5 * (lim.max_length + lim.min_length)
-    peak = np.zeros(3)  # achieved |stroke from mid| / half stroke, |v| / v_max, |a| / a_max
-    demand_peak = 0.0
-    t0 = time.perf_counter()
-    for k in range(k0, k1):
+    t0, c0 = time.perf_counter(), time.process_time()
+    n = k1 - k0
+    demand = np.empty((3, n, 6))  # pose, velocity, acceleration of every sample
+    for i, k in enumerate(range(k0, k1)):
         d = chain.step(m.specific_force[k], m.angular_velocity[k])
-        legs = hx.leg_lengths(d.pose)
-        demand_peak = max(demand_peak, float(np.abs(legs - mid).max()) / half)
-        platform.step(
-            legs,
-            hx.leg_velocities(d.pose, d.velocity),
-            hx.leg_accelerations(d.pose, d.velocity, d.acceleration),
-        )
-        peak = np.maximum(peak, [
-            float(np.abs(platform.length - mid).max()) / half,
-            float(np.abs(platform.velocity).max()) / lim.max_velocity,
-            float(np.abs(platform.acceleration).max()) / lim.max_acceleration,
-        ])  # fmt: skip
+        demand[:, i] = d.pose, d.velocity, d.acceleration
+    # the legs of the whole run at once (the demand does not depend on the platform; as
+    # the per-sample Hexapod FMU's to rounding, tests/test_achieved_motion.py)
+    legs = (
+        hx.leg_lengths(demand[0]),
+        hx.leg_velocities(demand[0], demand[1]),
+        hx.leg_accelerations(*demand),
+    )
+    demand_peak = float(np.abs(legs[0] - mid).max()) / half
+    stroke = velocity = acceleration = 0.0  # achieved peaks over legs and samples
+    for i in range(n):
+        platform.step(legs[0][i], legs[1][i], legs[2][i])
+        stroke = max(stroke, float(np.abs(platform.length - mid).max()))
+        velocity = max(velocity, float(np.abs(platform.velocity).max()))
+        acceleration = max(acceleration, float(np.abs(platform.acceleration).max()))
+    peak = [stroke / half, velocity / lim.max_velocity, acceleration / lim.max_acceleration]
     return {
         "duration": (k1 - k0) * DT,
         "end_stop_hits": platform.end_stop_hits,
@@ -107,6 +111,7 @@ def run(track: Track, car: LapCar, label: str, segment: tuple[float, float] | No
         "acceleration": peak[2],
         "margin_mm": 1e3 * layer.stroke_margin,
         "wall": time.perf_counter() - t0,
+        "cpu": time.process_time() - c0,
     }
 
 
@@ -121,8 +126,9 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     seg = tuple(args.segment) if args.segment else None
     print("| track | algorithm | simulated [s] | margin [mm] | end-stop hits | demand stroke "
-          "| achieved stroke | achieved velocity | achieved acceleration | verdict | wall [s] |")
-    print("|---" * 11 + "|")
+          "| achieved stroke | achieved velocity | achieved acceleration | verdict | wall [s] "
+          "| CPU [s] |")
+    print("|---" * 12 + "|")
     failed = 0
     for name in args.tracks:
         track, car = _track(name)
@@ -133,7 +139,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"| {name} | {label} | {r['duration']:.1f} | {r['margin_mm']:.2f} "
                   f"| {r['end_stop_hits']} | {r['demand_stroke']:.3f} | {r['stroke']:.3f} "
                   f"| {r['velocity']:.3f} | {r['acceleration']:.3f} "
-                  f"| {'pass' if ok else 'FAIL'} | {r['wall']:.0f} |", flush=True)  # fmt: skip
+                  f"| {'pass' if ok else 'FAIL'} | {r['wall']:.0f} | {r['cpu']:.0f} |",
+                  flush=True)  # fmt: skip
     print(f"\n{failed} run(s) outside the criterion (0 end-stop hits, acceleration <= 1.05x)")
     return 1 if failed else 0
 
