@@ -725,4 +725,9 @@ def check_types(restored: Any, current: Any, schema: Schema, same_setup: bool = 
     the arrays outside library objects by dtype and number of dimensions. ``None`` in the
     state is admitted (an optional attribute left unset). Raise :class:`StateError` naming
     the class or path, the attribute, the kind found and the kinds expected."""
-    _Checker(schema, library_classes(), same_setup).like("", restored, current)
+    try:
+        _Checker(schema, library_classes(), same_setup).like("", restored, current)
+    except StateError:
+        raise
+    except (TypeError, ValueError, AttributeError, RecursionError) as exc:  # never a crash
+        raise StateError(f"its structure is not comparable ({type(exc).__name__}: {exc})") from exc
