@@ -20,7 +20,10 @@ lap-time tools):
 2. Forward pass (acceleration): ``m dv/dt = min(P / v, F_grip) - D``, with ``F_grip =
    mu N sqrt(1 - (a_y / a_y,max)^2)`` the grip left by the lateral acceleration ``a_y = v^2
    kappa`` (friction circle, isotropic ``mu``), ``N = m g + L``, ``D = 0.5 rho CdA v^2``;
-   ``v`` capped by the apex speed.
+   ``v`` capped by the apex speed. A rear-wheel-drive car (``LapCar.driven_load_fraction
+   r < 1``) puts down at most the driven axle's share of that grip, ``F <= mu_e (r N +
+   (h/L)(F - D))`` with ``mu_e = F_grip / N`` (load transfer ``h/L``,
+   ``LapCar.cg_height_ratio``).
 3. Backward pass (braking): ``m dv/dt = -(F_grip + D)`` integrated backwards from each
    apex, the brakes at the grip limit (as the braking manoeuvre's full braking).
 4. The speed is the smaller of the two; the lap is periodic (a flying lap): solved over
@@ -264,6 +267,16 @@ class LapCar:
         g))^(-k)`` at a normal load ``N`` (:meth:`grip`), so ``friction_coefficient``
         holds at the static load and falls as downforce adds load (a power law, the same
         per tyre as for the whole car). Default 0: constant ``mu``.
+    driven_load_fraction : float
+        Share ``r`` of the normal load (weight and downforce) on the driven wheels [-], in
+        (0, 1]. The drive force is limited by the driven axle's grip: the grip per unit
+        load of the whole car times the driven axle's load ``r N + (h/L) m a`` (the
+        longitudinal load transfer of an acceleration ``a``), times the same share of its
+        friction circle left by the cornering as the car's. Default 1: every wheel driven
+        (the drive may use the whole grip).
+    cg_height_ratio : float
+        Centre-of-mass height over wheelbase ``h/L`` [-], >= 0: the load transfer onto
+        the driven (rear) axle under acceleration. Default 0.
     """
 
     mass: float = _CAR_DEFAULTS.mass
@@ -274,11 +287,15 @@ class LapCar:
     power: float = 735e3
     smoothing_frequency: float = 3.0
     load_sensitivity: float = 0.0
+    driven_load_fraction: float = 1.0
+    cg_height_ratio: float = 0.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
-            non_negative = f.name in ("drag_area", "downforce_area", "load_sensitivity")
+            non_negative = f.name in (
+                "drag_area", "downforce_area", "load_sensitivity", "cg_height_ratio"
+            )  # fmt: skip
             ok = (
                 not isinstance(v, bool)
                 and isinstance(v, int | float)
@@ -292,6 +309,11 @@ class LapCar:
             raise ValueError(
                 f"load_sensitivity: got {self.load_sensitivity!r}, expected a value in [0, 1) "
                 "(at 1 the grip would not grow with the load)"
+            )
+        if not self.driven_load_fraction <= 1.0:
+            raise ValueError(
+                f"driven_load_fraction: got {self.driven_load_fraction!r}, expected a value "
+                "in (0, 1] (a share of the normal load)"
             )
 
     def grip(self, normal_load: FloatArray | float) -> FloatArray:
@@ -365,23 +387,35 @@ class LapCar:
 #:   Annu. Rev. Fluid Mech. 38, 27-63) gives for F1 cars (lift-to-drag ratio about 3-4); one
 #:   medium-downforce setting for every circuit (teams trim Monza lower, Suzuka higher).
 #:   Top speed 357 km/h.
-#: * ``friction_coefficient`` 1.8 at the static load, ``load_sensitivity`` 0.15 (grip
-#:   ``~ N^0.85``): slick racing tyres (mu about 1.6-1.9; the friction coefficient falls with
-#:   the load, Milliken & Milliken 1995, "Race Car Vehicle Dynamics", ch. 2); our
-#:   assumption, no tyre data are published.
+#: * ``friction_coefficient`` 1.95 at the static load, ``load_sensitivity`` 0.2 (grip
+#:   ``~ N^0.8``): slick racing tyres (mu about 1.6-2.2; the friction coefficient falls with
+#:   the load, Milliken & Milliken 1995, "Race Car Vehicle Dynamics", ch. 2; the F1 tyre of
+#:   Perantoni & Limebeer 2014, "Optimal control for a Formula One car with variable
+#:   parameters", Vehicle System Dynamics 52(5), has mu 1.75-1.80 at 2 kN per tyre and
+#:   1.40-1.45 at 6 kN, i.e. ``k`` about 0.2); our assumption, no tyre data are published.
+#: * ``driven_load_fraction`` 0.55, ``cg_height_ratio`` 0.083: only the rear wheels are
+#:   driven (Technical Regulations); ~55 % of the load on the rear axle (our assumption;
+#:   F1 cars run ~45 % on the front), a 0.30 m centre of mass on the 3.6 m maximum
+#:   wheelbase (the 2022-2025 regulations' limit; 0.30 m is the value fitted to a 2022
+#:   qualifying lap in the fastest-lap project's ferrari-2022-australia car). This limits
+#:   the traction to 1.7 g at low speed (2.3 g when every wheel could drive).
 #:
 #: **Calibration, honestly**: the aerodynamic and tyre values were chosen on a coarse grid
-#: (``downforce_area`` 4-5, ``friction_coefficient`` 1.7-1.9, ``load_sensitivity``
-#: 0.1-0.2) against the 2024 pole laps of Monza and Suzuka on the TUMFTM racing lines; they
+#: (``downforce_area`` 4-5, ``friction_coefficient`` 1.8-2.2, ``load_sensitivity``
+#: 0.15-0.3) against the 2024 pole laps of Monza and Suzuka on the TUMFTM racing lines; they
 #: are therefore fitted to the same laps they are compared with, within physically
-#: plausible ranges.
+#: plausible ranges. Catalunya is not met (docs/io.md, "Why Catalunya is not met"): it stays
+#: 5-8 % slower than Monza and Suzuka relative to their poles for every car of that grid,
+#: a geometry problem of the 2007-2022 racing line, not of the car.
 F1_2024 = LapCar(
     mass=805.0,
     power=684e3,
     drag_area=1.15,
     downforce_area=4.5,
-    friction_coefficient=1.8,
-    load_sensitivity=0.15,
+    friction_coefficient=1.95,
+    load_sensitivity=0.2,
+    driven_load_fraction=0.55,
+    cg_height_ratio=0.3 / 3.6,
 )
 
 #: Named cars of the scenario key ``lap.car`` and ``cueing lap --car``.
@@ -496,6 +530,7 @@ def _qss_profile(
     m, mu, g, power = car.mass, car.friction_coefficient, STANDARD_GRAVITY, car.power
 
     sens = car.load_sensitivity
+    driven, hl = car.driven_load_fraction, car.cg_height_ratio
     n0 = m * g
     expo = 1.0 - sens
     mu_n0 = mu * n0
@@ -517,8 +552,16 @@ def _qss_profile(
         lat = m * v2 * abs_k[i]
         left = sqrt(max(grip * grip - lat * lat, 0.0))
         v = sqrt(v2)
+        drag = kd * v2
+        if driven < 1.0:
+            # driven axle: load r N + (h/L)(F - D) at the car's grip per unit load and its
+            # share of the friction circle, F = mu_e (r N + hl (F - D)) solved for F
+            mu_e = left / load
+            den = 1.0 - mu_e * hl
+            if den > 0.0:
+                left = min(left, max(mu_e * (driven * load - hl * drag) / den, 0.0))
         drive = left if v == 0.0 else min(power / v, left)
-        a = (drive - kd * v2) / m
+        a = (drive - drag) / m
         nxt = max(v2 + 2.0 * a * ds, 0.0)
         c = cap2[i]
         v2 = min(nxt, c, cap2[i + 1] if i + 1 < n3 else c)

@@ -53,6 +53,8 @@ _LAP_UNITS = {
     "power": "W",
     "smoothing_frequency": "Hz",
     "load_sensitivity": "1",
+    "driven_load_fraction": "1",
+    "cg_height_ratio": "1",
 }
 
 

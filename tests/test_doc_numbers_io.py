@@ -19,7 +19,7 @@ def test_docs_io_lap_numbers_match_a_fresh_computation() -> None:
         assert replace_blocks(t, new) == t, f"{path}: run `python -m cueing.io.doctext`"
     text = DOC_FILE.read_text(encoding="utf-8")
     # a typed number differing from the computation is caught
-    stale = text.replace("| Monza | current | 80.87 |", "| Monza | current | 80.80 |")
+    stale = text.replace("| Monza | current | 80.76 |", "| Monza | current | 80.80 |")
     assert stale != text and replace_blocks(stale, new) == text
     with pytest.raises(KeyError, match="no such block"):
         replace_blocks("<!-- laps:other:begin -->\nx\n<!-- laps:other:end -->", new)

@@ -177,8 +177,8 @@ def test_every_circuit_file_loads_as_a_closed_loop() -> None:
             "2023",
             marks=pytest.mark.xfail(
                 strict=True,
-                reason="NOT MET: 77.86 s on the 2023-layout edit, +9.1 % off the 2024 pole "
-                "(docs/io.md); the chicane's removal gains 1.8 s of the 8.3 s gap",
+                reason="NOT MET: 77.52 s on the 2023-layout edit, +8.6 % off the 2024 pole "
+                "(docs/io.md, the geometry of the edited last sector and turn 9)",
             ),
         ),
     ],

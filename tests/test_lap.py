@@ -4,6 +4,7 @@ point-mass model, the track files, the phase schedule from the track, the Vehicl
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from pathlib import Path
@@ -229,6 +230,44 @@ def test_lap_car_validation() -> None:
     assert LapCar().mass == 850.0  # the braking manoeuvre's car
     with pytest.raises(ValueError, match="laps: got 0"):
         lap_motion(laps=0)
+
+
+def test_rear_wheel_drive_traction_is_the_driven_axles_grip() -> None:
+    """Out of a hairpin onto a straight, a rear-wheel-drive car (driven_load_fraction r,
+    cg_height_ratio h/L) accelerates at the driven axle's grip: F = mu_e (r N + (h/L)(F -
+    D)) solved for F, mu_e the grip per unit load (independent closed form per step, to
+    1e-9); every wheel driven (r = 1) is the old car, bit for bit; bad values are named."""
+    from cueing.lap import F1_2024, Track, TrackSegment
+
+    hairpin = TrackSegment(15.0 * math.pi, 1 / 15.0)
+    track = Track("hairpins", (TrackSegment(800.0), hairpin, TrackSegment(800.0), hairpin))
+    car = F1_2024
+    prof = speed_profile(track, car)
+    kl = 0.5 * car.air_density * car.downforce_area
+    kd = 0.5 * car.air_density * car.drag_area
+    n0 = car.mass * 9.80665
+    start = int(np.searchsorted(prof.distance, 15.0 * math.pi + 1.0))
+    checked = 0
+    for i in range(start, start + 200):
+        v2 = prof.speed[i] ** 2
+        if car.power / math.sqrt(v2) < car.friction_coefficient * n0 or prof.acceleration[i] <= 0:
+            continue  # power-limited or not accelerating
+        load = n0 + kl * v2
+        mu_e = car.friction_coefficient * (load / n0) ** -car.load_sensitivity
+        hl, r = car.cg_height_ratio, car.driven_load_fraction
+        force = mu_e * (r * load - hl * kd * v2) / (1 - mu_e * hl)
+        assert prof.acceleration[i] == pytest.approx((force - kd * v2) / car.mass, rel=1e-9)
+        checked += 1
+    assert checked >= 10  # until the power limit takes over (~8 m)
+    assert 1.5 < prof.acceleration.max() / 9.80665 < 2.0  # 2.3 g when all wheels drive
+    awd = dataclasses.replace(car, driven_load_fraction=1.0, cg_height_ratio=0.0)
+    assert speed_profile(track, awd).acceleration.max() / 9.80665 > 2.2
+    old = speed_profile(default_track(), LapCar())
+    assert LapCar().driven_load_fraction == 1.0 and old.lap_time == pytest.approx(83.6, abs=0.05)
+    with pytest.raises(ValueError, match=r"^driven_load_fraction: got 1\.5"):
+        LapCar(driven_load_fraction=1.5)
+    with pytest.raises(ValueError, match=r"^cg_height_ratio: got -0\.1"):
+        LapCar(cg_height_ratio=-0.1)
 
 
 def test_braking_switch_distances_from_the_track() -> None:
