@@ -5,6 +5,7 @@ Usage::
 
     python benchmarks/fmu_step_cost.py [--steps 3000] [--repeats 1] [--no-scenario]
                                        [--calls fmpy|master] [--baseline-fmu-dir DIR]
+                                       [--json FILE]
 
 Each FMU is driven on its own with the inputs it receives in the default braking scenario
 (recorded once through the full chain), timing ``setReal(inputs) + doStep +
@@ -32,6 +33,11 @@ call). ``--calls master``: the calls as :mod:`cueing.cosim` makes them, the C fu
 ctypes arguments made once, and with ``fmi2GetInteger``/``fmi2GetBoolean`` of the Integer and
 Boolean outputs as well (the master reads them every step).
 
+``--json FILE``: also write the figures as JSON (per FMU: median, p99, mean [us], their
+ratios to the empty FMU, target, met; the date, the load average before and after, the
+machine, the calls, the steps), e.g. ``benchmarks/results/fmu_step_cost_fmpy.json``: the
+README's speed table is written from those files by ``python -m cueing.doctext --speed``.
+
 ``--baseline-fmu-dir DIR``: FMUs of another build (e.g. the previous commit's, built with
 its ``build_fmu.py``) stepped in the same loop, printed as ``old <name>``: old and new
 measured in the same run.
@@ -41,6 +47,10 @@ from __future__ import annotations
 
 import argparse
 import ctypes
+import datetime
+import json
+import os
+import platform
 import statistics
 import sys
 import tempfile
@@ -240,7 +250,10 @@ def main() -> int:
         default=None,
         help="FMUs of another build, stepped in the same loop as 'old <name>'",
     )
+    parser.add_argument("--json", type=Path, default=None, help="also write the figures here")
     args = parser.parse_args()
+    load_before = os.getloadavg()
+    started = datetime.datetime.now(datetime.UTC)
 
     fmus = ensure_fmus(quiet=True)
     scenario = load_scenario(ROOT / "scenarios" / "braking.toml")
@@ -298,6 +311,7 @@ def main() -> int:
     print(head)
     print(f"{'':<15} {'[us]':>8} {'[us]':>8} {'[us]':>8}")
     sum_median = 0.0
+    table: dict[str, dict[str, float | str | bool | None]] = {}
     for j, d in enumerate(driven):
         c = cost[j]
         med, p99 = float(np.median(c)), float(np.percentile(c, 99))
@@ -311,6 +325,17 @@ def main() -> int:
         if mean_target is not None:  # judged on the mean (module notes)
             met = "yes" if mean_ratio <= mean_target else "no"
             tgt = f"m{mean_target:.0f}x"
+        table[d.name] = {
+            "median_us": med,
+            "p99_us": p99,
+            "mean_us": float(np.mean(c)),
+            "median_ratio": med / med0,
+            "p99_ratio": p99 / p990,
+            "mean_ratio": mean_ratio,
+            "cpu_mean_ratio": float(np.mean(d.cpu)) / cpu_mean0,
+            "target": tgt,
+            "met": met == "yes" if met else None,
+        }
         print(
             f"{d.name:<15} {med:8.1f} {p99:8.1f} {c.max():8.0f}  {med / med0:11.2f}x "
             f"{p99 / p990:9.2f}x  {tgt:>6}  {met:>3}  {d.instantiate_time:12.3f}  "
@@ -325,6 +350,23 @@ def main() -> int:
             f"default scenario ({recorded.size - 1} steps): wall time median "
             f"{statistics.median(walls):.2f} s, max {max(walls):.2f} s over {len(walls)} runs"
         )
+    if args.json is not None:
+        doc = {
+            "benchmark": "benchmarks/fmu_step_cost.py",
+            "started_utc": started.strftime("%Y-%m-%dT%H:%M:%SZ"),
+            "load_average_before": list(load_before),
+            "load_average_after": list(os.getloadavg()),
+            "cpus": os.cpu_count(),
+            "machine": f"{platform.system()} {platform.machine()}",
+            "python": platform.python_version(),
+            "calls": args.calls,
+            "steps": n_steps,
+            "fmus": table,
+            "chain_median_sum_us": sum_median,
+        }
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(doc, indent=1) + "\n")
+        print(f"wrote {args.json}")
     return 0
 
 

@@ -1,15 +1,33 @@
 #!/usr/bin/env bash
-# The hypothesis property tests with the long profile (hundreds of fresh random examples
-# per property instead of CI's few fixed ones): run nightly or by hand, not in CI.
-#   benchmarks/property_tests_long.sh            # 300 examples per property
-#   HYPOTHESIS_LONG_EXAMPLES=1000 benchmarks/property_tests_long.sh
-# The safety-chain properties run a 6 s car sequence through three algorithms per
-# example: expect tens of minutes on 2 cores.
+# The hypothesis property tests with the long profile (fresh random examples, each test's
+# own long count: tests/hypothesis_profiles.py) instead of CI's few fixed ones: run nightly
+# or by hand, not in CI. Only the property tests run (the rest of their files run in CI).
+#   benchmarks/property_tests_long.sh                    # the per-test long counts
+#   HYPOTHESIS_LONG_EXAMPLES=1000 benchmarks/property_tests_long.sh   # one count for all
+# Long counts: 1000 (two delay properties, ~10 ms each), 500 (vestibular formula,
+# safety-layer pass-through), 100 (adversarial leg-space sequences, braking fallback, and
+# the algorithm + safety-layer chain for classical, LQG and MPC: 1-4 s per example).
+# Measured: see docs/development.md (the whole profile, with its example and failure count).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export HYPOTHESIS_PROFILE=long
+# the output is kept in benchmarks/results/ (LOG=... to put it elsewhere); the docs' summary
+# of the last run is written from it by `python -m cueing.doctext --speed`
+log=${LOG:-benchmarks/results/property_tests_long.log}
+mkdir -p "$(dirname "$log")"
 start=$(date +%s)
+{
+echo "long property profile started $(date -u +%Y-%m-%dT%H:%M:%SZ), load average $(cut -d' ' -f1-3 /proc/loadavg), $(nproc) cores"
+rc=0
 nice pytest -q -p no:cacheprovider --hypothesis-show-statistics \
-    tests/test_metrics.py tests/test_vestibular.py tests/test_safety.py \
-    tests/test_safety_properties.py "$@"
-echo "long property profile: $(( $(date +%s) - start )) s wall, ${HYPOTHESIS_LONG_EXAMPLES:-300} examples per property"
+    "tests/test_metrics.py::test_delay_of_shifted_random_signal" \
+    "tests/test_metrics.py::test_delay_against_numpy_correlate" \
+    "tests/test_vestibular.py::test_any_valid_parameters_match_formula" \
+    "tests/test_safety.py::test_pass_through_property" \
+    "tests/test_safety.py::test_adversarial_sequences_stay_within_limits" \
+    "tests/test_safety.py::test_braking_fallback_brings_every_leg_to_rest" \
+    "tests/test_safety_properties.py::test_any_car_input_stays_in_the_limits_and_recovers" \
+    "$@" || rc=$?
+echo "long property profile: $(( $(date +%s) - start )) s wall, load average now $(cut -d' ' -f1-3 /proc/loadavg), pytest exit status $rc"
+exit $rc
+} 2>&1 | tee "$log"

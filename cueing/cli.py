@@ -602,10 +602,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     cmp.add_argument("scenario", nargs="?", type=Path, default=DEFAULT_SCENARIO, help=scenario_help)
     cmp.add_argument("--out", type=Path, help="output folder (default: results/<scenario name>)")
-    cmp.add_argument(
-        "--fmu-dir", type=Path, help="use the FMUs in this folder (default: build/fmu, built)"
-    )
-    cmp.add_argument("--quiet", action="store_true", help="no progress output")
+    _add_fmu_dir(cmp)
+    _add_quiet(cmp, "no progress output")
     cmp.add_argument(
         "--strategy",
         choices=("baseline", "switched", "both"),

@@ -63,7 +63,7 @@ import math
 import os
 import shutil
 import tempfile
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -553,6 +553,85 @@ def _scenario_for(scenario: Scenario, algorithm: str, extra: dict[str, Any]) -> 
     return dataclasses.replace(scenario, name=f"{scenario.name}-{algorithm}", parameters=params)
 
 
+@contextlib.contextmanager
+def _staged(out: Path) -> Iterator[tuple[Path, list[str]]]:
+    """A staging folder inside ``out`` for a comparison's files and the list of their names
+    to publish: on success each named file is moved into ``out`` (atomic renames), so a
+    failed comparison leaves no half-written set; the folder is removed either way.
+    Append each name once its file is complete in the folder."""
+    stage = Path(tempfile.mkdtemp(prefix=".compare-", dir=out))
+    names: list[str] = []
+    try:
+        yield stage, names
+        for name in names:
+            os.replace(stage / name, out / name)
+    finally:
+        with contextlib.suppress(OSError):
+            shutil.rmtree(stage)
+
+
+def _run_one(
+    scenario: Scenario,
+    algorithm: str,
+    extra: dict[str, Any],
+    label: str,
+    out: Path,
+    fmu_dir: Path | None,
+    progress: bool,
+) -> Any:
+    """One comparison run, ``label``, through the FMU chain into ``out/label``; a run that
+    entered a fault mode raises :class:`ScenarioError` (no comparison from a faulted run)."""
+    from .runner import run_scenario
+
+    scn = _scenario_for(scenario, algorithm, extra)
+    scn = dataclasses.replace(scn, name=f"{scenario.name}-{label}")
+    run = run_scenario(scn, out / label, fmu_dir=fmu_dir, progress=progress, plot=False)
+    faulted = run.metrics["faults"]["fmi_warnings"] + run.metrics["faults"]["fmi_discards"]
+    if faulted:
+        d = faulted[0]
+        raise ScenarioError(
+            f"comparison run {label} entered a fault mode at t = {d['time']:.6g} s "
+            f"(FMU {d['fmu']}: {d['message']}): no comparison from a faulted run"
+        )
+    return run
+
+
+def _channels_legs_report(
+    stage: Path,
+    runs: dict[str, Any],
+    rows: Sequence[dict[str, Any]],
+    scenario: Scenario,
+    fmu_dir: Path | None,
+    *,
+    channels_title: str,
+    legs_title: str,
+    report_title: str,
+) -> list[str]:
+    """The files every comparison writes into ``stage`` (braking and lap alike): the
+    per-channel figure, the leg-space figure and ``report.html``; returns their names."""
+    from .report import channels_figure, leg_figure
+    from .report_html import comparison_report
+    from .runner import ensure_fmus
+
+    results = {label: r.result for label, r in runs.items()}
+    channels_figure(results, stage / "comparison_channels.png", title=channels_title)
+    leg_figure(
+        results,
+        stage / "comparison_legs.png",
+        next(iter(runs.values())).metrics["limits"],
+        title=legs_title,
+    )
+    comparison_report(
+        stage / "report.html",
+        report_title,
+        rows,
+        runs,
+        fmus=ensure_fmus(fmu_dir, quiet=True),
+        scenario_file=str(scenario.path) if scenario.path else None,
+    )
+    return ["comparison_channels.png", "comparison_legs.png", "report.html"]
+
+
 def run_comparison(
     scenario: Scenario,
     out_dir: str | Path,
@@ -582,9 +661,7 @@ def run_comparison(
     """
     from .algorithms.mpc import prepositioned_pose
     from .hexapod import hexapod_from_parameters
-    from .report import channels_figure, figure1, leg_figure
-    from .report_html import comparison_report
-    from .runner import ensure_fmus, run_scenario
+    from .report import figure1
 
     if scenario.lap_setup() is not None:  # a lap: the six-DOF comparison
         if strategy != "baseline":
@@ -651,16 +728,7 @@ def run_comparison(
         if algorithm == "noc":
             extra["noc.trajectory_file"] = str((out / files_of[st]).resolve())
         label = _label(algorithm, st)
-        scn = _scenario_for(scenario, algorithm, extra)
-        scn = dataclasses.replace(scn, name=f"{scenario.name}-{label}")
-        run = run_scenario(scn, out / label, fmu_dir=fmu_dir, progress=progress, plot=False)
-        faulted = run.metrics["faults"]["fmi_warnings"] + run.metrics["faults"]["fmi_discards"]
-        if faulted:
-            d = faulted[0]
-            raise ScenarioError(
-                f"comparison run {label} entered a fault mode at t = {d['time']:.6g} s "
-                f"(FMU {d['fmu']}: {d['message']}): no comparison from a faulted run"
-            )
+        run = _run_one(scenario, algorithm, extra, label, out, fmu_dir, progress)
         runs[label] = run
         rows.append(_row(algorithm, st, run.metrics, run.result, hexapod, onset))
         say(f"{label}: done in {run.wall_time:.1f} s")
@@ -673,9 +741,7 @@ def run_comparison(
         "velocity": (-float(vel[0]), float(vel[0])),
         "acceleration": (-float(acc[0]), float(acc[0])),
     }
-    stage = Path(tempfile.mkdtemp(prefix=".compare-", dir=out))
-    files: dict[str, Path] = {}
-    try:
+    with _staged(out) as (stage, names):
         (stage / "comparison.csv").write_text(_csv_text(rows))
         (stage / "comparison.md").write_text(
             markdown_table(rows, f"Cueing comparison: {scenario.name}")
@@ -707,33 +773,18 @@ def run_comparison(
                 switches={a: [first[a]] for a in switched if math.isfinite(first[a])},
             )
             written.append("comparison_switched.png")
-        results = {label: r.result for label, r in runs.items()}
-        channels_figure(
-            results,
-            stage / "comparison_channels.png",
-            title=f"{scenario.name}: perceived motion per channel, every run",
-        )
-        leg_figure(
-            results,
-            stage / "comparison_legs.png",
-            next(iter(runs.values())).metrics["limits"],
-            title=f"{scenario.name}: leg space, every run",
-        )
-        comparison_report(
-            stage / "report.html",
-            f"Cueing comparison: {scenario.name}",
-            rows,
+        written += _channels_legs_report(
+            stage,
             runs,
-            fmus=ensure_fmus(fmu_dir, quiet=True),
-            scenario_file=str(scenario.path) if scenario.path else None,
+            rows,
+            scenario,
+            fmu_dir,
+            channels_title=f"{scenario.name}: perceived motion per channel, every run",
+            legs_title=f"{scenario.name}: leg space, every run",
+            report_title=f"Cueing comparison: {scenario.name}",
         )
-        written += ["comparison_channels.png", "comparison_legs.png", "report.html"]
-        for name in written:
-            os.replace(stage / name, out / name)
-            files[name] = out / name
-    finally:
-        with contextlib.suppress(OSError):
-            shutil.rmtree(stage)
+        names.extend(written)
+    files = {name: out / name for name in names}
     return Comparison(rows, runs, nocs.get("baseline"), files, nocs.get("switched"))
 
 
@@ -946,9 +997,7 @@ def run_lap_comparison(
     the car driver's perceived cue against every run's, and the error),
     ``comparison_channels.png``, ``comparison_legs.png`` and ``report.html``
     (:data:`LAP_COMPARISON_FILES`)."""
-    from .report import channels_figure, lap_comparison_figure, leg_figure
-    from .report_html import comparison_report
-    from .runner import ensure_fmus, run_scenario
+    from .report import lap_comparison_figure
 
     say = log or (lambda _msg: None)
     unknown = [r for r in runs if r not in LAP_RUNS]
@@ -970,24 +1019,13 @@ def run_lap_comparison(
         algorithm, extra = _lap_settings(label)
         if label == "noc":
             extra["noc.trajectory_file"] = str((out / "noc_trajectory.npz").resolve())
-        scn = _scenario_for(scenario, algorithm, extra)
-        scn = dataclasses.replace(scn, name=f"{scenario.name}-{label}")
-        run = run_scenario(scn, out / label, fmu_dir=fmu_dir, progress=progress, plot=False)
-        faulted = run.metrics["faults"]["fmi_warnings"] + run.metrics["faults"]["fmi_discards"]
-        if faulted:
-            d = faulted[0]
-            raise ScenarioError(
-                f"comparison run {label} entered a fault mode at t = {d['time']:.6g} s "
-                f"(FMU {d['fmu']}: {d['message']}): no comparison from a faulted run"
-            )
+        run = _run_one(scenario, algorithm, extra, label, out, fmu_dir, progress)
         results[label] = run
         rows.append(_lap_row(label, run.metrics, run.result))
         if label == "noc":
             rows[-1]["planned_cost"] = noc_planned_cost(noc)
         say(f"{label}: done in {run.wall_time:.1f} s")
-    stage = Path(tempfile.mkdtemp(prefix=".compare-", dir=out))
-    files: dict[str, Path] = {}
-    try:
+    with _staged(out) as (stage, names):
         buf = io.StringIO()
         w = csv.DictWriter(buf, fieldnames=list(LAP_COLUMNS), lineterminator="\n")
         w.writeheader()
@@ -1008,29 +1046,15 @@ def run_lap_comparison(
             stage / "comparison_lap.png",
             title=f"{segment}: perceived motion, car driver against each method",
         )
-        channels_figure(
-            recorded,
-            stage / "comparison_channels.png",
-            title=f"{segment}: perceived motion and platform pose per channel",
-        )
-        leg_figure(
-            recorded,
-            stage / "comparison_legs.png",
-            next(iter(results.values())).metrics["limits"],
-            title=f"{segment}: leg space, every run",
-        )
-        comparison_report(
-            stage / "report.html",
-            f"Six-DOF lap comparison: {segment}",
-            rows,
+        _channels_legs_report(
+            stage,
             results,
-            fmus=ensure_fmus(fmu_dir, quiet=True),
-            scenario_file=str(scenario.path) if scenario.path else None,
+            rows,
+            scenario,
+            fmu_dir,
+            channels_title=f"{segment}: perceived motion and platform pose per channel",
+            legs_title=f"{segment}: leg space, every run",
+            report_title=f"Six-DOF lap comparison: {segment}",
         )
-        for name in LAP_COMPARISON_FILES:
-            os.replace(stage / name, out / name)
-            files[name] = out / name
-    finally:
-        with contextlib.suppress(OSError):
-            shutil.rmtree(stage)
-    return Comparison(rows, results, noc, files)
+        names.extend(LAP_COMPARISON_FILES)
+    return Comparison(rows, results, noc, {name: out / name for name in names})

@@ -12,6 +12,17 @@ Usage::
     python -m cueing.doctext DIR --check    # exit 1 if a file's numbers differ
     python -m cueing.doctext --laps LAPS    # the six-DOF lap findings (README), from the
                                             # lap comparisons of benchmarks/lap_findings.py
+    python -m cueing.doctext --models       # docs/models.md, docs/safety.md: from the
+                                            # models alone (seconds, no FMU)
+    python -m cueing.doctext --speed        # the README's speed table, from the committed
+                                            # benchmarks/results/fmu_step_cost_*.json, and
+                                            # the last long property-test run (its log)
+    python -m cueing.doctext --models --speed --check   # what tests/test_doc_numbers.py checks
+
+The model blocks are checked against a fresh computation
+(``tests/test_doc_numbers.py``); the speed table against the committed benchmark files
+(timings of a fresh run cannot match them): after re-running
+``benchmarks/fmu_step_cost.py --json`` for both ``--calls``, run ``--speed``.
 """
 
 from __future__ import annotations
@@ -32,7 +43,9 @@ __all__ = [
     "lap_findings_block",
     "lap_nothing_cost",
     "main",
+    "model_blocks",
     "replace_blocks",
+    "speed_block",
 ]
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -42,6 +55,9 @@ DOC_FILES = (
     ROOT / "docs" / "comparison.md",
     ROOT / "docs" / "metrics.md",
     ROOT / "docs" / "scenarios.md",
+    ROOT / "docs" / "models.md",
+    ROOT / "docs" / "safety.md",
+    ROOT / "docs" / "development.md",
 )
 SURGE_THRESHOLD = 0.17  # m/s^2, Reid & Nahon (1985) as in cueing.vestibular
 
@@ -250,6 +266,233 @@ def lap_block(scenario: str | Path = ROOT / "scenarios" / "lap.toml") -> str:
         f"{-f[:, 0].min() / g:.2f} g braking, {f[:, 0].max() / g:.2f} g acceleration and "
         f"{np.abs(f[:, 1]).max() / g:.2f} g cornering after smoothing\n"
     )
+
+
+def hexapod_block() -> str:
+    """The default hexapod of ``docs/models.md``: the published Moog 6DOF2000E targets
+    (:data:`cueing.hexapod.MOOG_6DOF2000E_PUBLISHED`) and what the fitted geometry gives
+    (:func:`cueing.hexapod.default_hexapod`: single-axis envelope, rate and acceleration
+    limits at neutral)."""
+    from .hexapod import MOOG_6DOF2000E_PUBLISHED as PUB
+    from .hexapod import default_hexapod, default_parameters
+
+    g = 9.80665
+    h = default_hexapod()
+    par = default_parameters()
+    env = h.single_axis_envelope()
+    vel = h.single_axis_velocity_limits()
+    acc = h.single_axis_acceleration_limits()
+    ex = PUB["excursion"]
+
+    def pm(lo: float, hi: float, fmt: str, scale: float = 1.0, unit: str = "") -> str:
+        a, b = lo * scale, hi * scale
+        if format(-a, fmt) == format(b, fmt):
+            return f"±{b:{fmt}}{unit}"
+        return f"-{-a:{fmt}}/+{b:{fmt}}{unit}"
+
+    deg = math.degrees(1.0)
+    published = (
+        f"surge {pm(*ex['surge'], '.3f', unit=' m')}, sway {pm(*ex['sway'], '.3f', unit=' m')}, "
+        f"heave {pm(*ex['heave'], '.3f', unit=' m')}, roll {pm(*ex['roll'], '.0f', deg, '°')}, "
+        f"pitch {pm(*ex['pitch'], '.0f', deg, '°')}, yaw {pm(*ex['yaw'], '.0f', deg, '°')}, "
+        f"±{PUB['velocity']['surge']:g} m/s surge/sway, ±{PUB['velocity']['heave']:g} m/s "
+        f"heave, ±{PUB['acceleration']['surge'] / g:g} g surge/sway"
+    )
+    fit = (
+        f"joint radii {par['base_radius']:.3f}/{par['platform_radius']:.3f} m, legs "
+        f"{par['min_length']:.3f}-{par['max_length']:.3f} m, leg speed "
+        f"{par['max_velocity']:.3f} m/s, leg acceleration {par['max_acceleration']:.2f} m/s², "
+        f"giving surge {pm(env[0, 0], env[0, 1], '.3f', unit=' m')}, sway "
+        f"{pm(env[1, 0], env[1, 1], '.3f', unit=' m')}, heave "
+        f"{pm(env[2, 0], env[2, 1], '.3f', unit=' m')}, roll "
+        f"{pm(env[3, 0], env[3, 1], '.1f', deg, '°')}, pitch "
+        f"{pm(env[4, 0], env[4, 1], '.1f', deg, '°')}, yaw "
+        f"{pm(env[5, 0], env[5, 1], '.1f', deg, '°')}, {vel[0]:.2f}/{vel[1]:.2f}/{vel[2]:.2f} "
+        f"m/s, {acc[0]:.2f}/{acc[1]:.2f} m/s²"
+    )
+    return (
+        f"*Published* (targets): {published}. *Our fit* (Moog publishes no joint geometry "
+        f"or actuator data): {fit} (single-axis, the other freedoms at neutral).\n"
+    )
+
+
+def vehicle_block() -> str:
+    """The default braking of ``docs/models.md`` (:class:`cueing.vehicle.BrakingManoeuvre`,
+    :func:`cueing.vehicle.braking_manoeuvre`): the car's constants, its peak deceleration
+    and the 10-90 % onset time of the braking specific force."""
+    from .vehicle import BrakingManoeuvre, braking_manoeuvre
+
+    p = BrakingManoeuvre()
+    m = braking_manoeuvre(p)
+    b = -np.asarray(m.specific_force)[:, 0]
+    t = np.asarray(m.time)
+    peak = float(b.max())
+    onset = float(t[np.argmax(b >= 0.9 * peak)] - t[np.argmax(b >= 0.1 * peak)])
+    return (
+        f"{p.mass:g} kg, C_D·A = {p.drag_area:g} m², C_L·A = {p.downforce_area:g} m², "
+        f"μ = {p.friction_coefficient:g}, brake rise {p.brake_rise_time:g} s, "
+        f"{p.initial_speed * 3.6:.0f} → {p.final_speed * 3.6:.0f} km/h; it gives a "
+        f"{peak / 9.80665:.2f} g peak and a 10-90 % onset in {onset:.3f} s\n"
+    )
+
+
+def safety_blocks() -> dict[str, str]:
+    """The numbers of ``docs/safety.md``, from :mod:`cueing.safety` and the default
+    hexapod: the singular pose inside the default stroke box (bisection on heave for the
+    sign change of ``det J`` at the surge and pitch of
+    ``tests/test_safety_properties.py``), the yaw-rate arithmetic behind
+    ``fault.max_angular_velocity`` and the fault-mode return to neutral (the layer's
+    :meth:`~cueing.safety.SafetyLayer.return_step` from a 0.2 m surge offset at rest, 1 ms
+    steps)."""
+    from .hexapod import default_hexapod
+    from .safety import MAX_ANGULAR_VELOCITY, MAX_SPECIFIC_FORCE, RETURN_BANDWIDTH, SafetyLayer
+
+    g = 9.80665
+    hx = default_hexapod()
+    surge, pitch = -0.2754, 0.0905  # the pose of test_default_stroke_box_contains_a_singular_pose
+
+    def det(heave: float) -> float:
+        return float(np.linalg.det(hx.jacobian(np.array([surge, 0.0, heave, 0.0, pitch, 0.0]))))
+
+    lo, hi = -0.120, -0.130
+    if np.sign(det(lo)) == np.sign(det(hi)):
+        raise ValueError("no sign change of det J on the heave segment [-0.130, -0.120] m")
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if np.sign(det(mid)) == np.sign(det(lo)) else (lo, mid)
+    heave = 0.5 * (lo + hi)
+    q = np.array([surge, 0.0, heave, 0.0, pitch, 0.0])
+    sigma = float(np.linalg.svd(hx.jacobian(q), compute_uv=False)[-1])
+    legs = hx.leg_lengths(q)
+    if not (sigma < 1e-9 and hx.limits.min_length < legs.min() < legs.max() < hx.limits.max_length):
+        raise ValueError(f"heave {heave}: sigma_min(J) {sigma:.3g}, legs {legs}: not singular")
+    singular = (
+        f"(the default stroke box contains one: at surge {surge:.4f} m, heave {heave:.4f} m, "
+        f"pitch {pitch:.4f} rad, every leg inside the stroke, det J changes sign, "
+        f"sigma_min(J) < 1e-9; `tests/test_safety_properties.py`):"
+    )
+    # yaw rate a / v of 6 g at 15 m/s (the tightest F1 hairpin)
+    hairpin = 6.0 * g / 15.0
+    fault_limits = (
+        f"a specific force above `fault.max_specific_force` (default "
+        f"{MAX_SPECIFIC_FORCE / g:.0f} g) or an angular velocity above "
+        f"`fault.max_angular_velocity` (default {MAX_ANGULAR_VELOCITY:g} rad/s: "
+        f"{MAX_ANGULAR_VELOCITY / hairpin:.1f} times the yaw rate a/v = {hairpin:.1f} rad/s "
+        f"of 6 g in a 15 m/s hairpin;"
+    )
+    dt = 0.001
+    offset = 0.2  # inside the default stroke (surge envelope +0.266 m)
+    start = np.array([offset, 0.0, 0.0, 0.0, 0.0, 0.0])
+    layer = SafetyLayer(hx, dt, initial_pose=start)
+    t_end = 4.0
+    for _ in range(round(t_end / dt)):
+        out = layer.return_step(None, RETURN_BANDWIDTH)
+    left = float(np.abs(out.pose).max())
+    ret = (
+        f"(third-order, critically damped, `fault.return_bandwidth` = {RETURN_BANDWIDTH:g} Hz: "
+        f"continuous acceleration, {left * 1e3:.1f} mm left of a {offset:g} m surge offset "
+        f"after {t_end:g} s)"
+    )
+    return {
+        "singular-pose": singular + "\n",
+        "fault-limits": fault_limits + "\n",
+        "fault-return": ret + "\n",
+    }
+
+
+#: The committed outputs of ``benchmarks/fmu_step_cost.py --json`` behind the README's speed
+#: table: (calls, file). Timings cannot match a fresh run (this VM drifts 1.6x), so the
+#: text is checked against these files, and says when and at what load they were measured.
+SPEED_FILES = (
+    ("fmpy", ROOT / "benchmarks" / "results" / "fmu_step_cost_fmpy.json"),
+    ("master", ROOT / "benchmarks" / "results" / "fmu_step_cost_master.json"),
+)
+
+
+def speed_block(files: Sequence[tuple[str, Path]] = SPEED_FILES) -> str:
+    """The README's speed table (issue 12) from the JSON files of
+    ``benchmarks/fmu_step_cost.py --json`` (one with ``--calls fmpy``, one with
+    ``--calls master``): per FMU the median ratio to the empty FMU of the same run (the
+    MPC rows: the mean ratio, their target), the target, and when, at what load and with how
+    many steps each file was measured."""
+    import json
+
+    runs = {calls: json.loads(Path(path).read_text(encoding="utf-8")) for calls, path in files}
+    rows = (
+        ("Vehicle", ("Vehicle",), "median_ratio"),
+        ("Cueing, classical / LQG", ("Cueing", "Cueing/lqg"), "median_ratio"),
+        ("Cueing, MPC surge / six-DOF (mean)", ("Cueing/mpc", "Cueing/mpc6"), "mean_ratio"),
+        ("Hexapod", ("Hexapod",), "median_ratio"),
+        ("Platform", ("Platform",), "median_ratio"),
+    )
+    calls = list(runs)
+    lines = [
+        "| FMU | " + " | ".join(f"ratio ({c} calls)" for c in calls) + " | target | met |",
+        "|---" * (len(calls) + 3) + "|",
+    ]
+    unmet = []
+    for label, names, key in rows:
+        cells = [" / ".join(f"{runs[c]['fmus'][n][key]:.2f}x" for n in names) for c in calls]
+        target = runs[calls[0]]["fmus"][names[0]]["target"]
+        met = [bool(runs[calls[0]]["fmus"][n]["met"]) for n in names]
+        unmet += [n for n, ok in zip(names, met, strict=True) if not ok]
+        tgt = target.replace("m", "mean ≤ ") if target.startswith("m") else f"≤ {target}"
+        ok = " / ".join("yes" if m else "no" for m in met)
+        lines.append(f"| {label} | " + " | ".join(cells) + f" | {tgt} | {ok} |")
+    when = "; ".join(
+        f"{c} calls: {r['started_utc'].replace('T', ' ').removesuffix('Z')} UTC, "
+        f"{r['steps']} steps, load average {r['load_average_before'][0]:.1f} before and "
+        f"{r['load_average_after'][0]:.1f} after on {r['cpus']} cores"
+        for c, r in runs.items()
+    )
+    chain = runs[calls[-1]]["chain_median_sum_us"]
+    lines += [
+        "",
+        f"Measured ({when}) by `python benchmarks/fmu_step_cost.py --no-scenario "
+        f"--calls C --json benchmarks/results/fmu_step_cost_C.json`; "
+        f"'met' is judged on the {calls[0]} calls. "
+        + (f"Not met: {', '.join(unmet)}. " if unmet else "Every target met. ")
+        + f"The four FMUs' median step costs ({calls[-1]} calls) sum to {chain:.0f} µs per "
+        f"1 ms step: at most {1000.0 / chain:.1f}x real time before the master's own work "
+        "(chain runs: docs/realtime.md).",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+#: The kept output of ``benchmarks/property_tests_long.sh`` (its last run).
+LONG_PROFILE_LOG = ROOT / "benchmarks" / "results" / "property_tests_long.log"
+
+
+def long_profile_block(log: str | Path = LONG_PROFILE_LOG) -> str:
+    """The summary of the last long property-test run (``docs/development.md``) from its
+    kept output: when and at what load it started, the property tests, their passing,
+    failing and invalid examples (hypothesis' statistics), the wall time and pytest's exit
+    status."""
+    text = Path(log).read_text(encoding="utf-8")
+    start = re.search(r"long property profile started (\S+), load average (\S+)", text)
+    end = re.search(
+        r"long property profile: (\d+) s wall, load average now (\S+) .*exit status (\d+)",
+        text,
+    )
+    stats = re.findall(r"(\d+) passing, (\d+) failing, and (\d+) invalid", text)
+    if start is None or end is None or not stats:
+        raise ValueError(f"{log}: not the complete output of benchmarks/property_tests_long.sh")
+    passing, failing, invalid = (sum(int(x[i]) for x in stats) for i in range(3))
+    wall = int(end.group(1))
+    return (
+        f"Last run: started {start.group(1).replace('T', ' ').removesuffix('Z')} UTC at load "
+        f"average {start.group(2)} (2 cores, shared), {len(stats)} property tests, "
+        f"{passing} examples passed, {failing} failed ({invalid} invalid draws), "
+        f"{wall} s wall ({wall / 60:.1f} min), pytest exit status {end.group(3)} "
+        f"(its output: `benchmarks/results/property_tests_long.log`).\n"
+    )
+
+
+#: Blocks of docs/models.md and docs/safety.md computed from the library alone (no FMU,
+#: seconds): ``python -m cueing.doctext --models``.
+def model_blocks() -> dict[str, str]:
+    """Every block computed from the models alone (no run's outputs needed)."""
+    return {"hexapod": hexapod_block(), "vehicle": vehicle_block(), **safety_blocks()}
 
 
 #: Runs of the lap findings, in table order, with their names in the text.
@@ -548,11 +791,27 @@ def main(argv: list[str] | None = None) -> int:
         help="folder holding one lap comparison per segment of cueing.compare.LAP_SEGMENTS, "
         "in <folder>/<segment> (benchmarks/lap_findings.py): the README's lap findings",
     )
+    parser.add_argument(
+        "--models",
+        action="store_true",
+        help="the blocks computed from the models alone (docs/models.md, docs/safety.md)",
+    )
+    parser.add_argument(
+        "--speed",
+        action="store_true",
+        help="the blocks from the committed benchmark outputs in benchmarks/results/: the "
+        "README's speed table (fmu_step_cost_*.json), the last long property-test run",
+    )
     parser.add_argument("--check", action="store_true", help="exit 1 if a file differs")
     args = parser.parse_args(argv)
-    if args.folder is None and args.laps is None:
-        parser.error("give a comparison folder, --laps FOLDER, or both")
+    if args.folder is None and args.laps is None and not (args.models or args.speed):
+        parser.error("give a comparison folder, --laps FOLDER, --models or --speed")
     new = blocks(args.folder) if args.folder is not None else {}
+    if args.models:
+        new.update(model_blocks())
+    if args.speed:
+        new["speed"] = speed_block()
+        new["long-profile"] = long_profile_block()
     if args.laps is not None:
         from .compare import LAP_SEGMENTS
 

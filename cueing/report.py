@@ -284,7 +284,7 @@ def figure1(
         _min_span(axes[3], MIN_SPAN["specific_force"])
         _min_span(axes[4], MIN_SPAN["specific_force"])
         _min_span(axes[5], MIN_SPAN["angle"])
-        axes[3].legend(loc="lower right", frameon=False)
+        axes[3].legend(loc="best", frameon=False)  # never over the car's curves
         axes[-1].set_xlabel("time [s]")
         handles, labels = _unique_legend([axes[0], axes[1], *axes[4:]])
         ncol = min(4, len(labels))

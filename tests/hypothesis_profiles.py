@@ -2,8 +2,11 @@
 
 By default (CI, ``pytest``) each property test runs its own small, derandomised number of
 examples, so the suite stays fast and deterministic. ``HYPOTHESIS_PROFILE=long`` (run by
-``benchmarks/property_tests_long.sh``, e.g. nightly) raises every count to at least
-``HYPOTHESIS_LONG_EXAMPLES`` (default 300) and draws fresh random examples each run.
+``benchmarks/property_tests_long.sh``, e.g. nightly) runs each property test's own long
+count (``examples(n, long=N)``: hundreds for the cheap properties, 100 for the safety-chain
+ones that cost 1-4 s per example, so that the whole profile ends in a bounded time; the
+script prints the measured time) and draws fresh random examples each run.
+``HYPOTHESIS_LONG_EXAMPLES=N`` overrides every long count with ``N``.
 """
 
 from __future__ import annotations
@@ -11,11 +14,18 @@ from __future__ import annotations
 import os
 
 LONG = os.environ.get("HYPOTHESIS_PROFILE", "") == "long"
-LONG_EXAMPLES = int(os.environ.get("HYPOTHESIS_LONG_EXAMPLES", "300"))
+_OVERRIDE = os.environ.get("HYPOTHESIS_LONG_EXAMPLES")
+#: Long count of a property test that names none.
+LONG_EXAMPLES = 300
 #: derandomize= of the property tests: fixed examples in CI, fresh ones in the long profile
 DERANDOMIZE = not LONG
 
 
-def examples(n: int) -> int:
-    """``n`` examples normally, at least :data:`LONG_EXAMPLES` in the long profile."""
-    return max(n, LONG_EXAMPLES) if LONG else n
+def examples(n: int, long: int = LONG_EXAMPLES) -> int:
+    """``n`` examples normally; in the long profile ``long`` (at least ``n``), or
+    ``HYPOTHESIS_LONG_EXAMPLES`` when set."""
+    if not LONG:
+        return n
+    if _OVERRIDE is not None:
+        return int(_OVERRIDE)
+    return max(n, long)

@@ -39,3 +39,25 @@ def test_out_defaults_to_results_of_the_scenario() -> None:
             continue
         assert not outs[0].required, command
         assert "results/<scenario name>" in (outs[0].help or ""), command
+
+
+def test_compare_prints_a_compact_summary_not_the_markdown_table(capsys, tmp_path) -> None:
+    """``cueing compare`` prints one short line per run (rich table, no markdown pipes, at
+    most 8 columns, each line within 110 characters); the full table is only in
+    comparison.md."""
+    from cueing.summary import _COMPARISON, _LAP_COMPARISON, print_comparison_summary
+
+    for cols, extra in ((_COMPARISON, {"strategy": "baseline"}), (_LAP_COMPARISON, {})):
+        rows = [
+            {"algorithm": a, **extra, **{c: (3 if f == "d" else 0.123456) for c, _h, f in cols}}
+            for a in ("classical", "lqg", "mpc", "noc")
+        ]
+        print_comparison_summary(rows, [tmp_path / "report.html"], tmp_path / "comparison.md")
+        out = capsys.readouterr().out
+        lines = out.splitlines()
+        assert "|" not in out, out
+        run_lines = [line for line in lines if line.split()[:1] in (["classical"], ["lqg"])]
+        assert all(len(line) <= 110 for line in run_lines), out
+        assert len(run_lines) == 2 and len(run_lines[0].split()) == 1 + len(cols) <= 9, out
+        assert "0.12" in run_lines[0] and "0.123456" not in out
+        assert f"full table with the column legend: {tmp_path / 'comparison.md'}" in out

@@ -9,7 +9,17 @@ from pathlib import Path
 import pytest
 from test_compare import _comparison
 
-from cueing.doctext import DOC_FILES, blocks, lap_block, replace_blocks
+from cueing.doctext import (
+    DOC_FILES,
+    LONG_PROFILE_LOG,
+    SPEED_FILES,
+    blocks,
+    lap_block,
+    long_profile_block,
+    model_blocks,
+    replace_blocks,
+    speed_block,
+)
 
 
 def test_result_numbers_match_a_fresh_comparison(fmu_dir: Path) -> None:
@@ -41,3 +51,40 @@ def test_lap_numbers_match_a_fresh_lap() -> None:
     """The lap of scenarios/lap.toml in docs/scenarios.md (no FMU needed: seconds)."""
     text = DOC_FILES[3].read_text(encoding="utf-8")
     assert f"<!-- results:lap:begin -->\n{lap_block()}<!-- results:lap:end -->" in text
+
+
+def test_model_numbers_match_a_fresh_computation() -> None:
+    """docs/models.md (hexapod envelope, braking peak and onset) and docs/safety.md
+    (singular pose, fault bounds, fault return) equal :func:`cueing.doctext.model_blocks`
+    computed now from the models (no FMU: seconds); a stale number is caught."""
+    new = model_blocks()
+    text_of = {p: p.read_text(encoding="utf-8") for p in DOC_FILES}
+    for path, text in text_of.items():
+        assert replace_blocks(text, new, keep_unknown=True) == text, (
+            f"{path.name}: model numbers differ; run `python -m cueing.doctext --models`"
+        )
+    every = "".join(text_of.values())
+    for name in new:
+        assert f"<!-- results:{name}:begin -->\n" in every, name
+    models = (DOC_FILES[0].parent / "docs" / "models.md").read_text(encoding="utf-8")
+    assert "4.52 g peak" in new["vehicle"] and "4.52 g peak" in models
+    stale = models.replace("4.52 g peak", "4.50 g peak")
+    assert replace_blocks(stale, new, keep_unknown=True) == models
+
+
+def test_benchmark_numbers_match_the_committed_benchmark_files() -> None:
+    """The README's speed table and the long property-test summary of docs/development.md
+    are written from the committed outputs in ``benchmarks/results/`` (a fresh timing cannot
+    match them) and say when and at what load they were measured."""
+    for path in (*(p for _c, p in SPEED_FILES), LONG_PROFILE_LOG):
+        assert path.is_file(), f"{path}: run the benchmark that writes it"
+    new = {"speed": speed_block(), "long-profile": long_profile_block()}
+    text_of = {p: p.read_text(encoding="utf-8") for p in DOC_FILES}
+    for path, text in text_of.items():
+        assert replace_blocks(text, new, keep_unknown=True) == text, (
+            f"{path.name}: differs from benchmarks/results/; run `python -m cueing.doctext --speed`"
+        )
+    assert "<!-- results:speed:begin -->\n" in text_of[DOC_FILES[0]]
+    assert any("<!-- results:long-profile:begin -->\n" in t for t in text_of.values())
+    assert " UTC, " in new["speed"] and "load average" in new["speed"]
+    assert " UTC at load average " in new["long-profile"]
