@@ -284,17 +284,20 @@ def hexapod_block() -> str:
     acc = h.single_axis_acceleration_limits()
     ex = PUB["excursion"]
 
-    def pm(lo: float, hi: float, fmt: str, scale: float = 1.0, unit: str = "") -> str:
-        a, b = lo * scale, hi * scale
+    def pm(pair: Sequence[float], fmt: str, scale: float = 1.0, unit: str = "") -> str:
+        a, b = pair[0] * scale, pair[1] * scale
         if format(-a, fmt) == format(b, fmt):
             return f"±{b:{fmt}}{unit}"
         return f"-{-a:{fmt}}/+{b:{fmt}}{unit}"
 
     deg = math.degrees(1.0)
     published = (
-        f"surge {pm(*ex['surge'], '.3f', unit=' m')}, sway {pm(*ex['sway'], '.3f', unit=' m')}, "
-        f"heave {pm(*ex['heave'], '.3f', unit=' m')}, roll {pm(*ex['roll'], '.0f', deg, '°')}, "
-        f"pitch {pm(*ex['pitch'], '.0f', deg, '°')}, yaw {pm(*ex['yaw'], '.0f', deg, '°')}, "
+        f"surge {pm(ex['surge'], fmt='.3f', unit=' m')}, "
+        f"sway {pm(ex['sway'], fmt='.3f', unit=' m')}, "
+        f"heave {pm(ex['heave'], fmt='.3f', unit=' m')}, "
+        f"roll {pm(ex['roll'], fmt='.0f', scale=deg, unit='°')}, "
+        f"pitch {pm(ex['pitch'], fmt='.0f', scale=deg, unit='°')}, "
+        f"yaw {pm(ex['yaw'], fmt='.0f', scale=deg, unit='°')}, "
         f"±{PUB['velocity']['surge']:g} m/s surge/sway, ±{PUB['velocity']['heave']:g} m/s "
         f"heave, ±{PUB['acceleration']['surge'] / g:g} g surge/sway"
     )
@@ -302,12 +305,12 @@ def hexapod_block() -> str:
         f"joint radii {par['base_radius']:.3f}/{par['platform_radius']:.3f} m, legs "
         f"{par['min_length']:.3f}-{par['max_length']:.3f} m, leg speed "
         f"{par['max_velocity']:.3f} m/s, leg acceleration {par['max_acceleration']:.2f} m/s², "
-        f"giving surge {pm(env[0, 0], env[0, 1], '.3f', unit=' m')}, sway "
-        f"{pm(env[1, 0], env[1, 1], '.3f', unit=' m')}, heave "
-        f"{pm(env[2, 0], env[2, 1], '.3f', unit=' m')}, roll "
-        f"{pm(env[3, 0], env[3, 1], '.1f', deg, '°')}, pitch "
-        f"{pm(env[4, 0], env[4, 1], '.1f', deg, '°')}, yaw "
-        f"{pm(env[5, 0], env[5, 1], '.1f', deg, '°')}, {vel[0]:.2f}/{vel[1]:.2f}/{vel[2]:.2f} "
+        f"giving surge {pm(env[0], '.3f', unit=' m')}, sway "
+        f"{pm(env[1], '.3f', unit=' m')}, heave "
+        f"{pm(env[2], '.3f', unit=' m')}, roll "
+        f"{pm(env[3], '.1f', deg, '°')}, pitch "
+        f"{pm(env[4], '.1f', deg, '°')}, yaw "
+        f"{pm(env[5], '.1f', deg, '°')}, {vel[0]:.2f}/{vel[1]:.2f}/{vel[2]:.2f} "
         f"m/s, {acc[0]:.2f}/{acc[1]:.2f} m/s²"
     )
     return (
