@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from hypothesis_profiles import DERANDOMIZE, examples
 
@@ -208,9 +208,26 @@ def test_pass_through_smooth_small_demand():
 @settings(max_examples=examples(8, long=500), derandomize=DERANDOMIZE, deadline=None, database=None)
 @given(seed=st.integers(0, 10**6), q0=st.lists(st.floats(-0.05, 0.05), min_size=6, max_size=6))
 def test_pass_through_property(seed, q0):
-    """Consistent + safe => emitted == demanded, from any start pose at rest."""
-    layer = SafetyLayer(HX, DT, initial_pose=np.array(q0))
+    """Consistent + safe => emitted == demanded, from any start pose at rest.
+
+    *Safe* is checked here independently of the layer, and cases that are not are
+    discarded (``assume``): every leg of every sample inside the layer's stroke
+    ``[min_length + stroke_margin, max_length - stroke_margin]`` by at least its stopping
+    distance ``v^2 / (2 a_stop)`` at the layer's braking deceleration (``a_stop = 0.9
+    a_max``), in the direction it moves. The long profile found the two cases this rules
+    out: a start pose of -0.047 in five freedoms with a leg outside that stroke (refused
+    at construction, as documented), and a demand passing 1.6 mm inside it while still
+    moving towards it (limited, as it must be)."""
     P, V, A = smooth_small_demand(300, seed, q0=q0)
+    legs = HX.leg_lengths(np.vstack([np.asarray(q0, dtype=float), P]))
+    rates = np.diff(legs, axis=0) / DT
+    stop = rates**2 / (2.0 * 0.9 * HX.limits.max_acceleration)
+    margin = SafetyLayer(HX, DT).stroke_margin
+    lo, hi = HX.limits.min_length + margin, HX.limits.max_length - margin
+    assume(legs[0].min() > lo and legs[0].max() < hi)
+    assume(np.all(legs[1:] - np.where(rates < 0, stop, 0.0) > lo))
+    assume(np.all(legs[1:] + np.where(rates > 0, stop, 0.0) < hi))
+    layer = SafetyLayer(HX, DT, initial_pose=np.array(q0))
     out = run(layer, P, V, A)
     assert layer.n_active_steps == 0 and layer.n_inconsistent_steps == 0
     assert np.array_equal(np.array([o.pose for o in out]), P)
