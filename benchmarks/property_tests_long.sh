@@ -7,7 +7,7 @@
 # Long counts: 1000 (two delay properties, ~10 ms each), 500 (vestibular formula,
 # safety-layer pass-through), 100 (adversarial leg-space sequences, braking fallback, and
 # the algorithm + safety-layer chain for classical, LQG and MPC: 1-4 s per example).
-# Measured: see docs/development.md (the whole profile, with its example and failure count).
+# Measured: docs/development.md (last run, from its log: examples, failures, wall time, load).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export HYPOTHESIS_PROFILE=long

@@ -481,11 +481,16 @@ def long_profile_block(log: str | Path = LONG_PROFILE_LOG) -> str:
     if start is None or end is None or not stats:
         raise ValueError(f"{log}: not the complete output of benchmarks/property_tests_long.sh")
     passing, failing, invalid = (sum(int(x[i]) for x in stats) for i in range(3))
+    n_tests = len(re.findall(r"^tests/\S+::\S+:$", text, re.M))
+    failed = re.findall(r"^FAILED (\S+)", text, re.M)
+    names = (": " + ", ".join(f.split("::")[-1] for f in failed)) if failed else ""
     wall = int(end.group(1))
     return (
         f"Last run: started {start.group(1).replace('T', ' ').removesuffix('Z')} UTC at load "
-        f"average {start.group(2)} (2 cores, shared), {len(stats)} property tests, "
-        f"{passing} examples passed, {failing} failed ({invalid} invalid draws), "
+        f"average {start.group(2)} (2 cores, shared), {n_tests} property tests "
+        f"({len(failed)} failed{names}), "
+        f"{passing} examples passed, {failing} failed ({invalid} invalid draws; hypothesis' "
+        f"statistics summed over its phases, shrinking included), "
         f"{wall} s wall ({wall / 60:.1f} min), pytest exit status {end.group(3)} "
         f"(its output: `benchmarks/results/property_tests_long.log`).\n"
     )
