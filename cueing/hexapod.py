@@ -491,6 +491,26 @@ class Hexapod:
     def __repr__(self) -> str:
         return f"Hexapod(geometry={self.geometry!r}, limits={self.limits!r})"
 
+    def with_stroke_margin(self, margin: float) -> Hexapod:
+        """The same platform with the leg stroke reduced by ``margin`` [m] at each end
+        (velocity and acceleration limits unchanged): the envelope a planner must stay
+        inside when a safety layer downstream keeps that margin
+        (:class:`cueing.safety.SafetyLayer` ``stroke_margin``); ``margin = 0`` returns
+        ``self``. ValueError if ``margin`` is negative, not finite, or leaves no stroke
+        around the neutral leg lengths."""
+        m = float(margin)
+        if not (math.isfinite(m) and m >= 0.0):
+            raise ValueError(f"margin: got {margin!r}, expected a finite length >= 0 m")
+        if m == 0.0:
+            return self
+        lim = self.limits
+        return Hexapod(
+            self.geometry,
+            ActuatorLimits(
+                lim.min_length + m, lim.max_length - m, lim.max_velocity, lim.max_acceleration
+            ),
+        )
+
     # ---------------------------------------------------------------- properties
     @property
     def neutral_leg_lengths(self) -> FloatArray:

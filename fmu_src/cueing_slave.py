@@ -304,20 +304,26 @@ class Cueing(CueingSlave):
                 math.isfinite(value) and value > 0.0,
                 "a finite value > 0 (the safety layer brakes within it)",
             )
-        # One platform for the MPC's plan and the safety layer.
+        # One platform for the MPC's plan and the safety layer: the plan stays inside the
+        # layer's stroke envelope (its stroke_margin; planning to the full stroke made the
+        # layer cut the six-DOF MPC's demand on 549 of 3000 braking samples).
         try:
             platform = hexapod.hexapod_from_parameters(hexapod_parameter_values(self))
         except ValueError as exc:
             raise ParameterError(f"parameter hexapod.{exc}") from exc
+        stroke_margin = self._stroke_margin(platform)
         try:
             self.algorithm = algorithms.make_algorithm(
-                name, self.dt, tuning, initial_pose=pose0, hexapod=platform
+                name,
+                self.dt,
+                tuning,
+                initial_pose=pose0,
+                hexapod=platform.with_stroke_margin(stroke_margin),
             )
         except ValueError as exc:
             raise ParameterError(f"parameter {name}.{exc}") from exc
         self.switcher = self._phase_switcher(name, platform)
         start = np.asarray(getattr(self.algorithm, "initial_pose", pose0), dtype=float)
-        stroke_margin = self._stroke_margin(platform)
         try:
             self.layer = SafetyLayer(
                 platform,

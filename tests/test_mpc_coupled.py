@@ -282,10 +282,16 @@ def test_fmu_equals_library(instance) -> None:
         inputs(k)
         inst.fmu.doStep((k - 1) * DT, DT)
         got.append(inst.get(*names))
-    alg = MPCCueing(DT, MPCParameters(freedoms="all", preview="lap", preview_car="f1_2024"))
+    layer = SafetyLayer(default_hexapod(), DT)
+    # the FMU's MPC plans inside the layer's stroke envelope (its stroke_margin)
+    alg = MPCCueing(
+        DT,
+        MPCParameters(freedoms="all", preview="lap", preview_car="f1_2024"),
+        hexapod=default_hexapod().with_stroke_margin(layer.stroke_margin),
+    )
+    assert np.all(alg.initial_pose == 0.0)
     f1_lap = lap.speed_profile(lap.default_track(), lap.F1_2024).lap_time
     assert alg.lap_preview.lap_time == pytest.approx(f1_lap, rel=1e-12)
-    layer = SafetyLayer(default_hexapod(), DT, initial_pose=alg.initial_pose)
     want = []
     for k in range(n):
         alg.set_lap_distance(d[k])

@@ -159,8 +159,9 @@ def test_cueing_fmu_phase_output_is_the_library_composition(
         n_prediction=10, n_control=10, n_prediction_miscue=25, n_control_miscue=25,
         miscue_cost=miscue_cost,
     )  # fmt: skip
-    alg = MPCCueing(DT, p, initial_pose=pose0, hexapod=hx)
-    layer = SafetyLayer(hx, DT, initial_pose=alg.initial_pose)
+    layer = SafetyLayer(hx, DT, initial_pose=pose0)
+    # the FMU's MPC plans inside the layer's stroke envelope (its stroke_margin)
+    alg = MPCCueing(DT, p, initial_pose=pose0, hexapod=hx.with_stroke_margin(layer.stroke_margin))
     sw = PhaseSwitcher(PhaseSchedule(rule="velocity"), hx)
     q, qd, qdd, want_phase = SafeCueing(alg, layer, switcher=sw).simulate(t[: n + 1], f, w)
     np.testing.assert_allclose(np.array(got), np.hstack([q, qd, qdd]), rtol=0, atol=1e-12)
@@ -287,8 +288,9 @@ def test_cueing_fmu_equals_the_library_through_a_fault(fmus: dict[str, Path], br
         n_prediction=10, n_control=10, n_prediction_miscue=25, n_control_miscue=25,
         miscue_cost="acceleration",
     )  # fmt: skip
-    alg = MPCCueing(DT, p, initial_pose=pose0, hexapod=hx)
-    layer = SafetyLayer(hx, DT, initial_pose=alg.initial_pose)
+    layer = SafetyLayer(hx, DT, initial_pose=pose0)
+    # the FMU's MPC plans inside the layer's stroke envelope (its stroke_margin)
+    alg = MPCCueing(DT, p, initial_pose=pose0, hexapod=hx.with_stroke_margin(layer.stroke_margin))
     sw = PhaseSwitcher(PhaseSchedule(rule="velocity"), hx)
     q, qd, qdd, want_phase = SafeCueing(alg, layer, switcher=sw).simulate(t[: n + 1], f, w)
     assert statuses == [(k_nan, 1)] and fault_code == 1  # one Warning, non-finite input
