@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from cueing.algorithms import make_algorithm
-from cueing.compare import LAP_RUNS
+from cueing.compare import LAP_RUNS, _lap_settings
 from cueing.hexapod import default_hexapod
 from cueing.io import track_data_dir
 from cueing.io.tracks import load_any_track
@@ -39,13 +39,8 @@ DT = 1e-3
 
 
 def _settings(label: str) -> dict[str, Any]:
-    from cueing.algorithms.lqg import LAP_TUNING
-
-    _, extra = LAP_RUNS[label]
-    tuning = {k.split(".", 1)[1]: v for k, v in extra.items()}
-    if label == "lqg":
-        tuning.update(LAP_TUNING)
-    return tuning
+    _, extra = _lap_settings(label)  # the lap comparison's, LAP_TUNINGs included
+    return {k.split(".", 1)[1]: v for k, v in extra.items()}
 
 
 def _track(name: str) -> Track:

@@ -740,13 +740,14 @@ def run_comparison(
 # ------------------------------------------------------------------ laps (six DOF)
 #: The lap comparison's runs: label -> (Cueing FMU algorithm, extra FMU parameters).
 #: Classical with tilt coordination (library default), LQG with the coupled six-freedom
-#: ``LAP_TUNING`` (docs/lqg-six-dof.md), the coupled MPC in all six freedoms with the
-#: constant reference (eq. 5) and with the lap preview (docs/mpc-6dof.md), the six-DOF NOC.
+#: ``LAP_TUNING`` (docs/lqg-six-dof.md), the coupled MPC with its ``LAP_TUNING`` (heave
+#: held, :data:`cueing.algorithms.mpc.LAP_TUNING`) with the constant reference (eq. 5) and
+#: with the lap preview (docs/mpc-6dof.md), the six-DOF NOC.
 LAP_RUNS: dict[str, tuple[str, dict[str, Any]]] = {
     "classical": ("classical", {}),
     "lqg": ("lqg", {}),  # LAP_TUNING added in _lap_settings
-    "mpc": ("mpc", {"mpc.freedoms": "all"}),
-    "mpc-preview": ("mpc", {"mpc.freedoms": "all", "mpc.preview": "lap"}),
+    "mpc": ("mpc", {}),  # LAP_TUNING added in _lap_settings
+    "mpc-preview": ("mpc", {"mpc.preview": "lap"}),
     "noc": ("noc", {}),
 }
 #: Perceived channels of the lap table: name -> metrics axis (cueing.runner metrics).
@@ -922,11 +923,14 @@ def noc_planned_cost(noc: Any) -> float:
 
 def _lap_settings(label: str) -> tuple[str, dict[str, Any]]:
     from .algorithms.lqg import LAP_TUNING
+    from .algorithms.mpc import LAP_TUNING as MPC_LAP_TUNING
 
     algorithm, extra = LAP_RUNS[label]
     extra = dict(extra)
     if label == "lqg":
         extra.update({f"lqg.{k}": v for k, v in LAP_TUNING.items()})
+    if algorithm == "mpc":
+        extra.update({f"mpc.{k}": v for k, v in MPC_LAP_TUNING.items()})
     return algorithm, extra
 
 

@@ -10,6 +10,7 @@ included), per-leg rows through the full leg Jacobian and the tilt-rate limit
 """
 
 from . import coupled as _coupled  # noqa: F401 (registers the coupled problem with MPCCueing)
+from .coupled import LAP_TUNING
 from .surge import (
     DAQP_STATUS,
     INACCURATE_ACCEPT_TOL,
@@ -26,6 +27,7 @@ from .surge import (
 __all__ = [
     "DAQP_STATUS",
     "INACCURATE_ACCEPT_TOL",
+    "LAP_TUNING",
     "MISCUE_COSTS",
     "PREVIEWS",
     "SOLVERS",

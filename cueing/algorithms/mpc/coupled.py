@@ -126,7 +126,19 @@ from .surge import (
     parse_freedoms,
 )
 
-__all__ = ["CoupledMPCCueing"]
+__all__ = ["LAP_TUNING", "CoupledMPCCueing"]
+
+#: The coupled MPC's tuning of the lap comparison (:data:`cueing.compare.LAP_RUNS`, with
+#: and without the lap preview; Cueing FMU ``mpc.<name>``): the library defaults with heave
+#: held at ``initial_pose``. Planned freely, heave went down by 0.10 m together with surge
+#: and pitch on the built-in chicane (MPC + preview: surge -0.14 m, heave -0.10 m, pitch
+#: 4.1 deg), the region where the default platform's ``sigma_min(J)`` collapses
+#: (:mod:`cueing.safety`, singular at heave -0.12 to -0.13 m): the safety layer then held
+#: the demand off the singular pose on 1391 of 6000 samples (perceived roll/pitch rates
+#: above the tilt threshold), whereas the lap's vertical cue (``vertical_reference_gain``
+#: 0.1 of the small ``f_z - g`` of a flat track) gains little from heave. Measured through
+#: the FMU chain on the five lap segments: docs/mpc-6dof.md, "Lap tuning".
+LAP_TUNING: dict[str, str] = {"freedoms": "surge,sway,roll,pitch,yaw"}
 
 FloatArray = NDArray[np.float64]
 
