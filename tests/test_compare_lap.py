@@ -45,6 +45,9 @@ CORR_MARGIN = 0.01
 #: Keys: NOC lowest cost through the chain, the NOC's plan (its own solution) lower than
 #: every causal run, MPC + preview within 1.2x of the NOC, MPC beats the classical lateral
 #: RMS, MPC beats its lateral correlation, same for the LQG.
+#: The MPC rows are those of its ``LAP_TUNING`` (heave held, docs/mpc-6dof.md, "Lap
+#: tuning"), planned inside the Cueing FMU's stroke envelope; before both (main of
+#: 2026-12-17) the MPC beat the classical washout in both only on Monza.
 #: ``noc_lowest`` is None where it is not reproducible: two solves of the same segment
 #: (IPOPT from the same start, tolerance 1e-6) end 21 mm apart and the safety layer's
 #: singularity holds of their replays differ (sweeper: 2630.0 and 2721.2 through the chain,
@@ -54,7 +57,7 @@ EXPECTED: dict[str, dict[str, bool | None]] = {
         "noc_lowest": None,
         "noc_planned_lowest": True,
         "preview_within": True,
-        "mpc_rms": False,
+        "mpc_rms": None,  # 24.482 against 24.493 (-0.047 %): too close to call
         "mpc_corr": True,
         "lqg_rms": True,
         "lqg_corr": True,
@@ -72,8 +75,8 @@ EXPECTED: dict[str, dict[str, bool | None]] = {
         "noc_lowest": None,
         "noc_planned_lowest": True,
         "preview_within": True,
-        "mpc_rms": True,
-        "mpc_corr": True,
+        "mpc_rms": False,
+        "mpc_corr": False,
         "lqg_rms": True,
         "lqg_corr": True,
     },
@@ -81,7 +84,7 @@ EXPECTED: dict[str, dict[str, bool | None]] = {
         "noc_lowest": None,
         "noc_planned_lowest": True,
         "preview_within": True,
-        "mpc_rms": None,  # 13.295 against 13.293: too close to call
+        "mpc_rms": True,
         "mpc_corr": True,
         "lqg_rms": True,
         "lqg_corr": True,
@@ -177,6 +180,10 @@ def _check_findings(name: str, out: Path) -> None:
             assert corr > corr_c + CORR_MARGIN, (run, corr, corr_c)
         else:
             assert corr < corr_c - CORR_MARGIN, (run, corr, corr_c)
+    # the MPC plans inside the safety layer's envelope (stroke margin, heave held off the
+    # singular poses): the layer never changes its demand (before: 444-4596 samples)
+    for run in ("mpc", "mpc-preview"):
+        assert int(rows[run]["safety_active_samples"]) == 0, run
     for run, r in rows.items():
         assert int(r["n_limit_violations"]) == 0, run
         assert int(r["n_achieved_limit_violations"]) == 0, run

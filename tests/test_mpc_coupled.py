@@ -363,3 +363,39 @@ def test_end_of_sample_check_scales_an_acceleration_that_breaks_a_leg_limit() ->
     assert utilisation(small) < 1.0
     assert alg._limit_sample_accelerations(small) is small
     assert alg.sample_limited == 1
+
+
+def test_planning_inside_the_layers_envelope_keeps_the_layer_idle_on_braking() -> None:
+    """The cause of the safety layer's activity on the six-DOF MPC's braking (549 of 3000
+    samples, docs/mpc-6dof.md): the plan used the full stroke while the layer keeps its
+    stroke_margin (7.4 mm by default). Planned inside the layer's envelope
+    (Hexapod.with_stroke_margin, as the Cueing FMU builds it) the layer acts on 11 samples
+    (measured; <= 30 asserted), planned to the full stroke on 549 (>= 300 asserted)."""
+    motion = braking_manoeuvre(dt=DT)
+    f, w = motion.specific_force[:3000], motion.angular_velocity[:3000]
+    hx = default_hexapod()
+    active = {}
+    for label in ("full", "envelope"):
+        layer = SafetyLayer(hx, DT)
+        assert layer.stroke_margin > 0.007  # the servo's tracking margin (default)
+        plan = hx if label == "full" else hx.with_stroke_margin(layer.stroke_margin)
+        alg = MPCCueing(DT, MPCParameters(freedoms="all"), hexapod=plan)
+        n = 0
+        for k in range(len(f)):
+            layer.step(alg.step(f[k], w[k]))
+            n += bool(layer.active)
+        active[label] = n
+    assert active["envelope"] <= 30 and active["full"] >= 300, active
+
+
+def test_with_stroke_margin() -> None:
+    hx = default_hexapod()
+    assert hx.with_stroke_margin(0.0) is hx
+    h2 = hx.with_stroke_margin(0.01)
+    lim, lim2 = hx.limits, h2.limits
+    assert (lim2.min_length, lim2.max_length) == (lim.min_length + 0.01, lim.max_length - 0.01)
+    assert (lim2.max_velocity, lim2.max_acceleration) == (lim.max_velocity, lim.max_acceleration)
+    pose = np.full(6, 0.01)
+    np.testing.assert_array_equal(h2.leg_lengths(pose), hx.leg_lengths(pose))
+    with pytest.raises(ValueError, match=r"margin: got -0\.001"):
+        hx.with_stroke_margin(-0.001)
