@@ -145,9 +145,15 @@ def test_mpc_solver_is_an_fmu_parameter(fmus, solver) -> None:
             got.append(inst.get("demand.acceleration.surge")[0])
     finally:
         inst.free()
-    alg = MPCCueing(0.001, params=MPCParameters(solver=solver), initial_pose=pose0)
+    layer = SafetyLayer(hx, 0.001, initial_pose=pose0)
+    # the FMU's MPC plans inside the layer's stroke envelope (its stroke_margin)
+    alg = MPCCueing(
+        0.001,
+        params=MPCParameters(solver=solver),
+        initial_pose=pose0,
+        hexapod=hx.with_stroke_margin(layer.stroke_margin),
+    )
     assert alg.solver == solver
-    layer = SafetyLayer(hx, 0.001, initial_pose=alg.initial_pose)
     want = [layer.step(alg.step(f[k], np.zeros(3))).acceleration[0] for k in range(n + 1)]
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
     assert min(want) < -1.0  # the onset is in the window
