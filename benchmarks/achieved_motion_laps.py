@@ -7,7 +7,7 @@ SafetyLayer) with the Cueing FMU's default ``safety.stroke_margin``; Hexapod FMU
 kinematics; Platform FMU = MotionSystem with the default servo), one sample of 1 ms per
 step; the FMUs equal it to 1e-12 (tests/test_safety_fmu.py, tests/test_fmus.py). The runs
 use the lap settings of ``cueing compare`` (``cueing.compare.LAP_RUNS``: classical default,
-LQG ``LAP_TUNING``, MPC ``mpc.freedoms = "all"``; ``mpc-surge``: the MPC's defaults, surge
+LQG and MPC with their ``LAP_TUNING``; ``mpc-surge``: the MPC's defaults, surge
 only, as a scenario with ``algorithm = "mpc"`` runs it).
 
 Criterion (issue 15): 0 end-stop hits and achieved leg acceleration <= 1.05x the limit.
@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from cueing.algorithms import make_algorithm
-from cueing.compare import LAP_RUNS
+from cueing.compare import LAP_RUNS, _lap_settings
 from cueing.hexapod import default_hexapod
 from cueing.io import track_data_dir
 from cueing.io.tracks import load_any_track
@@ -45,13 +45,10 @@ RUNS: dict[str, tuple[str, dict[str, Any]]] = {**LAP_RUNS, "mpc-surge": ("mpc", 
 
 
 def _settings(label: str) -> dict[str, Any]:
-    from cueing.algorithms.lqg import LAP_TUNING
-
-    _, extra = RUNS[label]
-    tuning = {k.split(".", 1)[1]: v for k, v in extra.items()}
-    if label == "lqg":
-        tuning.update(LAP_TUNING)
-    return tuning
+    if label == "mpc-surge":
+        return {}
+    _, extra = _lap_settings(label)  # the lap comparison's, LAP_TUNINGs included
+    return {k.split(".", 1)[1]: v for k, v in extra.items()}
 
 
 def _track(name: str) -> tuple[Track, LapCar]:
