@@ -24,6 +24,7 @@ from __future__ import annotations
 import ctypes
 import importlib
 import math
+import os
 import sys
 import traceback
 from collections.abc import Callable, Sequence
@@ -435,6 +436,52 @@ _INT_OUTPUT_CAPACITY = 64
 #: Kinds of an entry of the direct-access table (:meth:`CueingSlave._fmi2_fast_table`).
 _FAST_REAL_OUT, _FAST_REAL_IN, _FAST_INTEGER, _FAST_BOOLEAN = 1, 2, 3, 4
 
+#: Environment variable: "0" at instantiation switches the direct doStep off for that
+#: instance (fmi2DoStep then always runs the slave's Python do_step; the direct value
+#: access stays on unless CUEING_FMU_FAST_IO=0, which switches both off).
+DIRECT_STEP_ENV = "CUEING_FMU_DIRECT_STEP"
+
+#: Rows of the direct step's publish program (cueing/kernels/_ckernels.c, direct_commit):
+#: copy doubles, int64 -> int32, int64 -> int32 0/1.
+_PUB_COPY, _PUB_INT, _PUB_BOOL = 1, 2, 3
+
+
+def direct_address(
+    array: Any, size: int | None, dtype: Any = None, writable: bool = False
+) -> int | None:
+    """Address of a C-contiguous numpy array of ``size`` items (any size if None) of
+    ``dtype`` (float64 if None; writable if asked), for a direct step's context; None if
+    it is not one."""
+    import numpy as np
+
+    want = np.float64 if dtype is None else dtype
+    if not (
+        isinstance(array, np.ndarray)
+        and array.dtype == want
+        and array.flags.c_contiguous
+        and (array.flags.writeable or not writable)
+        and (size is None or array.size == size)
+    ):
+        return None
+    return int(array.ctypes.data)
+
+
+class Cell:
+    """A scalar attribute of a slave kept in element ``index`` of its numpy array attribute
+    ``array`` (read as ``kind``), so that a direct step (compiled, no Python) can update it
+    in place; the array is what the FMU state saves."""
+
+    def __init__(self, array: str, index: int, kind: type) -> None:
+        self.array, self.index, self.kind = array, index, kind
+
+    def __get__(self, obj: Any, owner: Any = None) -> Any:
+        if obj is None:
+            return self
+        return self.kind(obj.__dict__[self.array][self.index])
+
+    def __set__(self, obj: Any, value: Any) -> None:
+        obj.__dict__[self.array][self.index] = value
+
 
 class _SlaveType(type(Fmi2Slave)):  # type: ignore[misc]
     """Metaclass of :class:`CueingSlave`: once a subclass's ``__init__`` has registered
@@ -478,9 +525,17 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
         {"vars", "log_queue", "instance_name", "resources", "visible", "guid", "_units"}
         | {"_in_blocks", "_out_blocks", "_get_plans", "_set_plans", "_input_stores"}
         | {"_y", "_yi", "_n_y", "_n_yi", "_pub_vectors", "_pub_reals", "_pub_ints"}
-        | {"_pub_paths", "_pub_parts"}
+        | {"_pub_paths", "_pub_parts", "_pub_cells"}
         | {"_fast_entries", "_y_source", "_step_cache"}
+        | {"_direct_ctx", "_direct_program", "_direct_on"}
     )
+    #: Name of the compiled direct step of this FMU (cueing/kernels/_ckernels.c,
+    #: ``direct_step_address``), or None: every doStep runs :meth:`do_step` in Python.
+    _DIRECT_STEP: ClassVar[str | None] = None
+    #: Sample count and time live in the arrays ``_clock_n``/``_clock_t`` (a direct step
+    #: advances them in place).
+    n_steps = Cell("_clock_n", 0, int)
+    time = Cell("_clock_t", 0, float)
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
@@ -506,14 +561,21 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
         self._pub_parts: list[tuple[int, int, Callable[[Any], Any], Any]] = []
         self._pub_reals: list[tuple[int, Callable[[], float]]] = []
         self._pub_ints: list[tuple[int, Callable[[], Any]]] = []
+        self._pub_cells: list[tuple[int, str, int, int]] = []  # Integer/Boolean from cells
         # (value reference, kind, array, index) of every variable the shim may serve
         self._fast_entries: list[tuple[int, int, Any, int]] = []
         self._step_cache: tuple[float, float, int] = (math.nan, math.nan, 0)
         self.params: dict[str, Any] = {}
         self.dt = 0.001
         self.start_time = 0.0
+        self._clock_n = np.zeros(1, dtype=np.int64)
+        self._clock_t = np.zeros(1)
         self.time = 0.0  # = start_time + n_steps * dt (integer sample count, not summed h)
         self.n_steps = 0
+        # the direct doStep's context (see _direct_arm) and its publish program
+        self._direct_ctx = np.zeros(32, dtype=np.uint64)
+        self._direct_program = np.zeros((0, 4), dtype=np.uint64)
+        self._direct_on = False
         self.initialised = False
         self.add_parameter(
             "dt", "s", "Internal sample time; the communication step must be a multiple", 0.001
@@ -619,8 +681,12 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
             )
         )
 
-    def add_bool_output(self, name: str, description: str, getter: Callable[[], bool]) -> None:
-        yi, k = self._yi, self._int_slot(getter)
+    def add_bool_output(
+        self, name: str, description: str, getter: Callable[[], bool] | tuple[str, int]
+    ) -> None:
+        """Register a Boolean output read from ``getter()``, or from element ``i`` of the
+        array attribute ``a`` (True where non-zero) when ``getter`` is ``(a, i)``."""
+        yi, k = self._yi, self._int_slot(getter, _PUB_BOOL)
         self.register_variable(
             Boolean(
                 name,
@@ -633,8 +699,12 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
         )
         self._fast_entries.append((self._last_reference(), _FAST_BOOLEAN, yi, k))
 
-    def add_int_output(self, name: str, description: str, getter: Callable[[], int]) -> None:
-        yi, k = self._yi, self._int_slot(getter)
+    def add_int_output(
+        self, name: str, description: str, getter: Callable[[], int] | tuple[str, int]
+    ) -> None:
+        """Register an Integer output read from ``getter()``, or from element ``i`` of the
+        int64 array attribute ``a`` when ``getter`` is ``(a, i)``."""
+        yi, k = self._yi, self._int_slot(getter, _PUB_INT)
         self.register_variable(
             Integer(
                 name,
@@ -647,12 +717,20 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
         )
         self._fast_entries.append((self._last_reference(), _FAST_INTEGER, yi, k))
 
-    def _int_slot(self, getter: Callable[[], Any]) -> int:
-        """Reserve one entry of the Integer/Boolean output buffer, filled from ``getter``."""
+    def _int_slot(self, getter: Callable[[], Any] | tuple[str, int], kind: int) -> int:
+        """Reserve one entry of the Integer/Boolean output buffer, filled from ``getter``
+        (a cell ``(array attribute, index)`` is also listed for the direct step)."""
         k = self._n_yi
         if k >= self._yi.size:
             raise ValueError(f"more than {self._yi.size} Integer and Boolean outputs")
         self._n_yi += 1
+        if isinstance(getter, tuple):
+            attr, index = getter
+            self._pub_cells.append((k, attr, index, kind))
+            if kind == _PUB_BOOL:
+                getter = lambda: self.__dict__[attr][index] != 0  # noqa: E731
+            else:
+                getter = lambda: self.__dict__[attr][index]  # noqa: E731
         self._pub_ints.append((k, getter))
         return k
 
@@ -696,10 +774,12 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
         names: Sequence[str],
         source: Callable[[], Any] | str,
         unit: str | Sequence[str],
-        description: str,
+        description: str | Sequence[str],
         index: Any = None,
     ) -> None:
-        """Register outputs read from element ``i`` of the array ``source()``.
+        """Register outputs read from element ``i`` of the array ``source()`` (a list of
+        descriptions: one per output, as given; one string: suffixed with the name's last
+        part).
 
         ``source`` may also be the dotted path of an attribute of the slave holding the
         array (e.g. ``"model.pose"``), and ``index`` (a slice or an integer) then picks
@@ -728,7 +808,9 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
                 name,
                 Fmi2Causality.output,
                 units[i],
-                f"{description} ({name.rsplit('.', 1)[-1]})",
+                description[i]
+                if not isinstance(description, str)
+                else f"{description} ({name.rsplit('.', 1)[-1]})",
                 getter=lambda i=i: float(vector()[i]),
             )
             self._pub_reals.pop()
@@ -785,7 +867,103 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
                 continue
             rows.append(struct.pack("<IIQ", vr, kind, array.ctypes.data + index * array.itemsize))
             keep[id(array)] = array
-        return struct.pack("<I", len(rows)) + b"".join(rows), tuple(keep.values())
+        step = b""
+        address = self._direct_step_address()
+        if address:
+            # the shim calls the compiled step with this context (see _direct_arm)
+            self._direct_on = True
+            keep[id(self._direct_ctx)] = self._direct_ctx
+            step = struct.pack("<QQ", address, self._direct_ctx.ctypes.data)
+        return struct.pack("<I", len(rows)) + b"".join(rows), tuple(keep.values()), step
+
+    # ------------------------------------------------------------------ direct doStep
+    # The shim's fmi2DoStep first calls the compiled direct step of the slave (if it has
+    # one, cueing/kernels/_ckernels.c, "direct steps") with _direct_ctx; that step does the
+    # doStep only when the context is armed, for the step size it names, and for a sample
+    # that needs no Python (else it changes nothing and pythonfmu's doStep runs). The
+    # policy lives here: a Python doStep arms the context for the next step only when it
+    # was one internal sample, the slave's own check passes (_direct_addresses) and every
+    # output can be published from memory; anything done in Python that can change the
+    # model (initialisation, fmi2SetFMUstate, a Python set of any variable, a new
+    # experiment) disarms it first, so the first step after it always runs in Python.
+    def _direct_step_address(self) -> int:
+        """The compiled direct step's address (0: none, or switched off)."""
+        if self._DIRECT_STEP is None or os.environ.get(DIRECT_STEP_ENV, "").strip() == "0":
+            return 0
+        from cueing import kernels
+
+        if kernels.BACKEND != "c":  # the Python path would run the numpy reference
+            return 0
+        compiled = importlib.import_module("cueing.kernels._ckernels")
+        return int(compiled.direct_step_address(self._DIRECT_STEP))
+
+    def _direct_disarm(self) -> None:
+        self._direct_ctx[0] = 0
+
+    def _direct_addresses(self) -> Sequence[int | None] | None:
+        """The words [8...] of the direct step's context (addresses of the arrays it works
+        on), or None when the next step must run in Python. Called after every Python
+        doStep while the direct step is on."""
+        return None
+
+    def _direct_publish_program(self) -> Any:
+        """:meth:`_publish` as rows (kind, destination, source, count) for the direct
+        step, or None if an output has a Python getter."""
+        import numpy as np
+
+        if self._pub_vectors or self._pub_reals or len(self._pub_cells) != len(self._pub_ints):
+            return None
+        rows = []
+        y0, yi0 = self._y.ctypes.data, self._yi.ctypes.data
+        for first, stop, path in self._pub_paths:
+            source = direct_address(path(self), stop - first)
+            if source is None:
+                return None
+            rows.append((_PUB_COPY, y0 + 8 * first, source, stop - first))
+        for first, stop, path, part in self._pub_parts:
+            if not isinstance(part, (int, slice)):
+                return None
+            whole = path(self)
+            view = whole[part]
+            if not (isinstance(whole, np.ndarray) and np.shares_memory(whole, view)):
+                return None
+            source = direct_address(view, stop - first)
+            if source is None:
+                return None
+            rows.append((_PUB_COPY, y0 + 8 * first, source, stop - first))
+        for k, attr, index, kind in self._pub_cells:
+            cells = self.__dict__.get(attr)
+            source = direct_address(cells, None, np.int64)
+            if source is None or not 0 <= index < cells.size:
+                return None
+            rows.append((kind, yi0 + 4 * k, source + 8 * index, 1))
+        return np.array(rows, dtype=np.uint64).reshape(-1, 4)
+
+    def _direct_arm(self, step_size: float, n: int) -> None:
+        """After a Python doStep of ``n`` internal samples: arm the direct step for the
+        next step of the same size, if the slave allows it."""
+        import numpy as np
+
+        ctx = self._direct_ctx
+        ctx[0] = 0
+        if n != 1:
+            return
+        words = self._direct_addresses()
+        if words is None or None in words or 8 + len(words) > ctx.size:
+            return
+        program = self._direct_publish_program()
+        if program is None:
+            return
+        self._direct_program = program  # kept alive with the slave
+        ctx[1:4] = np.array([step_size, self.start_time, self.dt], dtype=np.float64).view(
+            np.uint64
+        )
+        ctx[4] = self._clock_n.ctypes.data
+        ctx[5] = self._clock_t.ctypes.data
+        ctx[6] = program.ctypes.data if program.size else 0
+        ctx[7] = program.shape[0]
+        ctx[8 : 8 + len(words)] = words
+        ctx[0] = 1
 
     def _last_reference(self) -> int:
         """Value reference of the variable registered last."""
@@ -876,6 +1054,7 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
         values: list[Any],
     ) -> None:
         def call() -> None:
+            self._direct_disarm()
             self._check_references(vrs)
             setter(vrs, values)
 
@@ -969,6 +1148,7 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
         return self._get("fmi2GetString", super().get_string, vrs)
 
     def set_real(self, vrs: list[int], values: list[float]) -> None:
+        self._direct_ctx[0] = 0  # a parameter may change: the next step runs in Python
         key = tuple(vrs)
         plan = self._set_plans.get(key)
         try:
@@ -996,12 +1176,14 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
         self, start_time: float, stop_time: float | None = None, tolerance: float | None = None
     ) -> None:
         def call() -> None:
+            self._direct_disarm()
             self.start_time = float(start_time)
             self.time = self.start_time
 
         self._guarded("fmi2SetupExperiment", call)
 
     def exit_initialization_mode(self) -> None:
+        self._direct_disarm()
         try:
             self.require_positive("dt")
             self.dt = self.params["dt"]
@@ -1027,6 +1209,7 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         try:
+            self._direct_ctx[0] = 0
             last_step, last_dt, n = self._step_cache
             if step_size != last_step or self.dt != last_dt:
                 n = round(step_size / self.dt)
@@ -1046,6 +1229,8 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
                 self.time = self.start_time + self.n_steps * self.dt
                 self.sample()
             self._publish()
+            if self._direct_on:
+                self._direct_arm(step_size, n)
             return True
         except Exception:
             self.log(
@@ -1166,6 +1351,7 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
         _STATE.check_types(restored, schema)
 
     def _set_fmu_state(self, state: Any) -> None:
+        self._direct_disarm()
         try:
             restored = self._checked_state(state)
         except StateError as exc:

@@ -28,10 +28,12 @@ import fmu_common as _first  # noqa: F401  (first: imports python-control withou
 
 import numpy as np
 from fmu_common import (
+    Cell,
     CueingSlave,
     ParameterError,
     add_hexapod_parameters,
     demand,
+    direct_address,
     dof_units,
     hexapod_parameter_values,
     hold_module_namespace,
@@ -49,10 +51,18 @@ class Hexapod(CueingSlave):
         "Hexapod inverse kinematics: pose demand -> leg length, rate, acceleration demands"
     )
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=10.0, step_size=0.001)
+    # the usual sample in one compiled call (cueing/kernels/_ckernels.c, direct_hexapod)
+    _DIRECT_STEP = "hexapod"
+    # the flags and counters live in the int64 array _hx (the direct step updates them)
+    violation = Cell("_hx", 0, bool)
+    violation_count = Cell("_hx", 1, int)
+    fault_code = Cell("_hx", 2, int)
+    fault_count = Cell("_hx", 3, int)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         add_hexapod_parameters(self, hexapod.default_parameters())
+        self._hx = np.zeros(4, dtype=np.int64)
         self.pose = np.zeros(6)
         self.pose_rate = np.zeros(6)
         self.pose_acc = np.zeros(6)
@@ -92,29 +102,29 @@ class Hexapod(CueingSlave):
         self.add_bool_output(
             "limit_violation",
             "True while the demand as received exceeds a leg limit (or is not finite)",
-            lambda: self.violation,
+            ("_hx", 0),
         )
         self.add_bool_output(
             "leg_demand_fault",
             "The pose demand was not finite or not reachable: leg demands held or clamped "
             "to the stroke (see leg_demand_fault_code)",
-            lambda: self.fault_code != 0,
+            ("_hx", 2),
         )
         self.add_int_output(
             "leg_demand_fault_code",
             "0 none, 1 non-finite demand (leg demands held), 2 a leg outside the stroke "
             "(clamped to it, that leg's rate and acceleration demands zero)",
-            lambda: self.fault_code,
+            ("_hx", 2),
         )
         self.add_int_output(
             "leg_demand_fault_count",
             "Samples so far with leg_demand_fault",
-            lambda: self.fault_count,
+            ("_hx", 3),
         )
         self.add_int_output(
             "limit_violation_count",
             "Samples so far with a limit violation",
-            lambda: self.violation_count,
+            ("_hx", 1),
         )
 
     def initialise(self) -> None:
@@ -122,7 +132,7 @@ class Hexapod(CueingSlave):
             self.model = hexapod.hexapod_from_parameters(hexapod_parameter_values(self))
         except ValueError as exc:
             raise ParameterError(f"parameter hexapod.{exc}") from exc
-        self.length = self.model.neutral_leg_lengths.copy()
+        self.length[:] = self.model.neutral_leg_lengths
         self._evaluate()
         self.violation_count = int(self.violation)
         self.fault_count = int(self.fault_code != 0)
@@ -136,10 +146,11 @@ class Hexapod(CueingSlave):
             self.pose, self.pose_rate, self.pose_acc
         )
         finite = bool(flags & 1)
+        # (the state arrays are written in place: the direct step works on them)
         if finite and not flags & 4:  # the usual sample: nothing to hold or clamp
-            self.utilisation = utilisation
+            self.utilisation[...] = utilisation
             self.violation = bool(flags & 2)
-            self.length, self.velocity, self.acceleration = length, velocity, acceleration
+            self.length[:], self.velocity[:], self.acceleration[:] = length, velocity, acceleration
             self.fault_code = 0
             return
         if not finite:
@@ -152,7 +163,7 @@ class Hexapod(CueingSlave):
             length, velocity, acceleration = self.length, np.zeros(6), np.zeros(6)
             self.violation = True
         else:
-            self.utilisation = utilisation
+            self.utilisation[...] = utilisation
             self.violation = bool(flags & 2)
             outside = (length < lim.min_length) | (length > lim.max_length)
             if outside.any():
@@ -167,10 +178,10 @@ class Hexapod(CueingSlave):
                 length = np.clip(length, lim.min_length, lim.max_length)
                 velocity = np.where(outside, 0.0, velocity)
                 acceleration = np.where(outside, 0.0, acceleration)
-        self.length, self.velocity, self.acceleration = length, velocity, acceleration
+        self.length[:], self.velocity[:], self.acceleration[:] = length, velocity, acceleration
         if not finite:
             u = m.limit_utilisation(length, velocity, acceleration)
-            self.utilisation = np.vstack([u.stroke, u.velocity, u.acceleration])
+            self.utilisation[...] = np.vstack([u.stroke, u.velocity, u.acceleration])
         self.fault_code = code
         if code and code not in self.fault_logged:
             self.fault_logged.add(code)
@@ -180,3 +191,22 @@ class Hexapod(CueingSlave):
         self._evaluate()
         self.violation_count += int(self.violation)
         self.fault_count += int(self.fault_code != 0)
+
+    def _direct_addresses(self) -> list[int | None]:
+        """Context of the direct step (cueing/kernels/_ckernels.c, direct_hexapod): the
+        usual sample of :meth:`_evaluate` (every leg finite and inside its stroke; any
+        other sample is left to the Python path, which holds or clamps and logs)."""
+        m = self.model
+        return [
+            direct_address(self.pose, 6),
+            direct_address(self.pose_rate, 6),
+            direct_address(self.pose_acc, 6),
+            direct_address(m._b, 18),
+            direct_address(m._h_minus_a, 18),
+            direct_address(m._limits_array, 4),
+            direct_address(self.length, 6, writable=True),
+            direct_address(self.velocity, 6, writable=True),
+            direct_address(self.acceleration, 6, writable=True),
+            direct_address(self.utilisation, 18, writable=True),
+            direct_address(self._hx, 4, np.int64, writable=True),
+        ]

@@ -21,6 +21,7 @@ from fmu_common import (
     ParameterError,
     car_angular_velocity,
     car_specific_force,
+    direct_address,
     hold_module_namespace,
 )
 from pythonfmu.default_experiment import DefaultExperiment
@@ -62,6 +63,8 @@ class Vehicle(CueingSlave):
         "telemetry CSV replay"
     )
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=10.0, step_size=0.001)
+    # every sample in one compiled call (cueing/kernels/_ckernels.c, direct_vehicle)
+    _DIRECT_STEP = "vehicle"
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -83,7 +86,6 @@ class Vehicle(CueingSlave):
         # this sample's specific force, angular velocity, lap distance and speed (written
         # in place by Motion.sample_into)
         self.row = np.array([0.0, 0.0, 9.80665, 0.0, 0.0, 0.0, 0.0, 0.0])
-        row = self.row
         self.add_vector_outputs(
             car_specific_force(),
             "row",
@@ -98,16 +100,13 @@ class Vehicle(CueingSlave):
             "Car angular velocity, vehicle axes",
             index=slice(3, 6),
         )
-        from pythonfmu import Fmi2Causality
-
-        self.add_real(
-            "car.lap_distance",
-            Fmi2Causality.output,
-            "m",
-            "Distance along the track",
-            getter=lambda: row[6],
+        self.add_vector_outputs(
+            ["car.lap_distance", "car.speed"],
+            "row",
+            ["m", "m/s"],
+            ["Distance along the track", "Car speed"],
+            index=slice(6, 8),
         )
-        self.add_real("car.speed", Fmi2Causality.output, "m/s", "Car speed", getter=lambda: row[7])
 
     def _add_fields(self, prefix: str, cls: type, units: dict[str, str], label: str) -> None:
         """One Real parameter ``<prefix>.<field>`` per field of the dataclass ``cls``."""
@@ -172,3 +171,22 @@ class Vehicle(CueingSlave):
 
     def sample(self) -> None:
         self.motion.sample_into(self.time, self.row)
+
+    def _direct_addresses(self) -> list[int | None] | None:
+        """Context of the direct step (cueing/kernels/_ckernels.c, direct_vehicle): the
+        motion table's sample at the new time, as :meth:`sample`."""
+        m = self.motion
+        if m is None:
+            return None
+        n, width = m._table.shape
+        step = np.array([m._t0, m._step], dtype=np.float64).view(np.uint64)
+        return [
+            direct_address(m.time, n),
+            n,
+            direct_address(m._table, n * width),
+            width,
+            int(bool(m._uniform)),
+            int(step[0]),
+            int(step[1]),
+            direct_address(self.row, width, writable=True),
+        ]

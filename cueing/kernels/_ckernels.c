@@ -256,16 +256,11 @@ static PyObject *py_forward_kinematics(PyObject *self, PyObject *const *args, Py
     return Py_BuildValue("(id)", status, err);
 }
 
-/* leg_demand(q, qd, qdd, b, hma, limits[4], legs, vel, acc, util[18]) -> flags
- * limits = (min_length, max_length, max_velocity, max_acceleration); flags: 1 every output
- * finite, 2 a utilisation above 1 + 1e-9, 4 a leg length outside [min_length, max_length] */
-static PyObject *py_leg_demand(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+/* The arithmetic of leg_demand (also run by the Hexapod FMU's direct step): the flags. */
+static int leg_demand_core(const double *q, const double *qd, const double *qdd,
+                           const double *b, const double *hma, const double *lim, double *legs,
+                           double *vel, double *acc, double *util)
 {
-    static const char FN[] = "leg_demand";
-    if (check_nargs(nargs, 10, FN)) return NULL;
-    Buffers bufs = {.n = 0};
-    ARR(q, 0, 6, 0) ARR(qd, 1, 6, 0) ARR(qdd, 2, 6, 0) ARR(b, 3, 18, 0) ARR(hma, 4, 18, 0)
-    ARR(lim, 5, 4, 0) ARR(legs, 6, 6, 1) ARR(vel, 7, 6, 1) ARR(acc, 8, 6, 1) ARR(util, 9, 18, 1)
     double J[36], c[6];
     kin(q, qd, b, hma, legs, J, c);
     double mid = 0.5 * (lim[0] + lim[1]), half = 0.5 * (lim[1] - lim[0]);
@@ -282,8 +277,22 @@ static PyObject *py_leg_demand(PyObject *self, PyObject *const *args, Py_ssize_t
         for (int k = 0; k < 3; k++) over = over || util[6 * k + i] > 1.0 + 1e-9;
         outside = outside || legs[i] < lim[0] || legs[i] > lim[1];
     }
+    return finite | (over << 1) | (outside << 2);
+}
+
+/* leg_demand(q, qd, qdd, b, hma, limits[4], legs, vel, acc, util[18]) -> flags
+ * limits = (min_length, max_length, max_velocity, max_acceleration); flags: 1 every output
+ * finite, 2 a utilisation above 1 + 1e-9, 4 a leg length outside [min_length, max_length] */
+static PyObject *py_leg_demand(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    static const char FN[] = "leg_demand";
+    if (check_nargs(nargs, 10, FN)) return NULL;
+    Buffers bufs = {.n = 0};
+    ARR(q, 0, 6, 0) ARR(qd, 1, 6, 0) ARR(qdd, 2, 6, 0) ARR(b, 3, 18, 0) ARR(hma, 4, 18, 0)
+    ARR(lim, 5, 4, 0) ARR(legs, 6, 6, 1) ARR(vel, 7, 6, 1) ARR(acc, 8, 6, 1) ARR(util, 9, 18, 1)
+    int flags = leg_demand_core(q, qd, qdd, b, hma, lim, legs, vel, acc, util);
     release(&bufs);
-    return PyLong_FromLong(finite | (over << 1) | (outside << 2));
+    return PyLong_FromLong(flags);
 }
 
 /* platform_step(l_d, v_d, a_d, l, v, pose, params[12], b, hma,
@@ -720,6 +729,47 @@ static PyObject *py_solve6(PyObject *self, PyObject *const *args, Py_ssize_t nar
 }
 
 
+/* The arithmetic of motion_sample (also run by the Vehicle FMU's direct step). */
+static void motion_sample_core(const double *time, Py_ssize_t n, const double *table,
+                               Py_ssize_t m, double t, int uniform, double t0, double step,
+                               double *out)
+{
+    double t_first = time[0], t_end = time[n - 1];
+    if (t != t) { /* NaN: NaN out (no index from it) */
+        for (Py_ssize_t j = 0; j < m; j++) out[j] = NAN;
+        return;
+    }
+    if (t <= t_first || t >= t_end) {
+        const double *row = table + (t <= t_first ? 0 : (n - 1) * m);
+        memcpy(out, row, sizeof(double) * m);
+        return;
+    }
+    Py_ssize_t last = n - 2, i;
+    if (uniform) {
+        /* truncation = int(), clamped to [0, last] in double before the cast (t0 and
+         * step come from the object: never an index outside the table) */
+        double k = trunc((t - t0) / step);
+        i = k >= (double)last ? last : (k > 0.0 ? (Py_ssize_t)k : 0);
+        /* The grid is uniform only to a relative 1e-6 of a step: fix an off-by-one. */
+        if (t < time[i] && i > 0) i -= 1;
+        else if (t > time[i + 1] && i < last) i += 1;
+    } else {
+        /* searchsorted(time, t, side="right") - 1: the last index with time <= t */
+        Py_ssize_t lo = 0, hi = n;
+        while (lo < hi) {
+            Py_ssize_t mid = lo + (hi - lo) / 2;
+            if (time[mid] <= t) lo = mid + 1; else hi = mid;
+        }
+        i = lo - 1;
+        if (i > last) i = last;
+        if (i < 0) i = 0;
+    }
+    double t_i = time[i];
+    double w = (t - t_i) / (time[i + 1] - t_i);
+    const double *a = table + i * m, *b = a + m;
+    for (Py_ssize_t j = 0; j < m; j++) out[j] = a[j] + w * (b[j] - a[j]);
+}
+
 /* motion_sample(time, table, t, uniform, t0, step, out) -> None: one row of a motion table
  * (cueing.vehicle.Motion) at time t, linearly interpolated, held at the ends. time: (N,),
  * table: (N, m), out: (m,). */
@@ -756,42 +806,7 @@ static PyObject *py_motion_sample(PyObject *self, PyObject *const *args, Py_ssiz
     int uniform = PyObject_IsTrue(args[3]);
     double t0 = PyFloat_AsDouble(args[4]), step = PyFloat_AsDouble(args[5]);
     if (PyErr_Occurred() || uniform < 0) { release(&bufs); return NULL; }
-    double t_first = time[0], t_end = time[n - 1];
-    if (t != t) { /* NaN: NaN out (no index from it) */
-        for (Py_ssize_t j = 0; j < m; j++) out[j] = NAN;
-        release(&bufs);
-        Py_RETURN_NONE;
-    }
-    if (t <= t_first || t >= t_end) {
-        const double *row = table + (t <= t_first ? 0 : (n - 1) * m);
-        memcpy(out, row, sizeof(double) * m);
-        release(&bufs);
-        Py_RETURN_NONE;
-    }
-    Py_ssize_t last = n - 2, i;
-    if (uniform) {
-        /* truncation = int(), clamped to [0, last] in double before the cast (t0 and
-         * step come from the object: never an index outside the table) */
-        double k = trunc((t - t0) / step);
-        i = k >= (double)last ? last : (k > 0.0 ? (Py_ssize_t)k : 0);
-        /* The grid is uniform only to a relative 1e-6 of a step: fix an off-by-one. */
-        if (t < time[i] && i > 0) i -= 1;
-        else if (t > time[i + 1] && i < last) i += 1;
-    } else {
-        /* searchsorted(time, t, side="right") - 1: the last index with time <= t */
-        Py_ssize_t lo = 0, hi = n;
-        while (lo < hi) {
-            Py_ssize_t mid = lo + (hi - lo) / 2;
-            if (time[mid] <= t) lo = mid + 1; else hi = mid;
-        }
-        i = lo - 1;
-        if (i > last) i = last;
-        if (i < 0) i = 0;
-    }
-    double t_i = time[i];
-    double w = (t - t_i) / (time[i + 1] - t_i);
-    const double *a = table + i * m, *b = a + m;
-    for (Py_ssize_t j = 0; j < m; j++) out[j] = a[j] + w * (b[j] - a[j]);
+    motion_sample_core(time, n, table, m, t, uniform, t0, step, out);
     release(&bufs);
     Py_RETURN_NONE;
 }
@@ -981,6 +996,115 @@ fail:
     return NULL;
 }
 
+/* ------------------------------------------------------------------------ direct steps */
+
+/* A direct step: one FMI doStep of an FMU done entirely here, on the FMU slave's own numpy
+ * buffers, called by the FMU's binary shim without Python and without the GIL
+ * (fmu_src/shim/fmi2_shim.c, "Direct doStep"; the policy of when it may run is the
+ * slave's: fmu_src/fmu_common.py, CueingSlave._direct_arm). ctx is the slave's context, a
+ * uint64 numpy array the slave fills in Python:
+ *   [0] armed (0: the slave's Python doStep must run)
+ *   [1] the one communication step size accepted (bits of a double: one internal sample)
+ *   [2] start_time, [3] dt (bits of doubles), [4] int64 *n_steps, [5] double *time
+ *   [6] the publish program (uint64 rows: kind, dst, src, count), [7] its number of rows
+ *   [8...] the addresses the kernel works on (below, per FMU).
+ * A step function returns 0 when it did the step (state, clock and output buffers written
+ * exactly as the slave's Python doStep would write them) and 1 when the step is not for it
+ * (not armed, another step size, or a sample that needs the Python path: a fault, a log
+ * message). It decides that before it writes anything: on 1 nothing was changed. */
+#include <stdint.h>
+
+typedef int (*direct_step_fn)(const uint64_t *ctx, double step_size);
+
+static double bits_double(uint64_t u) { double d; memcpy(&d, &u, sizeof d); return d; }
+#define CTX_PTR(type, k) ((type *)(uintptr_t)ctx[k])
+
+/* Accepted step? Then the new sample count and time (as the slave's do_step computes). */
+static int direct_clock(const uint64_t *ctx, double step_size, int64_t *n, double *t)
+{
+    if (!ctx[0] || step_size != bits_double(ctx[1])) return 0;
+    *n = *CTX_PTR(int64_t, 4) + 1;
+    *t = bits_double(ctx[2]) + (double)*n * bits_double(ctx[3]);
+    return 1;
+}
+
+/* Commit the clock and run the publish program (the slave's _publish, as data). Rows:
+ * 1 copy count doubles; 2 int64 -> int32; 3 int64 -> int32 0/1 (value != 0). */
+static void direct_commit(const uint64_t *ctx, int64_t n, double t)
+{
+    *CTX_PTR(int64_t, 4) = n;
+    *CTX_PTR(double, 5) = t;
+    const uint64_t *row = CTX_PTR(const uint64_t, 6);
+    for (uint64_t r = 0; r < ctx[7]; r++, row += 4) {
+        uint64_t count = row[3];
+        if (row[0] == 1) {
+            memcpy((void *)(uintptr_t)row[1], (const void *)(uintptr_t)row[2], 8 * count);
+        } else {
+            int32_t *dst = (int32_t *)(uintptr_t)row[1];
+            const int64_t *src = (const int64_t *)(uintptr_t)row[2];
+            for (uint64_t i = 0; i < count; i++)
+                dst[i] = row[0] == 2 ? (int32_t)src[i] : (int32_t)(src[i] != 0);
+        }
+    }
+}
+
+/* Hexapod FMU (fmu_src/hexapod_slave.py), the usual sample: every leg output finite and
+ * every leg inside its stroke (else the Python path holds or clamps and logs). ctx[8...]:
+ * pose, pose_rate, pose_acc, b, h_minus_a, limits[4], length, velocity, acceleration,
+ * utilisation[18], counters (int64: violation, violation_count, fault_code, fault_count). */
+static int direct_hexapod(const uint64_t *ctx, double step_size)
+{
+    int64_t n;
+    double t, legs[6], vel[6], acc[6], util[18];
+    if (!direct_clock(ctx, step_size, &n, &t)) return 1;
+    int flags = leg_demand_core(CTX_PTR(double, 8), CTX_PTR(double, 9), CTX_PTR(double, 10),
+                                CTX_PTR(double, 11), CTX_PTR(double, 12), CTX_PTR(double, 13),
+                                legs, vel, acc, util);
+    if (!(flags & 1) || (flags & 4)) return 1;
+    memcpy(CTX_PTR(double, 14), legs, sizeof legs);
+    memcpy(CTX_PTR(double, 15), vel, sizeof vel);
+    memcpy(CTX_PTR(double, 16), acc, sizeof acc);
+    memcpy(CTX_PTR(double, 17), util, sizeof util);
+    int64_t *counters = CTX_PTR(int64_t, 18);
+    counters[0] = (flags & 2) ? 1 : 0;
+    counters[1] += counters[0];
+    counters[2] = 0;
+    direct_commit(ctx, n, t);
+    return 0;
+}
+
+/* Vehicle FMU (fmu_src/vehicle_slave.py): one row of its motion table at the new time.
+ * ctx[8...]: time (N,), N, table (N, m), m, uniform, t0 and step (bits), out (m,). */
+static int direct_vehicle(const uint64_t *ctx, double step_size)
+{
+    int64_t n;
+    double t;
+    if (!direct_clock(ctx, step_size, &n, &t) || !isfinite(t)) return 1;
+    motion_sample_core(CTX_PTR(const double, 8), (Py_ssize_t)ctx[9], CTX_PTR(const double, 10),
+                       (Py_ssize_t)ctx[11], t, ctx[12] != 0, bits_double(ctx[13]),
+                       bits_double(ctx[14]), CTX_PTR(double, 15));
+    direct_commit(ctx, n, t);
+    return 0;
+}
+
+static const struct { const char *name; direct_step_fn fn; } DIRECT_STEPS[] = {
+    {"hexapod", direct_hexapod},
+    {"vehicle", direct_vehicle},
+};
+
+/* direct_step_address(name) -> int: the address of the direct step function `name`
+ * (int direct_step(const uint64_t *ctx, double step_size)), for the FMU's shim. */
+static PyObject *py_direct_step_address(PyObject *self, PyObject *arg)
+{
+    const char *name = PyUnicode_AsUTF8(arg);
+    if (name == NULL) return NULL;
+    for (size_t i = 0; i < sizeof DIRECT_STEPS / sizeof DIRECT_STEPS[0]; i++)
+        if (strcmp(name, DIRECT_STEPS[i].name) == 0)
+            return PyLong_FromUnsignedLongLong((unsigned long long)(uintptr_t)DIRECT_STEPS[i].fn);
+    PyErr_Format(PyExc_ValueError, "direct_step_address: no direct step %R", arg);
+    return NULL;
+}
+
 static PyMethodDef methods[] = {
     {"kinematics", (PyCFunction)(void (*)(void))py_kinematics, METH_FASTCALL, NULL},
     {"forward_kinematics", (PyCFunction)(void (*)(void))py_forward_kinematics, METH_FASTCALL, NULL},
@@ -999,6 +1123,7 @@ static PyMethodDef methods[] = {
     {"motion_sample", (PyCFunction)(void (*)(void))py_motion_sample, METH_FASTCALL, NULL},
     {"mpc_leg_rows", (PyCFunction)(void (*)(void))py_mpc_leg_rows, METH_FASTCALL, NULL},
     {"mpc_advance", (PyCFunction)(void (*)(void))py_mpc_advance, METH_FASTCALL, NULL},
+    {"direct_step_address", py_direct_step_address, METH_O, NULL},
     {NULL, NULL, 0, NULL},
 };
 

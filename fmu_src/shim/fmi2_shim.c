@@ -62,6 +62,18 @@
  * environment at instantiation switches the fast path off for that instance, also after
  * fmi2Reset (everything through pythonfmu).
  *
+ * Direct doStep: a slave whose usual step is all compiled (CueingSlave._DIRECT_STEP) also
+ * gives, as the third item of that table, the address of its direct step function in the
+ * FMU's compiled kernels (cueing/kernels/_ckernels.c, "direct steps") and of its context,
+ * a uint64 numpy array among the arrays referenced. fmi2DoStep calls that function first,
+ * without Python and without the GIL; it returns 0 when it has done the step (fmi2OK, as
+ * pythonfmu's path would return, nothing logged) and 1, having changed nothing, when the
+ * step is not one it may do: the slave's Python policy did not arm it (first step after
+ * initialisation, after fmi2SetFMUstate or a Python set, another step size), or the sample
+ * needs the Python path (a fault, a message). Then pythonfmu's doStep runs as without it.
+ * CUEING_FMU_DIRECT_STEP=0 at instantiation switches the direct step off (read by the
+ * slave); CUEING_FMU_FAST_IO=0 switches it off with the direct value access.
+ *
  * Neither library is ever dlclose()d: unloading pythonfmu's binary while its interpreter
  * state lives corrupts the heap.
  *
@@ -408,6 +420,8 @@ typedef struct {
     int **int_get;                  /* Integer outputs (int32) */
     int **bool_get;                 /* Boolean outputs (int32 0/1) */
     void *keep;                     /* PyObject*: the arrays holding them (a reference) */
+    int (*step)(const uint64_t *, double); /* the direct doStep (NULL: none) */
+    const uint64_t *step_ctx;       /* its context (an array among keep) */
 } Fast;
 
 typedef struct {
@@ -680,8 +694,16 @@ static void fast_attach(Shim *s)
         ptrdiff_t size = 0;
         if (table && keep && py.bytes_as(table, &data, &size) == 0 &&
             fast_parse(&s->fast, (const unsigned char *)data, size)) {
+            void *step = py.tuple_get(result, 2); /* NULL (IndexError) if no third item */
             py.incref(keep);
             s->fast.keep = keep;
+            if (step && py.bytes_as(step, &data, &size) == 0 && size == 16) {
+                const unsigned char *p = (const unsigned char *)data;
+                *(void **)(&s->fast.step) = (void *)(uintptr_t)le64(p);
+                s->fast.step_ctx = (const uint64_t *)(uintptr_t)le64(p + 8);
+                if (!s->fast.step || !s->fast.step_ctx)
+                    s->fast.step = NULL;
+            }
         } else {
             fast_free_tables(&s->fast);
         }
@@ -938,6 +960,9 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint)
 {
+    const Fast *f = &SHIM(c)->fast;
+    if (f->step && f->step(f->step_ctx, communicationStepSize) == 0)
+        return fmi2OK; /* the direct doStep (see there) */
     BEGIN(c);
     return mapped(SHIM(c), api.doStep(SHIM(c)->real, currentCommunicationPoint,
                                       communicationStepSize, noSetFMUStatePriorToCurrentPoint));
