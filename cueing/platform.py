@@ -132,7 +132,18 @@ class MotionSystem:
              self._v_max, self._a_max, r[0], r[1], r[2], STANDARD_GRAVITY]
         )  # fmt: skip
         self.vestibular = VestibularFilter(dt)
+        #: End-stop hits so far (int64 array of one: a compiled caller can advance it).
+        self._hits = np.zeros(1, dtype=np.int64)
         self.reset(np.full(6, hexapod.neutral_leg_length))
+
+    @property
+    def end_stop_hits(self) -> int:
+        """Leg-samples that hit an end stop since :meth:`reset`."""
+        return int(self._hits[0])
+
+    @end_stop_hits.setter
+    def end_stop_hits(self, value: int) -> None:
+        self._hits[0] = value
 
     def reset(self, leg_lengths: ArrayLike, initial_pose: ArrayLike | None = None) -> None:
         """Put the platform at rest with the given leg lengths [m]."""

@@ -442,8 +442,8 @@ _FAST_REAL_OUT, _FAST_REAL_IN, _FAST_INTEGER, _FAST_BOOLEAN = 1, 2, 3, 4
 DIRECT_STEP_ENV = "CUEING_FMU_DIRECT_STEP"
 
 #: Rows of the direct step's publish program (cueing/kernels/_ckernels.c, direct_commit):
-#: copy doubles, int64 -> int32, int64 -> int32 0/1.
-_PUB_COPY, _PUB_INT, _PUB_BOOL = 1, 2, 3
+#: copy doubles, int64 -> int32, int64 -> int32 0/1, any of bytes (numpy bool) -> int32 0/1.
+_PUB_COPY, _PUB_INT, _PUB_BOOL, _PUB_ANY = 1, 2, 3, 4
 
 
 def direct_address(
@@ -561,7 +561,7 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
         self._pub_parts: list[tuple[int, int, Callable[[Any], Any], Any]] = []
         self._pub_reals: list[tuple[int, Callable[[], float]]] = []
         self._pub_ints: list[tuple[int, Callable[[], Any]]] = []
-        self._pub_cells: list[tuple[int, str, int, int]] = []  # Integer/Boolean from cells
+        self._pub_cells: list[tuple[int, str, Any, int]] = []  # Integer/Boolean from cells
         # (value reference, kind, array, index) of every variable the shim may serve
         self._fast_entries: list[tuple[int, int, Any, int]] = []
         self._step_cache: tuple[float, float, int] = (math.nan, math.nan, 0)
@@ -682,10 +682,11 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
         )
 
     def add_bool_output(
-        self, name: str, description: str, getter: Callable[[], bool] | tuple[str, int]
+        self, name: str, description: str, getter: Callable[[], bool] | tuple[str, int | str]
     ) -> None:
-        """Register a Boolean output read from ``getter()``, or from element ``i`` of the
-        array attribute ``a`` (True where non-zero) when ``getter`` is ``(a, i)``."""
+        """Register a Boolean output read from ``getter()``, or, when ``getter`` is
+        ``(a, i)``, from element ``i`` of the int64 array at the dotted attribute path ``a``
+        (True where non-zero; ``i = "any"``: a numpy bool array, True if any element is)."""
         yi, k = self._yi, self._int_slot(getter, _PUB_BOOL)
         self.register_variable(
             Boolean(
@@ -703,7 +704,7 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
         self, name: str, description: str, getter: Callable[[], int] | tuple[str, int]
     ) -> None:
         """Register an Integer output read from ``getter()``, or from element ``i`` of the
-        int64 array attribute ``a`` when ``getter`` is ``(a, i)``."""
+        int64 array at the dotted attribute path ``a`` when ``getter`` is ``(a, i)``."""
         yi, k = self._yi, self._int_slot(getter, _PUB_INT)
         self.register_variable(
             Integer(
@@ -717,7 +718,7 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
         )
         self._fast_entries.append((self._last_reference(), _FAST_INTEGER, yi, k))
 
-    def _int_slot(self, getter: Callable[[], Any] | tuple[str, int], kind: int) -> int:
+    def _int_slot(self, getter: Callable[[], Any] | tuple[str, Any], kind: int) -> int:
         """Reserve one entry of the Integer/Boolean output buffer, filled from ``getter``
         (a cell ``(array attribute, index)`` is also listed for the direct step)."""
         k = self._n_yi
@@ -725,12 +726,18 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
             raise ValueError(f"more than {self._yi.size} Integer and Boolean outputs")
         self._n_yi += 1
         if isinstance(getter, tuple):
+            import operator
+
             attr, index = getter
-            self._pub_cells.append((k, attr, index, kind))
-            if kind == _PUB_BOOL:
-                getter = lambda: self.__dict__[attr][index] != 0  # noqa: E731
+            array = operator.attrgetter(attr)
+            if index == "any":
+                kind = _PUB_ANY
+                getter = lambda: array(self).any()  # noqa: E731
+            elif kind == _PUB_BOOL:
+                getter = lambda: array(self)[index] != 0  # noqa: E731
             else:
-                getter = lambda: self.__dict__[attr][index]  # noqa: E731
+                getter = lambda: array(self)[index]  # noqa: E731
+            self._pub_cells.append((k, attr, index, kind))
         self._pub_ints.append((k, getter))
         return k
 
@@ -931,8 +938,16 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
             if source is None:
                 return None
             rows.append((_PUB_COPY, y0 + 8 * first, source, stop - first))
+        import operator
+
         for k, attr, index, kind in self._pub_cells:
-            cells = self.__dict__.get(attr)
+            cells = operator.attrgetter(attr)(self)
+            if kind == _PUB_ANY:
+                source = direct_address(cells, None, np.bool_)
+                if source is None:
+                    return None
+                rows.append((kind, yi0 + 4 * k, source, cells.size))
+                continue
             source = direct_address(cells, None, np.int64)
             if source is None or not 0 <= index < cells.size:
                 return None

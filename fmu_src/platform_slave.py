@@ -16,6 +16,7 @@ from fmu_common import (
     CueingSlave,
     ParameterError,
     add_hexapod_parameters,
+    direct_address,
     dof_units,
     hexapod_parameter_values,
     hold_module_namespace,
@@ -34,6 +35,8 @@ class Platform(CueingSlave):
         "Stand-in motion system: actuator servos, forward kinematics, cab motion, perception"
     )
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=10.0, step_size=0.001)
+    # every sample in one compiled call (cueing/kernels/_ckernels.c, direct_platform)
+    _DIRECT_STEP = "platform"
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -71,7 +74,6 @@ class Platform(CueingSlave):
         self.add_vector_inputs(
             leg("acceleration_demand"), self.acceleration_d, "m/s2", "Leg acceleration demand"
         )
-        m = lambda: self.model  # noqa: E731
         self.add_vector_outputs(
             [f"platform.pose.{d}" for d in DOF_NAMES],
             "model.pose",
@@ -137,12 +139,12 @@ class Platform(CueingSlave):
         self.add_int_output(
             "platform.end_stop_hits",
             "Leg-samples that hit an end stop so far",
-            lambda: m().end_stop_hits,
+            ("model._hits", 0),
         )
         self.add_bool_output(
             "platform.saturated",
             "True while any actuator saturates (acceleration, velocity or stroke)",
-            lambda: bool(m().saturated.any()),
+            ("model.saturated", "any"),
         )
 
     def initialise(self) -> None:
@@ -179,3 +181,32 @@ class Platform(CueingSlave):
 
     def sample(self) -> None:
         self.model.step(self.length_d, self.velocity_d, self.acceleration_d)
+
+    def _direct_addresses(self) -> list[int | None]:
+        """Context of the direct step (cueing/kernels/_ckernels.c, direct_platform): one
+        :meth:`cueing.platform.MotionSystem.step` (a sample whose forward kinematics fails
+        is left to the Python path)."""
+        m, hx, vest = self.model, self.model.hexapod, self.model.vestibular
+        ns = vest.state.size
+        return [
+            direct_address(self.length_d, 6),
+            direct_address(self.velocity_d, 6),
+            direct_address(self.acceleration_d, 6),
+            direct_address(m.length, 6, writable=True),
+            direct_address(m.velocity, 6, writable=True),
+            direct_address(m.pose, 6, writable=True),
+            direct_address(m._kernel_params, 12),
+            direct_address(hx._b, 18),
+            direct_address(hx._h_minus_a, 18),
+            direct_address(m.acceleration, 6, writable=True),
+            direct_address(m.pose_rate, 6, writable=True),
+            direct_address(m.pose_acc, 6, writable=True),
+            direct_address(m.specific_force, 3, writable=True),
+            direct_address(m.angular_velocity, 3, writable=True),
+            direct_address(m.saturated, 6, np.bool_, writable=True),
+            direct_address(m._hits, 1, np.int64, writable=True),
+            direct_address(vest._M, (ns + 6) * (ns + 6)),
+            ns if ns <= 256 and vest.n_channels == 6 else None,
+            direct_address(vest.state, ns, writable=True),
+            direct_address(m.perceived, 6, writable=True),
+        ]

@@ -302,15 +302,14 @@ static PyObject *py_leg_demand(PyObject *self, PyObject *const *args, Py_ssize_t
  * g); cab_out = (specific_force, angular_velocity); sat_out 1.0 where saturated.
  * status: 0 ok, 1/2 forward kinematics failed (1 no convergence, 2 singular Jacobian),
  * 3 singular Jacobian at the new pose; outputs are then undefined. */
-static PyObject *py_platform_step(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+/* The arithmetic of platform_step (also run by the Platform FMU's direct step): the
+ * status; the end-stop hits in *hits_out (status 0 only), the Newton residual in *err_out. */
+static int platform_step_core(const double *ld, const double *vd, const double *ad,
+                              const double *l, const double *v, const double *pose0,
+                              const double *par, const double *b, const double *hma, double *ln,
+                              double *vn, double *an, double *qn, double *rn, double *accn,
+                              double *out, double *sat, int *hits_out, double *err_out)
 {
-    static const char FN[] = "platform_step";
-    if (check_nargs(nargs, 17, FN)) return NULL;
-    Buffers bufs = {.n = 0};
-    ARR(ld, 0, 6, 0) ARR(vd, 1, 6, 0) ARR(ad, 2, 6, 0) ARR(l, 3, 6, 0) ARR(v, 4, 6, 0)
-    ARR(pose0, 5, 6, 0) ARR(par, 6, 12, 0) ARR(b, 7, 18, 0) ARR(hma, 8, 18, 0)
-    ARR(ln, 9, 6, 1) ARR(vn, 10, 6, 1) ARR(an, 11, 6, 1) ARR(qn, 12, 6, 1) ARR(rn, 13, 6, 1)
-    ARR(accn, 14, 6, 1) ARR(out, 15, 6, 1) ARR(sat, 16, 6, 1)
     double w = 2.0 * M_PI * par[0], zeta = par[1], kff = par[2], dt = par[3];
     double lmin = par[4], lmax = par[5], vmax = par[6], amax = par[7];
     int hits = 0;
@@ -342,10 +341,9 @@ static PyObject *py_platform_step(PyObject *self, PyObject *const *args, Py_ssiz
         for (int i = 0; i < 6; i++) rhs[i] = an[i] - c[i];
         if (solve_n(6, J, rhs, accn) != 0) status = 3;
     }
-    if (status != 0) {
-        release(&bufs);
-        return Py_BuildValue("(id)", status, err);
-    }
+    *err_out = err;
+    if (status != 0)
+        return status;
     const double *pose = qn, *rate = rn, *pacc = accn;
     /* cab motion at the head offset r */
     double R[9], T[9], tr[4];
@@ -377,8 +375,43 @@ static PyObject *py_platform_step(PyObject *self, PyObject *const *args, Py_ssiz
         out[r] = R[r] * ah[0] + R[3 + r] * ah[1] + R[6 + r] * ah[2];
         out[3 + r] = om[r];
     }
+    *hits_out = hits;
+    return 0;
+}
+
+static PyObject *py_platform_step(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    static const char FN[] = "platform_step";
+    if (check_nargs(nargs, 17, FN)) return NULL;
+    Buffers bufs = {.n = 0};
+    ARR(ld, 0, 6, 0) ARR(vd, 1, 6, 0) ARR(ad, 2, 6, 0) ARR(l, 3, 6, 0) ARR(v, 4, 6, 0)
+    ARR(pose0, 5, 6, 0) ARR(par, 6, 12, 0) ARR(b, 7, 18, 0) ARR(hma, 8, 18, 0)
+    ARR(ln, 9, 6, 1) ARR(vn, 10, 6, 1) ARR(an, 11, 6, 1) ARR(qn, 12, 6, 1) ARR(rn, 13, 6, 1)
+    ARR(accn, 14, 6, 1) ARR(out, 15, 6, 1) ARR(sat, 16, 6, 1)
+    int hits = 0;
+    double err = 0.0;
+    int status = platform_step_core(ld, vd, ad, l, v, pose0, par, b, hma, ln, vn, an, qn, rn,
+                                    accn, out, sat, &hits, &err);
     release(&bufs);
+    if (status != 0)
+        return Py_BuildValue("(id)", status, err);
     return Py_BuildValue("(ii)", 0, hits);
+}
+
+/* The arithmetic of ss_step (n <= 256 states, m <= 64 inputs; also run by direct steps). */
+static void ss_step_core(const double *M, Py_ssize_t n, Py_ssize_t m, Py_ssize_t p,
+                         const double *x, const double *u, double *xn, double *y)
+{
+    double xu[320];
+    memcpy(xu, x, sizeof(double) * n);
+    memcpy(xu + n, u, sizeof(double) * m);
+    Py_ssize_t cols = n + m;
+    for (Py_ssize_t r = 0; r < n + p; r++) {
+        const double *row = M + r * cols;
+        double s = 0.0;
+        for (Py_ssize_t j = 0; j < cols; j++) s += row[j] * xu[j];
+        if (r < n) xn[r] = s; else y[r - n] = s;
+    }
 }
 
 /* ss_step(M, x, u, x_out, y) -> None: [x_out; y] = M [x; u], M of shape (n+p, n+m) */
@@ -411,16 +444,7 @@ static PyObject *py_ss_step(PyObject *self, PyObject *const *args, Py_ssize_t na
     }
     double *x = (double *)bufs.view[0].buf, *u = (double *)bufs.view[1].buf;
     ARR(M, 0, (n + p) * (n + m), 0) ARR(xn, 3, n, 1) ARR(y, 4, p, 1)
-    double xu[320];
-    memcpy(xu, x, sizeof(double) * n);
-    memcpy(xu + n, u, sizeof(double) * m);
-    Py_ssize_t cols = n + m;
-    for (Py_ssize_t r = 0; r < n + p; r++) {
-        const double *row = M + r * cols;
-        double s = 0.0;
-        for (Py_ssize_t j = 0; j < cols; j++) s += row[j] * xu[j];
-        if (r < n) xn[r] = s; else y[r - n] = s;
-    }
+    ss_step_core(M, n, m, p, x, u, xn, y);
     release(&bufs);
     Py_RETURN_NONE;
 }
@@ -1029,7 +1053,8 @@ static int direct_clock(const uint64_t *ctx, double step_size, int64_t *n, doubl
 }
 
 /* Commit the clock and run the publish program (the slave's _publish, as data). Rows:
- * 1 copy count doubles; 2 int64 -> int32; 3 int64 -> int32 0/1 (value != 0). */
+ * 1 copy count doubles; 2 int64 -> int32; 3 int64 -> int32 0/1 (value != 0); 4 one int32
+ * 0/1: any of count bytes (a numpy bool array) non-zero. */
 static void direct_commit(const uint64_t *ctx, int64_t n, double t)
 {
     *CTX_PTR(int64_t, 4) = n;
@@ -1039,6 +1064,11 @@ static void direct_commit(const uint64_t *ctx, int64_t n, double t)
         uint64_t count = row[3];
         if (row[0] == 1) {
             memcpy((void *)(uintptr_t)row[1], (const void *)(uintptr_t)row[2], 8 * count);
+        } else if (row[0] == 4) {
+            const unsigned char *src = (const unsigned char *)(uintptr_t)row[2];
+            int32_t any = 0;
+            for (uint64_t i = 0; i < count; i++) any = any || src[i] != 0;
+            *(int32_t *)(uintptr_t)row[1] = any;
         } else {
             int32_t *dst = (int32_t *)(uintptr_t)row[1];
             const int64_t *src = (const int64_t *)(uintptr_t)row[2];
@@ -1087,7 +1117,47 @@ static int direct_vehicle(const uint64_t *ctx, double step_size)
     return 0;
 }
 
+/* Platform FMU (fmu_src/platform_slave.py, cueing.platform.MotionSystem.step): servo loops,
+ * forward kinematics, cab motion, then the vestibular filter; a sample whose forward
+ * kinematics fails is left to the Python path (it raises with the message). ctx[8...]:
+ * length, velocity and acceleration demand (inputs), the model's length, velocity, pose,
+ * kernel parameters[12], b, h_minus_a, acceleration, pose_rate, pose_acc, specific_force,
+ * angular_velocity, saturated (numpy bool[6]), end-stop hits (int64), the vestibular
+ * filter's M, its number of states, its state, perceived[6]. */
+static int direct_platform(const uint64_t *ctx, double step_size)
+{
+    int64_t n;
+    double t, ln[6], vn[6], an[6], qn[6], rn[6], accn[6], cab[6], sat[6], err, xn[256], y[6];
+    int hits;
+    if (!direct_clock(ctx, step_size, &n, &t)) return 1;
+    if (platform_step_core(CTX_PTR(double, 8), CTX_PTR(double, 9), CTX_PTR(double, 10),
+                           CTX_PTR(double, 11), CTX_PTR(double, 12), CTX_PTR(double, 13),
+                           CTX_PTR(double, 14), CTX_PTR(double, 15), CTX_PTR(double, 16),
+                           ln, vn, an, qn, rn, accn, cab, sat, &hits, &err) != 0)
+        return 1;
+    Py_ssize_t ns = (Py_ssize_t)ctx[25];
+    if (ns > 256) return 1;
+    double *state = CTX_PTR(double, 26);
+    ss_step_core(CTX_PTR(double, 24), ns, 6, 6, state, cab, xn, y);
+    memcpy(CTX_PTR(double, 11), ln, sizeof ln);
+    memcpy(CTX_PTR(double, 12), vn, sizeof vn);
+    memcpy(CTX_PTR(double, 13), qn, sizeof qn);
+    memcpy(CTX_PTR(double, 17), an, sizeof an);
+    memcpy(CTX_PTR(double, 18), rn, sizeof rn);
+    memcpy(CTX_PTR(double, 19), accn, sizeof accn);
+    memcpy(CTX_PTR(double, 20), cab, 3 * sizeof(double));
+    memcpy(CTX_PTR(double, 21), cab + 3, 3 * sizeof(double));
+    unsigned char *saturated = CTX_PTR(unsigned char, 22);
+    for (int i = 0; i < 6; i++) saturated[i] = sat[i] != 0.0;
+    *CTX_PTR(int64_t, 23) += hits;
+    memcpy(state, xn, sizeof(double) * (size_t)ns);
+    memcpy(CTX_PTR(double, 27), y, sizeof y);
+    direct_commit(ctx, n, t);
+    return 0;
+}
+
 static const struct { const char *name; direct_step_fn fn; } DIRECT_STEPS[] = {
+    {"platform", direct_platform},
     {"hexapod", direct_hexapod},
     {"vehicle", direct_vehicle},
 };
