@@ -886,7 +886,7 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
     # ------------------------------------------------------------------ direct doStep
     # The shim's fmi2DoStep first calls the compiled direct step of the slave (if it has
     # one, cueing/kernels/_ckernels.c, "direct steps") with _direct_ctx; that step does the
-    # doStep only when the context is armed, for the step size it names, and for a sample
+    # doStep only when the context is armed, for a step of one internal sample, and for a sample
     # that needs no Python (else it changes nothing and pythonfmu's doStep runs). The
     # policy lives here: a Python doStep arms the context for the next step only when it
     # was one internal sample, the slave's own check passes (_direct_addresses) and every
@@ -954,9 +954,10 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
             rows.append((kind, yi0 + 4 * k, source + 8 * index, 1))
         return np.array(rows, dtype=np.uint64).reshape(-1, 4)
 
-    def _direct_arm(self, step_size: float, n: int) -> None:
+    def _direct_arm(self, n: int) -> None:
         """After a Python doStep of ``n`` internal samples: arm the direct step for the
-        next step of the same size, if the slave allows it."""
+        next steps of one internal sample (the compiled step tests the step size as
+        :meth:`do_step` does), if the slave allows it."""
         import numpy as np
 
         ctx = self._direct_ctx
@@ -970,9 +971,8 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
         if program is None:
             return
         self._direct_program = program  # kept alive with the slave
-        ctx[1:4] = np.array([step_size, self.start_time, self.dt], dtype=np.float64).view(
-            np.uint64
-        )
+        ctx[1] = 0
+        ctx[2:4] = np.array([self.start_time, self.dt], dtype=np.float64).view(np.uint64)
         ctx[4] = self._clock_n.ctypes.data
         ctx[5] = self._clock_t.ctypes.data
         ctx[6] = program.ctypes.data if program.size else 0
@@ -1245,7 +1245,7 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
                 self.sample()
             self._publish()
             if self._direct_on:
-                self._direct_arm(step_size, n)
+                self._direct_arm(n)
             return True
         except Exception:
             self.log(

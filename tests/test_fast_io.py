@@ -11,6 +11,7 @@ chain really makes no Python call for these functions (and the slow one does).
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 from collections.abc import Iterator
@@ -207,3 +208,175 @@ def test_a_value_reference_outside_the_table_goes_to_pythonfmu(fmus: dict[str, P
         assert inst.fmu.getReal([vr])[0] != 1.0
     finally:
         inst.free()
+
+
+# ---------------------------------------------------------------------------- direct doStep
+# fmi2DoStep of the Vehicle, Hexapod and Platform FMUs runs a compiled step on the slave's
+# buffers (fmu_src/shim/fmi2_shim.c, "Direct doStep") once the slave's Python do_step has
+# armed it; CUEING_FMU_DIRECT_STEP=0 switches that off. Every value must be bit-identical
+# with and without it, and the Python do_step must run exactly where the policy says.
+DIRECT = ("Vehicle", "Hexapod", "Platform")
+
+
+@contextmanager
+def direct_step(on: bool) -> Iterator[None]:
+    """CUEING_FMU_DIRECT_STEP for the instances made inside (read at instantiation)."""
+    old = os.environ.pop("CUEING_FMU_DIRECT_STEP", None)
+    if not on:
+        os.environ["CUEING_FMU_DIRECT_STEP"] = "0"
+    try:
+        yield
+    finally:
+        os.environ.pop("CUEING_FMU_DIRECT_STEP", None)
+        if old is not None:
+            os.environ["CUEING_FMU_DIRECT_STEP"] = old
+
+
+@contextmanager
+def python_steps() -> Iterator[list[str]]:
+    """Class names of the slaves whose Python do_step ran inside (a profile hook)."""
+    calls: list[str] = []
+
+    def hook(frame, event, arg):
+        if event == "call" and frame.f_code.co_name == "do_step":
+            calls.append(type(frame.f_locals.get("self")).__name__)
+
+    sys.setprofile(hook)
+    try:
+        yield calls
+    finally:
+        sys.setprofile(None)
+
+
+def test_direct_step_chain_is_bit_identical_and_skips_python(fmus: dict[str, Path]) -> None:
+    """The chain with the direct step (fast I/O on) against the same chain with it off:
+    every value read equal, also after a restored state, and the three FMUs' Python
+    do_step ran only for the first step and the first step after the restore."""
+    with direct_step(True):
+        on = Chain(fmus, "direct_on", True)
+    with direct_step(False):
+        off = Chain(fmus, "direct_off", True)
+    try:
+        assert on.init() == off.init()
+        a, b = [], []
+        with python_steps() as calls:
+            for k in range(300):
+                a.append(on.step(k))
+                if k == 100:
+                    saved = {n: i.fmu.getFMUstate() for n, i in on.inst.items()}
+        for n in DIRECT:
+            assert calls.count(n) == 1, (n, calls.count(n))
+        assert calls.count("Cueing") == 300  # no direct step (yet): always Python
+        with python_steps() as calls:
+            for k in range(300):
+                b.append(off.step(k))
+        assert all(calls.count(n) == 300 for n in ORDER)
+        assert np.ptp(np.array(a), axis=0).max() > 0.1  # the platform moved
+        np.testing.assert_array_equal(np.array(a), np.array(b))
+        for n, i in on.inst.items():
+            i.fmu.setFMUstate(saved[n])
+        with python_steps() as calls:
+            replay = [on.step(k) for k in range(101, 300)]
+        assert all(calls.count(n) == 1 for n in DIRECT)
+        np.testing.assert_array_equal(np.array(replay), np.array(a[101:]))
+    finally:
+        on.free()
+        off.free()
+
+
+def test_direct_step_falls_back_on_faults_and_step_changes(fmus: dict[str, Path]) -> None:
+    """Hexapod with non-finite and unreachable pose demands (faults 1 and 2, which the C
+    step leaves to Python), a 2 ms step (two internal samples: Python) and a restored
+    state: bit-identical with the direct step off, Python do_step exactly where due."""
+    with direct_step(True):
+        on = Instance(fmus["Hexapod"], "hx_direct_on")
+    with direct_step(False):
+        off = Instance(fmus["Hexapod"], "hx_direct_off")
+    names = [v.name for v in on.md.modelVariables if v.causality == "output"]
+    ints = [on.vr[n] for n in names if on.types[n] == "Integer"]
+    bools = [on.vr[n] for n in names if on.types[n] == "Boolean"]
+    reals = [on.vr[n] for n in names if on.types[n] == "Real"]
+
+    def pose(k: int) -> list[float]:
+        surge = 0.05 * np.sin(0.02 * k)
+        if 40 <= k < 43:
+            return [math.nan, 0, 0, 0, 0, 0]
+        if 60 <= k < 62:
+            return [5.0, 0, 0, 0, 0, 0]  # 5 m: far outside the stroke
+        return [surge, 0.01, 0.0, 0.0, 0.02 * surge, 0.0]
+
+    def run(inst: Instance, steps: list[tuple[int, float]]) -> list[list[float]]:
+        rows = []
+        for k, h in steps:
+            inst.set_named(dict(zip(demand_pose, pose(k), strict=True)))
+            status = inst.step(k * 1e-3, h)
+            rows.append(
+                [float(status)]
+                + inst.fmu.getReal(reals)
+                + [float(v) for v in inst.fmu.getInteger(ints)]
+                + [float(v) for v in inst.fmu.getBoolean(bools)]
+            )
+        return rows
+
+    demand_pose = [f"demand.pose.{d}" for d in ("surge", "sway", "heave", "roll", "pitch", "yaw")]
+    steps = [(k, 1e-3) for k in range(80)] + [(k, 2e-3) for k in range(80, 85)]
+    steps += [(k, 1e-3) for k in range(85, 100)]
+    try:
+        for inst in (on, off):
+            inst.init()
+        with python_steps() as calls:
+            a = run(on, steps[:50])
+            saved = on.fmu.getFMUstate()
+            a += run(on, steps[50:])
+        # first step, 3 non-finite, 2 unreachable, 5 of 2 ms, the next 1 ms step
+        assert len(calls) == 1 + 3 + 2 + 5 + 1, calls
+        b = run(off, steps)
+        np.testing.assert_array_equal(np.array(a), np.array(b))
+        assert {row[0] for row in a} == {0.0, 1.0}  # OK, and Warning for the fault samples
+        on.fmu.setFMUstate(saved)
+        with python_steps() as calls:
+            replay = run(on, steps[50:])
+        assert len(calls) == 1 + 2 + 5 + 1
+        np.testing.assert_array_equal(np.array(replay), np.array(a[50:]))
+    finally:
+        on.free()
+        off.free()
+
+
+def test_direct_step_in_fmpy_simulate_fmu(fmus: dict[str, Path]) -> None:
+    """fmpy.simulate_fmu of the Platform FMU following sinusoidal leg demands, and of the
+    Vehicle FMU: the same result with the direct step on and off."""
+    from fmpy import simulate_fmu
+
+    t = np.arange(0.0, 1.0005, 1e-3)
+    kinds = ("length", "velocity", "acceleration")
+    fields = [("time", np.float64)]
+    fields += [(f"leg_{q}_demand[{i}]", np.float64) for q in kinds for i in range(1, 7)]
+    signal = np.zeros(t.size, dtype=fields)
+    signal["time"] = t
+    for i in range(1, 7):
+        w = 2 * np.pi * (1 + 0.2 * i)  # [rad/s]; 2 cm about the neutral length 0.2469 m
+        signal[f"leg_length_demand[{i}]"] = 0.2469 + 0.02 * np.sin(w * t)
+        signal[f"leg_velocity_demand[{i}]"] = 0.02 * w * np.cos(w * t)
+        signal[f"leg_acceleration_demand[{i}]"] = -0.02 * w * w * np.sin(w * t)
+    for name, inputs in (("Platform", signal), ("Vehicle", None)):
+        results, python = [], []
+        for on in (True, False):
+            with direct_step(on), python_steps() as calls:
+                results.append(
+                    simulate_fmu(
+                        str(fmus[name]),
+                        stop_time=1.0,
+                        step_size=1e-3,
+                        input=inputs,
+                        output_interval=1e-3,
+                    )
+                )
+            python.append(len(calls))
+        assert python == [1, t.size - 1], python  # direct: only the first step in Python
+        a, b = results
+        assert a.dtype.names == b.dtype.names and a.size == b.size == t.size
+        real = [n for n in a.dtype.names[1:] if a.dtype[n] == np.float64]
+        assert max(float(np.ptp(a[n])) for n in real) > 1e-3  # it moved
+        for n in a.dtype.names:
+            np.testing.assert_array_equal(a[n], b[n], err_msg=f"{name} {n}")

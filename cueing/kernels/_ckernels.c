@@ -1028,14 +1028,14 @@ fail:
  * slave's: fmu_src/fmu_common.py, CueingSlave._direct_arm). ctx is the slave's context, a
  * uint64 numpy array the slave fills in Python:
  *   [0] armed (0: the slave's Python doStep must run)
- *   [1] the one communication step size accepted (bits of a double: one internal sample)
+ *   [1] reserved (0)
  *   [2] start_time, [3] dt (bits of doubles), [4] int64 *n_steps, [5] double *time
  *   [6] the publish program (uint64 rows: kind, dst, src, count), [7] its number of rows
  *   [8...] the addresses the kernel works on (below, per FMU).
  * A step function returns 0 when it did the step (state, clock and output buffers written
  * exactly as the slave's Python doStep would write them) and 1 when the step is not for it
- * (not armed, another step size, or a sample that needs the Python path: a fault, a log
- * message). It decides that before it writes anything: on 1 nothing was changed. */
+ * (not armed, a step size that is not one internal sample dt, or a sample that needs
+ * the Python path: a fault, a log message). It decides that before it writes anything: on 1 nothing was changed. */
 #include <stdint.h>
 
 typedef int (*direct_step_fn)(const uint64_t *ctx, double step_size);
@@ -1043,12 +1043,17 @@ typedef int (*direct_step_fn)(const uint64_t *ctx, double step_size);
 static double bits_double(uint64_t u) { double d; memcpy(&d, &u, sizeof d); return d; }
 #define CTX_PTR(type, k) ((type *)(uintptr_t)ctx[k])
 
-/* Accepted step? Then the new sample count and time (as the slave's do_step computes). */
+/* Accepted step? Armed, and the step is one internal sample as the slave's do_step tests
+ * it (math.isclose(1 * dt, step_size, rel_tol=1e-9, abs_tol=1e-12); a NaN fails). Then the
+ * new sample count and time (start_time + n_steps * dt, as do_step computes them). */
 static int direct_clock(const uint64_t *ctx, double step_size, int64_t *n, double *t)
 {
-    if (!ctx[0] || step_size != bits_double(ctx[1])) return 0;
+    double dt = bits_double(ctx[3]);
+    double big = fabs(dt) > fabs(step_size) ? fabs(dt) : fabs(step_size);
+    double tol = 1e-9 * big > 1e-12 ? 1e-9 * big : 1e-12;
+    if (!ctx[0] || !(fabs(dt - step_size) <= tol)) return 0;
     *n = *CTX_PTR(int64_t, 4) + 1;
-    *t = bits_double(ctx[2]) + (double)*n * bits_double(ctx[3]);
+    *t = bits_double(ctx[2]) + (double)*n * dt;
     return 1;
 }
 
