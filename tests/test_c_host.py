@@ -208,6 +208,24 @@ def test_c_host_matches_fmpy(fmus: dict[str, Path], tmp_path: Path) -> None:
     assert worst <= TOLERANCE, f"C host vs fmpy: max |difference| {worst:g} in {where}"
 
 
+def test_c_host_direct_step_is_bit_identical(fmus: dict[str, Path], tmp_path: Path) -> None:
+    """The C host's chain with the shim's direct doStep (the default) and without it
+    (CUEING_FMU_DIRECT_STEP=0, everything else the same): the same result file, byte for
+    byte (every value written with %.17g)."""
+    exe = compile_host(tmp_path)
+    sim = scenario_simulation(fmus, STOP)
+    texts = []
+    for env in ({}, {"CUEING_FMU_DIRECT_STEP": "0"}):
+        work = tmp_path / ("off" if env else "on")
+        work.mkdir()
+        proc = run_c_host(exe, sim, fmus, work, env=env)
+        assert proc.returncode == 0, f"C host failed ({proc.returncode}):\n{proc.stderr[-4000:]}"
+        texts.append((work / "result.csv").read_text(encoding="utf-8"))
+    names, data = read_c_result(tmp_path / "on" / "result.csv")
+    assert np.max(np.abs(data[:, names.index("platform.pose.surge")])) > 1e-3  # it moved
+    assert texts[0] == texts[1]
+
+
 def _unzip(fmu: Path, dest: Path) -> Path:
     with zipfile.ZipFile(fmu) as z:
         z.extractall(dest)
