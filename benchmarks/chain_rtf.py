@@ -4,7 +4,7 @@
 Usage::
 
     python benchmarks/chain_rtf.py [--segment 10] [--algorithm classical] [--repeats 1]
-                                   [--scenario scenarios/lap.toml]
+                                   [--scenario scenarios/lap.toml] [--fmu-dir DIR]
 
 Runs the scenario (default: the built-in flying lap, 83.6 s, classical washout) through
 :func:`cueing.runner.run_scenario` -- Vehicle -> Cueing -> Hexapod -> Platform in the fmpy
@@ -42,6 +42,9 @@ def main() -> None:
     ap.add_argument("--segment", type=float, help="stop time [s] (default: the whole lap)")
     ap.add_argument("--algorithm", default=None, help="Cueing algorithm (default: scenario's)")
     ap.add_argument("--repeats", type=int, default=1)
+    ap.add_argument(
+        "--fmu-dir", type=Path, default=None, help="FMUs of another build (default: build them)"
+    )
     args = ap.parse_args()
 
     scenario = load_scenario(args.scenario)
@@ -51,7 +54,7 @@ def main() -> None:
         params = {k: dict(v) for k, v in scenario.parameters.items()}
         params.setdefault("Cueing", {})["algorithm"] = args.algorithm
         scenario = dataclasses.replace(scenario, parameters=params)
-    fmus = ensure_fmus(quiet=True)
+    fmus = ensure_fmus(args.fmu_dir, quiet=True)
     fmu_dir = next(iter(fmus.values())).parent
     algorithm = scenario.parameters.get("Cueing", {}).get("algorithm", "classical")
     for _ in range(args.repeats):
