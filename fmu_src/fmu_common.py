@@ -468,19 +468,31 @@ def direct_address(
 
 class Cell:
     """A scalar attribute of a slave kept in element ``index`` of its numpy array attribute
-    ``array`` (read as ``kind``), so that a direct step (compiled, no Python) can update it
-    in place; the array is what the FMU state saves."""
+    ``array`` (int64 for ``kind`` int or bool, float64 for float), so that a direct step
+    (compiled, no Python) can update it in place; the array is what the FMU state saves
+    (restored in place: the array object never changes). Read and written through a cached
+    memoryview of the array (``_cell_views``): a numpy scalar per access cost ~1 us, which
+    the clock's three accesses per sample would pay in every Python step."""
 
     def __init__(self, array: str, index: int, kind: type) -> None:
         self.array, self.index, self.kind = array, index, kind
+        self.store = float if kind is float else int
+
+    def _view(self, obj: Any) -> Any:
+        views = obj.__dict__["_cell_views"]
+        view = views.get(self.array)
+        if view is None:
+            view = views[self.array] = memoryview(obj.__dict__[self.array])
+        return view
 
     def __get__(self, obj: Any, owner: Any = None) -> Any:
         if obj is None:
             return self
-        return self.kind(obj.__dict__[self.array][self.index])
+        value = self._view(obj)[self.index]
+        return bool(value) if self.kind is bool else value
 
     def __set__(self, obj: Any, value: Any) -> None:
-        obj.__dict__[self.array][self.index] = value
+        self._view(obj)[self.index] = self.store(value)
 
 
 class _SlaveType(type(Fmi2Slave)):  # type: ignore[misc]
@@ -527,17 +539,14 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
         | {"_y", "_yi", "_n_y", "_n_yi", "_pub_vectors", "_pub_reals", "_pub_ints"}
         | {"_pub_paths", "_pub_parts", "_pub_cells"}
         | {"_fast_entries", "_y_source", "_step_cache"}
-        | {"_direct_ctx", "_direct_program", "_direct_on"}
+        | {"_direct_ctx", "_direct_program", "_direct_on", "_cell_views"}
     )
     #: Name of the compiled direct step of this FMU (cueing/kernels/_ckernels.c,
     #: ``direct_step_address``), or None: every doStep runs :meth:`do_step` in Python.
     _DIRECT_STEP: ClassVar[str | None] = None
-    #: Sample count and time live in the arrays ``_clock_n``/``_clock_t`` (a direct step
-    #: advances them in place).
-    n_steps = Cell("_clock_n", 0, int)
-    time = Cell("_clock_t", 0, float)
 
     def __init__(self, **kwargs: Any) -> None:
+        self._cell_views: dict[str, Any] = {}  # see Cell
         super().__init__(**kwargs)
         _rebase_library(getattr(self, "resources", None))
         self._units: dict[int, str] = {}
@@ -568,10 +577,13 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
         self.params: dict[str, Any] = {}
         self.dt = 0.001
         self.start_time = 0.0
-        self._clock_n = np.zeros(1, dtype=np.int64)
-        self._clock_t = np.zeros(1)
         self.time = 0.0  # = start_time + n_steps * dt (integer sample count, not summed h)
         self.n_steps = 0
+        # the same two in arrays, which a direct step advances: while the direct step is
+        # on, these are the truth (copied to the attributes when Python runs, see
+        # _clock_in/_clock_out; plain attributes keep the Python path's cost)
+        self._clock_n = np.zeros(1, dtype=np.int64)
+        self._clock_t = np.zeros(1)
         # the direct doStep's context (see _direct_arm) and its publish program
         self._direct_ctx = np.zeros(32, dtype=np.uint64)
         self._direct_program = np.zeros((0, 4), dtype=np.uint64)
@@ -907,6 +919,15 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
     def _direct_disarm(self) -> None:
         self._direct_ctx[0] = 0
 
+    def _clock_in(self) -> None:
+        """The clock from its arrays (a direct step may have advanced it)."""
+        self.n_steps = int(self._clock_n[0])
+        self.time = float(self._clock_t[0])
+
+    def _clock_out(self) -> None:
+        self._clock_n[0] = self.n_steps
+        self._clock_t[0] = self.time
+
     def _direct_addresses(self) -> Sequence[int | None] | None:
         """The words [8...] of the direct step's context (addresses of the arrays it works
         on), or None when the next step must run in Python. Called after every Python
@@ -1194,6 +1215,7 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
             self._direct_disarm()
             self.start_time = float(start_time)
             self.time = self.start_time
+            self._clock_out()
 
         self._guarded("fmi2SetupExperiment", call)
 
@@ -1224,7 +1246,9 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         try:
-            self._direct_ctx[0] = 0
+            if self._direct_on:
+                self._direct_ctx[0] = 0
+                self._clock_in()
             last_step, last_dt, n = self._step_cache
             if step_size != last_step or self.dt != last_dt:
                 n = round(step_size / self.dt)
@@ -1245,6 +1269,7 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
                 self.sample()
             self._publish()
             if self._direct_on:
+                self._clock_out()
                 self._direct_arm(n)
             return True
         except Exception:
@@ -1272,6 +1297,8 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
     # state is fmi2Error with the reason logged, and the instance is left as it was.
     def _get_fmu_state(self) -> dict[str, Any]:
         try:
+            if self._direct_on:
+                self._clock_in()
             state = {k: v for k, v in self.__dict__.items() if k not in self._NOT_STATE}
             payload = _STATE.dump_state(state)
             _STATE.schema_of(state, _SCHEMAS.setdefault(type(self).__name__, {}))
