@@ -906,15 +906,18 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
     # model (initialisation, fmi2SetFMUstate, a Python set of any variable, a new
     # experiment) disarms it first, so the first step after it always runs in Python.
     def _direct_step_address(self) -> int:
-        """The compiled direct step's address (0: none, or switched off)."""
+        """The compiled direct step's address in this FMU's own kernels (the vendored
+        library, :data:`_LIBRARY_PACKAGE`); 0: none, switched off, or not available."""
         if self._DIRECT_STEP is None or os.environ.get(DIRECT_STEP_ENV, "").strip() == "0":
             return 0
-        from cueing import kernels
-
-        if kernels.BACKEND != "c":  # the Python path would run the numpy reference
-            return 0
-        compiled = importlib.import_module("cueing.kernels._ckernels")
-        return int(compiled.direct_step_address(self._DIRECT_STEP))
+        try:
+            kernels = importlib.import_module(f"{_LIBRARY_PACKAGE}.kernels")
+            if kernels.BACKEND != "c":  # the Python path would run the numpy reference
+                return 0
+            compiled = importlib.import_module(f"{_LIBRARY_PACKAGE}.kernels._ckernels")
+            return int(compiled.direct_step_address(self._DIRECT_STEP))
+        except (ImportError, AttributeError, ValueError):
+            return 0  # the Python doStep serves every step
 
     def _direct_disarm(self) -> None:
         self._direct_ctx[0] = 0
