@@ -136,6 +136,36 @@ def test_sustained_lateral_force_tilts_within_the_rate_threshold(lap_algo: LQGCu
           f"{np.degrees(np.max(np.abs(vel[:, 3]))):.2f} deg/s")  # fmt: skip
 
 
+def test_perceived_tilt_rate_bound_against_the_vestibular_model() -> None:
+    """A 2.5 g left turn for 4 s, then a 2.5 g right turn, with the car yawing: the tilt
+    reverses at the rate limit. The simulator driver's perceived roll and pitch rates
+    (cueing.vestibular.perceived of the cab stimulus: the canal model itself, independent
+    of the limiter's memory model) exceed 3 deg/s without ``tilt_perceived_rate_bound``
+    (measured 4.34 deg/s: the canal's adapted memory of the old rate plus the new one) and
+    stay within it with the bound (measured 2.9997 deg/s). Tolerance 0.1 %: the memory
+    model is the canal exactly (ZOH of held rates), the rest is the vestibular model's
+    own discretisation."""
+    import dataclasses
+
+    dt = 0.001
+    t = np.arange(round(10.0 / dt)) * dt
+    s = np.clip(t - 1.0, 0.0, 0.3) / 0.3 - 2.0 * np.clip(t - 5.0, 0.0, 0.3) / 0.3
+    f = np.column_stack([np.zeros_like(t), 25.0 * s, np.full_like(t, G)])
+    w = np.column_stack([np.zeros_like(t), np.zeros_like(t), 0.4 * s])
+    peak = {}
+    for bound in (False, True):
+        p = dataclasses.replace(LAP, tilt_perceived_rate_bound=bound)
+        pose, vel, acc = LQGCueing(dt, p).simulate(f, w)
+        assert np.max(np.abs(vel[:, 3:5])) <= TILT_RATE_THRESHOLD * (1 + 1e-12)
+        _, pw = perceived(t, *cab_stimulus(pose, vel, acc))
+        peak[bound] = float(np.max(np.abs(pw[:, :2])))
+    print(f"peak perceived tilt rate {np.degrees(peak[False]):.3f} deg/s without the bound, "
+          f"{np.degrees(peak[True]):.4f} with it")  # fmt: skip
+    assert peak[False] > 1.3 * TILT_RATE_THRESHOLD
+    assert peak[True] <= TILT_RATE_THRESHOLD * 1.001
+    assert peak[True] > 0.95 * TILT_RATE_THRESHOLD  # the bound binds, it does not idle
+
+
 # ---------------------------------------------------------------- lap segment
 @pytest.fixture(scope="module")
 def segment():

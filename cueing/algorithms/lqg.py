@@ -98,9 +98,21 @@ Tilt rate
     rate plus ``tilt_tracking_omega`` times the tilt error, clipped, and the rate moves
     towards it by at most ``tilt_acceleration_limit dt`` per sample (tilt acceleration a
     backward difference of the sampled rate, as in the classical washout). Below the limits
-    the applied tilt follows the filter's to O(dt). The filter's weights are tuned so that
-    the limiter acts only at corner entries (measured on the lap segments of
-    :data:`LAP_TUNING`).
+    the applied tilt follows the filter's to O(dt). With ``LAP_TUNING``'s weights the
+    limiter holds the tilt at the limit through most of a 2-4 g corner.
+
+    The threshold is one of perception, and the canal perceives the body rate through a
+    high pass: after a sustained rate ``r`` a reversal to ``-r`` is felt as up to ``~1.4
+    r`` (4.09 deg/s on the Catalunya segment of :data:`cueing.compare.LAP_SEGMENTS`), and
+    the yaw cue adds ``-sin(pitch) yaw'`` to the roll rate. ``tilt_perceived_rate_bound``
+    also keeps the perceived rate within the limit: the canal model
+    (:class:`cueing.vestibular.CanalParameters`) is ``LP_S(omega - m)``, ``LP_S`` a unit
+    low pass with a positive impulse response and ``m`` the canal's adapted memory
+    (:func:`_canal_memory_model`, ZOH, driven by the applied body rate), so bounding
+    ``|omega - m| <= tilt_rate_limit`` bounds the perceived rate by it; ``omega`` is the
+    body rate of the applied tilt rate and the demand's yaw rate at the applied tilt, and
+    the bound clips the commanded tilt rate (always feasible unless the yaw share alone
+    exceeds it; then the nearest rate).
 
 Yaw
     The yaw block is the per-axis structure with the canal in place of the otolith: the
@@ -210,6 +222,7 @@ from ..vestibular import (
     CHANNELS,
     REID_NAHON_1985,
     TILT_RATE_THRESHOLD,
+    CanalParameters,
     OtolithParameters,
     VestibularParameters,
     otolith_ss,
@@ -239,7 +252,7 @@ _MISCUE_FREEDOMS = ("surge", "sway", "heave", "yaw")
 _BLOCKS: tuple[tuple[str, ...], ...] = (("surge", "pitch"), ("sway", "roll"), ("heave",), ("yaw",))
 #: The axis whose error weight, shaping filter and reference gain a channel takes.
 _CHANNEL_AXIS = dict(zip(CHANNELS, FREEDOMS, strict=True))
-_BOOL_FIELDS = ("bumpless", "pitch_tilt", "roll_tilt")
+_BOOL_FIELDS = ("bumpless", "pitch_tilt", "roll_tilt", "tilt_perceived_rate_bound")
 #: Values of :attr:`LQGParameters.strategy`.
 STRATEGIES = ("baseline", "switched")
 _WEIGHTS = (
@@ -344,6 +357,10 @@ class LQGParameters:
         Largest applied tilt acceleration of the limiter [rad/s^2], > 0 (inf allowed).
     tilt_tracking_omega : float
         Bandwidth with which the applied tilt returns to the filter's after a limit [rad/s].
+    tilt_perceived_rate_bound : bool
+        Also bound the tilt rate the simulator driver's canals perceive by
+        ``tilt_rate_limit`` (module notes, "Tilt rate"): a rate reversal is felt as the
+        new rate plus the canal's adapted memory of the old one, up to twice the limit.
     """  # noqa: E501
 
     surge_acceleration_weight: float = 0.003
@@ -403,6 +420,7 @@ class LQGParameters:
     bumpless_beta: float = 1e-5
     bumpless_band_low_omega: float = 1.0
     bumpless_band_high_omega: float = 30.0
+    tilt_perceived_rate_bound: bool = False
 
     def __post_init__(self) -> None:
         if self.strategy not in STRATEGIES:
@@ -677,18 +695,26 @@ def lqg_design(
 _DEFAULTS = LQGParameters()
 
 #: A six-freedom tuning for F1 laps (both tilts free, the rate limiter at the 3 deg/s
-#: threshold), tuned on segments of the built-in lap (:func:`cueing.lap.lap_motion`,
-#: t = 33-39, 41-46 and 56-63 s) against :func:`cueing.hexapod.default_hexapod`: the
-#: sway's random-walk-like input model (``sway_shaping_omega`` 0.3 rad/s) gives the roll
-#: tilt a positive steady share (module notes, "Six freedoms"); ``R5 = 0`` avoids the
-#: wrong-way excursion that the integral term forces for a persistent input; the sway
-#: reference gain 0.8 keeps the legs below their limits. Surge keeps the paper's braking
-#: weights: the same random-walk model there starts the braking cue the wrong way
-#: (correlation -0.76 on the braking at 41-46 s), and with the paper's broadband model
-#: (300 rad/s) the steady pitch share is negative (-0.12: a sustained braking would
-#: eventually be tilted against; the braking zones of a lap end long before). Use it as
-#: ``LQGParameters(**LAP_TUNING)`` or as the scenario keys ``lqg.<name>``. The defaults of
-#: :class:`LQGParameters` stay the paper's braking tuning with the tilt held.
+#: threshold, also on the rate the canals perceive), tuned on segments of the built-in lap
+#: (:func:`cueing.lap.lap_motion`, t = 33-39, 41-46 and 56-63 s) against
+#: :func:`cueing.hexapod.default_hexapod`, then on the lap segments of
+#: :data:`cueing.compare.LAP_SEGMENTS` through the FMU chain (docs/lqg-six-dof.md, "Lap
+#: tuning, before and after"): the sway's random-walk-like input model
+#: (``sway_shaping_omega`` 0.3 rad/s) gives the roll tilt a positive steady share (module
+#: notes, "Six freedoms"); ``R5 = 0`` avoids the wrong-way excursion that the integral term
+#: forces for a persistent input; the sway reference gain 0.9 and ``R3 = 300`` keep the
+#: legs below their limits (0.80 on the 3.9 g sweeper); the tilt-rate weight 2000 lets the
+#: tilt run at the limiter through a corner (4000 left it at 2.1 deg/s in the 1.9 g
+#: chicane, the classical washout's lateral RMS lower). Surge keeps the paper's braking
+#: weights except ``R3 = 300`` (the paper's 100): the 2024 car's 5-6 g braking took the
+#: surge to the stroke end (-0.26 m at Monza, leg utilisation 1.37), where the Cueing FMU's
+#: safety layer held the whole pose, and the roll cue with it, for up to 1.3 s. The same
+#: random-walk model there starts the braking cue the wrong way (correlation -0.76 on the
+#: braking at 41-46 s), and with the paper's broadband model (300 rad/s) the steady pitch
+#: share is negative (-0.12: a sustained braking would eventually be tilted against; the
+#: braking zones of a lap end long before). Use it as ``LQGParameters(**LAP_TUNING)`` or
+#: as the scenario keys ``lqg.<name>``. The defaults of :class:`LQGParameters` stay the
+#: paper's braking tuning with the tilt held.
 #: For ``strategy = "switched"`` with the track's braking-zone schedule
 #: (:func:`cueing.lap.braking_switch_distances`) only the surge switches
 #: (``miscue_freedoms``): the schedule marks the surge's miscue; switching sway and yaw
@@ -701,13 +727,15 @@ LAP_TUNING: dict[str, float | bool | str] = {
     "roll_tilt": True,
     "sway_shaping_omega": 0.3,
     "sway_acceleration_weight": 0.1,
-    "sway_displacement_weight": 400.0,
+    "sway_displacement_weight": 300.0,
     "sway_displacement_integral_weight": 0.0,
-    "sway_reference_gain": 0.8,
+    "sway_reference_gain": 0.9,
+    "surge_displacement_weight": 300.0,
     "pitch_velocity_weight": 4000.0,
     "pitch_displacement_weight": 100.0,
-    "roll_velocity_weight": 4000.0,
+    "roll_velocity_weight": 2000.0,
     "roll_displacement_weight": 100.0,
+    "tilt_perceived_rate_bound": True,
     "miscue_freedoms": "surge",
     "miscue_position_gain": 2.25,
     "miscue_velocity_gain": 3.0,
@@ -728,6 +756,25 @@ def precompute_bumpless_designs(params: LQGParameters | None = None) -> list[Bum
         if len(algo.design(a).freedoms) == 1  # a coupled block has no Gm (module notes)
     }
     return list(designs.values())
+
+
+def _canal_memory_model(
+    canal: CanalParameters, dt: float
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """ZOH model ``(A, B, C)`` of the canal's adapted memory ``m`` of a rate ``r``: the
+    canal of :class:`cueing.vestibular.CanalParameters` is ``LP_S(r - m)`` with
+    ``LP_S = 1 / (tau_S s + 1)`` and ``m = ((tau_L + tau_a) s + 1) / ((tau_L s + 1)
+    (tau_a s + 1)) r`` (``1 - m / r`` is the canal's ``tau_L tau_a s^2 / ((tau_L s + 1)
+    (tau_a s + 1))``). ``LP_S`` is a unit-gain low pass with a positive impulse response,
+    so ``|r - m| <= L`` at every instant gives a perceived rate of at most ``L``."""
+    tl, ta = canal.tau_long, canal.tau_adapt
+    # controllable canonical form of (b1 s + 1) / (a2 s^2 + a1 s + 1), states (m, m')
+    a2, a1, b1 = tl * ta, tl + ta, tl + ta
+    Ac = np.array([[0.0, 1.0], [-1.0 / a2, -a1 / a2]])
+    Bc = np.array([[0.0], [1.0 / a2]])
+    C = np.array([1.0, b1])
+    Ad, Bd = _zoh(Ac, Bc, dt)
+    return Ad, Bd, C
 
 
 def _zoh(A: FloatArray, B: FloatArray, dt: float) -> tuple[FloatArray, FloatArray]:
@@ -822,6 +869,12 @@ class LQGCueing(CueingAlgorithm):
         #: free tilt freedoms: (index into the limiter's state, pose index)
         self._tilts = [(i, FREEDOMS.index(f)) for i, f in enumerate(("roll", "pitch"))
                        if f in self.freedoms]  # fmt: skip
+        #: the canals' adapted memory of the applied tilt rate (roll, pitch), discretised
+        #: by ZOH: (A, B, C) per tilt, for ``tilt_perceived_rate_bound``
+        self._canal_memory = [
+            _canal_memory_model(c, self.dt)
+            for c in (vestibular.canal_roll, vestibular.canal_pitch)
+        ]
         self._switched = params.strategy == "switched"
         self.phases = (Phase.ONSET, Phase.MISCUE) if self._switched else (Phase.ONSET,)
         self._bumpless: dict[str, BumplessDesign] = {}
@@ -1270,6 +1323,8 @@ class LQGCueing(CueingAlgorithm):
         #: applied tilt (roll, pitch) from initial_pose [rad] and its rate [rad/s]
         self._tilt: FloatArray = np.zeros(2)
         self._tilt_rate: FloatArray = np.zeros(2)
+        #: states of the canal memory models (roll, pitch)
+        self._canal_state: FloatArray = np.zeros((2, 2))
         self._phase = Phase.ONSET
         self._pending = None
         self._ran_phase = Phase.ONSET
@@ -1331,10 +1386,32 @@ class LQGCueing(CueingAlgorithm):
         lim = p.tilt_rate_limit
         dr = p.tilt_acceleration_limit * dt
         rate = self._tilt_rate.copy()
+        bound = p.tilt_perceived_rate_bound
+        if bound:
+            # body rates omega_x = roll' - sin(pitch) yaw', omega_y = cos(roll) pitch' +
+            # sin(roll) cos(pitch) yaw' (cueing.frames.euler_rate_matrix) at the applied tilt
+            roll0 = self.initial_pose[3] + self._tilt[0]
+            pitch0 = self.initial_pose[4] + self._tilt[1]
+            yaw_rate = velocity[5]
+            gain = (1.0, math.cos(roll0))
+            other = (-math.sin(pitch0) * yaw_rate, math.sin(roll0) * math.cos(pitch0) * yaw_rate)
         for i, k in self._tilts:
             e = y[3 * k] - self._tilt[i]
-            cmd = min(lim, max(-lim, y[3 * k + 1] + p.tilt_tracking_omega * e))
+            lo, hi = -lim, lim
+            if bound:
+                # perceived = LP_S(omega - memory): |omega - memory| <= lim bounds it
+                A, B, C = self._canal_memory[i]
+                m = float(C @ self._canal_state[i])
+                plo = (m - lim - other[i]) / gain[i]
+                phi = (m + lim - other[i]) / gain[i]
+                lo, hi = max(lo, plo), min(hi, phi)
+                if lo > hi:  # the other freedoms' share alone exceeds it: nearest rate
+                    lo = hi = min(lim, max(-lim, 0.5 * (plo + phi)))
+            cmd = min(hi, max(lo, y[3 * k + 1] + p.tilt_tracking_omega * e))
             rate[i] += min(dr, max(-dr, cmd - rate[i]))
+            if bound:
+                omega = gain[i] * rate[i] + other[i]
+                self._canal_state[i] = A @ self._canal_state[i] + B[:, 0] * omega
         new_tilt = self._tilt + rate * dt
         acc = (rate - self._tilt_rate) / dt
         for i, k in self._tilts:
