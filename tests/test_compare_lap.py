@@ -37,9 +37,21 @@ from cueing.scenario import load_scenario
 #: (too close to call on this segment: say so instead).
 #: The lateral RMS errors of all methods are within about 1 % of each other (a 3-4 g corner
 #: is mostly beyond any platform), hence the small RMS margin.
+#: The LQG (LAP_TUNING) against the classical washout, through the chain, as measured
+#: (docs/lqg-six-dof.md, "Lap tuning, before and after"): RMS lower by 0.30 % (sweeper),
+#: 0.48 % (chicane), 1.1 % (Monza), 1.6 % (Catalunya), 0.07 % (Suzuka: both tilt at the
+#: 3 deg/s limit to ~12 deg through the 3.9 g corner); correlation higher by 0.048 to 0.37.
+#: Both are causal filters without a solver, so their chain results repeat exactly; the
+#: margins guard against a change of either, not against run-to-run noise.
 COST_MARGIN = 0.002
 RMS_MARGIN = 0.0005
 CORR_MARGIN = 0.01
+#: Tolerance on the LQG's tilt rate through the chain [-]: the demand's rate is the
+#: limiter's (<= 3 deg/s to rounding, the safety layer idle); the perceived roll and pitch
+#: rates of the achieved motion (canal model of the platform's servo-tracked pose and the
+#: yaw cue's share) measured at most 3.000 deg/s with the perceived-rate bound (4.09
+#: without it on Catalunya), 1 % for the servo's tracking of the demanded rate.
+TILT_RATE_TOLERANCE = 0.01
 
 #: The findings as measured on each segment (True: holds; False: does not, see README).
 #: Keys: NOC lowest cost through the chain, the NOC's plan (its own solution) lower than
@@ -65,7 +77,7 @@ EXPECTED: dict[str, dict[str, bool | None]] = {
         "preview_within": True,
         "mpc_rms": False,
         "mpc_corr": False,
-        "lqg_rms": False,
+        "lqg_rms": True,
         "lqg_corr": True,
     },
     "monza": {
@@ -92,7 +104,7 @@ EXPECTED: dict[str, dict[str, bool | None]] = {
         "preview_within": True,
         "mpc_rms": False,
         "mpc_corr": True,
-        "lqg_rms": False,
+        "lqg_rms": True,
         "lqg_corr": True,
     },
 }
@@ -181,6 +193,24 @@ def _check_findings(name: str, out: Path) -> None:
         assert int(r["n_limit_violations"]) == 0, run
         assert int(r["n_achieved_limit_violations"]) == 0, run
         assert int(r["end_stop_hits"]) == 0, run
+    _check_lqg_tilt_rate(out)
+
+
+def _check_lqg_tilt_rate(out: Path) -> None:
+    """The LQG's tilt rate through the chain: demanded within the 3 deg/s threshold, and
+    perceived by the simulator driver (canals) within it (TILT_RATE_TOLERANCE)."""
+    import numpy as np
+
+    from cueing.fileio import read_results
+    from cueing.vestibular import TILT_RATE_THRESHOLD
+
+    res = read_results(out / "lqg" / "results.parquet")
+    demand = max(float(np.max(np.abs(res[f"demand.velocity.{a}"]))) for a in ("roll", "pitch"))
+    perceived = max(
+        float(np.max(np.abs(res[f"sim.perceived_angular_velocity.{a}"]))) for a in "xy"
+    )
+    assert demand <= TILT_RATE_THRESHOLD * (1 + 1e-9), np.degrees(demand)
+    assert perceived <= TILT_RATE_THRESHOLD * (1 + TILT_RATE_TOLERANCE), np.degrees(perceived)
 
 
 def test_lap_findings_sweeper(sweeper: Path) -> None:
