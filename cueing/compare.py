@@ -178,6 +178,12 @@ LAP_NOC_IPOPT_OPTIONS: dict[str, Any] = {
     "mumps_pivot_order": 2,
     "mu_strategy": "adaptive",
 }
+#: The lap NOC keeps ``sigma_min(J)`` at this multiple of the Cueing FMU's safety-layer floor
+#: (``safety.singularity_margin``, default :data:`cueing.safety.SINGULARITY_MARGIN`) [-]:
+#: the 10 % above it absorb the 1 kHz replay between the 100 Hz nodes and the stop pose of
+#: the layer's leg brake (measured: no singularity hold of the sweeper's replay, against
+#: 3251 of 4500 samples without the constraint; docs/noc6.md).
+LAP_NOC_SINGULARITY_FACTOR = 1.1
 #: Start/end of the comparison's NOC as a fraction of the single-axis excursions [-].
 NOC_PREPOSITION_FRACTION = 0.999
 #: |f_x| above which the car is braking, for the braking onset [m/s^2].
@@ -307,8 +313,11 @@ def comparison_noc_parameters(motion: Any) -> Any:
     )
 
 
-def lap_noc_parameters() -> Any:
+def lap_noc_parameters(singularity_margin: float | None = None) -> Any:
     """NOC formulation of a lap (``source = "lap"``): all six freedoms, the tilt-rate limit,
+    ``sigma_min(J)`` at :data:`LAP_NOC_SINGULARITY_FACTOR` times the safety layer's floor
+    (`singularity_margin` of the Cueing FMU, default
+    :data:`cueing.safety.SINGULARITY_MARGIN`),
     at rest at the front stroke at the start (prepositioning), at rest at the end, 100 Hz,
     receding windows of :data:`LAP_NOC_WINDOW` s overlapping by :data:`LAP_NOC_OVERLAP` s,
     :data:`LAP_NOC_TOLERANCE`, :data:`LAP_NOC_IPOPT_OPTIONS`, compiled derivatives (the
@@ -318,10 +327,13 @@ def lap_noc_parameters() -> Any:
     so they are not the default."""
     from .hexapod import POSE_AXES
     from .noc import NOCParameters
+    from .safety import SINGULARITY_MARGIN
 
+    layer = SINGULARITY_MARGIN if singularity_margin is None else float(singularity_margin)
     return NOCParameters(
         sample_time=COST_SAMPLE_TIME,
         freedoms=POSE_AXES,
+        singularity_margin=min(LAP_NOC_SINGULARITY_FACTOR * layer, 0.99),
         end_condition="at_rest",
         window=LAP_NOC_WINDOW,
         overlap=LAP_NOC_OVERLAP,
@@ -376,8 +388,9 @@ def solve_scenario_noc(scenario: Scenario, params: Any = None, progress: bool = 
             )
     motion = noc_motion(scenario)
     if params is None:
+        sing = scenario.parameters.get("Cueing", {}).get("safety.singularity_margin")
         base = (
-            lap_noc_parameters()
+            lap_noc_parameters(None if sing is None else float(sing))
             if scenario.lap_setup() is not None
             else comparison_noc_parameters(motion)
         )

@@ -274,6 +274,16 @@ class NOCParameters:
         Weight of the rotational channels in the cost [(m/s^2)^2 / (rad/s)^2], >= 0; also
         of the rotational accelerations in the switched cost's second term. Default
         :data:`ROTATION_WEIGHT`.
+    singularity_margin : float
+        Smallest singular value of the leg Jacobian ``J = d l / d pose`` (Euler-angle
+        columns, :meth:`cueing.hexapod.Hexapod.jacobian`) kept at every node, as a fraction
+        of the neutral pose's, in [0, 1): the quantity and the definition of the safety
+        layer's singularity-distance floor (:class:`cueing.safety.SafetyLayer`, default
+        :data:`cueing.safety.SINGULARITY_MARGIN`), so that a plan above the layer's margin
+        is never held off a near-singular pose by it. Imposed as ``det(J^T J - s^2 I) >= 0``
+        per node (see "Singularity constraint" in docs/noc6.md) and re-checked after the
+        solve with the exact SVD. Default 0 (off: the braking study's surge problem stays
+        far from any singular pose, ``sigma_min >= 0.36`` against the layer's 0.149).
     window : float or None
         ``None`` (default): one solve over the whole manoeuvre. Otherwise the length of the
         receding windows [s]: each window is solved from the state at its first node,
@@ -326,6 +336,7 @@ class NOCParameters:
     freedoms: tuple[str, ...] = ("surge",)
     tilt_rate_limit: float = TILT_RATE_LIMIT
     rotation_weight: float = ROTATION_WEIGHT
+    singularity_margin: float = 0.0
     window: float | None = None
     overlap: float = 5.0
     compiled: bool = False
@@ -354,6 +365,13 @@ class NOCParameters:
         ):
             raise ValueError(
                 f"NOCParameters.rotation_weight: got {rw!r}, expected a finite number >= 0"
+            )
+        sm = self.singularity_margin
+        if not (
+            isinstance(sm, (int, float)) and not isinstance(sm, bool) and 0.0 <= sm < 1.0
+        ):
+            raise ValueError(
+                f"NOCParameters.singularity_margin: got {sm!r}, expected a fraction in [0, 1)"
             )
         win = self.window
         if win is not None:
@@ -929,8 +947,9 @@ class _Model:
     A_cont: FloatArray
     B_cont: FloatArray
     leg_ids: tuple[int, ...]
-    stage: Any  # (x_k, u_k, x_k+1) -> [defect; l; l_dot; l_ddot-; l_ddot+]
-    end: Any  # x -> [l; l_dot]
+    n_sing: int  # 1 with the singularity constraint, else 0
+    stage: Any  # (x_k, u_k, x_k+1) -> [defect; l; l_dot; l_ddot-; l_ddot+; sing]
+    end: Any  # x -> [l; l_dot; sing]
     dynamics: Any  # (x, u) -> x+
     stimulus: Any  # (x, u) -> the 6 channels' stimulus of the interval
 
@@ -1035,13 +1054,21 @@ def _build_model(
     # dynamics, which are linear): the nonlinear part of the NLP is then block diagonal
     # per node, (q_k, q_dot_k, u_k), which makes its exact Hessian cheap to evaluate
     _, _, acc_right = legs(x_next[nz + nf :], x_next[nz : nz + nf], uk)
+    sing_k = ca.SX(0, 1)
+    if params.singularity_margin > 0.0:
+        sing_k = _singularity_function(hexapod, params.singularity_margin)(
+            _full_pose(qk, free)
+        )
     stage = ca.Function(
-        "stage", [xk, uk, xn], [ca.vertcat(xn - x_next, l_k, ld_k, acc_left, acc_right)]
+        "stage",
+        [xk, uk, xn],
+        [ca.vertcat(xn - x_next, l_k, ld_k, acc_left, acc_right, sing_k)],
     )
-    end = ca.Function("end", [xk], [ca.vertcat(l_k, ld_k)])
+    end = ca.Function("end", [xk], [ca.vertcat(l_k, ld_k, sing_k)])
     dynamics = ca.Function("dynamics", [xk, uk], [x_next])
     stimulus = ca.Function("stimulus", [xk, uk], [s_k])
 
+    n_sing = int(sing_k.numel())
     weights = np.array([1.0 if i < 3 else params.rotation_weight for i in active])
     control_weights = np.array([1.0 if i < 3 else params.rotation_weight for i in free])
     return _Model(
@@ -1058,6 +1085,7 @@ def _build_model(
         A_cont=A,
         B_cont=B,
         leg_ids=leg_ids,
+        n_sing=n_sing,
         stage=stage,
         end=end,
         dynamics=dynamics,
@@ -1111,6 +1139,61 @@ def _leg_kinematics(hexapod: Hexapod, q: Any, qd: Any, qdd: Any) -> tuple[Any, A
         rates.append(ldi)
         accs.append((ca.dot(Ld, Ld) + ca.dot(L, Ldd) - ldi * ldi) / li)
     return ca.vertcat(*lengths), ca.vertcat(*rates), ca.vertcat(*accs)
+
+
+def singularity_floor(hexapod: Hexapod, singularity_margin: float) -> float:
+    """``singularity_margin * sigma_min(J(0))``: the smallest singular value of the leg
+    Jacobian kept at every node (:attr:`NOCParameters.singularity_margin`; the same
+    product as :attr:`cueing.safety.SafetyLayer.sigma_min`) [m/m, m/rad]."""
+    J0 = hexapod.jacobian(np.zeros(6))
+    return float(singularity_margin) * float(np.linalg.svd(J0, compute_uv=False)[-1])
+
+
+def _det(M: Any) -> Any:
+    """Determinant of a square CasADi matrix by Laplace expansion with shared minors
+    (``n 2^(n-1)`` products for ``n x n``; a polynomial in the entries, no division)."""
+    n = int(M.size1())
+    minors: dict[tuple[int, ...], Any] = {(): 1.0}
+    for k in range(1, n + 1):  # rows 0..k-1, every k-subset of the columns
+        nxt: dict[tuple[int, ...], Any] = {}
+        for cols in minors:
+            for j in range(n):
+                if j in cols:
+                    continue
+                key = tuple(sorted((*cols, j)))
+                if key in nxt:
+                    continue
+                acc: Any = 0.0
+                for idx, c in enumerate(key):
+                    rest = key[:idx] + key[idx + 1 :]
+                    term = M[k - 1, c] * minors[rest]
+                    acc = acc + term if (k - 1 + idx) % 2 == 0 else acc - term
+                nxt[key] = acc
+        minors = nxt
+    return minors[tuple(range(n))]
+
+
+def _singularity_function(hexapod: Hexapod, singularity_margin: float) -> Any:
+    """``q -> det(J^T J - s^2 I) / det(J_0^T J_0 - s^2 I)`` (CasADi) with ``s =
+    singularity_floor(hexapod, singularity_margin)``.
+
+    ``>= 0`` where ``sigma_min(J) >= s``, and the converse on the connected set of poses
+    reachable from neutral without a node where it is negative: the eigenvalues of ``J^T
+    J - s^2 I`` are continuous in the pose and all positive at neutral, so one must cross
+    zero (the determinant with it) before ``sigma_min`` falls below ``s``; two crossing
+    within one 10 ms step is the only way past it, which the exact SVD re-check after the
+    solve would catch (:func:`_check_limits`).
+    """
+    import casadi as ca
+
+    s2 = singularity_floor(hexapod, singularity_margin) ** 2
+    q6 = ca.SX.sym("q6", 6)
+    length, _, _ = _leg_kinematics(hexapod, q6, ca.SX.zeros(6), ca.SX.zeros(6))
+    J = ca.jacobian(length, q6)
+    M = ca.mtimes(J.T, J) - s2 * ca.SX.eye(6)
+    J0 = hexapod.jacobian(np.zeros(6))
+    ref = float(np.linalg.det(J0.T @ J0 - s2 * np.eye(6)))
+    return ca.Function("singularity", [q6], [_det(M) / ref])
 
 
 def _distinct_legs(legs6: Any, free: tuple[int, ...]) -> tuple[int, ...]:
@@ -1199,8 +1282,11 @@ class _WindowSolver:
         stage_ub = np.concatenate(
             [np.zeros(nx), np.full(nl, lim.max_length), np.full(nl, vmax), np.full(2 * nl, amax)]
         )
-        end_lb = np.concatenate([np.full(nl, lim.min_length), np.full(nl, -vmax)])
-        end_ub = np.concatenate([np.full(nl, lim.max_length), np.full(nl, vmax)])
+        ns = model.n_sing
+        stage_lb = np.concatenate([stage_lb, np.zeros(ns)])
+        stage_ub = np.concatenate([stage_ub, np.full(ns, np.inf)])
+        end_lb = np.concatenate([np.full(nl, lim.min_length), np.full(nl, -vmax), np.zeros(ns)])
+        end_ub = np.concatenate([np.full(nl, lim.max_length), np.full(nl, vmax), np.full(ns, np.inf)])
         self.lbg = np.concatenate([np.tile(stage_lb, n - 1), end_lb])
         self.ubg = np.concatenate([np.tile(stage_ub, n - 1), end_ub])
         opts: dict[str, Any] = {
@@ -1919,7 +2005,10 @@ def solve_noc(
     if params.end_condition == "free":
         acc[-1] = 0.0  # after the end: held (see NOCReplay)
 
-    _check_limits(hexa, pose, vel, acc, params.constraint_tolerance, status, iterations)
+    sigma_floor = singularity_floor(hexa, params.singularity_margin)
+    sigma_low = _check_limits(
+        hexa, pose, vel, acc, params.constraint_tolerance, status, iterations, sigma_floor
+    )
     tilt_excess = float(np.max(np.abs(vel[:, 3:5]))) - params.tilt_rate_limit
     if tilt_excess > params.constraint_tolerance:
         raise NOCSolverError(
@@ -1960,7 +2049,9 @@ def solve_noc(
             "max_velocity": _json_float(lim.max_velocity),
             "max_acceleration": _json_float(lim.max_acceleration),
             "tilt_rate": params.tilt_rate_limit,
+            "singularity_floor": sigma_floor,
         },
+        "min_sigma": sigma_low,
         "ipopt_time": ipopt_time,
         "objective_scale": scale,
         "n_variables": n_variables,
@@ -2032,12 +2123,17 @@ def _check_limits(
     tol: float,
     status: str,
     iterations: int,
-) -> None:
+    sigma_floor: float = 0.0,
+) -> float:
     """Re-check every leg limit with the numpy kinematics; raise NOCSolverError if violated.
 
     Leg accelerations are checked with both one-sided limits of the piecewise-constant
-    acceleration at each node (``a[k-1]`` and ``a[k]``).
+    acceleration at each node (``a[k-1]`` and ``a[k]``); with ``sigma_floor > 0`` also
+    ``sigma_min(J) >= sigma_floor`` at every node (exact SVD, to ``tol`` relative to the
+    floor). Returns the smallest ``sigma_min(J)`` over the nodes.
     """
+    sigma = np.linalg.svd(hexa.jacobian(pose), compute_uv=False)[:, -1]
+    sigma_low = float(np.min(sigma))
     lim = hexa.limits
     lengths = hexa.leg_lengths(pose)
     rates = hexa.leg_velocities(pose, vel)
@@ -2054,6 +2150,8 @@ def _check_limits(
             - lim.max_acceleration
         ),
     }
+    if sigma_floor > 0.0:
+        worst["singularity floor (relative)"] = (sigma_floor - sigma_low) / sigma_floor
     bad = {k: v for k, v in worst.items() if v > tol}
     if bad:
         detail = ", ".join(f"{k} by {v:.3g}" for k, v in bad.items())
@@ -2062,6 +2160,7 @@ def _check_limits(
             iterations,
             f"IPOPT reported {status!r} but the trajectory exceeds {detail} (tolerance {tol:.3g})",
         )
+    return sigma_low
 
 
 # ======================================================================================

@@ -218,6 +218,7 @@ __all__ = [
     "MAX_ANGULAR_VELOCITY",
     "MAX_SPECIFIC_FORCE",
     "RETURN_BANDWIDTH",
+    "SINGULARITY_MARGIN",
     "FaultCode",
     "SafeCueing",
     "SafetyLayer",
@@ -230,6 +231,13 @@ _Parts = tuple[bool, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]
 
 #: Kinds of limit counted per leg in :attr:`SafetyLayer.limit_counts`.
 LIMIT_KINDS: tuple[str, ...] = ("acceleration", "velocity", "stroke")
+
+#: Default ``singularity_margin`` of :class:`SafetyLayer` (and of the Cueing FMU's
+#: ``safety.singularity_margin``): ``sigma_min(J)`` kept at every ordinary sample, as a
+#: fraction of neutral's [-] (see "Singular poses"; 0.1 breached on the pitch end-stop
+#: chase). The six-DOF lap NOC plans above it (:attr:`cueing.noc.NOCParameters.
+#: singularity_margin`).
+SINGULARITY_MARGIN = 0.2
 
 #: Planning tightening of the velocity limit and stopping deceleration [-] (verification
 #: uses the untightened values; this only makes the first candidate pass more often).
@@ -274,7 +282,7 @@ class SafetyLayer:
     singularity_margin : float, optional
         ``sigma_min(J)`` kept at ordinary samples and at their leg brake's stop pose, as a
         fraction of the neutral pose's, in [0, 1) (0 switches the constraint off; see
-        "Singular poses"). Default 0.2.
+        "Singular poses"). Default :data:`SINGULARITY_MARGIN` (0.2).
     stroke_margin : float, optional
         Length [m] kept free at both ends of every leg's stroke, finite, >= 0 and less than
         a quarter of the stroke: the demand stays inside ``[min_length + stroke_margin,
@@ -330,7 +338,7 @@ class SafetyLayer:
         consistency_tol: float = 1e-9,
         latch_faults: bool = False,
         initial_pose: NDArray[np.float64] | None = None,
-        singularity_margin: float = 0.2,
+        singularity_margin: float = SINGULARITY_MARGIN,
         stroke_margin: float | None = None,
         servo: ServoParameters | None = None,
     ) -> None:

@@ -60,6 +60,7 @@ from cueing.safety import (
     MAX_ANGULAR_VELOCITY,
     MAX_SPECIFIC_FORCE,
     RETURN_BANDWIDTH,
+    SINGULARITY_MARGIN,
     FaultCode,
     SafeCueing,
     SafetyLayer,
@@ -118,7 +119,7 @@ class Cueing(CueingSlave):
             "1",
             "Safety layer: smallest singular value of the leg Jacobian kept, as a fraction "
             "in [0, 1) of neutral's (0: off)",
-            0.2,
+            SINGULARITY_MARGIN,
         )
         self.add_parameter(
             "safety.stroke_margin",

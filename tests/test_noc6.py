@@ -232,3 +232,79 @@ def test_freedoms_validation() -> None:
     with pytest.raises(ValueError, match="overlap"):
         NOCParameters(window=1.0, overlap=1.0)
     assert NOCParameters(freedoms=["yaw", "surge"]).freedoms == ("surge", "yaw")
+
+
+def _sigma_min(hexa: Hexapod, pose: np.ndarray) -> np.ndarray:
+    return np.linalg.svd(hexa.jacobian(pose), compute_uv=False)[..., -1]
+
+
+def test_singularity_floor_is_the_safety_layers() -> None:
+    """The NOC's floor is the safety layer's ``sigma_min`` (same quantity, same margin)."""
+    from cueing.noc import singularity_floor
+    from cueing.safety import SINGULARITY_MARGIN, SafetyLayer
+
+    hexa = default_hexapod()
+    for margin in (SINGULARITY_MARGIN, 0.5):
+        layer = SafetyLayer(hexa, 0.001, singularity_margin=margin)
+        assert singularity_floor(hexa, margin) == pytest.approx(layer.sigma_min, rel=1e-12)
+
+
+def test_singularity_function_against_numpy() -> None:
+    """``det(J^T J - s^2 I) / det(J_0^T J_0 - s^2 I)`` (CasADi, closed-form legs, Laplace
+    determinant) equals numpy's on random poses to 1e-9 relative, and its sign is that of
+    ``sigma_min(J) - s`` along a straight path from neutral towards the default platform's
+    singular pose (:mod:`cueing.safety`, (iii)) until a second singular value falls below
+    ``s`` (the last 2 % of the path): there the determinant is positive again, which only
+    the exact re-check after the solve catches (a plan cannot jump that 5 cm band
+    between two nodes 10 ms apart within the leg velocity limit)."""
+    from cueing.noc import _singularity_function, singularity_floor
+
+    hexa = default_hexapod()
+    s = singularity_floor(hexa, 0.2)
+    f = _singularity_function(hexa, 0.2)
+    J0 = hexa.jacobian(np.zeros(6))
+    ref = np.linalg.det(J0.T @ J0 - s * s * np.eye(6))
+    rng = np.random.default_rng(7)
+    for q in rng.uniform(-1, 1, (20, 6)) * np.array([0.2, 0.2, 0.1, 0.15, 0.15, 0.2]):
+        J = hexa.jacobian(q)
+        want = np.linalg.det(J.T @ J - s * s * np.eye(6)) / ref
+        assert float(f(q)) == pytest.approx(want, rel=1e-9, abs=1e-12)
+    singular = np.array([-0.2754, 0.0, -0.1249, 0.0, 0.0905, 0.0])
+    path = np.linspace(0.0, 1.0, 201)[:, None] * singular
+    sv = np.linalg.svd(hexa.jacobian(path), compute_uv=False)
+    sig, second = sv[:, -1], sv[:, -2]
+    assert sig[0] > s > sig[-1]  # the path crosses the floor
+    det = np.array([float(f(q)) for q in path])
+    one = second >= s
+    assert one.sum() > 150  # most of the path, the crossing included
+    away = np.abs(sig - s) > 1e-6
+    np.testing.assert_array_equal((det >= 0)[away & one], (sig >= s)[away & one])
+    assert det[-1] > 0 and second[-1] < s  # two below: the determinant's blind spot
+
+
+def test_singularity_margin_keeps_sigma_min_above_the_floor() -> None:
+    """With ``singularity_margin`` the plan keeps ``sigma_min(J) >= margin x neutral's`` at
+    every node (exact SVD, to 1e-6 relative): on the 1.1 s braking from neutral the free
+    plan surges to 0.152 m (sigma_min 0.553), below a floor of 0.8 x 0.746 = 0.597; with
+    the floor it stops on it (active to 1e-4), costs more, and keeps every leg limit."""
+    from cueing.noc import singularity_floor
+    from cueing.vehicle import BrakingManoeuvre
+
+    hexa = default_hexapod()
+    p = BrakingManoeuvre(
+        initial_speed=150 / 3.6, final_speed=120 / 3.6, cruise_time=0.2, hold_time=0.3
+    )
+    motion = braking_manoeuvre(p, dt=T)
+    base = NOCParameters(preposition_fraction=0.0, end_condition="at_rest")
+    free = solve_noc(motion, hexa, base)
+    con = solve_noc(motion, hexa, dataclasses.replace(base, singularity_margin=0.8))
+    floor = singularity_floor(hexa, 0.8)
+    assert con.metadata["limits"]["singularity_floor"] == pytest.approx(floor, rel=1e-12)
+    assert _sigma_min(hexa, free.pose).min() < 0.95 * floor
+    low = _sigma_min(hexa, con.pose).min()
+    assert con.metadata["min_sigma"] == pytest.approx(low, rel=1e-12)
+    assert floor * (1 - 1e-6) <= low <= floor * (1 + 1e-4)
+    assert con.cost > free.cost * (1 + 1e-3)
+    assert worst_excess(hexa, con) <= TOL
+    with pytest.raises(ValueError, match=r"singularity_margin: got 1\.0"):
+        NOCParameters(singularity_margin=1.0)
