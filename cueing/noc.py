@@ -1285,8 +1285,12 @@ class _WindowSolver:
         ns = model.n_sing
         stage_lb = np.concatenate([stage_lb, np.zeros(ns)])
         stage_ub = np.concatenate([stage_ub, np.full(ns, np.inf)])
-        end_lb = np.concatenate([np.full(nl, lim.min_length), np.full(nl, -vmax), np.zeros(ns)])
-        end_ub = np.concatenate([np.full(nl, lim.max_length), np.full(nl, vmax), np.full(ns, np.inf)])
+        end_lb = np.concatenate(
+            [np.full(nl, lim.min_length), np.full(nl, -vmax), np.zeros(ns)]
+        )
+        end_ub = np.concatenate(
+            [np.full(nl, lim.max_length), np.full(nl, vmax), np.full(ns, np.inf)]
+        )
         self.lbg = np.concatenate([np.tile(stage_lb, n - 1), end_lb])
         self.ubg = np.concatenate([np.tile(stage_ub, n - 1), end_ub])
         opts: dict[str, Any] = {
