@@ -403,9 +403,10 @@ def lap_findings_text(
                 f"({int(v(n, 'noc', 'safety_singularity_samples'))} for the singularity margin)"
                 for n in planned
             )
-            + " of the NOC replay: the NOC's formulation has the leg limits but not the "
-            "layer's singularity margin (sigma_min(J) >= 0.2 of neutral's), and its plan "
-            "passes near-singular poses."
+            + " of the NOC replay (the NOC plans at sigma_min(J) >= 1.1 x the layer's "
+            "singularity floor, LAP_NOC_SINGULARITY_FACTOR; without that constraint its "
+            "plan passed near-singular poses and the layer held the replay on 1573-4738 "
+            "samples per segment, docs/noc6.md)."
         )
     ratio = {n: v(n, "mpc-preview", "noc_cost") / v(n, "noc", "noc_cost") for n in tables}
 

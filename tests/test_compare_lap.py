@@ -45,13 +45,15 @@ CORR_MARGIN = 0.01
 #: Keys: NOC lowest cost through the chain, the NOC's plan (its own solution) lower than
 #: every causal run, MPC + preview within 1.2x of the NOC, MPC beats the classical lateral
 #: RMS, MPC beats its lateral correlation, same for the LQG.
-#: ``noc_lowest`` is None where it is not reproducible: two solves of the same segment
-#: (IPOPT from the same start, tolerance 1e-6) end 21 mm apart and the safety layer's
-#: singularity holds of their replays differ (sweeper: 2630.0 and 2721.2 through the chain,
-#: both planned at 2626.8 / 2626.7), so the NOC's place through the chain is not asserted.
+#: ``noc_lowest`` was None (not reproducible) before the NOC's singularity constraint: its
+#: plan passed near-singular poses and the safety layer's holds of two solves' replays
+#: differed (sweeper: 2630.0 and 2721.2 through the chain). With the constraint the layer
+#: holds no sample for the singularity margin (sweeper: 50 active samples, all for the leg
+#: acceleration limit) and the chain delivers the plan (2623.3 against 2622.5 planned;
+#: MPC + preview 2667.1).
 EXPECTED: dict[str, dict[str, bool | None]] = {
     "sweeper": {
-        "noc_lowest": None,
+        "noc_lowest": True,
         "noc_planned_lowest": True,
         "preview_within": True,
         "mpc_rms": False,
@@ -177,6 +179,8 @@ def _check_findings(name: str, out: Path) -> None:
             assert corr > corr_c + CORR_MARGIN, (run, corr, corr_c)
         else:
             assert corr < corr_c - CORR_MARGIN, (run, corr, corr_c)
+    # the NOC's replay is never held off a near-singular pose (its singularity constraint)
+    assert int(rows["noc"]["safety_singularity_samples"]) == 0
     for run, r in rows.items():
         assert int(r["n_limit_violations"]) == 0, run
         assert int(r["n_achieved_limit_violations"]) == 0, run
