@@ -5,6 +5,7 @@ Usage::
 
     python benchmarks/noc_solve_time.py [--repeats 3] [--release-time T]   # surge braking
     python benchmarks/noc_solve_time.py --lap [--start 0] [--duration 90]  # six-DOF lap
+    python benchmarks/noc_solve_time.py --lap --scenario scenarios/lap.toml  # = cueing noc
     python benchmarks/noc_solve_time.py --window-loss [--start 10] [--duration 20]
 
 Surge braking: per repeat the wall time of :func:`cueing.noc.solve_noc` (problem build +
@@ -18,8 +19,10 @@ built-in circuit from ``--start`` at 100 Hz (90 s: 9001 nodes). Prints wall time
 (this process and its workers, ``getrusage``), the peak resident memory (``ru_maxrss`` of
 this process and of the largest worker; their sum with two workers bounds the total), the
 load average (``os.getloadavg``) and every window's iterations. Target: <= 120 s and <= 8
-GiB (aim 60 s). The wall time is only meaningful on an idle machine: CPU time and load are
-printed with it.
+GiB (aim 60 s). With ``--scenario`` the problem is exactly that of ``cueing noc SCENARIO``
+(:func:`cueing.compare.solve_scenario_noc`: the scenario's motion, its platform tightened by
+the comparison's limit margins and the Cueing FMU's stroke margin). The wall time is only
+meaningful on an idle machine: CPU time and load are printed with it.
 
 ``--window-loss``: a ``--duration`` s segment (from ``--start``) solved with the lap's
 settings and with the reference settings (one solve, no rest points, tolerance 1e-8,
@@ -74,12 +77,20 @@ def _lap_params(pieces: bool) -> NOCParameters:
     return dataclasses.replace(p, rest_points="braking", workers=2) if pieces else p
 
 
-def lap_benchmark(duration: float, start: float, pieces: bool) -> None:
-    motion = _lap(duration, start)
+def lap_benchmark(duration: float, start: float, pieces: bool, scenario: Path | None) -> None:
     params = _lap_params(pieces)
     load0 = os.getloadavg()[0]
     wall0, (cpu0, ch0) = time.perf_counter(), _cpu()
-    res = solve_noc(motion, default_hexapod(), params, progress=True)
+    if scenario is not None:
+        from cueing.compare import solve_scenario_noc
+        from cueing.scenario import load_scenario
+
+        sc = load_scenario(scenario)
+        params = dataclasses.replace(params, **sc.noc)
+        res = solve_scenario_noc(sc, params, progress=True)
+        start, duration = float(res.time[0]), float(res.time[-1] - res.time[0])
+    else:
+        res = solve_noc(_lap(duration, start), default_hexapod(), params, progress=True)
     wall = time.perf_counter() - wall0
     cpu1, ch1 = _cpu()
     cpu, cpu_ch = cpu1 - cpu0, ch1 - ch0
@@ -151,11 +162,19 @@ def main() -> None:
         "--pieces", action="store_true", help="pieces at the braking onsets on two workers"
     )
     parser.add_argument("--duration", type=float, default=None, help="[s]")
+    parser.add_argument(
+        "--scenario", type=Path, default=None, help="with --lap: the problem of `cueing noc`"
+    )
     parser.add_argument("--start", type=float, default=10.0, help="segment start [s]")
     args = parser.parse_args()
     args.start_given = any(a.startswith("--start") for a in sys.argv[1:])
     if args.lap:
-        lap_benchmark(args.duration or 90.0, args.start if args.start_given else 0.0, args.pieces)
+        lap_benchmark(
+            args.duration or 90.0,
+            args.start if args.start_given else 0.0,
+            args.pieces,
+            args.scenario,
+        )
         return
     if args.window_loss:
         window_loss(args.duration or 20.0, args.start, args.pieces)

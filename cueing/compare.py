@@ -160,9 +160,13 @@ SWITCHED_SETTINGS: dict[str, dict[str, Any]] = {
     },
     "noc": {},
 }
-#: Window and overlap of the lap NOC's receding windows [s] (:func:`lap_noc_parameters`).
-LAP_NOC_WINDOW = 10.0
-LAP_NOC_OVERLAP = 3.0
+#: Window and overlap of the lap NOC's receding windows [s] (:func:`lap_noc_parameters`):
+#: the lap segments' (:data:`SEGMENT_NOC`). Measured on the sweeper segment (4.5 s): +0.37 %
+#: six-channel cost against one solve (2622.61 against 2612.86) at a quarter of its CPU
+#: (15.6 against 63.4 s); 10 s windows / 3 s overlap needed 100-250 iterations per window
+#: of 1001 nodes (docs/noc6.md).
+LAP_NOC_WINDOW = 1.5
+LAP_NOC_OVERLAP = 0.5
 #: IPOPT optimality tolerance of the lap NOC (scaled per window): 1e-6 instead of the
 #: braking study's 1e-8 cut the iterations of a 2 s lap segment from 114 to 28 for +0.013 %
 #: of its six-channel cost (docs/noc6.md).
