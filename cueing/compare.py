@@ -184,9 +184,12 @@ LAP_NOC_IPOPT_OPTIONS: dict[str, Any] = {
 }
 #: The lap NOC keeps ``sigma_min(J)`` at this multiple of the Cueing FMU's safety-layer floor
 #: (``safety.singularity_margin``, default :data:`cueing.safety.SINGULARITY_MARGIN`) [-]:
-#: the 10 % above it absorb the 1 kHz replay between the 100 Hz nodes and the stop pose of
-#: the layer's leg brake (measured: no singularity hold of the sweeper's replay, against
-#: 3251 of 4500 samples without the constraint; docs/noc6.md).
+#: the margin above it is for the layer's second check, at the stop pose of its leg brake
+#: (R2 in :mod:`cueing.safety`) has its own term (:attr:`cueing.noc.NOCParameters.
+#: singularity_stop_deceleration`); the 10 % are for the 1 kHz replay between the nodes.
+#: With the floor alone (no stop term) the chicane segment's replay was held for R2 at
+#: nodes up to sigma_min 0.200 (4235 samples), the sweeper's at none (3251 of 4500 samples
+#: without any constraint); docs/noc6.md.
 LAP_NOC_SINGULARITY_FACTOR = 1.1
 #: Start/end of the comparison's NOC as a fraction of the single-axis excursions [-].
 NOC_PREPOSITION_FRACTION = 0.999
@@ -317,11 +320,30 @@ def comparison_noc_parameters(motion: Any) -> Any:
     )
 
 
-def lap_noc_parameters(singularity_margin: float | None = None) -> Any:
+def lap_safety_layer(scenario: Scenario | None = None) -> Any:
+    """The safety layer of the scenario's Cueing FMU (its hexapod, step, ``safety.margin``,
+    ``safety.singularity_margin`` and stroke margin; the defaults without a scenario), whose
+    singularity floor and leg brake the lap NOC plans against."""
+    from .hexapod import default_hexapod, hexapod_from_parameters
+    from .safety import SINGULARITY_MARGIN, SafetyLayer
+
+    if scenario is None:
+        return SafetyLayer(default_hexapod(), 0.001, singularity_margin=SINGULARITY_MARGIN)
+    cueing = scenario.parameters.get("Cueing", {})
+    return SafetyLayer(
+        hexapod_from_parameters(scenario.hexapod_parameters),
+        float(scenario.step_size),
+        margin=float(cueing.get("safety.margin", 0.1)),
+        singularity_margin=float(cueing.get("safety.singularity_margin", SINGULARITY_MARGIN)),
+        stroke_margin=lap_stroke_margin(scenario),
+    )
+
+
+def lap_noc_parameters(layer: Any = None) -> Any:
     """NOC formulation of a lap (``source = "lap"``): all six freedoms, the tilt-rate limit,
-    ``sigma_min(J)`` at :data:`LAP_NOC_SINGULARITY_FACTOR` times the safety layer's floor
-    (`singularity_margin` of the Cueing FMU, default
-    :data:`cueing.safety.SINGULARITY_MARGIN`),
+    ``sigma_min(J)`` at :data:`LAP_NOC_SINGULARITY_FACTOR` times the floor of the safety
+    layer `layer` (default :func:`lap_safety_layer` without a scenario) and above it at the
+    stop pose of its leg brake (``singularity_stop_deceleration = layer.a_brake``),
     at rest at the front stroke at the start (prepositioning), at rest at the end, 100 Hz,
     receding windows of :data:`LAP_NOC_WINDOW` s overlapping by :data:`LAP_NOC_OVERLAP` s,
     :data:`LAP_NOC_TOLERANCE`, :data:`LAP_NOC_IPOPT_OPTIONS`, compiled derivatives (the
@@ -331,13 +353,13 @@ def lap_noc_parameters(singularity_margin: float | None = None) -> Any:
     so they are not the default."""
     from .hexapod import POSE_AXES
     from .noc import NOCParameters
-    from .safety import SINGULARITY_MARGIN
 
-    layer = SINGULARITY_MARGIN if singularity_margin is None else float(singularity_margin)
+    layer = lap_safety_layer() if layer is None else layer
     return NOCParameters(
         sample_time=COST_SAMPLE_TIME,
         freedoms=POSE_AXES,
-        singularity_margin=min(LAP_NOC_SINGULARITY_FACTOR * layer, 0.99),
+        singularity_margin=min(LAP_NOC_SINGULARITY_FACTOR * layer.singularity_margin, 0.99),
+        singularity_stop_deceleration=float(layer.a_brake),
         end_condition="at_rest",
         window=LAP_NOC_WINDOW,
         overlap=LAP_NOC_OVERLAP,
@@ -392,9 +414,8 @@ def solve_scenario_noc(scenario: Scenario, params: Any = None, progress: bool = 
             )
     motion = noc_motion(scenario)
     if params is None:
-        sing = scenario.parameters.get("Cueing", {}).get("safety.singularity_margin")
         base = (
-            lap_noc_parameters(None if sing is None else float(sing))
+            lap_noc_parameters(lap_safety_layer(scenario))
             if scenario.lap_setup() is not None
             else comparison_noc_parameters(motion)
         )

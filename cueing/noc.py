@@ -112,6 +112,8 @@ __all__ = [
     "FILE_VERSION",
     "MIN_PIECE",
     "ROTATION_WEIGHT",
+    "SINGULARITY_CHECK_TOLERANCE",
+    "SINGULARITY_STOP_GAIN",
     "SUCCESS_STATUSES",
     "TILT_RATE_LIMIT",
     "NOCFileError",
@@ -122,6 +124,8 @@ __all__ = [
     "channel_costs",
     "channel_weights",
     "noc_cost",
+    "singularity_floor",
+    "singularity_requirement",
     "solve_noc",
     "switch_weight",
 ]
@@ -136,6 +140,20 @@ COSTS: tuple[str, ...] = ("tracking", "switched")
 #: because the acceptable constraint tolerance is set to the strict one (see
 #: :func:`solve_noc`), so it only relaxes the optimality tolerance.
 SUCCESS_STATUSES: tuple[str, ...] = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+#: Relative tolerance of the post-solve check ``sigma_min(J) >= floor`` [-]. IPOPT keeps the
+#: constraint ``g = det(J^T J - s^2 I) / det(J_0^T J_0 - s^2 I) >= 0`` to its constraint
+#: tolerance (1e-6) in ``g``, whose slope in ``sigma_min`` shrinks with the other singular
+#: values near a singular pose: measured down to -4.96e-5 of the floor (Monza segment).
+#: The lap formulation plans 10 % above the safety layer's floor.
+SINGULARITY_CHECK_TOLERANCE = 1e-3
+#: ``L`` of the stop-pose term of the singularity constraint [1/m]
+#: (:attr:`NOCParameters.singularity_stop_deceleration`): ``sigma (sigma - s) >= L |dl|``.
+#: With ``sigma(J(q + dq)) >= sigma(J(q)) - L' |dq|`` and ``|dq| <= |dl| / sigma`` the stop
+#: pose of the safety layer's leg brake keeps ``sigma >= s`` if ``L >= L'``; measured at the
+#: nodes of three lap-segment plans where that stop pose was below the floor (built-in
+#: chicane, Monza, with the floor alone), the largest ``L'`` they imply is 1.20 (Monza);
+#: 2 leaves a margin (docs/noc6.md).
+SINGULARITY_STOP_GAIN = 2.0
 #: ``format`` entry of the metadata of a result file.
 FILE_FORMAT = "cueing.noc-trajectory"
 #: ``version`` entry of the metadata of a result file (incremented on incompatible changes).
@@ -284,6 +302,14 @@ class NOCParameters:
         per node (see "Singularity constraint" in docs/noc6.md) and re-checked after the
         solve with the exact SVD. Default 0 (off: the braking study's surge problem stays
         far from any singular pose, ``sigma_min >= 0.36`` against the layer's 0.149).
+    singularity_stop_deceleration : float
+        Deceleration of the safety layer's leg brake [m/s^2], > 0 (its ``a_brake``), for the
+        layer's second singularity check, at the stop pose of that brake: with a finite
+        value the floor at a node rises with the leg travel to a stop ``dl_i = w_i^2 / (2
+        a_b)`` (``w = J q_dot``) to ``s_req = (s + sqrt(s^2 + 4 L |dl|)) / 2``, i.e.
+        ``sigma (sigma - s) >= L |dl|`` with :data:`SINGULARITY_STOP_GAIN` ``L`` (a
+        first-order bound of the stop pose's ``sigma_min``, calibrated on lap segments).
+        Default ``inf`` (no stop-pose term). Only with ``singularity_margin > 0``.
     window : float or None
         ``None`` (default): one solve over the whole manoeuvre. Otherwise the length of the
         receding windows [s]: each window is solved from the state at its first node,
@@ -337,6 +363,7 @@ class NOCParameters:
     tilt_rate_limit: float = TILT_RATE_LIMIT
     rotation_weight: float = ROTATION_WEIGHT
     singularity_margin: float = 0.0
+    singularity_stop_deceleration: float = math.inf
     window: float | None = None
     overlap: float = 5.0
     compiled: bool = False
@@ -372,6 +399,15 @@ class NOCParameters:
         ):
             raise ValueError(
                 f"NOCParameters.singularity_margin: got {sm!r}, expected a fraction in [0, 1)"
+            )
+        sd = self.singularity_stop_deceleration
+        if not (
+            isinstance(sd, (int, float)) and not isinstance(sd, bool) and not math.isnan(sd)
+            and sd > 0.0
+        ):
+            raise ValueError(
+                f"NOCParameters.singularity_stop_deceleration: got {sd!r}, expected a "
+                "deceleration > 0 [m/s^2] (inf: none)"
             )
         win = self.window
         if win is not None:
@@ -1056,9 +1092,9 @@ def _build_model(
     _, _, acc_right = legs(x_next[nz + nf :], x_next[nz : nz + nf], uk)
     sing_k = ca.SX(0, 1)
     if params.singularity_margin > 0.0:
-        sing_k = _singularity_function(hexapod, params.singularity_margin)(
-            _full_pose(qk, free)
-        )
+        sing_k = _singularity_function(
+            hexapod, params.singularity_margin, params.singularity_stop_deceleration
+        )(_full_pose(qk, free), _full_pose(qdk, free))
     stage = ca.Function(
         "stage",
         [xk, uk, xn],
@@ -1173,9 +1209,33 @@ def _det(M: Any) -> Any:
     return minors[tuple(range(n))]
 
 
-def _singularity_function(hexapod: Hexapod, singularity_margin: float) -> Any:
-    """``q -> det(J^T J - s^2 I) / det(J_0^T J_0 - s^2 I)`` (CasADi) with ``s =
-    singularity_floor(hexapod, singularity_margin)``.
+def singularity_requirement(
+    hexapod: Hexapod,
+    pose: ArrayLike,
+    rate: ArrayLike,
+    singularity_margin: float,
+    stop_deceleration: float = math.inf,
+) -> FloatArray:
+    """The floor ``s_req`` of ``sigma_min(J)`` at each pose and rate (numpy; shape (N,)):
+    ``s`` at rest, rising with the leg brake's travel ``|dl|`` to a stop
+    (:attr:`NOCParameters.singularity_stop_deceleration`)."""
+    s = singularity_floor(hexapod, singularity_margin)
+    q = np.atleast_2d(np.asarray(pose, dtype=np.float64))
+    qd = np.atleast_2d(np.asarray(rate, dtype=np.float64))
+    if not math.isfinite(stop_deceleration):
+        return np.full(q.shape[0], s)
+    w = np.einsum("nij,nj->ni", hexapod.jacobian(q), qd)
+    dl = np.sqrt(np.sum((w * w / (2.0 * stop_deceleration)) ** 2, axis=1))
+    return np.asarray(0.5 * (s + np.sqrt(s * s + 4.0 * SINGULARITY_STOP_GAIN * dl)))
+
+
+def _singularity_function(
+    hexapod: Hexapod, singularity_margin: float, stop_deceleration: float = math.inf
+) -> Any:
+    """``(q, q_dot) -> det(J^T J - s_req^2 I) / det(J_0^T J_0 - s^2 I)`` (CasADi) with ``s =
+    singularity_floor(hexapod, singularity_margin)`` and ``s_req`` of
+    :func:`singularity_requirement` (``|dl|`` smoothed as ``sqrt(|dl|^2 + e^2) - e``, ``e =
+    1e-6`` m: below it, never above).
 
     ``>= 0`` where ``sigma_min(J) >= s``, and the converse on the connected set of poses
     reachable from neutral without a node where it is negative: the eigenvalues of ``J^T
@@ -1186,14 +1246,21 @@ def _singularity_function(hexapod: Hexapod, singularity_margin: float) -> Any:
     """
     import casadi as ca
 
-    s2 = singularity_floor(hexapod, singularity_margin) ** 2
-    q6 = ca.SX.sym("q6", 6)
+    s = singularity_floor(hexapod, singularity_margin)
+    s2 = s * s
+    q6, qd6 = ca.SX.sym("q6", 6), ca.SX.sym("qd6", 6)
     length, _, _ = _leg_kinematics(hexapod, q6, ca.SX.zeros(6), ca.SX.zeros(6))
     J = ca.jacobian(length, q6)
-    M = ca.mtimes(J.T, J) - s2 * ca.SX.eye(6)
+    req2: Any = s2
+    if math.isfinite(stop_deceleration):
+        w = ca.mtimes(J, qd6)
+        eps = 1e-6
+        dl = ca.sqrt(ca.sumsqr(w * w / (2.0 * stop_deceleration)) + eps * eps) - eps
+        req2 = (0.5 * (s + ca.sqrt(s2 + 4.0 * SINGULARITY_STOP_GAIN * dl))) ** 2
+    M = ca.mtimes(J.T, J) - req2 * ca.SX.eye(6)
     J0 = hexapod.jacobian(np.zeros(6))
     ref = float(np.linalg.det(J0.T @ J0 - s2 * np.eye(6)))
-    return ca.Function("singularity", [q6], [_det(M) / ref])
+    return ca.Function("singularity", [q6, qd6], [_det(M) / ref])
 
 
 def _distinct_legs(legs6: Any, free: tuple[int, ...]) -> tuple[int, ...]:
@@ -2010,8 +2077,15 @@ def solve_noc(
         acc[-1] = 0.0  # after the end: held (see NOCReplay)
 
     sigma_floor = singularity_floor(hexa, params.singularity_margin)
+    required = (
+        singularity_requirement(
+            hexa, pose, vel, params.singularity_margin, params.singularity_stop_deceleration
+        )
+        if sigma_floor > 0.0
+        else 0.0
+    )
     sigma_low = _check_limits(
-        hexa, pose, vel, acc, params.constraint_tolerance, status, iterations, sigma_floor
+        hexa, pose, vel, acc, params.constraint_tolerance, status, iterations, required
     )
     tilt_excess = float(np.max(np.abs(vel[:, 3:5]))) - params.tilt_rate_limit
     if tilt_excess > params.constraint_tolerance:
@@ -2127,14 +2201,15 @@ def _check_limits(
     tol: float,
     status: str,
     iterations: int,
-    sigma_floor: float = 0.0,
+    sigma_floor: float | FloatArray = 0.0,
 ) -> float:
     """Re-check every leg limit with the numpy kinematics; raise NOCSolverError if violated.
 
     Leg accelerations are checked with both one-sided limits of the piecewise-constant
     acceleration at each node (``a[k-1]`` and ``a[k]``); with ``sigma_floor > 0`` also
-    ``sigma_min(J) >= sigma_floor`` at every node (exact SVD, to ``tol`` relative to the
-    floor). Returns the smallest ``sigma_min(J)`` over the nodes.
+    ``sigma_min(J) >= sigma_floor`` at every node (exact SVD, to
+    :data:`SINGULARITY_CHECK_TOLERANCE` relative to the floor). Returns the smallest
+    ``sigma_min(J)`` over the nodes.
     """
     sigma = np.linalg.svd(hexa.jacobian(pose), compute_uv=False)[:, -1]
     sigma_low = float(np.min(sigma))
@@ -2154,9 +2229,11 @@ def _check_limits(
             - lim.max_acceleration
         ),
     }
-    if sigma_floor > 0.0:
-        worst["singularity floor (relative)"] = (sigma_floor - sigma_low) / sigma_floor
     bad = {k: v for k, v in worst.items() if v > tol}
+    floor = np.broadcast_to(np.asarray(sigma_floor, dtype=np.float64), sigma.shape)
+    sing = float(np.max((floor - sigma) / floor)) if floor.max() > 0.0 else 0.0
+    if sing > SINGULARITY_CHECK_TOLERANCE:
+        bad["singularity floor (relative)"] = sing
     if bad:
         detail = ", ".join(f"{k} by {v:.3g}" for k, v in bad.items())
         raise NOCSolverError(
