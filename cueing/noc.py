@@ -513,10 +513,13 @@ class NOCParameters:
                 )
 
     def as_dict(self) -> dict[str, Any]:
-        """Fields as a JSON-serialisable dict (``-inf`` release time as ``None``)."""
+        """Fields as a JSON-serialisable dict (``-inf`` release time and an infinite stop
+        deceleration as ``None``)."""
         d = dataclasses.asdict(self)
         if not math.isfinite(d["release_time"]):
             d["release_time"] = None
+        if not math.isfinite(d["singularity_stop_deceleration"]):
+            d["singularity_stop_deceleration"] = None
         d["freedoms"] = list(self.freedoms)
         if not isinstance(self.rest_points, str):
             d["rest_points"] = list(self.rest_points)

@@ -268,13 +268,13 @@ def test_singularity_function_against_numpy() -> None:
     for q in rng.uniform(-1, 1, (20, 6)) * np.array([0.2, 0.2, 0.1, 0.15, 0.15, 0.2]):
         J = hexa.jacobian(q)
         want = np.linalg.det(J.T @ J - s * s * np.eye(6)) / ref
-        assert float(f(q)) == pytest.approx(want, rel=1e-9, abs=1e-12)
+        assert float(f(q, np.zeros(6))) == pytest.approx(want, rel=1e-9, abs=1e-12)
     singular = np.array([-0.2754, 0.0, -0.1249, 0.0, 0.0905, 0.0])
     path = np.linspace(0.0, 1.0, 201)[:, None] * singular
     sv = np.linalg.svd(hexa.jacobian(path), compute_uv=False)
     sig, second = sv[:, -1], sv[:, -2]
     assert sig[0] > s > sig[-1]  # the path crosses the floor
-    det = np.array([float(f(q)) for q in path])
+    det = np.array([float(f(q, np.zeros(6))) for q in path])
     one = second >= s
     assert one.sum() > 150  # most of the path, the crossing included
     away = np.abs(sig - s) > 1e-6
@@ -308,3 +308,39 @@ def test_singularity_margin_keeps_sigma_min_above_the_floor() -> None:
     assert worst_excess(hexa, con) <= TOL
     with pytest.raises(ValueError, match=r"singularity_margin: got 1\.0"):
         NOCParameters(singularity_margin=1.0)
+
+
+def test_singularity_stop_term_against_numpy() -> None:
+    """With the leg brake's deceleration the floor rises with the legs' stopping travel:
+    ``s_req = (s + sqrt(s^2 + 4 L |dl|)) / 2``, ``dl_i = w_i^2 / (2 a_b)``, ``w = J q_dot``
+    (numpy, :func:`cueing.noc.singularity_requirement`), ``s`` at rest; the CasADi
+    constraint is ``det(J^T J - s_req^2 I)`` (its ``|dl|`` smoothed by 1e-6 m: 1e-3
+    relative)."""
+    from cueing.noc import (
+        SINGULARITY_STOP_GAIN,
+        _singularity_function,
+        singularity_floor,
+        singularity_requirement,
+    )
+
+    hexa = default_hexapod()
+    a_b = 2.9
+    s = singularity_floor(hexa, 0.22)
+    f = _singularity_function(hexa, 0.22, a_b)
+    J0 = hexa.jacobian(np.zeros(6))
+    ref = np.linalg.det(J0.T @ J0 - s * s * np.eye(6))
+    rng = np.random.default_rng(11)
+    q = rng.uniform(-1, 1, (10, 6)) * np.array([0.2, 0.2, 0.1, 0.15, 0.15, 0.2])
+    qd = rng.uniform(-1, 1, (10, 6)) * np.array([0.3, 0.3, 0.2, 0.05, 0.05, 0.3])
+    req = singularity_requirement(hexa, q, qd, 0.22, a_b)
+    assert np.all(singularity_requirement(hexa, q, 0 * qd, 0.22, a_b) == s)
+    for k in range(10):
+        J = hexa.jacobian(q[k])
+        w = J @ qd[k]
+        dl = np.linalg.norm(w * w / (2 * a_b))
+        assert req[k] == pytest.approx(
+            0.5 * (s + math.sqrt(s * s + 4 * SINGULARITY_STOP_GAIN * dl)), rel=1e-12
+        )
+        assert req[k] > s
+        want = np.linalg.det(J.T @ J - req[k] ** 2 * np.eye(6)) / ref
+        assert float(f(q[k], qd[k])) == pytest.approx(want, rel=1e-3, abs=1e-9)
