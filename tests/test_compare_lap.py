@@ -50,7 +50,9 @@ CORR_MARGIN = 0.01
 #: differed (sweeper: 2630.0 and 2721.2 through the chain). With the constraint the layer
 #: holds no sample for the singularity margin (sweeper: 50 active samples, all for the leg
 #: acceleration limit) and the chain delivers the plan (2623.3 against 2622.5 planned;
-#: MPC + preview 2667.1).
+#: MPC + preview 2667.1). The slow segments' NOC rows measured through the chain with the
+#: constraint (NOC-only runs, docs/compare-laps.md): chicane 1086.7, Monza 1720.9,
+#: Catalunya 2121.7, Suzuka 2535.5, each 0.957-0.974 of the MPC with preview.
 EXPECTED: dict[str, dict[str, bool | None]] = {
     "sweeper": {
         "noc_lowest": True,
@@ -62,7 +64,7 @@ EXPECTED: dict[str, dict[str, bool | None]] = {
         "lqg_corr": True,
     },
     "chicane": {
-        "noc_lowest": None,
+        "noc_lowest": True,
         "noc_planned_lowest": True,
         "preview_within": True,
         "mpc_rms": False,
@@ -71,7 +73,7 @@ EXPECTED: dict[str, dict[str, bool | None]] = {
         "lqg_corr": True,
     },
     "monza": {
-        "noc_lowest": None,
+        "noc_lowest": True,
         "noc_planned_lowest": True,
         "preview_within": True,
         "mpc_rms": True,
@@ -80,7 +82,7 @@ EXPECTED: dict[str, dict[str, bool | None]] = {
         "lqg_corr": True,
     },
     "catalunya": {
-        "noc_lowest": None,
+        "noc_lowest": True,
         "noc_planned_lowest": True,
         "preview_within": True,
         "mpc_rms": None,  # 13.295 against 13.293: too close to call
@@ -89,7 +91,7 @@ EXPECTED: dict[str, dict[str, bool | None]] = {
         "lqg_corr": True,
     },
     "suzuka": {
-        "noc_lowest": None,
+        "noc_lowest": True,
         "noc_planned_lowest": True,
         "preview_within": True,
         "mpc_rms": False,
