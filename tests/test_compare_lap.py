@@ -48,9 +48,9 @@ CORR_MARGIN = 0.01
 #: ``noc_lowest`` was None (not reproducible) before the NOC's singularity constraint: its
 #: plan passed near-singular poses and the safety layer's holds of two solves' replays
 #: differed (sweeper: 2630.0 and 2721.2 through the chain). With the constraint the layer
-#: holds no sample for the singularity margin (sweeper: 50 active samples, all for the leg
-#: acceleration limit) and the chain delivers the plan (2623.3 against 2622.5 planned;
-#: MPC + preview 2667.1). The slow segments' NOC rows measured through the chain with the
+#: holds no sample for the singularity margin (sweeper: 329 active samples, for the leg
+#: limits) and the chain delivers the plan (2623.1 against 2622.2 planned; MPC + preview
+#: 2667.1). The slow segments' NOC rows measured through the chain with the
 #: constraint (NOC-only runs, docs/compare-laps.md): chicane 1086.7, Monza 1720.9,
 #: Catalunya 2121.7, Suzuka 2535.5, each 0.957-0.974 of the MPC with preview.
 EXPECTED: dict[str, dict[str, bool | None]] = {
