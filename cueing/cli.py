@@ -300,7 +300,7 @@ def _cmd_fmu_env(args: argparse.Namespace) -> int:
 
     env = Path(args.dir).resolve()
     fmu = args.fmu or REPO_ROOT / "build" / "fmu" / "Cueing.fmu"
-    python = env / "bin" / "python"
+    python = env / ("Scripts/python.exe" if os.name == "nt" else "bin/python")  # venv layout
     if not args.check:
         try:
             with zipfile.ZipFile(fmu) as z:
@@ -602,10 +602,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     cmp.add_argument("scenario", nargs="?", type=Path, default=DEFAULT_SCENARIO, help=scenario_help)
     cmp.add_argument("--out", type=Path, help="output folder (default: results/<scenario name>)")
-    cmp.add_argument(
-        "--fmu-dir", type=Path, help="use the FMUs in this folder (default: build/fmu, built)"
-    )
-    cmp.add_argument("--quiet", action="store_true", help="no progress output")
+    _add_fmu_dir(cmp)
+    _add_quiet(cmp, "no progress output")
     cmp.add_argument(
         "--strategy",
         choices=("baseline", "switched", "both"),
