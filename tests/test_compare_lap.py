@@ -60,13 +60,17 @@ TILT_RATE_TOLERANCE = 0.01
 #: The MPC rows are those of its ``LAP_TUNING`` (heave held, docs/mpc-6dof.md, "Lap
 #: tuning"), planned inside the Cueing FMU's stroke envelope; before both (main of
 #: 2026-12-17) the MPC beat the classical washout in both only on Monza.
-#: ``noc_lowest`` is None where it is not reproducible: two solves of the same segment
-#: (IPOPT from the same start, tolerance 1e-6) end 21 mm apart and the safety layer's
-#: singularity holds of their replays differ (sweeper: 2630.0 and 2721.2 through the chain,
-#: both planned at 2626.8 / 2626.7), so the NOC's place through the chain is not asserted.
+#: ``noc_lowest`` was None (not reproducible) before the NOC's singularity constraint: its
+#: plan passed near-singular poses and the safety layer's holds of two solves' replays
+#: differed (sweeper: 2630.0 and 2721.2 through the chain). With the constraint the layer
+#: holds no sample for the singularity margin (sweeper: 329 active samples, for the leg
+#: limits) and the chain delivers the plan (2623.1 against 2622.2 planned; MPC + preview
+#: 2667.1). The slow segments' NOC rows measured through the chain with the
+#: constraint (NOC-only runs, docs/compare-laps.md): chicane 1086.7, Monza 1720.9,
+#: Catalunya 2121.7, Suzuka 2535.5, each 0.957-0.974 of the MPC with preview.
 EXPECTED: dict[str, dict[str, bool | None]] = {
     "sweeper": {
-        "noc_lowest": None,
+        "noc_lowest": True,
         "noc_planned_lowest": True,
         "preview_within": True,
         "mpc_rms": None,  # 24.482 against 24.493 (-0.047 %): too close to call
@@ -75,7 +79,7 @@ EXPECTED: dict[str, dict[str, bool | None]] = {
         "lqg_corr": True,
     },
     "chicane": {
-        "noc_lowest": None,
+        "noc_lowest": True,
         "noc_planned_lowest": True,
         "preview_within": True,
         "mpc_rms": False,
@@ -84,7 +88,7 @@ EXPECTED: dict[str, dict[str, bool | None]] = {
         "lqg_corr": True,
     },
     "monza": {
-        "noc_lowest": None,
+        "noc_lowest": True,
         "noc_planned_lowest": True,
         "preview_within": True,
         "mpc_rms": False,
@@ -93,7 +97,7 @@ EXPECTED: dict[str, dict[str, bool | None]] = {
         "lqg_corr": True,
     },
     "catalunya": {
-        "noc_lowest": None,
+        "noc_lowest": True,
         "noc_planned_lowest": True,
         "preview_within": True,
         "mpc_rms": True,
@@ -102,7 +106,7 @@ EXPECTED: dict[str, dict[str, bool | None]] = {
         "lqg_corr": True,
     },
     "suzuka": {
-        "noc_lowest": None,
+        "noc_lowest": True,
         "noc_planned_lowest": True,
         "preview_within": True,
         "mpc_rms": False,
@@ -196,6 +200,8 @@ def _check_findings(name: str, out: Path) -> None:
     # singular poses): the layer never changes its demand (before: 444-4596 samples)
     for run in ("mpc", "mpc-preview"):
         assert int(rows[run]["safety_active_samples"]) == 0, run
+    # the NOC's replay is never held off a near-singular pose (its singularity constraint)
+    assert int(rows["noc"]["safety_singularity_samples"]) == 0
     for run, r in rows.items():
         assert int(r["n_limit_violations"]) == 0, run
         assert int(r["n_achieved_limit_violations"]) == 0, run
