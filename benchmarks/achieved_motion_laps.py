@@ -70,8 +70,12 @@ def run(track: Track, car: LapCar, label: str, segment: tuple[float, float] | No
     k0, k1 = 0, m.time.size
     if segment is not None:
         k0, k1 = round(segment[0] / DT), min(m.time.size, round(segment[1] / DT))
-    alg = make_algorithm(RUNS[label][0], DT, _settings(label), hexapod=hx)
     extra = {} if margin is None else {"stroke_margin": margin}
+    # as the Cueing FMU composes them: the algorithm plans inside the layer's envelope
+    stroke_margin = SafetyLayer(hx, DT, **extra).stroke_margin
+    alg = make_algorithm(
+        RUNS[label][0], DT, _settings(label), hexapod=hx.with_stroke_margin(stroke_margin)
+    )
     layer = SafetyLayer(hx, DT, initial_pose=alg.initial_pose, **extra)
     chain = SafeCueing(alg, layer)
     platform = MotionSystem(hx, DT)

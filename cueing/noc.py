@@ -141,9 +141,10 @@ COSTS: tuple[str, ...] = ("tracking", "switched")
 #: :func:`solve_noc`), so it only relaxes the optimality tolerance.
 SUCCESS_STATUSES: tuple[str, ...] = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 #: Relative tolerance of the post-solve check ``sigma_min(J) >= floor`` [-]. IPOPT keeps the
-#: constraint ``g = det(J^T J - s^2 I) / det(J_0^T J_0 - s^2 I) >= 0`` to its constraint
-#: tolerance (1e-6) in ``g``, whose slope in ``sigma_min`` shrinks with the other singular
-#: values near a singular pose: measured down to -4.96e-5 of the floor (Monza segment).
+#: constraints ``g_k >= 0`` (the leading principal minors of ``J^T J - s^2 I``, each over
+#: its neutral value) to its constraint tolerance (1e-6) in ``g``, whose slope in
+#: ``sigma_min`` shrinks with the other singular values near a singular pose: measured
+#: down to -4.96e-5 of the floor (Monza segment).
 #: The lap formulation plans 10 % above the safety layer's floor.
 SINGULARITY_CHECK_TOLERANCE = 1e-3
 #: ``L`` of the stop-pose term of the singularity constraint [1/m]
@@ -298,9 +299,10 @@ class NOCParameters:
         of the neutral pose's, in [0, 1): the quantity and the definition of the safety
         layer's singularity-distance floor (:class:`cueing.safety.SafetyLayer`, default
         :data:`cueing.safety.SINGULARITY_MARGIN`), so that a plan above the layer's margin
-        is never held off a near-singular pose by it. Imposed as ``det(J^T J - s^2 I) >= 0``
-        per node (see "Singularity constraint" in docs/noc6.md) and re-checked after the
-        solve with the exact SVD. Default 0 (off: the braking study's surge problem stays
+        is never held off a near-singular pose by it. Imposed as ``J^T J - s^2 I`` positive
+        semidefinite (its six leading principal minors ``>= 0``) per node (see "Singularity
+        constraint" in docs/noc6.md) and re-checked after the solve with the exact SVD.
+        Default 0 (off: the braking study's surge problem stays
         far from any singular pose, ``sigma_min >= 0.36`` against the layer's 0.149).
     singularity_stop_deceleration : float
         Deceleration of the safety layer's leg brake [m/s^2], > 0 (its ``a_brake``), for the
@@ -986,7 +988,7 @@ class _Model:
     A_cont: FloatArray
     B_cont: FloatArray
     leg_ids: tuple[int, ...]
-    n_sing: int  # 1 with the singularity constraint, else 0
+    n_sing: int  # 6 with the singularity constraint (leading minors), else 0
     stage: Any  # (x_k, u_k, x_k+1) -> [defect; l; l_dot; l_ddot-; l_ddot+; sing]
     end: Any  # x -> [l; l_dot; sing]
     dynamics: Any  # (x, u) -> x+
@@ -1188,11 +1190,14 @@ def singularity_floor(hexapod: Hexapod, singularity_margin: float) -> float:
     return float(singularity_margin) * float(np.linalg.svd(J0, compute_uv=False)[-1])
 
 
-def _det(M: Any) -> Any:
-    """Determinant of a square CasADi matrix by Laplace expansion with shared minors
-    (``n 2^(n-1)`` products for ``n x n``; a polynomial in the entries, no division)."""
+def _leading_minors(M: Any) -> list[Any]:
+    """The leading principal minors ``det(M[:k, :k])``, ``k = 1..n``, of a square CasADi
+    matrix by Laplace expansion with shared minors (``n 2^(n-1)`` products for ``n x n``; a
+    polynomial in the entries, no division): the last is ``det(M)``. By Sylvester's criterion
+    a symmetric ``M`` is positive definite exactly when all of them are positive."""
     n = int(M.size1())
     minors: dict[tuple[int, ...], Any] = {(): 1.0}
+    leading: list[Any] = []
     for k in range(1, n + 1):  # rows 0..k-1, every k-subset of the columns
         nxt: dict[tuple[int, ...], Any] = {}
         for cols in minors:
@@ -1209,7 +1214,8 @@ def _det(M: Any) -> Any:
                     acc = acc + term if (k - 1 + idx) % 2 == 0 else acc - term
                 nxt[key] = acc
         minors = nxt
-    return minors[tuple(range(n))]
+        leading.append(minors[tuple(range(k))])
+    return leading
 
 
 def singularity_requirement(
@@ -1235,17 +1241,17 @@ def singularity_requirement(
 def _singularity_function(
     hexapod: Hexapod, singularity_margin: float, stop_deceleration: float = math.inf
 ) -> Any:
-    """``(q, q_dot) -> det(J^T J - s_req^2 I) / det(J_0^T J_0 - s^2 I)`` (CasADi) with ``s =
-    singularity_floor(hexapod, singularity_margin)`` and ``s_req`` of
-    :func:`singularity_requirement` (``|dl|`` smoothed as ``sqrt(|dl|^2 + e^2) - e``, ``e =
-    1e-6`` m: below it, never above).
+    """``(q, q_dot) ->`` the six leading principal minors of ``M = J^T J - s_req^2 I``, each
+    divided by its value at neutral and rest (CasADi; ``s = singularity_floor(hexapod,
+    singularity_margin)``, ``s_req`` of :func:`singularity_requirement`, ``|dl|`` smoothed as
+    ``sqrt(|dl|^2 + e^2) - e``, ``e = 1e-6`` m: below it, never above).
 
-    ``>= 0`` where ``sigma_min(J) >= s``, and the converse on the connected set of poses
-    reachable from neutral without a node where it is negative: the eigenvalues of ``J^T
-    J - s^2 I`` are continuous in the pose and all positive at neutral, so one must cross
-    zero (the determinant with it) before ``sigma_min`` falls below ``s``; two crossing
-    within one 10 ms step is the only way past it, which the exact SVD re-check after the
-    solve would catch (:func:`_check_limits`).
+    All six ``>= 0`` where ``sigma_min(J) >= s_req`` (``M`` positive semidefinite), and all
+    six ``> 0`` only there (Sylvester's criterion: ``M`` positive definite). The determinant
+    alone (the last minor) is blind to two eigenvalues crossing zero together, which the
+    symmetric hexapod's paired singular values do (a Monza plan went 51 % below the floor
+    with ``det >= 0``); the exact SVD re-check after the solve stays
+    (:func:`_check_limits`).
     """
     import casadi as ca
 
@@ -1262,8 +1268,12 @@ def _singularity_function(
         req2 = (0.5 * (s + ca.sqrt(s2 + 4.0 * SINGULARITY_STOP_GAIN * dl))) ** 2
     M = ca.mtimes(J.T, J) - req2 * ca.SX.eye(6)
     J0 = hexapod.jacobian(np.zeros(6))
-    ref = float(np.linalg.det(J0.T @ J0 - s2 * np.eye(6)))
-    return ca.Function("singularity", [q6, qd6], [_det(M) / ref])
+    M0 = J0.T @ J0 - s2 * np.eye(6)
+    refs = [float(np.linalg.det(M0[:k, :k])) for k in range(1, 7)]
+    minors = _leading_minors(M)
+    return ca.Function(
+        "singularity", [q6, qd6], [ca.vertcat(*[m / r for m, r in zip(minors, refs, strict=True)])]
+    )
 
 
 def _distinct_legs(legs6: Any, free: tuple[int, ...]) -> tuple[int, ...]:

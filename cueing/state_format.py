@@ -614,10 +614,15 @@ class _Checker:
         self.done: set[tuple[int, int]] = set()
         self.by_schema: set[int] = set()
 
-    def like(self, where: str, new: Any, cur: Any, infinite: bool = False) -> None:
+    def like(
+        self, where: str, new: Any, cur: Any, infinite: bool = False, seen: set[str] | None = None
+    ) -> None:
         """``new`` (restored) has the form of ``cur`` (the running instance's value);
         ``infinite``: an infinity is admitted where ``cur`` is finite (the attribute is
-        a sentinel the schema has seen infinite)."""
+        a sentinel the schema has seen infinite); ``seen``: the kinds the schema has seen
+        for this attribute of its class, admitted for an array whose shape differs from
+        the running instance's (a size that changes while running: the MPC's plan has
+        another horizon in the miscue phases)."""
         if new is None:  # an optional attribute left unset in the saved run
             return
         pair = (id(new), id(cur))
@@ -634,8 +639,9 @@ class _Checker:
                 self.same_attributes(where, new, set(vars(cur)))
                 table = self.schema.get(type(cur))
                 sentinels = set() if table is None else table.infinite
+                kinds = {} if table is None else table.kinds
                 for k, v in vars(new).items():
-                    self.like(_attribute(where, k), v, vars(cur)[k], k in sentinels)
+                    self.like(_attribute(where, k), v, vars(cur)[k], k in sentinels, kinds.get(k))
             elif _is_library_object(new, classes):
                 self.data(where, new)  # another class where one was (another algorithm)
             else:
@@ -643,7 +649,10 @@ class _Checker:
             return
         if isinstance(cur, np.ndarray) and not self.same_setup:  # the setup sets sizes
             found, expected = (f"array {x.dtype.str} ndim {x.ndim}" for x in (new, cur))
-        if found != expected:
+        varying = (
+            isinstance(cur, np.ndarray) and seen is not None and found in seen
+        )  # an array shape this attribute has held
+        if found != expected and not varying:
             raise StateError(f"{where}: holds a {found}, expected a {expected}")
         finite_here = isinstance(cur, (float, np.floating)) and np.isfinite(cur)
         sentinel = infinite and isinstance(new, (float, np.floating)) and np.isinf(new)

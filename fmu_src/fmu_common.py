@@ -1209,6 +1209,7 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
         self._guarded("fmi2EnterInitializationMode", super().enter_initialization_mode)
 
     def terminate(self) -> None:
+        self._direct_disarm()
         self._guarded("fmi2Terminate", super().terminate)
 
     def setup_experiment(
@@ -1273,9 +1274,14 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
             self._publish()
             if self._direct_on:
                 self._clock_out()
-                self._direct_arm(n)
+                try:
+                    self._direct_arm(n)
+                except Exception:  # the step is done: its next one runs in Python
+                    self._direct_disarm()
             return True
         except Exception:
+            if self._direct_on:  # the clock as far as the samples went, as without it
+                self._clock_out()
             self.log(
                 f"{self.instance_name}: exception in doStep at t={current_time!r} s:\n"
                 + traceback.format_exc(),
@@ -1301,7 +1307,9 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
     def _get_fmu_state(self) -> dict[str, Any]:
         try:
             if self._direct_on:
-                self._clock_in()
+                self._clock_in()  # a direct step may have advanced the arrays
+            else:
+                self._clock_out()  # the attributes are the clock: the arrays follow
             state = {k: v for k, v in self.__dict__.items() if k not in self._NOT_STATE}
             payload = _STATE.dump_state(state)
             _STATE.schema_of(state, _SCHEMAS.setdefault(type(self).__name__, {}))
@@ -1418,6 +1426,7 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
                     current[...] = value
                 else:
                     setattr(self, key, value)
+            self._clock_out()  # the restored attributes are the clock
             self._publish()
         except Exception:
             self._log_exception("fmi2SetFMUstate")

@@ -250,36 +250,39 @@ def test_singularity_floor_is_the_safety_layers() -> None:
 
 
 def test_singularity_function_against_numpy() -> None:
-    """``det(J^T J - s^2 I) / det(J_0^T J_0 - s^2 I)`` (CasADi, closed-form legs, Laplace
-    determinant) equals numpy's on random poses to 1e-9 relative, and its sign is that of
-    ``sigma_min(J) - s`` along a straight path from neutral towards the default platform's
-    singular pose (:mod:`cueing.safety`, (iii)) until a second singular value falls below
-    ``s`` (the last 2 % of the path): there the determinant is positive again, which only
-    the exact re-check after the solve catches (a plan cannot jump that 5 cm band
-    between two nodes 10 ms apart within the leg velocity limit)."""
+    """The six leading principal minors of ``M = J^T J - s^2 I`` over their neutral values
+    (CasADi, closed-form legs, Laplace expansion) equal numpy's on random poses to 1e-9
+    relative, and along a straight path from neutral into the default platform's singular
+    pose (:mod:`cueing.safety`, (iii)) their minimum has the sign of ``sigma_min(J) - s``
+    everywhere (Sylvester's criterion), also on the last part of the path where a second
+    singular value is below ``s`` and the determinant alone is positive again (its blind
+    spot, which let a Monza plan 51 % below the floor through)."""
     from cueing.noc import _singularity_function, singularity_floor
 
     hexa = default_hexapod()
     s = singularity_floor(hexa, 0.2)
     f = _singularity_function(hexa, 0.2)
     J0 = hexa.jacobian(np.zeros(6))
-    ref = np.linalg.det(J0.T @ J0 - s * s * np.eye(6))
+    M0 = J0.T @ J0 - s * s * np.eye(6)
+    refs = np.array([np.linalg.det(M0[:k, :k]) for k in range(1, 7)])
+    assert np.all(refs > 0)
     rng = np.random.default_rng(7)
     for q in rng.uniform(-1, 1, (20, 6)) * np.array([0.2, 0.2, 0.1, 0.15, 0.15, 0.2]):
         J = hexa.jacobian(q)
-        want = np.linalg.det(J.T @ J - s * s * np.eye(6)) / ref
-        assert float(f(q, np.zeros(6))) == pytest.approx(want, rel=1e-9, abs=1e-12)
+        M = J.T @ J - s * s * np.eye(6)
+        want = np.array([np.linalg.det(M[:k, :k]) for k in range(1, 7)]) / refs
+        got = np.asarray(f(q, np.zeros(6))).ravel()
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12)
     singular = np.array([-0.2754, 0.0, -0.1249, 0.0, 0.0905, 0.0])
     path = np.linspace(0.0, 1.0, 201)[:, None] * singular
     sv = np.linalg.svd(hexa.jacobian(path), compute_uv=False)
     sig, second = sv[:, -1], sv[:, -2]
     assert sig[0] > s > sig[-1]  # the path crosses the floor
-    det = np.array([float(f(q, np.zeros(6))) for q in path])
-    one = second >= s
-    assert one.sum() > 150  # most of the path, the crossing included
+    g = np.array([np.asarray(f(q, np.zeros(6))).ravel() for q in path])
     away = np.abs(sig - s) > 1e-6
-    np.testing.assert_array_equal((det >= 0)[away & one], (sig >= s)[away & one])
-    assert det[-1] > 0 and second[-1] < s  # two below: the determinant's blind spot
+    np.testing.assert_array_equal((g.min(axis=1) >= 0)[away], (sig >= s)[away])
+    assert second[-1] < s and g[-1, -1] > 0  # two below: the determinant alone is blind
+    assert g[-1].min() < 0  # the minors are not
 
 
 def test_singularity_margin_keeps_sigma_min_above_the_floor() -> None:
@@ -342,5 +345,7 @@ def test_singularity_stop_term_against_numpy() -> None:
             0.5 * (s + math.sqrt(s * s + 4 * SINGULARITY_STOP_GAIN * dl)), rel=1e-12
         )
         assert req[k] > s
-        want = np.linalg.det(J.T @ J - req[k] ** 2 * np.eye(6)) / ref
-        assert float(f(q[k], qd[k])) == pytest.approx(want, rel=1e-3, abs=1e-9)
+        want = np.linalg.det(J.T @ J - req[k] ** 2 * np.eye(6)) / ref  # the last minor
+        assert float(np.asarray(f(q[k], qd[k])).ravel()[-1]) == pytest.approx(
+            want, rel=1e-3, abs=1e-9
+        )

@@ -197,13 +197,16 @@ static int python_candidates(const char **out)
 {
     static char found[4][MAX_PATH];
     static const char *variables[] = {"CUEING_FMU_PYTHON_ENV", "VIRTUAL_ENV", "CONDA_PREFIX"};
-    char exe[MAX_PATH], *name;
+    char exe[MAX_PATH], *name = NULL;
+    DWORD got;
     int n = 0;
 
     for (int i = 0; i < 3; i++)
         if (prefix_python_dll(getenv(variables[i]), found[n], MAX_PATH))
             out[n] = found[n], n++;
-    if (SearchPathA(NULL, "python.exe", NULL, MAX_PATH, exe, &name) && name > exe) {
+    got = SearchPathA(NULL, "python.exe", NULL, MAX_PATH, exe, &name);
+    /* 0: not found; >= MAX_PATH: the buffer was too small and exe/name are not set */
+    if (got > 0 && got < MAX_PATH && name != NULL && name > exe) {
         name[-1] = '\0'; /* its folder */
         if (prefix_python_dll(exe, found[n], MAX_PATH))
             out[n] = found[n], n++;
