@@ -284,6 +284,37 @@ def test_direct_step_chain_is_bit_identical_and_skips_python(fmus: dict[str, Pat
         off.free()
 
 
+def test_a_state_saved_without_the_direct_step_restores_into_one_with_it(
+    fmus: dict[str, Path],
+) -> None:
+    """A serialised state of the chain run with the direct step off, restored into a chain
+    with it on (after that chain has armed it): the continuation equals the saved run's,
+    bit for bit (review: the saved clock arrays were stale without the direct step, and a
+    restored Vehicle restarted its manoeuvre at t = 1 ms)."""
+    with direct_step(False):
+        off = Chain(fmus, "saved_off", True)
+    with direct_step(True):
+        on = Chain(fmus, "restored_on", True)
+    try:
+        assert on.init() == off.init()
+        for k in range(150):
+            off.step(k)
+        blobs = {
+            n: i.fmu.serializeFMUstate(i.fmu.getFMUstate()) for n, i in off.inst.items()
+        }
+        want = [off.step(k) for k in range(150, 300)]
+        for k in range(20):  # armed: the next steps would run in C
+            on.step(k)
+        for n, i in on.inst.items():
+            i.fmu.setFMUstate(i.fmu.deSerializeFMUstate(blobs[n]))
+        got = [on.step(k) for k in range(150, 300)]
+        assert np.ptp(np.array(want), axis=0).max() > 0.1  # the platform moved
+        np.testing.assert_array_equal(np.array(got), np.array(want))
+    finally:
+        on.free()
+        off.free()
+
+
 def test_direct_step_falls_back_on_faults_and_step_changes(fmus: dict[str, Path]) -> None:
     """Hexapod with non-finite and unreachable pose demands (faults 1 and 2, which the C
     step leaves to Python), a 2 ms step (two internal samples: Python) and a restored
