@@ -62,12 +62,12 @@ TILT_RATE_TOLERANCE = 0.01
 #: 2026-12-17) the MPC beat the classical washout in both only on Monza.
 #: ``noc_lowest`` was None (not reproducible) before the NOC's singularity constraint: its
 #: plan passed near-singular poses and the safety layer's holds of two solves' replays
-#: differed (sweeper: 2630.0 and 2721.2 through the chain). With the constraint the layer
-#: holds no sample for the singularity margin (sweeper: 329 active samples, for the leg
-#: limits) and the chain delivers the plan (2623.1 against 2622.2 planned; MPC + preview
-#: 2667.1). The slow segments' NOC rows measured through the chain with the
-#: constraint (NOC-only runs, docs/compare-laps.md): chicane 1086.7, Monza 1720.9,
-#: Catalunya 2121.7, Suzuka 2535.5, each 0.957-0.974 of the MPC with preview.
+#: differed (sweeper: 2630.0 and 2721.2 through the chain). With the constraint (six
+#: leading minors, docs/noc6.md) the layer holds no sample for the singularity margin and
+#: the chain delivers the plan; measured at the end of the session on all five segments
+#: (benchmarks/lap_findings.py, the README block; every assertion below held): NOC through
+#: the chain / MPC + preview sweeper 2623.6 / 2643.0, chicane 1086.9 / 1094.9, Monza
+#: 1801.3 / 1822.4, Catalunya 2180.4 / 2216.3, Suzuka 2760.0 / 2796.5.
 EXPECTED: dict[str, dict[str, bool | None]] = {
     "sweeper": {
         "noc_lowest": True,
