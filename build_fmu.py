@@ -66,6 +66,7 @@ LIBRARY_FILES: tuple[str, ...] = (
     "algorithms/lqg.py",
     "algorithms/lqg_coupled.py",
     "algorithms/mpc/__init__.py",
+    "algorithms/mpc/constraints.py",
     "algorithms/mpc/coupled.py",
     "algorithms/mpc/preview.py",
     "algorithms/mpc/surge.py",

@@ -139,7 +139,8 @@ _FULL_STROKE: dict[str, Any] = {"safety.stroke_margin": 0.0}
 COMPARISON_SETTINGS: dict[str, dict[str, Any]] = {
     "classical": {"classical.enable_tilt": False, **_FULL_STROKE},
     "lqg": {**_FULL_STROKE},
-    "mpc": {"mpc.n_prediction": 10, "mpc.n_control": 10, **_FULL_STROKE},
+    # the paper's surge problem: no move blocking (the MPC default of 4 is for six freedoms)
+    "mpc": {"mpc.n_prediction": 10, "mpc.n_control": 10, "mpc.n_move_block": 1, **_FULL_STROKE},
     "noc": {**_FULL_STROKE},
 }
 #: Extra Cueing FMU parameters of the switched strategy (section 5), per causal method:

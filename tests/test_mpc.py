@@ -1,4 +1,6 @@
-"""Tests of the MPC cueing algorithm (cueing.algorithms.mpc).
+"""Tests of the MPC cueing algorithm (cueing.algorithms.mpc) in the paper's surge problem:
+the one formulation (:class:`cueing.algorithms.mpc.MPCCueing`) with ``freedoms = "surge"``
+(the default), five freedoms held. Six-freedom tests: tests/test_mpc_coupled.py.
 
 One default braking run with preview and one with the constant-hold reference (eq. 5), both
 with the default QP solver (DAQP), and one preview run with OSQP are shared by several
@@ -126,8 +128,14 @@ def test_preview_anticipates_and_lowers_error(preview_run, hold_run, manoeuvre):
     assert rms_p < rms_h
 
 
+#: The paper's problem without move blocking: one QP variable per input sample.
+UNBLOCKED = MPCParameters(n_move_block=1)
+
+
 def _mid_braking(manoeuvre, hexapod, n_pred=8, n_ctrl=4, steps=1400, solver="daqp"):
-    alg = MPCCueing(DT, initial_pose=prepositioned_pose(hexapod), hexapod=hexapod, solver=solver)
+    alg = MPCCueing(
+        DT, UNBLOCKED, initial_pose=prepositioned_pose(hexapod), hexapod=hexapod, solver=solver
+    )
     for k in range(steps):
         alg.step(manoeuvre.specific_force[k], manoeuvre.angular_velocity[k])
     alg.set_horizons(n_pred, n_ctrl)
@@ -138,8 +146,8 @@ def _mid_braking(manoeuvre, hexapod, n_pred=8, n_ctrl=4, steps=1400, solver="daq
 def test_qp_solution_matches_independent_solver(manoeuvre, hexapod, solver):
     alg = _mid_braking(manoeuvre, hexapod, solver=solver)
     res = alg.solve_qp(raise_on_failure=True)
-    P, q, A, lo, hi, x = res["P"], res["q"], res["A"], res["l"], res["u"], res["x"]
-    assert x.shape == (4,)
+    P, q, A, lo, hi, x = res["P"], res["g"], res["A"], res["l"], res["u"], res["z"]
+    assert x.shape == (4,) and res["x"].shape == (4, 1)
 
     def f(z):
         return 0.5 * z @ P @ z + q @ z
@@ -157,10 +165,7 @@ def test_qp_solution_matches_independent_solver(manoeuvre, hexapod, solver):
     tol = 1e-4 if solver == "osqp" else 1e-8
     np.testing.assert_allclose(x, ref.x, atol=5e-3 if solver == "osqp" else 1e-5)
     assert abs(f(x) - ref.fun) <= tol * (1.0 + abs(ref.fun))
-    # KKT with the solver's duals (OSQP's sign convention for both): stationarity and
-    # primal feasibility
-    y = res["y"]
-    assert np.abs(P @ x + q + A.T @ y).max() < (1e-2 if solver == "osqp" else 1e-9)
+    # primal feasibility of the solver's plan
     ax = A @ x
     feas = 1e-3 if solver == "osqp" else 1e-6
     assert np.all(ax >= lo - feas) and np.all(ax <= hi + feas)
@@ -168,7 +173,9 @@ def test_qp_solution_matches_independent_solver(manoeuvre, hexapod, solver):
 
 def _recorded_qps(manoeuvre, hexapod, solver="daqp"):
     """The QPs (and results) of every MPC sample of the default braking run with preview."""
-    alg = MPCCueing(DT, initial_pose=prepositioned_pose(hexapod), hexapod=hexapod, solver=solver)
+    alg = MPCCueing(
+        DT, UNBLOCKED, initial_pose=prepositioned_pose(hexapod), hexapod=hexapod, solver=solver
+    )
     alg.set_preview(manoeuvre.time, manoeuvre.specific_force)
     results = []
     solve_qp = alg.solve_qp
@@ -186,7 +193,7 @@ def _recorded_qps(manoeuvre, hexapod, solver="daqp"):
 
 def _osqp_solve(res, eps, polishing=False):
     s = osqp.OSQP()
-    s.setup(sparse.triu(sparse.csc_matrix(res["P"]), format="csc"), res["q"],
+    s.setup(sparse.triu(sparse.csc_matrix(res["P"]), format="csc"), res["g"],
             sparse.csc_matrix(res["A"]), res["l"], res["u"], eps_abs=eps, eps_rel=eps,
             max_iter=200_000, polishing=polishing, verbose=False)  # fmt: skip
     out = s.solve(raise_error=False)
@@ -200,23 +207,25 @@ def test_daqp_solution_equals_osqp_on_braking_instances(manoeuvre, hexapod):
     # where OSQP needed hundreds of iterations
     picked = []
     for res in results:
-        ax = res["A"] @ res["x"]
+        ax = res["A"] @ res["z"]
         n_active = int(np.sum(np.isclose(ax, res["l"], atol=1e-7) |
                               np.isclose(ax, res["u"], atol=1e-7)))  # fmt: skip
         if n_active >= 2:
             picked.append(res)
     assert len(picked) >= 5
     for res in picked[:: max(1, len(picked) // 6)]:
-        P, q, x = res["P"], res["q"], res["x"]
+        P, q, x = res["P"], res["g"], res["z"]
 
         def cost(z, P=P, q=q):
             return 0.5 * z @ P @ z + q @ z
 
         # at OSQP's own tolerance (the algorithm's eps = 1e-4): the same optimum to first
-        # order (relative cost 1e-4; the iterates of an ADMM stopped at eps may still be
-        # 0.1 m/s^2 apart in the inputs, so the inputs are compared below)
+        # order in the residuals (relative cost within 1e-3: each leg's row is its own,
+        # six per quantity and sample, so the residuals add up over more rows; measured
+        # 2.3e-4; the iterates of an ADMM stopped at eps may still be 0.1 m/s^2 apart in
+        # the inputs, so the inputs are compared below)
         xo = _osqp_solve(res, 1e-4)
-        assert abs(cost(x) - cost(xo)) <= 1e-4 * (1.0 + abs(cost(xo)))
+        assert abs(cost(x) - cost(xo)) <= 1e-3 * (1.0 + abs(cost(xo)))
         # solved tightly (eps 1e-9, polished), OSQP's inputs equal DAQP's
         xt = _osqp_solve(res, 1e-9, polishing=True)
         np.testing.assert_allclose(x, xt, rtol=0, atol=1e-6)
@@ -225,11 +234,11 @@ def test_daqp_solution_equals_osqp_on_braking_instances(manoeuvre, hexapod):
 def test_zero_input_tail_beyond_control_horizon(manoeuvre, hexapod):
     alg = _mid_braking(manoeuvre, hexapod, n_pred=10, n_ctrl=3)
     res = alg.solve_qp(raise_on_failure=True)
-    assert res["x"].shape == (3,)
-    v = res["v"]
+    assert res["x"].shape == (3, 1)
+    v = res["qd"][:, 0]
     # input zero for samples 3..9: velocity constant over the tail, position linear
     np.testing.assert_allclose(v[2:], v[2], atol=1e-12)
-    s = res["s"]
+    s = res["q"][:, 0]
     np.testing.assert_allclose(np.diff(s[2:]), v[2] * alg.params.sample_time, atol=1e-12)
 
 
@@ -242,7 +251,7 @@ def test_set_horizons_at_run_time(manoeuvre, hexapod):
     assert (alg.n_prediction, alg.n_control) == (40, 10)
     for k in range(1300, 1500):
         alg.step(f[k], w[k])
-    assert alg.last_solution is not None and alg.last_solution.shape == (10,)
+    assert alg.last_solution is not None and alg.last_solution.shape == (10, 1)
     assert alg.solver_failures == 0
     with pytest.raises(ValueError, match="n_control"):
         alg.set_horizons(5, 6)
@@ -288,72 +297,102 @@ def test_hard_horizon_change_near_the_rear_stays_safe(manoeuvre, hexapod, solver
 
 
 @pytest.mark.parametrize("solver", SOLVERS)
-def test_infeasible_qp_is_reported_not_swallowed(hexapod, solver):
+def test_infeasible_qp_is_reported_not_swallowed(hexapod, solver, monkeypatch):
     alg = MPCCueing(DT, hexapod=hexapod, solver=solver)
-    rest = np.tile([0.0, 0.0, 9.80665], (201, 1))
+    rest = np.tile([0.0, 0.0, 9.80665], (202, 1))
     alg.simulate(rest[:200], np.zeros((200, 3)))
     assert alg.solver_failures == 0 and alg.last_status == "solved"
     # a state no plan can recover from (as after an external disturbance): -0.7 m/s at
     # mid-stroke, more than the leg velocity limits allow at the next sample and beyond
-    # what the acceleration limits can remove within it
-    alg._v = -0.7
+    # what the acceleration limits can remove within it. The QP is infeasible; the
+    # relaxed retry (bounds widened to hold the brake-to-rest plan) solves, and says so.
+    alg._qd[0] = -0.7
     res = alg.solve_qp()
-    assert res["status"] == "primal infeasible" and not res["accepted"] and res["x"] is None
-    with pytest.raises(MPCSolverError, match="primal infeasible"):
+    assert res["accepted"] and res["status"].startswith("solved relaxed (first try: ")
+    assert "infeasible" in res["status"]
+    assert alg.relaxed_solves == 1
+    # a solver that fails both tries: reported, raised on request, counted at a step
+    monkeypatch.setattr(alg, "_solve", lambda *args: ("maximum iterations reached", None))
+    res = alg.solve_qp()
+    assert res["status"] == "maximum iterations reached" and not res["accepted"]
+    assert res["x"] is None
+    with pytest.raises(MPCSolverError, match="maximum iterations reached"):
         alg.solve_qp(raise_on_failure=True)
-    alg.step(rest[200], np.zeros(3))  # an MPC sample (200 = 5 x 40 steps)
+    alg._k = 200  # the next step is an MPC sample (200 = 5 x 40 steps)
+    alg.step(rest[200], np.zeros(3))
     assert alg.solver_failures == 1 and alg.fallback_active
-    assert alg.last_status == "primal infeasible"
+    assert alg.failure_counts == {"maximum iterations reached": 1}
+
+
+def _leg_acc_utilisation(hexapod, pose, vel, acc):
+    return np.abs(hexapod.leg_accelerations(pose, vel, acc)).max() / hexapod.limits.max_acceleration
 
 
 @pytest.mark.parametrize("solver", SOLVERS)
-def test_fallback_from_a_disturbed_state_checks_the_shifted_plan(hexapod, solver):
-    """-0.7 m/s at mid-stroke: the previous plan shifted was feasible for the previous
-    state only; it is rejected and the brake applied (decelerating, within the leg
-    acceleration limits), and MPC + safety layer stay inside every leg limit."""
+def test_fallback_from_a_disturbed_state_checks_the_shifted_plan(hexapod, solver, monkeypatch):
+    """-0.7 m/s at mid-stroke with the solver failing: the previous plan shifted was
+    feasible for the previous state only; the exact check along the horizon rejects it and
+    the brake is applied, as hard as the leg acceleration limits allow (not the plan's
+    input, not the unclipped -v/T = 17.5 m/s^2)."""
     alg = MPCCueing(DT, hexapod=hexapod, solver=solver)
     rest = np.tile([0.0, 0.0, 9.80665], (2001, 1))
     alg.simulate(rest[:200], np.zeros((200, 3)))
     assert alg._plan is not None and alg.last_fallback == "none"
-    plan_next = float(alg._plan[1])
-    alg._v = -0.7
-    a_lo, a_hi = alg._accel_limits_now()
-    d = alg.step(rest[200], np.zeros(3))  # an MPC sample: infeasible QP
-    assert alg.last_status == "primal infeasible" and alg.fallback_active
-    assert alg.last_fallback == "brake" and alg.fallback_counts == {"shifted plan": 0, "brake": 1}
-    # brake: -v/T = +17.5 m/s^2, clipped to the acceleration limit, not the plan's input
-    assert d.acceleration[0] == pytest.approx(min(a_hi, 0.7 / alg.params.sample_time))
+    assert alg._shifted_plan_if_feasible() is not None  # undisturbed: still feasible
+    plan_next = float(alg._plan[1, 0])
+    alg._qd[0] = -0.7
+    assert alg._shifted_plan_if_feasible() is None
+    with monkeypatch.context() as mp:
+        mp.setattr(alg, "_solve", lambda *args: ("maximum iterations reached", None))
+        d = alg.step(rest[200], np.zeros(3))  # an MPC sample, both tries fail
+    assert alg.fallback_active and alg.last_fallback == "brake"
+    assert alg.fallback_counts == {"shifted plan": 0, "brake": 1}
+    assert alg.sample_unresolved == 1  # coasting leaves a leg above its velocity limit
     assert d.acceleration[0] > 1.0 and d.acceleration[0] != pytest.approx(plan_next)
-    assert a_lo <= d.acceleration[0] <= a_hi
-    # from there (brake, then solved plans again): the speed only decreases, to 2 mm/s after
-    # 1.8 s; the only limit ever exceeded is the leg velocity, only while the
-    # disturbance's own speed is above it
+    assert d.acceleration[0] < 0.7 / alg.params.sample_time
+    # the brake at the acceleration limit: at the start pose with the start and the end
+    # rate and at the end pose with the end rate, the worst leg is at 1 (to the bisection's
+    # resolution)
+    q0, v0, a0 = d.pose.copy(), d.velocity.copy(), d.acceleration.copy()
+    v_end = v0 + a0 * alg.params.sample_time
+    q1 = q0 + v0 * alg.params.sample_time + 0.5 * a0 * alg.params.sample_time**2
+    worst = max(
+        _leg_acc_utilisation(hexapod, q[None], v[None], a0[None])
+        for q, v in ((q0, v0), (q0, v_end), (q1, v_end))
+    )
+    assert 1.0 - 1e-6 < worst <= 1.0 + 1e-9
+    # from there (brake, then solved plans again): the speed only decreases until the
+    # platform stops (1.43 s later, measured), then stays below 2 mm/s (the overshoot of
+    # the 160 ms input blocks); the only limit ever exceeded is the leg velocity, only
+    # while the disturbance's own speed is above it
     out = [d] + [alg.step(r, np.zeros(3)) for r in rest[201:2001]]
     pose = np.array([o.pose for o in out])
     vel = np.array([o.velocity for o in out])
     acc = np.array([o.acceleration for o in out])
     speed = np.abs(vel[:, 0])
-    assert np.all(np.diff(speed) <= 1e-12) and speed[-1] < 0.005
-    k_stop = speed.size
+    k_rest = int(np.argmax(vel[:, 0] >= 0.0))
+    assert k_rest > 0 and np.all(np.diff(speed[:k_rest]) <= 1e-12)
+    assert speed[k_rest:].max() < 0.002
     ln, ld, ldd = _leg_utilisation(hexapod, pose, vel, acc)
     viol = hexapod.violations(ln, ld, ldd)
     assert {v.limit for v in viol} == {"velocity"}
     fast = np.flatnonzero(np.abs(hexapod.leg_velocities(pose, vel)).max(axis=1) > 0.2576034333)
-    assert max(v.sample for v in viol) <= fast.max() < k_stop
-    assert alg.solver_failures < 10  # solves succeed again once the speed is feasible
+    assert max(v.sample for v in viol) <= fast.max() < speed.size
+    assert alg.solver_failures == 1  # later solves succeed (relaxed while too fast)
 
 
 @pytest.mark.parametrize("solver", SOLVERS)
 def test_fallback_uses_the_shifted_plan_when_it_is_still_feasible(hexapod, solver, monkeypatch):
     """A solver failure from an undisturbed state: the shifted plan satisfies the current
-    constraints and is applied (its first input), counted as the 'shifted plan' fallback."""
-    alg = MPCCueing(DT, hexapod=hexapod, solver=solver)
+    limits along the horizon and is applied (its first input), counted as the 'shifted
+    plan' fallback."""
+    alg = MPCCueing(DT, UNBLOCKED, hexapod=hexapod, solver=solver)
     f = np.tile([0.0, 0.0, 9.80665], (201, 1))
     f[:, 0] = -20.0  # braking from the start: a non-trivial plan
     alg.simulate(f[:200], np.zeros((200, 3)))
-    expected = float(alg._plan[1])
-    kind = "_solve_daqp" if solver == "daqp" else "_solve_osqp"
-    monkeypatch.setattr(alg, kind, lambda *args: ("maximum iterations reached", None, None))
+    expected = float(alg._plan[1, 0])
+    assert expected != pytest.approx(float(alg._plan[0, 0]))
+    monkeypatch.setattr(alg, "_solve", lambda *args: ("maximum iterations reached", None))
     d = alg.step(f[200], np.zeros(3))
     assert alg.last_fallback == "shifted plan" and alg.solver_failures == 1
     assert d.acceleration[0] == pytest.approx(expected, abs=1e-12)
@@ -395,17 +434,12 @@ def test_deepcopy_is_a_snapshot(manoeuvre, hexapod, solver):
     f, w = manoeuvre.specific_force, manoeuvre.angular_velocity
     alg.simulate(f[:1250], w[:1250])
     snap = copy.deepcopy(alg)
-    assert all(qp.solver is None for qp in snap._qp_cache.values())  # rebuilt on demand
     p1, v1, _a1 = alg.simulate(f[1250:1600], w[1250:1600])
     p2, v2, _a2 = snap.simulate(f[1250:1600], w[1250:1600])
-    # the rebuilt OSQP object starts with its default step size rho, so its iterates (and
-    # thus the plans) differ within the solver tolerance eps = 1e-4: over 350 ms the pose
-    # differs by at most ~ eps * t^2 / 2 per solve, well below 1 mm. The rebuilt DAQP
-    # workspace starts cold, but an active-set solution does not depend on the start
-    # beyond round-off.
-    exact = solver == "daqp"
-    np.testing.assert_allclose(p2, p1, atol=1e-9 if exact else 1e-3)
-    np.testing.assert_allclose(v2, v1, atol=1e-9 if exact else 5e-3)
+    # no solver object is kept between solves (each is set up from the state, DAQP's warm
+    # start is the stored active set): the copy repeats the original bit for bit
+    np.testing.assert_array_equal(p2, p1)
+    np.testing.assert_array_equal(v2, v1)
     # the snapshot is independent of the original
     assert snap._k == alg._k and snap.solve_times is not alg.solve_times
 

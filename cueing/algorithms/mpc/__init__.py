@@ -1,23 +1,21 @@
-"""Model predictive motion cueing (Salisbury & Limebeer section 3.2), one entry point for 1
+"""Model predictive motion cueing (Salisbury & Limebeer section 3.2), one formulation for 1
 and 6 degrees of freedom.
 
-:class:`MPCCueing` with ``MPCParameters(freedoms="surge")`` (the default) is the paper's
-surge problem (:mod:`.surge`: exact single-axis stroke, the formulation notes there); any
-other ``freedoms`` selection builds a :class:`~.coupled.CoupledMPCCueing`: the coupled
-problem with the six perceived channels of :mod:`cueing.perception` (gravity tilt
-included), per-leg rows through the full leg Jacobian and the tilt-rate limit
-(:mod:`.coupled`). :mod:`.preview` holds the reference preview from a lap.
+:class:`MPCCueing` (:mod:`.coupled`) plans the freedoms of ``MPCParameters.freedoms``
+against the six perceived channels of :mod:`cueing.perception` (gravity tilt included),
+with per-leg rows through the full leg Jacobian and the tilt-rate limit; the default
+``freedoms="surge"`` (five freedoms held) is the paper's surge problem. :mod:`.surge` holds
+the parameters and the shared base, :mod:`.constraints` the leg rows along a plan,
+:mod:`.preview` the reference preview from a lap.
 """
 
-from . import coupled as _coupled  # noqa: F401 (registers the coupled problem with MPCCueing)
-from .coupled import LAP_TUNING
+from .coupled import LAP_TUNING, MPCCueing
 from .surge import (
     DAQP_STATUS,
     INACCURATE_ACCEPT_TOL,
     MISCUE_COSTS,
     PREVIEWS,
     SOLVERS,
-    MPCCueing,
     MPCParameters,
     MPCSolverError,
     parse_freedoms,

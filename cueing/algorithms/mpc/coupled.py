@@ -114,11 +114,11 @@ from ...io.tracks import load_any_track
 from ...perception import linearise
 from ...vestibular import REID_NAHON_1985, vestibular_ss
 from ..base import Phase, PlatformDemand
-from . import surge as _surge
+from .constraints import leg_rows
 from .preview import LapPreview
 from .surge import (
     DAQP_STATUS,
-    MPCCueing,
+    MPCBase,
     MPCParameters,
     MPCSolverError,
     _max_violation,
@@ -126,7 +126,7 @@ from .surge import (
     parse_freedoms,
 )
 
-__all__ = ["LAP_TUNING", "CoupledMPCCueing"]
+__all__ = ["LAP_TUNING", "CoupledMPCCueing", "MPCCueing"]
 
 #: The coupled MPC's tuning of the lap comparison (:data:`cueing.compare.LAP_RUNS`, with
 #: and without the lap preview; Cueing FMU ``mpc.<name>``): the library defaults with heave
@@ -166,7 +166,7 @@ def _compact(g: FloatArray, nf: int) -> FloatArray:
 class _CoupledQP:
     """Condensed cost matrices for one horizon pair and cost (constant between solves)."""
 
-    def __init__(self, owner: CoupledMPCCueing, hp: int, hu: int, cost: str) -> None:
+    def __init__(self, owner: MPCCueing, hp: int, hu: int, cost: str) -> None:
         p = owner.params
         ad, bd = owner._Ad, owner._Bd
         nx, nf = bd.shape
@@ -251,11 +251,24 @@ class _CoupledQP:
         self.sense: NDArray[np.intc] | None = None  # DAQP warm start (active set)
 
 
-class CoupledMPCCueing(MPCCueing):
-    """Coupled multi-DOF MPC cueing (module notes); built by :class:`~.surge.MPCCueing`.
+class MPCCueing(MPCBase):
+    """Model predictive cueing with per-leg actuator constraints, for any selection of the
+    six freedoms (module notes; ``freedoms = "surge"``, the default, is the paper's problem).
 
-    Same constructor, attributes and statistics as :class:`~.surge.MPCCueing`; the
-    ``freedoms`` of ``params`` select the planned pose coordinates.
+    Parameters
+    ----------
+    dt : float
+        Loop sample time [s]; ``params.sample_time`` must be an integer multiple of it.
+    params : MPCParameters, optional
+        Tuning; the documented defaults (surge) if omitted.
+    initial_pose : array_like of shape (6,), optional
+        Initial and target pose ``[surge, sway, heave, roll, pitch, yaw]`` [m, rad]; zeros
+        if omitted. The held freedoms stay there. Use :func:`~.surge.prepositioned_pose` to
+        start at the front of the workspace for braking, as the paper's results do.
+    hexapod : Hexapod, optional
+        Platform whose actuator limits constrain the plan; the default hexapod if omitted.
+    solver : {"daqp", "osqp"}, optional
+        QP solver; overrides ``params.solver`` (the cueing FMU's ``mpc.solver``).
 
     Attributes
     ----------
@@ -263,14 +276,43 @@ class CoupledMPCCueing(MPCCueing):
         Indices of the planned pose coordinates (pose-vector order).
     lap_preview : LapPreview or None
         The lap the reference is previewed from (``preview = "lap"``).
+    params : MPCParameters
+        The parameters in use.
+    initial_pose : numpy.ndarray of shape (6,)
+        Initial / target pose [m, rad].
+    hexapod : Hexapod
+        The platform.
+    solver : str
+        The QP solver in use (``"daqp"`` or ``"osqp"``).
+    n_prediction, n_control : int
+        Horizons in use [MPC samples] (:meth:`set_horizons`).
+    n_substeps : int
+        Loop steps per MPC sample.
+    solve_times : collections.deque of float
+        Wall time of each MPC update (rows, QP and solve) [s].
+    solver_failures : int
+        MPC samples at which no acceptable plan was obtained (fallback used).
+    inaccurate_solves : int
+        Accepted OSQP ``solved inaccurate`` results.
+    last_status : str
+        Status of the last solve (``"solved"``, ``"solved relaxed (first try: ...)"``, an
+        OSQP status, a :data:`~.surge.DAQP_STATUS` string, ``"bounds infeasible"``,
+        ``"time budget exceeded (...)"``), ``"not solved"`` before the first.
+    fallback_active : bool
+        Whether the accelerations applied now come from a fallback.
+    last_fallback : str
+        The last fallback applied: ``"shifted plan"``, ``"brake"`` or ``"none"`` (never).
+    fallback_counts, failure_counts : dict of str to int
+        MPC samples per fallback kind and per failure status.
     relaxed_solves : int
         MPC samples whose plan came from the relaxed retry (module notes, "Solver").
     sample_limited : int
         MPC samples whose applied accelerations the end-of-sample check scaled down
         (:meth:`_limit_sample_accelerations`).
     sample_unresolved : int
-        MPC samples where the check failed even for zero acceleration (``u`` applied as
-        planned; the safety layer enforces the limits).
+        MPC samples at which even zero acceleration leaves a leg outside its stroke or
+        velocity limit by the sample's end (a state from outside, e.g. a disturbance): the
+        accelerations are then scaled to the acceleration limits alone.
     """
 
     name = "mpc"
@@ -283,9 +325,7 @@ class CoupledMPCCueing(MPCCueing):
         hexapod: Hexapod | None = None,
         solver: str | None = None,
     ) -> None:
-        self._configure(
-            dt, params, initial_pose, hexapod, solver, lambda: MPCParameters(freedoms="all")
-        )
+        self._configure(dt, params, initial_pose, hexapod, solver, MPCParameters)
         params, lim = self.params, self.hexapod.limits
         l0 = self.hexapod.leg_lengths(self.initial_pose)
         m = params.leg_length_margin
@@ -296,7 +336,7 @@ class CoupledMPCCueing(MPCCueing):
             )
         self.freedoms = parse_freedoms(params.freedoms)
         self._build_model()
-        self._qp_cache: dict[tuple[int, int, str], _CoupledQP] = {}  # type: ignore[assignment]
+        self._qp_cache: dict[tuple[int, int, str], _CoupledQP] = {}
         self._preview6: tuple[FloatArray, FloatArray, FloatArray] | None = None
         self._ref_maps6: dict[int, tuple[FloatArray, FloatArray]] = {}
         self._taus: dict[int, FloatArray] = {}
@@ -403,7 +443,7 @@ class CoupledMPCCueing(MPCCueing):
             slice(idx[0], idx[-1] + 1) if contiguous else np.array(idx, dtype=np.intp)
         )
 
-    def _qp(self) -> _CoupledQP:  # type: ignore[override]
+    def _qp(self) -> _CoupledQP:
         key = (self.n_prediction, self.n_control, self._cost)
         qp = self._qp_cache.get(key)
         if qp is None:
@@ -673,7 +713,10 @@ class CoupledMPCCueing(MPCCueing):
                 sense = np.zeros(lower.size, dtype=np.intc)
             elif sense.size != lower.size:
                 continue
-            x, _fval, flag, info = daqp.solve(qp.hessian, g, a_mat, upper, lower, sense.copy())
+            x, _fval, flag, info = daqp.solve(
+                qp.hessian, g, a_mat, upper, lower, sense.copy(),
+                iter_limit=int(self.params.n_max_solver_iterations),
+            )  # fmt: skip
             flag = int(flag)
             sol = np.array(x, dtype=float)
             if flag == 1 and np.all(np.isfinite(sol)):
@@ -742,10 +785,9 @@ class CoupledMPCCueing(MPCCueing):
         self.solver_failures += 1
         self.failure_counts[res["status"]] = self.failure_counts.get(res["status"], 0) + 1
         self.fallback_active = True
-        if self._plan is not None and self._plan.shape[0] > 1:
-            self._plan = np.vstack((self._plan[1:], np.zeros((1, self._plan.shape[1]))))
-            self._plan_q = None if self._plan_q is None else self._plan_q[1:]
-            self._plan_qd = None if self._plan_qd is None else self._plan_qd[1:]
+        shifted = self._shifted_plan_if_feasible()
+        if shifted is not None:
+            self._plan, self._plan_q, self._plan_qd = shifted
             self._u = self._plan[0].copy()
             self.last_fallback = "shifted plan"
         else:
@@ -755,54 +797,165 @@ class CoupledMPCCueing(MPCCueing):
         self.fallback_counts[self.last_fallback] += 1
         self._u = self._limit_sample_accelerations(self._u)
 
-    def _sample_violation(self, u: FloatArray) -> float:
+    def _shifted_plan_if_feasible(
+        self,
+    ) -> tuple[FloatArray, FloatArray, FloatArray] | None:
+        """The last accepted plan shifted by one sample, ``(plan, q, q')`` with the
+        predicted deviations and rates at samples 1..Hp, if it keeps every leg inside the
+        plan's limits (``leg_length_margin`` and the limit fractions) and the tilt rate
+        inside ``tilt_rate_limit`` at every sample of the current horizon, from the current
+        state, with the exact kinematics (stricter than the QP's linearised rows); None
+        otherwise or without a plan.
+
+        It was proved feasible for the state of its own solve only: after a disturbance it
+        is not, and braking is safer. The input freed at the end of the control horizon is
+        zero (coast) or, if that fails, the one that brings the freedoms to rest over its
+        sample: the one extra sample of the horizon is often what breaks the stroke when
+        the plan ends moving.
+        """
+        if self._plan is None or self._plan.shape[0] < 2:
+            return None
+        hp, hu, nf = self.n_prediction, self.n_control, len(self.freedoms)
+        plan = np.zeros((hu, nf))
+        rest = self._plan[1:]
+        m = min(hu, rest.shape[0])
+        plan[:m] = rest[:m]
+        out = self._plan_check(plan, hp)
+        if out is None and m < hu:
+            plan[hu - 1] = self._brake_within_limits(*self._predict(plan[: hu - 1], hu - 1))
+            out = self._plan_check(plan, hp)
+        return None if out is None else (plan, *out)
+
+    def _brake_within_limits(self, q: FloatArray, qd: FloatArray) -> FloatArray:
+        """The accelerations that bring the rates ``qd[-1]`` (at the pose ``q[-1]``) to rest
+        over one sample, scaled down to the largest fraction whose leg accelerations stay
+        inside the plan's limit (``acceleration_limit_fraction``) at the start pose with the
+        start rate and at the pose the full brake ends at (at rest there; the exact check
+        of the whole plan follows in :meth:`_plan_check`)."""
+        T = self._T
+        u = -qd[-1] / T
+        pose = np.tile(self.initial_pose, (2, 1))
+        rate = np.zeros((2, 6))
+        pose[0, self._sel] += q[-1]
+        pose[1, self._sel] += q[-1] + 0.5 * qd[-1] * T
+        rate[0, self._sel] = qd[-1]
+        _l, jac, cen = leg_rows(self.hexapod, pose, rate)
+        full = np.zeros(6)
+        full[self._sel] = u
+        amax = self._row_bounds[3]
+        scale = 1.0
+        for ju, c in ((jac[0] @ full, cen[0]), (jac[1] @ full, np.zeros(6))):
+            # |s ju + c| <= amax for s in [0, 1], leg by leg
+            for a_leg, c_leg in zip(ju, c, strict=True):
+                if abs(c_leg) > amax:
+                    return np.zeros_like(u)
+                if a_leg != 0.0:
+                    scale = min(scale, ((amax if a_leg > 0 else -amax) - c_leg) / a_leg)
+        out: FloatArray = max(scale, 0.0) * u
+        return out
+
+    def _predict(self, plan: FloatArray, hp: int) -> tuple[FloatArray, FloatArray]:
+        """Deviations and rates of the freedoms at samples 0..hp under ``plan`` (zero beyond
+        it), exact for inputs held over each sample: (hp + 1, nf) each."""
+        T = self._T
+        u = np.zeros((hp, plan.shape[1]))
+        u[: min(hp, plan.shape[0])] = plan[:hp]
+        qd = np.vstack((self._qd, self._qd + np.cumsum(u, axis=0) * T))
+        q = np.vstack((self._q, self._q + np.cumsum(qd[:-1] * T + 0.5 * u * T * T, axis=0)))
+        return q, qd
+
+    def _plan_check(self, plan: FloatArray, hp: int) -> tuple[FloatArray, FloatArray] | None:
+        """``(q, q')`` at samples 1..hp if ``plan`` passes :meth:`_shifted_plan_if_feasible`'s
+        check, else None."""
+        q, qd = self._predict(plan, hp)
+        pose = np.tile(self.initial_pose, (hp + 1, 1))
+        rate = np.zeros((hp + 1, 6))
+        pose[:, self._sel] += q
+        rate[:, self._sel] = qd
+        lengths, jac, cen = leg_rows(self.hexapod, pose, rate)
+        u = np.zeros((hp + 1, 6))
+        u[: min(hp, plan.shape[0]), self._sel] = plan[:hp]
+        lo, hi, vmax, amax = self._row_bounds
+        acc_start = np.einsum("kij,kj->ki", jac[:-1], u[:-1]) + cen[:-1]
+        acc_end = np.einsum("kij,kj->ki", jac[1:], u[:-1]) + cen[1:]  # input k at pose k + 1
+        vel = np.einsum("kij,kj->ki", jac, rate)
+        checks = [
+            (lengths[1:], lo, hi),
+            (vel[1:], -vmax, vmax),
+            (np.concatenate((acc_start, acc_end)), -amax, amax),
+        ]
+        tilt = [j for j, i in enumerate(self.freedoms) if i in (3, 4)]
+        if tilt:
+            lim = self.params.tilt_rate_limit
+            checks.append((qd[1:, tilt], -lim, lim))
+        for value, low, high in checks:
+            v = value.ravel()
+            if _max_violation(v, np.full(v.size, low), np.full(v.size, high)) > _ACCEPT_TOL:
+                return None
+        return q[1:], qd[1:]
+
+    def _sample_violation(self, u: FloatArray, acceleration_only: bool = False) -> float:
         """Largest utilisation of an actuator limit (not the plan's fractions of them) over
         the coming sample with the accelerations ``u`` held, minus 1 (<= 0 inside): every
         leg's length and velocity at the sample's exact end state, its acceleration at the
-        start and the end pose with the end rate (exact kinematics, one compiled
-        :func:`cueing.kernels.leg_demand` call per pose)."""
+        start pose with the start and the end rate and at the end pose with the end rate
+        (the velocity-product term grows with the rate: the start rate is the larger one
+        when braking; exact kinematics, one compiled :func:`cueing.kernels.leg_demand`
+        call each). ``acceleration_only``: the accelerations alone."""
         T = self._T
         sel = self._sel
         q0, q1, rate, acc, legs, vel, lacc, util = self._eos_buf
-        q0[sel] = self._q
-        q0 += self.initial_pose
-        q1[sel] = self._q + self._qd * T + 0.5 * u * (T * T)
-        q1 += self.initial_pose
-        rate[sel] = self._qd + u * T
+        q0[:] = self.initial_pose  # held freedoms at initial_pose, every call
+        q0[sel] += self._q
+        q1[:] = self.initial_pose
+        q1[sel] += self._q + self._qd * T + 0.5 * u * (T * T)
         acc[sel] = u
         b, hma, limits = self._joints, self._h_minus_a, self._limits
+        rate[sel] = self._qd
         kernels.leg_demand(q0, rate, acc, b, hma, limits, legs, vel, lacc, util)
         worst = float(util[2].max())
+        rate[sel] = self._qd + u * T
+        kernels.leg_demand(q0, rate, acc, b, hma, limits, legs, vel, lacc, util)
+        worst = max(worst, float(util[2].max()))
         kernels.leg_demand(q1, rate, acc, b, hma, limits, legs, vel, lacc, util)
-        return max(worst, float(util.max())) - 1.0
+        end = float(util[2].max()) if acceleration_only else float(util.max())
+        return max(worst, end) - 1.0
 
     def _limit_sample_accelerations(self, u: FloatArray) -> FloatArray:
         """The applied accelerations, inside the actuator limits over the whole coming
-        sample (the surge problem's exact end-of-sample check, for the coupled problem).
+        sample.
 
         The plan's rows are linearised along the previous plan; the accelerations held
         over the sample are checked at its exact end state (:meth:`_sample_violation`,
         tolerance 1e-9) and, if they fail, scaled towards zero by bisection (30 halvings)
         to the largest fraction that passes, counted in :attr:`sample_limited`. If coasting
-        (zero acceleration) fails too, nothing on that line is better and ``u`` is kept
-        (counted in :attr:`sample_unresolved`; the safety layer downstream is the guarantee,
-        as for every algorithm). The stored plan is left as solved (the next solve
-        re-linearises from the state actually reached).
+        (zero acceleration) fails too, the state itself is beyond a stroke or velocity
+        limit by the sample's end (a disturbance from outside; counted in
+        :attr:`sample_unresolved`): ``u`` is then scaled in the same way to the
+        acceleration limits alone, so that a brake is applied as hard as the legs allow and
+        no harder (kept if even zero acceleration exceeds them; the safety layer downstream
+        is the guarantee, as for every algorithm). The stored plan is left as solved (the
+        next solve re-linearises from the state actually reached).
         """
         tol = 1e-9
         if not self._sample_violation(u) > tol:  # (NaN: not this check's business)
             return u
-        if self._sample_violation(np.zeros_like(u)) > tol:
+        only = self._sample_violation(np.zeros_like(u)) > tol
+        if only:
             self.sample_unresolved += 1
-            return u
+            if self._sample_violation(np.zeros_like(u), True) > tol:
+                return u
+            if not self._sample_violation(u, True) > tol:
+                return u
         lo, hi = 0.0, 1.0  # feasible, infeasible fraction of u
         for _ in range(30):
             mid = 0.5 * (lo + hi)
-            if self._sample_violation(mid * u) <= tol:
+            if self._sample_violation(mid * u, only) <= tol:
                 lo = mid
             else:
                 hi = mid
-        self.sample_limited += 1
+        if not only:
+            self.sample_limited += 1
         out: FloatArray = lo * u
         return out
 
@@ -850,13 +1003,6 @@ class CoupledMPCCueing(MPCCueing):
         self._k += 1
         return demand
 
-    def perceived_error(self, specific_force: ArrayLike, acceleration: ArrayLike) -> FloatArray:
-        """Not defined for the coupled problem: compare perceived motion with
-        :func:`cueing.perception.cab_stimulus` and :func:`cueing.vestibular.perceived`."""
-        raise NotImplementedError(
-            "perceived_error is the surge problem's; for the coupled problem use "
-            "cueing.perception.cab_stimulus and cueing.vestibular.perceived"
-        )
 
-
-_surge.COUPLED_CLASS.append(CoupledMPCCueing)  # MPCCueing(params) with more freedoms builds it
+#: The name of the one formulation before the surge problem was folded into it (2026-12-17).
+CoupledMPCCueing = MPCCueing
