@@ -70,11 +70,17 @@ def test_distance_rule_restarts_every_lap() -> None:
     assert len(sw.switches) == 4
 
 
+#: The MPC runs here are the braking comparison's (cueing.compare: the paper's surge
+#: problem, Hp = Hu = 10, no move blocking).
+
+
 def test_velocity_rule_switches_at_the_velocity_limit(hexapod, braking) -> None:
     """Onset -> miscue at the first sample at which a leg reaches 95 % of its velocity limit
     while the car brakes; back to onset only once the platform is at rest and the braking
     is over (not while the braking merely fades)."""
-    p = MPCParameters(n_prediction=10, n_control=10, n_prediction_miscue=25, n_control_miscue=25)
+    p = MPCParameters(
+        n_prediction=10, n_control=10, n_move_block=1, n_prediction_miscue=25, n_control_miscue=25
+    )
     alg = _Recorder(DT, p, initial_pose=prepositioned_pose(hexapod), hexapod=hexapod)
     alg.horizons = []
     sw = PhaseSwitcher(PhaseSchedule(rule="velocity"), hexapod)
@@ -136,6 +142,7 @@ def test_cueing_fmu_phase_output_is_the_library_composition(
                 "algorithm": "mpc",
                 "mpc.n_prediction": 10,
                 "mpc.n_control": 10,
+                "mpc.n_move_block": 1,
                 "mpc.n_prediction_miscue": 25,
                 "mpc.n_control_miscue": 25,
                 "mpc.miscue_cost": miscue_cost,
@@ -156,7 +163,7 @@ def test_cueing_fmu_phase_output_is_the_library_composition(
     finally:
         inst.free()
     p = MPCParameters(
-        n_prediction=10, n_control=10, n_prediction_miscue=25, n_control_miscue=25,
+        n_prediction=10, n_control=10, n_move_block=1, n_prediction_miscue=25, n_control_miscue=25,
         miscue_cost=miscue_cost,
     )  # fmt: skip
     layer = SafetyLayer(hx, DT, initial_pose=pose0)
@@ -175,7 +182,7 @@ def test_acceleration_miscue_cost_is_the_switched_noc_second_phase(hexapod) -> N
     term -u_{-1} on the first input, no reference or state term), with the same constraint
     rows; the onset phase keeps the perception cost."""
     p = MPCParameters(
-        n_prediction=10, n_control=10, n_prediction_miscue=25, n_control_miscue=20,
+        n_prediction=10, n_control=10, n_move_block=1, n_prediction_miscue=25, n_control_miscue=20,
         miscue_cost="acceleration",
     )  # fmt: skip
     alg = MPCCueing(DT, p, initial_pose=prepositioned_pose(hexapod), hexapod=hexapod)
@@ -190,10 +197,12 @@ def test_acceleration_miscue_cost_is_the_switched_noc_second_phase(hexapod) -> N
     d = np.eye(hu) - np.eye(hu, k=-1)
     np.testing.assert_allclose(res["P"], np.eye(hu) + d.T @ d, rtol=0, atol=1e-12)
     q = np.zeros(hu)
-    q[0] = -alg._a
-    np.testing.assert_allclose(res["q"], q, rtol=0, atol=1e-12)
-    assert alg._a != 0.0 and res["accepted"]
-    assert res["A"].shape == (hu + 2 * 25, hu)  # the constraint rows of the 25/20 problem
+    q[0] = -alg._u[0]
+    np.testing.assert_allclose(res["g"], q, rtol=0, atol=1e-12)
+    assert alg._u[0] != 0.0 and res["accepted"]
+    # the constraint rows of the 25/20 problem: per leg, stroke at samples 1..20 and 25,
+    # velocity at 1..25, acceleration of each input at both ends of its sample
+    assert res["A"].shape == (6 * (21 + 25 + 2 * hu), hu)
     # before and after, the onset phase's QP is the perception cost: another Hessian, and
     # a state/reference term on every input (not only the first)
     d10 = np.eye(10) - np.eye(10, k=-1)
@@ -202,7 +211,7 @@ def test_acceleration_miscue_cost_is_the_switched_noc_second_phase(hexapod) -> N
     back = alg.solve_qp()
     for r in (onset, back):
         assert r["P"].shape == (10, 10) and np.abs(r["P"] - np.eye(10) - d10.T @ d10).max() > 0.1
-        assert np.abs(r["q"][1:]).min() > 1e-3
+        assert np.abs(r["g"][1:]).min() > 1e-3
 
 
 def test_acceleration_miscue_cost_slows_the_platform_over_the_stroke(hexapod, braking) -> None:
@@ -221,7 +230,7 @@ def test_acceleration_miscue_cost_slows_the_platform_over_the_stroke(hexapod, br
     out = {}
     for cost in ("perception", "acceleration"):
         p = MPCParameters(
-            n_prediction=10, n_control=10, n_prediction_miscue=25, n_control_miscue=25,
+            n_prediction=10, n_control=10, n_move_block=1, n_prediction_miscue=25, n_control_miscue=25,
             miscue_cost=cost,
         )  # fmt: skip
         alg = MPCCueing(DT, p, initial_pose=pose0, hexapod=hexapod)
@@ -261,7 +270,7 @@ def test_cueing_fmu_equals_the_library_through_a_fault(fmus: dict[str, Path], br
     hx = default_hexapod()
     pose0 = prepositioned_pose(hx)
     settings = {
-        "algorithm": "mpc", "mpc.n_prediction": 10, "mpc.n_control": 10,
+        "algorithm": "mpc", "mpc.n_prediction": 10, "mpc.n_control": 10, "mpc.n_move_block": 1,
         "mpc.n_prediction_miscue": 25, "mpc.n_control_miscue": 25,
         "mpc.miscue_cost": "acceleration", "phase.rule": "velocity",
         "initial_pose.surge": float(pose0[0]),
@@ -285,7 +294,7 @@ def test_cueing_fmu_equals_the_library_through_a_fault(fmus: dict[str, Path], br
     finally:
         inst.free()
     p = MPCParameters(
-        n_prediction=10, n_control=10, n_prediction_miscue=25, n_control_miscue=25,
+        n_prediction=10, n_control=10, n_move_block=1, n_prediction_miscue=25, n_control_miscue=25,
         miscue_cost="acceleration",
     )  # fmt: skip
     layer = SafetyLayer(hx, DT, initial_pose=pose0)
