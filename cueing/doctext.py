@@ -17,7 +17,16 @@ Usage::
     python -m cueing.doctext --speed        # the README's speed table, from the committed
                                             # benchmarks/results/fmu_step_cost_*.json, and
                                             # the last long property-test run (its log)
-    python -m cueing.doctext --models --speed --check   # what tests/test_doc_numbers.py checks
+    python -m cueing.doctext --bench        # every inline figure <!--b:...--> of README.md
+                                            # and docs/*.md, from benchmarks/results/*.json
+    python -m cueing.doctext --models --speed --bench --check   # tests/test_doc_numbers.py
+
+Inline figures: ``<!--b:NAME:key.path:FMT-->text<!--/b-->`` in the README or any page of
+``docs/`` stands for the value at ``key.path`` (dot-separated; integers index lists) of
+``benchmarks/results/NAME.json``, formatted with the format spec ``FMT`` (``.2f``, ``.0f``,
+``d``, ``.1%``, or empty for ``str``); ``--bench`` rewrites ``text`` from the file. Those
+files are written by the benchmark scripts (``benchmarks/results_json.py``), with the date,
+commit, load and command of the measurement in their ``meta``.
 
 The model blocks are checked against a fresh computation
 (``tests/test_doc_numbers.py``); the speed table against the committed benchmark files
@@ -39,12 +48,15 @@ import numpy as np
 
 __all__ = [
     "DOC_FILES",
+    "bench_value",
     "blocks",
+    "inline_figures",
     "lap_findings_block",
     "lap_nothing_cost",
     "main",
     "model_blocks",
     "replace_blocks",
+    "replace_inline",
     "speed_block",
 ]
 
@@ -789,6 +801,85 @@ def update_files(
     return stale
 
 
+BENCH_RESULTS = ROOT / "benchmarks" / "results"
+#: An inline figure: ``<!--b:NAME:key.path:FMT-->text<!--/b-->``.
+INLINE = re.compile(
+    r"<!--b:(?P<file>[A-Za-z0-9_.-]+):(?P<key>[A-Za-z0-9_.+-]+):(?P<fmt>[^:>]*)-->"
+    r"(?P<text>[^<]*)<!--/b-->"
+)
+
+
+def inline_files() -> list[Path]:
+    """The files that may hold inline figures: README.md and every page of docs/."""
+    return [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+
+
+def bench_value(name: str, key: str, results: Path = BENCH_RESULTS) -> object:
+    """The value at the dot-separated ``key`` of ``results/<name>.json`` (integers index
+    lists); ``KeyError``/``FileNotFoundError`` naming the file and the key otherwise."""
+    path = results / f"{name}.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"inline figure {name}:{key}: no file {path}")
+    import json
+
+    value: object = json.loads(path.read_text(encoding="utf-8"))
+    for part in key.split("."):
+        if isinstance(value, list) and part.lstrip("-").isdigit():
+            idx = int(part)
+            if not -len(value) <= idx < len(value):
+                raise KeyError(f"inline figure {name}:{key}: index {part} out of range")
+            value = value[idx]
+        elif isinstance(value, dict) and part in value:
+            value = value[part]
+        else:
+            raise KeyError(f"inline figure {name}:{key}: {path.name} has no key {part!r}")
+    return value
+
+
+def _format_inline(name: str, key: str, fmt: str, results: Path) -> str:
+    value = bench_value(name, key, results)
+    if isinstance(value, (dict, list)):
+        raise TypeError(f"inline figure {name}:{key}: a {type(value).__name__}, not a value")
+    try:
+        return format(value, fmt)
+    except (ValueError, TypeError) as exc:
+        raise ValueError(f"inline figure {name}:{key}: format {fmt!r} of {value!r}: {exc}") from exc
+
+
+def inline_figures(text: str) -> list[tuple[str, str, str, str]]:
+    """Every inline figure of ``text`` as ``(name, key, fmt, text)``."""
+    return [(m["file"], m["key"], m["fmt"], m["text"]) for m in INLINE.finditer(text)]
+
+
+def replace_inline(text: str, results: Path = BENCH_RESULTS) -> str:
+    """``text`` with every inline figure's text written from ``results/<name>.json``."""
+
+    def sub(m: re.Match[str]) -> str:
+        new = _format_inline(m["file"], m["key"], m["fmt"], results)
+        return f"<!--b:{m['file']}:{m['key']}:{m['fmt']}-->{new}<!--/b-->"
+
+    return INLINE.sub(sub, text)
+
+
+def update_inline(check: bool, results: Path = BENCH_RESULTS) -> list[Path]:
+    """:func:`replace_inline` in every file of :func:`inline_files`, rewritten atomically
+    unless ``check``; prints and returns the files that differed."""
+    from .fileio import atomic_write
+
+    stale = []
+    for path in inline_files():
+        text = path.read_text(encoding="utf-8")
+        updated = replace_inline(text, results)
+        if updated != text:
+            stale.append(path)
+            if not check:
+                with atomic_write(path, "w", encoding="utf-8") as fh:
+                    fh.write(updated)
+    for p in stale:
+        print(f"{'stale' if check else 'updated'}: {p}")
+    return stale
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m cueing.doctext", description=__doc__)
     parser.add_argument(
@@ -811,10 +902,16 @@ def main(argv: list[str] | None = None) -> int:
         help="the blocks from the committed benchmark outputs in benchmarks/results/: the "
         "README's speed table (fmu_step_cost_*.json), the last long property-test run",
     )
+    parser.add_argument(
+        "--bench",
+        action="store_true",
+        help="the inline figures <!--b:NAME:key:FMT-->...<!--/b--> of README.md and docs/*.md, "
+        "from benchmarks/results/NAME.json",
+    )
     parser.add_argument("--check", action="store_true", help="exit 1 if a file differs")
     args = parser.parse_args(argv)
-    if args.folder is None and args.laps is None and not (args.models or args.speed):
-        parser.error("give a comparison folder, --laps FOLDER, --models or --speed")
+    if args.folder is None and args.laps is None and not (args.models or args.speed or args.bench):
+        parser.error("give a comparison folder, --laps FOLDER, --models, --speed or --bench")
     new = blocks(args.folder) if args.folder is not None else {}
     if args.models:
         new.update(model_blocks())
@@ -828,7 +925,9 @@ def main(argv: list[str] | None = None) -> int:
         if missing:
             parser.error(f"--laps {args.laps}: no comparison.csv for segment(s) {missing}")
         new["lap-findings"] = lap_findings_block({n: args.laps / n for n in LAP_SEGMENTS})
-    stale = update_files(DOC_FILES, new, args.check, keep_unknown=True)
+    stale = update_files(DOC_FILES, new, args.check, keep_unknown=True) if new else []
+    if args.bench:
+        stale += update_inline(args.check)
     return 1 if (args.check and stale) else 0
 
 

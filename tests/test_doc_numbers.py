@@ -4,6 +4,7 @@ tests/test_compare.py, shared within the session)."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -13,11 +14,15 @@ from cueing.doctext import (
     DOC_FILES,
     LONG_PROFILE_LOG,
     SPEED_FILES,
+    bench_value,
     blocks,
+    inline_figures,
+    inline_files,
     lap_block,
     long_profile_block,
     model_blocks,
     replace_blocks,
+    replace_inline,
     speed_block,
 )
 
@@ -88,3 +93,58 @@ def test_benchmark_numbers_match_the_committed_benchmark_files() -> None:
     assert any("<!-- results:long-profile:begin -->\n" in t for t in text_of.values())
     assert " UTC, " in new["speed"] and "load average" in new["speed"]
     assert " UTC at load average " in new["long-profile"]
+
+
+def test_inline_figures_are_written_from_their_results_file(tmp_path: Path) -> None:
+    """An inline figure's text is the value at its key path, formatted by its spec; a missing
+    file, key or index is an error naming the figure."""
+    (tmp_path / "x.json").write_text(
+        json.dumps(
+            {
+                "meta": {"date_utc": "2026-12-17 07:00"},
+                "lap": {"wall_s": 83.25, "runs": [1.5, 2.25]},
+                "name": "mumps",
+            }
+        ),
+        encoding="utf-8",
+    )
+    text = (
+        "took <!--b:x:lap.wall_s:.1f-->90.0<!--/b--> s, last "
+        "<!--b:x:lap.runs.-1:.2f-->0<!--/b-->, solver <!--b:x:name:-->?<!--/b-->."
+    )
+    assert replace_inline(text, tmp_path) == (
+        "took <!--b:x:lap.wall_s:.1f-->83.2<!--/b--> s, last "
+        "<!--b:x:lap.runs.-1:.2f-->2.25<!--/b-->, solver <!--b:x:name:-->mumps<!--/b-->."
+    )
+    assert inline_figures(text)[0] == ("x", "lap.wall_s", ".1f", "90.0")
+    for bad, match in (
+        ("<!--b:y:lap.wall_s:.1f-->1<!--/b-->", "no file"),
+        ("<!--b:x:lap.cpu_s:.1f-->1<!--/b-->", "no key 'cpu_s'"),
+        ("<!--b:x:lap.runs.2:.1f-->1<!--/b-->", "index 2 out of range"),
+        ("<!--b:x:lap:.1f-->1<!--/b-->", "a dict, not a value"),
+        ("<!--b:x:name:.1f-->1<!--/b-->", "format '.1f'"),
+    ):
+        with pytest.raises((KeyError, FileNotFoundError, TypeError, ValueError), match=match):
+            replace_inline(bad, tmp_path)
+
+
+def test_inline_figures_match_the_committed_results_files() -> None:
+    """Every measured figure quoted inline in README.md and docs/*.md equals its value in
+    ``benchmarks/results/`` (run ``python -m cueing.doctext --bench`` after a benchmark), and
+    every file quoted says when, on which commit and by which command it was measured."""
+    names = set()
+    for path in inline_files():
+        text = path.read_text(encoding="utf-8")
+        assert replace_inline(text) == text, (
+            f"{path.name}: inline figures differ from benchmarks/results/; run "
+            "`python -m cueing.doctext --bench`"
+        )
+        assert text.count("<!--b:") == len(inline_figures(text)), (
+            f"{path.name}: a malformed inline figure (<!--b:NAME:key:FMT-->text<!--/b-->)"
+        )
+        names.update(name for name, _k, _f, _t in inline_figures(text))
+    for name in sorted(names):
+        meta = bench_value(name, "meta")
+        assert isinstance(meta, dict), name
+        for key in ("date_utc", "commit", "command"):
+            assert meta.get(key), f"benchmarks/results/{name}.json: meta.{key} missing"
