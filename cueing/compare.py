@@ -375,19 +375,18 @@ def lap_stroke_margin(scenario: Scenario) -> float:
     (:func:`cueing.platform.servo_tracking_margin`) of the scenario's ``servo.bandwidth``,
     ``servo.damping`` and hexapod ``max_velocity`` (7.4 mm for the defaults)."""
     from .hexapod import hexapod_from_parameters
-    from .platform import ServoParameters, servo_tracking_margin
+    from .platform import ServoParameters
+    from .safety import resolve_stroke_margin
 
     cueing = scenario.parameters.get("Cueing", {})
-    value = cueing.get("safety.stroke_margin")
-    if value is not None and float(value) >= 0.0:
-        return float(value)
     defaults = ServoParameters()
     servo = ServoParameters(
         bandwidth=float(cueing.get("servo.bandwidth", defaults.bandwidth)),
         damping=float(cueing.get("servo.damping", defaults.damping)),
     )
-    max_velocity = hexapod_from_parameters(scenario.hexapod_parameters).limits.max_velocity
-    return servo_tracking_margin(servo, max_velocity)
+    value = cueing.get("safety.stroke_margin")
+    platform = hexapod_from_parameters(scenario.hexapod_parameters)
+    return resolve_stroke_margin(None if value is None else float(value), platform, servo)
 
 
 def solve_scenario_noc(scenario: Scenario, params: Any = None, progress: bool = False) -> Any:

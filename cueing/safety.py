@@ -223,6 +223,7 @@ __all__ = [
     "SafeCueing",
     "SafetyLayer",
     "check_car_motion",
+    "resolve_stroke_margin",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -251,6 +252,42 @@ _STOP_CHECK_FACTOR = 2.5
 #: Newton iterations and leg-length tolerance [m] of the stop-pose forward kinematics.
 _FK_MAX_ITER = 8
 _FK_TOL = 1e-9
+
+
+def resolve_stroke_margin(
+    stroke_margin: float | None, hexapod: Hexapod, servo: ServoParameters | None = None
+) -> float:
+    """The stroke margin [m] the safety layer keeps at both ends of every leg.
+
+    ``stroke_margin`` if given (a length in ``[0, stroke / 4)``); ``None`` (or, the FMU
+    parameter's convention, any finite negative value) derives it from the motion system's
+    servo loop: :func:`cueing.platform.servo_tracking_margin` of ``servo`` (default
+    :class:`~cueing.platform.ServoParameters`) and the hexapod's ``max_velocity``.
+    ``ValueError`` naming ``stroke_margin`` (or ``servo``) and the value otherwise.
+    """
+    lim = hexapod.limits
+    quarter = 0.25 * (lim.max_length - lim.min_length)
+    if servo is not None and not isinstance(servo, ServoParameters):
+        raise ValueError(f"servo: got {servo!r}, expected a ServoParameters")
+    if stroke_margin is not None and (
+        not isinstance(stroke_margin, int | float) or isinstance(stroke_margin, bool)
+    ):
+        raise ValueError(f"stroke_margin: got {stroke_margin!r}, expected a length in m")
+    if stroke_margin is None or (math.isfinite(stroke_margin) and stroke_margin < 0.0):
+        derived = servo_tracking_margin(servo or ServoParameters(), lim.max_velocity)
+        if not derived < quarter:
+            raise ValueError(
+                f"stroke_margin: the servo's tracking margin {derived:.6g} m (servo "
+                f"bandwidth, damping and hexapod max_velocity) is not below a quarter of "
+                f"the stroke, {quarter:.6g} m: set stroke_margin explicitly"
+            )
+        return float(derived)
+    if not (math.isfinite(stroke_margin) and 0.0 <= stroke_margin < quarter):
+        raise ValueError(
+            f"stroke_margin: got {stroke_margin:.6g}, expected a length in [0, {quarter:.6g}) m "
+            "(a quarter of the stroke), or negative for the servo's tracking margin"
+        )
+    return float(stroke_margin)
 
 
 class SafetyLayer:
@@ -390,28 +427,7 @@ class SafetyLayer:
         geo = hexapod.geometry
         self._b = np.array(geo.platform_joints, dtype=float)
         self._h_minus_a = np.array([0.0, 0.0, geo.neutral_height]) - geo.base_joints
-        quarter = 0.25 * (lim.max_length - lim.min_length)
-        if stroke_margin is None:
-            if servo is not None and not isinstance(servo, ServoParameters):
-                raise ValueError(f"servo: got {servo!r}, expected a ServoParameters")
-            derived = servo_tracking_margin(servo or ServoParameters(), lim.max_velocity)
-            if not derived < quarter:
-                raise ValueError(
-                    f"stroke_margin: the servo's tracking margin {derived:.6g} m (servo "
-                    f"bandwidth, damping and hexapod max_velocity) is not below a quarter of "
-                    f"the stroke, {quarter:.6g} m: set stroke_margin explicitly"
-                )
-            stroke_margin = derived
-        if not (
-            isinstance(stroke_margin, int | float)
-            and not isinstance(stroke_margin, bool)
-            and math.isfinite(stroke_margin)
-            and 0.0 <= stroke_margin < quarter
-        ):
-            raise ValueError(
-                f"stroke_margin: got {stroke_margin!r}, expected a length in [0, {quarter:.6g}) m "
-                "(a quarter of the stroke)"
-            )
+        stroke_margin = resolve_stroke_margin(stroke_margin, hexapod, servo)
         self.stroke_margin = float(stroke_margin)
         self._l_min = lim.min_length + self.stroke_margin
         self._l_max = lim.max_length - self.stroke_margin

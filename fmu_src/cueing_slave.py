@@ -64,6 +64,7 @@ from cueing.safety import (
     FaultCode,
     SafeCueing,
     SafetyLayer,
+    resolve_stroke_margin,
 )
 
 # make_algorithm("noc") imports cueing.noc lazily, but the FMU's resources folder is on
@@ -357,32 +358,18 @@ class Cueing(CueingSlave):
 
     def _stroke_margin(self, platform: hexapod.Hexapod) -> float:
         """safety.stroke_margin, or the servo's tracking margin if it is negative."""
-        value = self.params["safety.stroke_margin"]
-        lim = platform.limits
-        quarter = 0.25 * (lim.max_length - lim.min_length)
         try:  # checked whatever the margin: a bad value is refused, never ignored
             servo = motion_system.ServoParameters(
                 bandwidth=self.params["servo.bandwidth"], damping=self.params["servo.damping"]
             )
         except ValueError as exc:
             raise ParameterError(f"parameter servo.{exc}") from exc
-        if math.isfinite(value) and value < 0.0:
-            value = motion_system.servo_tracking_margin(servo, lim.max_velocity)
-            self.require(
-                "safety.stroke_margin",
-                value < quarter,
-                f"set explicitly: the servo's tracking margin {value:.6g} m (servo.bandwidth, "
-                f"servo.damping, hexapod.max_velocity) is not below a quarter of the stroke, "
-                f"{quarter:.6g} m",
+        try:
+            return resolve_stroke_margin(
+                self.params["safety.stroke_margin"], platform, servo
             )
-            return value
-        self.require(
-            "safety.stroke_margin",
-            math.isfinite(value) and 0.0 <= value < quarter,
-            f"a length in [0, {quarter:.6g}) m (a quarter of the stroke), or negative for the "
-            "servo's tracking margin",
-        )
-        return value
+        except ValueError as exc:
+            raise ParameterError(f"parameter safety.{exc}") from exc
 
     def _phase_switcher(self, name: str, platform: hexapod.Hexapod) -> phases.PhaseSwitcher:
         rule = self.params["phase.rule"]

@@ -28,7 +28,7 @@ from hypothesis_profiles import DERANDOMIZE, examples
 from cueing.algorithms.base import PlatformDemand
 from cueing.frames import STANDARD_GRAVITY
 from cueing.hexapod import ActuatorLimits, Hexapod, default_hexapod
-from cueing.safety import LIMIT_KINDS, SafetyLayer
+from cueing.safety import LIMIT_KINDS, SafetyLayer, resolve_stroke_margin
 
 DT = 1e-3
 HX = default_hexapod()
@@ -469,3 +469,23 @@ def test_report_number_of_inputs(capsys):
     with capsys.disabled():
         print(f"\nsafety property inputs: {STATS}")
     assert STATS["violations"] == 0 and STATS["sequences"] >= 10 and STATS["brake_runs"] >= 36
+
+
+def test_stroke_margin_is_resolved_in_one_place() -> None:
+    """The layer, the Cueing FMU and the lap comparison take the stroke margin from
+    ``resolve_stroke_margin``: None or negative derives the servo's tracking margin
+    (independently: ``servo_tracking_margin`` of the default servo), a length in
+    [0, stroke/4) is kept, NaN / infinite / too large are refused naming the field."""
+    from cueing.platform import ServoParameters, servo_tracking_margin
+
+    hexapod = default_hexapod()
+    lim = hexapod.limits
+    derived = servo_tracking_margin(ServoParameters(), lim.max_velocity)
+    assert resolve_stroke_margin(None, hexapod) == derived
+    assert resolve_stroke_margin(-1.0, hexapod) == derived
+    assert SafetyLayer(hexapod, 1e-3).stroke_margin == derived
+    assert resolve_stroke_margin(0.002, hexapod) == 0.002
+    quarter = 0.25 * (lim.max_length - lim.min_length)
+    for bad in (math.nan, math.inf, -math.inf, quarter, True):
+        with pytest.raises(ValueError, match="stroke_margin: got"):
+            resolve_stroke_margin(bad, hexapod)
