@@ -98,10 +98,13 @@ def test_leg_rows_equal_the_hexapod_kinematics() -> None:
 
 
 def test_freedoms_select_the_problem() -> None:
-    assert type(MPCCueing(DT)) is MPCCueing
-    assert type(MPCCueing(DT, MPCParameters(freedoms="surge"))) is MPCCueing
+    # one formulation (one class) whatever the freedoms; the old name is the same class
+    assert CoupledMPCCueing is MPCCueing
+    assert type(MPCCueing(DT)) is MPCCueing and MPCCueing(DT).freedoms == (0,)
     alg = MPCCueing(DT, MPCParameters(freedoms="sway, roll"))
-    assert isinstance(alg, CoupledMPCCueing) and alg.freedoms == (1, 3)
+    assert type(alg) is MPCCueing and alg.freedoms == (1, 3)
+    with pytest.raises(ValueError, match="freedoms: got 'sway, roll'; perceived_error"):
+        alg.perceived_error(np.zeros((2, 3)), np.zeros((2, 6)))
     assert parse_freedoms("all") == tuple(range(6))
     with pytest.raises(ValueError, match="freedoms: got 'twist'"):
         MPCParameters(freedoms="surge,twist")
@@ -220,32 +223,31 @@ def test_lap_preview_follows_the_scenario_car_and_track(tmp_path) -> None:
     assert cue["mpc.preview_track_file"] == str((tmp_path / "own.csv").resolve())
 
 
-def test_surge_only_coupled_problem_reproduces_the_paper_braking() -> None:
-    """The coupled formulation with surge alone (held freedoms: the other five) against the
-    surge problem on the default braking: same cue to within a few per cent (the surge
-    problem's stroke rows are exact, the coupled ones linearised; move blocking 1 here)."""
+def test_surge_only_problem_reproduces_the_paper_braking() -> None:
+    """The one formulation with surge alone (held freedoms: the other five) on the default
+    braking with the comparison's horizons (Hp = Hu = 10, no move blocking): the same cue as
+    the separate single-axis formulation it replaced (exact stroke intervals; perceived RMS
+    error 1.2057 m/s^2, measured on main 0b34d87 by benchmarks/mpc_surge_vs_coupled.py,
+    now benchmarks/mpc_surge_formulation.py) to 0.5 %, no leg limit exceeded."""
     motion = braking_manoeuvre(dt=DT)
     f, w = motion.specific_force, motion.angular_velocity
     pose0 = prepositioned_pose(default_hexapod())
-    params = MPCParameters(n_move_block=1)
-    surge = MPCCueing(DT, params, initial_pose=pose0)
-    coupled = CoupledMPCCueing(DT, params, initial_pose=pose0)
-    assert coupled.freedoms == (0,)
-    p_s, v_s, a_s = surge.simulate(f, w)
-    p_c, v_c, a_c = coupled.simulate(f, w)
+    alg = MPCCueing(
+        DT, MPCParameters(n_prediction=10, n_control=10, n_move_block=1), initial_pose=pose0
+    )
+    assert isinstance(alg, CoupledMPCCueing) and alg.freedoms == (0,)
+    p_c, v_c, a_c = alg.simulate(f, w)
     assert np.all(p_c[:, 1:] == pose0[1:])
-    # perceived surge error against the scaled car cue (reference_gain 0.1), both demands
+    # perceived surge error against the scaled car cue (reference_gain 0.1), the demand
     # through the exact cab stimulus and the vestibular model
     car = np.column_stack((0.1 * f[:, 0], np.zeros(len(f)), np.full(len(f), 9.80665)))
     fc, _ = perceived(motion.time, car, np.zeros_like(w))
-
-    def rms(pose, vel, acc) -> float:
-        fs, _ = perceived(motion.time, cab_stimulus(pose, vel, acc)[0], np.zeros_like(w))
-        return float(np.sqrt(np.mean((fs[:, 0] - fc[:, 0]) ** 2)))
-
-    rms_s, rms_c = rms(p_s, v_s, a_s), rms(p_c, v_c, a_c)
-    assert rms_c == pytest.approx(rms_s, rel=0.005)
-    assert np.corrcoef(a_s[:, 0], a_c[:, 0])[0, 1] > 0.99
+    fs, _ = perceived(motion.time, cab_stimulus(p_c, v_c, a_c)[0], np.zeros_like(w))
+    rms = float(np.sqrt(np.mean((fs[:, 0] - fc[:, 0]) ** 2)))
+    assert rms == pytest.approx(1.2057, rel=0.005)
+    # and the surge-only error of the algorithm itself is the same computation
+    e = alg.perceived_error(f, a_c)
+    assert float(np.sqrt(np.mean(e**2))) == pytest.approx(rms, rel=1e-3)
     assert _leg_violations(p_c, v_c, a_c) == []
 
 

@@ -230,8 +230,8 @@ def test_acceleration_miscue_cost_slows_the_platform_over_the_stroke(hexapod, br
     out = {}
     for cost in ("perception", "acceleration"):
         p = MPCParameters(
-            n_prediction=10, n_control=10, n_move_block=1, n_prediction_miscue=25, n_control_miscue=25,
-            miscue_cost=cost,
+            n_prediction=10, n_control=10, n_move_block=1, n_prediction_miscue=25,
+            n_control_miscue=25, miscue_cost=cost,
         )  # fmt: skip
         alg = MPCCueing(DT, p, initial_pose=pose0, hexapod=hexapod)
         sw = PhaseSwitcher(PhaseSchedule(rule="velocity"), hexapod)
