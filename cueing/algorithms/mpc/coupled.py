@@ -1,10 +1,10 @@
-"""Coupled multi-DOF model predictive cueing: six perceived channels, per-leg rows.
+"""Model predictive cueing, one formulation for 1 and 6 DOF: six perceived channels,
+per-leg rows.
 
-The MPC of :mod:`.surge` (Salisbury & Limebeer eq. 2-9) generalised to any subset of the six
-pose freedoms (:class:`~.surge.MPCParameters` ``freedoms``; the rest held at
-``initial_pose``). Selected through :class:`~.surge.MPCCueing` itself (``MPCCueing(dt,
-MPCParameters(freedoms="all"))`` returns a :class:`CoupledMPCCueing`), so the cueing FMU's
-``mpc.freedoms`` switches between the paper's surge problem and this one.
+The MPC of Salisbury & Limebeer (section 3.2, eq. 2-9) for any subset of the six pose
+freedoms (:class:`~.surge.MPCParameters` ``freedoms``; the rest held at ``initial_pose``):
+:class:`MPCCueing`. The paper's surge problem is ``freedoms = "surge"`` (the default; see
+"Surge alone" below), the cueing FMU's ``mpc.freedoms`` selects the freedoms.
 
 Prediction model
     :func:`cueing.perception.linearise` about ``initial_pose`` at rest for the free
@@ -72,26 +72,47 @@ Solver
     OSQP (``solver = "osqp"``) is set up per solve too (new matrix values), warm-started
     with the shifted plan. Which to use is measured by ``benchmarks/mpc_solve_time.py``.
     A failed solve (infeasible, typically a linearised stroke row that the state reached
-    between solves already violates) is retried once with every row's bounds widened just
-    enough to hold the plan that brakes the free freedoms to rest over the first input
-    block (feasible by construction; counted in :attr:`relaxed_solves`). A failure of the
-    retry too (any status but solved, a non-finite plan) falls back to the last plan
-    shifted by one sample, or, without one, to braking every free freedom to rest over one
-    sample; counted as in the surge problem (:attr:`solver_failures`, :attr:`failure_counts`,
-    :attr:`fallback_counts`).
+    between solves already violates, e.g. after a disturbance) is retried once with every
+    row's bounds widened just enough to hold the plan that brakes the free freedoms to rest
+    over the first input block (feasible by construction; counted in
+    :attr:`relaxed_solves`). A failure of the retry too (any status but solved, a
+    non-finite plan, the time budget ``max_solve_time``) falls back to the last plan
+    shifted by one sample *if* it keeps every leg inside the plan's limits and the tilt
+    rate inside its limit at every sample of the current horizon from the current state
+    (exact kinematics, :meth:`MPCCueing._shifted_plan_if_feasible`; it was proved feasible
+    for its own state only), else to braking every free freedom to rest over one sample
+    (:attr:`solver_failures`, :attr:`failure_counts`, :attr:`fallback_counts`). DAQP's
+    iteration limit is ``n_max_solver_iterations``.
 
 Miscue phase
-    As in the surge problem: the horizons switch to ``n_prediction_miscue`` /
-    ``n_control_miscue``, and with ``miscue_cost = "acceleration"`` the cost becomes
-    ``sum |u_j|^2 + |u_j - u_{j-1}|^2``.
+    The horizons switch to ``n_prediction_miscue`` / ``n_control_miscue``, and with
+    ``miscue_cost = "acceleration"`` the cost becomes ``sum |u_j|^2 + |u_j - u_{j-1}|^2``
+    (:mod:`.surge`, "Miscue phase").
 
 End of sample
     The accelerations applied over the coming sample (the plan's first input, or a
     fallback's) are checked against the actuator limits at the sample's exact end state
-    with the exact kinematics and scaled down by bisection if they fail (the surge
-    problem's check, :meth:`CoupledMPCCueing._limit_sample_accelerations`). Not done here
-    (the surge problem has it): the feasibility check of the shifted-plan fallback; the
-    cueing chain's safety layer enforces the leg limits on the emitted demand.
+    with the exact kinematics (leg acceleration at the start pose with the start and end
+    rates and at the end pose) and scaled down by bisection if they fail
+    (:meth:`MPCCueing._limit_sample_accelerations`); from a state already beyond a stroke
+    or velocity limit (a disturbance) they are scaled to the acceleration limits alone (a
+    brake as hard as the legs allow). The cueing chain's safety layer enforces the leg
+    limits on the emitted demand.
+
+Surge alone (``freedoms = "surge"``, the paper's problem)
+    The same code path with ``nf = 1``: the state is the 15 vestibular states and surge
+    and its rate; the other channels' errors do not depend on the input (same optimum as
+    the x otolith alone); per sample six stroke, six velocity and six acceleration rows
+    (one per leg, the exact Jacobian along the plan). The separate single-axis formulation
+    this replaced intersected the six legs into one row per quantity and sample, with the
+    stroke as an exact interval on surge from a 0.5 mm table (a linearisation about one
+    fixed pose stopped the platform about 0.2 m short of the rear; linearised along the
+    plan, as here, it does not). Measured on the default braking (library, no safety
+    layer, no move blocking; ``benchmarks/mpc_surge_formulation.py``, docs/mpc-6dof.md):
+    perceived RMS error equal to 0.02 % (default horizons) and to the fourth digit
+    (``Hp = Hu = 10``, the comparison's). The paper's problem has no move blocking: the
+    comparison (:data:`cueing.compare.COMPARISON_SETTINGS`) sets ``n_move_block = 1``; the
+    default blocks of 4 are for six freedoms.
 """
 
 from __future__ import annotations

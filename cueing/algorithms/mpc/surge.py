@@ -152,11 +152,11 @@ class MPCParameters:
 
     Defaults, on the default braking manoeuvre (:func:`cueing.vehicle.braking_manoeuvre`,
     300 -> 80 km/h, 4.5 g) with the default hexapod prepositioned at the front
-    (:func:`prepositioned_pose`), horizon 1.2 s: with a preview, 99 % of the rear surge
-    excursion is used, leg velocity 97 % and acceleration 50 % of the limits, perceived RMS
-    error 1.14 m/s^2; with the constant hold of eq. 5, only 61 % of the excursion (the
-    platform stops mid-stroke), RMS 1.20 m/s^2. No leg limit is exceeded in either case
-    (``tests/test_mpc.py``).
+    (:func:`prepositioned_pose`), horizon 1.2 s: with a preview, most of the rear surge
+    excursion is used and a leg reaches its velocity limit (``tests/test_mpc.py``); with the
+    constant hold of eq. 5 the platform stops mid-stroke (0.64 of the rear excursion, RMS
+    perceived error 1.196 m/s^2: ``benchmarks/mpc_surge_formulation.py``). No leg limit is
+    exceeded in either case (``tests/test_mpc.py``).
 
     Attributes
     ----------
@@ -213,15 +213,16 @@ class MPCParameters:
         weights: ``input_weight`` and ``input_rate_weight`` are the onset phase's); see the
         module notes, "Miscue phase".
     solver : str
-        QP solver, ``"daqp"`` (default: dual active set, exact, per-step p99 0.16 ms on the
-        default problem) or ``"osqp"`` (ADMM, ``solver_tolerance``, p99 0.76 ms); see the
-        module notes, "Solver".
+        QP solver, ``"daqp"`` (default: dual active set, exact) or ``"osqp"`` (ADMM,
+        ``solver_tolerance``); see :mod:`cueing.algorithms.mpc.coupled`, "Solver"
+        (``benchmarks/mpc_solve_time.py`` measures both).
     freedoms : str
         Pose freedoms the MPC plans, comma-separated names of ``surge, sway, heave, roll,
-        pitch, yaw`` or ``"all"``; the others are held at ``initial_pose``. ``"surge"``
-        (default) is the paper's problem (this module); any other selection is the coupled
-        problem of :mod:`cueing.algorithms.mpc.coupled` (six perceived channels with the
-        gravity tilt, per-leg rows through the full leg Jacobian, tilt-rate limit).
+        pitch, yaw`` or ``"all"``; the others are held at ``initial_pose``. One formulation
+        for every selection (:mod:`cueing.algorithms.mpc.coupled`: six perceived channels
+        with the gravity tilt, per-leg rows through the full leg Jacobian, tilt-rate limit);
+        ``"surge"`` (default) is the paper's problem. The fields marked "coupled problem"
+        below matter when a channel other than surge is free.
     lateral_reference_gain : float
         Coupled problem: scale on the car's lateral specific force ``f_y`` before its
         perception model [-], >= 0 (``reference_gain`` scales ``f_x``).
