@@ -197,6 +197,8 @@ MPC = {
     "algorithm": "mpc", "phase.rule": "velocity", "mpc.n_prediction": 10, "mpc.n_control": 10,
     "mpc.n_prediction_miscue": 25, "mpc.n_control_miscue": 25,
 }  # fmt: skip
+#: The surge MPC cases: the braking comparison's problem (no move blocking)
+MPC_SURGE = {**MPC, "mpc.n_move_block": 1}
 
 
 def _tilts(s: Slave, record: np.ndarray) -> None:
@@ -291,12 +293,12 @@ def _cases(noc_file: Path, telemetry_file: Path) -> dict[str, Case]:
         ),
         # the window holds a switch into the miscue phase (other horizons, by the
         # velocity rule, at 0.555 s) and back (0.762 s)
-        "cueing-mpc": Case("Cueing", MPC, car, 260, 800, _phases_switch),
+        "cueing-mpc": Case("Cueing", MPC_SURGE, car, 260, 800, _phases_switch),
         # the default 4.5 g braking from 0.2 s, state taken in the miscue phase (entered at
         # 0.473 s) with leg limits active: a non-empty DAQP working set to warm-start from
         "cueing-mpc-limits": Case(
             "Cueing",
-            MPC,
+            MPC_SURGE,
             _car_inputs(BrakingManoeuvre(cruise_time=0.2)),
             550,
             950,
