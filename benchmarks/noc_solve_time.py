@@ -152,6 +152,29 @@ def window_loss(duration: float, start: float, pieces: bool) -> None:
     print(f"segment [{start}, {start + duration}] s: loss of the lap settings {100 * loss:+.3f} %")
 
 
+def chunk_loss(duration: float, start: float, chunks: int) -> None:
+    """The lap settings with one chain of windows against `chunks` chunks on two workers."""
+    motion = _lap(duration, start)
+    seq = dataclasses.replace(lap_noc_parameters(), chunks=1, workers=1)
+    par = dataclasses.replace(seq, chunks=chunks, workers=2)
+    rows = []
+    for name, p in (("one chain of windows", seq), (f"{chunks} chunks, 2 workers", par)):
+        load0 = os.getloadavg()[0]
+        t0 = time.perf_counter()
+        c0 = sum(_cpu())
+        res = solve_noc(motion, default_hexapod(), p, progress=True)
+        wall, cpu = time.perf_counter() - t0, sum(_cpu()) - c0
+        rows.append(res.cost)
+        print(
+            f"{name}: cost {res.cost:.8g}, wall {wall:.1f} s, CPU {cpu:.1f} s, "
+            f"{res.iterations} iterations in {len(res.metadata['windows'])} windows, load "
+            f"{load0:.1f} -> {os.getloadavg()[0]:.1f}",
+            flush=True,
+        )
+    loss = rows[1] / rows[0] - 1.0
+    print(f"segment [{start}, {start + duration}] s: loss of {chunks} chunks {100 * loss:+.3f} %")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
@@ -161,6 +184,10 @@ def main() -> None:
     parser.add_argument(
         "--pieces", action="store_true", help="pieces at the braking onsets on two workers"
     )
+    parser.add_argument(
+        "--chunk-loss", type=int, default=0, metavar="K",
+        help="one chain of windows against K chunks on two workers",
+    )  # fmt: skip
     parser.add_argument("--duration", type=float, default=None, help="[s]")
     parser.add_argument(
         "--scenario", type=Path, default=None, help="with --lap: the problem of `cueing noc`"
@@ -175,6 +202,9 @@ def main() -> None:
             args.pieces,
             args.scenario,
         )
+        return
+    if args.chunk_loss:
+        chunk_loss(args.duration or 12.0, args.start, args.chunk_loss)
         return
     if args.window_loss:
         window_loss(args.duration or 20.0, args.start, args.pieces)

@@ -340,8 +340,19 @@ class NOCParameters:
         optimised with the driver's vestibular state at rest at its start (the loss against
         one solve is measured in docs/noc6.md).
     workers : int
-        Processes solving the pieces in parallel (``multiprocessing`` ``spawn``), >= 1.
-        Default 1 (in this process).
+        Processes solving the pieces (or chunks) in parallel (``multiprocessing``
+        ``spawn``), >= 1. Default 1 (in this process).
+    chunks : int
+        Consecutive chunks each piece is cut into for a parallel windowed solve, >= 1 (only
+        with :attr:`window`; ignored without): chunk ``j > 0`` starts ``window + overlap``
+        before its cut, from the piece's start state (a burn-in); every chunk is solved by
+        receding windows in one of :attr:`workers` processes (the first in this one), and
+        at each cut ``c`` one join window of length :attr:`window`, from the true state at
+        ``c - (window - overlap)``, ends exactly at the next chunk's platform pose and rate
+        at ``c + overlap``; the next chunk's controls follow (the perception is re-simulated
+        over the whole manoeuvre). A join that fails falls back to solving that chunk again
+        from the true state. Chunks shorter than three windows are merged. Default 1 (one
+        chain of windows; the loss of two chunks against it is measured in docs/noc6.md).
     ipopt_options : dict
         Further IPOPT options (names without the ``ipopt.`` prefix, e.g.
         ``{"mu_strategy": "adaptive"}``), applied after the ones :func:`solve_noc` sets.
@@ -371,6 +382,7 @@ class NOCParameters:
     compiled: bool = False
     rest_points: tuple[float, ...] | str = ()
     workers: int = 1
+    chunks: int = 1
     ipopt_options: dict[str, Any] = field(default_factory=dict, hash=False)
 
     def __post_init__(self) -> None:
@@ -499,6 +511,9 @@ class NOCParameters:
         wk = self.workers
         if not (isinstance(wk, int) and not isinstance(wk, bool) and wk >= 1):
             raise ValueError(f"NOCParameters.workers: got {wk!r}, expected an integer >= 1")
+        ch = self.chunks
+        if not (isinstance(ch, int) and not isinstance(ch, bool) and ch >= 1):
+            raise ValueError(f"NOCParameters.chunks: got {ch!r}, expected an integer >= 1")
         io = self.ipopt_options
         if not isinstance(io, dict) or not all(
             isinstance(k, str) and isinstance(v, (str, int, float)) for k, v in io.items()
@@ -1727,6 +1742,7 @@ class _Span:
     u_guess: FloatArray  # (n - 1, nf)
     y_rest: FloatArray
     scale: float | None  # objective scale of one solve; None: each window its own
+    end_rate: FloatArray | None = None  # (6,) end rate of end_condition "state"
 
     def window_plan(self) -> tuple[int, int]:
         """``(n_win, commit)``: intervals per window and committed per window."""
@@ -1792,7 +1808,7 @@ def _solve_span(span: _Span, report: Any = None, callback: Any = None) -> _SpanO
         solver = solvers[n]
         end_condition = span.end_condition if last else "at_rest"
         lbx, ubx = _window_bounds(
-            model, n, x_a, end_condition, span.end_pose, span.held[a:b], params
+            model, n, x_a, end_condition, span.end_pose, span.held[a:b], params, span.end_rate
         )
         node_w = _trapezoid_weights(n)
         if switched:
@@ -1844,8 +1860,12 @@ def _span_worker(span: _Span, queue: Any) -> _SpanOutcome:
     return _solve_span(span, report=lambda t_end, its: queue.put((t_end, its)))
 
 
-def _solve_spans_parallel(spans: list[_Span], workers: int, bar: Any) -> list[_SpanOutcome]:
-    """Solve independent pieces in `workers` processes (``spawn``), longest first."""
+def _solve_spans_parallel(
+    spans: list[_Span], workers: int, bar: Any, local_first: bool = False
+) -> list[_SpanOutcome]:
+    """Solve independent pieces in `workers` processes (``spawn``), longest first; with
+    `local_first` the first span is solved in this process and the others by ``workers -
+    1`` processes meanwhile (one process start fewer)."""
     import concurrent.futures
     import multiprocessing
     import queue as queue_mod
@@ -1853,20 +1873,160 @@ def _solve_spans_parallel(spans: list[_Span], workers: int, bar: Any) -> list[_S
     ctx = multiprocessing.get_context("spawn")
     with ctx.Manager() as manager:
         q = manager.Queue()
-        with concurrent.futures.ProcessPoolExecutor(workers, mp_context=ctx) as pool:
-            order = sorted(range(len(spans)), key=lambda i: -spans[i].time.size)
+
+        def drain() -> None:
+            while True:
+                try:
+                    t_end, its = q.get_nowait()
+                except queue_mod.Empty:
+                    break
+                if bar is not None:
+                    bar.window_done(t_end, its)
+
+        local = 0 if local_first and workers > 1 else None
+        remote = [i for i in range(len(spans)) if i != local]
+        n_proc = workers - 1 if local is not None else workers
+        with concurrent.futures.ProcessPoolExecutor(n_proc, mp_context=ctx) as pool:
+            order = sorted(remote, key=lambda i: -spans[i].time.size)
             futures = {i: pool.submit(_span_worker, spans[i], q) for i in order}
+            results: dict[int, _SpanOutcome] = {}
+            if local is not None:
+
+                def report(t_end: float, its: int) -> None:
+                    if bar is not None:
+                        bar.window_done(t_end, its)
+                    drain()
+
+                results[local] = _solve_span(spans[local], report=report)
             pending = set(futures.values())
             while pending:
                 _, pending = concurrent.futures.wait(pending, timeout=0.2)
-                while True:
-                    try:
-                        t_end, its = q.get_nowait()
-                    except queue_mod.Empty:
-                        break
-                    if bar is not None:
-                        bar.window_done(t_end, its)
-            return [futures[i].result() for i in range(len(spans))]
+                drain()
+            drain()
+            results.update({i: f.result() for i, f in futures.items()})
+            return [results[i] for i in range(len(spans))]
+
+
+def _chunk_cuts(span: _Span) -> list[int]:
+    """Cut nodes (local to `span`) of its ``params.chunks`` chunks; chunks shorter than three
+    windows are merged (``[]``: one chunk)."""
+    k = int(span.params.chunks)
+    if k <= 1 or span.params.window is None:
+        return []
+    n_win, _ = span.window_plan()
+    n_int = span.time.size - 1
+    k = min(k, n_int // (3 * n_win))
+    return [round(j * n_int / k) for j in range(1, k)] if k > 1 else []
+
+
+def _sub_span(
+    span: _Span, a: int, b: int, x_start: FloatArray, end_condition: str, u_guess: FloatArray,
+    end_pose: FloatArray | None = None, end_rate: FloatArray | None = None,
+) -> _Span:
+    """Nodes ``a .. b`` (local) of `span` as a span of its own from `x_start`."""
+    return dataclasses.replace(
+        span,
+        offset=span.offset + a,
+        time=span.time[a : b + 1],
+        reference=span.reference[a : b + 1],
+        node_switch=span.node_switch[a : b + 1],
+        mid_switch=span.mid_switch[a:b],
+        held=span.held[a:b],
+        x_start=np.asarray(x_start, dtype=np.float64),
+        end_condition=end_condition,
+        end_pose=span.end_pose if end_pose is None else end_pose,
+        end_rate=end_rate,
+        u_guess=np.asarray(u_guess, dtype=np.float64),
+        scale=None,
+    )
+
+
+def _chunks_of(span: _Span) -> tuple[list[int], list[_Span]]:
+    """``(starts, chunks)``: the chunks of `span` (see :attr:`NOCParameters.chunks`) and
+    their first nodes (local): chunk 0 from the span's start, chunk ``j`` from ``window +
+    overlap`` before its cut, from the span's start state, each to the next cut (ending at
+    rest) or to the span's end (with its end condition)."""
+    cuts = _chunk_cuts(span)
+    if not cuts:
+        return [0], [span]
+    n_win, commit = span.window_plan()
+    lead = n_win + (n_win - commit)
+    n_int = span.time.size - 1
+    ends = [*cuts, n_int]
+    starts = [0] + [c - lead for c in cuts]
+    out = []
+    for j, (a, b) in enumerate(zip(starts, ends, strict=True)):
+        last = j == len(ends) - 1
+        guess = span.u_guess[a:b] if j == 0 else np.zeros_like(span.u_guess[a:b])
+        out.append(
+            _sub_span(span, a, b, span.x_start, span.end_condition if last else "at_rest", guess)
+        )
+    return starts, out
+
+
+def _join_chunks(
+    span: _Span, starts: list[int], outcomes: list[_SpanOutcome], report: Any = None
+) -> _SpanOutcome:
+    """Stitch the solved chunks of `span` (:func:`_chunks_of`) with one join window per cut:
+    from the true state (re-simulated from the stitched controls) at ``c - commit`` to the
+    next chunk's platform pose and rate at ``c + overlap`` (exactly: a fixed end state); the
+    next chunk's controls follow. A failed join solves that chunk again from the true state
+    by receding windows."""
+    model = _model_for(span.hexapod, span.vestibular, span.params)
+    nz, nf = model.nz, model.nf
+    free = list(model.free)
+    n_win, commit = span.window_plan()
+    ov = n_win - commit
+    n_int = span.time.size - 1
+    ends = [*[starts[j + 1] + n_win + ov for j in range(len(starts) - 1)], n_int]
+    u = np.array(outcomes[0].u, dtype=np.float64)
+    u_all = np.zeros((n_int, nf))
+    u_all[: u.shape[0]] = u
+    windows = list(outcomes[0].windows)
+    ipopt_time = sum(o.ipopt_time for o in outcomes)
+    iterations = sum(o.iterations for o in outcomes)
+    for o in outcomes[1:]:
+        windows.extend(o.windows)
+    n_w = max(o.n_variables for o in outcomes)
+    n_g = max(o.n_constraints for o in outcomes)
+    status = outcomes[-1].status
+    for j in range(1, len(starts)):
+        c = ends[j - 1]  # the cut
+        a, b = c - commit, c + ov
+        right = outcomes[j].u
+        s_j = starts[j]
+        x_true = _simulate(model, span.x_start, u_all[:a])[:, -1]
+        x_target = _simulate(model, span.x_start, right[: b - s_j])[:, -1]
+        pose6, rate6 = np.zeros(6), np.zeros(6)
+        pose6[free] = x_target[nz + nf :]
+        rate6[free] = x_target[nz : nz + nf]
+        guess = np.vstack([u_all[a:c], right[c - s_j : b - s_j]])
+        join = _sub_span(span, a, b, x_true, "state", guess, pose6, rate6)
+        res = _solve_span(join)
+        ipopt_time += res.ipopt_time
+        iterations += res.iterations
+        windows.extend({**w, "join": True} for w in res.windows)
+        if report is not None:
+            report(float(span.time[b]), res.iterations)
+        e_chunk = ends[j]
+        if res.ok:
+            u_all[a:b] = res.u
+            u_all[b:e_chunk] = right[b - s_j : e_chunk - s_j]
+        else:  # solve the chunk again from the true state
+            cond = span.end_condition if j == len(starts) - 1 else "at_rest"
+            redo = _sub_span(span, a, e_chunk, x_true, cond, right[a - s_j : e_chunk - s_j])
+            res = _solve_span(redo, report=report)
+            ipopt_time += res.ipopt_time
+            iterations += res.iterations
+            windows.extend({**w, "rejoin": True} for w in res.windows)
+            if not res.ok:
+                return _SpanOutcome(
+                    u_all, windows, ipopt_time, iterations, res.status, False, res.message,
+                    n_w, n_g,
+                )  # fmt: skip
+            u_all[a:e_chunk] = res.u
+        status = res.status
+    return _SpanOutcome(u_all, windows, ipopt_time, iterations, status, True, "", n_w, n_g)
 
 
 # ======================================================================================
@@ -2030,7 +2190,9 @@ def solve_noc(
                 scale=scale if params.window is None and len(bounds_) == 2 else None,
             )
         )
-    n_windows = sum(s.n_windows() for s in spans)
+    chunked = [_chunks_of(s) for s in spans]
+    n_chunks = sum(len(c) for _, c in chunked)
+    n_windows = sum(c.n_windows() for _, cs in chunked for c in cs) + n_chunks - len(spans)
     windowed = n_windows > 1
     bar = None
     if progress:
@@ -2039,10 +2201,33 @@ def solve_noc(
             if windowed
             else _ProgressBar(params.max_iter)
         )
-    workers = min(params.workers, len(spans))
+    workers = min(params.workers, n_chunks)
     outcomes: list[_SpanOutcome] = []
     try:
-        if workers <= 1:
+        if n_chunks > len(spans):  # chunks of the pieces in parallel, then the joins here
+            flat = [c for _, cs in chunked for c in cs]
+            if workers <= 1:
+                flat_out = [
+                    _solve_span(c, report=bar.window_done if bar else None) for c in flat
+                ]
+            else:
+                flat_out = _solve_spans_parallel(flat, workers, bar, local_first=True)
+            i = 0
+            for span, (starts, cs) in zip(spans, chunked, strict=True):
+                part = flat_out[i : i + len(cs)]
+                i += len(cs)
+                bad = [o for o in part if not o.ok]
+                if bad:
+                    outcomes.append(bad[0])
+                    break
+                outcomes.append(
+                    _join_chunks(span, starts, part, bar.window_done if bar else None)
+                    if len(cs) > 1
+                    else part[0]
+                )
+                if not outcomes[-1].ok:
+                    break
+        elif workers <= 1:
             for span in spans:
                 cb = bar.callback if (bar is not None and not windowed) else None
                 outcome = _solve_span(span, report=bar.window_done if windowed and bar else None,
@@ -2177,9 +2362,10 @@ def _window_bounds(
     end_pose: FloatArray,
     held: NDArray[np.bool_],
     params: NOCParameters,
+    end_rate: FloatArray | None = None,
 ) -> tuple[FloatArray, FloatArray]:
-    """Variable bounds of a window of ``n`` nodes: start state, end condition, tilt rate,
-    held controls."""
+    """Variable bounds of a window of ``n`` nodes: start state, end condition (``"state"``:
+    the pose `end_pose` and the rate `end_rate`), tilt rate, held controls."""
     nx, nf, nz = model.nx, model.nf, model.nz
     n_w = nx * n + nf * (n - 1)
     lbx = np.full(n_w, -np.inf)
@@ -2193,8 +2379,12 @@ def _window_bounds(
     X_lb[0] = X_ub[0] = x_a
     if end_condition in ("rear_at_rest", "at_rest"):
         X_lb[-1, nz : nz + nf] = X_ub[-1, nz : nz + nf] = 0.0
-    if end_condition == "rear_at_rest":
+    if end_condition in ("rear_at_rest", "state"):
         X_lb[-1, nz + nf :] = X_ub[-1, nz + nf :] = end_pose[list(model.free)]
+    if end_condition == "state":
+        if end_rate is None:
+            raise ValueError("end condition 'state': expected an end rate")
+        X_lb[-1, nz : nz + nf] = X_ub[-1, nz : nz + nf] = end_rate[list(model.free)]
     U_lb = lbx[nx * n :].reshape(n - 1, nf)
     U_ub = ubx[nx * n :].reshape(n - 1, nf)
     U_lb[held] = 0.0

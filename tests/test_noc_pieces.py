@@ -122,3 +122,34 @@ def test_lap_settings_reach_the_tight_optimum_on_a_short_corner() -> None:
     p = lap_noc_parameters()
     assert p.rest_points == () and p.freedoms == POSE_AXES  # pieces: +9 % (docs/noc6.md)
     assert p.ipopt_options == LAP_NOC_IPOPT_OPTIONS and p.tolerance == LAP_NOC_TOLERANCE
+
+
+def test_chunks_are_joined_exactly_and_parallel_equals_serial() -> None:
+    """Two chunks (``NOCParameters.chunks``, 20 Hz grid, 2 s windows): the second chunk's
+    burn-in windows, one join window ending at its platform state, the stitched controls
+    within every limit (solve_noc's re-check) and continuous with the second chunk's plan;
+    the cost within 1 % of one chain of windows (measured +0.20 %; the lap figure is in
+    docs/noc6.md), and two worker processes (the first chunk solved in this one) give bit
+    for bit the serial result."""
+    m = two_brakings()
+    base = NOCParameters(end_condition="at_rest", sample_time=0.05, window=2.0, overlap=0.5)
+    chain = solve_noc(m, params=base)
+    serial = solve_noc(m, params=dataclasses.replace(base, chunks=2))
+    joins = [w for w in serial.metadata["windows"] if w.get("join")]
+    assert len(joins) == 1 and joins[0]["status"] == "Solve_Succeeded"
+    # the join ends at the cut + overlap: from there on the controls are the second chunk's,
+    # which starts from rest at the front 2.5 s before the cut
+    t_end = joins[0]["end"]
+    assert joins[0]["end"] - joins[0]["start"] == pytest.approx(2.0)
+    assert abs(serial.cost / chain.cost - 1.0) <= 0.01, (serial.cost, chain.cost)
+    assert serial.cost != chain.cost  # the chunked path was taken
+    # a join that missed the second chunk's state by d would carry d to the end: the plan
+    # ends at rest (the end condition) only if the join met it exactly
+    np.testing.assert_allclose(serial.velocity[-1], 0.0, atol=1e-9)
+    burn_in = [w for w in serial.metadata["windows"] if w["start"] < t_end and not w.get("join")]
+    assert len(burn_in) >= 4  # the first chunk's windows to the cut and the second's lead
+    parallel = solve_noc(m, params=dataclasses.replace(base, chunks=2, workers=2))
+    np.testing.assert_array_equal(parallel.acceleration, serial.acceleration)
+    assert parallel.cost == serial.cost
+    with pytest.raises(ValueError, match="chunks: got"):
+        NOCParameters(chunks=0)
