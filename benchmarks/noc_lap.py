@@ -22,9 +22,7 @@ from __future__ import annotations
 
 import argparse
 import datetime as _dt
-import json
 import os
-import platform
 import resource
 import subprocess
 import sys
@@ -35,22 +33,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from results_json import write_results  # noqa: E402
+
 from cueing.noc import NOCResult, channel_costs  # noqa: E402
-
-
-def _commit() -> str:
-    try:
-        out = subprocess.run(
-            ["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True
-        )
-        dirty = subprocess.run(
-            ["git", "-C", str(ROOT), "status", "--porcelain", "--untracked-files=no"],
-            capture_output=True,
-            text=True,
-        )
-        return out.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
-    except OSError:
-        return "unknown"
 
 
 def main() -> int:
@@ -77,12 +62,8 @@ def main() -> int:
         passed = proc.returncode == 0 and out.is_file()
         fig: dict = {
             "benchmark": "benchmarks/noc_lap.py",
-            "command": shown,
+            "measured_command": shown,
             "started_utc": started,
-            "commit": _commit(),
-            "machine": f"{platform.system()} {platform.machine()}",
-            "cpus": os.cpu_count(),
-            "python": platform.python_version(),
             "load_average_before": list(load0),
             "load_average_after": list(load1),
             "exit_code": proc.returncode,
@@ -140,9 +121,8 @@ def main() -> int:
         f"{'met' if fig['met_rss'] else 'MISSED'}"
     )
     if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(fig, indent=1) + "\n")
-        print(f"  wrote {args.json}")
+        written = write_results(args.json, fig, load0)
+        print(f"  wrote {written}")
     return 0 if passed else 1
 
 

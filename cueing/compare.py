@@ -167,6 +167,11 @@ SWITCHED_SETTINGS: dict[str, dict[str, Any]] = {
 #: of 1001 nodes (docs/noc6.md).
 LAP_NOC_WINDOW = 1.5
 LAP_NOC_OVERLAP = 0.5
+#: Chunks of the lap NOC solved in parallel, one process each (``NOCParameters.chunks``,
+#: ``workers``; the machine's two cores): only manoeuvres of at least three windows per
+#: chunk (9 s) are cut, so the lap segments (<= 6 s) are solved as before. Loss against one
+#: chain of windows: docs/noc6.md.
+LAP_NOC_CHUNKS = 2
 #: IPOPT optimality tolerance of the lap NOC (scaled per window): 1e-6 instead of the
 #: braking study's 1e-8 cut the iterations of a 2 s lap segment from 114 to 28 for +0.013 %
 #: of its six-channel cost (docs/noc6.md).
@@ -346,8 +351,9 @@ def lap_noc_parameters(layer: Any = None) -> Any:
     stop pose of its leg brake (``singularity_stop_deceleration = layer.a_brake``),
     at rest at the front stroke at the start (prepositioning), at rest at the end, 100 Hz,
     receding windows of :data:`LAP_NOC_WINDOW` s overlapping by :data:`LAP_NOC_OVERLAP` s,
-    :data:`LAP_NOC_TOLERANCE`, :data:`LAP_NOC_IPOPT_OPTIONS`, compiled derivatives (the
-    losses of each choice against one tight solve: docs/noc6.md). Independent pieces at the
+    :data:`LAP_NOC_TOLERANCE`, :data:`LAP_NOC_IPOPT_OPTIONS`, compiled derivatives, and
+    :data:`LAP_NOC_CHUNKS` chunks on as many processes (the losses of each choice against
+    one tight solve: docs/noc6.md). Independent pieces at the
     braking onsets on two processes (``rest_points = "braking"``, ``workers = 2`` in a
     scenario's ``[noc]`` table) halve the wall time but cost +9 % on the segment measured,
     so they are not the default."""
@@ -363,6 +369,8 @@ def lap_noc_parameters(layer: Any = None) -> Any:
         end_condition="at_rest",
         window=LAP_NOC_WINDOW,
         overlap=LAP_NOC_OVERLAP,
+        chunks=LAP_NOC_CHUNKS,
+        workers=LAP_NOC_CHUNKS,
         compiled=True,
         tolerance=LAP_NOC_TOLERANCE,
         ipopt_options=dict(LAP_NOC_IPOPT_OPTIONS),

@@ -353,6 +353,12 @@ class NOCParameters:
         over the whole manoeuvre). A join that fails falls back to solving that chunk again
         from the true state. Chunks shorter than three windows are merged. Default 1 (one
         chain of windows; the loss of two chunks against it is measured in docs/noc6.md).
+    warm_start : bool
+        Start each window after the first from the previous window's multipliers over the
+        overlap (zero elsewhere), with :data:`WARM_START_OPTIONS`; the primal warm start
+        over the overlap is always used. Default False (measured on the 4.5 s sweeper
+        segment: 201 instead of 249 iterations, one window 133 -> 65 but two 43 -> 53, cost
+        +0.004 %; docs/noc6.md).
     ipopt_options : dict
         Further IPOPT options (names without the ``ipopt.`` prefix, e.g.
         ``{"mu_strategy": "adaptive"}``), applied after the ones :func:`solve_noc` sets.
@@ -383,6 +389,7 @@ class NOCParameters:
     rest_points: tuple[float, ...] | str = ()
     workers: int = 1
     chunks: int = 1
+    warm_start: bool = False
     ipopt_options: dict[str, Any] = field(default_factory=dict, hash=False)
 
     def __post_init__(self) -> None:
@@ -523,7 +530,7 @@ class NOCParameters:
                 "names (str) to values (str, int or float)"
             )
         object.__setattr__(self, "ipopt_options", dict(io))
-        for flag in ("verbose", "compiled"):
+        for flag in ("verbose", "compiled", "warm_start"):
             if not isinstance(getattr(self, flag), bool):
                 raise ValueError(
                     f"NOCParameters.{flag}: got {getattr(self, flag)!r}, expected a bool"
@@ -1345,6 +1352,7 @@ class _WindowSolver:
         scale: float,
         switched: bool,
         callback: Any = None,
+        warm: bool = False,
     ) -> None:
         import casadi as ca
 
@@ -1399,6 +1407,8 @@ class _WindowSolver:
             "print_time": bool(params.verbose),
             "error_on_fail": False,
         }
+        if warm:
+            opts.update({f"ipopt.{k}": v for k, v in WARM_START_OPTIONS.items()})
         opts.update({f"ipopt.{k}": v for k, v in params.ipopt_options.items()})
         if callback is not None:
             opts["iteration_callback"] = callback(self.n_w, self.n_g)
@@ -1413,9 +1423,17 @@ class _WindowSolver:
         p: FloatArray,
         lbx: FloatArray,
         ubx: FloatArray,
+        lam: tuple[FloatArray, FloatArray] | None = None,
     ) -> tuple[FloatArray, str, int, float, bool]:
         t0 = _time.perf_counter()
-        sol = self.solver(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
+        kw: dict[str, Any] = {}
+        if lam is not None:
+            kw = {"lam_x0": lam[0], "lam_g0": lam[1]}
+        sol = self.solver(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg, **kw)
+        self.last_lam = (
+            np.asarray(sol["lam_x"], dtype=np.float64).ravel(),
+            np.asarray(sol["lam_g"], dtype=np.float64).ravel(),
+        )
         elapsed = _time.perf_counter() - t0
         stats = self.solver.stats()
         status = str(stats.get("return_status", "unknown"))
@@ -1678,6 +1696,17 @@ BRAKING_ONSET: float = -0.5 * 9.80665
 #: closer than this to each other or to the ends are dropped.
 MIN_PIECE: float = 2.0
 
+#: IPOPT options of a window warm started from the previous window's multipliers
+#: (``NOCParameters.warm_start``): start the barrier at 1e-4 instead of 0.1 and push the
+#: warm start only 1e-6 inside its bounds.
+WARM_START_OPTIONS: dict[str, Any] = {
+    "warm_start_init_point": "yes",
+    "mu_init": 1e-4,
+    "warm_start_bound_push": 1e-6,
+    "warm_start_mult_bound_push": 1e-6,
+    "warm_start_slack_bound_push": 1e-6,
+}
+
 _MODELS: dict[bytes, _Model] = {}
 
 
@@ -1791,21 +1820,23 @@ def _solve_span(span: _Span, report: Any = None, callback: Any = None) -> _SpanO
     n_win, commit = span.window_plan()
     windowed = n_win < n_int
     switched = params.cost == "switched"
-    solvers: dict[int, _WindowSolver] = {}
+    solvers: dict[tuple[int, bool], _WindowSolver] = {}
     u_all = np.array(span.u_guess, dtype=np.float64)
     windows: list[dict[str, Any]] = []
     a, x_a = 0, np.asarray(span.x_start, dtype=np.float64)
     ipopt_time, iterations, status = 0.0, 0, "unknown"
+    warm: tuple[int, tuple[FloatArray, FloatArray]] | None = None
     while True:
         last = not windowed or n_int - a <= n_win + commit // 2
         b = n_int if last else a + n_win
         n = b - a + 1
-        if n not in solvers:
-            solvers[n] = _WindowSolver(
+        key = (n, warm is not None)
+        if key not in solvers:
+            solvers[key] = _WindowSolver(
                 model, n, span.hexapod, params, 1.0 if span.scale is None else span.scale,
-                switched, callback,
+                switched, callback, warm is not None,
             )  # fmt: skip
-        solver = solvers[n]
+        solver = solvers[key]
         end_condition = span.end_condition if last else "at_rest"
         lbx, ubx = _window_bounds(
             model, n, x_a, end_condition, span.end_pose, span.held[a:b], params, span.end_rate
@@ -1828,7 +1859,14 @@ def _solve_span(span: _Span, report: Any = None, callback: Any = None) -> _SpanO
         u0w = u_all[a:b]
         x0w = _simulate(model, x_a, u0w)
         w0 = np.concatenate([x0w.T.ravel(), u0w.ravel()])
-        sol, status, its, elapsed, ok = solver.solve(w0, np.concatenate(p_parts), lbx, ubx)
+        lam0 = None
+        if warm is not None:
+            lam0 = _shift_duals(model, warm, n, commit)
+        sol, status, its, elapsed, ok = solver.solve(
+            w0, np.concatenate(p_parts), lbx, ubx, lam0
+        )
+        if params.warm_start:
+            warm = (n, solver.last_lam)
         ipopt_time += elapsed
         iterations += its
         t_a, t_b = float(t[a]), float(t[b])
@@ -1841,7 +1879,7 @@ def _solve_span(span: _Span, report: Any = None, callback: Any = None) -> _SpanO
             where = f" in the window [{t_a:.3f}, {t_b:.3f}] s" if windowed or span.offset else ""
             return _SpanOutcome(
                 u_all, windows, ipopt_time, iterations, status, False,
-                f"no trajectory is returned{where}", solvers[n].n_w, solvers[n].n_g,
+                f"no trajectory is returned{where}", solver.n_w, solver.n_g,
             )  # fmt: skip
         u_win = sol[nx * n :].reshape(n - 1, nf)
         u_all[a:b] = u_win  # committed part, and the warm start of the overlap
@@ -1853,6 +1891,28 @@ def _solve_span(span: _Span, report: Any = None, callback: Any = None) -> _SpanO
         u_all, windows, ipopt_time, iterations, status, True, "",
         max(s.n_w for s in solvers.values()), max(s.n_g for s in solvers.values()),
     )  # fmt: skip
+
+
+def _shift_duals(
+    model: _Model, warm: tuple[int, tuple[FloatArray, FloatArray]], n: int, shift: int
+) -> tuple[FloatArray, FloatArray]:
+    """Multipliers of the previous window (``n_prev`` nodes) moved `shift` nodes earlier
+    onto a window of `n` nodes (zero where there is none, and on the previous window's end
+    conditions)."""
+    n_prev, (lam_x, lam_g) = warm
+    nx, nf = model.nx, model.nf
+    ng_s = model.stage.size1_out(0)
+    keep = max(0, min(n_prev - shift, n))  # nodes carried over
+    lx = np.zeros(nx * n + nf * (n - 1))
+    Xp = lam_x[: nx * n_prev].reshape(n_prev, nx)
+    Up = lam_x[nx * n_prev :].reshape(n_prev - 1, nf)
+    lx[: nx * n].reshape(n, nx)[: keep - 1] = Xp[shift : shift + keep - 1]
+    ku = max(0, min(keep - 1, n - 1))
+    lx[nx * n :].reshape(n - 1, nf)[:ku] = Up[shift : shift + ku]
+    lg = np.zeros((n - 1) * ng_s + (lam_g.size - (n_prev - 1) * ng_s))
+    Gp = lam_g[: (n_prev - 1) * ng_s].reshape(n_prev - 1, ng_s)
+    lg[: (n - 1) * ng_s].reshape(n - 1, ng_s)[:ku] = Gp[shift : shift + ku]
+    return lx, lg
 
 
 def _span_worker(span: _Span, queue: Any) -> _SpanOutcome:
