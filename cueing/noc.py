@@ -1904,12 +1904,14 @@ def _shift_duals(
     ng_s = model.stage.size1_out(0)
     keep = max(0, min(n_prev - shift, n))  # nodes carried over
     lx = np.zeros(nx * n + nf * (n - 1))
+    lg = np.zeros((n - 1) * ng_s + (lam_g.size - (n_prev - 1) * ng_s))
+    if keep < 2:
+        return lx, lg
     Xp = lam_x[: nx * n_prev].reshape(n_prev, nx)
     Up = lam_x[nx * n_prev :].reshape(n_prev - 1, nf)
     lx[: nx * n].reshape(n, nx)[: keep - 1] = Xp[shift : shift + keep - 1]
     ku = max(0, min(keep - 1, n - 1))
     lx[nx * n :].reshape(n - 1, nf)[:ku] = Up[shift : shift + ku]
-    lg = np.zeros((n - 1) * ng_s + (lam_g.size - (n_prev - 1) * ng_s))
     Gp = lam_g[: (n_prev - 1) * ng_s].reshape(n_prev - 1, ng_s)
     lg[: (n - 1) * ng_s].reshape(n - 1, ng_s)[:ku] = Gp[shift : shift + ku]
     return lx, lg

@@ -153,3 +153,19 @@ def test_chunks_are_joined_exactly_and_parallel_equals_serial() -> None:
     assert parallel.cost == serial.cost
     with pytest.raises(ValueError, match="chunks: got"):
         NOCParameters(chunks=0)
+
+
+def test_warm_started_windows_reach_the_cold_optimum() -> None:
+    """``NOCParameters.warm_start``: each window after the first starts from the previous
+    window's multipliers (IPOPT's warm start, mu_init 1e-4); on the surge-only two brakings
+    (20 Hz, 2 s windows) it reaches the cold windows' cost to 0.1 % and satisfies every
+    limit (solve_noc's re-check)."""
+    m = two_brakings()
+    base = NOCParameters(end_condition="at_rest", sample_time=0.05, window=2.0, overlap=0.5)
+    cold = solve_noc(m, params=base)
+    warm = solve_noc(m, params=dataclasses.replace(base, warm_start=True))
+    assert warm.succeeded
+    assert abs(warm.cost / cold.cost - 1.0) <= 1e-3, (warm.cost, cold.cost)
+    assert warm.iterations != cold.iterations  # the warm start reached IPOPT
+    with pytest.raises(ValueError, match="warm_start: got"):
+        NOCParameters(warm_start=1)  # type: ignore[arg-type]
