@@ -340,8 +340,25 @@ class NOCParameters:
         optimised with the driver's vestibular state at rest at its start (the loss against
         one solve is measured in docs/noc6.md).
     workers : int
-        Processes solving the pieces in parallel (``multiprocessing`` ``spawn``), >= 1.
-        Default 1 (in this process).
+        Processes solving the pieces (or chunks) in parallel (``multiprocessing``
+        ``spawn``), >= 1. Default 1 (in this process).
+    chunks : int
+        Consecutive chunks each piece is cut into for a parallel windowed solve, >= 1 (only
+        with :attr:`window`; ignored without): chunk ``j > 0`` starts ``window + overlap``
+        before its cut, from the piece's start state (a burn-in); every chunk is solved by
+        receding windows in one of :attr:`workers` processes (the first in this one), and
+        at each cut ``c`` one join window of length :attr:`window`, from the true state at
+        ``c - (window - overlap)``, ends exactly at the next chunk's platform pose and rate
+        at ``c + overlap``; the next chunk's controls follow (the perception is re-simulated
+        over the whole manoeuvre). A join that fails falls back to solving that chunk again
+        from the true state. Chunks shorter than three windows are merged. Default 1 (one
+        chain of windows; the loss of two chunks against it is measured in docs/noc6.md).
+    warm_start : bool
+        Start each window after the first from the previous window's multipliers over the
+        overlap (zero elsewhere), with :data:`WARM_START_OPTIONS`; the primal warm start
+        over the overlap is always used. Default False (measured on the 4.5 s sweeper
+        segment: 201 instead of 249 iterations, one window 133 -> 65 but two 43 -> 53, cost
+        +0.004 %; docs/noc6.md).
     ipopt_options : dict
         Further IPOPT options (names without the ``ipopt.`` prefix, e.g.
         ``{"mu_strategy": "adaptive"}``), applied after the ones :func:`solve_noc` sets.
@@ -371,6 +388,8 @@ class NOCParameters:
     compiled: bool = False
     rest_points: tuple[float, ...] | str = ()
     workers: int = 1
+    chunks: int = 1
+    warm_start: bool = False
     ipopt_options: dict[str, Any] = field(default_factory=dict, hash=False)
 
     def __post_init__(self) -> None:
@@ -499,6 +518,9 @@ class NOCParameters:
         wk = self.workers
         if not (isinstance(wk, int) and not isinstance(wk, bool) and wk >= 1):
             raise ValueError(f"NOCParameters.workers: got {wk!r}, expected an integer >= 1")
+        ch = self.chunks
+        if not (isinstance(ch, int) and not isinstance(ch, bool) and ch >= 1):
+            raise ValueError(f"NOCParameters.chunks: got {ch!r}, expected an integer >= 1")
         io = self.ipopt_options
         if not isinstance(io, dict) or not all(
             isinstance(k, str) and isinstance(v, (str, int, float)) for k, v in io.items()
@@ -508,7 +530,7 @@ class NOCParameters:
                 "names (str) to values (str, int or float)"
             )
         object.__setattr__(self, "ipopt_options", dict(io))
-        for flag in ("verbose", "compiled"):
+        for flag in ("verbose", "compiled", "warm_start"):
             if not isinstance(getattr(self, flag), bool):
                 raise ValueError(
                     f"NOCParameters.{flag}: got {getattr(self, flag)!r}, expected a bool"
@@ -1330,6 +1352,7 @@ class _WindowSolver:
         scale: float,
         switched: bool,
         callback: Any = None,
+        warm: bool = False,
     ) -> None:
         import casadi as ca
 
@@ -1384,6 +1407,8 @@ class _WindowSolver:
             "print_time": bool(params.verbose),
             "error_on_fail": False,
         }
+        if warm:
+            opts.update({f"ipopt.{k}": v for k, v in WARM_START_OPTIONS.items()})
         opts.update({f"ipopt.{k}": v for k, v in params.ipopt_options.items()})
         if callback is not None:
             opts["iteration_callback"] = callback(self.n_w, self.n_g)
@@ -1398,9 +1423,17 @@ class _WindowSolver:
         p: FloatArray,
         lbx: FloatArray,
         ubx: FloatArray,
+        lam: tuple[FloatArray, FloatArray] | None = None,
     ) -> tuple[FloatArray, str, int, float, bool]:
         t0 = _time.perf_counter()
-        sol = self.solver(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
+        kw: dict[str, Any] = {}
+        if lam is not None:
+            kw = {"lam_x0": lam[0], "lam_g0": lam[1]}
+        sol = self.solver(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg, **kw)
+        self.last_lam = (
+            np.asarray(sol["lam_x"], dtype=np.float64).ravel(),
+            np.asarray(sol["lam_g"], dtype=np.float64).ravel(),
+        )
         elapsed = _time.perf_counter() - t0
         stats = self.solver.stats()
         status = str(stats.get("return_status", "unknown"))
@@ -1663,6 +1696,17 @@ BRAKING_ONSET: float = -0.5 * 9.80665
 #: closer than this to each other or to the ends are dropped.
 MIN_PIECE: float = 2.0
 
+#: IPOPT options of a window warm started from the previous window's multipliers
+#: (``NOCParameters.warm_start``): start the barrier at 1e-4 instead of 0.1 and push the
+#: warm start only 1e-6 inside its bounds.
+WARM_START_OPTIONS: dict[str, Any] = {
+    "warm_start_init_point": "yes",
+    "mu_init": 1e-4,
+    "warm_start_bound_push": 1e-6,
+    "warm_start_mult_bound_push": 1e-6,
+    "warm_start_slack_bound_push": 1e-6,
+}
+
 _MODELS: dict[bytes, _Model] = {}
 
 
@@ -1727,6 +1771,7 @@ class _Span:
     u_guess: FloatArray  # (n - 1, nf)
     y_rest: FloatArray
     scale: float | None  # objective scale of one solve; None: each window its own
+    end_rate: FloatArray | None = None  # (6,) end rate of end_condition "state"
 
     def window_plan(self) -> tuple[int, int]:
         """``(n_win, commit)``: intervals per window and committed per window."""
@@ -1775,24 +1820,26 @@ def _solve_span(span: _Span, report: Any = None, callback: Any = None) -> _SpanO
     n_win, commit = span.window_plan()
     windowed = n_win < n_int
     switched = params.cost == "switched"
-    solvers: dict[int, _WindowSolver] = {}
+    solvers: dict[tuple[int, bool], _WindowSolver] = {}
     u_all = np.array(span.u_guess, dtype=np.float64)
     windows: list[dict[str, Any]] = []
     a, x_a = 0, np.asarray(span.x_start, dtype=np.float64)
     ipopt_time, iterations, status = 0.0, 0, "unknown"
+    warm: tuple[int, tuple[FloatArray, FloatArray]] | None = None
     while True:
         last = not windowed or n_int - a <= n_win + commit // 2
         b = n_int if last else a + n_win
         n = b - a + 1
-        if n not in solvers:
-            solvers[n] = _WindowSolver(
+        key = (n, warm is not None)
+        if key not in solvers:
+            solvers[key] = _WindowSolver(
                 model, n, span.hexapod, params, 1.0 if span.scale is None else span.scale,
-                switched, callback,
+                switched, callback, warm is not None,
             )  # fmt: skip
-        solver = solvers[n]
+        solver = solvers[key]
         end_condition = span.end_condition if last else "at_rest"
         lbx, ubx = _window_bounds(
-            model, n, x_a, end_condition, span.end_pose, span.held[a:b], params
+            model, n, x_a, end_condition, span.end_pose, span.held[a:b], params, span.end_rate
         )
         node_w = _trapezoid_weights(n)
         if switched:
@@ -1812,7 +1859,14 @@ def _solve_span(span: _Span, report: Any = None, callback: Any = None) -> _SpanO
         u0w = u_all[a:b]
         x0w = _simulate(model, x_a, u0w)
         w0 = np.concatenate([x0w.T.ravel(), u0w.ravel()])
-        sol, status, its, elapsed, ok = solver.solve(w0, np.concatenate(p_parts), lbx, ubx)
+        lam0 = None
+        if warm is not None:
+            lam0 = _shift_duals(model, warm, n, commit)
+        sol, status, its, elapsed, ok = solver.solve(
+            w0, np.concatenate(p_parts), lbx, ubx, lam0
+        )
+        if params.warm_start:
+            warm = (n, solver.last_lam)
         ipopt_time += elapsed
         iterations += its
         t_a, t_b = float(t[a]), float(t[b])
@@ -1825,7 +1879,7 @@ def _solve_span(span: _Span, report: Any = None, callback: Any = None) -> _SpanO
             where = f" in the window [{t_a:.3f}, {t_b:.3f}] s" if windowed or span.offset else ""
             return _SpanOutcome(
                 u_all, windows, ipopt_time, iterations, status, False,
-                f"no trajectory is returned{where}", solvers[n].n_w, solvers[n].n_g,
+                f"no trajectory is returned{where}", solver.n_w, solver.n_g,
             )  # fmt: skip
         u_win = sol[nx * n :].reshape(n - 1, nf)
         u_all[a:b] = u_win  # committed part, and the warm start of the overlap
@@ -1839,13 +1893,41 @@ def _solve_span(span: _Span, report: Any = None, callback: Any = None) -> _SpanO
     )  # fmt: skip
 
 
+def _shift_duals(
+    model: _Model, warm: tuple[int, tuple[FloatArray, FloatArray]], n: int, shift: int
+) -> tuple[FloatArray, FloatArray]:
+    """Multipliers of the previous window (``n_prev`` nodes) moved `shift` nodes earlier
+    onto a window of `n` nodes (zero where there is none, and on the previous window's end
+    conditions)."""
+    n_prev, (lam_x, lam_g) = warm
+    nx, nf = model.nx, model.nf
+    ng_s = model.stage.size1_out(0)
+    keep = max(0, min(n_prev - shift, n))  # nodes carried over
+    lx = np.zeros(nx * n + nf * (n - 1))
+    lg = np.zeros((n - 1) * ng_s + (lam_g.size - (n_prev - 1) * ng_s))
+    if keep < 2:
+        return lx, lg
+    Xp = lam_x[: nx * n_prev].reshape(n_prev, nx)
+    Up = lam_x[nx * n_prev :].reshape(n_prev - 1, nf)
+    lx[: nx * n].reshape(n, nx)[: keep - 1] = Xp[shift : shift + keep - 1]
+    ku = max(0, min(keep - 1, n - 1))
+    lx[nx * n :].reshape(n - 1, nf)[:ku] = Up[shift : shift + ku]
+    Gp = lam_g[: (n_prev - 1) * ng_s].reshape(n_prev - 1, ng_s)
+    lg[: (n - 1) * ng_s].reshape(n - 1, ng_s)[:ku] = Gp[shift : shift + ku]
+    return lx, lg
+
+
 def _span_worker(span: _Span, queue: Any) -> _SpanOutcome:
     """Process-pool entry point: solve `span`, reporting each window on `queue`."""
     return _solve_span(span, report=lambda t_end, its: queue.put((t_end, its)))
 
 
-def _solve_spans_parallel(spans: list[_Span], workers: int, bar: Any) -> list[_SpanOutcome]:
-    """Solve independent pieces in `workers` processes (``spawn``), longest first."""
+def _solve_spans_parallel(
+    spans: list[_Span], workers: int, bar: Any, local_first: bool = False
+) -> list[_SpanOutcome]:
+    """Solve independent pieces in `workers` processes (``spawn``), longest first; with
+    `local_first` the first span is solved in this process and the others by ``workers -
+    1`` processes meanwhile (one process start fewer)."""
     import concurrent.futures
     import multiprocessing
     import queue as queue_mod
@@ -1853,20 +1935,160 @@ def _solve_spans_parallel(spans: list[_Span], workers: int, bar: Any) -> list[_S
     ctx = multiprocessing.get_context("spawn")
     with ctx.Manager() as manager:
         q = manager.Queue()
-        with concurrent.futures.ProcessPoolExecutor(workers, mp_context=ctx) as pool:
-            order = sorted(range(len(spans)), key=lambda i: -spans[i].time.size)
+
+        def drain() -> None:
+            while True:
+                try:
+                    t_end, its = q.get_nowait()
+                except queue_mod.Empty:
+                    break
+                if bar is not None:
+                    bar.window_done(t_end, its)
+
+        local = 0 if local_first and workers > 1 else None
+        remote = [i for i in range(len(spans)) if i != local]
+        n_proc = workers - 1 if local is not None else workers
+        with concurrent.futures.ProcessPoolExecutor(n_proc, mp_context=ctx) as pool:
+            order = sorted(remote, key=lambda i: -spans[i].time.size)
             futures = {i: pool.submit(_span_worker, spans[i], q) for i in order}
+            results: dict[int, _SpanOutcome] = {}
+            if local is not None:
+
+                def report(t_end: float, its: int) -> None:
+                    if bar is not None:
+                        bar.window_done(t_end, its)
+                    drain()
+
+                results[local] = _solve_span(spans[local], report=report)
             pending = set(futures.values())
             while pending:
                 _, pending = concurrent.futures.wait(pending, timeout=0.2)
-                while True:
-                    try:
-                        t_end, its = q.get_nowait()
-                    except queue_mod.Empty:
-                        break
-                    if bar is not None:
-                        bar.window_done(t_end, its)
-            return [futures[i].result() for i in range(len(spans))]
+                drain()
+            drain()
+            results.update({i: f.result() for i, f in futures.items()})
+            return [results[i] for i in range(len(spans))]
+
+
+def _chunk_cuts(span: _Span) -> list[int]:
+    """Cut nodes (local to `span`) of its ``params.chunks`` chunks; chunks shorter than three
+    windows are merged (``[]``: one chunk)."""
+    k = int(span.params.chunks)
+    if k <= 1 or span.params.window is None:
+        return []
+    n_win, _ = span.window_plan()
+    n_int = span.time.size - 1
+    k = min(k, n_int // (3 * n_win))
+    return [round(j * n_int / k) for j in range(1, k)] if k > 1 else []
+
+
+def _sub_span(
+    span: _Span, a: int, b: int, x_start: FloatArray, end_condition: str, u_guess: FloatArray,
+    end_pose: FloatArray | None = None, end_rate: FloatArray | None = None,
+) -> _Span:
+    """Nodes ``a .. b`` (local) of `span` as a span of its own from `x_start`."""
+    return dataclasses.replace(
+        span,
+        offset=span.offset + a,
+        time=span.time[a : b + 1],
+        reference=span.reference[a : b + 1],
+        node_switch=span.node_switch[a : b + 1],
+        mid_switch=span.mid_switch[a:b],
+        held=span.held[a:b],
+        x_start=np.asarray(x_start, dtype=np.float64),
+        end_condition=end_condition,
+        end_pose=span.end_pose if end_pose is None else end_pose,
+        end_rate=end_rate,
+        u_guess=np.asarray(u_guess, dtype=np.float64),
+        scale=None,
+    )
+
+
+def _chunks_of(span: _Span) -> tuple[list[int], list[_Span]]:
+    """``(starts, chunks)``: the chunks of `span` (see :attr:`NOCParameters.chunks`) and
+    their first nodes (local): chunk 0 from the span's start, chunk ``j`` from ``window +
+    overlap`` before its cut, from the span's start state, each to the next cut (ending at
+    rest) or to the span's end (with its end condition)."""
+    cuts = _chunk_cuts(span)
+    if not cuts:
+        return [0], [span]
+    n_win, commit = span.window_plan()
+    lead = n_win + (n_win - commit)
+    n_int = span.time.size - 1
+    ends = [*cuts, n_int]
+    starts = [0] + [c - lead for c in cuts]
+    out = []
+    for j, (a, b) in enumerate(zip(starts, ends, strict=True)):
+        last = j == len(ends) - 1
+        guess = span.u_guess[a:b] if j == 0 else np.zeros_like(span.u_guess[a:b])
+        out.append(
+            _sub_span(span, a, b, span.x_start, span.end_condition if last else "at_rest", guess)
+        )
+    return starts, out
+
+
+def _join_chunks(
+    span: _Span, starts: list[int], outcomes: list[_SpanOutcome], report: Any = None
+) -> _SpanOutcome:
+    """Stitch the solved chunks of `span` (:func:`_chunks_of`) with one join window per cut:
+    from the true state (re-simulated from the stitched controls) at ``c - commit`` to the
+    next chunk's platform pose and rate at ``c + overlap`` (exactly: a fixed end state); the
+    next chunk's controls follow. A failed join solves that chunk again from the true state
+    by receding windows."""
+    model = _model_for(span.hexapod, span.vestibular, span.params)
+    nz, nf = model.nz, model.nf
+    free = list(model.free)
+    n_win, commit = span.window_plan()
+    ov = n_win - commit
+    n_int = span.time.size - 1
+    ends = [*[starts[j + 1] + n_win + ov for j in range(len(starts) - 1)], n_int]
+    u = np.array(outcomes[0].u, dtype=np.float64)
+    u_all = np.zeros((n_int, nf))
+    u_all[: u.shape[0]] = u
+    windows = list(outcomes[0].windows)
+    ipopt_time = sum(o.ipopt_time for o in outcomes)
+    iterations = sum(o.iterations for o in outcomes)
+    for o in outcomes[1:]:
+        windows.extend(o.windows)
+    n_w = max(o.n_variables for o in outcomes)
+    n_g = max(o.n_constraints for o in outcomes)
+    status = outcomes[-1].status
+    for j in range(1, len(starts)):
+        c = ends[j - 1]  # the cut
+        a, b = c - commit, c + ov
+        right = outcomes[j].u
+        s_j = starts[j]
+        x_true = _simulate(model, span.x_start, u_all[:a])[:, -1]
+        x_target = _simulate(model, span.x_start, right[: b - s_j])[:, -1]
+        pose6, rate6 = np.zeros(6), np.zeros(6)
+        pose6[free] = x_target[nz + nf :]
+        rate6[free] = x_target[nz : nz + nf]
+        guess = np.vstack([u_all[a:c], right[c - s_j : b - s_j]])
+        join = _sub_span(span, a, b, x_true, "state", guess, pose6, rate6)
+        res = _solve_span(join)
+        ipopt_time += res.ipopt_time
+        iterations += res.iterations
+        windows.extend({**w, "join": True} for w in res.windows)
+        if report is not None:
+            report(float(span.time[b]), res.iterations)
+        e_chunk = ends[j]
+        if res.ok:
+            u_all[a:b] = res.u
+            u_all[b:e_chunk] = right[b - s_j : e_chunk - s_j]
+        else:  # solve the chunk again from the true state
+            cond = span.end_condition if j == len(starts) - 1 else "at_rest"
+            redo = _sub_span(span, a, e_chunk, x_true, cond, right[a - s_j : e_chunk - s_j])
+            res = _solve_span(redo, report=report)
+            ipopt_time += res.ipopt_time
+            iterations += res.iterations
+            windows.extend({**w, "rejoin": True} for w in res.windows)
+            if not res.ok:
+                return _SpanOutcome(
+                    u_all, windows, ipopt_time, iterations, res.status, False, res.message,
+                    n_w, n_g,
+                )  # fmt: skip
+            u_all[a:e_chunk] = res.u
+        status = res.status
+    return _SpanOutcome(u_all, windows, ipopt_time, iterations, status, True, "", n_w, n_g)
 
 
 # ======================================================================================
@@ -2030,7 +2252,9 @@ def solve_noc(
                 scale=scale if params.window is None and len(bounds_) == 2 else None,
             )
         )
-    n_windows = sum(s.n_windows() for s in spans)
+    chunked = [_chunks_of(s) for s in spans]
+    n_chunks = sum(len(c) for _, c in chunked)
+    n_windows = sum(c.n_windows() for _, cs in chunked for c in cs) + n_chunks - len(spans)
     windowed = n_windows > 1
     bar = None
     if progress:
@@ -2039,10 +2263,33 @@ def solve_noc(
             if windowed
             else _ProgressBar(params.max_iter)
         )
-    workers = min(params.workers, len(spans))
+    workers = min(params.workers, n_chunks)
     outcomes: list[_SpanOutcome] = []
     try:
-        if workers <= 1:
+        if n_chunks > len(spans):  # chunks of the pieces in parallel, then the joins here
+            flat = [c for _, cs in chunked for c in cs]
+            if workers <= 1:
+                flat_out = [
+                    _solve_span(c, report=bar.window_done if bar else None) for c in flat
+                ]
+            else:
+                flat_out = _solve_spans_parallel(flat, workers, bar, local_first=True)
+            i = 0
+            for span, (starts, cs) in zip(spans, chunked, strict=True):
+                part = flat_out[i : i + len(cs)]
+                i += len(cs)
+                bad = [o for o in part if not o.ok]
+                if bad:
+                    outcomes.append(bad[0])
+                    break
+                outcomes.append(
+                    _join_chunks(span, starts, part, bar.window_done if bar else None)
+                    if len(cs) > 1
+                    else part[0]
+                )
+                if not outcomes[-1].ok:
+                    break
+        elif workers <= 1:
             for span in spans:
                 cb = bar.callback if (bar is not None and not windowed) else None
                 outcome = _solve_span(span, report=bar.window_done if windowed and bar else None,
@@ -2177,9 +2424,10 @@ def _window_bounds(
     end_pose: FloatArray,
     held: NDArray[np.bool_],
     params: NOCParameters,
+    end_rate: FloatArray | None = None,
 ) -> tuple[FloatArray, FloatArray]:
-    """Variable bounds of a window of ``n`` nodes: start state, end condition, tilt rate,
-    held controls."""
+    """Variable bounds of a window of ``n`` nodes: start state, end condition (``"state"``:
+    the pose `end_pose` and the rate `end_rate`), tilt rate, held controls."""
     nx, nf, nz = model.nx, model.nf, model.nz
     n_w = nx * n + nf * (n - 1)
     lbx = np.full(n_w, -np.inf)
@@ -2193,8 +2441,12 @@ def _window_bounds(
     X_lb[0] = X_ub[0] = x_a
     if end_condition in ("rear_at_rest", "at_rest"):
         X_lb[-1, nz : nz + nf] = X_ub[-1, nz : nz + nf] = 0.0
-    if end_condition == "rear_at_rest":
+    if end_condition in ("rear_at_rest", "state"):
         X_lb[-1, nz + nf :] = X_ub[-1, nz + nf :] = end_pose[list(model.free)]
+    if end_condition == "state":
+        if end_rate is None:
+            raise ValueError("end condition 'state': expected an end rate")
+        X_lb[-1, nz : nz + nf] = X_ub[-1, nz : nz + nf] = end_rate[list(model.free)]
     U_lb = lbx[nx * n :].reshape(n - 1, nf)
     U_ub = ubx[nx * n :].reshape(n - 1, nf)
     U_lb[held] = 0.0
