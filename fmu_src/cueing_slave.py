@@ -34,9 +34,12 @@ import fmu_common as _first  # noqa: F401  (first: imports python-control withou
 # isort: on
 
 import math
+from typing import ClassVar
 
 import numpy as np
 from fmu_common import (
+    _PUB_BOOL,
+    _PUB_COPY,
     DOF_NAMES,
     CueingSlave,
     ParameterError,
@@ -44,6 +47,7 @@ from fmu_common import (
     car_angular_velocity,
     car_specific_force,
     demand,
+    direct_address,
     dof_units,
     hexapod_parameter_values,
     hold_module_namespace,
@@ -81,9 +85,24 @@ _UNITS_OF_POSE = dof_units("pose")
 class Cueing(CueingSlave):
     description = "Motion cueing: car specific force and angular velocity -> platform pose demand"
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=10.0, step_size=0.001)
+    # The direct doStep (cueing/kernels/_ckernels.c, direct_cueing): the classical washout's
+    # usual sample, see _direct_addresses.
+    _DIRECT_STEP = "cueing"
+    _NOT_STATE: ClassVar[frozenset[str]] = CueingSlave._NOT_STATE | {
+        "_mirror_i",
+        "_mirror_f",
+        "_direct_checks",
+        "_k_active",
+        "_k_fault",
+        "_k_mlc",
+    }
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        # The Python scalars a direct step changes, in arrays it writes (see _clock_in)
+        self._mirror_i = np.zeros(7, dtype=np.int64)
+        self._mirror_f = np.zeros(2)
+        self._direct_checks = np.zeros(6)
         self.add_string_parameter(
             "algorithm", f"Cueing algorithm: one of {sorted(algorithms.ALGORITHMS)}", "classical"
         )
@@ -232,12 +251,14 @@ class Cueing(CueingSlave):
             "The safety layer changed the algorithm's demand at this sample (limit or fault)",
             lambda: self.layer is not None and self.layer.active,
         )
+        self._k_active = self._n_yi - 1  # its entry of the Integer/Boolean output buffer
         self.add_bool_output(
             "safety.fault",
             "The safety layer braked at this sample because its kinematics failed (a non-finite "
             "demand never reaches it: see fault.active)",
             lambda: self.layer is not None and self.layer.fault,
         )
+        self._k_fault = self._n_yi - 1
         self.add_int_output(
             "safety.active_count",
             "Samples so far (initialisation sample included) with safety.active",
@@ -275,6 +296,7 @@ class Cueing(CueingSlave):
             "the algorithm's reference; 0 while it never limited)",
             getter=lambda: 0.0 if self.layer is None else self.layer.max_leg_correction,
         )
+        self._k_mlc = self._n_y - 1  # its entry of the Real output buffer
 
     def initialise(self) -> None:
         name = self.params["algorithm"]
@@ -354,6 +376,7 @@ class Cueing(CueingSlave):
         except ValueError as exc:
             raise ParameterError(f"parameter fault.{exc}") from exc
         self.sample()
+        self._mirror_out()  # the new objects are the truth
 
     def _stroke_margin(self, platform: hexapod.Hexapod) -> float:
         """safety.stroke_margin, or the servo's tracking margin if it is negative."""
@@ -420,3 +443,133 @@ class Cueing(CueingSlave):
         self.phase = int(self.chain.phase)
         if self.chain.fault_entered:
             self.report_fault(self.chain.fault_message)
+
+    # ------------------------------------------------------------------ direct doStep
+    # While the direct step is on, the scalars it changes (the layer's and the chain's
+    # sample counts, the layer's flags and last_scale) are kept in _mirror_i/_mirror_f
+    # like the clock in _clock_n/_clock_t: the arrays are the truth between calls, read
+    # into the objects whenever Python runs (do_step, fmi2GetFMUstate) and written back
+    # after Python changed them (do_step, initialisation, fmi2SetFMUstate). The arrays
+    # the step changes (the washout's and the layer's state, the demand) are the objects'
+    # own numpy arrays, written in place.
+    def _clock_in(self) -> None:
+        super()._clock_in()
+        self._mirror_in()
+
+    def _clock_out(self) -> None:
+        super()._clock_out()
+        self._mirror_out()
+
+    def _mirror_in(self) -> None:
+        layer, chain = self.layer, self.chain
+        if layer is None or chain is None:
+            return
+        mi = self._mirror_i.tolist()
+        layer.n_steps, chain.n_steps = mi[0], mi[1]
+        layer.active, layer.fault = bool(mi[2]), bool(mi[3])
+        layer.consistent, layer._sing_hit = bool(mi[4]), bool(mi[5])
+        layer.n_inconsistent_steps = mi[6]
+        layer.last_scale, layer.max_leg_correction = self._mirror_f.tolist()
+
+    def _mirror_out(self) -> None:
+        layer, chain = self.layer, self.chain
+        if layer is None or chain is None:
+            return
+        self._mirror_i[:] = (
+            layer.n_steps, chain.n_steps, layer.active, layer.fault, layer.consistent,
+            layer._sing_hit, layer.n_inconsistent_steps,
+        )  # fmt: skip
+        self._mirror_f[:] = (layer.last_scale, layer.max_leg_correction)
+
+    def _direct_addresses(self) -> list[int | None] | None:
+        """Context of the direct step (cueing/kernels/_ckernels.c, direct_cueing): only
+        the classical washout outside the fault mode, phase rule "none" (no switch can
+        come), the layer not latched, every array the step writes distinct from every
+        other it uses; the step itself leaves every sample but the usual one (finite
+        plausible input, consistent demand passing the layer's checks without an SVD) to
+        the Python path."""
+        alg, layer, chain, sw = self.algorithm, self.layer, self.chain, self.switcher
+        if (
+            type(alg) is not algorithms.ClassicalWashout
+            or layer is None
+            or chain is None
+            or chain.algorithm is not alg
+            or chain.layer is not layer
+            or chain.switcher is not sw
+            or chain.fault != FaultCode.NONE
+            or layer._latched
+            or sw is None
+            or sw.schedule.rule != "none"
+            or sw.phase != alg.phase
+            or chain.phase != alg.phase
+        ):
+            return None
+        c = self._direct_checks
+        c[:] = (
+            float(layer.sigma_min > 0.0), layer._sig_ref, layer.sigma_check_stop,
+            float(layer._check_stop), chain.max_specific_force, chain.max_angular_velocity,
+        )  # fmt: skip
+        out = self.out
+        nz = alg._z.shape[0]
+        w = True  # written by the step
+        arrays = [
+            (self.f, 3, False), (self.w, 3, False),
+            (alg._M, None, False), (alg._z, nz, w), (alg._state, 10, w),
+            (alg._advance_params, 14, False),
+            (layer._q, 6, w), (layer._qd, 6, w), (layer._qdd, 6, w), (layer._l, 6, w),
+            (layer._v, 6, w), (layer._w, 6, w), (layer._J, 36, w), (layer._c, 6, w),
+            (layer._b, 18, False), (layer._h_minus_a, 18, False),
+            (layer._track_params, 4, False), (layer._evaluate_params, 6, False),
+            (layer._sig_ref_J, 36, False), (layer.last_correction, 6, w),
+            (layer.last_leg_correction, 6, w), (layer.last_deviation, 6, w),
+            (out.pose, 6, w), (out.velocity, 6, w), (out.acceleration, 6, w),
+            (layer.max_correction, 6, w), (layer.max_deviation, 6, w),
+            (layer._bounds_params, 8, False), (self._mirror_i, 7, w), (self._mirror_f, 2, w),
+            (c, 6, False),
+        ]  # fmt: skip
+        if alg._M.shape != (nz + 17, nz + 6) or not _disjoint_written(arrays):
+            return None
+        words: list[int | None] = [
+            direct_address(a, size, writable=writable) for a, size, writable in arrays[:25]
+        ]
+        words[3:3] = [nz]
+        words += [
+            direct_address(c, 6),
+            direct_address(self._mirror_i, 7, np.int64, writable=True),
+            direct_address(self._mirror_f, 2, writable=True),
+            direct_address(layer.max_correction, 6, writable=True),
+            direct_address(layer.max_deviation, 6, writable=True),
+            direct_address(layer._bounds_params, 8),
+        ]
+        return words
+
+    def _direct_publish_program(self) -> np.ndarray | None:
+        """The outputs a direct step changes: the demand (out.*), safety.active and
+        safety.fault (0 after it) and safety.max_leg_correction; every other output keeps
+        its value in a direct step (no published counter moves, no fault, no phase
+        switch), so it stays as last published."""
+        rows = self._direct_publish_rows()
+        if rows is None:
+            return None
+        yi0, mi = self._yi.ctypes.data, self._mirror_i.ctypes.data
+        rows.append((_PUB_BOOL, yi0 + 4 * self._k_active, mi + 8 * 2, 1))
+        rows.append((_PUB_BOOL, yi0 + 4 * self._k_fault, mi + 8 * 3, 1))
+        y0, mf = self._y.ctypes.data, self._mirror_f.ctypes.data
+        rows.append((_PUB_COPY, y0 + 8 * self._k_mlc, mf + 8, 1))
+        return np.array(rows, dtype=np.uint64).reshape(-1, 4)
+
+
+def _disjoint_written(arrays: list[tuple[np.ndarray, int | None, bool]]) -> bool:
+    """No array the direct step writes overlaps another array of its context."""
+    spans = sorted(
+        (a.ctypes.data, a.ctypes.data + a.nbytes, writable)
+        for a, _, writable in arrays
+        if isinstance(a, np.ndarray)
+    )
+    end, written = 0, False  # furthest end so far, and whether that span's array is written
+    for start, stop, writable in spans:
+        if start < end and (writable or written):
+            return False
+        if stop > end:
+            end, written = stop, writable
+    return True

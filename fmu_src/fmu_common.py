@@ -585,7 +585,7 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
         self._clock_n = np.zeros(1, dtype=np.int64)
         self._clock_t = np.zeros(1)
         # the direct doStep's context (see _direct_arm) and its publish program
-        self._direct_ctx = np.zeros(32, dtype=np.uint64)
+        self._direct_ctx = np.zeros(48, dtype=np.uint64)
         self._direct_program = np.zeros((0, 4), dtype=np.uint64)
         self._direct_on = False
         self.initialised = False
@@ -944,6 +944,14 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
 
         if self._pub_vectors or self._pub_reals or len(self._pub_cells) != len(self._pub_ints):
             return None
+        rows = self._direct_publish_rows()
+        return None if rows is None else np.array(rows, dtype=np.uint64).reshape(-1, 4)
+
+    def _direct_publish_rows(self) -> list[tuple[int, int, int, int]] | None:
+        """The rows of :meth:`_direct_publish_program` for the outputs published from
+        attribute paths and cells (None if one is not in the expected form)."""
+        import numpy as np
+
         rows = []
         y0, yi0 = self._y.ctypes.data, self._yi.ctypes.data
         for first, stop, path in self._pub_paths:
@@ -976,7 +984,7 @@ class CueingSlave(Fmi2Slave, metaclass=_SlaveType):
             if source is None or not 0 <= index < cells.size:
                 return None
             rows.append((kind, yi0 + 4 * k, source + 8 * index, 1))
-        return np.array(rows, dtype=np.uint64).reshape(-1, 4)
+        return rows
 
     def _direct_arm(self, n: int) -> None:
         """After a Python doStep of ``n`` internal samples: arm the direct step for the

@@ -453,20 +453,15 @@ static PyObject *py_ss_step(PyObject *self, PyObject *const *args, Py_ssize_t na
  * params = (dt, l_min, l_max, v_max, a_max, a_stop); the leg-limit checks of
  * SafetyLayer._evaluate (without the singularity-distance constraint). Returns -1 (and
  * fills nothing) when q, qd or qdd is not finite. */
-static PyObject *py_safety_evaluate(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+/* The arithmetic of safety_evaluate (also run by the Cueing FMU's direct step): -1 for a
+ * non-finite q, qd or qdd (nothing written), else 1 when every leg check passes, 0 if not. */
+static int safety_evaluate_core(const double *q, const double *qd, const double *qdd,
+                                const double *lp, const double *wp, const double *b,
+                                const double *hma, const double *par, double *legs, double *v,
+                                double *w, double *J, double *c)
 {
-    static const char FN[] = "safety_evaluate";
-    if (check_nargs(nargs, 13, FN)) return NULL;
-    Buffers bufs = {.n = 0};
-    ARR(q, 0, 6, 0) ARR(qd, 1, 6, 0) ARR(qdd, 2, 6, 0) ARR(lp, 3, 6, 0) ARR(wp, 4, 6, 0)
-    ARR(b, 5, 18, 0) ARR(hma, 6, 18, 0) ARR(par, 7, 6, 0)
-    ARR(legs, 8, 6, 1) ARR(v, 9, 6, 1) ARR(w, 10, 6, 1) ARR(J, 11, 36, 1) ARR(c, 12, 6, 1)
-    for (int i = 0; i < 6; i++) {
-        if (!isfinite(q[i]) || !isfinite(qd[i]) || !isfinite(qdd[i])) {
-            release(&bufs);
-            return PyLong_FromLong(-1);
-        }
-    }
+    for (int i = 0; i < 6; i++)
+        if (!isfinite(q[i]) || !isfinite(qd[i]) || !isfinite(qdd[i])) return -1;
     double dt = par[0], lmin = par[1], lmax = par[2], vm = par[3], am = par[4], as = par[5];
     kin(q, qd, b, hma, legs, J, c);
     int ok = 1;
@@ -483,6 +478,18 @@ static PyObject *py_safety_evaluate(PyObject *self, PyObject *const *args, Py_ss
             !(2.0 * as * d - w[i] * w[i] >= 0.0))
             ok = 0;
     }
+    return ok;
+}
+
+static PyObject *py_safety_evaluate(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    static const char FN[] = "safety_evaluate";
+    if (check_nargs(nargs, 13, FN)) return NULL;
+    Buffers bufs = {.n = 0};
+    ARR(q, 0, 6, 0) ARR(qd, 1, 6, 0) ARR(qdd, 2, 6, 0) ARR(lp, 3, 6, 0) ARR(wp, 4, 6, 0)
+    ARR(b, 5, 18, 0) ARR(hma, 6, 18, 0) ARR(par, 7, 6, 0)
+    ARR(legs, 8, 6, 1) ARR(v, 9, 6, 1) ARR(w, 10, 6, 1) ARR(J, 11, 36, 1) ARR(c, 12, 6, 1)
+    int ok = safety_evaluate_core(q, qd, qdd, lp, wp, b, hma, par, legs, v, w, J, c);
     release(&bufs);
     return PyLong_FromLong(ok);
 }
@@ -491,19 +498,12 @@ static PyObject *py_safety_evaluate(PyObject *self, PyObject *const *args, Py_ss
  * params = (dt, kq, kv, consistency_tol): the consistency test and tracking reference of
  * SafetyLayer.step. status -1 the demand is not finite (a_ref untouched), 0 inconsistent,
  * 1 consistent; a_ref = qdd_d + kq e_q + kv e_v. */
-static PyObject *py_safety_track(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+/* The arithmetic of safety_track (also run by the Cueing FMU's direct step). */
+static int safety_track_core(const double *qd_, const double *vd, const double *ad,
+                             const double *q, const double *v, const double *par, double *aref)
 {
-    static const char FN[] = "safety_track";
-    if (check_nargs(nargs, 7, FN)) return NULL;
-    Buffers bufs = {.n = 0};
-    ARR(qd_, 0, 6, 0) ARR(vd, 1, 6, 0) ARR(ad, 2, 6, 0) ARR(q, 3, 6, 0) ARR(v, 4, 6, 0)
-    ARR(par, 5, 4, 0) ARR(aref, 6, 6, 1)
-    for (int i = 0; i < 6; i++) {
-        if (!isfinite(qd_[i]) || !isfinite(vd[i]) || !isfinite(ad[i])) {
-            release(&bufs);
-            return PyLong_FromLong(-1);
-        }
-    }
+    for (int i = 0; i < 6; i++)
+        if (!isfinite(qd_[i]) || !isfinite(vd[i]) || !isfinite(ad[i])) return -1;
     double dt = par[0], kq = par[1], kv = par[2], tol = par[3], mq = 0.0, mv = 0.0;
     for (int i = 0; i < 6; i++) {
         double pred = v[i] + ad[i] * dt;
@@ -513,8 +513,19 @@ static PyObject *py_safety_track(PyObject *self, PyObject *const *args, Py_ssize
         if (fabs(ev) > mv || ev != ev) mv = fabs(ev);
         aref[i] = ad[i] + kq * eq + kv * ev;
     }
+    return mq <= tol && mv <= tol;
+}
+
+static PyObject *py_safety_track(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    static const char FN[] = "safety_track";
+    if (check_nargs(nargs, 7, FN)) return NULL;
+    Buffers bufs = {.n = 0};
+    ARR(qd_, 0, 6, 0) ARR(vd, 1, 6, 0) ARR(ad, 2, 6, 0) ARR(q, 3, 6, 0) ARR(v, 4, 6, 0)
+    ARR(par, 5, 4, 0) ARR(aref, 6, 6, 1)
+    int status = safety_track_core(qd_, vd, ad, q, v, par, aref);
     release(&bufs);
-    return PyLong_FromLong(mq <= tol && mv <= tol);
+    return PyLong_FromLong(status);
 }
 
 /* safety_bounds(legs, w, J, c, a_ref, params[8], lam_ref, lo, hi, lam_b) -> (within, hits)
@@ -523,13 +534,11 @@ static PyObject *py_safety_track(PyObject *self, PyObject *const *args, Py_ssize
  * lam_ref = J a_ref + c and the leg brake lam_b; within = lam_ref inside [lo, hi];
  * hits = bit mask of the limit kinds the reference breaks (bits 0-5 acceleration, 6-11
  * velocity, 12-17 stroke, by leg). */
-static PyObject *py_safety_bounds(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+/* The arithmetic of safety_bounds (also run by the Cueing FMU's direct step): within. */
+static int safety_bounds_core(const double *legs, const double *v, const double *J,
+                              const double *c, const double *aref, const double *par,
+                              double *lref, double *lo, double *hi, double *lb, long *hits_out)
 {
-    static const char FN[] = "safety_bounds";
-    if (check_nargs(nargs, 10, FN)) return NULL;
-    Buffers bufs = {.n = 0};
-    ARR(legs, 0, 6, 0) ARR(v, 1, 6, 0) ARR(J, 2, 36, 0) ARR(c, 3, 6, 0) ARR(aref, 4, 6, 0)
-    ARR(par, 5, 8, 0) ARR(lref, 6, 6, 1) ARR(lo, 7, 6, 1) ARR(hi, 8, 6, 1) ARR(lb, 9, 6, 1)
     double dt = par[0], lmin = par[1], lmax = par[2], marg = par[3], asp = par[4];
     double vplan = par[5], aplan = par[6], abrake = par[7];
     double ad = asp * dt;
@@ -556,6 +565,19 @@ static PyObject *py_safety_bounds(PyObject *self, PyObject *const *args, Py_ssiz
         if (vref > cap_up || vref < -cap_dn) hits |= 1L << (12 + i);
         if (!(lref[i] >= lo[i]) || !(lref[i] <= hi[i])) within = 0;
     }
+    *hits_out = hits;
+    return within;
+}
+
+static PyObject *py_safety_bounds(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    static const char FN[] = "safety_bounds";
+    if (check_nargs(nargs, 10, FN)) return NULL;
+    Buffers bufs = {.n = 0};
+    ARR(legs, 0, 6, 0) ARR(v, 1, 6, 0) ARR(J, 2, 36, 0) ARR(c, 3, 6, 0) ARR(aref, 4, 6, 0)
+    ARR(par, 5, 8, 0) ARR(lref, 6, 6, 1) ARR(lo, 7, 6, 1) ARR(hi, 8, 6, 1) ARR(lb, 9, 6, 1)
+    long hits = 0;
+    int within = safety_bounds_core(legs, v, J, c, aref, par, lref, lo, hi, lb, &hits);
     release(&bufs);
     return Py_BuildValue("(il)", within, hits);
 }
@@ -564,14 +586,12 @@ static PyObject *py_safety_bounds(PyObject *self, PyObject *const *args, Py_ssiz
  *               max_dev) -> max |leg_corr|
  * corr = acc - qdd_d, leg_corr = J acc + c - lam_ref, dev = pose - q_d; max_corr and
  * max_dev updated in place with |corr|, |dev|. */
-static PyObject *py_safety_report(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+/* The arithmetic of safety_report (also run by the Cueing FMU's direct step). */
+static double safety_report_core(const double *acc, const double *pose, const double *add,
+                                 const double *qdes, const double *J, const double *c,
+                                 const double *lref, double *corr, double *lcorr, double *dev,
+                                 double *mcorr, double *mdev)
 {
-    static const char FN[] = "safety_report";
-    if (check_nargs(nargs, 12, FN)) return NULL;
-    Buffers bufs = {.n = 0};
-    ARR(acc, 0, 6, 0) ARR(pose, 1, 6, 0) ARR(add, 2, 6, 0) ARR(qdes, 3, 6, 0) ARR(J, 4, 36, 0)
-    ARR(c, 5, 6, 0) ARR(lref, 6, 6, 0) ARR(corr, 7, 6, 1) ARR(lcorr, 8, 6, 1) ARR(dev, 9, 6, 1)
-    ARR(mcorr, 10, 6, 1) ARR(mdev, 11, 6, 1)
     double m = 0.0;
     for (int i = 0; i < 6; i++) {
         double s = 0.0;
@@ -584,6 +604,19 @@ static PyObject *py_safety_report(PyObject *self, PyObject *const *args, Py_ssiz
         if (d > mdev[i] || d != d) mdev[i] = d;
         if (l > m || l != l) m = l;
     }
+    return m;
+}
+
+static PyObject *py_safety_report(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    static const char FN[] = "safety_report";
+    if (check_nargs(nargs, 12, FN)) return NULL;
+    Buffers bufs = {.n = 0};
+    ARR(acc, 0, 6, 0) ARR(pose, 1, 6, 0) ARR(add, 2, 6, 0) ARR(qdes, 3, 6, 0) ARR(J, 4, 36, 0)
+    ARR(c, 5, 6, 0) ARR(lref, 6, 6, 0) ARR(corr, 7, 6, 1) ARR(lcorr, 8, 6, 1) ARR(dev, 9, 6, 1)
+    ARR(mcorr, 10, 6, 1) ARR(mdev, 11, 6, 1)
+    double m = safety_report_core(acc, pose, add, qdes, J, c, lref, corr, lcorr, dev, mcorr,
+                                  mdev);
     release(&bufs);
     return PyFloat_FromDouble(m);
 }
@@ -597,13 +630,11 @@ static double pymax(double a, double b) { return (b > a) ? b : a; }
  * outputs, state = (tilt[2], tilt_rate[2], euler_hp[3], euler_rate_hp[3]), params = (dt,
  * enable_tilt, tilt_angle_limit, tilt_rate_limit, tilt_gain, tilt_rate_step,
  * tilt_acceleration_limit, g, initial_pose[6]). */
-static PyObject *py_classical_advance(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+/* The arithmetic of classical_advance (also run by the Cueing FMU's direct step): 0, or -1
+ * when the Euler-rate matrix is singular (pitch at +-90 deg). */
+static int classical_advance_core(const double *y, const double *st, const double *par,
+                                  double *so, double *pose, double *vel, double *acc)
 {
-    static const char FN[] = "classical_advance";
-    if (check_nargs(nargs, 7, FN)) return NULL;
-    Buffers bufs = {.n = 0};
-    ARR(y, 0, 17, 0) ARR(st, 1, 10, 0) ARR(par, 2, 14, 0) ARR(so, 3, 10, 1)
-    ARR(pose, 4, 6, 1) ARR(vel, 5, 6, 1) ARR(acc, 6, 6, 1)
     double dt = par[0], lim = par[2], rate_lim = par[3], gain = par[4], rstep = par[5];
     double alim = par[6], g = par[7];
     const double *p0 = par + 8;
@@ -643,9 +674,7 @@ static PyObject *py_classical_advance(PyObject *self, PyObject *const *args, Py_
     for (int k = 0; k < 3; k++) euler[k] = st_in[4 + k] + p0[3 + k];
     rotation(euler[0], euler[1], 0.0, R, T, NULL);
     if (solve_n(3, T, y + 9, rate_hp) != 0) {
-        release(&bufs);
-        PyErr_SetString(PyExc_ArithmeticError, "classical_advance: Euler-rate matrix singular (pitch at +-90 deg)");
-        return NULL;
+        return -1;
     }
     for (int k = 0; k < 3; k++) {
         double acc_hp = (rate_hp[k] - st_in[7 + k]) / dt;
@@ -666,19 +695,48 @@ static PyObject *py_classical_advance(PyObject *self, PyObject *const *args, Py_
         for (int k = 0; k < 3; k++) mid[k] = euler[k] + (0.5 * dt) * rate_hp[k];
         rotation(mid[0], mid[1], 0.0, R, T, NULL);
         if (solve_n(3, T, dth, inc) != 0) {
-            release(&bufs);
-            PyErr_SetString(PyExc_ArithmeticError, "classical_advance: Euler-rate matrix singular (pitch at +-90 deg)");
-            return NULL;
+            return -1;
         }
         for (int k = 0; k < 3; k++) so[4 + k] = st_in[4 + k] + inc[k];
     }
+    return 0;
+}
+
+
+static PyObject *py_classical_advance(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    static const char FN[] = "classical_advance";
+    if (check_nargs(nargs, 7, FN)) return NULL;
+    Buffers bufs = {.n = 0};
+    ARR(y, 0, 17, 0) ARR(st, 1, 10, 0) ARR(par, 2, 14, 0) ARR(so, 3, 10, 1)
+    ARR(pose, 4, 6, 1) ARR(vel, 5, 6, 1) ARR(acc, 6, 6, 1)
+    int status = classical_advance_core(y, st, par, so, pose, vel, acc);
     release(&bufs);
+    if (status != 0) {
+        PyErr_SetString(PyExc_ArithmeticError,
+                        "classical_advance: Euler-rate matrix singular (pitch at +-90 deg)");
+        return NULL;
+    }
     Py_RETURN_NONE;
 }
 
 /* safety_candidate(anchor, s, a_ref, q, qd, dt, qdd_out, q_out, qd_out) -> None
  * qdd = anchor + s (a_ref - anchor), integrated with the layer's semi-implicit scheme:
  * qd' = qd + qdd dt, q' = q + qd' dt. */
+/* The arithmetic of safety_candidate (also run by the Cueing FMU's direct step). */
+static void safety_candidate_core(const double *anc, double s, const double *aref,
+                                  const double *q, const double *qd, double dt, double *qdd_o,
+                                  double *q_o, double *qd_o)
+{
+    for (int i = 0; i < 6; i++) {
+        double a = anc[i] + s * (aref[i] - anc[i]);
+        double v = qd[i] + a * dt;
+        qdd_o[i] = a;
+        qd_o[i] = v;
+        q_o[i] = q[i] + v * dt;
+    }
+}
+
 static PyObject *py_safety_candidate(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
     static const char FN[] = "safety_candidate";
@@ -688,13 +746,7 @@ static PyObject *py_safety_candidate(PyObject *self, PyObject *const *args, Py_s
     Buffers bufs = {.n = 0};
     ARR(anc, 0, 6, 0) ARR(aref, 2, 6, 0) ARR(q, 3, 6, 0) ARR(qd, 4, 6, 0)
     ARR(qdd_o, 6, 6, 1) ARR(q_o, 7, 6, 1) ARR(qd_o, 8, 6, 1)
-    for (int i = 0; i < 6; i++) {
-        double a = anc[i] + s * (aref[i] - anc[i]);
-        double v = qd[i] + a * dt;
-        qdd_o[i] = a;
-        qd_o[i] = v;
-        q_o[i] = q[i] + v * dt;
-    }
+    safety_candidate_core(anc, s, aref, q, qd, dt, qdd_o, q_o, qd_o);
     release(&bufs);
     Py_RETURN_NONE;
 }
@@ -725,6 +777,14 @@ static PyObject *py_all_finite(PyObject *self, PyObject *const *args, Py_ssize_t
     return PyBool_FromLong(ok);
 }
 
+/* The arithmetic of frobenius_distance (also run by the Cueing FMU's direct step). */
+static double frobenius_core(const double *A, const double *B)
+{
+    double s = 0.0;
+    for (int i = 0; i < 36; i++) { double d = A[i] - B[i]; s += d * d; }
+    return sqrt(s);
+}
+
 /* frobenius_distance(A, B) -> float: sqrt(sum((A - B)**2)) of two 6x6 arrays */
 static PyObject *py_frobenius_distance(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
@@ -732,10 +792,9 @@ static PyObject *py_frobenius_distance(PyObject *self, PyObject *const *args, Py
     if (check_nargs(nargs, 2, FN)) return NULL;
     Buffers bufs = {.n = 0};
     ARR(A, 0, 36, 0) ARR(B, 1, 36, 0)
-    double s = 0.0;
-    for (int i = 0; i < 36; i++) { double d = A[i] - B[i]; s += d * d; }
+    double s = frobenius_core(A, B);
     release(&bufs);
-    return PyFloat_FromDouble(sqrt(s));
+    return PyFloat_FromDouble(s);
 }
 
 /* solve6(A, b, x) -> int: 0, or -1 for a singular A */
@@ -1161,10 +1220,144 @@ static int direct_platform(const uint64_t *ctx, double step_size)
     return 0;
 }
 
+/* Cueing FMU (fmu_src/cueing_slave.py, cueing.safety.SafeCueing.step) with the classical
+ * washout, the usual samples: a finite, plausible car input well inside the fault bounds;
+ * the washout (cueing.algorithms.classical: ss_step, classical_advance); a finite demand
+ * that the layer (SafetyLayer.step) either passes unchanged (consistent with its tracked
+ * state and passing its exact checks) or tracks (inconsistent: _limit with the reference
+ * inside every leg interval, its one candidate passing the exact checks); in both the
+ * singularity distance certified by the Weyl bound (_sigma without an SVD, no stop-pose
+ * check). The slave arms it only with the phase rule "none" outside the fault mode.
+ * Anything else (a fault, the layer limiting or braking, an SVD, a stop-pose check) is
+ * left to the Python path, before anything is written. ctx[8...]:
+ *   8 car specific force[3], 9 angular velocity[3];
+ *   10 the washout's M, 11 its number of states nz, 12 its state z[nz], 13 state[10],
+ *   14 parameters[14];
+ *   15-22 the layer's q, qd, qdd, l, v, w, J, c; 23 b, 24 h_minus_a, 25 track parameters[4],
+ *   26 evaluate parameters[6], 27 the singularity reference J, 28-30 last_correction,
+ *   last_leg_correction, last_deviation;
+ *   31-33 the demand out (pose, velocity, acceleration);
+ *   34 checks[6] = (singularity constraint on, its reference sigma, sigma_check_stop,
+ *   check_stop, max_specific_force, max_angular_velocity);
+ *   35 the slave's int64 mirror of the Python scalars (layer.n_steps, chain.n_steps,
+ *   layer.active, layer.fault, layer.consistent, layer._sing_hit,
+ *   layer.n_inconsistent_steps), 36 its float64 one (layer.last_scale,
+ *   layer.max_leg_correction);
+ *   37 max_correction[6], 38 max_deviation[6], 39 bounds parameters[8]. */
+static int direct_cueing(const uint64_t *ctx, double step_size)
+{
+    int64_t n;
+    double t;
+    if (!direct_clock(ctx, step_size, &n, &t)) return 1;
+    const double *f = CTX_PTR(const double, 8), *om = CTX_PTR(const double, 9);
+    const double *chk = CTX_PTR(const double, 34);
+    /* check_car_motion: finite, and the magnitudes clearly inside the bounds (the numpy
+     * dot may round differently: a sample within 1e-12 relative of a bound goes to Python) */
+    double f2 = 0.0, w2 = 0.0;
+    for (int i = 0; i < 3; i++) {
+        if (!isfinite(f[i]) || !isfinite(om[i])) return 1;
+        f2 += f[i] * f[i];
+        w2 += om[i] * om[i];
+    }
+    if (!(sqrt(f2) <= chk[4] * (1.0 - 1e-12)) || !(sqrt(w2) <= chk[5] * (1.0 - 1e-12)))
+        return 1;
+    /* the washout: [z'; y] = M [z; u], then the tilt coordination and Euler rates */
+    Py_ssize_t nz = (Py_ssize_t)ctx[11];
+    if (nz > 256) return 1;
+    const double *apar = CTX_PTR(const double, 14); /* apar[7]: g, as in ClassicalWashout */
+    double u[6] = {f[0], f[1], f[2] - apar[7], om[0], om[1], om[2]};
+    double zn[256], y[17], st[10], pose[6], vel[6], acc[6];
+    ss_step_core(CTX_PTR(const double, 10), nz, 6, 17, CTX_PTR(const double, 12), u, zn, y);
+    if (classical_advance_core(y, CTX_PTR(const double, 13), apar, st, pose, vel, acc) != 0)
+        return 1;
+    for (int i = 0; i < 6; i++)
+        if (!isfinite(pose[i]) || !isfinite(vel[i]) || !isfinite(acc[i])) return 1;
+    /* the layer */
+    const double *lq = CTX_PTR(const double, 15), *lqd = CTX_PTR(const double, 16);
+    const double *lJ = CTX_PTR(const double, 21), *lc = CTX_PTR(const double, 22);
+    const double *tpar = CTX_PTR(const double, 25);
+    double aref[6], legs[6], lv[6], lw[6], J[36], c[6];
+    double qn[6], qdn[6], qddn[6], corr[6], lcorr[6], dev[6], mcorr[6], mdev[6];
+    double largest = 0.0;
+    int track = safety_track_core(pose, vel, acc, lq, lqd, tpar, aref);
+    int check_stop = chk[3] != 0.0;
+    if (track < 0) return 1;
+    if (track == 1) { /* consistent: emitted unchanged if it passes */
+        memcpy(qn, pose, sizeof qn);
+        memcpy(qdn, vel, sizeof qdn);
+        memcpy(qddn, acc, sizeof qddn);
+        memset(corr, 0, sizeof corr);
+        memset(lcorr, 0, sizeof lcorr);
+        memset(dev, 0, sizeof dev);
+    } else { /* inconsistent: _limit's tracking reference, if inside every leg interval */
+        double lref[6], lo[6], hi[6], lb[6], rhs[6], ab[6];
+        long hits;
+        if (safety_bounds_core(CTX_PTR(const double, 18), CTX_PTR(const double, 20), lJ, lc,
+                               aref, CTX_PTR(const double, 39), lref, lo, hi, lb, &hits) != 1)
+            return 1;
+        for (int i = 0; i < 6; i++) rhs[i] = lb[i] - lc[i];
+        if (solve_n(6, lJ, rhs, ab) != 0) return 1; /* _pose_acc of the brake: a fault */
+        const double zero[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+        safety_candidate_core(zero, 1.0, aref, lq, lqd, tpar[0], qddn, qn, qdn);
+        check_stop = 0; /* _limit: R2 at every sigma only while limiting */
+        /* safety_report with the tracked state's J and c (into copies of the maxima) */
+        memcpy(mcorr, CTX_PTR(const double, 37), sizeof mcorr);
+        memcpy(mdev, CTX_PTR(const double, 38), sizeof mdev);
+        largest = safety_report_core(qddn, qn, acc, pose, lJ, lc, lref, corr, lcorr, dev,
+                                     mcorr, mdev);
+    }
+    if (safety_evaluate_core(qn, qdn, qddn, CTX_PTR(const double, 18),
+                             CTX_PTR(const double, 20), CTX_PTR(const double, 23),
+                             CTX_PTR(const double, 24), CTX_PTR(const double, 26), legs, lv, lw,
+                             J, c) != 1)
+        return 1;
+    if (chk[0] != 0.0) { /* SafetyLayer._regular without the SVD and the stop-pose check */
+        double bound = chk[1] - frobenius_core(J, CTX_PTR(const double, 27));
+        if (!(bound >= chk[2])) return 1;
+        if (check_stop)
+            for (int i = 0; i < 6; i++)
+                if (lw[i] != 0.0) return 1;
+    }
+    if (track != 1) {
+        memcpy(CTX_PTR(double, 37), mcorr, sizeof mcorr);
+        memcpy(CTX_PTR(double, 38), mdev, sizeof mdev);
+    }
+    /* the washout's state, the layer's state, the demand, the scalars */
+    memcpy(CTX_PTR(double, 12), zn, sizeof(double) * (size_t)nz);
+    memcpy(CTX_PTR(double, 13), st, sizeof st);
+    const double *dem[3] = {qn, qdn, qddn};
+    for (int k = 0; k < 3; k++) {
+        memcpy(CTX_PTR(double, 15 + k), dem[k], 6 * sizeof(double));
+        memcpy(CTX_PTR(double, 31 + k), dem[k], 6 * sizeof(double));
+    }
+    memcpy(CTX_PTR(double, 18), legs, sizeof legs);
+    memcpy(CTX_PTR(double, 19), lv, sizeof lv);
+    memcpy(CTX_PTR(double, 20), lw, sizeof lw);
+    memcpy(CTX_PTR(double, 21), J, sizeof J);
+    memcpy(CTX_PTR(double, 22), c, sizeof c);
+    memcpy(CTX_PTR(double, 28), corr, sizeof corr);
+    memcpy(CTX_PTR(double, 29), lcorr, sizeof lcorr);
+    memcpy(CTX_PTR(double, 30), dev, sizeof dev);
+    int64_t *mi = CTX_PTR(int64_t, 35);
+    double *mf = CTX_PTR(double, 36);
+    mi[0] += 1; /* layer.n_steps */
+    mi[1] += 1; /* chain.n_steps */
+    mi[2] = 0;  /* layer.active */
+    mi[3] = 0;  /* layer.fault */
+    mi[4] = track == 1; /* layer.consistent */
+    mi[5] = 0;  /* layer._sing_hit */
+    mi[6] += track != 1; /* layer.n_inconsistent_steps */
+    mf[0] = 1.0; /* layer.last_scale */
+    if (track != 1 && largest > mf[1]) mf[1] = largest; /* max(max_leg_correction, .) */
+    direct_commit(ctx, n, t);
+    return 0;
+}
+
 static const struct { const char *name; direct_step_fn fn; } DIRECT_STEPS[] = {
     {"platform", direct_platform},
     {"hexapod", direct_hexapod},
     {"vehicle", direct_vehicle},
+    {"cueing", direct_cueing},
 };
 
 /* direct_step_address(name) -> int: the address of the direct step function `name`
