@@ -60,6 +60,7 @@ import cueing.hexapod as hexapod
 import cueing.noc as _noc  # noqa: F401  (imported now, see below)
 import cueing.phases as phases
 import cueing.platform as motion_system
+from cueing.frames import STANDARD_GRAVITY
 from cueing.safety import (
     MAX_ANGULAR_VELOCITY,
     MAX_SPECIFIC_FORCE,
@@ -86,7 +87,7 @@ class Cueing(CueingSlave):
     description = "Motion cueing: car specific force and angular velocity -> platform pose demand"
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=10.0, step_size=0.001)
     # The direct doStep (cueing/kernels/_ckernels.c, direct_cueing): the classical washout's
-    # usual sample, see _direct_addresses.
+    # and the LQG's usual sample, see _direct_addresses.
     _DIRECT_STEP = "cueing"
     _NOT_STATE: ClassVar[frozenset[str]] = CueingSlave._NOT_STATE | {
         "_mirror_i",
@@ -102,7 +103,7 @@ class Cueing(CueingSlave):
         # The Python scalars a direct step changes, in arrays it writes (see _clock_in)
         self._mirror_i = np.zeros(7, dtype=np.int64)
         self._mirror_f = np.zeros(2)
-        self._direct_checks = np.zeros(6)
+        self._direct_checks = np.zeros(7)
         self.add_string_parameter(
             "algorithm", f"Cueing algorithm: one of {sorted(algorithms.ALGORITHMS)}", "classical"
         )
@@ -483,15 +484,23 @@ class Cueing(CueingSlave):
 
     def _direct_addresses(self) -> list[int | None] | None:
         """Context of the direct step (cueing/kernels/_ckernels.c, direct_cueing): only
-        the classical washout outside the fault mode, phase rule "none" (no switch can
+        the classical washout or the unswitched LQG without its tilt limiter, outside the
+        fault mode, phase rule "none" (no switch can
         come), the layer not latched, every array the step writes distinct from every
         other it uses; the step itself leaves every sample but the usual one (finite
         plausible input, consistent demand passing the layer's checks without an SVD) to
         the Python path."""
         alg, layer, chain, sw = self.algorithm, self.layer, self.chain, self.switcher
+        if type(alg) is algorithms.ClassicalWashout:
+            kind, n_out = 0, 17  # its state[10] and parameters[14]
+            own = [(alg._state, 10, True), (alg._advance_params, 14, False)]
+        elif type(alg) is algorithms.LQGCueing and not alg._switched and not alg._tilts:
+            kind, n_out = 1, 18  # its reference gain and initial pose
+            own = [(alg._reference_gain, 6, False), (alg.initial_pose, 6, False)]
+        else:
+            return None
         if (
-            type(alg) is not algorithms.ClassicalWashout
-            or layer is None
+            layer is None
             or chain is None
             or chain.algorithm is not alg
             or chain.layer is not layer
@@ -508,14 +517,14 @@ class Cueing(CueingSlave):
         c[:] = (
             float(layer.sigma_min > 0.0), layer._sig_ref, layer.sigma_check_stop,
             float(layer._check_stop), chain.max_specific_force, chain.max_angular_velocity,
+            STANDARD_GRAVITY,
         )  # fmt: skip
         out = self.out
         nz = alg._z.shape[0]
         w = True  # written by the step
         arrays = [
             (self.f, 3, False), (self.w, 3, False),
-            (alg._M, None, False), (alg._z, nz, w), (alg._state, 10, w),
-            (alg._advance_params, 14, False),
+            (alg._M, None, False), (alg._z, nz, w), *own,
             (layer._q, 6, w), (layer._qd, 6, w), (layer._qdd, 6, w), (layer._l, 6, w),
             (layer._v, 6, w), (layer._w, 6, w), (layer._J, 36, w), (layer._c, 6, w),
             (layer._b, 18, False), (layer._h_minus_a, 18, False),
@@ -525,21 +534,22 @@ class Cueing(CueingSlave):
             (out.pose, 6, w), (out.velocity, 6, w), (out.acceleration, 6, w),
             (layer.max_correction, 6, w), (layer.max_deviation, 6, w),
             (layer._bounds_params, 8, False), (self._mirror_i, 7, w), (self._mirror_f, 2, w),
-            (c, 6, False),
+            (c, 7, False),
         ]  # fmt: skip
-        if alg._M.shape != (nz + 17, nz + 6) or not _disjoint_written(arrays):
+        if alg._M.shape != (nz + n_out, nz + 6) or not _disjoint_written(arrays):
             return None
         words: list[int | None] = [
             direct_address(a, size, writable=writable) for a, size, writable in arrays[:25]
         ]
         words[3:3] = [nz]
         words += [
-            direct_address(c, 6),
+            direct_address(c, 7),
             direct_address(self._mirror_i, 7, np.int64, writable=True),
             direct_address(self._mirror_f, 2, writable=True),
             direct_address(layer.max_correction, 6, writable=True),
             direct_address(layer.max_deviation, 6, writable=True),
             direct_address(layer._bounds_params, 8),
+            kind,
         ]
         return words
 

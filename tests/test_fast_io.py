@@ -266,7 +266,8 @@ def test_direct_step_chain_is_bit_identical_and_skips_python(fmus: dict[str, Pat
                     saved = {n: i.fmu.getFMUstate() for n, i in on.inst.items()}
         for n in DIRECT:
             assert calls.count(n) == 1, (n, calls.count(n))
-        assert calls.count("Cueing") == 300  # no direct step (yet): always Python
+        # the Cueing FMU's direct step leaves a few samples to Python (e.g. an SVD)
+        assert 1 <= calls.count("Cueing") <= 10, calls.count("Cueing")
         with python_steps() as calls:
             for k in range(300):
                 b.append(off.step(k))
@@ -369,6 +370,77 @@ def test_direct_step_falls_back_on_faults_and_step_changes(fmus: dict[str, Path]
             replay = run(on, steps[50:])
         assert len(calls) == 1 + 2 + 5 + 1
         np.testing.assert_array_equal(np.array(replay), np.array(a[50:]))
+    finally:
+        on.free()
+        off.free()
+
+
+def test_cueing_direct_step_falls_back_where_python_must_decide(fmus: dict[str, Path]) -> None:
+    """Cueing FMU (classical washout) with car inputs that make the safety layer limit
+    (+-3 g surge steps), a 2 ms step, a restored state and a non-finite input (fault mode):
+    every output equal bit for bit with the direct step off; a sample whose layer acted
+    (safety.active) or that entered or ran in the fault mode always ran in Python, and the
+    direct step did most of the rest."""
+    with direct_step(True):
+        on = Instance(fmus["Cueing"], "cue_direct_on")
+    with direct_step(False):
+        off = Instance(fmus["Cueing"], "cue_direct_off")
+    names = [v.name for v in on.md.modelVariables if v.causality == "output"]
+    ints = [on.vr[n] for n in names if on.types[n] == "Integer"]
+    bools = [on.vr[n] for n in names if on.types[n] == "Boolean"]
+    reals = [on.vr[n] for n in names if on.types[n] == "Real"]
+    active = bools.index(on.vr["safety.active"])
+    fault = bools.index(on.vr["fault.active"])
+    g = 9.80665
+
+    def car(k: int) -> dict[str, float]:
+        surge = 3.0 * g * (1.0 if (k // 150) % 2 else -1.0) if 100 <= k < 700 else 0.0
+        f = "car.specific_force."
+        values = {f + "x": surge, f + "y": 4.0 * np.sin(0.01 * k), f + "z": g}
+        w = "car.angular_velocity."
+        values |= {w + "x": 0.0, w + "y": 0.0, w + "z": 0.3 * np.sin(0.004 * k)}
+        if k == 760:
+            values[f + "y"] = math.nan
+        return values
+
+    def run(inst: Instance, steps: list[tuple[int, float]]) -> tuple[list[list[float]], list[int]]:
+        rows, python = [], []
+        for k, h in steps:
+            inst.fmu.setReal([inst.vr[n] for n in car(k)], list(car(k).values()))
+            with python_steps() as calls:
+                status = inst.step(k * 1e-3, h)
+            python.append(len(calls))
+            rows.append(
+                [float(status)]
+                + inst.fmu.getReal(reals)
+                + [float(v) for v in inst.fmu.getInteger(ints)]
+                + [float(v) for v in inst.fmu.getBoolean(bools)]
+            )
+        return rows, python
+
+    steps = [(k, 1e-3) for k in range(400)] + [(k, 2e-3) for k in range(400, 405)]
+    steps += [(k, 1e-3) for k in range(405, 800)]
+    try:
+        for inst in (on, off):
+            inst.init()
+        a, python = run(on, steps[:300])
+        saved = on.fmu.getFMUstate()
+        rows, more = run(on, steps[300:])
+        a, python = a + rows, python + more
+        b, python_off = run(off, steps)
+        np.testing.assert_array_equal(np.array(a), np.array(b))
+        assert all(python_off)
+        rows_a = np.array(a)
+        acted = rows_a[:, 1 + len(reals) + len(ints) + active] == 1.0
+        faulted = rows_a[:, 1 + len(reals) + len(ints) + fault] == 1.0
+        ran = np.array(python) == 1
+        assert acted.sum() > 50 and faulted.sum() > 10  # the layer limited, the fault came
+        assert ran[acted].all() and ran[faulted].all()
+        assert ran[[i for i, (_, h) in enumerate(steps) if h == 2e-3]].all()
+        assert (~ran).sum() > 0.9 * (~acted & ~faulted).sum()  # the usual samples: in C
+        on.fmu.setFMUstate(saved)
+        replay, _ = run(on, steps[300:])
+        np.testing.assert_array_equal(np.array(replay), np.array(a[300:]))
     finally:
         on.free()
         off.free()

@@ -1221,7 +1221,7 @@ static int direct_platform(const uint64_t *ctx, double step_size)
 }
 
 /* Cueing FMU (fmu_src/cueing_slave.py, cueing.safety.SafeCueing.step) with the classical
- * washout, the usual samples: a finite, plausible car input well inside the fault bounds;
+ * washout or the (unswitched, tilt-free) LQG, the usual samples: a finite, plausible car input well inside the fault bounds;
  * the washout (cueing.algorithms.classical: ss_step, classical_advance); a finite demand
  * that the layer (SafetyLayer.step) either passes unchanged (consistent with its tracked
  * state and passing its exact checks) or tracks (inconsistent: _limit with the reference
@@ -1231,19 +1231,20 @@ static int direct_platform(const uint64_t *ctx, double step_size)
  * Anything else (a fault, the layer limiting or braking, an SVD, a stop-pose check) is
  * left to the Python path, before anything is written. ctx[8...]:
  *   8 car specific force[3], 9 angular velocity[3];
- *   10 the washout's M, 11 its number of states nz, 12 its state z[nz], 13 state[10],
- *   14 parameters[14];
+ *   10 the algorithm's M, 11 its number of states nz, 12 its state z[nz]; classical:
+ *   13 state[10], 14 parameters[14]; LQG: 13 reference gain[6], 14 initial pose[6];
  *   15-22 the layer's q, qd, qdd, l, v, w, J, c; 23 b, 24 h_minus_a, 25 track parameters[4],
  *   26 evaluate parameters[6], 27 the singularity reference J, 28-30 last_correction,
  *   last_leg_correction, last_deviation;
  *   31-33 the demand out (pose, velocity, acceleration);
- *   34 checks[6] = (singularity constraint on, its reference sigma, sigma_check_stop,
- *   check_stop, max_specific_force, max_angular_velocity);
+ *   34 checks[7] = (singularity constraint on, its reference sigma, sigma_check_stop,
+ *   check_stop, max_specific_force, max_angular_velocity, g);
  *   35 the slave's int64 mirror of the Python scalars (layer.n_steps, chain.n_steps,
  *   layer.active, layer.fault, layer.consistent, layer._sing_hit,
  *   layer.n_inconsistent_steps), 36 its float64 one (layer.last_scale,
  *   layer.max_leg_correction);
- *   37 max_correction[6], 38 max_deviation[6], 39 bounds parameters[8]. */
+ *   37 max_correction[6], 38 max_deviation[6], 39 bounds parameters[8];
+ *   40 the algorithm: 0 classical, 1 LQG. */
 static int direct_cueing(const uint64_t *ctx, double step_size)
 {
     int64_t n;
@@ -1261,15 +1262,31 @@ static int direct_cueing(const uint64_t *ctx, double step_size)
     }
     if (!(sqrt(f2) <= chk[4] * (1.0 - 1e-12)) || !(sqrt(w2) <= chk[5] * (1.0 - 1e-12)))
         return 1;
-    /* the washout: [z'; y] = M [z; u], then the tilt coordination and Euler rates */
     Py_ssize_t nz = (Py_ssize_t)ctx[11];
     if (nz > 256) return 1;
-    const double *apar = CTX_PTR(const double, 14); /* apar[7]: g, as in ClassicalWashout */
-    double u[6] = {f[0], f[1], f[2] - apar[7], om[0], om[1], om[2]};
-    double zn[256], y[17], st[10], pose[6], vel[6], acc[6];
-    ss_step_core(CTX_PTR(const double, 10), nz, 6, 17, CTX_PTR(const double, 12), u, zn, y);
-    if (classical_advance_core(y, CTX_PTR(const double, 13), apar, st, pose, vel, acc) != 0)
-        return 1;
+    double raw[6] = {f[0], f[1], f[2] - chk[6], om[0], om[1], om[2]};
+    double zn[256], y[18], st[10], pose[6], vel[6], acc[6];
+    const double *M = CTX_PTR(const double, 10), *z = CTX_PTR(const double, 12);
+    if (ctx[40] == 0) {
+        /* classical washout: [z'; y] = M [z; u], then the tilt coordination and Euler
+         * rates (ClassicalWashout._advance) */
+        ss_step_core(M, nz, 6, 17, z, raw, zn, y);
+        if (classical_advance_core(y, CTX_PTR(const double, 13), CTX_PTR(const double, 14),
+                                   st, pose, vel, acc) != 0)
+            return 1;
+    } else {
+        /* LQG, unswitched and without a tilt limiter (LQGCueing._advance): u = gain raw,
+         * [z'; y] = M [z; u], pose = initial_pose + y[0::3], rate y[1::3], acc y[2::3] */
+        const double *gain = CTX_PTR(const double, 13), *p0 = CTX_PTR(const double, 14);
+        double u[6];
+        for (int i = 0; i < 6; i++) u[i] = gain[i] * raw[i];
+        ss_step_core(M, nz, 6, 18, z, u, zn, y);
+        for (int k = 0; k < 6; k++) {
+            pose[k] = p0[k] + y[3 * k];
+            vel[k] = y[3 * k + 1];
+            acc[k] = y[3 * k + 2];
+        }
+    }
     for (int i = 0; i < 6; i++)
         if (!isfinite(pose[i]) || !isfinite(vel[i]) || !isfinite(acc[i])) return 1;
     /* the layer */
@@ -1324,7 +1341,7 @@ static int direct_cueing(const uint64_t *ctx, double step_size)
     }
     /* the washout's state, the layer's state, the demand, the scalars */
     memcpy(CTX_PTR(double, 12), zn, sizeof(double) * (size_t)nz);
-    memcpy(CTX_PTR(double, 13), st, sizeof st);
+    if (ctx[40] == 0) memcpy(CTX_PTR(double, 13), st, sizeof st);
     const double *dem[3] = {qn, qdn, qddn};
     for (int k = 0; k < 3; k++) {
         memcpy(CTX_PTR(double, 15 + k), dem[k], 6 * sizeof(double));
