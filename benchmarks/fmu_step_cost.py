@@ -48,7 +48,6 @@ from __future__ import annotations
 import argparse
 import ctypes
 import datetime
-import json
 import os
 import platform
 import statistics
@@ -68,6 +67,10 @@ from pythonfmu.builder import FmuBuilder
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from results_json import write_results  # noqa: E402
 
 from cueing.runner import ensure_fmus, run_scenario  # noqa: E402
 from cueing.scenario import load_scenario  # noqa: E402
@@ -364,9 +367,7 @@ def main() -> int:
             "fmus": table,
             "chain_median_sum_us": sum_median,
         }
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(doc, indent=1) + "\n")
-        print(f"wrote {args.json}")
+        write_results(args.json, doc, load_before)  # with "meta": date, commit, command
     return 0
 
 
