@@ -68,7 +68,15 @@ def main() -> None:
         "--fmu-dir", type=Path, default=None, help="FMUs of another build (default: build them)"
     )
     ap.add_argument("--json", type=Path, default=None, help="also write the figures here")
+    ap.add_argument(
+        "--python-steps",
+        action="store_true",
+        help="diagnosis: count the FMUs' Python do_step calls (a profile hook: the timings "
+        "are then not meaningful, and --json is refused)",
+    )
     args = ap.parse_args()
+    if args.python_steps and args.json is not None:
+        ap.error("--python-steps: the timings of a profiled run are not written (--json)")
     if args.repeats < 1:
         ap.error(f"--repeats: got {args.repeats}, expected at least 1")
 
@@ -86,7 +94,7 @@ def main() -> None:
             params = {k: dict(v) for k, v in base.parameters.items()}
             params.setdefault("Cueing", {})["algorithm"] = algorithm
             scenario = dataclasses.replace(base, parameters=params)
-            runs[algorithm].append(_run(scenario, algorithm, fmu_dir))
+            runs[algorithm].append(_run(scenario, algorithm, fmu_dir, args.python_steps))
     if args.json is not None:
         figures: dict[str, object] = {
             "scenario": base.name,
@@ -103,12 +111,27 @@ def main() -> None:
         write_results(args.json, figures, load_before)
 
 
-def _run(scenario, algorithm: str, fmu_dir: Path) -> dict[str, float]:
-    """One run of ``scenario`` through the chain; prints and returns its figures."""
+def _run(scenario, algorithm: str, fmu_dir: Path, count: bool = False) -> dict[str, float]:
+    """One run of ``scenario`` through the chain; prints and returns its figures (with
+    ``count``, also how many doSteps each FMU ran in Python, not in its direct step)."""
+    calls: dict[str, int] = {}
+
+    def hook(frame, event, arg):  # the slaves' Python do_step (fmu_src/fmu_common.py)
+        if event == "call" and frame.f_code.co_name == "do_step":
+            name = type(frame.f_locals.get("self")).__name__
+            calls[name] = calls.get(name, 0) + 1
+
     with tempfile.TemporaryDirectory() as out:
+        if count:
+            sys.setprofile(hook)
         c0, w0 = time.process_time(), time.perf_counter()
-        run = run_scenario(scenario, out, fmu_dir=fmu_dir, progress=False, plot=False)
+        try:
+            run = run_scenario(scenario, out, fmu_dir=fmu_dir, progress=False, plot=False)
+        finally:
+            sys.setprofile(None)
         cpu, wall = time.process_time() - c0, time.perf_counter() - w0
+    if count:
+        print(f"  Python do_step calls: {calls}")
     tm = run.metrics["timing"]
     sim_time = run.metrics["scenario"]["stop_time"] - scenario.start_time
     h = scenario.step_size
