@@ -804,7 +804,7 @@ def update_files(
 BENCH_RESULTS = ROOT / "benchmarks" / "results"
 #: An inline figure: ``<!--b:NAME:key.path:FMT-->text<!--/b-->``.
 INLINE = re.compile(
-    r"<!--b:(?P<file>[A-Za-z0-9_.-]+):(?P<key>[A-Za-z0-9_.+-]+):(?P<fmt>[^:>]*)-->"
+    r"<!--b:(?P<file>[A-Za-z0-9_.-]+):(?P<key>[A-Za-z0-9_.+/-]+):(?P<fmt>[^:>]*)-->"
     r"(?P<text>[^<]*)<!--/b-->"
 )
 
