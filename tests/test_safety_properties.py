@@ -5,11 +5,17 @@ adversarial *car* motion -- steps, chirps, noise, spikes up to 10 g, implausible
 spikes, NaN/inf mixed in -- through the classical washout, the LQG and the MPC. Asserted
 for every sample: no leg limit exceeded (stroke, velocity and acceleration, analytic and
 finite-difference, and the stopping condition; checked with the public Hexapod methods by
-``tests/test_safety.py::limit_violations``), every output finite; and after the input
-returns to rest (4 s), the platform is back at rest at its neutral pose (``RECOVERY_TOL``:
-1 mm for the classical washout and the MPC, 1 cm for the LQG, whose washout is slower):
-the algorithm's own washout, or the fault mode's return (triple pole at 0.5 Hz: 0.1 mm
-left of a 0.3 m offset after 4 s).
+``tests/test_safety.py::limit_violations``), every output finite; the fault mode enters
+exactly when the input itself is implausible (a non-finite value, or ``|f|`` or ``|omega|``
+above the layer's bounds: overlapping kerb spikes can add up to 20 g and more); and after
+the input returns to rest (4 s), the platform is back at rest at its neutral pose
+(``RECOVERY_TOL``: 1 mm for the MPC, 1 cm for the LQG, whose washout is slower), or, after
+a fault, by the fault mode's return (triple pole at 0.5 Hz: 0.1 mm left of a 0.3 m offset
+after 4 s). The classical washout is checked against an independent computation of where
+its linear filters put it after the rest (``classical_rest_state``): its translation and
+every rate within the tail of its slowest pole, and its attitude at the rotation that its
+high-passed body rates compose to -- not neutral in general, since rotations about
+different axes do not commute (measured up to 16 mrad after two 2 rad/s steps).
 
 The MPC runs with washout weights (``displacement_weight = velocity_weight = 5``): its
 default tuning (0.01 each, chosen for the braking cue) washes out by design slowly -- 0.17
@@ -46,9 +52,16 @@ REST = 4000  # samples of rest input after the segments
 TUNING = {"classical": {}, "lqg": {}, "mpc": {"displacement_weight": 5.0, "velocity_weight": 5.0}}
 #: After 4 s of rest input: back at the neutral pose and at rest to [m, rad, m/s, rad/s].
 #: The LQG's washout (default weights) has a slow, lightly damped mode: after a 5 g step
-#: held 0.6 s it overshoots to 8 mm at 4 s, still returning (the classical washout and the
-#: MPC with washout weights are within 1 mm; the fault mode's return within 0.1 mm).
+#: held 0.6 s it overshoots to 8 mm at 4 s, still returning (the MPC with washout weights
+#: is within 1 mm; the fault mode's return within 0.1 mm). The classical washout: see
+#: :func:`classical_rest_state` (the fault mode's return: 1 mm as well).
 RECOVERY_TOL = {"classical": 1e-3, "lqg": 1e-2, "mpc": 1e-3}
+#: The classical chain's last sample against :func:`classical_rest_state` [m, rad, m/s,
+#: rad/s]: the translation is an exact (ZOH) sample of the same linear filter (agrees to
+#: 1e-12); the attitude composes the per-sample rotations of the high-passed rates
+#: (first-order products per sample: the algorithm's midpoint Euler integration agrees to
+#: 2e-7 rad in the measured worst cases), once the safety layer passes the demand through.
+CLASSICAL_REST_TOL = 1e-5
 KINDS = st.sampled_from(["step", "chirp", "noise", "spike", "nonfinite", "absurd"])
 STATS: dict[str, int] = {"sequences": 0, "samples": 0, "violations": 0, "faults": 0}
 
@@ -75,7 +88,7 @@ def car_sequence(kinds: list[str], amps: list[float], seed: int):
         elif kind == "noise":
             f += 3.0 * G * amp * rng.normal(size=(SEG, 3))
             w += 1.0 * amp * rng.normal(size=(SEG, 3))
-        elif kind == "spike":  # kerb strikes: 10 g for 5-20 ms, both signs
+        elif kind == "spike":  # kerb strikes: 10 g for 5-20 ms, both signs (overlaps add)
             for k in rng.integers(0, SEG - 20, size=4):
                 f[k : k + rng.integers(5, 21)] += 10.0 * G * rng.choice([-1, 1]) * d
         elif kind == "nonfinite":  # NaN / inf in 2 % of the values
@@ -91,6 +104,76 @@ def car_sequence(kinds: list[str], amps: list[float], seed: int):
     F.append(np.tile([0.0, 0.0, G], (REST, 1)))
     W.append(np.zeros((REST, 3)))
     return np.vstack(F), np.vstack(W)
+
+
+def classical_rest_state(f: np.ndarray, w: np.ndarray):
+    """Where the classical washout's linear filters (default parameters) leave the platform
+    at the last sample of ``f``, ``w``, computed without the algorithm's code (scipy):
+    ``(pose, velocity, pose_bound, velocity_bound)``.
+
+    Translation: the ZOH-discretised high pass of the module docstring of
+    :mod:`cueing.algorithms.classical`, ``gain s / ((s^2 + 2 zeta omega_n s + omega_n^2)
+    (s + omega_b))`` from the specific-force difference to displacement (times ``s`` for the
+    velocity). Rotation: the body rates high-passed by ``gain s^2 / (s^2 + 2 zeta omega_n s
+    + omega_n^2)``, their per-sample integrals composed as rotations (the attitude
+    kinematics ``R_dot = R [omega]x`` that the algorithm's Euler-rate integration solves),
+    read as roll, pitch, yaw of ``Rz Ry Rx`` (:func:`cueing.frames.rotation_matrix`); the
+    Euler rates from the last high-passed rate. A zero-DC high pass brings each body-rate
+    integral back to zero, but the composed rotation of a path that turned about several
+    axes is not the identity (second order in the angles: Magnus' expansion), so the
+    attitude settles away from neutral.
+
+    ``pose_bound`` [m] (translation only) and ``velocity_bound`` [m/s, rad/s] bound, per
+    pose component, the translation and every rate still left after the rest: the input's
+    largest magnitude times the sum of the discrete channel's absolute impulse response
+    over the lags the input segments lie at (``REST`` to ``REST + 2 SEG`` samples; the
+    input is at rest after them). The slowest poles set it: ``omega_b = 1.5`` rad/s in
+    translation and the double pole of the yaw high pass at 1.5 rad/s (``e^-6 = 0.25 %``
+    after 4 s, times ``a (a t - 2) = 6`` /s for the rate's impulse response
+    ``a e^-at (a t - 2)``).
+    """
+    from scipy import signal
+    from scipy.spatial.transform import Rotation
+
+    from cueing.algorithms.classical import ClassicalWashoutParameters
+    from cueing.frames import euler_rates_from_angular_velocity
+
+    p = ClassicalWashoutParameters()
+    u = np.column_stack([f[:, 0], f[:, 1], f[:, 2] - G, w])
+    impulse = np.zeros(len(f))
+    impulse[0] = 1.0
+    pose, vel, pose_bound, vel_bound = np.zeros(6), np.zeros(6), np.zeros(3), np.zeros(6)
+
+    def run(num, den, x):  # the ZOH-discretised filter (exact samples for held inputs)
+        bd, ad = signal.ss2tf(*signal.cont2discrete(signal.tf2ss(num, den), DT, "zoh")[:4])
+        return signal.lfilter(bd[0], ad, x)
+
+    def tail(num, den, x):  # max |input| x sum of |impulse response| over the input's lags
+        return float(np.abs(x).max()) * float(np.abs(run(num, den, impulse)[REST:]).sum())
+
+    increments = np.zeros((len(f), 3))
+    rates = np.zeros(3)
+    for i, ax in enumerate(("surge", "sway", "heave", "roll", "pitch", "yaw")):
+        g, wn, z = (getattr(p, f"{ax}_{k}") for k in ("gain", "omega_n", "zeta"))
+        den = np.array([1.0, 2 * z * wn, wn**2])
+        if i < 3:
+            den = np.polymul(den, [1.0, getattr(p, f"{ax}_omega_b")])
+            pose[i] = run([g, 0.0], den, u[:, i])[-1]
+            vel[i] = run([g, 0.0, 0.0], den, u[:, i])[-1]
+            pose_bound[i] = tail([g, 0.0], den, u[:, i])
+            vel_bound[i] = tail([g, 0.0, 0.0], den, u[:, i])
+        else:
+            angle = run([g, 0.0], den, u[:, i])
+            increments[:, i - 3] = np.diff(angle, prepend=0.0)
+            rates[i - 3] = run([g, 0.0, 0.0], den, u[:, i])[-1]
+            vel_bound[i] = tail([g, 0.0, 0.0], den, u[:, i])
+    attitude = np.eye(3)
+    for step in Rotation.from_rotvec(increments).as_matrix():
+        attitude = attitude @ step
+    yaw, pitch, roll = Rotation.from_matrix(attitude).as_euler("ZYX")
+    pose[3:] = roll, pitch, yaw
+    vel[3:] = euler_rates_from_angular_velocity(pose[3:], rates)
+    return pose, vel, pose_bound, vel_bound
 
 
 def run_chain(algorithm: str, f: np.ndarray, w: np.ndarray):
@@ -120,12 +203,28 @@ def test_any_car_input_stays_in_the_limits_and_recovers(algorithm, kinds, amps, 
     STATS["sequences"] += 1
     STATS["samples"] += len(out)
     STATS["violations"] += n_viol
-    bad = {"nonfinite", "absurd"} & set(kinds)
+    # implausible input, judged on the input itself against the layer's documented bounds
+    with np.errstate(invalid="ignore"):
+        bad = bool(
+            not (np.isfinite(f).all() and np.isfinite(w).all())
+            or (np.linalg.norm(f, axis=1) > chain.max_specific_force).any()
+            or (np.linalg.norm(w, axis=1) > chain.max_angular_velocity).any()
+        )
     STATS["faults"] += int(chain.fault != FaultCode.NONE)
     assert n_viol == 0
     assert chain.layer.n_guarantee_breaches == 0
-    assert (chain.fault != FaultCode.NONE) == bool(bad), (chain.fault, chain.fault_message)
+    assert (chain.fault != FaultCode.NONE) == bad, (chain.fault, chain.fault_message)
     last = out[-1]  # neutral = the initial pose here
+    if algorithm == "classical" and not bad:
+        pose, vel, pose_bound, vel_bound = classical_rest_state(f, w)
+        err = max(np.abs(last.pose - pose).max(), np.abs(last.velocity - vel).max())
+        STATS["max_classical_rest_error_nm"] = max(
+            STATS.get("max_classical_rest_error_nm", 0), round(float(err) * 1e9)
+        )
+        assert err < CLASSICAL_REST_TOL, (err, last, pose, vel)
+        assert (np.abs(pose[:3]) <= pose_bound).all(), (pose, pose_bound)
+        assert (np.abs(vel) <= vel_bound).all(), (vel, vel_bound)
+        return
     residual = max(float(np.abs(last.pose).max()), float(np.abs(last.velocity).max()))
     key = f"max_residual_{algorithm}_um"
     STATS[key] = max(STATS.get(key, 0), round(residual * 1e6))
