@@ -52,9 +52,13 @@ Rotational channels
     rate have a fixed sign relation, so the pitch ratchets every lap (measured on a 1 km
     circuit, consecutive laps: the pitch at the lap start grew by 0.044 rad = 2.5 deg per
     lap, without bound; ``tests/test_safety_properties.py``, lap soak). Converted at its
-    own attitude the channel's washout returns every angle to the initial pose; the
-    coupling left out is second order in the tilt (at most 15 deg) times the high-passed
-    rates.
+    own attitude the channel's washout returns a rotation about one axis to the initial
+    pose; the coupling left out is second order in the tilt (at most 15 deg) times the
+    high-passed rates. A rotation about several axes is not undone by rates whose
+    integrals are each zero (rotations do not commute): the attitude settles where the
+    high-passed body rates compose to, an offset second order in the angles turned (up
+    to 16 mrad after two 0.3 s steps of 2 rad/s on random axes; checked against an
+    independent composition in ``tests/test_safety_properties.py``).
 
 Tilt coordination (optional)
     The scaled specific force ``f_x``, ``f_y`` is low-pass filtered (2nd order) and turned
