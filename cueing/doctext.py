@@ -656,8 +656,8 @@ def lap_findings_text(
             )
             + " of the NOC replay (the NOC plans at sigma_min(J) >= 1.1 x the layer's "
             "singularity floor, LAP_NOC_SINGULARITY_FACTOR; without that constraint its "
-            "plan passed near-singular poses and the layer held the replay on 1573-4738 "
-            "samples per segment, docs/noc6.md)."
+            "plan passed near-singular poses and the layer held the replay there, "
+            "docs/noc6.md)."
         )
     ratio = {n: v(n, "mpc-preview", "noc_cost") / v(n, "noc", "noc_cost") for n in tables}
 
