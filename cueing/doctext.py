@@ -788,6 +788,60 @@ def update_files(
         print(f"{'stale' if check else 'updated'}: {p}")
     return stale
 
+#: Cheap numbers of the docs' prose (seconds, no FMU), written by ``--facts`` and quoted
+#: inline with ``<!--b:doc_facts:KEY:FMT-->`` (``--bench``); tests/test_doc_numbers.py
+#: checks the file against a fresh :func:`doc_facts`.
+FACTS_FILE = ROOT / "benchmarks" / "results" / "doc_facts.json"
+
+
+def doc_facts() -> dict[str, float | int | str]:
+    """Numbers quoted in the prose of docs/compare-laps.md, docs/fmu-vendor.md and
+    docs/lqg-six-dof.md that the library gives directly (constants derived from the models,
+    counts of tables): the Cueing FMU's default stroke margin
+    (:func:`cueing.platform.servo_tracking_margin` of the default servo and hexapod), the
+    six-channel cost's rotation weight (:data:`cueing.noc.ROTATION_WEIGHT`), the number of
+    classes a saved state may hold (:data:`cueing.state_format.STATE_TYPES`), the LQG
+    ``LAP_TUNING`` values the text names."""
+    from .algorithms.lqg import LAP_TUNING
+    from .hexapod import default_hexapod
+    from .noc import ROTATION_WEIGHT
+    from .platform import ServoParameters, servo_tracking_margin
+    from .state_format import STATE_TYPES
+
+    servo = ServoParameters()
+    v_max = float(default_hexapod().limits.max_velocity)
+    out: dict[str, float | int | str] = {
+        "command": "python -m cueing.doctext --facts",
+        "stroke_margin_mm": 1e3 * servo_tracking_margin(servo, v_max),
+        "servo_bandwidth_hz": float(servo.bandwidth),
+        "servo_damping": float(servo.damping),
+        "max_leg_velocity": v_max,
+        "rotation_weight": float(ROTATION_WEIGHT),
+        "state_types": len(STATE_TYPES),
+    }
+    for k, v in LAP_TUNING.items():
+        if isinstance(v, int | float) and not isinstance(v, bool):
+            out[f"lqg_lap_{k}"] = float(v)
+    return out
+
+
+def write_facts(path: Path = FACTS_FILE, check: bool = False) -> bool:
+    """Write :func:`doc_facts` to ``path`` (atomically) unless ``check``; True if the file
+    differed."""
+    import json
+
+    from .fileio import atomic_write
+
+    text = json.dumps(doc_facts(), indent=1, sort_keys=True) + "\n"
+    old = path.read_text(encoding="utf-8") if path.is_file() else None
+    if old == text:
+        return False
+    print(f"{'stale' if check else 'updated'}: {path}")
+    if not check:
+        with atomic_write(path, "w", encoding="utf-8") as fh:
+            fh.write(text)
+    return True
+
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m cueing.doctext", description=__doc__)
@@ -811,10 +865,18 @@ def main(argv: list[str] | None = None) -> int:
         help="the blocks from the committed benchmark outputs in benchmarks/results/: the "
         "README's speed table (fmu_step_cost_*.json), the last long property-test run",
     )
+    parser.add_argument(
+        "--facts",
+        action="store_true",
+        help="benchmarks/results/doc_facts.json: numbers of the docs' prose from the library",
+    )
     parser.add_argument("--check", action="store_true", help="exit 1 if a file differs")
     args = parser.parse_args(argv)
+    facts_stale = write_facts(check=args.check) if args.facts else False
     if args.folder is None and args.laps is None and not (args.models or args.speed):
-        parser.error("give a comparison folder, --laps FOLDER, --models or --speed")
+        if args.facts:
+            return 1 if (args.check and facts_stale) else 0
+        parser.error("give a comparison folder, --laps FOLDER, --models, --speed or --facts")
     new = blocks(args.folder) if args.folder is not None else {}
     if args.models:
         new.update(model_blocks())
@@ -829,7 +891,7 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"--laps {args.laps}: no comparison.csv for segment(s) {missing}")
         new["lap-findings"] = lap_findings_block({n: args.laps / n for n in LAP_SEGMENTS})
     stale = update_files(DOC_FILES, new, args.check, keep_unknown=True)
-    return 1 if (args.check and stale) else 0
+    return 1 if (args.check and (stale or facts_stale)) else 0
 
 
 if __name__ == "__main__":
