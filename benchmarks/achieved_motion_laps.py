@@ -21,14 +21,20 @@ about a minute (classical) to tens of minutes (MPC) each on this VM; ``--segment
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import subprocess
 import sys
 import time
+from datetime import UTC, datetime
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from cueing.algorithms import make_algorithm
 from cueing.compare import LAP_RUNS, _lap_settings
+from cueing.fileio import atomic_write
 from cueing.hexapod import default_hexapod
 from cueing.io import track_data_dir
 from cueing.io.tracks import load_any_track
@@ -124,7 +130,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--segment", nargs=2, type=float, metavar=("T0", "T1"), default=None)
     ap.add_argument("--margin", type=float, default=None,
                     help="safety.stroke_margin [m] (default: the FMU's default)")  # fmt: skip
+    ap.add_argument("--json", type=Path, default=None,
+                    help="write the rows here, with date, commit, load and command")  # fmt: skip
     args = ap.parse_args(argv)
+    load_before = os.getloadavg()[0]
+    started = datetime.now(UTC).strftime("%Y-%m-%d %H:%M:%S UTC")
+    rows = []
     seg = tuple(args.segment) if args.segment else None
     print("| track | algorithm | simulated [s] | margin [mm] | end-stop hits | demand stroke "
           "| achieved stroke | achieved velocity | achieved acceleration | verdict | wall [s] "
@@ -137,12 +148,22 @@ def main(argv: list[str] | None = None) -> int:
             r = run(track, car, label, seg, args.margin)  # type: ignore[arg-type]
             ok = r["end_stop_hits"] == 0 and r["acceleration"] <= 1.05
             failed += not ok
+            rows.append({"track": name, "algorithm": label, "pass": ok, **r})
             print(f"| {name} | {label} | {r['duration']:.1f} | {r['margin_mm']:.2f} "
                   f"| {r['end_stop_hits']} | {r['demand_stroke']:.3f} | {r['stroke']:.3f} "
                   f"| {r['velocity']:.3f} | {r['acceleration']:.3f} "
                   f"| {'pass' if ok else 'FAIL'} | {r['wall']:.0f} | {r['cpu']:.0f} |",
                   flush=True)  # fmt: skip
     print(f"\n{failed} run(s) outside the criterion (0 end-stop hits, acceleration <= 1.05x)")
+    if args.json is not None:
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                                text=True).stdout.strip()  # fmt: skip
+        out = {"date": started, "commit": commit, "load_average_before": round(load_before, 2),
+               "load_average_after": round(os.getloadavg()[0], 2), "cores": os.cpu_count(),
+               "command": "python benchmarks/achieved_motion_laps.py " + " ".join(argv or []),
+               "runs": rows}  # fmt: skip
+        with atomic_write(args.json, "w", encoding="utf-8") as fh:
+            fh.write(json.dumps(out, indent=1) + "\n")
     return 1 if failed else 0
 
 

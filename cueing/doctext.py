@@ -788,6 +788,7 @@ def update_files(
         print(f"{'stale' if check else 'updated'}: {p}")
     return stale
 
+
 #: Cheap numbers of the docs' prose (seconds, no FMU), written by ``--facts`` and quoted
 #: inline with ``<!--b:doc_facts:KEY:FMT-->`` (``--bench``); tests/test_doc_numbers.py
 #: checks the file against a fresh :func:`doc_facts`.
