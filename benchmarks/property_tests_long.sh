@@ -4,9 +4,13 @@
 # or by hand, not in CI. Only the property tests run (the rest of their files run in CI).
 #   benchmarks/property_tests_long.sh                    # the per-test long counts
 #   HYPOTHESIS_LONG_EXAMPLES=1000 benchmarks/property_tests_long.sh   # one count for all
-# Long counts: 1000 (two delay properties, ~10 ms each), 500 (vestibular formula,
-# safety-layer pass-through), 100 (adversarial leg-space sequences, braking fallback, and
-# the algorithm + safety-layer chain for classical, LQG and MPC: 1-4 s per example).
+# Long counts, chosen from the CPU time per example (measured 2026-12-17, HYPOTHESIS_LONG_
+# EXAMPLES=10-300 per test, `time`'s user CPU less pytest's ~5 s start-up) so that the whole
+# profile takes about 20 minutes on an idle core: 2000 each for the two delay properties
+# (~7 ms an example), 1000 each for the vestibular formula (~15 ms) and the safety layer's
+# pass-through (~35 ms), 250 adversarial leg-space sequences (~1.4 s), 200 braking fallbacks
+# (~0.9 s) and 150 car inputs through each chain of algorithm + safety layer (classical
+# ~1.9 s, LQG ~1.2 s, MPC ~1.2 s): about 1250 s of CPU, 6900 examples.
 # Measured: docs/development.md (last run, from its log: examples, failures, wall time, load).
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -3,9 +3,11 @@
 By default (CI, ``pytest``) each property test runs its own small, derandomised number of
 examples, so the suite stays fast and deterministic. ``HYPOTHESIS_PROFILE=long`` (run by
 ``benchmarks/property_tests_long.sh``, e.g. nightly) runs each property test's own long
-count (``examples(n, long=N)``: hundreds for the cheap properties, 100 for the safety-chain
-ones that cost 1-4 s per example, so that the whole profile ends in a bounded time; the
-script prints the measured time) and draws fresh random examples each run.
+count (``examples(n, long=N)``: thousands for the cheap properties, 150-250 for the
+safety-chain ones that cost 1-2 s of CPU per example, chosen so that the whole profile
+takes about 20 minutes on an idle core: benchmarks/property_tests_long.sh lists the
+measured costs; the script prints the time it took) and draws fresh random examples each
+run.
 ``HYPOTHESIS_LONG_EXAMPLES=N`` overrides every long count with ``N``.
 """
 

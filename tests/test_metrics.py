@@ -97,7 +97,7 @@ def test_delay_of_shifted_copy_is_exact(k: int) -> None:
     assert m.delay == k * DT
 
 
-@settings(max_examples=examples(25, long=1000), derandomize=DERANDOMIZE, deadline=None)
+@settings(max_examples=examples(25, long=2000), derandomize=DERANDOMIZE, deadline=None)
 @given(k=st.integers(0, 40), seed=st.integers(0, 2**32 - 1))
 def test_delay_of_shifted_random_signal(k: int, seed: int) -> None:
     """Low-pass random signal (moving average of white noise), a copy delayed by k samples,
@@ -131,7 +131,7 @@ def test_delay_on_the_window_edge_is_not_found() -> None:
     assert axis_metrics(short, delayed(short, 5), DT, 0.05, max_lag=10.0).delay == 5 * DT
 
 
-@settings(max_examples=examples(25, long=1000), derandomize=DERANDOMIZE, deadline=None)
+@settings(max_examples=examples(25, long=2000), derandomize=DERANDOMIZE, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), k=st.integers(-30, 30))
 def test_delay_against_numpy_correlate(seed: int, k: int) -> None:
     """Independent computation: numpy.correlate of the mean-removed signals (full mode),

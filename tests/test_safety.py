@@ -205,7 +205,7 @@ def test_pass_through_smooth_small_demand():
     assert layer.max_leg_correction == 0.0 and np.all(layer.max_correction == 0.0)
 
 
-@settings(max_examples=examples(8, long=500), derandomize=DERANDOMIZE, deadline=None, database=None)
+@settings(max_examples=examples(8, long=1000), derandomize=DERANDOMIZE, deadline=None, database=None)
 @given(seed=st.integers(0, 10**6), q0=st.lists(st.floats(-0.05, 0.05), min_size=6, max_size=6))
 def test_pass_through_property(seed, q0):
     """Consistent + safe => emitted == demanded, from any start pose at rest.
@@ -260,7 +260,7 @@ KINDS = st.sampled_from(["step", "chirp", "noise", "spike", "nonfinite", "hold"]
 
 
 @settings(
-    max_examples=examples(10, long=100),
+    max_examples=examples(10, long=250),
     derandomize=DERANDOMIZE,
     deadline=None,
     database=None,
@@ -316,7 +316,7 @@ def test_end_stop_chase_at_full_speed(stroke_margin):
 
 
 # ----------------------------------------------------------------------------- (3) stopping
-@settings(max_examples=examples(6, long=100), derandomize=DERANDOMIZE, deadline=None, database=None)
+@settings(max_examples=examples(6, long=200), derandomize=DERANDOMIZE, deadline=None, database=None)
 @given(seed=st.integers(0, 2**31 - 1), amp=st.floats(0.3, 1.0))
 def test_braking_fallback_brings_every_leg_to_rest(seed, amp):
     layer = SafetyLayer(HX, DT)

@@ -185,7 +185,7 @@ def run_chain(algorithm: str, f: np.ndarray, w: np.ndarray):
 
 @pytest.mark.parametrize("algorithm", ["classical", "lqg", "mpc"])
 @settings(
-    max_examples=examples(5, long=100),
+    max_examples=examples(5, long=150),
     derandomize=DERANDOMIZE,
     deadline=None,
     database=None,

@@ -214,7 +214,7 @@ def test_otolith_pole_zero_cancellation_gives_first_order_minimal_model() -> Non
     )
 
 
-@settings(derandomize=DERANDOMIZE, max_examples=examples(60, long=500), deadline=None)
+@settings(derandomize=DERANDOMIZE, max_examples=examples(60, long=1000), deadline=None)
 @given(
     taus=st.lists(st.floats(0.005, 100.0), min_size=3, max_size=3),
     gain=st.floats(0.05, 5.0),
