@@ -4,16 +4,26 @@ on cornering segments of the built-in lap, library only (no FMUs), from rest.
 Per channel (``x, y, z`` perceived specific force, ``roll, pitch, yaw`` perceived angular
 velocity, Reid & Nahon 1985 vestibular model for both drivers): RMS of the perceived error
 and Pearson correlation of simulator against car; the largest tilt rate and leg-limit
-utilisation. Run: ``python benchmarks/lqg_lap_segments.py`` (about a minute)."""
+utilisation. Run: ``python benchmarks/lqg_lap_segments.py [--json FILE]`` (about a minute);
+docs/lqg-six-dof.md's table is written from
+``--json benchmarks/results/lqg_lap_segments.json`` by ``python -m cueing.doctext --speed``."""
 
 from __future__ import annotations
 
+import argparse
+import json
+import os
+import subprocess
+import sys
 import warnings
+from datetime import UTC, datetime
+from pathlib import Path
 
 import numpy as np
 
 from cueing.algorithms.classical import ClassicalWashout
 from cueing.algorithms.lqg import LAP_TUNING, LQGCueing, LQGParameters
+from cueing.fileio import atomic_write
 from cueing.hexapod import default_hexapod
 from cueing.lap import lap_motion
 from cueing.perception import cab_stimulus
@@ -23,7 +33,13 @@ SEGMENTS = ((33.0, 39.0), (41.0, 46.0), (56.0, 63.0))  # [s] of the built-in lap
 CHANNELS = ("x", "y", "z", "roll", "pitch", "yaw")
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--json", type=Path, default=None, help="write the rows here")
+    args = ap.parse_args(argv)
+    load_before = os.getloadavg()[0]
+    started = datetime.now(UTC).strftime("%Y-%m-%d %H:%M:%S UTC")
+    rows = []
     dt = 0.001
     m = lap_motion(dt=dt)
     hexa = default_hexapod()
@@ -42,6 +58,7 @@ def main() -> None:
             pose, vel, acc = algo.simulate(f, w)
             ps = np.hstack(perceived(t, *cab_stimulus(pose, vel, acc)))
             cells = []
+            row: dict = {"segment": [t0, t1], "method": name, "channels": {}}
             for j in range(6):
                 e = ps[:, j] - pc[:, j]
                 with warnings.catch_warnings():
@@ -49,6 +66,10 @@ def main() -> None:
                     ok = np.ptp(pc[:, j]) > 0 and np.ptp(ps[:, j]) > 0
                     r = float(np.corrcoef(pc[:, j], ps[:, j])[0, 1]) if ok else float("nan")
                 cells.append(f"{np.sqrt(np.mean(e * e)):.4g} / {r:+.3f}")
+                row["channels"][CHANNELS[j]] = {
+                    "rms": float(np.sqrt(np.mean(e * e))),
+                    "correlation": r if np.isfinite(r) else None,
+                }
             u = hexa.limit_utilisation(
                 hexa.leg_lengths(pose),
                 hexa.leg_velocities(pose, vel),
@@ -57,7 +78,18 @@ def main() -> None:
             rate = np.degrees(np.max(np.abs(vel[:, 3:5])))
             print(f"| {t0:g}-{t1:g} s | {name} | " + " | ".join(cells)
                   + f" | {rate:.2f} | {u.max():.3f} |")  # fmt: skip
+            row.update({"max_tilt_rate_deg_s": float(rate), "leg_utilisation": float(u.max())})
+            rows.append(row)
+    if args.json is not None:
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                                text=True).stdout.strip()  # fmt: skip
+        out = {"date": started, "commit": commit, "load_average_before": round(load_before, 2),
+               "load_average_after": round(os.getloadavg()[0], 2), "cores": os.cpu_count(),
+               "command": "python benchmarks/lqg_lap_segments.py " + " ".join(argv or []),
+               "rows": rows}  # fmt: skip
+        with atomic_write(args.json, "w", encoding="utf-8") as fh:
+            fh.write(json.dumps(out, indent=1) + "\n")
 
 
 if __name__ == "__main__":
-    main()
+    main(sys.argv[1:])

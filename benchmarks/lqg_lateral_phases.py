@@ -9,18 +9,28 @@ rises above ``threshold`` until it falls below it (a corner, after its entry cue
 Prints, per segment and run, the lateral perceived-error RMS [m/s^2], correlation, peak
 false cue [m/s^2] and false-cue duration [s] (cueing.metrics.false_cue, threshold 0.17
 m/s^2), and where the baseline's peak false cue comes from (sway acceleration or tilt).
-Run: ``python benchmarks/lqg_lateral_phases.py`` (about two minutes).
+Run: ``python benchmarks/lqg_lateral_phases.py [--json FILE]`` (about two minutes);
+docs/lqg-six-dof.md's table is written from
+``--json benchmarks/results/lqg_lateral_phases.json`` by ``python -m cueing.doctext --speed``.
 """
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
+import json
+import os
+import subprocess
+import sys
+from datetime import UTC, datetime
+from pathlib import Path
 
 import numpy as np
 
 from cueing.algorithms.base import Phase
 from cueing.algorithms.lqg import LAP_TUNING, LQGCueing, LQGParameters
 from cueing.compare import LAP_SEGMENTS, noc_motion
+from cueing.fileio import atomic_write
 from cueing.frames import STANDARD_GRAVITY
 from cueing.metrics import false_cue
 from cueing.perception import cab_stimulus
@@ -59,9 +69,16 @@ def run(params: LQGParameters, f: np.ndarray, w: np.ndarray, miscue: np.ndarray)
     return pose, vel, acc
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     import tempfile
-    from pathlib import Path
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--json", type=Path, default=None, help="write the rows here")
+    args = ap.parse_args(argv)
+    load_before = os.getloadavg()[0]
+    started = datetime.now(UTC).strftime("%Y-%m-%d %H:%M:%S UTC")
+    rows: list[dict] = []
+    peaks: dict[str, dict] = {}
 
     thr = REID_NAHON_1985_THRESHOLDS.specific_force[1]
     base = LQGParameters(**LAP_TUNING)  # type: ignore[arg-type]
@@ -77,12 +94,13 @@ def main() -> None:
             t = np.asarray(m.time) - float(m.time[0])
             f, w = np.asarray(m.specific_force), np.asarray(m.angular_velocity)
             pc = np.hstack(perceived(t, f, w))
-            runs = [("baseline", base, np.zeros(t.size, dtype=bool))]
+            runs = [("baseline", base, np.zeros(t.size, dtype=bool), None)]
             for threshold, delay in SCHEDULES:
                 ph = lateral_schedule(f[:, 1], threshold, delay)
                 runs.append((f"sway switched, |f_y| > {threshold:g} + {delay:g} s "
-                             f"({100 * ph.mean():.0f} % miscue)", sway, ph))  # fmt: skip
-            for label, params, ph in runs:
+                             f"({100 * ph.mean():.0f} % miscue)", sway, ph,
+                             (threshold, delay)))  # fmt: skip
+            for label, params, ph, schedule in runs:
                 pose, vel, acc = run(params, f, w, ph)
                 fs, ws = cab_stimulus(pose, vel, acc)
                 ps = np.hstack(perceived(t, fs, ws))
@@ -91,13 +109,33 @@ def main() -> None:
                 r = float(np.corrcoef(pc[:, 1], ps[:, 1])[0, 1])
                 print(f"| {name} | {label} | {np.sqrt(np.mean(e * e)):.4f} | {r:+.3f} | "
                       f"{fc.max():.3f} | {np.count_nonzero(fc > thr) * DT:.2f} s |")  # fmt: skip
+                rows.append({
+                    "segment": name, "schedule": schedule, "miscue_share": float(ph.mean()),
+                    "rms": float(np.sqrt(np.mean(e * e))), "correlation": r,
+                    "peak_false_cue": float(fc.max()),
+                    "false_cue_duration": float(np.count_nonzero(fc > thr) * DT),
+                })  # fmt: skip
                 if label == "baseline":
                     k = int(np.argmax(fc))
+                    peaks[name] = {
+                        "time": float(m.time[k]),
+                        "sway_acceleration": float(acc[k, 1]),
+                        "tilt_specific_force": float(STANDARD_GRAVITY * np.sin(pose[k, 3])),
+                    }
                     notes.append(f"{name}: baseline peak false cue at {m.time[k]:.2f} s: sway "
                              f"acceleration {acc[k, 1]:+.2f}, tilt g sin(roll) "
                              f"{STANDARD_GRAVITY * np.sin(pose[k, 3]):+.2f} m/s^2")  # fmt: skip
     print("\n".join(["", *notes]))
+    if args.json is not None:
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                                text=True).stdout.strip()  # fmt: skip
+        out = {"date": started, "commit": commit, "load_average_before": round(load_before, 2),
+               "load_average_after": round(os.getloadavg()[0], 2), "cores": os.cpu_count(),
+               "command": "python benchmarks/lqg_lateral_phases.py " + " ".join(argv or []),
+               "rows": rows, "baseline_peak_false_cue": peaks}  # fmt: skip
+        with atomic_write(args.json, "w", encoding="utf-8") as fh:
+            fh.write(json.dumps(out, indent=1) + "\n")
 
 
 if __name__ == "__main__":
-    main()
+    main(sys.argv[1:])

@@ -58,6 +58,9 @@ DOC_FILES = (
     ROOT / "docs" / "models.md",
     ROOT / "docs" / "safety.md",
     ROOT / "docs" / "development.md",
+    ROOT / "docs" / "lqg-six-dof.md",
+    ROOT / "docs" / "compare-laps.md",
+    ROOT / "docs" / "fmu-vendor.md",
 )
 SURGE_THRESHOLD = 0.17  # m/s^2, Reid & Nahon (1985) as in cueing.vestibular
 
@@ -789,6 +792,144 @@ def update_files(
     return stale
 
 
+RESULTS = ROOT / "benchmarks" / "results"
+
+
+def _bench_json(name: str) -> dict:
+    import json
+
+    return json.loads((RESULTS / f"{name}.json").read_text(encoding="utf-8"))
+
+
+def _measured(d: Mapping[str, object]) -> str:
+    return (
+        f"Measured {d['date']} (commit {d['commit']}, load average "
+        f"{d['load_average_before']} before and {d['load_average_after']} after on "
+        f"{d['cores']} cores) by `{str(d['command']).strip()}`."
+    )
+
+
+def lqg_lap_segments_block() -> str:
+    """docs/lqg-six-dof.md: the table of ``benchmarks/lqg_lap_segments.py`` (library, from
+    rest; RMS of the perceived error / correlation per channel) from its committed JSON, and
+    what it shows, LQG against the classical washout per segment."""
+    d = _bench_json("lqg_lap_segments")
+    lines = [
+        "| segment | method | x | y | yaw | max tilt rate [deg/s] | leg utilisation |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    by: dict[tuple[float, float], dict[str, Mapping]] = {}
+    for r in d["rows"]:
+        seg = (float(r["segment"][0]), float(r["segment"][1]))
+        method = "LQG" if str(r["method"]).startswith("LQG") else "classical"
+        by.setdefault(seg, {})[method] = r
+        cells = []
+        for ch in ("x", "y", "yaw"):
+            c = r["channels"][ch]
+            corr = "—" if c["correlation"] is None else f"{c['correlation']:+.3f}"
+            cells.append(f"{c['rms']:.4g} / {corr}")
+        lines.append(
+            f"| {seg[0]:g}-{seg[1]:g} s | {method} | "
+            + " | ".join(cells)
+            + f" | {r['max_tilt_rate_deg_s']:.2f} | {r['leg_utilisation']:.3f} |"
+        )
+
+    def cmp(ch: str, key: str, better: str) -> str:
+        wins, pairs = 0, []
+        for seg, m in by.items():
+            a, b = m["LQG"]["channels"][ch][key], m["classical"]["channels"][ch][key]
+            wins += (a < b) if better == "lower" else (a > b)
+            pairs.append(f"{seg[0]:g}-{seg[1]:g} s: {a:.4g} against {b:.4g}")
+        return f"on {wins} of {len(by)} segments ({'; '.join(pairs)})"
+
+    util = [float(m["LQG"]["leg_utilisation"]) for m in by.values()]
+    util_c = [float(m["classical"]["leg_utilisation"]) for m in by.values()]
+    lines += [
+        "",
+        "LQG against the classical washout (RMS: lower is better; correlation: higher):",
+        "",
+        f"* lateral RMS lower {cmp('y', 'rms', 'lower')};",
+        f"* lateral correlation higher {cmp('y', 'correlation', 'higher')};",
+        f"* yaw correlation higher {cmp('yaw', 'correlation', 'higher')};",
+        f"* longitudinal RMS lower {cmp('x', 'rms', 'lower')}, correlation higher "
+        f"{cmp('x', 'correlation', 'higher')};",
+        f"* leg utilisation of the demand before the safety layer: LQG {min(util):.3f}-"
+        f"{max(util):.3f}, classical {min(util_c):.3f}-{max(util_c):.3f} (above 1 the "
+        "Cueing FMU's safety layer holds the demand).",
+        "",
+        _measured(d),
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def lqg_lateral_phases_block() -> str:
+    """docs/lqg-six-dof.md: the table of ``benchmarks/lqg_lateral_phases.py`` (a lateral
+    miscue phase for the LQG's sway) from its committed JSON, and how the peak lateral false
+    cue changes against the baseline."""
+    d = _bench_json("lqg_lateral_phases")
+    scheds: list = []
+    table: dict[str, dict] = {}
+    for r in d["rows"]:
+        key = None if r["schedule"] is None else tuple(r["schedule"])
+        if key not in scheds:
+            scheds.append(key)
+        table.setdefault(r["segment"], {})[key] = r
+
+    def head(k: tuple | None) -> str:
+        return "baseline" if k is None else f"f_y beyond ±{k[0]:g} m/s², +{k[1]:g} s"
+
+    lines = [
+        "| segment | " + " | ".join(head(k) for k in scheds) + " |",
+        "|---" * (len(scheds) + 1) + "|",
+    ]
+    change = []
+    for seg, runs in table.items():
+        cells = [
+            f"{runs[k]['rms']:.3f} / {runs[k]['correlation']:.3f} / {runs[k]['peak_false_cue']:.3f}"
+            for k in scheds
+        ]
+        lines.append(f"| {seg} | " + " | ".join(cells) + " |")
+        base = runs[None]["peak_false_cue"]
+        change += [100 * (runs[k]["peak_false_cue"] / base - 1) for k in scheds if k is not None]
+    rms_up = sum(
+        any(runs[k]["rms"] > runs[None]["rms"] for k in scheds if k is not None)
+        for runs in table.values()
+    )
+    src = []
+    for seg, pk in d["baseline_peak_false_cue"].items():
+        src.append(
+            f"{seg} at {pk['time']:.2f} s: sway acceleration {pk['sway_acceleration']:+.2f} "
+            f"m/s², tilt g sin(roll) {pk['tilt_specific_force']:+.2f} m/s²"
+        )
+    lines += [
+        "",
+        f"Peak lateral false cue against the baseline: from {min(change):+.1f} % to "
+        f"{max(change):+.1f} %; the RMS rises with some schedule on {rms_up} of "
+        f"{len(table)} segments. Where the baseline's peak false cue comes from: "
+        + "; ".join(src)
+        + ".",
+        "",
+        _measured(d),
+    ]
+    return "\n".join(lines) + "\n"
+
+
+#: Blocks written from committed benchmark outputs (``--speed``), by the file they need.
+BENCH_BLOCKS = {
+    "lqg-lap-segments": ("lqg_lap_segments", lqg_lap_segments_block),
+    "lqg-lateral-phases": ("lqg_lateral_phases", lqg_lateral_phases_block),
+}
+
+
+def bench_blocks() -> dict[str, str]:
+    """Every block of :data:`BENCH_BLOCKS` whose benchmark file is committed."""
+    return {
+        name: fn()
+        for name, (file, fn) in BENCH_BLOCKS.items()
+        if (RESULTS / f"{file}.json").is_file()
+    }
+
+
 #: Cheap numbers of the docs' prose (seconds, no FMU), written by ``--facts`` and quoted
 #: inline with ``<!--b:doc_facts:KEY:FMT-->`` (``--bench``); tests/test_doc_numbers.py
 #: checks the file against a fresh :func:`doc_facts`.
@@ -884,6 +1025,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.speed:
         new["speed"] = speed_block()
         new["long-profile"] = long_profile_block()
+        new.update(bench_blocks())
     if args.laps is not None:
         from .compare import LAP_SEGMENTS
 

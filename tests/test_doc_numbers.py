@@ -88,3 +88,42 @@ def test_benchmark_numbers_match_the_committed_benchmark_files() -> None:
     assert any("<!-- results:long-profile:begin -->\n" in t for t in text_of.values())
     assert " UTC, " in new["speed"] and "load average" in new["speed"]
     assert " UTC at load average " in new["long-profile"]
+
+
+def test_doc_facts_file_matches_a_fresh_computation() -> None:
+    """benchmarks/results/doc_facts.json (the constants quoted inline in the prose of
+    docs/compare-laps.md, docs/fmu-vendor.md, docs/lqg-six-dof.md) equals
+    :func:`cueing.doctext.doc_facts` computed now from the library (seconds); a changed
+    constant (e.g. a LAP_TUNING value) is caught."""
+    import json
+
+    from cueing.doctext import FACTS_FILE, doc_facts
+
+    assert FACTS_FILE.is_file(), "run `python -m cueing.doctext --facts`"
+    committed = json.loads(FACTS_FILE.read_text(encoding="utf-8"))
+    fresh = doc_facts()
+    assert set(committed) == set(fresh), "run `python -m cueing.doctext --facts`"
+    for key, value in fresh.items():
+        if isinstance(value, float):
+            assert committed[key] == pytest.approx(value, rel=1e-12, abs=0.0), key
+        else:
+            assert committed[key] == value, key
+
+
+def test_blocks_of_committed_benchmark_outputs() -> None:
+    """The tables of docs/lqg-six-dof.md written from benchmarks/results/*.json
+    (:data:`cueing.doctext.BENCH_BLOCKS`): every such block shown in a page has its file
+    committed and equals what the file gives, with the date, commit and load of the run."""
+    from cueing.doctext import BENCH_BLOCKS, RESULTS, bench_blocks
+
+    new = bench_blocks()
+    text_of = {p: p.read_text(encoding="utf-8") for p in DOC_FILES}
+    every = "".join(text_of.values())
+    for name, (file, _fn) in BENCH_BLOCKS.items():
+        if f"<!-- results:{name}:begin -->" in every:
+            assert (RESULTS / f"{file}.json").is_file(), f"{name}: run the benchmark for {file}"
+            assert "Measured " in new[name] and "load average" in new[name], name
+    for path, text in text_of.items():
+        assert replace_blocks(text, new, keep_unknown=True) == text, (
+            f"{path.name}: differs from benchmarks/results/; run `python -m cueing.doctext --speed`"
+        )
