@@ -11,19 +11,16 @@ docs/lqg-six-dof.md's table is written from
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import subprocess
 import sys
 import warnings
-from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
+from results_json import write_results
 
 from cueing.algorithms.classical import ClassicalWashout
 from cueing.algorithms.lqg import LAP_TUNING, LQGCueing, LQGParameters
-from cueing.fileio import atomic_write
 from cueing.hexapod import default_hexapod
 from cueing.lap import lap_motion
 from cueing.perception import cab_stimulus
@@ -37,8 +34,7 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--json", type=Path, default=None, help="write the rows here")
     args = ap.parse_args(argv)
-    load_before = os.getloadavg()[0]
-    started = datetime.now(UTC).strftime("%Y-%m-%d %H:%M:%S UTC")
+    load_before = os.getloadavg()
     rows = []
     dt = 0.001
     m = lap_motion(dt=dt)
@@ -81,14 +77,7 @@ def main(argv: list[str] | None = None) -> None:
             row.update({"max_tilt_rate_deg_s": float(rate), "leg_utilisation": float(u.max())})
             rows.append(row)
     if args.json is not None:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                                text=True).stdout.strip()  # fmt: skip
-        out = {"date": started, "commit": commit, "load_average_before": round(load_before, 2),
-               "load_average_after": round(os.getloadavg()[0], 2), "cores": os.cpu_count(),
-               "command": "python benchmarks/lqg_lap_segments.py " + " ".join(argv or []),
-               "rows": rows}  # fmt: skip
-        with atomic_write(args.json, "w", encoding="utf-8") as fh:
-            fh.write(json.dumps(out, indent=1) + "\n")
+        write_results(args.json, {"rows": rows}, load_before)
 
 
 if __name__ == "__main__":

@@ -18,19 +18,16 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import os
-import subprocess
 import sys
-from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
+from results_json import write_results
 
 from cueing.algorithms.base import Phase
 from cueing.algorithms.lqg import LAP_TUNING, LQGCueing, LQGParameters
 from cueing.compare import LAP_SEGMENTS, noc_motion
-from cueing.fileio import atomic_write
 from cueing.frames import STANDARD_GRAVITY
 from cueing.metrics import false_cue
 from cueing.perception import cab_stimulus
@@ -75,8 +72,7 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--json", type=Path, default=None, help="write the rows here")
     args = ap.parse_args(argv)
-    load_before = os.getloadavg()[0]
-    started = datetime.now(UTC).strftime("%Y-%m-%d %H:%M:%S UTC")
+    load_before = os.getloadavg()
     rows: list[dict] = []
     peaks: dict[str, dict] = {}
 
@@ -127,14 +123,7 @@ def main(argv: list[str] | None = None) -> None:
                              f"{STANDARD_GRAVITY * np.sin(pose[k, 3]):+.2f} m/s^2")  # fmt: skip
     print("\n".join(["", *notes]))
     if args.json is not None:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                                text=True).stdout.strip()  # fmt: skip
-        out = {"date": started, "commit": commit, "load_average_before": round(load_before, 2),
-               "load_average_after": round(os.getloadavg()[0], 2), "cores": os.cpu_count(),
-               "command": "python benchmarks/lqg_lateral_phases.py " + " ".join(argv or []),
-               "rows": rows, "baseline_peak_false_cue": peaks}  # fmt: skip
-        with atomic_write(args.json, "w", encoding="utf-8") as fh:
-            fh.write(json.dumps(out, indent=1) + "\n")
+        write_results(args.json, {"rows": rows, "baseline_peak_false_cue": peaks}, load_before)
 
 
 if __name__ == "__main__":

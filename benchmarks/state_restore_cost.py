@@ -15,21 +15,18 @@ docs/fmu-vendor.md ("Saved FMU state is data") are quoted from the JSON this wri
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import pickle
-import subprocess
 import sys
 import time
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from results_json import write_results
 
 from cueing import state_format as sf
 from cueing.algorithms import make_algorithm
-from cueing.fileio import atomic_write
 from cueing.hexapod import default_hexapod
 from cueing.safety import SafeCueing, SafetyLayer
 
@@ -86,7 +83,6 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", type=Path, default=None, help="write the results here")
     args = ap.parse_args(argv)
     load_before = os.getloadavg()
-    started = datetime.now(UTC).strftime("%Y-%m-%d %H:%M:%S")
     rows: dict[str, dict[str, float | int]] = {}
     for label, (name, params) in CHAINS.items():
         state = {"chain": _chain(name, params, args.samples)}
@@ -114,14 +110,6 @@ def main(argv: list[str] | None = None) -> int:
     ratios = [float(r["ratio"]) for r in rows.values()]
     types = [int(r["types"]) for r in rows.values()]
     out = {
-        "date": started + " UTC",
-        "commit": subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True
-        ).stdout.strip(),
-        "load_average_before": round(load_before[0], 2),
-        "load_average_after": round(os.getloadavg()[0], 2),
-        "cores": os.cpu_count(),
-        "command": "python benchmarks/state_restore_cost.py " + " ".join(argv or sys.argv[1:]),
         "samples": args.samples,
         "repeats": args.repeats,
         "ratio_min": min(ratios),
@@ -131,8 +119,7 @@ def main(argv: list[str] | None = None) -> int:
         "chains": rows,
     }
     if args.json is not None:
-        with atomic_write(args.json, "w", encoding="utf-8") as fh:
-            fh.write(json.dumps(out, indent=1) + "\n")
+        write_results(args.json, out, load_before)
     return 0
 
 

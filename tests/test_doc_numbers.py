@@ -4,6 +4,7 @@ tests/test_compare.py, shared within the session)."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -13,11 +14,15 @@ from cueing.doctext import (
     DOC_FILES,
     LONG_PROFILE_LOG,
     SPEED_FILES,
+    bench_value,
     blocks,
+    inline_figures,
+    inline_files,
     lap_block,
     long_profile_block,
     model_blocks,
     replace_blocks,
+    replace_inline,
     speed_block,
 )
 
@@ -95,12 +100,11 @@ def test_doc_facts_file_matches_a_fresh_computation() -> None:
     docs/compare-laps.md, docs/fmu-vendor.md, docs/lqg-six-dof.md) equals
     :func:`cueing.doctext.doc_facts` computed now from the library (seconds); a changed
     constant (e.g. a LAP_TUNING value) is caught."""
-    import json
-
     from cueing.doctext import FACTS_FILE, doc_facts
 
     assert FACTS_FILE.is_file(), "run `python -m cueing.doctext --facts`"
     committed = json.loads(FACTS_FILE.read_text(encoding="utf-8"))
+    assert committed.pop("meta")["command"] == "python -m cueing.doctext --facts"
     fresh = doc_facts()
     assert set(committed) == set(fresh), "run `python -m cueing.doctext --facts`"
     for key, value in fresh.items():
@@ -114,16 +118,69 @@ def test_blocks_of_committed_benchmark_outputs() -> None:
     """The tables of docs/lqg-six-dof.md written from benchmarks/results/*.json
     (:data:`cueing.doctext.BENCH_BLOCKS`): every such block shown in a page has its file
     committed and equals what the file gives, with the date, commit and load of the run."""
-    from cueing.doctext import BENCH_BLOCKS, RESULTS, bench_blocks
+    from cueing.doctext import BENCH_BLOCKS, BENCH_RESULTS, bench_blocks
 
     new = bench_blocks()
     text_of = {p: p.read_text(encoding="utf-8") for p in DOC_FILES}
     every = "".join(text_of.values())
     for name, (file, _fn) in BENCH_BLOCKS.items():
         if f"<!-- results:{name}:begin -->" in every:
-            assert (RESULTS / f"{file}.json").is_file(), f"{name}: run the benchmark for {file}"
+            assert (BENCH_RESULTS / f"{file}.json").is_file(), f"{name}: run the benchmark"
             assert "Measured " in new[name] and "load average" in new[name], name
     for path, text in text_of.items():
         assert replace_blocks(text, new, keep_unknown=True) == text, (
             f"{path.name}: differs from benchmarks/results/; run `python -m cueing.doctext --speed`"
         )
+def test_inline_figures_are_written_from_their_results_file(tmp_path: Path) -> None:
+    """An inline figure's text is the value at its key path, formatted by its spec; a missing
+    file, key or index is an error naming the figure."""
+    (tmp_path / "x.json").write_text(
+        json.dumps(
+            {
+                "meta": {"date_utc": "2026-12-17 07:00"},
+                "lap": {"wall_s": 83.25, "runs": [1.5, 2.25]},
+                "name": "mumps",
+            }
+        ),
+        encoding="utf-8",
+    )
+    text = (
+        "took <!--b:x:lap.wall_s:.1f-->90.0<!--/b--> s, last "
+        "<!--b:x:lap.runs.-1:.2f-->0<!--/b-->, solver <!--b:x:name:-->?<!--/b-->."
+    )
+    assert replace_inline(text, tmp_path) == (
+        "took <!--b:x:lap.wall_s:.1f-->83.2<!--/b--> s, last "
+        "<!--b:x:lap.runs.-1:.2f-->2.25<!--/b-->, solver <!--b:x:name:-->mumps<!--/b-->."
+    )
+    assert inline_figures(text)[0] == ("x", "lap.wall_s", ".1f", "90.0")
+    for bad, match in (
+        ("<!--b:y:lap.wall_s:.1f-->1<!--/b-->", "no file"),
+        ("<!--b:x:lap.cpu_s:.1f-->1<!--/b-->", "no key 'cpu_s'"),
+        ("<!--b:x:lap.runs.2:.1f-->1<!--/b-->", "index 2 out of range"),
+        ("<!--b:x:lap:.1f-->1<!--/b-->", "a dict, not a value"),
+        ("<!--b:x:name:.1f-->1<!--/b-->", "format '.1f'"),
+    ):
+        with pytest.raises((KeyError, FileNotFoundError, TypeError, ValueError), match=match):
+            replace_inline(bad, tmp_path)
+
+
+def test_inline_figures_match_the_committed_results_files() -> None:
+    """Every measured figure quoted inline in README.md and docs/*.md equals its value in
+    ``benchmarks/results/`` (run ``python -m cueing.doctext --bench`` after a benchmark), and
+    every file quoted says when, on which commit and by which command it was measured."""
+    names = set()
+    for path in inline_files():
+        text = path.read_text(encoding="utf-8")
+        assert replace_inline(text) == text, (
+            f"{path.name}: inline figures differ from benchmarks/results/; run "
+            "`python -m cueing.doctext --bench`"
+        )
+        assert text.count("<!--b:") == len(inline_figures(text)), (
+            f"{path.name}: a malformed inline figure (<!--b:NAME:key:FMT-->text<!--/b-->)"
+        )
+        names.update(name for name, _k, _f, _t in inline_figures(text))
+    for name in sorted(names):
+        meta = bench_value(name, "meta")
+        assert isinstance(meta, dict), name
+        for key in ("date_utc", "commit", "command"):
+            assert meta.get(key), f"benchmarks/results/{name}.json: meta.{key} missing"
