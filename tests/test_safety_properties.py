@@ -109,7 +109,7 @@ def car_sequence(kinds: list[str], amps: list[float], seed: int):
 def classical_rest_state(f: np.ndarray, w: np.ndarray):
     """Where the classical washout's linear filters (default parameters) leave the platform
     at the last sample of ``f``, ``w``, computed without the algorithm's code (scipy):
-    ``(pose, velocity, pose_bound, velocity_bound)``.
+    ``(pose, velocity, body_rates, pose_bound, velocity_bound)``.
 
     Translation: the ZOH-discretised high pass of the module docstring of
     :mod:`cueing.algorithms.classical`, ``gain s / ((s^2 + 2 zeta omega_n s + omega_n^2)
@@ -124,7 +124,8 @@ def classical_rest_state(f: np.ndarray, w: np.ndarray):
     attitude settles away from neutral.
 
     ``pose_bound`` [m] (translation only) and ``velocity_bound`` [m/s, rad/s] bound, per
-    pose component, the translation and every rate still left after the rest: the input's
+    component, the translation, its rate and the high-passed body rates (whose Euler rates
+    mix the axes by the attitude) still left after the rest: the input's
     largest magnitude times the sum of the discrete channel's absolute impulse response
     over the lags the input segments lie at (``REST`` to ``REST + 2 SEG`` samples; the
     input is at rest after them). The slowest poles set it: ``omega_b = 1.5`` rad/s in
@@ -173,7 +174,7 @@ def classical_rest_state(f: np.ndarray, w: np.ndarray):
     yaw, pitch, roll = Rotation.from_matrix(attitude).as_euler("ZYX")
     pose[3:] = roll, pitch, yaw
     vel[3:] = euler_rates_from_angular_velocity(pose[3:], rates)
-    return pose, vel, pose_bound, vel_bound
+    return pose, vel, rates, pose_bound, vel_bound
 
 
 def run_chain(algorithm: str, f: np.ndarray, w: np.ndarray):
@@ -216,14 +217,14 @@ def test_any_car_input_stays_in_the_limits_and_recovers(algorithm, kinds, amps, 
     assert (chain.fault != FaultCode.NONE) == bad, (chain.fault, chain.fault_message)
     last = out[-1]  # neutral = the initial pose here
     if algorithm == "classical" and not bad:
-        pose, vel, pose_bound, vel_bound = classical_rest_state(f, w)
+        pose, vel, rates, pose_bound, vel_bound = classical_rest_state(f, w)
         err = max(np.abs(last.pose - pose).max(), np.abs(last.velocity - vel).max())
         STATS["max_classical_rest_error_nm"] = max(
             STATS.get("max_classical_rest_error_nm", 0), round(float(err) * 1e9)
         )
         assert err < CLASSICAL_REST_TOL, (err, last, pose, vel)
         assert (np.abs(pose[:3]) <= pose_bound).all(), (pose, pose_bound)
-        assert (np.abs(vel) <= vel_bound).all(), (vel, vel_bound)
+        assert (np.abs(np.concatenate([vel[:3], rates])) <= vel_bound).all(), (vel, vel_bound)
         return
     residual = max(float(np.abs(last.pose).max()), float(np.abs(last.velocity).max()))
     key = f"max_residual_{algorithm}_um"
