@@ -951,11 +951,11 @@ class LapSegment:
 #: lap's sweeper and chicane, and the first braking-and-cornering sequence of each real
 #: circuit (TUMFTM racing lines, the 2024 F1 car). Times on the lap of cueing.lap.lap_motion.
 LAP_SEGMENTS: dict[str, LapSegment] = {
-    "sweeper": LapSegment("", 33.8, 38.3, "built-in lap: 250 m sweeper at 345 km/h, 3.9 g"),
-    "chicane": LapSegment("", 17.5, 23.5, "built-in lap: braking into the chicane, 1.9 g"),
+    "sweeper": LapSegment("", 33.8, 38.3, "built-in lap: 250 m sweeper"),
+    "chicane": LapSegment("", 17.5, 23.5, "built-in lap: braking into the chicane"),
     "monza": LapSegment("Monza", 8.0, 13.0, "Monza: braking into the first chicane", "f1_2024"),
     "catalunya": LapSegment("Catalunya", 7.5, 12.5, "Catalunya: turns 1-3", "f1_2024"),
-    "suzuka": LapSegment("Suzuka", 6.0, 10.5, "Suzuka: turns 1-2, 3.9 g", "f1_2024"),
+    "suzuka": LapSegment("Suzuka", 6.0, 10.5, "Suzuka: turns 1-2", "f1_2024"),
 }
 #: NOC settings of the findings' segments (the scenario's ``[noc]`` table): receding
 #: windows of 1.5 s overlapping by 0.5 s, IPOPT tolerance 1e-6. Measured on the sweeper
