@@ -19,6 +19,8 @@ Usage::
                                             # the last long property-test run (its log)
     python -m cueing.doctext --bench        # every inline figure <!--b:...--> of README.md
                                             # and docs/*.md, from benchmarks/results/*.json
+    python -m cueing.doctext --facts        # benchmarks/results/doc_facts.json: constants
+                                            # the library gives, quoted inline (before --bench)
     python -m cueing.doctext --models --speed --bench --check   # tests/test_doc_numbers.py
 
 Inline figures: ``<!--b:NAME:key.path:FMT-->text<!--/b-->`` in the README or any page of
@@ -49,8 +51,10 @@ import numpy as np
 
 __all__ = [
     "DOC_FILES",
+    "bench_blocks",
     "bench_value",
     "blocks",
+    "doc_facts",
     "inline_figures",
     "lap_findings_block",
     "lap_nothing_cost",
