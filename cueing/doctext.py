@@ -934,7 +934,8 @@ def lqg_lap_segments_block() -> str:
         for seg, m in by.items():
             a, b = m["LQG"]["channels"][ch][key], m["classical"]["channels"][ch][key]
             wins += (a < b) if better == "lower" else (a > b)
-            pairs.append(f"{seg[0]:g}-{seg[1]:g} s: {a:.4g} against {b:.4g}")
+            fmt = ".3f" if key == "correlation" else ".4g"
+            pairs.append(f"{seg[0]:g}-{seg[1]:g} s: {a:{fmt}} against {b:{fmt}}")
         return f"on {wins} of {len(by)} segments ({'; '.join(pairs)})"
 
     util = [float(m["LQG"]["leg_utilisation"]) for m in by.values()]
