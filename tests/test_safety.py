@@ -205,7 +205,9 @@ def test_pass_through_smooth_small_demand():
     assert layer.max_leg_correction == 0.0 and np.all(layer.max_correction == 0.0)
 
 
-@settings(max_examples=examples(8, long=1000), derandomize=DERANDOMIZE, deadline=None, database=None)
+@settings(
+    max_examples=examples(8, long=1000), derandomize=DERANDOMIZE, deadline=None, database=None
+)
 @given(seed=st.integers(0, 10**6), q0=st.lists(st.floats(-0.05, 0.05), min_size=6, max_size=6))
 def test_pass_through_property(seed, q0):
     """Consistent + safe => emitted == demanded, from any start pose at rest.
