@@ -21,11 +21,14 @@ about a minute (classical) to tens of minutes (MPC) each on this VM; ``--segment
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
+from results_json import write_results
 
 from cueing.algorithms import make_algorithm
 from cueing.compare import LAP_RUNS, _lap_settings
@@ -124,7 +127,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--segment", nargs=2, type=float, metavar=("T0", "T1"), default=None)
     ap.add_argument("--margin", type=float, default=None,
                     help="safety.stroke_margin [m] (default: the FMU's default)")  # fmt: skip
+    ap.add_argument("--json", type=Path, default=None,
+                    help="write the rows here, with date, commit, load and command")  # fmt: skip
     args = ap.parse_args(argv)
+    load_before = os.getloadavg()
+    rows = []
     seg = tuple(args.segment) if args.segment else None
     print("| track | algorithm | simulated [s] | margin [mm] | end-stop hits | demand stroke "
           "| achieved stroke | achieved velocity | achieved acceleration | verdict | wall [s] "
@@ -137,12 +144,15 @@ def main(argv: list[str] | None = None) -> int:
             r = run(track, car, label, seg, args.margin)  # type: ignore[arg-type]
             ok = r["end_stop_hits"] == 0 and r["acceleration"] <= 1.05
             failed += not ok
+            rows.append({"track": name, "algorithm": label, "pass": ok, **r})
             print(f"| {name} | {label} | {r['duration']:.1f} | {r['margin_mm']:.2f} "
                   f"| {r['end_stop_hits']} | {r['demand_stroke']:.3f} | {r['stroke']:.3f} "
                   f"| {r['velocity']:.3f} | {r['acceleration']:.3f} "
                   f"| {'pass' if ok else 'FAIL'} | {r['wall']:.0f} | {r['cpu']:.0f} |",
                   flush=True)  # fmt: skip
     print(f"\n{failed} run(s) outside the criterion (0 end-stop hits, acceleration <= 1.05x)")
+    if args.json is not None:
+        write_results(args.json, {"runs": rows}, load_before)
     return 1 if failed else 0
 
 
