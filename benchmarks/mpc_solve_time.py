@@ -7,6 +7,16 @@ Usage::
                                         [--solver daqp osqp]
     python benchmarks/mpc_solve_time.py --freedoms all [--preview] [--solver daqp osqp]
                                         [--n-move-block 4] [--segment 17.5 6.0]
+    python benchmarks/mpc_solve_time.py --lap [--json benchmarks/results/mpc_solve_time.json]
+
+With ``--lap``: the coupled MPC with the lap comparison's tuning
+(:data:`cueing.algorithms.mpc.LAP_TUNING`, DAQP, ``Hp = 30 x 40 ms = 1.2 s``) on the five
+segments of :data:`cueing.compare.LAP_SEGMENTS` (their track and car, from rest, library
+only), without and with the lap preview: median and p99 over all segments of the process
+CPU time and the wall time of the 1 kHz steps that solve, against the 2 ms target, and of
+the other steps; ``--json PATH`` writes them with the date, commit, load average and
+command (``lap.<none|preview>.<figure>``, per segment under ``segments``), the file
+replaced only when the run has finished.
 
 With ``--freedoms`` other than ``surge``: the coupled multi-DOF MPC
 (:mod:`cueing.algorithms.mpc.coupled`) over a cornering segment of the built-in flying lap
@@ -32,10 +42,15 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import datetime
+import json
+import math
 import os
+import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -192,8 +207,174 @@ def surge_reference() -> dict[str, float]:
     }
 
 
+def _lap_segment_motion(name: str) -> tuple[Any, dict[str, Any]]:
+    """Motion of a lap segment (1 ms) and the MPC's preview settings for its lap."""
+    from cueing.compare import LAP_SEGMENTS
+    from cueing.io import track_data_dir
+    from cueing.io.tracks import load_any_track
+    from cueing.lap import car_from_spec, default_track, lap_motion
+
+    seg = LAP_SEGMENTS[name]
+    track_file = ""
+    if seg.circuit:
+        folder = track_data_dir()
+        if folder is None:
+            raise SystemExit(f"segment {name}: no circuit folder (set CUEING_TRACK_DATA)")
+        track_file = str(folder / f"{seg.circuit}_raceline.csv")
+    track = load_any_track(track_file) if track_file else default_track()
+    motion = lap_motion(track, car_from_spec(seg.car), laps=1, dt=0.001)
+    k0, k1 = round(seg.start / 0.001), round(seg.stop / 0.001)
+    sl = slice(k0, k1)
+    seg_motion = (motion.specific_force[sl], motion.angular_velocity[sl], motion.lap_distance[sl])
+    return seg_motion, {"preview_track_file": track_file, "preview_car": seg.car}
+
+
+def _percentiles(prefix: str, values_ms: Any) -> dict[str, float]:
+    v = np.asarray(values_ms, dtype=float)
+    return {
+        f"{prefix}median_ms": float(np.median(v)),
+        f"{prefix}p99_ms": float(np.percentile(v, 99)),
+        f"{prefix}max_ms": float(v.max()),
+    }
+
+
+def run_lap(segments: list[str]) -> dict[str, Any]:
+    """The coupled MPC with ``LAP_TUNING`` on the lap segments, without and with preview:
+    per-step CPU and wall times [ms] of the steps that solve, pooled and per segment."""
+    from cueing.algorithms.mpc import LAP_TUNING
+
+    motions = {name: _lap_segment_motion(name) for name in segments}
+    out: dict[str, Any] = {"lap": {}, "segments": {name: {} for name in segments}}
+    clock, cpu = time.perf_counter, time.process_time
+    for mode in ("none", "preview"):
+        pooled: dict[str, list[float]] = {"cpu": [], "wall": [], "other_cpu": [], "solve": []}
+        failures = relaxed = 0
+        horizon = math.nan
+        for name, ((f, w, d), prev) in motions.items():
+            extra = prev if mode == "preview" else {}
+            params = MPCParameters(
+                **LAP_TUNING, **extra, preview="lap" if mode == "preview" else "none"
+            )
+            alg = MPCCueing(0.001, params)
+            n = f.shape[0]
+            step_w, step_c = np.empty(n), np.empty(n)
+            for k in range(n):
+                t0, c0 = clock(), cpu()
+                if mode == "preview":
+                    alg.set_lap_distance(d[k])  # type: ignore[attr-defined]
+                alg.step(f[k], w[k])
+                step_w[k] = clock() - t0
+                step_c[k] = cpu() - c0
+            solving = np.zeros(n, dtype=bool)
+            solving[:: alg.n_substeps] = True
+            horizon = alg.n_prediction * params.sample_time
+            seg = {
+                **_percentiles("cpu_", step_c[solving] * 1e3),
+                **_percentiles("wall_", step_w[solving] * 1e3),
+                **_percentiles("other_cpu_", step_c[~solving] * 1e3),
+                "n_solves": int(solving.sum()),
+                "solver_failures": int(alg.solver_failures),
+                "relaxed_solves": int(getattr(alg, "relaxed_solves", 0)),
+            }
+            out["segments"][name][mode] = seg
+            pooled["cpu"] += list(step_c[solving] * 1e3)
+            pooled["wall"] += list(step_w[solving] * 1e3)
+            pooled["other_cpu"] += list(step_c[~solving] * 1e3)
+            pooled["solve"] += list(np.array(alg.solve_times) * 1e3)
+            failures += alg.solver_failures
+            relaxed += getattr(alg, "relaxed_solves", 0)
+            print(
+                f"  {name:10s} {mode:8s} steps with a solve: CPU median {seg['cpu_median_ms']:.3f}"
+                f" p99 {seg['cpu_p99_ms']:.3f} ms, wall median {seg['wall_median_ms']:.3f} p99 "
+                f"{seg['wall_p99_ms']:.3f} ms ({seg['n_solves']} solves)",
+                flush=True,
+            )
+        lap = {
+            **_percentiles("cpu_", pooled["cpu"]),
+            **_percentiles("wall_", pooled["wall"]),
+            **_percentiles("other_cpu_", pooled["other_cpu"]),
+            **_percentiles("solve_wall_", pooled["solve"]),
+            "n_solves": len(pooled["cpu"]),
+            "solver_failures": failures,
+            "relaxed_solves": relaxed,
+            "horizon_s": horizon,
+            "met_cpu": bool(
+                np.percentile(pooled["cpu"], 99) <= TARGET_COUPLED_SOLVE_P99_MS
+                and horizon >= TARGET_HORIZON_S
+            ),
+            "met_wall": bool(
+                np.percentile(pooled["wall"], 99) <= TARGET_COUPLED_SOLVE_P99_MS
+                and horizon >= TARGET_HORIZON_S
+            ),
+        }
+        out["lap"][mode] = lap
+        print(
+            f"[lap tuning, preview = {mode}] {lap['n_solves']} solves, horizon {horizon:.2f} s:"
+            f" steps with a solve CPU median {lap['cpu_median_ms']:.3f} ms, p99 "
+            f"{lap['cpu_p99_ms']:.3f} ms; wall median {lap['wall_median_ms']:.3f} ms, p99 "
+            f"{lap['wall_p99_ms']:.3f} ms; other steps CPU median "
+            f"{lap['other_cpu_median_ms']:.4f} ms, p99 {lap['other_cpu_p99_ms']:.4f} ms; "
+            f"target p99 <= {TARGET_COUPLED_SOLVE_P99_MS} ms: CPU "
+            f"{'MET' if lap['met_cpu'] else 'NOT MET'}, wall "
+            f"{'MET' if lap['met_wall'] else 'NOT MET'}",
+            flush=True,
+        )
+    return out
+
+
+def _commit() -> str:
+    try:
+        res = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            cwd=Path(__file__).resolve().parent,
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=Path(__file__).resolve().parent,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return res.stdout.strip() + ("-dirty" if dirty else "")
+
+
+def main_lap(segments: list[str], json_path: Path | None) -> None:
+    load0 = os.getloadavg()
+    started = datetime.datetime.now(datetime.timezone.utc)
+    res = run_lap(segments)
+    doc = {
+        "date": started.isoformat(timespec="seconds"),
+        "commit": _commit(),
+        "command": " ".join(["python", *sys.argv]),
+        "load_average_start": [round(x, 2) for x in load0],
+        "load_average_end": [round(x, 2) for x in os.getloadavg()],
+        "cores": os.cpu_count(),
+        "target_p99_ms": TARGET_COUPLED_SOLVE_P99_MS,
+        "target_horizon_s": TARGET_HORIZON_S,
+        "what": (
+            "coupled MPC, LAP_TUNING, DAQP, library, default hexapod, from rest on each "
+            "segment; per 1 kHz step that solves (process CPU time and wall time), pooled "
+            "over the segments"
+        ),
+        **res,
+    }
+    if json_path is not None:
+        tmp = json_path.with_suffix(json_path.suffix + ".tmp")
+        tmp.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+        os.replace(tmp, json_path)
+        print(f"wrote {json_path}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--lap", action="store_true", help="lap tuning on the lap segments")
+    ap.add_argument("--segments", nargs="+", default=None, help="with --lap: segment names")
+    ap.add_argument("--json", type=Path, default=None, help="with --lap: write the figures")
     ap.add_argument("--preview", action="store_true", help="give the MPC the future f_x")
     ap.add_argument("--n-prediction", type=int, default=None)
     ap.add_argument("--n-control", type=int, default=None)
@@ -202,6 +383,11 @@ def main() -> None:
     ap.add_argument("--n-move-block", type=int, default=None)
     ap.add_argument("--segment", type=float, nargs=2, default=(17.5, 6.0))
     args = ap.parse_args()
+    if args.lap:
+        from cueing.compare import LAP_SEGMENTS
+
+        main_lap(args.segments or list(LAP_SEGMENTS), args.json)
+        return
     changes: dict[str, object] = {}
     if args.n_move_block is not None:
         changes["n_move_block"] = args.n_move_block

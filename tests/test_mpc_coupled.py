@@ -399,3 +399,46 @@ def test_with_stroke_margin() -> None:
     np.testing.assert_array_equal(h2.leg_lengths(pose), hx.leg_lengths(pose))
     with pytest.raises(ValueError, match=r"margin: got -0\.001"):
         hx.with_stroke_margin(-0.001)
+
+
+def test_decaying_reference_is_the_car_driver_model_of_the_decaying_stimulus() -> None:
+    """``reference_decay_time``: the reference over the horizon is the car driver's
+    vestibular model (scipy's exact ZOH simulation, independent of the MPC's condensed maps)
+    driven by the history of the car's stimulus and, ahead, that stimulus decaying
+    exponentially (held per MPC sample at its mid-sample value); 0 holds the current
+    perceived value (eq. 5)."""
+    import scipy.signal
+
+    from cueing.frames import STANDARD_GRAVITY
+    from cueing.vestibular import vestibular_ss
+
+    tau_r, n_steps = 0.5, 57
+    f0, w0 = np.array([3.0, -12.0, 9.3]), np.array([0.01, -0.02, 0.3])
+    rest = np.array([0.0, 0.0, STANDARD_GRAVITY, 0.0, 0.0, 0.0])
+    res = {}
+    for decay in (0.0, tau_r):
+        alg = MPCCueing(DT, MPCParameters(freedoms="sway,roll,yaw", reference_decay_time=decay))
+        for _ in range(n_steps):
+            alg.step(f0, w0)
+        res[decay] = alg.solve_qp()["reference"]
+    p = alg.params
+    gains = np.array([p.reference_gain, p.lateral_reference_gain, p.vertical_reference_gain,
+                      *[p.angular_reference_gain] * 3])  # fmt: skip
+    u_now = (np.concatenate((f0, w0)) - rest) * gains
+    hp, n_sub = alg.n_prediction, alg.n_substeps
+    k_ahead = np.arange(hp * n_sub)
+    mid = (k_ahead // n_sub + 0.5) * p.sample_time
+    u = np.vstack((np.tile(u_now, (n_steps, 1)), np.exp(-mid / tau_r)[:, None] * u_now))
+    u = np.vstack((u, u[-1:]))  # lsim reads an input at the last time too
+    vest = vestibular_ss()
+    sys = scipy.signal.StateSpace(vest.A, vest.B, vest.C, vest.D)
+    t = np.arange(u.shape[0]) * DT
+    _, y, _ = scipy.signal.lsim(sys, u, t, interp=False)
+    expected = y[n_steps + n_sub * np.arange(1, hp + 1)]
+    np.testing.assert_allclose(res[tau_r], expected, rtol=0, atol=1e-9)
+    # hold: the perceived value now (after n_steps samples), at every sample ahead
+    np.testing.assert_allclose(res[0.0], np.tile(y[n_steps], (hp, 1)), rtol=0, atol=1e-9)
+    with pytest.raises(ValueError, match="reference_decay_time"):
+        MPCParameters(reference_decay_time=-1.0)
+    with pytest.raises(ValueError, match="tilt_perceived_rate_bound"):
+        MPCParameters(tilt_perceived_rate_bound=1)  # type: ignore[arg-type]

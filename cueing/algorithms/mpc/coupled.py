@@ -64,6 +64,39 @@ freedoms): ``l_i`` is convex, so the linearised row errs by ``0.5 dq^T H_i dq`` 
 at the plan's slow changes; the safety layer downstream (:mod:`cueing.safety`) is the
 guarantee, as for every algorithm.
 
+Perceived tilt rate (``tilt_perceived_rate_bound``)
+    The rate rows above bound the *demanded* roll and pitch (Euler) rates. The simulator
+    driver perceives more: the canal is a high pass (after a sustained rate ``r`` a
+    reversal is felt as up to ~1.4 r), and the body rates carry the yaw rate's share at
+    the tilt (``omega_x = roll' - sin(pitch) yaw'``, ``omega_y = cos(roll) pitch' +
+    sin(roll) cos(pitch) yaw'``), which the linear model (``omega = E(q0) q'``) leaves out:
+    on the lap segments the perceived roll/pitch rates reached 3.7-5.4 deg/s with the
+    demanded rates at 3.00. With the bound, the perceived roll and pitch rates of the
+    prediction are rows at every sample ``k = 1..Hp`` (for the free tilts)::
+
+        |C_w,c (Phi_k x0 + Gamma_k z) + d_c,k| <= tilt_rate_limit      c = omega_x, omega_y
+
+    ``C_w,c Phi_k``, ``C_w,c Gamma_k`` are constant (the linear model's canal outputs);
+    ``d_k`` is the canal response to the left-out share ``E(q) q' - E(q0) q'``: of its past
+    (a vestibular state driven by it at every MPC sample, mean of the sample's ends) and
+    along the linearisation trajectory (the last plan, shifted), through the vestibular
+    model at ``T`` (the reference's maps). Each row's bounds are widened to hold the plan
+    that brakes the free freedoms over the first block (as the relaxed retry), so these
+    rows alone never make the QP infeasible: where the brake plan exceeds the limit (a
+    rate already perceived above it), the bound there is the brake plan's value. Sampled
+    at ``T`` and linearised along the plan: best effort between samples, not a guarantee.
+
+Reference (no preview)
+    Eq. 5 holds the car driver's current perceived motion over the horizon
+    (``reference_decay_time = 0``). With ``reference_decay_time = tau_r > 0`` the car's
+    current stimulus (the scaled specific-force change and angular velocity) is predicted
+    to decay to rest, ``u(t + s) = u(t) exp(-s / tau_r)``, and passed through the car
+    driver's vestibular model over the horizon (the preview's maps): a prediction from the
+    current motion only, not a lap preview. A held corner makes the MPC keep tilting past
+    the corner's peak (the 3 deg/s tilt needs seconds to unwind); a decaying one plans the
+    exit of every corner. ``tau_r`` of the lap tuning is chosen by measurement
+    (docs/mpc-6dof.md, "Lap tuning").
+
 Solver
     The constraint matrix changes at every solve (the Jacobians along the plan), the
     Hessian only with the horizon pair. DAQP (dense dual active set) is set up per solve
@@ -108,7 +141,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import sparse
 
 from ... import kernels, lap
-from ...frames import STANDARD_GRAVITY
+from ...frames import STANDARD_GRAVITY, euler_rate_matrix
 from ...hexapod import Hexapod
 from ...io.tracks import load_any_track
 from ...perception import linearise
@@ -138,7 +171,7 @@ __all__ = ["LAP_TUNING", "CoupledMPCCueing"]
 #: above the tilt threshold), whereas the lap's vertical cue (``vertical_reference_gain``
 #: 0.1 of the small ``f_z - g`` of a flat track) gains little from heave. Measured through
 #: the FMU chain on the five lap segments: docs/mpc-6dof.md, "Lap tuning".
-LAP_TUNING: dict[str, str] = {"freedoms": "surge,sway,roll,pitch,yaw"}
+LAP_TUNING: dict[str, Any] = {"freedoms": "surge,sway,roll,pitch,yaw"}
 
 FloatArray = NDArray[np.float64]
 
@@ -160,6 +193,19 @@ def _compact(g: FloatArray, nf: int) -> FloatArray:
         rest[:, f, :, f] = 0.0
     if np.any(rest != 0.0):
         raise AssertionError("coupled MPC: a freedom's pose depends on another's input")
+    return out
+
+
+def _rate_share(pose: FloatArray, rate: FloatArray, e0: FloatArray) -> FloatArray:
+    """Body angular velocity the linear model leaves out, ``E(q) q' - E(q0) q'`` (N, 3), of
+    full poses and pose rates (N, 6) (:func:`cueing.frames.euler_rate_matrix`): mostly the
+    yaw rate's share at a tilt, ``-sin(pitch) yaw'`` in roll and ``sin(roll) cos(pitch)
+    yaw'`` in pitch."""
+    sr, cr = np.sin(pose[:, 3]), np.cos(pose[:, 3])
+    sp, cp = np.sin(pose[:, 4]), np.cos(pose[:, 4])
+    dr, dp, dy = rate[:, 3], rate[:, 4], rate[:, 5]
+    w = np.column_stack((dr - sp * dy, cr * dp + sr * cp * dy, -sr * dp + cr * cp * dy))
+    out: FloatArray = w - rate[:, 3:] @ e0.T
     return out
 
 
@@ -246,7 +292,19 @@ class _CoupledQP:
             (self.tilt_k[None, :] - 1) * nf + np.array(tilt, dtype=np.intp)[:, None]
         ).ravel()
         self.n_leg_rows = 6 * (self.stroke_k.size + self.rate_k.size + self.acc_k.size)
-        self.n_rows = self.n_leg_rows + self.tilt_rows.shape[0]
+        self.n_tilt_rows = self.tilt_rows.shape[0]
+        # perceived tilt-rate rows (tilt_perceived_rate_bound): the canal outputs of the
+        # free tilts (channel omega_x for roll, omega_y for pitch) at every sample 1..hp,
+        # sample-major: row k * nc + c, its free response perc_phi @ x0
+        ch = owner._perc_channels
+        if ch:
+            c_perc = owner._C[ch]  # (nc, nx)
+            self.perc_rows = np.ascontiguousarray((c_perc @ gam).reshape(-1, nvar))
+            self.perc_phi = np.ascontiguousarray((c_perc @ phi).reshape(-1, nx))
+        else:
+            self.perc_rows = np.zeros((0, nvar))
+            self.perc_phi = np.zeros((0, nx))
+        self.n_rows = self.n_leg_rows + self.n_tilt_rows + self.perc_rows.shape[0]
         self.phi_qv = np.concatenate((self.phi_q, self.phi_v)).reshape(2 * hp * nf, -1)
         self.sense: NDArray[np.intc] | None = None  # DAQP warm start (active set)
 
@@ -371,6 +429,12 @@ class CoupledMPCCueing(MPCCueing):
             ]
         )
         self._tilt_rows = [j for j, i in enumerate(idx) if i in (3, 4)]
+        # perceived channels of the free tilts (roll -> omega_x = channel 3, pitch ->
+        # omega_y = channel 4), bounded with tilt_perceived_rate_bound
+        self._perc_channels = [i for i in idx if i in (3, 4)] if p.tilt_perceived_rate_bound else []
+        # Euler-rate matrix at initial_pose: the linear model's canal input is E0 q'
+        self._E0 = euler_rate_matrix(self.initial_pose[3], self.initial_pose[4])
+        self._w_in = np.zeros(6)  # [0, 0, 0, delta omega], coupling-state input
         # the compiled row kernel's fixed arguments: free coordinates, leg geometry
         # (platform joints b_i and h e_z - a_i), bounds of the stroke/velocity/acceleration rows
         geo, lim = self.hexapod.geometry, self.hexapod.limits
@@ -468,6 +532,10 @@ class CoupledMPCCueing(MPCCueing):
         self._u = np.zeros(nf)  # acceleration applied over the current MPC sample
         self._x_sim = np.zeros(self._n_vest)
         self._x_car = np.zeros(self._Avc.shape[0])
+        # canal response (vestibular state of the car model, at T) to the body-rate share
+        # the linear model leaves out (the yaw rate at the tilt; module notes, "Perceived
+        # tilt rate")
+        self._x_couple = np.zeros(self._AvT.shape[0])
         self._plan: FloatArray | None = None  # (hu, nf) inputs from the sample applied
         self._plan_q: FloatArray | None = None  # (hp, nf) predicted at samples 1..hp
         self._plan_qd: FloatArray | None = None
@@ -497,10 +565,19 @@ class CoupledMPCCueing(MPCCueing):
     # ------------------------------------------------------------------ MPC
     def _reference(self, hp: int) -> FloatArray:
         """Car driver's perceived deviation over samples 1..hp, (hp, 6), minus the offset."""
-        if self.lap_preview is None and self._preview6 is None:
-            r_now = self._Cv @ self._x_car - self._offset
-            return np.tile(r_now, (hp, 1))
         tau = self._tau(hp)
+        if self.lap_preview is None and self._preview6 is None:
+            decay = self.params.reference_decay_time
+            if decay <= 0.0:
+                r_now = self._Cv @ self._x_car - self._offset
+                return np.tile(r_now, (hp, 1))
+            # reference model (module notes, "Reference"): the car's current stimulus
+            # decaying to rest, through the car driver's vestibular model
+            u_now = (self._fw1[:6] - _REST) * self._gains
+            u = np.exp(-tau / decay)[:, None] * u_now[None, :]
+            phi, gam = self._reference_maps(hp)
+            out_d: FloatArray = (phi @ self._x_car + gam @ u.reshape(-1)).reshape(hp, 6)
+            return out_d - self._offset
         if self.lap_preview is not None:
             fw = self.lap_preview.stimulus(self.lap_preview.time_at(self.lap_distance) + tau)
         else:
@@ -589,11 +666,31 @@ class CoupledMPCCueing(MPCCueing):
             fq, fv, qp.stroke_k, qp.gam_stroke, qp.rate_k, qp.gam_rate, qp.acc_k, qp.acc_compact,
             self._row_bounds, a_mat[:nl], lower[:nl], upper[:nl],
         )  # fmt: skip
-        if nl < qp.n_rows:
-            a_mat[nl:] = qp.tilt_rows
+        lim = p.tilt_rate_limit
+        nt = nl + qp.n_tilt_rows
+        if nl < nt:
+            a_mat[nl:nt] = qp.tilt_rows
             ft = fv.ravel()[qp.tilt_flat]
-            lower[nl:] = -p.tilt_rate_limit - ft
-            upper[nl:] = p.tilt_rate_limit - ft
+            lower[nl:nt] = -lim - ft
+            upper[nl:nt] = lim - ft
+        if nt < qp.n_rows:
+            # perceived tilt rates (module notes, "Perceived tilt rate"): the linear model's
+            # canal outputs plus the canal response to the body-rate share it leaves out,
+            # along the linearisation trajectory; widened to hold the braking plan
+            ch = self._perc_channels
+            share = _rate_share(pose, rate, self._E0)
+            w_in = np.zeros((hp, 6))
+            w_in[:, 3:] = 0.5 * (share[:-1] + share[1:])
+            phi_r, gam_r = self._reference_maps(hp)
+            d = (phi_r @ self._x_couple + gam_r @ w_in.reshape(-1)).reshape(hp, 6)[:, ch]
+            a_p = qp.perc_rows
+            fp = qp.perc_phi @ x0 + d.reshape(-1)
+            a_mat[nt:] = a_p
+            z_brake = np.zeros(qp.nvar)
+            z_brake[:nf] = -self._qd / (min(p.n_move_block, qp.hu) * self._T)
+            ab = a_p @ z_brake
+            lower[nt:] = np.minimum(-lim - fp, ab)
+            upper[nt:] = np.maximum(lim - fp, ab)
         return a_mat, lower, upper, fq, fv
 
     def solve_qp(self, raise_on_failure: bool = False) -> dict[str, Any]:
@@ -729,6 +826,18 @@ class CoupledMPCCueing(MPCCueing):
             nv = self._n_vest
             x = np.concatenate((self._x_sim, self._q_prev, self._qd_prev))
             self._x_sim = (self._Ad @ x + self._Bd @ self._u)[:nv]
+            if self._perc_channels:
+                # the body-rate share over the past sample (mean of its ends) into the
+                # coupling state (module notes, "Perceived tilt rate")
+                pose = np.tile(self.initial_pose, (2, 1))
+                rate = np.zeros((2, 6))
+                pose[0, self._sel] += self._q_prev
+                pose[1, self._sel] += self._q
+                rate[0, self._sel] = self._qd_prev
+                rate[1, self._sel] = self._qd
+                w_in = self._w_in
+                w_in[3:] = _rate_share(pose, rate, self._E0).mean(axis=0)
+                self._x_couple = self._AvT @ self._x_couple + self._BvT @ w_in
         self._q_prev: FloatArray = self._q.copy()
         self._qd_prev: FloatArray = self._qd.copy()
         res = self.solve_qp()

@@ -378,6 +378,19 @@ class MPCParameters:
     n_move_block : int
         Coupled problem: MPC samples that share one planned input (move blocking) [-],
         >= 1; the QP has ``ceil(n_control / n_move_block)`` inputs per freedom.
+    tilt_perceived_rate_bound : bool
+        Coupled problem: also bound the simulator driver's *perceived* roll and pitch rates
+        (canal model of the planned body rates, with the yaw rate's share at the planned
+        tilt) by ``tilt_rate_limit`` at every prediction sample (linear rows on the state;
+        module notes of :mod:`cueing.algorithms.mpc.coupled`, "Perceived tilt rate").
+        Default False; on in the lap tuning.
+    reference_decay_time : float
+        Coupled problem, without a preview: time constant [s] of the reference model over
+        the horizon, >= 0. 0 (default): the current perceived car motion held (eq. 5); > 0:
+        the car's current stimulus (specific force change and angular velocity) predicted
+        to decay exponentially to rest with this time constant, through the car driver's
+        vestibular model (module notes of :mod:`cueing.algorithms.mpc.coupled`,
+        "Reference").
     preview : str
         Coupled problem: reference over the horizon, ``"none"`` (default) or ``"lap"``
         (the flying lap of ``preview_track_file`` looked up by ``car.lap_distance``).
@@ -426,6 +439,8 @@ class MPCParameters:
     rotation_displacement_weight: float = 0.01
     tilt_rate_limit: float = TILT_RATE_THRESHOLD
     n_move_block: int = 4
+    tilt_perceived_rate_bound: bool = False
+    reference_decay_time: float = 0.0
     preview: str = "none"
     preview_track_file: str = ""
     preview_car: str = ""
@@ -450,6 +465,10 @@ class MPCParameters:
                 continue
             if name == "freedoms":
                 parse_freedoms(value)
+                continue
+            if name == "tilt_perceived_rate_bound":
+                if not isinstance(value, bool):
+                    raise ValueError(f"{name}: got {value!r}, expected a bool")
                 continue
             if name == "preview":
                 if value not in PREVIEWS:
