@@ -16,7 +16,8 @@ only), without and with the lap preview: median and p99 over all segments of the
 CPU time and the wall time of the 1 kHz steps that solve, against the 2 ms target, and of
 the other steps; ``--json PATH`` writes them with the date, commit, load average and
 command (``lap.<none|preview>.<figure>``, per segment under ``segments``), the file
-replaced only when the run has finished.
+written only when the run has finished
+(``benchmarks/results_json.py``).
 
 With ``--freedoms`` other than ``surge``: the coupled multi-DOF MPC
 (:mod:`cueing.algorithms.mpc.coupled`) over a cornering segment of the built-in flying lap
@@ -42,11 +43,8 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import datetime
-import json
 import math
 import os
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -322,52 +320,23 @@ def run_lap(segments: list[str]) -> dict[str, Any]:
     return out
 
 
-def _commit() -> str:
-    try:
-        res = subprocess.run(
-            ["git", "rev-parse", "HEAD"],
-            cwd=Path(__file__).resolve().parent,
-            capture_output=True,
-            text=True,
-            check=True,
-        )
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
-            cwd=Path(__file__).resolve().parent,
-            capture_output=True,
-            text=True,
-            check=True,
-        ).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-    return res.stdout.strip() + ("-dirty" if dirty else "")
-
-
 def main_lap(segments: list[str], json_path: Path | None) -> None:
     load0 = os.getloadavg()
-    started = datetime.datetime.now(datetime.timezone.utc)
     res = run_lap(segments)
-    doc = {
-        "date": started.isoformat(timespec="seconds"),
-        "commit": _commit(),
-        "command": " ".join(["python", *sys.argv]),
-        "load_average_start": [round(x, 2) for x in load0],
-        "load_average_end": [round(x, 2) for x in os.getloadavg()],
-        "cores": os.cpu_count(),
-        "target_p99_ms": TARGET_COUPLED_SOLVE_P99_MS,
-        "target_horizon_s": TARGET_HORIZON_S,
+    figures = {
         "what": (
             "coupled MPC, LAP_TUNING, DAQP, library, default hexapod, from rest on each "
-            "segment; per 1 kHz step that solves (process CPU time and wall time), pooled "
-            "over the segments"
+            "segment; per 1 kHz step that solves (process CPU time and wall time) and the "
+            "other steps (CPU), pooled over the segments [ms]"
         ),
+        "target_p99_ms": TARGET_COUPLED_SOLVE_P99_MS,
+        "target_horizon_s": TARGET_HORIZON_S,
         **res,
     }
     if json_path is not None:
-        tmp = json_path.with_suffix(json_path.suffix + ".tmp")
-        tmp.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
-        os.replace(tmp, json_path)
-        print(f"wrote {json_path}")
+        from results_json import write_results
+
+        write_results(json_path, figures, load_before=load0)
 
 
 def main() -> None:

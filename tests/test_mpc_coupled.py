@@ -442,3 +442,27 @@ def test_decaying_reference_is_the_car_driver_model_of_the_decaying_stimulus() -
         MPCParameters(reference_decay_time=-1.0)
     with pytest.raises(ValueError, match="tilt_perceived_rate_bound"):
         MPCParameters(tilt_perceived_rate_bound=1)  # type: ignore[arg-type]
+
+
+def test_perceived_tilt_rate_bound_keeps_the_canals_below_the_threshold() -> None:
+    """``tilt_perceived_rate_bound`` (LAP_TUNING): on the cornering segment the simulator
+    driver's perceived roll and pitch rates (exact cab stimulus of the demand through the
+    canal model, independent of the MPC's linear model) stay within the 3 deg/s threshold to
+    1 % (rows sampled at T = 40 ms and linearised along the plan; through the FMU chain on
+    the five lap segments measured at most 3.021 deg/s, docs/mpc-6dof.md), where without
+    the bound they exceed it (the demanded Euler rates are within it in both)."""
+    from cueing.algorithms.mpc import LAP_TUNING
+
+    t, f, w, _d = _segment()
+    peak = {}
+    for bound in (True, False):
+        p = MPCParameters(**{**LAP_TUNING, "tilt_perceived_rate_bound": bound})
+        alg = MPCCueing(DT, p)
+        pose, vel, acc = _run(alg, f, w)
+        assert alg.solver_failures == 0
+        assert np.abs(vel[:, 3:5]).max() <= TILT_RATE_THRESHOLD * (1 + 1e-9)
+        _fp, wp = perceived(t, *cab_stimulus(pose, vel, acc))
+        peak[bound] = float(np.abs(wp[:, :2]).max())
+        assert _leg_violations(pose, vel, acc) == []
+    assert peak[True] <= TILT_RATE_THRESHOLD * 1.01, np.degrees(peak[True])
+    assert peak[False] > TILT_RATE_THRESHOLD * 1.1, np.degrees(peak[False])

@@ -94,7 +94,7 @@ Reference (no preview)
     driver's vestibular model over the horizon (the preview's maps): a prediction from the
     current motion only, not a lap preview. A held corner makes the MPC keep tilting past
     the corner's peak (the 3 deg/s tilt needs seconds to unwind); a decaying one plans the
-    exit of every corner. ``tau_r`` of the lap tuning is chosen by measurement
+    exit of every corner. ``tau_r`` of the lap tuning (0.5 s) is chosen by measurement
     (docs/mpc-6dof.md, "Lap tuning").
 
 Solver
@@ -163,15 +163,24 @@ __all__ = ["LAP_TUNING", "CoupledMPCCueing"]
 
 #: The coupled MPC's tuning of the lap comparison (:data:`cueing.compare.LAP_RUNS`, with
 #: and without the lap preview; Cueing FMU ``mpc.<name>``): the library defaults with heave
-#: held at ``initial_pose``. Planned freely, heave went down by 0.10 m together with surge
+#: held at ``initial_pose``, the perceived tilt-rate rows and the decaying reference.
+#: Planned freely, heave went down by 0.10 m together with surge
 #: and pitch on the built-in chicane (MPC + preview: surge -0.14 m, heave -0.10 m, pitch
 #: 4.1 deg), the region where the default platform's ``sigma_min(J)`` collapses
 #: (:mod:`cueing.safety`, singular at heave -0.12 to -0.13 m): the safety layer then held
 #: the demand off the singular pose on 1391 of 6000 samples (perceived roll/pitch rates
 #: above the tilt threshold), whereas the lap's vertical cue (``vertical_reference_gain``
 #: 0.1 of the small ``f_z - g`` of a flat track) gains little from heave. Measured through
-#: the FMU chain on the five lap segments: docs/mpc-6dof.md, "Lap tuning".
-LAP_TUNING: dict[str, Any] = {"freedoms": "surge,sway,roll,pitch,yaw"}
+#: the FMU chain on the five lap segments: docs/mpc-6dof.md, "Lap tuning". The perceived
+#: tilt-rate rows keep the canals' roll/pitch rates at the 3 deg/s threshold (module notes,
+#: "Perceived tilt rate"); without a preview, the reference decays with a 0.5 s time constant
+#: (module notes, "Reference"; chosen among 0.5 s, 1 s and the hold by the segments'
+#: lateral RMS error and correlation against the classical washout).
+LAP_TUNING: dict[str, Any] = {
+    "freedoms": "surge,sway,roll,pitch,yaw",
+    "tilt_perceived_rate_bound": True,
+    "reference_decay_time": 0.5,
+}
 
 FloatArray = NDArray[np.float64]
 
