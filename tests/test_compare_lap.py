@@ -46,20 +46,26 @@ from cueing.scenario import load_scenario
 COST_MARGIN = 0.002
 RMS_MARGIN = 0.0005
 CORR_MARGIN = 0.01
-#: Tolerance on the LQG's tilt rate through the chain [-]: the demand's rate is the
-#: limiter's (<= 3 deg/s to rounding, the safety layer idle); the perceived roll and pitch
-#: rates of the achieved motion (canal model of the platform's servo-tracked pose and the
-#: yaw cue's share) measured at most 3.000 deg/s with the perceived-rate bound (4.09
-#: without it on Catalunya), 1 % for the servo's tracking of the demanded rate.
+#: Tolerance on the tilt rate of the LQG and the MPC through the chain [-]: the demand's
+#: rate is the LQG's limiter's / the MPC's rate rows' (<= 3 deg/s to rounding, the safety
+#: layer idle); the perceived roll and pitch rates of the achieved motion (canal model of
+#: the platform's servo-tracked pose and the yaw cue's share) measured at most 3.000 deg/s
+#: for the LQG with its perceived-rate bound (4.09 without it on Catalunya) and 3.021 for
+#: the MPC with its perceived tilt-rate rows (Monza; 5.38 without them: rows sampled every
+#: 40 ms), 1 % for the servo's tracking and the sampling.
 TILT_RATE_TOLERANCE = 0.01
 
 #: The findings as measured on each segment (True: holds; False: does not, see README).
 #: Keys: NOC lowest cost through the chain, the NOC's plan (its own solution) lower than
 #: every causal run, MPC + preview within 1.2x of the NOC, MPC beats the classical lateral
 #: RMS, MPC beats its lateral correlation, same for the LQG.
-#: The MPC rows are those of its ``LAP_TUNING`` (heave held, docs/mpc-6dof.md, "Lap
-#: tuning"), planned inside the Cueing FMU's stroke envelope; before both (main of
-#: 2026-12-17) the MPC beat the classical washout in both only on Monza.
+#: The MPC rows are those of its ``LAP_TUNING`` (heave held, perceived tilt-rate rows,
+#: reference decaying with 0.5 s without preview; docs/mpc-6dof.md, "Lap tuning"), planned
+#: inside the Cueing FMU's stroke envelope. With the held reference (eq. 5) the MPC beat
+#: the classical washout in both only on Catalunya (sweeper RMS -0.047 %, too close;
+#: Suzuka and the sweeper correlation only); with the decaying one: chicane RMS -0.49 % /
+#: correlation +0.300, Monza -1.40 % / +0.476, Catalunya -0.97 % / +0.361, Suzuka +0.08 %
+#: (fails) / +0.110, sweeper -0.033 % / +0.008 (both too close to call).
 #: ``noc_lowest`` was None (not reproducible) before the NOC's singularity constraint: its
 #: plan passed near-singular poses and the safety layer's holds of two solves' replays
 #: differed (sweeper: 2630.0 and 2721.2 through the chain). With the constraint (six
@@ -73,8 +79,8 @@ EXPECTED: dict[str, dict[str, bool | None]] = {
         "noc_lowest": True,
         "noc_planned_lowest": True,
         "preview_within": True,
-        "mpc_rms": None,  # 24.482 against 24.493 (-0.047 %): too close to call
-        "mpc_corr": True,
+        "mpc_rms": None,  # -0.033 %: too close to call
+        "mpc_corr": None,  # +0.008: too close to call
         "lqg_rms": True,
         "lqg_corr": True,
     },
@@ -82,8 +88,8 @@ EXPECTED: dict[str, dict[str, bool | None]] = {
         "noc_lowest": True,
         "noc_planned_lowest": True,
         "preview_within": True,
-        "mpc_rms": False,
-        "mpc_corr": False,
+        "mpc_rms": True,
+        "mpc_corr": True,
         "lqg_rms": True,
         "lqg_corr": True,
     },
@@ -91,8 +97,8 @@ EXPECTED: dict[str, dict[str, bool | None]] = {
         "noc_lowest": True,
         "noc_planned_lowest": True,
         "preview_within": True,
-        "mpc_rms": False,
-        "mpc_corr": False,
+        "mpc_rms": True,
+        "mpc_corr": True,
         "lqg_rms": True,
         "lqg_corr": True,
     },
@@ -192,9 +198,9 @@ def _check_findings(name: str, out: Path) -> None:
         elif exp[f"{run}_rms"] is False:
             assert rms > (1 + RMS_MARGIN) * rms_c, (run, rms, rms_c)
         corr, corr_c = v(run, "correlation_y"), v("classical", "correlation_y")
-        if exp[f"{run}_corr"]:
+        if exp[f"{run}_corr"] is True:
             assert corr > corr_c + CORR_MARGIN, (run, corr, corr_c)
-        else:
+        elif exp[f"{run}_corr"] is False:
             assert corr < corr_c - CORR_MARGIN, (run, corr, corr_c)
     # the MPC plans inside the safety layer's envelope (stroke margin, heave held off the
     # singular poses): the layer never changes its demand (before: 444-4596 samples)
@@ -206,24 +212,26 @@ def _check_findings(name: str, out: Path) -> None:
         assert int(r["n_limit_violations"]) == 0, run
         assert int(r["n_achieved_limit_violations"]) == 0, run
         assert int(r["end_stop_hits"]) == 0, run
-    _check_lqg_tilt_rate(out)
+    for run in ("lqg", "mpc", "mpc-preview"):
+        _check_tilt_rate(out, run)
 
 
-def _check_lqg_tilt_rate(out: Path) -> None:
-    """The LQG's tilt rate through the chain: demanded within the 3 deg/s threshold, and
+def _check_tilt_rate(out: Path, run: str) -> None:
+    """A run's tilt rate through the chain: demanded within the 3 deg/s threshold, and
     perceived by the simulator driver (canals) within it (TILT_RATE_TOLERANCE)."""
     import numpy as np
 
     from cueing.fileio import read_results
     from cueing.vestibular import TILT_RATE_THRESHOLD
 
-    res = read_results(out / "lqg" / "results.parquet")
+    res = read_results(out / run / "results.parquet")
     demand = max(float(np.max(np.abs(res[f"demand.velocity.{a}"]))) for a in ("roll", "pitch"))
-    perceived = max(
-        float(np.max(np.abs(res[f"sim.perceived_angular_velocity.{a}"]))) for a in "xy"
+    perceived = max(float(np.max(np.abs(res[f"sim.perceived_angular_velocity.{a}"]))) for a in "xy")
+    assert demand <= TILT_RATE_THRESHOLD * (1 + 1e-9), (run, np.degrees(demand))
+    assert perceived <= TILT_RATE_THRESHOLD * (1 + TILT_RATE_TOLERANCE), (
+        run,
+        np.degrees(perceived),
     )
-    assert demand <= TILT_RATE_THRESHOLD * (1 + 1e-9), np.degrees(demand)
-    assert perceived <= TILT_RATE_THRESHOLD * (1 + TILT_RATE_TOLERANCE), np.degrees(perceived)
 
 
 def test_lap_findings_sweeper(sweeper: Path) -> None:

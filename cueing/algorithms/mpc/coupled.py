@@ -70,8 +70,9 @@ Perceived tilt rate (``tilt_perceived_rate_bound``)
     reversal is felt as up to ~1.4 r), and the body rates carry the yaw rate's share at
     the tilt (``omega_x = roll' - sin(pitch) yaw'``, ``omega_y = cos(roll) pitch' +
     sin(roll) cos(pitch) yaw'``), which the linear model (``omega = E(q0) q'``) leaves out:
-    on the lap segments the perceived roll/pitch rates reached 3.7-5.4 deg/s with the
-    demanded rates at 3.00. With the bound, the perceived roll and pitch rates of the
+    on the five lap segments (through the chain) the perceived roll/pitch rates exceeded
+    3 deg/s on 9 of the 10 MPC runs, up to 5.4 deg/s, with the demanded rates at 3.00.
+    With the bound, the perceived roll and pitch rates of the
     prediction are rows at every sample ``k = 1..Hp`` (for the free tilts)::
 
         |C_w,c (Phi_k x0 + Gamma_k z) + d_c,k| <= tilt_rate_limit      c = omega_x, omega_y
