@@ -1965,7 +1965,18 @@ def _solve_spans_parallel(
                 _, pending = concurrent.futures.wait(pending, timeout=0.2)
                 drain()
             drain()
-            results.update({i: f.result() for i, f in futures.items()})
+            for i, f in futures.items():
+                try:
+                    results[i] = f.result()
+                except concurrent.futures.BrokenExecutor as exc:
+                    t = spans[i].time
+                    raise NOCSolverError(
+                        "Worker_Failed",
+                        0,
+                        f"the worker process solving nodes {spans[i].offset}-"
+                        f"{spans[i].offset + t.size - 1} ({t[0]:.3f}-{t[-1]:.3f} s) ended "
+                        f"without a result ({exc}); solve with chunks = 1 or workers = 1",
+                    ) from exc
             return [results[i] for i in range(len(spans))]
 
 
@@ -2278,10 +2289,12 @@ def solve_noc(
             for span, (starts, cs) in zip(spans, chunked, strict=True):
                 part = flat_out[i : i + len(cs)]
                 i += len(cs)
-                bad = [o for o in part if not o.ok]
-                if bad:
-                    outcomes.append(bad[0])
-                    break
+                if not all(o.ok for o in part):  # a chunk failed: one chain of windows
+                    outcome = _solve_span(span, report=bar.window_done if bar else None)
+                    outcomes.append(outcome)
+                    if not outcome.ok:
+                        break
+                    continue
                 outcomes.append(
                     _join_chunks(span, starts, part, bar.window_done if bar else None)
                     if len(cs) > 1

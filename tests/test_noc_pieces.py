@@ -155,6 +155,33 @@ def test_chunks_are_joined_exactly_and_parallel_equals_serial() -> None:
         NOCParameters(chunks=0)
 
 
+def test_a_failed_chunk_falls_back_to_one_chain_of_windows(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A chunk that IPOPT does not solve (forced here: the second chunk's solve reports a
+    failure) does not fail the solve: its piece is solved again as one chain of windows, so
+    the result is bit for bit the unchunked one."""
+    import cueing.noc as noc
+
+    m = two_brakings()
+    base = NOCParameters(end_condition="at_rest", sample_time=0.05, window=2.0, overlap=0.5)
+    chain = solve_noc(m, params=base)
+    real = noc._solve_span
+    failed: list[int] = []
+
+    def flaky(span, report=None, callback=None):  # type: ignore[no-untyped-def]
+        out = real(span, report=report, callback=callback)
+        if span.offset > 0:
+            failed.append(span.offset)
+            return dataclasses.replace(out, ok=False, status="Maximum_Iterations_Exceeded")
+        return out
+
+    monkeypatch.setattr(noc, "_solve_span", flaky)
+    res = solve_noc(m, params=dataclasses.replace(base, chunks=2))
+    assert failed, "the chunked path was not taken"
+    assert res.succeeded
+    np.testing.assert_array_equal(res.acceleration, chain.acceleration)
+    assert res.cost == chain.cost
+
+
 def test_warm_started_windows_reach_the_cold_optimum() -> None:
     """``NOCParameters.warm_start``: each window after the first starts from the previous
     window's multipliers (IPOPT's warm start, mu_init 1e-4); on the surge-only two brakings
