@@ -375,9 +375,13 @@ def test_direct_step_falls_back_on_faults_and_step_changes(fmus: dict[str, Path]
         off.free()
 
 
-def test_cueing_direct_step_falls_back_where_python_must_decide(fmus: dict[str, Path]) -> None:
-    """Cueing FMU (classical washout) with car inputs that make the safety layer limit
-    (+-3 g surge steps), a 2 ms step, a restored state and a non-finite input (fault mode):
+@pytest.mark.parametrize("algorithm", ["classical", "lqg"])
+def test_cueing_direct_step_falls_back_where_python_must_decide(
+    fmus: dict[str, Path], algorithm: str
+) -> None:
+    """Cueing FMU (classical washout; the default LQG) with car inputs that make the safety
+    layer limit (+-3 g surge steps), a 2 ms step, a restored state and a non-finite input
+    (fault mode):
     every output equal bit for bit with the direct step off; a sample whose layer acted
     (safety.active) or that entered or ran in the fault mode always ran in Python, and the
     direct step did most of the rest."""
@@ -422,6 +426,7 @@ def test_cueing_direct_step_falls_back_where_python_must_decide(fmus: dict[str, 
     steps += [(k, 1e-3) for k in range(405, 800)]
     try:
         for inst in (on, off):
+            inst.set_named({"algorithm": algorithm})
             inst.init()
         a, python = run(on, steps[:300])
         saved = on.fmu.getFMUstate()
@@ -434,7 +439,9 @@ def test_cueing_direct_step_falls_back_where_python_must_decide(fmus: dict[str, 
         acted = rows_a[:, 1 + len(reals) + len(ints) + active] == 1.0
         faulted = rows_a[:, 1 + len(reals) + len(ints) + fault] == 1.0
         ran = np.array(python) == 1
-        assert acted.sum() > 50 and faulted.sum() > 10  # the layer limited, the fault came
+        # the layer limited (the classical washout; the LQG's demand stays inside the
+        # layer's envelope with these inputs), the fault came
+        assert (acted.sum() > 50 or algorithm == "lqg") and faulted.sum() > 10
         assert ran[acted].all() and ran[faulted].all()
         assert ran[[i for i, (_, h) in enumerate(steps) if h == 2e-3]].all()
         assert (~ran).sum() > 0.9 * (~acted & ~faulted).sum()  # the usual samples: in C
