@@ -13,22 +13,41 @@ only, as a scenario with ``algorithm = "mpc"`` runs it).
 Criterion (issue 15): 0 end-stop hits and achieved leg acceleration <= 1.05x the limit.
 
 Run: ``nice python benchmarks/achieved_motion_laps.py [--tracks built-in Monza ...]
-[--algorithms classical lqg mpc] [--segment T0 T1] [--margin M]``. Whole laps take from
-about a minute (classical) to tens of minutes (MPC) each on this VM; ``--segment`` runs
-``[T0, T1]`` s of each lap from rest. One Markdown row per run, printed as it finishes.
+[--algorithms classical lqg mpc mpc-preview] [--segment T0 T1] [--margin M] [--json
+PATH]``. Whole laps take from about 10 s (classical) to about a minute (MPC) each on this VM
+at a low load; ``--segment`` runs ``[T0, T1]`` s of each lap from rest. One Markdown row per
+run, printed as it finishes.
+
+Whole laps with the default margin are recorded in ``--json`` (default
+``benchmarks/results/achieved_motion_laps.json``; segments and other margins only with an
+explicit ``--json``): ``{track: {algorithm: {...}}}`` with track keys ``builtin``,
+``monza``, ``catalunya``, ``suzuka`` and algorithm keys ``classical``, ``lqg``, ``mpc``,
+``mpc_preview`` (:func:`key`); each run holds its end-stop hits, the achieved leg
+stroke/velocity/acceleration peaks as ratios to the limits (``stroke_ratio``,
+``velocity_ratio``, ``acc_ratio``), the demand's (``demand_stroke_ratio``, ...), the lap
+time, wall and CPU time, the date, commit, load average and command of its run. The file is
+updated run by run (read, merged, replaced atomically), so laps run one at a time in
+separate invocations accumulate; a run that fails writes nothing.
 """
 
 from __future__ import annotations
 
 import argparse
+import datetime
+import json
+import os
+import shlex
+import subprocess
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from cueing.algorithms import make_algorithm
 from cueing.compare import LAP_RUNS, _lap_settings
+from cueing.fileio import atomic_write
 from cueing.hexapod import default_hexapod
 from cueing.io import track_data_dir
 from cueing.io.tracks import load_any_track
@@ -37,6 +56,8 @@ from cueing.platform import MotionSystem
 from cueing.safety import SafeCueing, SafetyLayer
 
 DT = 1e-3
+ROOT = Path(__file__).resolve().parent.parent
+JSON = ROOT / "benchmarks" / "results" / "achieved_motion_laps.json"
 
 
 #: The runs: ``cueing compare``'s lap settings, and the surge-only MPC (the default
@@ -95,7 +116,11 @@ def run(track: Track, car: LapCar, label: str, segment: tuple[float, float] | No
         hx.leg_velocities(demand[0], demand[1]),
         hx.leg_accelerations(*demand),
     )
-    demand_peak = float(np.abs(legs[0] - mid).max()) / half
+    demand_peak = [
+        float(np.abs(legs[0] - mid).max()) / half,
+        float(np.abs(legs[1]).max()) / lim.max_velocity,
+        float(np.abs(legs[2]).max()) / lim.max_acceleration,
+    ]
     stroke = velocity = acceleration = 0.0  # achieved peaks over legs and samples
     for i in range(n):
         platform.step(legs[0][i], legs[1][i], legs[2][i])
@@ -106,7 +131,9 @@ def run(track: Track, car: LapCar, label: str, segment: tuple[float, float] | No
     return {
         "duration": (k1 - k0) * DT,
         "end_stop_hits": platform.end_stop_hits,
-        "demand_stroke": demand_peak,
+        "demand_stroke": demand_peak[0],
+        "demand_velocity": demand_peak[1],
+        "demand_acceleration": demand_peak[2],
         "stroke": peak[0],
         "velocity": peak[1],
         "acceleration": peak[2],
@@ -116,24 +143,106 @@ def run(track: Track, car: LapCar, label: str, segment: tuple[float, float] | No
     }
 
 
+def key(name: str) -> str:
+    """The JSON key of a track or run label: ``built-in`` -> ``builtin``, ``Monza`` ->
+    ``monza``, ``mpc-preview`` -> ``mpc_preview`` (dot-separated key paths of
+    ``cueing.doctext`` stay plain identifiers)."""
+    return name.lower().replace("built-in", "builtin").replace("-", "_")
+
+
+def _commit() -> str:
+    """The commit of the source tree, ``+dirty`` when it has uncommitted changes."""
+    try:
+        head = subprocess.run(
+            ["git", "rev-parse", "--short=12", "HEAD"],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return head + ("+dirty" if dirty.strip() else "")
+
+
+def record(path: Path, track: str, label: str, r: dict[str, Any], meta: dict[str, Any]) -> None:
+    """Merge one run into the JSON file at ``path`` (replaced atomically)."""
+    doc: dict[str, Any] = json.loads(path.read_text()) if path.exists() else {}
+    doc["benchmark"] = "benchmarks/achieved_motion_laps.py"
+    doc["criterion"] = "0 end-stop hits and achieved leg acceleration <= 1.05x the limit"
+    doc.setdefault(key(track), {})[key(label)] = {
+        "end_stop_hits": int(r["end_stop_hits"]),
+        "stroke_ratio": r["stroke"],
+        "velocity_ratio": r["velocity"],
+        "acc_ratio": r["acceleration"],
+        "demand_stroke_ratio": r["demand_stroke"],
+        "demand_velocity_ratio": r["demand_velocity"],
+        "demand_acc_ratio": r["demand_acceleration"],
+        "lap_time_s": r["duration"],
+        "stroke_margin_mm": r["margin_mm"],
+        "wall_s": r["wall"],
+        "cpu_s": r["cpu"],
+        "passed": bool(r["end_stop_hits"] == 0 and r["acceleration"] <= 1.05),
+        **meta,
+        "load_average_after": [round(x, 2) for x in os.getloadavg()],
+    }
+    doc = {k: doc[k] for k in sorted(doc, key=lambda k: (isinstance(doc[k], dict), k))}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_write(path, "w", encoding="utf-8") as f:
+        f.write(json.dumps(doc, indent=1, sort_keys=False) + "\n")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--tracks", nargs="+", default=["built-in", "Monza", "Catalunya", "Suzuka"])
-    ap.add_argument("--algorithms", nargs="+", default=["classical", "lqg", "mpc"],
+    ap.add_argument("--algorithms", nargs="+", default=["classical", "lqg", "mpc", "mpc-preview"],
                     choices=sorted(RUNS))  # fmt: skip
     ap.add_argument("--segment", nargs=2, type=float, metavar=("T0", "T1"), default=None)
     ap.add_argument("--margin", type=float, default=None,
                     help="safety.stroke_margin [m] (default: the FMU's default)")  # fmt: skip
+    ap.add_argument(
+        "--json",
+        type=Path,
+        default=None,
+        help=f"results file (default for whole laps at the default margin: {JSON})",
+    )
+    ap.add_argument("--no-json", action="store_true", help="write no results file")
     args = ap.parse_args(argv)
     seg = tuple(args.segment) if args.segment else None
-    print("| track | algorithm | simulated [s] | margin [mm] | end-stop hits | demand stroke "
-          "| achieved stroke | achieved velocity | achieved acceleration | verdict | wall [s] "
-          "| CPU [s] |")
+    out = args.json
+    if out is None and seg is None and args.margin is None and not args.no_json:
+        out = JSON
+    if args.no_json:
+        out = None
+    command = shlex.join(["python", "benchmarks/achieved_motion_laps.py",
+                          *(sys.argv[1:] if argv is None else argv)])  # fmt: skip
+    commit = _commit()
+    print(
+        "| track | algorithm | simulated [s] | margin [mm] | end-stop hits | demand stroke "
+        "| achieved stroke | achieved velocity | achieved acceleration | verdict | wall [s] "
+        "| CPU [s] |"
+    )
     print("|---" * 12 + "|")
     failed = 0
     for name in args.tracks:
         track, car = _track(name)
         for label in args.algorithms:
+            meta = {
+                "date_utc": datetime.datetime.now(datetime.timezone.utc).strftime(
+                    "%Y-%m-%dT%H:%M:%SZ"
+                ),
+                "commit": commit,
+                "load_average_before": [round(x, 2) for x in os.getloadavg()],
+                "command": command,
+                "segment_s": list(seg) if seg else None,
+            }
             r = run(track, car, label, seg, args.margin)  # type: ignore[arg-type]
             ok = r["end_stop_hits"] == 0 and r["acceleration"] <= 1.05
             failed += not ok
@@ -142,7 +251,11 @@ def main(argv: list[str] | None = None) -> int:
                   f"| {r['velocity']:.3f} | {r['acceleration']:.3f} "
                   f"| {'pass' if ok else 'FAIL'} | {r['wall']:.0f} | {r['cpu']:.0f} |",
                   flush=True)  # fmt: skip
+            if out is not None:
+                record(out, name, label, r, meta)
     print(f"\n{failed} run(s) outside the criterion (0 end-stop hits, acceleration <= 1.05x)")
+    if out is not None:
+        print(f"wrote {out}")
     return 1 if failed else 0
 
 
