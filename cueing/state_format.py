@@ -36,20 +36,24 @@ import enum
 import io
 import pickle
 import sys
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
+from collections.abc import Set as AbstractSet
 from typing import Any, ClassVar
 
 import numpy as np
 
 __all__ = [
     "MAX_STATE_BYTES",
+    "STATE_DECLARATIONS",
     "STATE_TYPES",
     "ClassSchema",
+    "Declared",
     "Schema",
     "StateError",
     "StateUnpickler",
     "check_kind",
     "check_types",
+    "declared",
     "dump_state",
     "kind",
     "library_classes",
@@ -103,6 +107,128 @@ STATE_TYPES: tuple[tuple[str, str], ...] = (
     ("vestibular", "VestibularParameters"),
     ("vestibular", "_ModalBlock"),
 )
+
+
+@dataclasses.dataclass(frozen=True)
+class Declared:
+    """What a saved state of one library class may hold where it differs from the running
+    instance's form, declared per class (:data:`STATE_DECLARATIONS`), never learned from
+    what this process has run: a state saved in one process restores into a fresh one.
+
+    ``optional``: the attributes that may be ``None`` (nowhere else is ``None`` admitted
+    where the running instance holds a value). ``sentinel``: the float attributes that
+    may be an infinity (a "never" time; NaN never). ``shapes``: the arrays whose shape
+    changes while running, with their rule: an optional dtype (default float64), then
+    the size of each dimension, ``None`` for one that varies (the MPC's plan has the onset
+    or the miscue horizon's length by phase; its QP cache holds one entry per horizon).
+    An array of another shape than the running instance's is admitted only by its rule.
+    ``variable_keys``: the dictionaries whose key set changes while running (caches keyed
+    by horizon); every other dictionary has the running instance's keys, no more, no
+    fewer."""
+
+    optional: AbstractSet[str] = frozenset()
+    sentinel: AbstractSet[str] = frozenset()
+    shapes: Mapping[str, tuple[Any, ...]] = dataclasses.field(default_factory=dict)
+    variable_keys: AbstractSet[str] = frozenset()
+
+    def __post_init__(self) -> None:
+        for name in ("optional", "sentinel", "variable_keys"):
+            object.__setattr__(self, name, frozenset(getattr(self, name)))
+
+
+def _plan_of(*names: str, columns: tuple[int, ...] = ()) -> dict[str, tuple[Any, ...]]:
+    return {n: (None, *columns) for n in names}
+
+
+_N = None  # a size set by a horizon (either phase's) or by the constraints of one
+#: The surge MPC's condensed QP of one pair of horizons (cueing.algorithms.mpc.surge).
+_QP_SHAPES: dict[str, tuple[Any, ...]] = {
+    **dict.fromkeys(("phi_p", "phi_v", "phi_s", "q_x"), (_N, 4)),
+    **dict.fromkeys(("gam_p", "gam_v", "gam_s", "hessian", "q_r", "a_dense"), (_N, _N)),
+    **dict.fromkeys(("q_target", "q_uprev"), (_N,)),
+    **dict.fromkeys(("daqp_sense", "cold_sense"), ("<i4", _N)),
+}
+#: The six-DOF MPC's condensed QP of one pair of horizons (cueing.algorithms.mpc.coupled).
+_COUPLED_QP_SHAPES: dict[str, tuple[Any, ...]] = {
+    **dict.fromkeys(("hessian", "g_x", "g_r", "tilt_rows", "phi_qv"), (_N, _N)),
+    "g_uprev": (_N, 6),
+    **dict.fromkeys(("phi_q", "phi_v", "gam_q", "gam_v", "m", "acc_sel"), (_N, 6, _N)),
+    **dict.fromkeys(("gam_stroke", "gam_rate", "acc_compact"), (_N, 6, _N)),
+    **dict.fromkeys(("acc_k", "tilt_k", "rate_k", "stroke_k", "tilt_flat"), ("<i8", _N)),
+    "sense": ("<i4", _N),
+}
+
+
+#: Per library class (module relative to the package, class name), what a state of it may
+#: hold beyond the running instance's form (:class:`Declared`). Every class of
+#: :data:`STATE_TYPES` but the enums has an entry; tests/test_state_format.py checks the
+#: entries against runs of every algorithm with phase switches (an attribute found None,
+#: infinite, of a changing shape or key set must be declared here).
+STATE_DECLARATIONS: dict[tuple[str, str], Declared] = {
+    ("algorithms.base", "PlatformDemand"): Declared(),
+    ("algorithms.bumpless", "BumplessDesign"): Declared(),
+    ("algorithms.classical", "ClassicalWashout"): Declared(),
+    ("algorithms.classical", "ClassicalWashoutParameters"): Declared(),
+    # _pending: a phase switch asked for and not yet applied; last_transfer: the bumpless
+    # transfer of the last switch, keyed by the blocks that switched
+    ("algorithms.lqg", "LQGCueing"): Declared(
+        optional={"_pending"}, variable_keys={"last_transfer"}
+    ),
+    ("algorithms.lqg", "LQGDesign"): Declared(),
+    ("algorithms.lqg", "LQGParameters"): Declared(),
+    ("algorithms.lqg_coupled", "CoupledLQGDesign"): Declared(),
+    # the plan (None before the first solve) has the horizon of the phase it was made in;
+    # the QP, reference-map and time-vector caches are keyed by horizon
+    ("algorithms.mpc.coupled", "CoupledMPCCueing"): Declared(
+        optional={"_plan", "_plan_q", "_plan_qd", "last_solution", "_preview6", "lap_preview"},
+        shapes=_plan_of("_plan", "_plan_q", "_plan_qd", "last_solution", columns=(6,)),
+        variable_keys={"_qp_cache", "_ref_maps6", "_taus"},
+    ),
+    ("algorithms.mpc.coupled", "_CoupledQP"): Declared(
+        optional={"sense"}, shapes=_COUPLED_QP_SHAPES
+    ),
+    ("algorithms.mpc.preview", "LapPreview"): Declared(),
+    ("algorithms.mpc.surge", "MPCCueing"): Declared(
+        optional={"_plan", "_plan_s", "_plan_v", "_plan_y", "last_solution", "_preview"},
+        shapes=_plan_of("_plan", "_plan_s", "_plan_v", "_plan_y", "last_solution"),
+        variable_keys={"_qp_cache", "_ref_maps"},
+    ),
+    ("algorithms.mpc.surge", "MPCParameters"): Declared(),
+    # the solver object is dropped when a state is taken (MPCCueing.__getstate__) and made
+    # again on demand; DAQP's warm start is None before the first solve
+    ("algorithms.mpc.surge", "_QPData"): Declared(
+        optional={"solver", "daqp_sense"}, shapes=_QP_SHAPES
+    ),
+    ("hexapod", "ActuatorLimits"): Declared(),
+    ("hexapod", "Hexapod"): Declared(),
+    ("hexapod", "HexapodGeometry"): Declared(),
+    ("noc", "NOCReplay"): Declared(),
+    ("noc", "NOCResult"): Declared(optional={"reference_perception", "achieved_perception"}),
+    ("phases", "PhaseSchedule"): Declared(),
+    # "never" (-inf) until the first switch / lap distance; the car's cue at the end of
+    # the onset (None until the first switch into the miscue phase)
+    ("phases", "PhaseSwitcher"): Declared(
+        optional={"_f_end_onset"}, sentinel={"_since", "_last_distance"}
+    ),
+    ("platform", "MotionSystem"): Declared(),
+    ("platform", "ServoParameters"): Declared(),
+    ("safety", "SafeCueing"): Declared(),
+    ("safety", "SafetyLayer"): Declared(),
+    ("vehicle", "VehicleMotion"): Declared(),
+    ("vestibular", "CanalParameters"): Declared(),
+    ("vestibular", "OtolithParameters"): Declared(),
+    ("vestibular", "PerceptionThresholds"): Declared(),
+    ("vestibular", "VestibularFilter"): Declared(),
+    ("vestibular", "VestibularParameters"): Declared(),
+    ("vestibular", "_ModalBlock"): Declared(),
+}
+_NOTHING = Declared()
+
+
+def declared(cls: type) -> Declared:
+    """The declaration of a library class (module names relative to this package)."""
+    module = cls.__module__.removeprefix(_PACKAGE).lstrip(".")
+    return STATE_DECLARATIONS.get((module, cls.__qualname__), _NOTHING)
 
 
 class StateError(ValueError):
@@ -516,12 +642,14 @@ def load_state(data: bytes) -> Any:
 @dataclasses.dataclass
 class ClassSchema:
     """What the objects of one library class held in this process: the attribute-name
-    sets seen and, per attribute, the kinds (:func:`kind`) seen."""
+    sets seen and, per attribute, the kinds (:func:`kind`) seen. Used only where the
+    running instance holds no object of the class to compare with (a state of another
+    algorithm); what may differ from the running instance's form (None, an infinity, a
+    changing shape or key set) is the class's declaration (:func:`declared`), never
+    learned."""
 
     names: set[frozenset[str]] = dataclasses.field(default_factory=set)
     kinds: dict[str, set[str]] = dataclasses.field(default_factory=dict)
-    #: the float attributes seen holding an infinity (a sentinel such as "never": -inf)
-    infinite: set[str] = dataclasses.field(default_factory=set)
 
 
 #: A schema: per library class, what its objects held (:func:`schema_of`).
@@ -587,15 +715,83 @@ def schema_of(root: Any, into: Schema | None = None) -> Schema:
             table.names.add(frozenset(vars(x)))
             for k, v in vars(x).items():
                 table.kinds.setdefault(k, set()).add(kind(v, classes))
-                if isinstance(v, (float, np.floating)) and np.isinf(v):
-                    table.infinite.add(k)
     return schema
 
 
-def check_kind(where: str, value: Any, seen: set[str], classes: set[type]) -> None:
-    """``value`` has one of the kinds ``seen`` (``none`` on either side admitted)."""
+@dataclasses.dataclass(frozen=True)
+class _Field:
+    """The declaration of one attribute (:class:`Declared`), or of nothing (a value that
+    is no library object's attribute: the running instance's form exactly)."""
+
+    optional: bool = False
+    sentinel: bool = False
+    shape: tuple[Any, ...] | None = None
+    variable_keys: bool = False
+
+
+_FREE = _Field()
+
+
+def _field(table: Declared, name: str) -> _Field:
+    return _Field(
+        optional=name in table.optional,
+        sentinel=name in table.sentinel,
+        shape=table.shapes.get(name),
+        variable_keys=name in table.variable_keys,
+    )
+
+
+def _rule_parts(rule: tuple[Any, ...]) -> tuple[np.dtype[Any], tuple[int | None, ...]]:
+    if rule and isinstance(rule[0], str):
+        return np.dtype(rule[0]), tuple(rule[1:])
+    return np.dtype(np.float64), tuple(rule)
+
+
+def _shape_text(rule: tuple[Any, ...]) -> str:
+    dtype, shape = _rule_parts(rule)
+    dims = ["any" if n is None else str(n) for n in shape]
+    return f"{dtype.str} shape (" + ", ".join(dims) + ("," if len(dims) == 1 else "") + ")"
+
+
+def _check_shape(where: str, value: Any, rule: tuple[Any, ...]) -> None:
+    """``value`` is an array of the declared shape ``rule`` (:class:`Declared`)."""
+    dtype, shape = _rule_parts(rule)
+    if not (
+        isinstance(value, np.ndarray)
+        and value.dtype == dtype
+        and value.ndim == len(shape)
+        and all(n is None or n == m for n, m in zip(shape, value.shape, strict=True))
+    ):
+        raise StateError(
+            f"{where}: holds a {kind(value)}, expected a array {_shape_text(rule)} (the "
+            "shape its class declares)"
+        )
+
+
+def _is_infinite(x: Any) -> bool:
+    return isinstance(x, (float, np.floating)) and bool(np.isinf(x))
+
+
+def check_kind(
+    where: str, value: Any, seen: set[str], classes: set[type], field: _Field = _FREE
+) -> None:
+    """``value`` has one of the kinds ``seen``; ``None`` only for an attribute declared
+    optional, an infinity only for one declared a sentinel, an array of a declared shape
+    by its rule (``field``)."""
+    if value is None:
+        if field.optional:
+            return
+        raise StateError(
+            f"{where}: None, where this FMU's class holds a value (None is admitted only "
+            "for an attribute its class declares optional)"
+        )
+    if field.shape is not None and isinstance(value, np.ndarray):
+        _check_shape(where, value, field.shape)
+        return
+    if _is_infinite(value) and not field.sentinel:
+        raise StateError(f"{where}: {value!r}, a non-finite number where this FMU's is finite")
     found = kind(value, classes)
-    if found == "none" or "none" in seen or found in seen:
+    if found in seen:
         return
     raise StateError(f"{where}: holds a {found}, expected a " + " or a ".join(sorted(seen)))
 
@@ -614,51 +810,60 @@ class _Checker:
         self.done: set[tuple[int, int]] = set()
         self.by_schema: set[int] = set()
 
-    def like(
-        self, where: str, new: Any, cur: Any, infinite: bool = False, seen: set[str] | None = None
-    ) -> None:
-        """``new`` (restored) has the form of ``cur`` (the running instance's value);
-        ``infinite``: an infinity is admitted where ``cur`` is finite (the attribute is
-        a sentinel the schema has seen infinite); ``seen``: the kinds the schema has seen
-        for this attribute of its class, admitted for an array whose shape differs from
-        the running instance's (a size that changes while running: the MPC's plan has
-        another horizon in the miscue phases)."""
-        if new is None:  # an optional attribute left unset in the saved run
-            return
+    def like(self, where: str, new: Any, cur: Any, field: _Field = _FREE) -> None:
+        """``new`` (restored) has the form of ``cur`` (the running instance's value), but
+        where ``field`` (the declaration of the attribute, :class:`Declared`) admits
+        ``None``, an infinity, another shape by its rule or another key set."""
+        if new is None:
+            if cur is None or field.optional:
+                return
+            raise StateError(
+                f"{where}: None where this FMU holds a {kind(cur, self.classes)} (None is "
+                "admitted only for an attribute its class declares optional)"
+            )
         pair = (id(new), id(cur))
         if pair in self.done:
             return
         self.done.add(pair)
         classes = self.classes
-        if cur is None:  # nothing to compare with here: the schema's kinds
+        if cur is None:  # nothing to compare with here: the declaration and the schema
+            if field.shape is not None:
+                _check_shape(where, new, field.shape)
+            if _is_infinite(new) and not field.sentinel:
+                raise StateError(f"{where}: {new!r}, a non-finite number where none is declared")
             self.data(where, new)
             return
         found, expected = kind(new, classes), kind(cur, classes)
         if _is_library_object(cur, classes):
             if type(new) is type(cur) and self.same_setup:
                 self.same_attributes(where, new, set(vars(cur)))
-                table = self.schema.get(type(cur))
-                sentinels = set() if table is None else table.infinite
-                kinds = {} if table is None else table.kinds
+                table = declared(type(cur))
                 for k, v in vars(new).items():
-                    self.like(_attribute(where, k), v, vars(cur)[k], k in sentinels, kinds.get(k))
+                    self.like(_attribute(where, k), v, vars(cur)[k], _field(table, k))
             elif _is_library_object(new, classes):
                 self.data(where, new)  # another class where one was (another algorithm)
             else:
                 raise StateError(f"{where}: holds a {found}, expected a {expected}")
             return
-        if isinstance(cur, np.ndarray) and not self.same_setup:  # the setup sets sizes
-            found, expected = (f"array {x.dtype.str} ndim {x.ndim}" for x in (new, cur))
-        varying = (
-            isinstance(cur, np.ndarray) and seen is not None and found in seen
-        )  # an array shape this attribute has held
-        if found != expected and not varying:
-            raise StateError(f"{where}: holds a {found}, expected a {expected}")
+        if field.shape is not None and isinstance(cur, np.ndarray) and found != expected:
+            _check_shape(where, new, field.shape)  # a shape that changes while running
+        else:
+            if isinstance(cur, np.ndarray) and not self.same_setup:  # the setup sets sizes
+                found, expected = (f"array {x.dtype.str} ndim {x.ndim}" for x in (new, cur))
+            if found != expected:
+                raise StateError(f"{where}: holds a {found}, expected a {expected}")
         finite_here = isinstance(cur, (float, np.floating)) and np.isfinite(cur)
-        sentinel = infinite and isinstance(new, (float, np.floating)) and np.isinf(new)
+        sentinel = field.sentinel and _is_infinite(new)
         if finite_here and not _is_finite_number(new) and not sentinel:
             raise StateError(f"{where}: {new!r}, a non-finite number where this FMU's is finite")
         if isinstance(cur, dict):
+            if not field.variable_keys and set(new) != set(cur):
+                missing = sorted(map(repr, set(cur) - set(new)))
+                extra = sorted(map(repr, set(new) - set(cur)))
+                raise StateError(
+                    f"{where}: a dictionary with other keys than this FMU's (missing "
+                    f"[{', '.join(missing)}], extra [{', '.join(extra)}])"
+                )
             for k, v in new.items():
                 self.like(_item(where, k), v, cur.get(k))
         elif isinstance(cur, (list, tuple, collections.deque)):
@@ -682,7 +887,7 @@ class _Checker:
 
     def data(self, where: str, new: Any) -> None:
         """``new`` where the running instance has nothing to compare with: its library
-        objects (each once) against the schema of their class."""
+        objects (each once) against the schema of their class and its declaration."""
         classes = self.classes
         for x in _objects(new):
             if not _is_library_object(x, classes) or id(x) in self.by_schema:
@@ -704,8 +909,9 @@ class _Checker:
                     f"{where}: a {name} with other attributes than this FMU's "
                     f"(missing {missing}, extra {extra})"
                 )
+            decl = declared(type(x))
             for k, v in vars(x).items():
-                check_kind(f"{where} ({name}.{k})", v, table.kinds[k], classes)
+                check_kind(f"{where} ({name}.{k})", v, table.kinds[k], classes, _field(decl, k))
 
 
 def _attribute(where: str, name: str) -> str:
@@ -718,22 +924,27 @@ def _item(where: str, key: Any) -> str:
 
 
 def check_types(restored: Any, current: Any, schema: Schema, same_setup: bool = True) -> None:
-    """``restored`` (a loaded state) against ``current`` (the running instance's state)
-    and ``schema`` (:func:`schema_of` of the running instance and of the states saved by
-    this process). Compared path by path with the running instance: a library object of
-    the same class has the same attribute names; an array the same shape and dtype; a
-    number, str, bool, enum, container the same kind; a tuple the same length; a float
-    finite where the running instance's is. Where the running instance holds ``None`` or
-    another library class (a state of another algorithm restored into a fresh instance),
-    or a list or dictionary of another length: every library object there is checked
-    against the schema of its class (a class the schema has not seen is refused; an
-    attribute-name set it has not seen is refused; each attribute's kind, array shapes
-    included, one seen). ``same_setup`` False (the state was saved with other parameters
-    than the running instance's, which set sizes: a manoeuvre's length, an LQG's order, an
-    MPC's horizons): every library object is checked against the schema of its class, and
-    the arrays outside library objects by dtype and number of dimensions. ``None`` in the
-    state is admitted (an optional attribute left unset). Raise :class:`StateError` naming
-    the class or path, the attribute, the kind found and the kinds expected."""
+    """``restored`` (a loaded state) against ``current`` (the running instance's state),
+    the declarations of the library classes (:data:`STATE_DECLARATIONS`) and ``schema``
+    (:func:`schema_of` of the running instance and of the states saved by this process).
+
+    Compared path by path with the running instance: a library object of the same class
+    has the same attribute names; an array the same shape and dtype (an attribute whose
+    class declares a shape rule: that rule, e.g. the MPC's plan of either horizon); a
+    number, str, bool, enum, container the same kind; a dictionary the same keys (unless
+    declared of variable keys: a cache); a tuple the same length; a float finite where the
+    running instance's is (an infinity where declared a sentinel); ``None`` only where the
+    running instance holds ``None`` or the class declares the attribute optional. Where
+    the running instance holds ``None`` or another library class (a state of another
+    algorithm restored into a fresh instance), or a list of another length: every library
+    object there is checked against the schema of its class (a class the schema has not
+    seen is refused; an attribute-name set it has not seen is refused; each attribute's
+    kind one seen, but ``None``, infinities and shapes by the declaration alone).
+    ``same_setup`` False (the state was saved with other parameters than the running
+    instance's, which set sizes: a manoeuvre's length, an LQG's order, an MPC's horizons):
+    every library object is checked against the schema of its class, and the arrays
+    outside library objects by dtype and number of dimensions. Raise :class:`StateError`
+    naming the class or path, the attribute, the kind found and the kinds expected."""
     try:
         _Checker(schema, library_classes(), same_setup).like("", restored, current)
     except StateError:

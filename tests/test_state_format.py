@@ -7,6 +7,7 @@ so that the test does not depend on what the pickler happens to emit."""
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import pickle
 import struct
@@ -21,6 +22,7 @@ from cueing import state_format as sf
 from cueing.algorithms import make_algorithm
 from cueing.hexapod import default_hexapod
 from cueing.noc import NOCReplay
+from cueing.phases import PhaseSwitcher
 from cueing.safety import SafeCueing, SafetyLayer
 
 DT = 1e-3
@@ -124,9 +126,17 @@ def test_memory_exhaustion_is_refused_fast() -> None:
         (_global("cueing.noc", "NOCReplay") + b")\x81" + b"K\x01a", "append to a NOCReplay"),
         (_global("cueing.noc", "NOCReplay") + b")\x81" + b"K\x01K\x02s", "item assignment"),
         # an object array (any object inside an array)
-        (_global("numpy._core.multiarray", "_reconstruct") + _global("numpy", "ndarray")
-         + b"K\x00\x85C\x01b\x87R" + b"K\x01K\x01\x85" + _global("numpy", "dtype") + _u("O8")
-         + b"\x89\x88\x87R" + b"\x89]\x8c\x01x\x85\x8c\x01yatb", "numpy dtype 'O8'"),
+        (
+            _global("numpy._core.multiarray", "_reconstruct")
+            + _global("numpy", "ndarray")
+            + b"K\x00\x85C\x01b\x87R"
+            + b"K\x01K\x01\x85"
+            + _global("numpy", "dtype")
+            + _u("O8")
+            + b"\x89\x88\x87R"
+            + b"\x89]\x8c\x01x\x85\x8c\x01yatb",
+            "numpy dtype 'O8'",
+        ),
         # a dictionary key whose hash would run code of an object
         (b"}" + _global("cueing.noc", "NOCReplay") + b")\x81K\x01s", "dictionary key of type"),
         # BUILD into something else than our objects or numpy's
@@ -243,8 +253,10 @@ def test_an_object_of_a_class_the_schema_has_not_seen_is_refused() -> None:
     [
         (_global("cueing.safety", "SafetyLayer"), "cueing.safety.SafetyLayer"),
         (_global("numpy", "ndarray"), "numpy.ndarray"),
-        (_global("cueing.state_format", "_rebuild_state_space"),
-         "cueing.state_format._rebuild_state_space"),
+        (
+            _global("cueing.state_format", "_rebuild_state_space"),
+            "cueing.state_format._rebuild_state_space",
+        ),
         (_global("builtins", "set"), "builtins.set"),
     ],
     ids=["library-class", "numpy-type", "rebuild-function", "builtin"],
@@ -292,7 +304,6 @@ def test_a_six_dof_mpc_with_the_lap_preview_reads_back_bit_identical() -> None:
         np.testing.assert_array_equal(a.acceleration, b.acceleration)
 
 
-
 def test_a_key_of_shared_tuples_is_refused_quickly() -> None:
     """DUP + TUPLE2 repeated builds a tuple DAG whose walk (and hash) doubles per pair of
     opcodes: 47 bytes took 6.5 s before the key budget; now it is refused at once."""
@@ -328,26 +339,213 @@ def test_a_state_of_another_setup_is_checked_by_the_class_schema() -> None:
     n, n_other = state["motion"].time.size, other["motion"].time.size
     schema = sf.schema_of(state)
     restored = sf.load_state(sf.dump_state(other))
-    assert f"motion.time: holds a array <f8 shape ({n_other},), expected a array <f8 shape " \
-        f"({n},)" in _check_refused(restored, state, schema)  # the same setup: exact shapes
+    assert (
+        f"motion.time: holds a array <f8 shape ({n_other},), expected a array <f8 shape "
+        f"({n},)" in _check_refused(restored, state, schema)
+    )  # the same setup: exact shapes
     with pytest.raises(sf.StateError, match=r"VehicleMotion\.time\): holds a array <f8 shape"):
         sf.check_types(restored, state, schema, same_setup=False)  # a shape never seen
     sf.schema_of(other, schema)  # this process saved a state of that setup
     sf.check_types(restored, state, schema, same_setup=False)
 
 
-def test_an_infinity_is_admitted_only_where_the_schema_has_seen_one() -> None:
-    """A sentinel such as the phase switcher's "never" time (-inf) may come back where the
-    running instance's is finite; an infinity in an attribute never seen infinite may not."""
-    from cueing.noc import NOCReplay
+def _switcher_state(since: float, dt: float) -> dict[str, Any]:
+    from cueing.phases import PhaseSchedule, PhaseSwitcher
 
-    def holder(since: float, dt: float) -> dict[str, Any]:
-        x = object.__new__(NOCReplay)
-        x.__dict__.update(since=since, dt=dt)
-        return {"x": x}
+    x = PhaseSwitcher(PhaseSchedule(rule="time", switch_times=(0.5,)), default_hexapod())
+    x._since = since
+    x.schedule = dataclasses.replace(x.schedule)
+    object.__setattr__(x.schedule, "min_dwell", dt)  # as a crafted state could hold it
+    return {"x": x}
 
-    state = holder(1.5, 1e-3)
-    schema = sf.schema_of(holder(-np.inf, 1e-3), sf.schema_of(state))
-    sf.check_types(sf.load_state(sf.dump_state(holder(-np.inf, 1e-3))), state, schema)
-    reason = _check_refused(sf.load_state(sf.dump_state(holder(1.5, np.inf))), state, schema)
-    assert "x.dt: inf, a non-finite number where this FMU's is finite" in reason
+
+def test_an_infinity_is_admitted_only_where_its_class_declares_a_sentinel() -> None:
+    """The phase switcher's "never" time (-inf until the first switch) may come back where
+    the running instance's is finite (it has switched), with a schema of the running
+    instance alone (a fresh process: nothing learned); an infinity in another attribute
+    may not, and NaN nowhere."""
+    assert "_since" in sf.declared(PhaseSwitcher).sentinel
+    state = _switcher_state(1.5, 1e-3)
+    schema = sf.schema_of(state)  # what a fresh process knows: the running instance
+    sf.check_types(sf.load_state(sf.dump_state(_switcher_state(-np.inf, 1e-3))), state, schema)
+    reason = _check_refused(sf.load_state(sf.dump_state(_switcher_state(1.5, np.inf))), state,
+                            schema)  # fmt: skip
+    assert "x.schedule.min_dwell: inf, a non-finite number where this FMU's is finite" in reason
+    # the same where the running instance holds no switcher (checked by schema and
+    # declaration): -inf admitted in the sentinel, refused in min_dwell
+    empty = {"x": None}
+    sf.check_types(sf.load_state(sf.dump_state(_switcher_state(-np.inf, 1e-3))), empty, schema)
+    reason = _check_refused(sf.load_state(sf.dump_state(_switcher_state(1.5, -np.inf))), empty,
+                            schema)  # fmt: skip
+    assert "(PhaseSchedule.min_dwell): -inf, a non-finite number" in reason
+
+
+def test_none_is_admitted_only_where_its_class_declares_it() -> None:
+    """``None`` where the running instance holds a value: refused (``layer.hexapod =
+    None`` would pass the check and fail at the next step), unless the class declares the
+    attribute optional (the LQG's pending phase switch), both where the running instance
+    has an object to compare with and where it has not (checked by the schema)."""
+    chain = _chain("lqg")
+    state = {"chain": chain}
+    schema = sf.schema_of(state)
+    restored = sf.load_state(sf.dump_state(state))
+    restored["chain"].layer.hexapod = None
+    reason = _check_refused(restored, state, schema)
+    assert "chain.layer.hexapod: None where this FMU holds a library object Hexapod" in reason
+    assert "declares optional" in reason
+    restored = sf.load_state(sf.dump_state(state))
+    restored["chain"].algorithm.params = None
+    assert "chain.algorithm.params: None where" in _check_refused(restored, state, schema)
+    # declared optional: admitted
+    assert "_pending" in sf.declared(type(chain.algorithm)).optional
+    restored = sf.load_state(sf.dump_state(state))
+    restored["chain"].algorithm._pending = None
+    sf.check_types(restored, state, schema)
+    # where the running instance holds another algorithm: the schema and the declaration
+    classical = {"chain": _chain("classical")}
+    restored = sf.load_state(sf.dump_state(state))
+    restored["chain"].algorithm.params = None
+    reason = _check_refused(restored, classical, schema)
+    assert "(LQGCueing.params): None, where this FMU's class holds a value" in reason
+    restored = sf.load_state(sf.dump_state(state))
+    sf.check_types(restored, classical, schema)  # the genuine one: admitted
+
+
+def test_a_dictionary_has_the_running_instance_keys() -> None:
+    """A key missing from (or added to) a restored dictionary is refused; a cache declared
+    of variable keys (the MPC's QPs by horizon) may hold other keys."""
+    chain = _chain("mpc")
+    state = {"chain": chain}
+    schema = sf.schema_of(state)
+    restored = sf.load_state(sf.dump_state(state))
+    del restored["chain"].algorithm.fallback_counts["brake"]
+    reason = _check_refused(restored, state, schema)
+    assert "chain.algorithm.fallback_counts: a dictionary with other keys than this FMU's" in (
+        reason
+    )
+    assert "missing ['brake'], extra []" in reason
+    restored = sf.load_state(sf.dump_state(state))
+    restored["chain"].algorithm.fallback_counts["other"] = 0
+    assert "extra ['other']" in _check_refused(restored, state, schema)
+    # the top level too (the slave's attribute table)
+    restored = sf.load_state(sf.dump_state({"chain": chain, "t": 0.0}))
+    del restored["t"]
+    assert "missing ['t']" in _check_refused(restored, {"chain": chain, "t": 0.0}, schema)
+    # a declared cache: another key set admitted (an empty cache is rebuilt on demand)
+    assert "_qp_cache" in sf.declared(type(chain.algorithm)).variable_keys
+    restored = sf.load_state(sf.dump_state(state))
+    restored["chain"].algorithm._qp_cache.clear()
+    sf.check_types(restored, state, schema)
+
+
+def _mpc_chain(k_end: int, freedoms: str = "surge") -> SafeCueing:
+    """The MPC with the onset horizon 10 and the miscue horizon 25, switched to the miscue
+    phase at 0.04 s and back at 0.2 s (from a braking cue); it solves every 10 ms, so its
+    plan has 25 samples from 0.08 s to 0.24 s."""
+    from cueing.phases import PhaseSchedule, PhaseSwitcher
+
+    tuning = {"n_prediction": 10, "n_control": 10, "n_prediction_miscue": 25,
+              "n_control_miscue": 25, "freedoms": freedoms}  # fmt: skip
+    hx = default_hexapod()
+    alg = make_algorithm("mpc", DT, tuning, hexapod=hx)
+    switcher = PhaseSwitcher(PhaseSchedule(rule="time", switch_times=(0.04, 0.2)), hx)
+    chain = SafeCueing(alg, SafetyLayer(hx, DT, initial_pose=alg.initial_pose), switcher=switcher)
+    for k in range(k_end):
+        chain.step(np.array([-6.0, 0.0, 9.81]), np.zeros(3), k * DT)
+    return chain
+
+
+@pytest.mark.parametrize("freedoms", ["surge", "all"])
+def test_the_plan_of_either_horizon_restores_into_a_fresh_process(freedoms: str) -> None:
+    """The MPC's plan has the onset (10) or the miscue (25) horizon's length: a state taken
+    in one phase restores into an instance in the other, with a schema of that instance
+    alone (a fresh process: nothing learned from the saved run), and repeats the same
+    solves; a plan of a shape the class does not declare is refused."""
+    saved = _mpc_chain(120, freedoms)  # in the miscue phase: plan of 25
+    running = _mpc_chain(20, freedoms)  # in the onset phase, no switch yet: plan of 10
+    assert saved.algorithm._plan.shape[0] == 25 and running.algorithm._plan.shape[0] == 10
+    assert saved.switcher._since > 0 and running.switcher._since == -np.inf
+    for a, b in ((saved, running), (running, saved)):
+        state = {"chain": b}
+        restored = sf.load_state(sf.dump_state({"chain": a}))
+        sf.check_types(restored, state, sf.schema_of(state))
+        for k in range(120, 260):  # through the switch back to onset
+            f, w = np.array([-6.0, 0.0, 9.81]), np.zeros(3)
+            x = restored["chain"].step(f, w, k * DT)
+            y = a.step(f, w, k * DT)
+            np.testing.assert_array_equal(x.pose, y.pose)
+            np.testing.assert_array_equal(x.acceleration, y.acceleration)
+        a, b = _mpc_chain(120, freedoms), _mpc_chain(20, freedoms)  # as they were
+    state = {"chain": running}
+    restored = sf.load_state(sf.dump_state(state))
+    plan = restored["chain"].algorithm._plan
+    restored["chain"].algorithm._plan = plan[..., :1] if plan.ndim == 2 else plan[:, None]
+    reason = _check_refused(restored, state, sf.schema_of(state))
+    assert "chain.algorithm._plan: holds a array <f8 shape" in reason
+    assert "(the shape its class declares)" in reason
+
+
+def test_the_declarations_cover_what_runs_hold() -> None:
+    """Every attribute of a library object that is None, infinite, of a changing shape or
+    of a changing key set in runs of every algorithm with phase switches (the states
+    taken, as written and read back) is declared so (:data:`sf.STATE_DECLARATIONS`), and
+    every class of :data:`sf.STATE_TYPES` but the enums has a declaration."""
+    import collections
+    import enum
+    import importlib
+
+    from cueing.phases import PhaseSchedule, PhaseSwitcher
+
+    for module, name in sf.STATE_TYPES:
+        cls = getattr(importlib.import_module(f"cueing.{module}"), name)
+        assert issubclass(cls, enum.Enum) or (module, name) in sf.STATE_DECLARATIONS, name
+    undeclared: set[str] = set()
+    seen: dict[tuple[int, str], set[Any]] = collections.defaultdict(set)
+    classes = sf.library_classes()
+
+    def scan(root: Any, track: bool = True) -> None:
+        """``track``: follow shapes and key sets (objects of one run: their ids stay)."""
+        for x in sf._objects(root):
+            if type(x) not in classes or isinstance(x, enum.Enum):
+                continue
+            decl, cls = sf.declared(type(x)), type(x).__qualname__
+            for k, v in vars(x).items():
+                if v is None and k not in decl.optional:
+                    undeclared.add(f"{cls}.{k}: None")
+                if isinstance(v, float) and np.isinf(v) and k not in decl.sentinel:
+                    undeclared.add(f"{cls}.{k}: infinite")
+                if isinstance(v, np.ndarray) and track:
+                    seen[(id(x), k)].add(v.shape)
+                    if len(seen[(id(x), k)]) > 1 and k not in decl.shapes:
+                        undeclared.add(f"{cls}.{k}: shapes {seen[(id(x), k)]}")
+                if isinstance(v, dict) and track:
+                    seen[(id(x), k)].add(frozenset(map(repr, v)))
+                    if len(seen[(id(x), k)]) > 1 and k not in decl.variable_keys:
+                        undeclared.add(f"{cls}.{k}: keys")
+
+    mpc = {"n_prediction": 10, "n_control": 10, "n_prediction_miscue": 25,
+           "n_control_miscue": 25}  # fmt: skip
+    from cueing.algorithms.lqg import LAP_TUNING
+
+    for name, tuning in [
+        ("classical", {}),
+        ("lqg", {"strategy": "switched"}),
+        ("lqg", {**LAP_TUNING, "strategy": "switched"}),
+        ("mpc", mpc),
+        ("mpc", {**mpc, "freedoms": "all"}),
+    ]:
+        hx = default_hexapod()
+        alg = make_algorithm(name, DT, tuning, hexapod=hx)
+        rule = "none" if name == "classical" else "time"
+        switcher = PhaseSwitcher(PhaseSchedule(rule=rule, switch_times=(0.06, 0.12)), hx)
+        chain = SafeCueing(alg, SafetyLayer(hx, DT, initial_pose=alg.initial_pose),
+                           switcher=switcher)  # fmt: skip
+        seen.clear()  # ids of another run's objects may come again
+        scan(chain)
+        for k in range(180):
+            f = np.array([-8.0 if k < 100 else 0.0, 1.0, 9.81])
+            chain.step(f, np.array([0.0, 0.0, 0.1]), k * DT)
+            if k % 10 == 0:
+                scan(chain)
+                scan(sf.load_state(sf.dump_state(chain)), track=False)  # what a state holds
+    assert not undeclared, sorted(undeclared)
