@@ -184,8 +184,33 @@ def libpython_path() -> str:
 
 
 def base_executable() -> str:
-    """The base interpreter of the running (virtual) environment, as an absolute path."""
-    return str(getattr(sys, "_base_executable", "") or sys.executable)
+    """The base interpreter of the running (virtual) environment, as an absolute path.
+
+    The shim starts the interpreter with this program name, from which Python finds its
+    prefix: it must be the *base* installation's interpreter, never the virtual
+    environment's (with the environment's own ``bin/python`` Python finds its
+    ``pyvenv.cfg`` and runs inside the build environment whatever the FMU's lookup of
+    ``python_env.json`` says). Python >= 3.11 gives it as ``sys._base_executable``; 3.10
+    on POSIX sets that to the environment's ``bin/python`` itself, so then the base
+    installation's ``bin/pythonX.Y`` (``sys.base_prefix``) is taken."""
+    found = str(getattr(sys, "_base_executable", "") or "")
+    in_venv = sys.prefix != sys.base_prefix
+    if found and not (in_venv and _inside(found, sys.prefix)):
+        return found
+    if in_venv:
+        version = f"{sys.version_info.major}.{sys.version_info.minor}"
+        for name in (f"python{version}", f"python{sys.version_info.major}", "python"):
+            candidate = Path(sys.base_prefix) / "bin" / name
+            if candidate.is_file():
+                return str(candidate)
+        return os.path.realpath(sys.executable)  # a venv's python links to its base one
+    return found or sys.executable
+
+
+def _inside(path: str, folder: str) -> bool:
+    """``path`` (not resolved: a venv's python is a link out of it) lies in ``folder``."""
+    a, b = os.path.abspath(path), os.path.abspath(folder)
+    return os.path.commonpath([a, b]) == b
 
 
 def c_compiler() -> str | None:

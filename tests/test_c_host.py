@@ -343,6 +343,34 @@ def test_environment_named_by_the_user_on_another_machine(
         assert worst == 0.0, f"{env}: max |difference| {worst:g} in {where}"
 
 
+def test_the_shim_starts_the_base_interpreter_not_the_build_environment(monkeypatch) -> None:
+    """The program name compiled into the shim (build_fmu.base_executable) is the base
+    installation's interpreter, outside the build's virtual environment, also where
+    ``sys._base_executable`` names the environment's own ``bin/python`` (Python 3.10 on
+    POSIX). With the environment's interpreter as program name the embedded Python found
+    its ``pyvenv.cfg`` and ran inside the build environment whatever ``python_env.json``
+    said: the two tests above exited 0 on 3.10 where 2 is expected."""
+    sys.path.insert(0, str(ROOT))
+    try:
+        import build_fmu
+    finally:
+        sys.path.remove(str(ROOT))
+    if sys.prefix == sys.base_prefix:
+        pytest.skip("not run in a virtual environment")
+    version = f"{sys.version_info.major}.{sys.version_info.minor}"
+    for reported in (getattr(sys, "_base_executable", ""), sys.executable, ""):
+        monkeypatch.setattr(sys, "_base_executable", reported, raising=False)
+        found = build_fmu.base_executable()
+        venv = os.path.abspath(sys.prefix)
+        assert os.path.commonpath([os.path.abspath(found), venv]) != venv, (reported, found)
+        assert os.path.isfile(found), found
+        probe = subprocess.run(
+            [found, "-c", "import sys; print(sys.prefix == sys.base_prefix, sys.version_info[:2])"],
+            capture_output=True, text=True, check=True, env={},
+        )  # fmt: skip
+        assert probe.stdout.split(None, 1) == ["True", f"({version.replace('.', ', ')})\n"]
+
+
 def test_python_host_does_not_load_a_second_libpython(fmus: dict[str, Path]) -> None:
     """In a Python host (fmpy, in this process) the shim uses the running interpreter:
     exactly one libpython is mapped after the FMUs ran."""
