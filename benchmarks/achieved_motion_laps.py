@@ -44,6 +44,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import results_json  # benchmarks/results_json.py (this script's folder): the provenance
 
 from cueing.algorithms import make_algorithm
 from cueing.compare import LAP_RUNS, _lap_settings
@@ -53,7 +54,7 @@ from cueing.io import track_data_dir
 from cueing.io.tracks import load_any_track
 from cueing.lap import LapCar, Track, car_from_spec, default_track, lap_motion
 from cueing.platform import MotionSystem
-from cueing.safety import SafeCueing, SafetyLayer
+from cueing.safety import SafeCueing, SafetyLayer, resolve_stroke_margin
 
 DT = 1e-3
 ROOT = Path(__file__).resolve().parent.parent
@@ -91,13 +92,12 @@ def run(track: Track, car: LapCar, label: str, segment: tuple[float, float] | No
     k0, k1 = 0, m.time.size
     if segment is not None:
         k0, k1 = round(segment[0] / DT), min(m.time.size, round(segment[1] / DT))
-    extra = {} if margin is None else {"stroke_margin": margin}
     # as the Cueing FMU composes them: the algorithm plans inside the layer's envelope
-    stroke_margin = SafetyLayer(hx, DT, **extra).stroke_margin
+    stroke_margin = resolve_stroke_margin(margin, hx)
     alg = make_algorithm(
         RUNS[label][0], DT, _settings(label), hexapod=hx.with_stroke_margin(stroke_margin)
     )
-    layer = SafetyLayer(hx, DT, initial_pose=alg.initial_pose, **extra)
+    layer = SafetyLayer(hx, DT, initial_pose=alg.initial_pose, stroke_margin=stroke_margin)
     chain = SafeCueing(alg, layer)
     platform = MotionSystem(hx, DT)
     platform.reset(hx.leg_lengths(alg.initial_pose))
@@ -193,10 +193,14 @@ def record(path: Path, track: str, label: str, r: dict[str, Any], meta: dict[str
         **meta,
         "load_average_after": [round(x, 2) for x in os.getloadavg()],
     }
-    doc = {k: doc[k] for k in sorted(doc, key=lambda k: (isinstance(doc[k], dict), k))}
+    # the file's provenance (benchmarks/results_json.py): that of the run recorded last;
+    # each run keeps its own (date, commit, load, command) next to its figures
+    doc["meta"] = {**results_json.meta(tuple(meta["load_average_before"])), "updated_by": [
+        key(track), key(label)]}  # fmt: skip
+    doc = {k: doc[k] for k in sorted(doc, key=lambda k: (k != "meta", isinstance(doc[k], dict), k))}
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_write(path, "w", encoding="utf-8") as f:
-        f.write(json.dumps(doc, indent=1, sort_keys=False) + "\n")
+        f.write(json.dumps(doc, indent=1, allow_nan=False) + "\n")
 
 
 def main(argv: list[str] | None = None) -> int:
