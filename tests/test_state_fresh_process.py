@@ -125,9 +125,9 @@ def test_a_state_of_another_algorithm_is_refused_in_a_fresh_process(
     slave, cases, fmus, noc_file, telemetry_file, tmp_path: Path
 ) -> None:
     """The MPC's state where a fresh process's instance runs the default (classical)
-    algorithm: nothing to compare the MPC's objects with there, refused with fmi2Error and
-    the documented reason (restore into an instance set up as the saved run); nothing ran
-    and the host process carries on."""
+    algorithm (other parameters: every library object checked against its class's schema,
+    which in that process has seen no MPC): refused with fmi2Error and the reason logged;
+    nothing ran and the host process carries on."""
     case = cases["cueing-mpc"]
     blob, _ = _saved(slave, case)
     (tmp_path / "state.bin").write_bytes(blob)
@@ -139,8 +139,10 @@ def test_a_state_of_another_algorithm_is_refused_in_a_fresh_process(
     assert "refused" in result, result
     reason = result["log"][-1]
     assert "state refused, nothing changed" in reason
-    assert "holds a MPCCueing, which this FMU instance neither holds nor saved" in reason
-    assert "restore into an instance set up as the saved run" in reason
+    assert (
+        "(SafeCueing.algorithm): holds a library object MPCCueing, expected a library "
+        "object ClassicalWashout" in reason
+    )
 
 
 def test_crafted_none_missing_keys_and_shapes_are_refused(slave, cases) -> None:
@@ -180,7 +182,8 @@ def test_crafted_none_missing_keys_and_shapes_are_refused(slave, cases) -> None:
         object.__setattr__(state["chain"].switcher.schedule, "min_dwell", float("inf"))
 
     reason = crafted(infinite_dwell)
-    assert "chain.switcher.schedule.min_dwell: inf, a non-finite number" in reason
+    # the slave's own reference to the chain's switcher is compared first
+    assert "switcher.schedule.min_dwell: inf, a non-finite number" in reason
     # declared: the plan of the onset horizon, the switcher's "never", an empty QP cache
     for edit in (
         lambda s: setattr(s["chain"].algorithm, "_plan", np.zeros(10)),
