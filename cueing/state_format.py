@@ -139,14 +139,7 @@ def _plan_of(*names: str, columns: tuple[int, ...] = ()) -> dict[str, tuple[Any,
 
 
 _N = None  # a size set by a horizon (either phase's) or by the constraints of one
-#: The surge MPC's condensed QP of one pair of horizons (cueing.algorithms.mpc.surge).
-_QP_SHAPES: dict[str, tuple[Any, ...]] = {
-    **dict.fromkeys(("phi_p", "phi_v", "phi_s", "q_x"), (_N, 4)),
-    **dict.fromkeys(("gam_p", "gam_v", "gam_s", "hessian", "q_r", "a_dense"), (_N, _N)),
-    **dict.fromkeys(("q_target", "q_uprev"), (_N,)),
-    **dict.fromkeys(("daqp_sense", "cold_sense"), ("<i4", _N)),
-}
-#: The six-DOF MPC's condensed QP of one pair of horizons (cueing.algorithms.mpc.coupled).
+#: The MPC's condensed QP of one pair of horizons (cueing.algorithms.mpc.coupled).
 _COUPLED_QP_SHAPES: dict[str, tuple[Any, ...]] = {
     **dict.fromkeys(("hessian", "g_x", "g_r", "tilt_rows", "phi_qv"), (_N, _N)),
     "g_uprev": (_N, 6),
@@ -177,7 +170,7 @@ STATE_DECLARATIONS: dict[tuple[str, str], Declared] = {
     ("algorithms.lqg_coupled", "CoupledLQGDesign"): Declared(),
     # the plan (None before the first solve) has the horizon of the phase it was made in;
     # the QP, reference-map and time-vector caches are keyed by horizon
-    ("algorithms.mpc.coupled", "CoupledMPCCueing"): Declared(
+    ("algorithms.mpc.coupled", "MPCCueing"): Declared(
         optional={"_plan", "_plan_q", "_plan_qd", "last_solution", "_preview6", "lap_preview"},
         shapes=_plan_of("_plan", "_plan_q", "_plan_qd", "last_solution", columns=(6,)),
         variable_keys={"_qp_cache", "_ref_maps6", "_taus"},
@@ -186,17 +179,7 @@ STATE_DECLARATIONS: dict[tuple[str, str], Declared] = {
         optional={"sense"}, shapes=_COUPLED_QP_SHAPES
     ),
     ("algorithms.mpc.preview", "LapPreview"): Declared(),
-    ("algorithms.mpc.surge", "MPCCueing"): Declared(
-        optional={"_plan", "_plan_s", "_plan_v", "_plan_y", "last_solution", "_preview"},
-        shapes=_plan_of("_plan", "_plan_s", "_plan_v", "_plan_y", "last_solution"),
-        variable_keys={"_qp_cache", "_ref_maps"},
-    ),
     ("algorithms.mpc.surge", "MPCParameters"): Declared(),
-    # the solver object is dropped when a state is taken (MPCCueing.__getstate__) and made
-    # again on demand; DAQP's warm start is None before the first solve
-    ("algorithms.mpc.surge", "_QPData"): Declared(
-        optional={"solver", "daqp_sense"}, shapes=_QP_SHAPES
-    ),
     ("hexapod", "ActuatorLimits"): Declared(),
     ("hexapod", "Hexapod"): Declared(),
     ("hexapod", "HexapodGeometry"): Declared(),
