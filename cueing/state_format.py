@@ -134,17 +134,19 @@ class Declared:
             object.__setattr__(self, name, frozenset(getattr(self, name)))
 
 
-def _plan_of(*names: str, columns: tuple[int, ...] = ()) -> dict[str, tuple[Any, ...]]:
+def _plan_of(*names: str, columns: tuple[int | None, ...] = ()) -> dict[str, tuple[Any, ...]]:
     return {n: (None, *columns) for n in names}
 
 
-_N = None  # a size set by a horizon (either phase's) or by the constraints of one
+#: A size set by a horizon (either phase's), by the constraints of one or by the number of
+#: freedoms the MPC moves (1 for surge only, 6 for all).
+_N = None
 #: The MPC's condensed QP of one pair of horizons (cueing.algorithms.mpc.coupled).
 _COUPLED_QP_SHAPES: dict[str, tuple[Any, ...]] = {
     **dict.fromkeys(("hessian", "g_x", "g_r", "tilt_rows", "phi_qv"), (_N, _N)),
-    "g_uprev": (_N, 6),
-    **dict.fromkeys(("phi_q", "phi_v", "gam_q", "gam_v", "m", "acc_sel"), (_N, 6, _N)),
-    **dict.fromkeys(("gam_stroke", "gam_rate", "acc_compact"), (_N, 6, _N)),
+    "g_uprev": (_N, _N),
+    **dict.fromkeys(("phi_q", "phi_v", "gam_q", "gam_v", "m", "acc_sel"), (_N, _N, _N)),
+    **dict.fromkeys(("gam_stroke", "gam_rate", "acc_compact"), (_N, _N, _N)),
     **dict.fromkeys(("acc_k", "tilt_k", "rate_k", "stroke_k", "tilt_flat"), ("<i8", _N)),
     "sense": ("<i4", _N),
 }
@@ -172,7 +174,7 @@ STATE_DECLARATIONS: dict[tuple[str, str], Declared] = {
     # the QP, reference-map and time-vector caches are keyed by horizon
     ("algorithms.mpc.coupled", "MPCCueing"): Declared(
         optional={"_plan", "_plan_q", "_plan_qd", "last_solution", "_preview6", "lap_preview"},
-        shapes=_plan_of("_plan", "_plan_q", "_plan_qd", "last_solution", columns=(6,)),
+        shapes=_plan_of("_plan", "_plan_q", "_plan_qd", "last_solution", columns=(_N,)),
         variable_keys={"_qp_cache", "_ref_maps6", "_taus"},
     ),
     ("algorithms.mpc.coupled", "_CoupledQP"): Declared(

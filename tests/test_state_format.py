@@ -479,7 +479,7 @@ def test_the_plan_of_either_horizon_restores_into_a_fresh_process(freedoms: str)
     state = {"chain": running}
     restored = sf.load_state(sf.dump_state(state))
     plan = restored["chain"].algorithm._plan
-    restored["chain"].algorithm._plan = plan[..., :1] if plan.ndim == 2 else plan[:, None]
+    restored["chain"].algorithm._plan = plan[:, 0]  # one dimension less
     reason = _check_refused(restored, state, sf.schema_of(state))
     assert "chain.algorithm._plan: holds a array <f8 shape" in reason
     assert "(the shape its class declares)" in reason

@@ -173,10 +173,10 @@ def test_crafted_none_missing_keys_and_shapes_are_refused(slave, cases) -> None:
     reason = crafted(lambda s: s["chain"].algorithm.failure_counts.update(other=1))
     assert "extra ['other']" in reason
     plan = pickle.loads(payload)["chain"].algorithm._plan
-    assert plan.shape == (25, 6)  # the miscue horizon's
-    reason = crafted(lambda s: setattr(s["chain"].algorithm, "_plan", np.zeros((25, 2))))
-    assert "chain.algorithm._plan: holds a array <f8 shape (25, 2)" in reason
-    assert "expected a array <f8 shape (any, 6) (the shape its class declares)" in reason
+    assert plan.shape == (25, 1)  # the miscue horizon's samples, the surge only
+    reason = crafted(lambda s: setattr(s["chain"].algorithm, "_plan", np.zeros(25)))
+    assert "chain.algorithm._plan: holds a array <f8 shape (25,)" in reason
+    assert "expected a array <f8 shape (any, any) (the shape its class declares)" in reason
 
     def infinite_dwell(state: dict[str, Any]) -> None:  # a frozen dataclass, as crafted
         object.__setattr__(state["chain"].switcher.schedule, "min_dwell", float("inf"))
@@ -186,7 +186,7 @@ def test_crafted_none_missing_keys_and_shapes_are_refused(slave, cases) -> None:
     assert "switcher.schedule.min_dwell: inf, a non-finite number" in reason
     # declared: the plan of the onset horizon, the switcher's "never", an empty QP cache
     for edit in (
-        lambda s: setattr(s["chain"].algorithm, "_plan", np.zeros((10, 6))),
+        lambda s: setattr(s["chain"].algorithm, "_plan", np.zeros((10, 1))),
         lambda s: setattr(s["chain"].switcher, "_since", -np.inf),
         lambda s: s["chain"].algorithm._qp_cache.clear(),
     ):
