@@ -19,6 +19,8 @@ Usage::
                                             # the last long property-test run (its log)
     python -m cueing.doctext --bench        # every inline figure <!--b:...--> of README.md
                                             # and docs/*.md, from benchmarks/results/*.json
+    python -m cueing.doctext --facts        # benchmarks/results/doc_facts.json: constants
+                                            # the library gives, quoted inline (before --bench)
     python -m cueing.doctext --models --speed --bench --check   # tests/test_doc_numbers.py
 
 Inline figures: ``<!--b:NAME:key.path:FMT-->text<!--/b-->`` in the README or any page of
@@ -43,13 +45,16 @@ import re
 import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 __all__ = [
     "DOC_FILES",
+    "bench_blocks",
     "bench_value",
     "blocks",
+    "doc_facts",
     "inline_figures",
     "lap_findings_block",
     "lap_nothing_cost",
@@ -70,6 +75,9 @@ DOC_FILES = (
     ROOT / "docs" / "models.md",
     ROOT / "docs" / "safety.md",
     ROOT / "docs" / "development.md",
+    ROOT / "docs" / "lqg-six-dof.md",
+    ROOT / "docs" / "compare-laps.md",
+    ROOT / "docs" / "fmu-vendor.md",
 )
 SURGE_THRESHOLD = 0.17  # m/s^2, Reid & Nahon (1985) as in cueing.vestibular
 
@@ -668,8 +676,8 @@ def lap_findings_text(
             )
             + " of the NOC replay (the NOC plans at sigma_min(J) >= 1.1 x the layer's "
             "singularity floor, LAP_NOC_SINGULARITY_FACTOR; without that constraint its "
-            "plan passed near-singular poses and the layer held the replay on 1573-4738 "
-            "samples per segment, docs/noc6.md)."
+            "plan passed near-singular poses and the layer held the replay there, "
+            "docs/noc6.md)."
         )
     ratio = {n: v(n, "mpc-preview", "noc_cost") / v(n, "noc", "noc_cost") for n in tables}
 
@@ -804,7 +812,7 @@ def update_files(
 BENCH_RESULTS = ROOT / "benchmarks" / "results"
 #: An inline figure: ``<!--b:NAME:key.path:FMT-->text<!--/b-->``.
 INLINE = re.compile(
-    r"<!--b:(?P<file>[A-Za-z0-9_.-]+):(?P<key>[A-Za-z0-9_.+-]+):(?P<fmt>[^:>]*)-->"
+    r"<!--b:(?P<file>[A-Za-z0-9_.-]+):(?P<key>[A-Za-z0-9_.+/-]+):(?P<fmt>[^:>]*)-->"
     r"(?P<text>[^<]*)<!--/b-->"
 )
 
@@ -880,6 +888,210 @@ def update_inline(check: bool, results: Path = BENCH_RESULTS) -> list[Path]:
     return stale
 
 
+def _bench_json(name: str) -> dict:
+    import json
+
+    return json.loads((BENCH_RESULTS / f"{name}.json").read_text(encoding="utf-8"))
+
+
+def _measured(d: Mapping[str, Any]) -> str:
+    m = d["meta"]
+    load = m.get("load_average_before") or [float("nan")]
+    after = m.get("load_average_after") or [float("nan")]
+    return (
+        f"Measured {m['date_utc']} UTC (commit {m['commit']}, load average {load[0]:.1f} "
+        f"before and {after[0]:.1f} after on {m.get('cpus')} cores) by `{m['command']}`."
+    )
+
+
+def lqg_lap_segments_block() -> str:
+    """docs/lqg-six-dof.md: the table of ``benchmarks/lqg_lap_segments.py`` (library, from
+    rest; RMS of the perceived error / correlation per channel) from its committed JSON, and
+    what it shows, LQG against the classical washout per segment."""
+    d = _bench_json("lqg_lap_segments")
+    lines = [
+        "| segment | method | x | y | yaw | max tilt rate [deg/s] | leg utilisation |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    by: dict[tuple[float, float], dict[str, Mapping]] = {}
+    for r in d["rows"]:
+        seg = (float(r["segment"][0]), float(r["segment"][1]))
+        method = "LQG" if str(r["method"]).startswith("LQG") else "classical"
+        by.setdefault(seg, {})[method] = r
+        cells = []
+        for ch in ("x", "y", "yaw"):
+            c = r["channels"][ch]
+            corr = "—" if c["correlation"] is None else f"{c['correlation']:+.3f}"
+            cells.append(f"{c['rms']:.4g} / {corr}")
+        lines.append(
+            f"| {seg[0]:g}-{seg[1]:g} s | {method} | "
+            + " | ".join(cells)
+            + f" | {r['max_tilt_rate_deg_s']:.2f} | {r['leg_utilisation']:.3f} |"
+        )
+
+    def cmp(ch: str, key: str, better: str) -> str:
+        wins, pairs = 0, []
+        for seg, m in by.items():
+            a, b = m["LQG"]["channels"][ch][key], m["classical"]["channels"][ch][key]
+            wins += (a < b) if better == "lower" else (a > b)
+            fmt = ".3f" if key == "correlation" else ".4g"
+            pairs.append(f"{seg[0]:g}-{seg[1]:g} s: {a:{fmt}} against {b:{fmt}}")
+        return f"on {wins} of {len(by)} segments ({'; '.join(pairs)})"
+
+    util = [float(m["LQG"]["leg_utilisation"]) for m in by.values()]
+    util_c = [float(m["classical"]["leg_utilisation"]) for m in by.values()]
+    lines += [
+        "",
+        "LQG against the classical washout (RMS: lower is better; correlation: higher):",
+        "",
+        f"* lateral RMS lower {cmp('y', 'rms', 'lower')};",
+        f"* lateral correlation higher {cmp('y', 'correlation', 'higher')};",
+        f"* yaw correlation higher {cmp('yaw', 'correlation', 'higher')};",
+        f"* longitudinal RMS lower {cmp('x', 'rms', 'lower')}, correlation higher "
+        f"{cmp('x', 'correlation', 'higher')};",
+        f"* leg utilisation of the demand before the safety layer: LQG {min(util):.3f}-"
+        f"{max(util):.3f}, classical {min(util_c):.3f}-{max(util_c):.3f} (above 1 the "
+        "Cueing FMU's safety layer holds the demand).",
+        "",
+        _measured(d),
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def lqg_lateral_phases_block() -> str:
+    """docs/lqg-six-dof.md: the table of ``benchmarks/lqg_lateral_phases.py`` (a lateral
+    miscue phase for the LQG's sway) from its committed JSON, and how the peak lateral false
+    cue changes against the baseline."""
+    d = _bench_json("lqg_lateral_phases")
+    scheds: list = []
+    table: dict[str, dict] = {}
+    for r in d["rows"]:
+        key = None if r["schedule"] is None else tuple(r["schedule"])
+        if key not in scheds:
+            scheds.append(key)
+        table.setdefault(r["segment"], {})[key] = r
+
+    def head(k: tuple | None) -> str:
+        return "baseline" if k is None else f"f_y beyond ±{k[0]:g} m/s², +{k[1]:g} s"
+
+    lines = [
+        "| segment | " + " | ".join(head(k) for k in scheds) + " |",
+        "|---" * (len(scheds) + 1) + "|",
+    ]
+    change = []
+    for seg, runs in table.items():
+        cells = [
+            f"{runs[k]['rms']:.3f} / {runs[k]['correlation']:.3f} / {runs[k]['peak_false_cue']:.3f}"
+            for k in scheds
+        ]
+        lines.append(f"| {seg} | " + " | ".join(cells) + " |")
+        base = runs[None]["peak_false_cue"]
+        change += [100 * (runs[k]["peak_false_cue"] / base - 1) for k in scheds if k is not None]
+    rms_up = sum(
+        any(runs[k]["rms"] > runs[None]["rms"] for k in scheds if k is not None)
+        for runs in table.values()
+    )
+    src = []
+    for seg, pk in d["baseline_peak_false_cue"].items():
+        src.append(
+            f"{seg} at {pk['time']:.2f} s: sway acceleration {pk['sway_acceleration']:+.2f} "
+            f"m/s², tilt g sin(roll) {pk['tilt_specific_force']:+.2f} m/s²"
+        )
+    lines += [
+        "",
+        f"Peak lateral false cue against the baseline: from {min(change):+.1f} % to "
+        f"{max(change):+.1f} %; the RMS rises with some schedule on {rms_up} of "
+        f"{len(table)} segments. Where the baseline's peak false cue comes from: "
+        + "; ".join(src)
+        + ".",
+        "",
+        _measured(d),
+    ]
+    return "\n".join(lines) + "\n"
+
+
+#: Blocks written from committed benchmark outputs (``--speed``), by the file they need.
+BENCH_BLOCKS = {
+    "lqg-lap-segments": ("lqg_lap_segments", lqg_lap_segments_block),
+    "lqg-lateral-phases": ("lqg_lateral_phases", lqg_lateral_phases_block),
+}
+
+
+def bench_blocks() -> dict[str, str]:
+    """Every block of :data:`BENCH_BLOCKS` whose benchmark file is committed."""
+    return {
+        name: fn()
+        for name, (file, fn) in BENCH_BLOCKS.items()
+        if (BENCH_RESULTS / f"{file}.json").is_file()
+    }
+
+
+#: Cheap numbers of the docs' prose (seconds, no FMU), written by ``--facts`` and quoted
+#: inline with ``<!--b:doc_facts:KEY:FMT-->`` (``--bench``); tests/test_doc_numbers.py
+#: checks the file against a fresh :func:`doc_facts`.
+FACTS_FILE = ROOT / "benchmarks" / "results" / "doc_facts.json"
+
+
+def doc_facts() -> dict[str, float | int]:
+    """Numbers quoted in the prose of docs/compare-laps.md, docs/fmu-vendor.md and
+    docs/lqg-six-dof.md that the library gives directly (constants derived from the models,
+    counts of tables): the Cueing FMU's default stroke margin
+    (:func:`cueing.platform.servo_tracking_margin` of the default servo and hexapod), the
+    six-channel cost's rotation weight (:data:`cueing.noc.ROTATION_WEIGHT`), the number of
+    classes a saved state may hold (:data:`cueing.state_format.STATE_TYPES`), the LQG
+    ``LAP_TUNING`` values the text names."""
+    from .algorithms.lqg import LAP_TUNING
+    from .hexapod import default_hexapod
+    from .noc import ROTATION_WEIGHT
+    from .platform import ServoParameters, servo_tracking_margin
+    from .state_format import STATE_TYPES
+
+    servo = ServoParameters()
+    v_max = float(default_hexapod().limits.max_velocity)
+    out: dict[str, float | int] = {
+        "stroke_margin_mm": 1e3 * servo_tracking_margin(servo, v_max),
+        "servo_bandwidth_hz": float(servo.bandwidth),
+        "servo_damping": float(servo.damping),
+        "max_leg_velocity": v_max,
+        "rotation_weight": float(ROTATION_WEIGHT),
+        "state_types": len(STATE_TYPES),
+    }
+    for k, v in LAP_TUNING.items():
+        if isinstance(v, int | float) and not isinstance(v, bool):
+            out[f"lqg_lap_{k}"] = float(v)
+    return out
+
+
+def write_facts(path: Path = FACTS_FILE, check: bool = False) -> bool:
+    """Write :func:`doc_facts` to ``path`` (atomically, with a ``meta`` of when, on which
+    commit and by which command) unless ``check`` or the figures are unchanged; True if the
+    figures differed."""
+    import datetime
+    import json
+    import subprocess
+
+    from .fileio import atomic_write
+
+    fresh = doc_facts()
+    old = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}
+    old.pop("meta", None)
+    if old == fresh:
+        return False
+    print(f"{'stale' if check else 'updated'}: {path}")
+    if not check:
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True
+        ).stdout.strip()
+        meta = {
+            "date_utc": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M"),
+            "commit": commit or "unknown",
+            "command": "python -m cueing.doctext --facts",
+        }
+        with atomic_write(path, "w", encoding="utf-8") as fh:
+            fh.write(json.dumps({"meta": meta, **fresh}, indent=1, sort_keys=True) + "\n")
+    return True
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m cueing.doctext", description=__doc__)
     parser.add_argument(
@@ -903,6 +1115,12 @@ def main(argv: list[str] | None = None) -> int:
         "README's speed table (fmu_step_cost_*.json), the last long property-test run",
     )
     parser.add_argument(
+        "--facts",
+        action="store_true",
+        help="benchmarks/results/doc_facts.json: numbers of the docs' prose from the library "
+        "(run before --bench)",
+    )
+    parser.add_argument(
         "--bench",
         action="store_true",
         help="the inline figures <!--b:NAME:key:FMT-->...<!--/b--> of README.md and docs/*.md, "
@@ -910,14 +1128,20 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--check", action="store_true", help="exit 1 if a file differs")
     args = parser.parse_args(argv)
+    facts_stale = write_facts(check=args.check) if args.facts else False
     if args.folder is None and args.laps is None and not (args.models or args.speed or args.bench):
-        parser.error("give a comparison folder, --laps FOLDER, --models, --speed or --bench")
+        if args.facts:
+            return 1 if (args.check and facts_stale) else 0
+        parser.error(
+            "give a comparison folder, --laps FOLDER, --models, --speed, --bench or --facts"
+        )
     new = blocks(args.folder) if args.folder is not None else {}
     if args.models:
         new.update(model_blocks())
     if args.speed:
         new["speed"] = speed_block()
         new["long-profile"] = long_profile_block()
+        new.update(bench_blocks())
     if args.laps is not None:
         from .compare import LAP_SEGMENTS
 
@@ -928,7 +1152,7 @@ def main(argv: list[str] | None = None) -> int:
     stale = update_files(DOC_FILES, new, args.check, keep_unknown=True) if new else []
     if args.bench:
         stale += update_inline(args.check)
-    return 1 if (args.check and stale) else 0
+    return 1 if (args.check and (stale or facts_stale)) else 0
 
 
 if __name__ == "__main__":
