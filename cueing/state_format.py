@@ -122,12 +122,15 @@ class Declared:
     An array of another shape than the running instance's is admitted only by its rule.
     ``variable_keys``: the dictionaries whose key set changes while running (caches keyed
     by horizon); every other dictionary has the running instance's keys, no more, no
-    fewer."""
+    fewer. ``free_sizes``: every array of the class may have other sizes (its dtype and
+    number of dimensions fixed): a class whose arrays all scale with a horizon (the MPC's
+    condensed QP, one per horizon in its cache), robust to an attribute added later."""
 
     optional: AbstractSet[str] = frozenset()
     sentinel: AbstractSet[str] = frozenset()
     shapes: Mapping[str, tuple[Any, ...]] = dataclasses.field(default_factory=dict)
     variable_keys: AbstractSet[str] = frozenset()
+    free_sizes: bool = False
 
     def __post_init__(self) -> None:
         for name in ("optional", "sentinel", "variable_keys"):
@@ -141,17 +144,6 @@ def _plan_of(*names: str, columns: tuple[int | None, ...] = ()) -> dict[str, tup
 #: A size set by a horizon (either phase's), by the constraints of one or by the number of
 #: freedoms the MPC moves (1 for surge only, 6 for all).
 _N = None
-#: The MPC's condensed QP of one pair of horizons (cueing.algorithms.mpc.coupled).
-_COUPLED_QP_SHAPES: dict[str, tuple[Any, ...]] = {
-    **dict.fromkeys(("hessian", "g_x", "g_r", "tilt_rows", "phi_qv"), (_N, _N)),
-    "g_uprev": (_N, _N),
-    **dict.fromkeys(("phi_q", "phi_v", "gam_q", "gam_v", "m", "acc_sel"), (_N, _N, _N)),
-    **dict.fromkeys(("gam_stroke", "gam_rate", "acc_compact"), (_N, _N, _N)),
-    **dict.fromkeys(("acc_k", "tilt_k", "rate_k", "stroke_k", "tilt_flat"), ("<i8", _N)),
-    "sense": ("<i4", _N),
-}
-
-
 #: Per library class (module relative to the package, class name), what a state of it may
 #: hold beyond the running instance's form (:class:`Declared`). Every class of
 #: :data:`STATE_TYPES` but the enums has an entry; tests/test_state_format.py checks the
@@ -177,9 +169,7 @@ STATE_DECLARATIONS: dict[tuple[str, str], Declared] = {
         shapes=_plan_of("_plan", "_plan_q", "_plan_qd", "last_solution", columns=(_N,)),
         variable_keys={"_qp_cache", "_ref_maps6", "_taus"},
     ),
-    ("algorithms.mpc.coupled", "_CoupledQP"): Declared(
-        optional={"sense"}, shapes=_COUPLED_QP_SHAPES
-    ),
+    ("algorithms.mpc.coupled", "_CoupledQP"): Declared(optional={"sense"}, free_sizes=True),
     ("algorithms.mpc.preview", "LapPreview"): Declared(),
     ("algorithms.mpc.surge", "MPCParameters"): Declared(),
     ("hexapod", "ActuatorLimits"): Declared(),
@@ -710,6 +700,7 @@ class _Field:
     sentinel: bool = False
     shape: tuple[Any, ...] | None = None
     variable_keys: bool = False
+    free_size: bool = False
 
 
 _FREE = _Field()
@@ -721,6 +712,7 @@ def _field(table: Declared, name: str) -> _Field:
         sentinel=name in table.sentinel,
         shape=table.shapes.get(name),
         variable_keys=name in table.variable_keys,
+        free_size=table.free_sizes,
     )
 
 
@@ -774,9 +766,19 @@ def check_kind(
     if _is_infinite(value) and not field.sentinel:
         raise StateError(f"{where}: {value!r}, a non-finite number where this FMU's is finite")
     found = kind(value, classes)
+    if field.free_size and isinstance(value, np.ndarray):  # sizes free: dtype and ndim
+        found, seen = _ndim_kind(found), {_ndim_kind(k) for k in seen}
     if found in seen:
         return
     raise StateError(f"{where}: holds a {found}, expected a " + " or a ".join(sorted(seen)))
+
+
+def _ndim_kind(text: str) -> str:
+    """``array <dtype> shape (a, b)`` as ``array <dtype> ndim 2`` (other kinds as they are)."""
+    head, sep, shape = text.partition(" shape (")
+    if not (sep and head.startswith("array ")):
+        return text
+    return f"{head} ndim {len([d for d in shape.rstrip(')').split(',') if d.strip()])}"
 
 
 def _is_finite_number(x: Any) -> bool:
@@ -831,7 +833,7 @@ class _Checker:
         if field.shape is not None and isinstance(cur, np.ndarray) and found != expected:
             _check_shape(where, new, field.shape)  # a shape that changes while running
         else:
-            if isinstance(cur, np.ndarray) and not self.same_setup:  # the setup sets sizes
+            if isinstance(cur, np.ndarray) and (not self.same_setup or field.free_size):
                 found, expected = (f"array {x.dtype.str} ndim {x.ndim}" for x in (new, cur))
             if found != expected:
                 raise StateError(f"{where}: holds a {found}, expected a {expected}")
