@@ -29,10 +29,13 @@ def _library(algorithm: str, runs) -> np.ndarray:
     f = np.column_stack([r[f"car.specific_force.{a}"] for a in "xyz"])
     w = np.column_stack([r[f"car.angular_velocity.{a}"] for a in "xyz"])
     if algorithm == "mpc":
-        hp, hu = (COMPARISON_SETTINGS["mpc"][f"mpc.{k}"] for k in ("n_prediction", "n_control"))
+        hp, hu, nb = (
+            COMPARISON_SETTINGS["mpc"][f"mpc.{k}"]
+            for k in ("n_prediction", "n_control", "n_move_block")
+        )
         alg = MPCCueing(
             0.001,
-            params=MPCParameters(n_prediction=hp, n_control=hu),
+            params=MPCParameters(n_prediction=hp, n_control=hu, n_move_block=nb),
             initial_pose=prepositioned_pose(default_hexapod()),
         )
     elif algorithm == "noc":
@@ -75,7 +78,8 @@ def test_units_of_the_new_parameters() -> None:
         "vertical_reference_gain": "1", "angular_reference_gain": "1",
         "angular_velocity_error_weight": "1", "rotation_velocity_weight": "1/s2",
         "rotation_displacement_weight": "1/s4", "tilt_rate_limit": "rad/s",
-        "n_move_block": "1", "preview": "", "preview_track_file": "", "preview_car": "",
+        "n_move_block": "1", "reference_decay_time": "s", "tilt_perceived_rate_bound": "1",
+        "preview": "", "preview_track_file": "", "preview_car": "",
     }  # fmt: skip
 
 

@@ -407,7 +407,7 @@ def test_switched_mpc_over_a_lap_with_the_track_schedule() -> None:
     schedule = braking_switch_distances(m, track.length)
     p = MPCParameters(
         n_prediction=10, n_control=10, n_prediction_miscue=25, n_control_miscue=25,
-        miscue_cost="acceleration",
+        miscue_cost="acceleration", n_move_block=1,  # the paper's (unblocked) problem
     )  # fmt: skip
     alg = MPCCueing(1e-3, p, initial_pose=prepositioned_pose(hx), hexapod=hx)
     sw = PhaseSwitcher(PhaseSchedule(rule="distance", switch_distances=schedule), hx)

@@ -252,7 +252,9 @@ def test_soak_repeated_braking_no_drift_no_memory_growth(algorithm) -> None:
     rest = round(2.0 / DT)
     f = np.vstack([motion.specific_force, np.tile([0.0, 0.0, G], (rest, 1))])
     w = np.vstack([motion.angular_velocity, np.zeros((rest, 3))])
-    alg = make_algorithm(algorithm, DT)
+    # the MPC as the paper's unblocked problem (n_move_block = 1), where the figures above
+    # were measured; blocks of 4 (the library default) converge more slowly
+    alg = make_algorithm(algorithm, DT, {"n_move_block": 1} if algorithm == "mpc" else None)
     layer = SafetyLayer(default_hexapod(), DT, initial_pose=alg.initial_pose)
     chain = SafeCueing(alg, layer)
     rest_poses, memory, n_viol = [], [], 0
