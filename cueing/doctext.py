@@ -43,7 +43,7 @@ import csv
 import math
 import re
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -793,12 +793,18 @@ def update_files(
 ) -> list[Path]:
     """:func:`replace_blocks` in every file of ``paths``, each rewritten atomically unless
     ``check``; prints and returns the files that differed."""
+    return _rewrite(paths, lambda text: replace_blocks(text, new, keep_unknown, marker), check)
+
+
+def _rewrite(paths: Sequence[Path], rewrite: Callable[[str], str], check: bool) -> list[Path]:
+    """``rewrite`` applied to every file of ``paths``, each written atomically unless
+    ``check``; prints and returns the files that differed."""
     from .fileio import atomic_write
 
     stale = []
     for path in paths:
         text = path.read_text(encoding="utf-8")
-        updated = replace_blocks(text, new, keep_unknown, marker)
+        updated = rewrite(text)
         if updated != text:
             stale.append(path)
             if not check:
@@ -872,20 +878,7 @@ def replace_inline(text: str, results: Path = BENCH_RESULTS) -> str:
 def update_inline(check: bool, results: Path = BENCH_RESULTS) -> list[Path]:
     """:func:`replace_inline` in every file of :func:`inline_files`, rewritten atomically
     unless ``check``; prints and returns the files that differed."""
-    from .fileio import atomic_write
-
-    stale = []
-    for path in inline_files():
-        text = path.read_text(encoding="utf-8")
-        updated = replace_inline(text, results)
-        if updated != text:
-            stale.append(path)
-            if not check:
-                with atomic_write(path, "w", encoding="utf-8") as fh:
-                    fh.write(updated)
-    for p in stale:
-        print(f"{'stale' if check else 'updated'}: {p}")
-    return stale
+    return _rewrite(inline_files(), lambda text: replace_inline(text, results), check)
 
 
 def _bench_json(name: str) -> dict:
