@@ -37,7 +37,6 @@ import datetime
 import json
 import os
 import shlex
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -150,28 +149,6 @@ def key(name: str) -> str:
     return name.lower().replace("built-in", "builtin").replace("-", "_")
 
 
-def _commit() -> str:
-    """The commit of the source tree, ``+dirty`` when it has uncommitted changes."""
-    try:
-        head = subprocess.run(
-            ["git", "rev-parse", "--short=12", "HEAD"],
-            cwd=ROOT,
-            capture_output=True,
-            text=True,
-            check=True,
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
-            cwd=ROOT,
-            capture_output=True,
-            text=True,
-            check=True,
-        ).stdout
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-    return head + ("+dirty" if dirty.strip() else "")
-
-
 def record(path: Path, track: str, label: str, r: dict[str, Any], meta: dict[str, Any]) -> None:
     """Merge one run into the JSON file at ``path`` (replaced atomically)."""
     doc: dict[str, Any] = json.loads(path.read_text()) if path.exists() else {}
@@ -227,7 +204,7 @@ def main(argv: list[str] | None = None) -> int:
         out = None
     command = shlex.join(["python", "benchmarks/achieved_motion_laps.py",
                           *(sys.argv[1:] if argv is None else argv)])  # fmt: skip
-    commit = _commit()
+    commit = results_json.commit()
     print(
         "| track | algorithm | simulated [s] | margin [mm] | end-stop hits | demand stroke "
         "| achieved stroke | achieved velocity | achieved acceleration | verdict | wall [s] "

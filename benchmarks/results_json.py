@@ -27,7 +27,8 @@ from cueing.fileio import atomic_write
 RESULTS = Path(__file__).resolve().parent / "results"
 
 
-def _commit() -> str:
+def commit() -> str:
+    """The commit of the source tree, ``+dirty`` with uncommitted changes."""
     try:
         out = subprocess.run(
             ["git", "rev-parse", "--short", "HEAD"],
@@ -52,7 +53,7 @@ def meta(load_before: tuple[float, float, float] | None = None) -> dict[str, Any
     """Provenance of a measurement made now: date (UTC), commit, load averages, command."""
     return {
         "date_utc": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M"),
-        "commit": _commit(),
+        "commit": commit(),
         "load_average_before": list(load_before) if load_before else None,
         "load_average_after": list(os.getloadavg()),
         "cpus": os.cpu_count(),
