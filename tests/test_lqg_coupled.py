@@ -166,6 +166,47 @@ def test_perceived_tilt_rate_bound_against_the_vestibular_model() -> None:
     assert peak[True] > 0.95 * TILT_RATE_THRESHOLD  # the bound binds, it does not idle
 
 
+def test_perceived_tilt_rate_bound_holds_where_the_acceleration_limit_binds() -> None:
+    """The bound is on the applied rate, not only on the command: with a slow limiter
+    (``tilt_acceleration_limit`` 0.05 rad/s^2) and a faster yaw cue, braking into a 2.5 g
+    left turn that flips to the right in 50 ms, the rate cannot follow the perceived-rate
+    interval by the acceleration limit alone. Clipping only the command let the perceived
+    roll/pitch rate reach 4.76 deg/s here (measured before the change); the applied rate is
+    now clipped to the interval at the emitted pose, and the acceleration limit gives way
+    on the samples where they conflict (measured 184 samples, up to 0.52 rad/s^2).
+    Independent check: cueing.vestibular.perceived of the cab stimulus (the canal model
+    itself, not the limiter's memory model); 0.1 % tolerance as in the test above
+    (measured 2.9997 deg/s)."""
+    import dataclasses
+
+    dt = 0.001
+    t = np.arange(round(8.0 / dt)) * dt
+
+    def ramp(t0: float, width: float) -> np.ndarray:
+        return np.clip(t - t0, 0.0, width) / width
+
+    turn = ramp(1.0, 0.3) - 2.0 * ramp(4.0, 0.05)
+    f = np.column_stack([-20.0 * ramp(0.5, 0.3), 25.0 * turn, np.full_like(t, G)])
+    w = np.column_stack([np.zeros_like(t), np.zeros_like(t), 1.0 * turn])
+    p = dataclasses.replace(
+        LAP,
+        tilt_acceleration_limit=0.05,
+        yaw_displacement_weight=0.1,
+        yaw_displacement_integral_weight=0.01,
+    )
+    pose, vel, acc = LQGCueing(dt, p).simulate(f, w)
+    assert np.max(np.abs(vel[:, 3:5])) <= TILT_RATE_THRESHOLD * (1 + 1e-12)
+    _, pw = perceived(t, *cab_stimulus(pose, vel, acc))
+    peak = float(np.max(np.abs(pw[:, :2])))
+    over = np.abs(acc[:, 3:5]) > p.tilt_acceleration_limit * (1 + 1e-9)
+    print(f"peak perceived tilt rate {np.degrees(peak):.4f} deg/s; acceleration limit "
+          f"overridden on {int(over.sum())} samples, up to "
+          f"{np.max(np.abs(acc[:, 3:5])):.3f} rad/s^2")  # fmt: skip
+    assert peak <= TILT_RATE_THRESHOLD * 1.001
+    assert peak > 0.95 * TILT_RATE_THRESHOLD  # the bound binds
+    assert over.any()  # the case needs the override (else it tests nothing new)
+
+
 # ---------------------------------------------------------------- lap segment
 @pytest.fixture(scope="module")
 def segment():

@@ -110,9 +110,15 @@ Tilt rate
     low pass with a positive impulse response and ``m`` the canal's adapted memory
     (:func:`_canal_memory_model`, ZOH, driven by the applied body rate), so bounding
     ``|omega - m| <= tilt_rate_limit`` bounds the perceived rate by it; ``omega`` is the
-    body rate of the applied tilt rate and the demand's yaw rate at the applied tilt, and
-    the bound clips the commanded tilt rate (always feasible unless the yaw share alone
-    exceeds it; then the nearest rate).
+    body rate of the applied tilt rate and the demand's yaw rate at the pose the sample
+    emits, and the bound clips the *applied* tilt rate after the acceleration limit (a hard
+    bound: where the two conflict -- a slow ``tilt_acceleration_limit``, a fast change of
+    the yaw share -- the acceleration limit gives way for those samples). It is feasible
+    unless the yaw share alone exceeds it (``|m - other| > 2 tilt_rate_limit``); then the
+    nearest rate within ``tilt_rate_limit``. Through the Cueing FMU the rate leaves the
+    safety layer unchanged while the layer passes the demand (it tracks each freedom's
+    consistent stream exactly); where the layer limits the demand, its leg limits come
+    first and the tilt rate is the layer's.
 
 Yaw
     The yaw block is the per-axis structure with the canal in place of the otolith: the
@@ -1380,36 +1386,41 @@ class LQGCueing(CueingAlgorithm):
         self, y: FloatArray, pose: FloatArray, velocity: FloatArray, acceleration: FloatArray
     ) -> None:
         """Tilt-rate limiter: the applied tilt follows the filter's (module notes, "Tilt
-        rate") at most at ``tilt_rate_limit`` and ``tilt_acceleration_limit``."""
+        rate") at most at ``tilt_rate_limit`` and ``tilt_acceleration_limit``; with
+        ``tilt_perceived_rate_bound`` the applied rate also keeps the canal-perceived rate
+        at the emitted pose within ``tilt_rate_limit`` (a hard bound: it overrides the
+        acceleration limit when they conflict)."""
         p = self.params
         dt = self.dt
         lim = p.tilt_rate_limit
         dr = p.tilt_acceleration_limit * dt
         rate = self._tilt_rate.copy()
         bound = p.tilt_perceived_rate_bound
-        if bound:
-            # body rates omega_x = roll' - sin(pitch) yaw', omega_y = cos(roll) pitch' +
-            # sin(roll) cos(pitch) yaw' (cueing.frames.euler_rate_matrix) at the applied tilt
-            roll0 = self.initial_pose[3] + self._tilt[0]
-            pitch0 = self.initial_pose[4] + self._tilt[1]
-            yaw_rate = velocity[5]
-            gain = (1.0, math.cos(roll0))
-            other = (-math.sin(pitch0) * yaw_rate, math.sin(roll0) * math.cos(pitch0) * yaw_rate)
         for i, k in self._tilts:
             e = y[3 * k] - self._tilt[i]
-            lo, hi = -lim, lim
-            if bound:
-                # perceived = LP_S(omega - memory): |omega - memory| <= lim bounds it
-                A, B, C = self._canal_memory[i]
-                m = float(C @ self._canal_state[i])
-                plo = (m - lim - other[i]) / gain[i]
-                phi = (m + lim - other[i]) / gain[i]
-                lo, hi = max(lo, plo), min(hi, phi)
-                if lo > hi:  # the other freedoms' share alone exceeds it: nearest rate
-                    lo = hi = min(lim, max(-lim, 0.5 * (plo + phi)))
-            cmd = min(hi, max(lo, y[3 * k + 1] + p.tilt_tracking_omega * e))
+            cmd = min(lim, max(-lim, y[3 * k + 1] + p.tilt_tracking_omega * e))
             rate[i] += min(dr, max(-dr, cmd - rate[i]))
-            if bound:
+        if bound:
+            # the interval of each tilt rate that keeps |omega - m| <= lim, at the pose the
+            # sample emits (two passes: the interval of one tilt depends on the other's
+            # angle; the second pass's change of the angles is O(dt^2))
+            yaw_rate = velocity[5]
+            mem = [float(C @ self._canal_state[i]) for i, (_A, _B, C) in
+                   enumerate(self._canal_memory)]  # fmt: skip
+            for _ in range(2):
+                new = self._tilt + rate * dt
+                gain, other = self._tilt_rate_geometry(new, yaw_rate)
+                for i, _k in self._tilts:
+                    plo = (mem[i] - lim - other[i]) / gain[i]
+                    phi = (mem[i] + lim - other[i]) / gain[i]
+                    lo, hi = max(-lim, plo), min(lim, phi)
+                    if lo > hi:  # the yaw share alone exceeds it: the nearest rate
+                        lo = hi = min(lim, max(-lim, 0.5 * (plo + phi)))
+                    rate[i] = min(hi, max(lo, rate[i]))
+            new = self._tilt + rate * dt
+            gain, other = self._tilt_rate_geometry(new, yaw_rate)
+            for i, _k in self._tilts:
+                A, B, _C = self._canal_memory[i]
                 omega = gain[i] * rate[i] + other[i]
                 self._canal_state[i] = A @ self._canal_state[i] + B[:, 0] * omega
         new_tilt = self._tilt + rate * dt
@@ -1420,6 +1431,18 @@ class LQGCueing(CueingAlgorithm):
             acceleration[k] = acc[i]
         self._tilt = new_tilt
         self._tilt_rate = rate
+
+    def _tilt_rate_geometry(
+        self, tilt: FloatArray, yaw_rate: float
+    ) -> tuple[tuple[float, float], tuple[float, float]]:
+        """Body roll/pitch rates as ``gain * tilt rate + other`` at the applied tilt:
+        ``omega_x = roll' - sin(pitch) yaw'``, ``omega_y = cos(roll) pitch' + sin(roll)
+        cos(pitch) yaw'`` (:func:`cueing.frames.euler_rate_matrix`)."""
+        roll = self.initial_pose[3] + tilt[0]
+        pitch = self.initial_pose[4] + tilt[1]
+        gain = (1.0, math.cos(roll))
+        other = (-math.sin(pitch) * yaw_rate, math.sin(roll) * math.cos(pitch) * yaw_rate)
+        return gain, other
 
     def step(
         self, specific_force: NDArray[np.float64], angular_velocity: NDArray[np.float64]
