@@ -411,8 +411,9 @@ def leg_figure(
     included, unlike the single-axis lines of :func:`figure1`).
 
     One run: the demand of each leg (the Hexapod FMU's ``leg_*_utilisation[i]``, what the
-    safety layer keeps at or below 1) in :data:`LEG_COLORS`, and the achieved use
-    (Platform FMU, largest over the legs) thin black. Several runs: each run's largest
+    safety layer keeps at or below 1) in :data:`LEG_COLORS` (legs 4-6 dashed), and the
+    achieved use (Platform FMU, largest over the legs) as a grey band behind them.
+    Several runs: each run's largest
     demand use over the legs, in the run's colour (:func:`line_style`). Written
     atomically."""
     kinds = ("stroke", "velocity", "acceleration")
@@ -426,24 +427,30 @@ def leg_figure(
             for ax, kind in zip(axes, kinds, strict=True):
                 demand = _leg_columns(r, f"leg_{kind}_utilisation[{{}}]")
                 if single:
+                    # the achieved use as a wide grey band behind the demands (a thin line
+                    # on top hid the leg whose demand it equals); legs 4-6 dashed, so a
+                    # symmetric manoeuvre's coinciding pair of legs stays visible
+                    _plot(
+                        ax,
+                        t,
+                        achieved[kind].max(axis=1),
+                        color="0.6",
+                        lw=3.0,
+                        alpha=0.5,
+                        zorder=1,
+                        label="achieved, largest over legs",
+                    )
                     for j in range(6):
                         _plot(
                             ax,
                             t,
                             demand[:, j],
                             color=LEG_COLORS[j],
-                            lw=0.9,
+                            lw=1.0,
+                            ls="-" if j < 3 else (0, (4, 2)),
+                            zorder=2,
                             label=f"leg {j + 1} (demand)",
                         )
-                    _plot(
-                        ax,
-                        t,
-                        achieved[kind].max(axis=1),
-                        color=CAR_COLOR,
-                        lw=0.7,
-                        ls=":",
-                        label="achieved, largest over legs",
-                    )
                 else:
                     _plot(ax, t, demand.max(axis=1), color=c, ls=line_style(label), label=label)
         for ax, kind in zip(axes, kinds, strict=True):

@@ -28,12 +28,20 @@ _CHANNELS = (
 def _console() -> Any:
     from rich.console import Console
 
-    return Console(file=sys.stdout, width=110, highlight=False, soft_wrap=True)
+    # markup off: the units in brackets ("delay [s]", "[m/s²]") are text, not rich styles
+    return Console(file=sys.stdout, width=110, highlight=False, soft_wrap=True, markup=False)
+
+
+#: Values below this magnitude are printed as 0: round-off of a channel the run does not
+#: move (e.g. 6e-16 m/s² of sway on a straight braking), not a measurement.
+ROUND_OFF = 1e-12
 
 
 def _num(v: Any, fmt: str = ".3g") -> str:
     if v is None or (isinstance(v, float) and math.isnan(v)):
         return "—"
+    if isinstance(v, float) and abs(v) < ROUND_OFF:
+        v = 0.0
     return format(v, fmt)
 
 
@@ -60,8 +68,8 @@ def print_run_summary(
     con = _console()
     sc = metrics["scenario"]
     con.print(
-        f"scenario {sc['name']} ({sc.get('algorithm', '?')}): {sc['n_steps']} steps in "
-        f"{wall_time:.2f} s"
+        f"scenario {sc['name']} ({sc.get('algorithm', '?')}): {sc['n_steps']} steps of "
+        f"{sc['step_size'] * 1e3:g} ms, {wall_time:.1f} s wall (FMU build and set-up included)"
     )
     table = Table(
         title="perceived error (simulator - car)", title_justify="left", box=None, pad_edge=False

@@ -61,3 +61,30 @@ def test_compare_prints_a_compact_summary_not_the_markdown_table(capsys, tmp_pat
         assert len(run_lines) == 2 and len(run_lines[0].split()) == 1 + len(cols) <= 9, out
         assert "0.12" in run_lines[0] and "0.123456" not in out
         assert f"full table with the column legend: {tmp_path / 'comparison.md'}" in out
+
+
+def test_summaries_keep_the_units_and_print_round_off_as_zero(capsys, tmp_path) -> None:
+    """The bracketed units of the headers are text, not rich markup (which ate "[s]" and
+    "[m/s²]"), and a channel that the run does not move (round-off, 6e-16 m/s² of sway on
+    a straight braking) prints 0, not 6.31e-16."""
+    from cueing.summary import _LAP_COMPARISON, print_comparison_summary, print_run_summary
+
+    rows = [{"algorithm": "lqg", **{c: (3 if f == "d" else 0.5) for c, _h, f in _LAP_COMPARISON}}]
+    print_comparison_summary(rows, [], None)
+    out = capsys.readouterr().out
+    assert "[m/s²]" in out and "[rad/s]" in out, out  # (headers wrap: unit below)
+    axis = {"rms_error": 0.5, "correlation": 0.25, "delay": None, "peak_false_cue": 0.1}
+    tiny = {"rms_error": 6.31e-16, "correlation": None, "delay": None, "peak_false_cue": 0.0}
+    metrics = {
+        "scenario": {"name": "s", "algorithm": "lqg", "n_steps": 10, "step_size": 0.001},
+        "axes": {"perceived_specific_force.x": axis, "perceived_specific_force.y": tiny},
+        "utilisation_demand": {"stroke": 0.5, "velocity": 0.5, "acceleration": 0.5},
+        "utilisation_achieved": {"stroke": 0.5, "velocity": 0.5, "acceleration": 0.5},
+    }
+    print_run_summary(metrics, [], [], 1.0)
+    out = capsys.readouterr().out
+    assert "delay [s]" in out, out
+    assert "e-16" not in out, out
+    y = next(line for line in out.splitlines() if line.startswith("y "))
+    assert y.split()[1] == "0", y
+    assert "not found" in next(line for line in out.splitlines() if line.startswith("x "))
