@@ -341,38 +341,42 @@ def lap_comparison_figure(
     runs: Mapping[str, NDArray[np.void]], path: str | Path, title: str = ""
 ) -> Path:
     """Write a PNG of a six-DOF comparison: one row per channel (perceived specific force
-    x, y, z; perceived angular velocity roll, pitch, yaw), two columns. Left: the car
-    driver's perceived cue (black) and every run's simulator-driver cue on the same axis
-    (what the driver feels against what they should); right: the perceived error, car
-    minus simulator, per run. One colour per algorithm (:func:`algorithm_color`). Written
-    atomically."""
+    x, y, z; perceived angular velocity roll, pitch, yaw), three columns: the car driver's
+    perceived cue (black), every run's simulator-driver cue on its own axis (on the car's
+    axis a 3-4 g corner makes every simulator curve a flat line), and the perceived error,
+    car minus simulator, per run. One colour per algorithm (:func:`algorithm_color`).
+    Written atomically."""
     with _pyplot() as plt:
-        fig, axes = plt.subplots(6, 2, figsize=(14, 14), sharex=True)
+        fig, axes = plt.subplots(6, 3, figsize=(16, 14), sharex=True)
         first = next(iter(runs.values()))
         t0 = first["time"]
         for row, (ch, car, sim, _dof, rot) in enumerate(CHANNELS):
             scale = np.degrees(1.0) if rot else 1.0
             unit = "deg/s" if rot else "m/s²"
             what = "ω" if rot else "f"
-            ax_c, ax_e = axes[row]
+            ax_c, ax_s, ax_e = axes[row]
             _plot(ax_c, t0, scale * first[car], color=CAR_COLOR, lw=1.6, label="car driver")
             for i, (label, r) in enumerate(runs.items()):
                 c = algorithm_color(label, i)
                 ls = line_style(label)
-                _plot(ax_c, r["time"], scale * r[sim], color=c, ls=ls, label=label)
+                _plot(ax_s, r["time"], scale * r[sim], color=c, ls=ls, label=label)
                 _plot(ax_e, r["time"], scale * (r[car] - r[sim]), color=c, ls=ls, label=label)
             key = "angular_velocity" if rot else "specific_force"
             ax_c.set_ylabel(f"{ch}: perceived {what} [{unit}]")
+            ax_s.set_ylabel(f"{ch}: perceived {what} [{unit}]")
             ax_e.set_ylabel(f"{ch}: error [{unit}]")
-            for ax in (ax_c, ax_e):
-                ax.axhline(0.0, color="0.8", lw=0.6, zorder=0)
+            # the zero line only where 0 is the reference (the error): in the perceived
+            # columns it would stretch f_z (about the otolith's 3.9 m/s² of gravity) to 0
+            ax_e.axhline(0.0, color="0.8", lw=0.6, zorder=0)
+            for ax in (ax_c, ax_s, ax_e):
                 _min_span(ax, MIN_SPAN[key])
-        axes[0, 0].set_title("perceived: car driver and simulator driver (same axis)")
-        axes[0, 1].set_title("perceived error: car - simulator")
+        axes[0, 0].set_title("car driver: perceived")
+        axes[0, 1].set_title("simulator driver: perceived (own axis)")
+        axes[0, 2].set_title("perceived error: car - simulator")
         for ax in axes[-1]:
             ax.set_xlabel("time [s]")
-        handles, labels = _unique_legend([axes[0, 0]])
-        _legend_below_title(fig, handles, labels, ncol=min(6, len(labels)))
+        handles, labels = _unique_legend([axes[0, 0], axes[0, 1]])
+        _legend_below_title(fig, handles, labels, ncol=min(7, len(labels)))
         fig.suptitle(title or "Perceived motion per channel: car against simulator", y=0.995)
         fig.tight_layout(rect=(0, 0, 1, 0.95))
         return _save_png(fig, path, dpi=100)
