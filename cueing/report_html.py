@@ -44,6 +44,7 @@ from .report import (
     line_style,
     thin,
 )
+from .summary import ROUND_OFF
 
 __all__ = [
     "MAX_POINTS",
@@ -172,7 +173,7 @@ def _cell(v: Any) -> str:
             return "n/a"
         if math.isinf(v):
             return "inf" if v > 0 else "-inf"
-        return f"{v:.4g}"
+        return "0" if abs(v) < ROUND_OFF else f"{v:.4g}"
     if isinstance(v, (np.floating, np.integer)):
         return _cell(v.item())
     return str(v)

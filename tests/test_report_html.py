@@ -339,3 +339,13 @@ def test_sweep_report_of_a_categorical_parameter(tmp_path: Path) -> None:
     assert lines["Monza"][0] == [0, 1, 2] and lines["Suzuka"][0] == [0, 1]  # one failed
     text = sweep_report(tmp_path / "report.html", sweep, result).read_text(encoding="utf-8")
     assert '"x":["classical","lqg","mpc"]' in text
+
+
+def test_round_off_cells_print_zero() -> None:
+    """A channel the run does not move (6.3e-16 m/s² of sway on a straight braking) is
+    round-off, printed 0 in the tables (as in the terminal summary), not 6.307e-16; small
+    real values keep their digits."""
+    from cueing.report_html import _cell
+
+    assert _cell(6.307e-16) == "0" and _cell(-6.5e-14) == "0"
+    assert _cell(1e-9) == "1e-09" and _cell(0.3658) == "0.3658"
