@@ -236,29 +236,41 @@ def _percentiles(prefix: str, values_ms: Any) -> dict[str, float]:
     }
 
 
-def run_lap(segments: list[str]) -> dict[str, Any]:
-    """The coupled MPC with ``LAP_TUNING`` on the lap segments, without and with preview:
-    per-step CPU and wall times [ms] of the steps that solve, pooled and per segment."""
+#: ``--variants`` modes besides ``none`` and ``preview``: label -> (preview, changes to
+#: ``LAP_TUNING``).
+VARIANTS: dict[str, tuple[bool, dict[str, Any]]] = {
+    "none": (False, {}),
+    "preview": (True, {}),
+    "none_no_perceived_tilt": (False, {"tilt_perceived_rate_bound": False}),
+    "preview_no_perceived_tilt": (True, {"tilt_perceived_rate_bound": False}),
+}
+
+
+def run_lap(segments: list[str], modes: list[str] | None = None) -> dict[str, Any]:
+    """The coupled MPC with ``LAP_TUNING`` on the lap segments, without and with preview
+    (and the other :data:`VARIANTS` in ``modes``): per-step CPU and wall times [ms] of the
+    steps that solve, pooled and per segment."""
     from cueing.algorithms.mpc import LAP_TUNING
 
     motions = {name: _lap_segment_motion(name) for name in segments}
     out: dict[str, Any] = {"lap": {}, "segments": {name: {} for name in segments}}
     clock, cpu = time.perf_counter, time.process_time
-    for mode in ("none", "preview"):
+    for mode in modes or ["none", "preview"]:
+        with_preview, changes = VARIANTS[mode]
         pooled: dict[str, list[float]] = {"cpu": [], "wall": [], "other_cpu": [], "solve": []}
         failures = relaxed = 0
         horizon = math.nan
         for name, ((f, w, d), prev) in motions.items():
-            extra = prev if mode == "preview" else {}
+            extra = prev if with_preview else {}
             params = MPCParameters(
-                **LAP_TUNING, **extra, preview="lap" if mode == "preview" else "none"
+                **{**LAP_TUNING, **changes}, **extra, preview="lap" if with_preview else "none"
             )
             alg = MPCCueing(0.001, params)
             n = f.shape[0]
             step_w, step_c = np.empty(n), np.empty(n)
             for k in range(n):
                 t0, c0 = clock(), cpu()
-                if mode == "preview":
+                if with_preview:
                     alg.set_lap_distance(d[k])  # type: ignore[attr-defined]
                 alg.step(f[k], w[k])
                 step_w[k] = clock() - t0
@@ -320,9 +332,9 @@ def run_lap(segments: list[str]) -> dict[str, Any]:
     return out
 
 
-def main_lap(segments: list[str], json_path: Path | None) -> None:
+def main_lap(segments: list[str], json_path: Path | None, modes: list[str] | None) -> None:
     load0 = os.getloadavg()
-    res = run_lap(segments)
+    res = run_lap(segments, modes)
     figures = {
         "what": (
             "coupled MPC, LAP_TUNING, DAQP, library, default hexapod, from rest on each "
@@ -344,6 +356,10 @@ def main() -> None:
     ap.add_argument("--lap", action="store_true", help="lap tuning on the lap segments")
     ap.add_argument("--segments", nargs="+", default=None, help="with --lap: segment names")
     ap.add_argument("--json", type=Path, default=None, help="with --lap: write the figures")
+    ap.add_argument(
+        "--variants", nargs="+", choices=list(VARIANTS), default=None,
+        help="with --lap: the runs (default: none preview)",
+    )  # fmt: skip
     ap.add_argument("--preview", action="store_true", help="give the MPC the future f_x")
     ap.add_argument("--n-prediction", type=int, default=None)
     ap.add_argument("--n-control", type=int, default=None)
@@ -355,7 +371,7 @@ def main() -> None:
     if args.lap:
         from cueing.compare import LAP_SEGMENTS
 
-        main_lap(args.segments or list(LAP_SEGMENTS), args.json)
+        main_lap(args.segments or list(LAP_SEGMENTS), args.json, args.variants)
         return
     changes: dict[str, object] = {}
     if args.n_move_block is not None:

@@ -468,3 +468,77 @@ def test_perceived_tilt_rate_bound_keeps_the_canals_below_the_threshold() -> Non
         assert _leg_violations(pose, vel, acc) == []
     assert peak[True] <= TILT_RATE_THRESHOLD * 1.01, np.degrees(peak[True])
     assert peak[False] > TILT_RATE_THRESHOLD * 1.1, np.degrees(peak[False])
+
+
+def _monza_braking(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The first ``n`` samples from 8 s of a Monza lap with the 2024 car (the braking into
+    the first chicane, where the lap tuning's MPC without preview and with the reference
+    decaying with 0.5 s needs the relaxed retry on a run of solves: a leg beyond its
+    linearised stroke row)."""
+    if track_data_dir() is None:
+        pytest.skip("no circuit files (shared/data/tracks or CUEING_TRACK_DATA)")
+    from cueing.io.tracks import load_any_track
+
+    track = load_any_track(str(track_data_dir() / "Monza_raceline.csv"))  # type: ignore[operator]
+    m = lap.lap_motion(track, lap.car_from_spec("f1_2024"), laps=1, dt=DT)
+    k0 = round(8.0 / DT)
+    return m.specific_force[k0 : k0 + n], m.angular_velocity[k0 : k0 + n]
+
+
+#: The lap tuning with the reference decaying with 0.5 s: relaxed retries on Monza.
+_RELAXING = {"freedoms": "surge,sway,roll,pitch,yaw", "tilt_perceived_rate_bound": True,
+             "reference_decay_time": 0.5}  # fmt: skip
+
+
+def test_daqp_workspace_gives_the_solution_of_a_fresh_solve() -> None:
+    """The solve in the thread's DAQP workspace (set up per solve, bounds-only update for
+    the relaxed retry, warm start from the last active set) is the QP's optimum, as a cold
+    ``daqp.solve`` of the same data finds it, for plain and relaxed solves. Strictly
+    convex QP, one optimum; both are active-set solutions within DAQP's primal tolerance
+    (1e-6 on the normalised rows), which a warm start can use differently (measured: on
+    one solve of 30 here a warm start ended 4.8e-3 away, 7.6e-7 outside a row, with an
+    objective 4e-5 lower; the same with the per-call ``daqp.solve`` of before): rows
+    held to 1e-5, objective equal to 1e-6 of its scale, and the solutions equal to 1e-9
+    on most solves."""
+    import daqp
+
+    f, w = _monza_braking(2400)
+    alg = MPCCueing(DT, MPCParameters(**_RELAXING))
+    close = 0
+    seen = {"solved": 0, "relaxed": 0}
+    for k in range(len(f)):
+        if k % alg.n_substeps == 0 and k >= 1200:
+            res = alg.solve_qp()  # the solve the step below repeats (no state change)
+            if res["accepted"]:
+                n = res["l"].size
+                x, _fv, flag, _info = daqp.solve(
+                    res["P"], res["g"], res["A"], res["u"], res["l"], np.zeros(n, np.intc)
+                )
+                assert flag == 1
+                z, p_, g = res["z"], res["P"], res["g"]
+                az = res["A"] @ z
+                assert np.all(az >= res["l"] - 1e-5) and np.all(az <= res["u"] + 1e-5)
+                j_mine, j_cold = 0.5 * z @ p_ @ z + g @ z, 0.5 * x @ p_ @ x + g @ x
+                assert abs(j_mine - j_cold) <= 1e-6 * (1.0 + abs(j_cold)), (j_mine, j_cold)
+                close += bool(np.max(np.abs(z - x)) <= 1e-9)
+                seen["relaxed" if "relaxed" in res["status"] else "solved"] += 1
+        alg.step(f[k], w[k])
+    assert seen["solved"] > 0 and seen["relaxed"] > 0, seen
+    assert close >= 0.9 * sum(seen.values()), (close, seen)
+
+
+def test_interleaved_mpcs_sharing_the_daqp_workspace_are_bit_identical() -> None:
+    """Two MPCs stepped in turn in one thread share its DAQP workspace: each gives, bit for
+    bit, the demand it gives alone (the workspace carries nothing from one solve to the
+    next: every solve sets it up and gives its start explicitly), also through relaxed
+    retries."""
+    f, w = _monza_braking(2400)
+    params = MPCParameters(**_RELAXING)
+    alone = _run(MPCCueing(DT, params), f, w)
+    a, b = MPCCueing(DT, params), MPCCueing(DT, params, initial_pose=[0.05, 0, 0, 0, 0, 0])
+    out_a = np.empty((len(f), 6))
+    for k in range(len(f)):
+        out_a[k] = a.step(f[k], w[k]).acceleration
+        b.step(f[len(f) - 1 - k], w[len(f) - 1 - k])  # another state, other QPs
+    assert a.relaxed_solves > 0
+    np.testing.assert_array_equal(out_a, alone[2])

@@ -41,7 +41,7 @@ linearised along the plan (the coupled rows the surge notes call for)::
 
     l_i(q_bar_k) + J_i(q_bar_k) (q_k - q_bar_k)  in [min_length + m, max_length - m]  (a)
     J_i(q_bar_k) q'_k                            |.| <= f_v max_velocity              (b)
-    J_i(q_bar_k) u_j + c_i(q_bar_k, q'_bar_k)    |.| <= f_a max_acceleration  k=j..j'+1
+    J_i(q_bar_k) u_j + c_i(q_bar_k, q'_bar_k)    |.| <= f_a max_acceleration  k=j, j'+1
     roll', pitch' (if free)                      |.| <= tilt_rate_limit               (b)
 
 (a) at every sample ``k = 1..Hu`` and at ``Hp`` (the pose is quadratic within an input
@@ -50,11 +50,17 @@ the ends of the input blocks (it is linear within a block and constant after ``H
 exact), the leg velocity at every sample (``J`` changes along the plan: with rows at the
 block ends and after ``Hu`` only, a leg reached 1.11 of its velocity limit on the
 cornering test segment, with rows at every other sample 0.999). With the defaults
-(``Hp = 30``, ``Hu = 20``, blocks of 4) that is 126 + 180 + 150 + 10 = 466 rows on 30
+(``Hp = 30``, ``Hu = 20``, blocks of 4) that is 126 + 180 + 60 + 10 = 376 rows on 30
 variables, against 660 with every row at every sample.
 
-(an input block held over samples ``j..j'`` is constrained at every pose it acts at,
-both ends included), ``c_i = (J' q')_i``, the velocity-product term (:meth:`~cueing.hexapod.Hexapod.
+(an input block held over samples ``j..j'`` is constrained at the two poses its ends act
+at, ``j`` and ``j' + 1``; with blocks of 1, the paper's problem, that is every pose it acts
+at. The rows at a block's interior poses (150 rows instead of 60 with the defaults) were
+dropped on 2026-12-17 for the solve time: the leg acceleration within a block changes only
+with ``J`` and ``c`` along the plan, and the accelerations actually applied are checked
+exactly over every sample ("End of sample" below); on the five lap segments, through the
+chain, the lateral RMS error moved by at most 0.0002 m/s^2 and the safety layer stayed
+idle, ``benchmarks/mpc_decay_sweep.py``), ``c_i = (J' q')_i``, the velocity-product term (:meth:`~cueing.hexapod.Hexapod.
 leg_accelerations` at zero pose acceleration). ``q_bar_k, q'_bar_k`` are the poses and
 rates the last plan predicted (shifted by one sample; at the first solve, the current
 state held): a real-time-iteration sequential QP, as the surge problem's velocity and
@@ -95,14 +101,18 @@ Reference (no preview)
     driver's vestibular model over the horizon (the preview's maps): a prediction from the
     current motion only, not a lap preview. A held corner makes the MPC keep tilting past
     the corner's peak (the 3 deg/s tilt needs seconds to unwind); a decaying one plans the
-    exit of every corner. ``tau_r`` of the lap tuning (0.5 s) is chosen by measurement
+    exit of every corner. ``tau_r`` of the lap tuning (0.9 s) is chosen by measurement
     (docs/mpc-6dof.md, "Lap tuning").
 
 Solver
     The constraint matrix changes at every solve (the Jacobians along the plan), the
     Hessian only with the horizon pair. DAQP (dense dual active set) is set up per solve
-    (a Cholesky factor of the ``nf ceil(Hu/b)`` Hessian and the transformed rows) and
-    warm-started from the previous solve's active set (retried cold if DAQP refuses it);
+    (a Cholesky factor of the ``nf ceil(Hu/b)`` Hessian and the transformed rows) in one
+    workspace per thread (``daqp.Model``, never part of the MPC's state) and warm-started
+    from the previous solve's active set (retried cold if the warm start ends in anything
+    but a solution or a proof of infeasibility, which no start changes); the relaxed retry
+    below keeps the rows, so it updates the bounds only (no new setup) and starts from the
+    same active set;
     OSQP (``solver = "osqp"``) is set up per solve too (new matrix values), warm-started
     with the shifted plan. Which to use is measured by ``benchmarks/mpc_solve_time.py``.
     A failed solve (infeasible, typically a linearised stroke row that the state reached
@@ -153,6 +163,7 @@ from __future__ import annotations
 
 import collections
 import math
+import threading
 import time
 from typing import Any
 
@@ -195,13 +206,16 @@ __all__ = ["LAP_TUNING", "CoupledMPCCueing", "MPCCueing"]
 #: 0.1 of the small ``f_z - g`` of a flat track) gains little from heave. Measured through
 #: the FMU chain on the five lap segments: docs/mpc-6dof.md, "Lap tuning". The perceived
 #: tilt-rate rows keep the canals' roll/pitch rates at the 3 deg/s threshold (module notes,
-#: "Perceived tilt rate"); without a preview, the reference decays with a 0.5 s time constant
-#: (module notes, "Reference"; chosen among 0.5 s, 1 s and the hold by the segments'
-#: lateral RMS error and correlation against the classical washout).
+#: "Perceived tilt rate"); without a preview, the reference decays with a 0.9 s time constant
+#: (module notes, "Reference"; chosen among the hold and 0.5-1.0 s by the segments' lateral
+#: RMS error and correlation against the classical washout and the safety layer's activity,
+#: ``benchmarks/mpc_decay_sweep.py``, docs/mpc-6dof.md "Lap tuning": 0.9 s beats the
+#: classical lateral RMS on all five segments with the layer idle; 0.6-0.8 s and 1 s made
+#: the layer act on Monza).
 LAP_TUNING: dict[str, Any] = {
     "freedoms": "surge,sway,roll,pitch,yaw",
     "tilt_perceived_rate_bound": True,
-    "reference_decay_time": 0.5,
+    "reference_decay_time": 0.9,
 }
 
 FloatArray = NDArray[np.float64]
@@ -225,6 +239,19 @@ def _compact(g: FloatArray, nf: int) -> FloatArray:
     if np.any(rest != 0.0):
         raise AssertionError("coupled MPC: a freedom's pose depends on another's input")
     return out
+
+
+_DAQP = threading.local()
+
+
+def _daqp_model() -> tuple[Any, list[Any]]:
+    """This thread's DAQP workspace (:class:`daqp.Model`, not picklable: never part of an
+    MPC's state) and the Hessian, cost vector and rows it was last set up with."""
+    model = getattr(_DAQP, "model", None)
+    if model is None:
+        model = _DAQP.model = daqp.Model()
+        _DAQP.last = [None, None, None]
+    return model, _DAQP.last
 
 
 def _rate_share(pose: FloatArray, rate: FloatArray, e0: FloatArray) -> FloatArray:
@@ -289,12 +316,15 @@ class _CoupledQP:
         self.phi_q, self.phi_v = phi[:, iq, :], phi[:, iv, :]
         self.gam_q, self.gam_v = gam[:, iq, :], gam[:, iv, :]
         self.m = m.reshape(hu, nf, nvar)  # u_j = m[j] @ z
-        # acceleration rows: each input block at every sample it spans, both ends included
+        self.m2 = np.ascontiguousarray(m)  # (hu nf, nvar)
+        self.gam_q2 = np.ascontiguousarray(self.gam_q.reshape(hp * nf, nvar))
+        self.gam_v2 = np.ascontiguousarray(self.gam_v.reshape(hp * nf, nvar))
+        # acceleration rows: each input block at the two poses its ends act at (module notes)
         # (an input held over samples j..j' acts at the poses of samples j..j'+1)
         acc_k, acc_b = [], []
         for b in range(nb):
             j0, j1 = b * blk, min((b + 1) * blk, hu)
-            for k in range(j0, j1 + 1):
+            for k in (j0, j1):
                 acc_k.append(k)
                 acc_b.append(b)
         sel = np.zeros((nb, nf, nvar))
@@ -336,6 +366,23 @@ class _CoupledQP:
             self.perc_rows = np.zeros((0, nvar))
             self.perc_phi = np.zeros((0, nx))
         self.n_rows = self.n_leg_rows + self.n_tilt_rows + self.perc_rows.shape[0]
+        # the coupling state's share of the perceived rows (rows of the channels ch of the
+        # car model's condensed response at T, columns of the body-rate share: the rest of
+        # the input is zero) and the decaying reference's response to the car's current
+        # stimulus (gam_r u with u_k = exp(-tau_k / tau_r) u_now: one (hp 6, 6) map)
+        phi_r, gam_r = owner._reference_maps(hp)
+        rows = np.array([k * 6 + c for k in range(hp) for c in ch], dtype=np.intp)
+        cols = np.array([j * 6 + 3 + i for j in range(hp) for i in range(3)], dtype=np.intp)
+        self.perc_couple_phi = np.ascontiguousarray(phi_r[rows])
+        self.perc_couple_gam = np.ascontiguousarray(gam_r[rows][:, cols])
+        decay = p.reference_decay_time
+        if decay > 0.0:
+            e = np.exp(-owner._tau(hp) / decay)
+            self.ref_decay = np.ascontiguousarray(
+                (gam_r.reshape(hp * 6, hp, 6) * e[None, :, None]).sum(axis=1)
+            )
+        else:
+            self.ref_decay = np.zeros((hp * 6, 6))
         self.phi_qv = np.concatenate((self.phi_q, self.phi_v)).reshape(2 * hp * nf, -1)
         self.sense: NDArray[np.intc] | None = None  # DAQP warm start (active set)
 
@@ -645,9 +692,11 @@ class MPCCueing(MPCBase):
             # reference model (module notes, "Reference"): the car's current stimulus
             # decaying to rest, through the car driver's vestibular model
             u_now = (self._fw1[:6] - _REST) * self._gains
-            u = np.exp(-tau / decay)[:, None] * u_now[None, :]
-            phi, gam = self._reference_maps(hp)
-            out_d: FloatArray = (phi @ self._x_car + gam @ u.reshape(-1)).reshape(hp, 6)
+            phi, _gam = self._reference_maps(hp)
+            ref_decay = self._qp().ref_decay
+            if ref_decay.shape[0] != hp * 6:  # not the horizon in use (not reached)
+                raise AssertionError("coupled MPC: reference for another horizon")
+            out_d: FloatArray = (phi @ self._x_car + ref_decay @ u_now).reshape(hp, 6)
             return out_d - self._offset
         if self.lap_preview is not None:
             fw = self.lap_preview.stimulus(self.lap_preview.time_at(self.lap_distance) + tau)
@@ -748,18 +797,15 @@ class MPCCueing(MPCBase):
             # perceived tilt rates (module notes, "Perceived tilt rate"): the linear model's
             # canal outputs plus the canal response to the body-rate share it leaves out,
             # along the linearisation trajectory; widened to hold the braking plan
-            ch = self._perc_channels
             share = _rate_share(pose, rate, self._E0)
-            w_in = np.zeros((hp, 6))
-            w_in[:, 3:] = 0.5 * (share[:-1] + share[1:])
-            phi_r, gam_r = self._reference_maps(hp)
-            d = (phi_r @ self._x_couple + gam_r @ w_in.reshape(-1)).reshape(hp, 6)[:, ch]
+            mid = 0.5 * (share[:-1] + share[1:])  # (hp, 3): the input over each sample
             a_p = qp.perc_rows
-            fp = qp.perc_phi @ x0 + d.reshape(-1)
+            fp = qp.perc_phi @ x0
+            fp += qp.perc_couple_phi @ self._x_couple
+            fp += qp.perc_couple_gam @ mid.reshape(-1)
             a_mat[nt:] = a_p
-            z_brake = np.zeros(qp.nvar)
-            z_brake[:nf] = -self._qd / (min(p.n_move_block, qp.hu) * self._T)
-            ab = a_p @ z_brake
+            # the brake plan's value of each row (its input: the first block only)
+            ab = a_p[:, :nf] @ (-self._qd / (min(p.n_move_block, qp.hu) * self._T))
             lower[nt:] = np.minimum(-lim - fp, ab)
             upper[nt:] = np.maximum(lim - fp, ab)
         return a_mat, lower, upper, fq, fv
@@ -812,9 +858,10 @@ class MPCCueing(MPCBase):
             z = None
         if z is not None:
             result["z"] = z
-            result["x"] = qp.m @ z
-            result["q"] = fq + qp.gam_q @ z
-            result["qd"] = fv + qp.gam_v @ z
+            # as 2-D products (one matrix-vector product each, not one per sample)
+            result["x"] = (qp.m2 @ z).reshape(hu, nf)
+            result["q"] = fq + (qp.gam_q2 @ z).reshape(hp, nf)
+            result["qd"] = fv + (qp.gam_v2 @ z).reshape(hp, nf)
             result["accepted"] = True
         result["status"] = status
         self.last_status = status
@@ -835,29 +882,49 @@ class MPCCueing(MPCBase):
     def _solve_daqp6(
         self, qp: _CoupledQP, g: FloatArray, a_mat: FloatArray, lower: FloatArray, upper: FloatArray
     ) -> tuple[str, FloatArray | None]:
-        settings_sense = qp.sense
-        for sense in (settings_sense, None):
-            if sense is None:
-                sense = np.zeros(lower.size, dtype=np.intc)
-            elif sense.size != lower.size:
-                continue
-            x, _fval, flag, info = daqp.solve(
-                qp.hessian, g, a_mat, upper, lower, sense.copy(),
-                iter_limit=int(self.params.n_max_solver_iterations),
-            )  # fmt: skip
-            flag = int(flag)
-            sol = np.array(x, dtype=float)
-            if flag == 1 and np.all(np.isfinite(sol)):
-                if _max_violation(a_mat @ sol, lower, upper) <= _ACCEPT_TOL:
-                    lam = np.array(info["lam"], dtype=float)
-                    qp.sense = np.where(lam > 0.0, 1, np.where(lam < 0.0, 3, 0)).astype(np.intc)
-                    return "solved", sol
+        """DAQP on the QP, warm-started from ``qp.sense`` (the last accepted solve's active
+        set), retried cold if the warm start ends in anything but a solution or infeasibility
+        (a property of the problem, not of the start). One DAQP workspace per thread
+        (:func:`_daqp_model`), set up for every solve (the rows change); a second solve
+        with the same Hessian, cost vector and rows (the relaxed retry) updates the bounds
+        only (no new factorisation or row transformation). Every solve gives DAQP its start
+        explicitly, so the result depends on the arguments alone, not on the workspace's
+        history (the FMU's state roll-back stays bit for bit)."""
+        model, last = _daqp_model()
+        same = last[0] is qp.hessian and last[1] is g and last[2] is a_mat
+        warm = qp.sense if qp.sense is not None and qp.sense.size == lower.size else None
+        starts = [np.zeros(lower.size, dtype=np.intc)]
+        if warm is not None:
+            starts.insert(0, warm.copy())
+        status = "not solved"
+        for sense in starts:
+            if same:
+                flag = int(model.update(bupper=upper, blower=lower, sense=sense))
+            else:
+                model.settings = {"iter_limit": int(self.params.n_max_solver_iterations)}
+                flag, _t = model.setup(qp.hessian, g, a_mat, upper, lower, sense)
+                flag = int(flag)
+                last[:] = [qp.hessian, g, a_mat]
+                same = flag >= 0
+            if flag >= 0:
+                x, _fval, flag, info = model.solve()
+                flag = int(flag)
+            if flag == 1:
+                sol = np.asarray(x, dtype=float)
+                ax = a_mat @ sol
+                # the relative check (scale >= 1) only where the absolute one fails
+                over = float(np.maximum(lower - ax, ax - upper).max())
+                if np.all(np.isfinite(sol)) and (
+                    over <= _ACCEPT_TOL or _max_violation(ax, lower, upper) <= _ACCEPT_TOL
+                ):
+                    lam = info["lam"]
+                    qp.sense = ((lam != 0.0) + 2 * (lam < 0.0)).astype(np.intc)
+                    return "solved", sol.copy()
                 status = "solved (constraint check failed)"
             else:
                 status = DAQP_STATUS.get(flag, f"unknown daqp exit flag {flag}")
-            if settings_sense is None:
-                break
-            settings_sense = None
+                if flag == -1:  # primal infeasible: so from any start; the active set
+                    return status, None  # stays the relaxed retry's warm start
         qp.sense = None
         return status, None
 
