@@ -23,6 +23,7 @@ wall per run.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -59,6 +60,7 @@ def main() -> int:
         help="further Cueing FMU parameters of the MPC runs, e.g. mpc.leg_length_margin=0.006",
     )  # fmt: skip
     args = ap.parse_args()
+    load0 = os.getloadavg()
     overrides = {k: float(v) for k, v in (item.split("=", 1) for item in args.set)}
     segments: dict[str, Any] = {}
     for name in args.segments:
@@ -97,7 +99,9 @@ def main() -> int:
     if args.json is not None:
         from results_json import write_results
 
-        write_results(args.json, {"decays": list(args.decay), "segments": segments})
+        write_results(
+            args.json, {"decays": list(args.decay), "segments": segments}, load_before=load0
+        )
     return 0
 
 

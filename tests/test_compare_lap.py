@@ -60,12 +60,14 @@ TILT_RATE_TOLERANCE = 0.01
 #: every causal run, MPC + preview within 1.2x of the NOC, MPC beats the classical lateral
 #: RMS, MPC beats its lateral correlation, same for the LQG.
 #: The MPC rows are those of its ``LAP_TUNING`` (heave held, perceived tilt-rate rows,
-#: reference decaying with 0.5 s without preview; docs/mpc-6dof.md, "Lap tuning"), planned
+#: reference decaying with 0.9 s without preview; docs/mpc-6dof.md, "Lap tuning"), planned
 #: inside the Cueing FMU's stroke envelope. With the held reference (eq. 5) the MPC beat
 #: the classical washout in both only on Catalunya (sweeper RMS -0.047 %, too close;
-#: Suzuka and the sweeper correlation only); with the decaying one: chicane RMS -0.49 % /
-#: correlation +0.300, Monza -1.40 % / +0.476, Catalunya -0.97 % / +0.361, Suzuka +0.08 %
-#: (fails) / +0.110, sweeper -0.033 % / +0.008 (both too close to call).
+#: Suzuka and the sweeper correlation only); with the reference decaying with 0.5 s it
+#: failed the RMS on Suzuka (+0.08 %) and was too close to call on the sweeper (-0.033 % /
+#: +0.008); with 0.9 s (benchmarks/mpc_decay_sweep.py, 2026-12-17, through the chain)
+#: sweeper -0.16 % / +0.081, chicane -0.84 % / +0.385, Monza -1.64 % / +0.520, Catalunya
+#: -1.08 % / +0.406, Suzuka -0.09 % / +0.226, the safety layer idle on all five.
 #: ``noc_lowest`` was None (not reproducible) before the NOC's singularity constraint: its
 #: plan passed near-singular poses and the safety layer's holds of two solves' replays
 #: differed (sweeper: 2630.0 and 2721.2 through the chain). With the constraint (six
@@ -79,8 +81,8 @@ EXPECTED: dict[str, dict[str, bool | None]] = {
         "noc_lowest": True,
         "noc_planned_lowest": True,
         "preview_within": True,
-        "mpc_rms": None,  # -0.033 %: too close to call
-        "mpc_corr": None,  # +0.008: too close to call
+        "mpc_rms": True,
+        "mpc_corr": True,
         "lqg_rms": True,
         "lqg_corr": True,
     },
@@ -115,7 +117,7 @@ EXPECTED: dict[str, dict[str, bool | None]] = {
         "noc_lowest": True,
         "noc_planned_lowest": True,
         "preview_within": True,
-        "mpc_rms": False,
+        "mpc_rms": True,
         "mpc_corr": True,
         "lqg_rms": True,
         "lqg_corr": True,
