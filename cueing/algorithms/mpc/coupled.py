@@ -54,21 +54,21 @@ cornering test segment, with rows at every other sample 0.999). With the default
 variables, against 660 with every row at every sample.
 
 (an input block held over samples ``j..j'`` is constrained at the two poses its ends act
-at, ``j`` and ``j' + 1``; with blocks of 1, the paper's problem, that is every pose it acts
-at. The rows at a block's interior poses (150 rows instead of 60 with the defaults) were
-dropped on 2026-12-17 for the solve time: the leg acceleration within a block changes only
-with ``J`` and ``c`` along the plan, and the accelerations actually applied are checked
-exactly over every sample ("End of sample" below); on the five lap segments, through the
-chain, the lateral RMS error moved by at most 0.0002 m/s^2 and the safety layer stayed
-idle, ``benchmarks/mpc_decay_sweep.py``), ``c_i = (J' q')_i``, the velocity-product term (:meth:`~cueing.hexapod.Hexapod.
-leg_accelerations` at zero pose acceleration). ``q_bar_k, q'_bar_k`` are the poses and
-rates the last plan predicted (shifted by one sample; at the first solve, the current
-state held): a real-time-iteration sequential QP, as the surge problem's velocity and
-acceleration rows. The stroke is linearised too (no exact interval exists for several
-freedoms): ``l_i`` is convex, so the linearised row errs by ``0.5 dq^T H_i dq`` with
-``dq = q_k - q_bar_k`` the change of plan between solves, covered by ``leg_length_margin``
-at the plan's slow changes; the safety layer downstream (:mod:`cueing.safety`) is the
-guarantee, as for every algorithm.
+at, ``j`` and ``j' + 1``; with blocks of 1, the paper's problem, that is every pose it
+acts at. The rows at a block's interior poses (150 rows instead of 60 with the defaults)
+were dropped on 2026-12-17 for the solve time: the leg acceleration within a block changes
+only with ``J`` and ``c`` along the plan, and the accelerations actually applied are
+checked exactly over every sample ("End of sample" below); on the five lap segments,
+through the chain, the lateral RMS error moved by at most 0.0002 m/s^2 and the safety
+layer stayed idle, ``benchmarks/mpc_decay_sweep.py``), ``c_i = (J' q')_i``, the
+velocity-product term (:meth:`~cueing.hexapod.Hexapod.leg_accelerations` at zero pose
+acceleration). ``q_bar_k, q'_bar_k`` are the poses and rates the last plan predicted
+(shifted by one sample; at the first solve, the current state held): a real-time-iteration
+sequential QP, as the surge problem's velocity and acceleration rows. The stroke is
+linearised too (no exact interval exists for several freedoms): ``l_i`` is convex, so the
+linearised row errs by ``0.5 dq^T H_i dq`` with ``dq = q_k - q_bar_k`` the change of plan
+between solves, covered by ``leg_length_margin`` at the plan's slow changes; the safety
+layer downstream (:mod:`cueing.safety`) is the guarantee, as for every algorithm.
 
 Perceived tilt rate (``tilt_perceived_rate_bound``)
     The rate rows above bound the *demanded* roll and pitch (Euler) rates. The simulator
