@@ -74,9 +74,19 @@ def main() -> None:
         help="diagnosis: count the FMUs' Python do_step calls (a profile hook: the timings "
         "are then not meaningful, and --json is refused)",
     )
+    ap.add_argument(
+        "--breakdown",
+        action="store_true",
+        help="diagnosis: the thread CPU time of each FMU's doStep, of its Python doStep (the "
+        "samples its direct step left to Python) and of the master around them, and why the "
+        "Cueing FMU's Python samples ran in Python (timers around every call: --json is "
+        "refused)",
+    )
     args = ap.parse_args()
     if args.python_steps and args.json is not None:
         ap.error("--python-steps: the timings of a profiled run are not written (--json)")
+    if args.breakdown and args.json is not None:
+        ap.error("--breakdown: the timings of an instrumented run are not written (--json)")
     if args.repeats < 1:
         ap.error(f"--repeats: got {args.repeats}, expected at least 1")
 
@@ -94,7 +104,9 @@ def main() -> None:
             params = {k: dict(v) for k, v in base.parameters.items()}
             params.setdefault("Cueing", {})["algorithm"] = algorithm
             scenario = dataclasses.replace(base, parameters=params)
-            runs[algorithm].append(_run(scenario, algorithm, fmu_dir, args.python_steps))
+            runs[algorithm].append(
+                _run(scenario, algorithm, fmu_dir, args.python_steps, args.breakdown)
+            )
     if args.json is not None:
         figures: dict[str, object] = {
             "scenario": base.name,
@@ -111,10 +123,14 @@ def main() -> None:
         write_results(args.json, figures, load_before)
 
 
-def _run(scenario, algorithm: str, fmu_dir: Path, count: bool = False) -> dict[str, float]:
+def _run(
+    scenario, algorithm: str, fmu_dir: Path, count: bool = False, breakdown: bool = False
+) -> dict[str, float]:
     """One run of ``scenario`` through the chain; prints and returns its figures (with
-    ``count``, also how many doSteps each FMU ran in Python, not in its direct step)."""
+    ``count``, also how many doSteps each FMU ran in Python, not in its direct step; with
+    ``breakdown``, where the CPU time went, :class:`_Breakdown`)."""
     calls: dict[str, int] = {}
+    split = _Breakdown() if breakdown else None
 
     def hook(frame, event, arg):  # the slaves' Python do_step (fmu_src/fmu_common.py)
         if event == "call" and frame.f_code.co_name == "do_step":
@@ -126,12 +142,18 @@ def _run(scenario, algorithm: str, fmu_dir: Path, count: bool = False) -> dict[s
             sys.setprofile(hook)
         c0, w0 = time.process_time(), time.perf_counter()
         try:
+            if split is not None:
+                split.install()
             run = run_scenario(scenario, out, fmu_dir=fmu_dir, progress=False, plot=False)
         finally:
             sys.setprofile(None)
+            if split is not None:
+                split.uninstall()
         cpu, wall = time.process_time() - c0, time.perf_counter() - w0
     if count:
         print(f"  Python do_step calls: {calls}")
+    if split is not None:
+        split.report(run.metrics["timing"]["cpu_time_s"])
     tm = run.metrics["timing"]
     sim_time = run.metrics["scenario"]["stop_time"] - scenario.start_time
     h = scenario.step_size
@@ -162,6 +184,138 @@ def _run(scenario, algorithm: str, fmu_dir: Path, count: bool = False) -> dict[s
         "step_max_ms": st["max"] * 1e3,
         "outside_stepping_s": rest,
     }
+
+
+class _Breakdown:
+    """Where a run's stepping CPU time goes (diagnosis of ``--breakdown``).
+
+    Wraps each FMU's ``fmi2DoStep`` in the master (``cueing.cosim._StepPlan``) and each
+    FMU slave's Python ``do_step`` (its class, found after instantiation: pythonfmu calls
+    the method by name) in thread-CPU timers. Per FMU: the doStep time, of which in its
+    Python ``do_step`` (the samples the compiled direct step left to Python; the rest is
+    the shim and the direct step), and the master's share (the stepping CPU time minus
+    every doStep: the loop, ``fmi2SetReal``/``fmi2GetReal``, recording). For the Cueing
+    FMU's Python samples, what the safety layer did in them (a fault, braked, backed off,
+    limited, an SVD ran: its singular-value reference changed; else "other"), each sample
+    counted once under the first that applies, from the counters the layer keeps. The
+    timers (about 1 us a call) inflate the figures a little; the ratios are what this is
+    for.
+    """
+
+    REASONS = ("first", "fault", "brake", "backoff", "limited", "svd", "other")
+
+    def __init__(self) -> None:
+        self.fmu: dict[str, list[float]] = {}  # name: [doStep cpu, Python cpu, n, n Python]
+        self.reasons: dict[str, int] = dict.fromkeys(self.REASONS, 0)
+        self.reason_cpu: dict[str, float] = dict.fromkeys(self.REASONS, 0.0)
+        self._undo: list[tuple[object, str, object]] = []
+        self._patched: set[type] = set()
+
+    def install(self) -> None:
+        import gc
+
+        from cueing import cosim
+
+        plan_cls = cosim._StepPlan
+        orig_init = plan_cls.__init__
+        me = self
+        clock = time.thread_time
+
+        def init(plan, sim, inst, *a, **k):
+            orig_init(plan, sim, inst, *a, **k)
+            acc = me.fmu.setdefault(inst.name, [0.0, 0.0, 0, 0])
+            fn = plan.do_step
+
+            def timed(*args):
+                t = clock()
+                status = fn(*args)
+                acc[0] += clock() - t
+                acc[2] += 1
+                return status
+
+            plan.do_step = timed
+            for obj in gc.get_objects():  # the slaves, now instantiated
+                cls = type(obj)
+                if hasattr(obj, "_direct_ctx") and cls.__name__ == inst.name:
+                    me._patch_slave(cls, acc)
+
+        self._undo.append((plan_cls, "__init__", orig_init))
+        plan_cls.__init__ = init
+
+    def _patch_slave(self, cls: type, acc: list[float]) -> None:
+        if cls in self._patched:
+            return
+        self._patched.add(cls)
+        orig = cls.do_step
+        me = self
+        clock = time.thread_time
+        cueing = cls.__name__ == "Cueing"
+
+        def do_step(slave, current_time, step_size):
+            if cueing:
+                before = me._layer_counts(slave)
+            t = clock()
+            try:
+                return orig(slave, current_time, step_size)
+            finally:
+                spent = clock() - t
+                acc[1] += spent
+                acc[3] += 1
+                if cueing:
+                    reason = me._reason(slave, before)
+                    me.reasons[reason] += 1
+                    me.reason_cpu[reason] += spent
+
+        self._undo.append((cls, "do_step", orig))
+        cls.do_step = do_step
+
+    @staticmethod
+    def _layer_counts(slave) -> tuple[float, ...] | None:
+        layer = getattr(slave, "layer", None)
+        if layer is None:
+            return None
+        return (layer.n_active_steps, layer.n_fault_steps, layer.n_backoffs, layer._sig_ref)
+
+    def _reason(self, slave, before: tuple[float, ...] | None) -> str:
+        layer = getattr(slave, "layer", None)
+        after = self._layer_counts(slave)
+        if before is None or after is None or layer is None:
+            return "first"
+        d = [a != b for a, b in zip(after, before, strict=True)]
+        chain = slave.chain
+        if d[1] or (chain is not None and chain.fault):
+            return "fault"
+        if layer.active and layer.last_scale == 0.0 and d[2]:
+            return "brake"
+        if d[2]:
+            return "backoff"
+        if d[0]:
+            return "limited"
+        if d[3]:
+            return "svd"
+        return "other"
+
+    def uninstall(self) -> None:
+        for owner, name, value in reversed(self._undo):
+            setattr(owner, name, value)
+        self._undo.clear()
+
+    def report(self, stepping_cpu: float) -> None:
+        total = sum(v[0] for v in self.fmu.values())
+        print(f"  CPU breakdown of the stepping ({stepping_cpu:.2f} s CPU):")
+        for name, (cpu, py, n, n_py) in self.fmu.items():
+            print(
+                f"    {name:10s} doStep {cpu:7.2f} s ({100 * cpu / stepping_cpu:5.1f} %), "
+                f"of which Python {py:7.2f} s in {n_py} of {n} steps "
+                f"({1e6 * py / max(n_py, 1):.0f} us each); compiled "
+                f"{1e6 * (cpu - py) / max(n - n_py, 1):.1f} us a step"
+            )
+        rest = stepping_cpu - total
+        print(f"    master     {rest:7.2f} s ({100 * rest / stepping_cpu:5.1f} %)")
+        print("  Cueing Python samples by reason (count, CPU s):")
+        for r in self.REASONS:
+            if self.reasons[r]:
+                print(f"    {r:10s} {self.reasons[r]:6d}  {self.reason_cpu[r]:7.2f} s")
 
 
 if __name__ == "__main__":

@@ -464,6 +464,11 @@ class SafetyLayer:
         self.sigma_check_stop = _STOP_CHECK_FACTOR * self.sigma_min
         self._sig_ref_J = J0
         self._sig_ref = sigma0
+        #: Parameters of cueing.kernels.safety_regular / safety_limit.
+        self._regular_params = np.array(
+            [self.dt, self.a_brake, self.sigma_min, self.sigma_brake, self.sigma_check_stop,
+             _FK_TOL, float(_FK_MAX_ITER)]
+        )  # fmt: skip
         self._reset(initial_pose, "initial_pose")
 
     # ------------------------------------------------------------------ state
@@ -634,62 +639,25 @@ class SafetyLayer:
             ok = self._regular(q, legs, w, J, brake)
         return ok, legs, v, w, J, c
 
-    def _sigma(self, J: FloatArray, level: float) -> float:
-        """``sigma_min(J)``, or a certified lower bound of it when that is >= ``level``.
-
-        Weyl's inequality ``sigma_min(J) >= sigma_min(J_ref) - ||J - J_ref||_2`` and
-        ``||.||_2 <= ||.||_F`` with the last exactly decomposed ``J_ref``: one 6x6
-        difference per call; the SVD only runs when the bound is below ``level`` (then
-        ``J`` becomes the new reference).
-        """
-        bound = self._sig_ref - kernels.frobenius_distance(J, self._sig_ref_J)
-        if bound >= level:
-            return bound
-        sig = float(np.linalg.svd(J, compute_uv=False)[-1])
-        self._sig_ref_J, self._sig_ref = J, sig
-        return sig
-
     def _regular(
         self, q: FloatArray, legs: FloatArray, w: FloatArray, J: FloatArray, brake: bool
     ) -> bool:
-        """The singularity-distance constraint of a candidate (see "Singular poses")."""
-        if brake:
-            return self._sigma(J, self.sigma_brake) >= self.sigma_brake
-        sig = self._sigma(J, self.sigma_check_stop)
-        if sig >= self.sigma_check_stop and not (self._check_stop and w.any()):
-            return True
-        ok = sig >= self.sigma_min and self._stop_regular(q, legs, w, J)
-        self._sing_hit = self._sing_hit or not ok
-        return ok
-
-    def _stop_regular(self, q: FloatArray, legs: FloatArray, w: FloatArray, J: FloatArray) -> bool:
-        """Exact stop pose of the leg brake from ``(legs, w)`` regular (sigma >= sigma_min).
-
-        The leg-model brake from leg velocity ``w`` stops after ``n = floor(|w| / (a_b
-        dt))`` steps of ``-a_b dt`` and one to zero, having moved ``dt (n |w| - a_b dt n
-        (n + 1) / 2)``; the stop pose is the Newton forward kinematics of those lengths
-        from ``q`` (the branch connected to ``q``), ``_FK_MAX_ITER`` iterations to
-        ``_FK_TOL``; no convergence counts as singular.
-        """
-        a_dt = self.a_brake * self.dt
-        speed = np.abs(w)
-        n = np.floor(speed / a_dt)
-        target = legs + np.sign(w) * self.dt * (n * speed - a_dt * n * (n + 1.0) * 0.5)
-        zero = np.zeros(6)
-        res = legs - target
-        x = q
-        Jx = J
-        for _ in range(_FK_MAX_ITER):
-            try:
-                x = x - np.linalg.solve(Jx, res)
-            except np.linalg.LinAlgError:
-                return False
-            lx, Jx, _ = self._kinematics(x, zero)
-            res = lx - target
-            if float(np.abs(res).max()) <= _FK_TOL:
-                sig = float(np.linalg.svd(Jx, compute_uv=False)[-1])
-                return sig >= self.sigma_min
-        return False
+        """The singularity-distance constraint of a candidate (see "Singular poses"):
+        compiled, :func:`cueing.kernels.safety_regular` (readable twin:
+        :func:`cueing.kernels.reference.safety_regular`). ``sigma_min(J)`` from Weyl's
+        inequality ``sigma_min(J) >= sigma_min(J_ref) - ||J - J_ref||_F`` against the last
+        exactly decomposed ``J_ref`` (``_sig_ref_J``, overwritten in place), the SVD
+        (:func:`cueing.kernels.sigma_min`) only when the bound is below the level needed;
+        the stop pose of the leg brake by Newton forward kinematics (``_FK_MAX_ITER``
+        iterations to ``_FK_TOL``; no convergence counts as singular)."""
+        if self._sig_ref_J is self._J:  # a state from before the in-place reference
+            self._sig_ref_J = self._J.copy()
+        flags, self._sig_ref = kernels.safety_regular(
+            q, legs, w, J, int(brake), int(self._check_stop), self._b, self._h_minus_a,
+            self._regular_params, self._sig_ref_J, self._sig_ref,
+        )  # fmt: skip
+        self._sing_hit = self._sing_hit or bool(flags & 2)
+        return bool(flags & 1)
 
     def _commit(
         self,
@@ -706,25 +674,6 @@ class SafetyLayer:
     def _integrate(self, qdd: FloatArray) -> tuple[FloatArray, FloatArray]:
         qd = self._qd + qdd * self.dt
         return self._q + qd * self.dt, qd
-
-    def _pose_brake_rate(self, lo: FloatArray, hi: FloatArray) -> float | None:
-        """Smallest ``kappa`` in [0, 1/dt] with ``c - kappa J qd`` inside [lo, hi], or None."""
-        v, c = self._v, self._c
-        k_lo, k_hi = 0.0, 1.0 / self.dt
-        with np.errstate(divide="ignore", invalid="ignore"):
-            b1 = (c - lo) / v  # v > 0: kappa <= b1 ; v < 0: kappa >= b1
-            b2 = (c - hi) / v  # v > 0: kappa >= b2 ; v < 0: kappa <= b2
-        pos, neg = v > 0.0, v < 0.0
-        zero = ~(pos | neg)
-        if np.any(zero & ((c < lo) | (c > hi))):
-            return None
-        if pos.any():
-            k_hi = min(k_hi, float(b1[pos].min()))
-            k_lo = max(k_lo, float(b2[pos].max()))
-        if neg.any():
-            k_hi = min(k_hi, float(b2[neg].min()))
-            k_lo = max(k_lo, float(b1[neg].max()))
-        return k_lo if k_lo <= k_hi else None
 
     def _pose_acc(self, leg_acc: FloatArray) -> FloatArray:
         x = np.empty(6)
@@ -874,80 +823,55 @@ class SafetyLayer:
         return out
 
     def _limit(self, a_ref: FloatArray, q_d: FloatArray, qdd_d: FloatArray) -> PlatformDemand:
-        """Scale the reference towards the admissible anchor, verify, back off."""
-        legs, J, c = self._l, self._J, self._c
-        # Per-leg admissible interval of the leg acceleration (one-step leg model), the
-        # reference and the leg brake, compiled (cueing.kernels.safety_bounds).
-        lam_ref, lo, hi, lam_b = np.empty(6), np.empty(6), np.empty(6), np.empty(6)
-        inside, hits = kernels.safety_bounds(
-            legs, self._w, J, c, a_ref, self._bounds_params, lam_ref, lo, hi, lam_b
-        )
-        within = inside == 1
-
-        def reach(p: FloatArray, q: FloatArray) -> float:
-            """Largest t in [0, 1] with p + t (q - p) inside [lo, hi] (p inside)."""
-            dq = q - p
-            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-                t_hi = np.where(q > hi, (hi - p) / dq, 1.0)
-                t_lo = np.where(q < lo, (lo - p) / dq, 1.0)
-            t = float(min(np.min(t_hi), np.min(t_lo), 1.0))
-            return max(t, 0.0) if math.isfinite(t) else 0.0
-
-        try:
-            a_b = self._pose_acc(lam_b)
-        except np.linalg.LinAlgError:
+        """Scale the reference towards the admissible anchor, verify, back off: compiled,
+        :func:`cueing.kernels.safety_limit` (the readable twin, the Python code this
+        method was: :func:`cueing.kernels.reference.safety_limit`); a fault (singular
+        Jacobian) and a guarantee breach (no candidate and no brake verified) are handled
+        here."""
+        legs0, w0, J, c = self._l, self._w, self._J, self._c
+        if self._sig_ref_J is J:  # a state from before the in-place reference
+            self._sig_ref_J = J.copy()
+        state = np.concatenate((self._q, self._qd, self._l, self._v, self._w, c))
+        out, out_J = np.empty((10, 6)), np.empty((6, 6))
+        status, hits, within, backoffs, flags, scale, largest, self._sig_ref = (
+            kernels.safety_limit(
+                a_ref, q_d, qdd_d, state, J, self._b, self._h_minus_a, self._bounds_params,
+                self._evaluate_params, self._regular_params, self._sig_ref_J, self._sig_ref,
+                self.max_correction, self.max_deviation, out, out_J,
+            )
+        )  # fmt: skip
+        if status == 1:  # the leg brake's pose acceleration: the tracked J is singular
             self.fault = True
             self.active = True
             self.n_fault_steps += 1
             return self._emit_brake()
-        # Candidates (s, t, anchor pose acceleration).
-        candidates: list[tuple[float, float, FloatArray]] = []
-        if within:
-            candidates.append((1.0, 1.0, np.zeros(6)))
-        else:
-            kappa = self._pose_brake_rate(lo, hi)
-            if kappa is not None:
-                # pose-space anchor: decelerate along the pose's own rate
-                lam_p = c - kappa * self._v
-                a_p = -kappa * self._qd
-                s_p = reach(lam_p, lam_ref)
-                candidates.append((s_p, -1.0, a_p))
-                if s_p > 0.0:
-                    candidates.append((0.5 * s_p, -1.0, a_p))
-                candidates.append((0.0, -1.0, a_p))
-            t = reach(lam_b, c)
-            lam_a = lam_b + t * (c - lam_b)
-            s = reach(lam_a, lam_ref)
-            a_anchor = (1.0 - t) * a_b
-            candidates.append((s, t, a_anchor))
-            if s > 0.0:
-                candidates += [(0.5 * s, t, a_anchor), (0.0, t, a_anchor)]
-            if t > 0.0:
-                candidates += [(0.0, 0.5 * t, (1.0 - 0.5 * t) * a_b)]
-        self.active = not within
+        self.n_backoffs += backoffs
+        self._sing_hit = self._sing_hit or bool(flags & 2)
         if not within:
             # Which limit kinds the reference would break, per leg (reporting only).
-            for k, kind in enumerate(("acceleration", "velocity", "stroke")):
+            for k, kind in enumerate(LIMIT_KINDS):
                 self.limit_counts[kind] += (hits >> _HIT_SHIFTS[k]) & 1
-        chosen: PlatformDemand | None = None
-        self._check_stop = not within  # R2 at every sigma only while limiting
-        for k, (sk, _tk, anchor) in enumerate(candidates):
-            # qdd = anchor + sk (a_ref - anchor), integrated (cueing.kernels.safety_candidate)
-            qdd, q, qd = np.empty(6), np.empty(6), np.empty(6)
-            kernels.safety_candidate(anchor, sk, a_ref, self._q, self._qd, self.dt, qdd, q, qd)
-            parts = self._evaluate(q, qd, qdd)
-            if parts[0]:
-                if k > 0:
-                    self.active = True
-                chosen = self._commit(q, qd, qdd, parts)
-                self.last_scale = sk
-                break
-            self.n_backoffs += 1
-        self._check_stop = False
-        if chosen is None:
-            self.active = True
-            self.last_scale = 0.0
-            chosen = self._emit_brake()
+        if status == 0:
+            self.active = bool(flags & 1)
+            self.last_scale = scale
+            q, qd, qdd, legs, v, w, c_new, corr, leg_corr, dev = out
+            chosen = self._commit(q, qd, qdd, (True, legs, v, w, out_J, c_new))
+            self.last_correction, self.last_leg_correction, self.last_deviation = (
+                corr,
+                leg_corr,
+                dev,
+            )
+            self.max_leg_correction = max(self.max_leg_correction, largest)
+            return chosen
+        # a guarantee breach: the brake of _emit_brake (counts it, emits the first finite)
+        self.active = True
+        self.last_scale = 0.0
+        chosen = self._emit_brake()
+        lam_ref, lo, hi, lam_b = np.empty(6), np.empty(6), np.empty(6), np.empty(6)
+        kernels.safety_bounds(
+            legs0, w0, J, c, a_ref, self._bounds_params,
+            lam_ref, lo, hi, lam_b,
+        )  # fmt: skip
         self.last_correction, self.last_leg_correction = np.empty(6), np.empty(6)
         self.last_deviation = np.empty(6)
         largest = kernels.safety_report(

@@ -40,6 +40,7 @@ import numpy as np
 from fmu_common import (
     _PUB_BOOL,
     _PUB_COPY,
+    _PUB_INT,
     DOF_NAMES,
     CueingSlave,
     ParameterError,
@@ -62,6 +63,7 @@ import cueing.phases as phases
 import cueing.platform as motion_system
 from cueing.frames import STANDARD_GRAVITY
 from cueing.safety import (
+    LIMIT_KINDS,
     MAX_ANGULAR_VELOCITY,
     MAX_SPECIFIC_FORCE,
     RETURN_BANDWIDTH,
@@ -96,14 +98,16 @@ class Cueing(CueingSlave):
         "_direct_checks",
         "_k_active",
         "_k_fault",
+        "_k_active_count",
+        "_k_singularity_count",
         "_k_mlc",
     }
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         # The Python scalars a direct step changes, in arrays it writes (see _clock_in)
-        self._mirror_i = np.zeros(7, dtype=np.int64)
-        self._mirror_f = np.zeros(2)
+        self._mirror_i = np.zeros(10, dtype=np.int64)
+        self._mirror_f = np.zeros(3)
         self._direct_checks = np.zeros(7)
         self.add_string_parameter(
             "algorithm", f"Cueing algorithm: one of {sorted(algorithms.ALGORITHMS)}", "classical"
@@ -266,6 +270,7 @@ class Cueing(CueingSlave):
             "Samples so far (initialisation sample included) with safety.active",
             lambda: 0 if self.layer is None else self.layer.n_active_steps,
         )
+        self._k_active_count = self._n_yi - 1
         self.add_int_output(
             "safety.fault_count",
             "Samples so far (initialisation sample included) with safety.fault",
@@ -277,6 +282,7 @@ class Cueing(CueingSlave):
             "(safety.singularity_margin; also counted in safety.active_count)",
             lambda: 0 if self.layer is None else self.layer.n_singularity_steps,
         )
+        self._k_singularity_count = self._n_yi - 1
         self.add_bool_output(
             "fault.active",
             "Fault mode (latched until reset): the input or the algorithm failed, the "
@@ -389,9 +395,7 @@ class Cueing(CueingSlave):
         except ValueError as exc:
             raise ParameterError(f"parameter servo.{exc}") from exc
         try:
-            return resolve_stroke_margin(
-                self.params["safety.stroke_margin"], platform, servo
-            )
+            return resolve_stroke_margin(self.params["safety.stroke_margin"], platform, servo)
         except ValueError as exc:
             raise ParameterError(f"parameter safety.{exc}") from exc
 
@@ -434,7 +438,8 @@ class Cueing(CueingSlave):
 
     # ------------------------------------------------------------------ direct doStep
     # While the direct step is on, the scalars it changes (the layer's and the chain's
-    # sample counts, the layer's flags and last_scale) are kept in _mirror_i/_mirror_f
+    # sample counts, the layer's flags and counters, last_scale, max_leg_correction and
+    # the singular-value reference _sig_ref) are kept in _mirror_i/_mirror_f
     # like the clock in _clock_n/_clock_t: the arrays are the truth between calls, read
     # into the objects whenever Python runs (do_step, fmi2GetFMUstate) and written back
     # after Python changed them (do_step, initialisation, fmi2SetFMUstate). The arrays
@@ -457,7 +462,8 @@ class Cueing(CueingSlave):
         layer.active, layer.fault = bool(mi[2]), bool(mi[3])
         layer.consistent, layer._sing_hit = bool(mi[4]), bool(mi[5])
         layer.n_inconsistent_steps = mi[6]
-        layer.last_scale, layer.max_leg_correction = self._mirror_f.tolist()
+        layer.n_active_steps, layer.n_singularity_steps, layer.n_backoffs = mi[7:10]
+        layer.last_scale, layer.max_leg_correction, layer._sig_ref = self._mirror_f.tolist()
 
     def _mirror_out(self) -> None:
         layer, chain = self.layer, self.chain
@@ -465,18 +471,20 @@ class Cueing(CueingSlave):
             return
         self._mirror_i[:] = (
             layer.n_steps, chain.n_steps, layer.active, layer.fault, layer.consistent,
-            layer._sing_hit, layer.n_inconsistent_steps,
+            layer._sing_hit, layer.n_inconsistent_steps, layer.n_active_steps,
+            layer.n_singularity_steps, layer.n_backoffs,
         )  # fmt: skip
-        self._mirror_f[:] = (layer.last_scale, layer.max_leg_correction)
+        self._mirror_f[:] = (layer.last_scale, layer.max_leg_correction, layer._sig_ref)
 
     def _direct_addresses(self) -> list[int | None] | None:
         """Context of the direct step (cueing/kernels/_ckernels.c, direct_cueing): only
         the classical washout or the unswitched LQG without its tilt limiter, outside the
-        fault mode, phase rule "none" (no switch can
-        come), the layer not latched, every array the step writes distinct from every
-        other it uses; the step itself leaves every sample but the usual one (finite
-        plausible input, consistent demand passing the layer's checks without an SVD) to
-        the Python path."""
+        fault mode, phase rule "none" (no switch can come), the layer not latched, every
+        array the step writes distinct from every other it uses; the step itself leaves
+        to the Python path only the samples that enter the fault mode (a bad input or
+        demand, a singular Jacobian) or breach the layer's guarantee (no candidate and no
+        brake verified): it passes, tracks and limits (candidates, back-offs, brake, SVD,
+        stop-pose checks) like SafetyLayer.step."""
         alg, layer, chain, sw = self.algorithm, self.layer, self.chain, self.switcher
         if type(alg) is algorithms.ClassicalWashout:
             kind, n_out = 0, 17  # its state[10] and parameters[14]
@@ -516,12 +524,13 @@ class Cueing(CueingSlave):
             (layer._v, 6, w), (layer._w, 6, w), (layer._J, 36, w), (layer._c, 6, w),
             (layer._b, 18, False), (layer._h_minus_a, 18, False),
             (layer._track_params, 4, False), (layer._evaluate_params, 6, False),
-            (layer._sig_ref_J, 36, False), (layer.last_correction, 6, w),
+            (layer._sig_ref_J, 36, w), (layer.last_correction, 6, w),
             (layer.last_leg_correction, 6, w), (layer.last_deviation, 6, w),
             (out.pose, 6, w), (out.velocity, 6, w), (out.acceleration, 6, w),
             (layer.max_correction, 6, w), (layer.max_deviation, 6, w),
-            (layer._bounds_params, 8, False), (self._mirror_i, 7, w), (self._mirror_f, 2, w),
-            (c, 7, False),
+            (layer._bounds_params, 8, False), (self._mirror_i, 10, w), (self._mirror_f, 3, w),
+            (c, 7, False), *((layer.limit_counts[k], 6, w) for k in LIMIT_KINDS),
+            (layer._regular_params, 7, False),
         ]  # fmt: skip
         if alg._M.shape != (nz + n_out, nz + 6) or not _disjoint_written(arrays):
             return None
@@ -531,20 +540,25 @@ class Cueing(CueingSlave):
         words[3:3] = [nz]
         words += [
             direct_address(c, 7),
-            direct_address(self._mirror_i, 7, np.int64, writable=True),
-            direct_address(self._mirror_f, 2, writable=True),
+            direct_address(self._mirror_i, 10, np.int64, writable=True),
+            direct_address(self._mirror_f, 3, writable=True),
             direct_address(layer.max_correction, 6, writable=True),
             direct_address(layer.max_deviation, 6, writable=True),
             direct_address(layer._bounds_params, 8),
             kind,
+            *(
+                direct_address(layer.limit_counts[k], 6, np.int64, writable=True)
+                for k in LIMIT_KINDS
+            ),
+            direct_address(layer._regular_params, 7),
         ]
         return words
 
     def _direct_publish_program(self) -> np.ndarray | None:
-        """The outputs a direct step changes: the demand (out.*), safety.active and
-        safety.fault (0 after it) and safety.max_leg_correction; every other output keeps
-        its value in a direct step (no published counter moves, no fault, no phase
-        switch), so it stays as last published."""
+        """The outputs a direct step changes: the demand (out.*), safety.active,
+        safety.fault (0 after it), safety.max_leg_correction, safety.active_count and
+        safety.singularity_count; every other output keeps its value in a direct step (no
+        fault, no phase switch), so it stays as last published."""
         rows = self._direct_publish_rows()
         if rows is None:
             return None
@@ -553,6 +567,8 @@ class Cueing(CueingSlave):
         rows.append((_PUB_BOOL, yi0 + 4 * self._k_fault, mi + 8 * 3, 1))
         y0, mf = self._y.ctypes.data, self._mirror_f.ctypes.data
         rows.append((_PUB_COPY, y0 + 8 * self._k_mlc, mf + 8, 1))
+        rows.append((_PUB_INT, yi0 + 4 * self._k_active_count, mi + 8 * 7, 1))
+        rows.append((_PUB_INT, yi0 + 4 * self._k_singularity_count, mi + 8 * 8, 1))
         return np.array(rows, dtype=np.uint64).reshape(-1, 4)
 
 

@@ -300,9 +300,7 @@ def test_a_state_saved_without_the_direct_step_restores_into_one_with_it(
         assert on.init() == off.init()
         for k in range(150):
             off.step(k)
-        blobs = {
-            n: i.fmu.serializeFMUstate(i.fmu.getFMUstate()) for n, i in off.inst.items()
-        }
+        blobs = {n: i.fmu.serializeFMUstate(i.fmu.getFMUstate()) for n, i in off.inst.items()}
         want = [off.step(k) for k in range(150, 300)]
         for k in range(20):  # armed: the next steps would run in C
             on.step(k)
@@ -382,9 +380,10 @@ def test_cueing_direct_step_falls_back_where_python_must_decide(
     """Cueing FMU (classical washout; the default LQG) with car inputs that make the safety
     layer limit (+-3 g surge steps), a 2 ms step, a restored state and a non-finite input
     (fault mode):
-    every output equal bit for bit with the direct step off; a sample whose layer acted
-    (safety.active) or that entered or ran in the fault mode always ran in Python, and the
-    direct step did most of the rest."""
+    every output equal bit for bit with the direct step off; a sample that entered or ran
+    in the fault mode and a 2 ms step always ran in Python, the direct step did most of
+    the rest, also most samples the layer limited (safety.active: its candidates,
+    back-offs and brake are compiled, cueing.kernels.safety_limit)."""
     with direct_step(True):
         on = Instance(fmus["Cueing"], "cue_direct_on")
     with direct_step(False):
@@ -442,9 +441,11 @@ def test_cueing_direct_step_falls_back_where_python_must_decide(
         # the layer limited (the classical washout; the LQG's demand stays inside the
         # layer's envelope with these inputs), the fault came
         assert (acted.sum() > 50 or algorithm == "lqg") and faulted.sum() > 10
-        assert ran[acted].all() and ran[faulted].all()
+        assert ran[faulted].all()
         assert ran[[i for i, (_, h) in enumerate(steps) if h == 2e-3]].all()
-        assert (~ran).sum() > 0.9 * (~acted & ~faulted).sum()  # the usual samples: in C
+        # the usual samples and the layer's limiting (safety.active): in C
+        assert (~ran).sum() > 0.9 * (~faulted).sum()
+        assert (~ran[acted & ~faulted]).sum() >= 0.9 * (acted & ~faulted).sum()
         on.fmu.setFMUstate(saved)
         replay, _ = run(on, steps[300:])
         np.testing.assert_array_equal(np.array(replay), np.array(a[300:]))
@@ -490,3 +491,116 @@ def test_direct_step_in_fmpy_simulate_fmu(fmus: dict[str, Path]) -> None:
         assert max(float(np.ptp(a[n])) for n in real) > 1e-3  # it moved
         for n in a.dtype.names:
             np.testing.assert_array_equal(a[n], b[n], err_msg=f"{name} {n}")
+
+
+def _state_values(blob: bytes) -> object:
+    """The attributes a serialised Cueing FMU state holds, decoded by the FMU's own copy of
+    cueing.state_format (its classes are the FMU's vendored library: the test process's
+    ``cueing`` refuses their names; the FMU runs in this process, so its modules are here)."""
+    import json
+
+    magic = b"CUEING-FMU-STATE\n"
+    assert blob.startswith(magic)
+    header, payload = blob[len(magic) :].split(b"\n", 1)
+    build = json.loads(header)["build"]
+    package = "cueing" if build == "source" else f"cueing_{build}"
+    return sys.modules[f"{package}.state_format"].load_state(payload)
+
+
+def _differences(a: object, b: object, where: str = "state") -> Iterator[str]:
+    """Every place where two decoded states differ, value by value and bit for bit
+    (floats and arrays by their bytes: a NaN equals the same NaN, -0.0 differs from 0.0)."""
+    import collections
+    import enum
+    import re
+    import struct
+
+    if type(a) is not type(b):
+        yield f"{where}: {type(a).__name__} vs {type(b).__name__}"
+    elif isinstance(a, np.ndarray):
+        if a.dtype != b.dtype or a.shape != b.shape or a.tobytes() != b.tobytes():
+            yield f"{where}: arrays differ"
+    elif isinstance(a, np.generic):
+        if a.tobytes() != b.tobytes():
+            yield f"{where}: {a!r} vs {b!r}"
+    elif isinstance(a, float):
+        if struct.pack("<d", a) != struct.pack("<d", b):
+            yield f"{where}: {a!r} vs {b!r}"
+    elif isinstance(a, dict):
+        if list(a) != list(b):
+            yield f"{where}: keys {sorted(map(str, a))} vs {sorted(map(str, b))}"
+        else:
+            for k in a:
+                yield from _differences(a[k], b[k], f"{where}[{k!r}]")
+    elif isinstance(a, list | tuple | collections.deque):
+        if len(a) != len(b):
+            yield f"{where}: lengths {len(a)} vs {len(b)}"
+        for i, (x, y) in enumerate(zip(a, b, strict=False)):
+            yield from _differences(x, y, f"{where}[{i}]")
+    elif isinstance(a, str) and re.fullmatch(r"sys\[\d+\]", a):
+        if not re.fullmatch(r"sys\[\d+\]", b):  # python-control's automatic system names
+            yield f"{where}: {a!r} vs {b!r}"  # (a process-wide counter: not a state value)
+    elif isinstance(a, int | str | bytes | bool | complex | set | frozenset | enum.Enum | slice):
+        if a != b:
+            yield f"{where}: {a!r} vs {b!r}"
+    elif a is None:
+        pass
+    elif hasattr(a, "__dict__"):
+        yield from _differences(vars(a), vars(b), f"{where}.{type(a).__name__}")
+    else:
+        yield f"{where}: cannot compare a {type(a).__name__}"
+
+
+def _count_values(x: object) -> int:
+    if isinstance(x, dict):
+        return sum(_count_values(v) for v in x.values())
+    if isinstance(x, list | tuple):
+        return sum(_count_values(v) for v in x)
+    if isinstance(x, np.ndarray):
+        return x.size
+    if hasattr(x, "__dict__") and not isinstance(x, type):
+        return _count_values(vars(x))
+    return 1
+
+
+@pytest.mark.parametrize("algorithm", ["classical", "lqg"])
+def test_saved_states_with_the_direct_step_on_and_off_hold_equal_values(
+    fmus: dict[str, Path], algorithm: str
+) -> None:
+    """The Cueing FMU run with the direct step on and off on car inputs that make the
+    layer limit (+-3 g surge steps, as above): the saved states (fmi2GetFMUstate +
+    fmi2SerializeFMUstate) decoded with the FMU's state format hold the same attributes
+    with the same values, every float and array bit for bit, after the limiting and after
+    a 2 ms step (the bytes differ: pickle's memo of two instances), while the direct step
+    ran most samples."""
+    g = 9.80665
+    with direct_step(True):
+        on = Instance(fmus["Cueing"], "state_direct_on")
+    with direct_step(False):
+        off = Instance(fmus["Cueing"], "state_direct_off")
+    try:
+        python = []
+        for inst in (on, off):
+            inst.set_named({"algorithm": algorithm})
+            inst.init()
+            with python_steps() as calls:
+                for k in range(700):
+                    surge = 3.0 * g * (1.0 if (k // 150) % 2 else -1.0) if k >= 100 else 0.0
+                    f, w = "car.specific_force.", "car.angular_velocity."
+                    values = {f + "x": surge, f + "y": 4.0 * np.sin(0.01 * k), f + "z": g}
+                    values[w + "z"] = 0.3 * np.sin(0.004 * k)
+                    inst.fmu.setReal([inst.vr[n] for n in values], list(values.values()))
+                    assert inst.step(k * 1e-3, 2e-3 if k == 600 else 1e-3) == 0
+            python.append(len(calls))
+        assert python[0] < 30 and python[1] == 700, python
+        (active_count,) = on.fmu.getInteger([on.vr["safety.active_count"]])
+        assert active_count > 50 or algorithm == "lqg"
+        states = [
+            _state_values(bytes(i.fmu.serializeFMUstate(i.fmu.getFMUstate()))) for i in (on, off)
+        ]
+        assert _count_values(states[0]) > 500
+        differences = list(_differences(*states))
+        assert differences == [], "\n".join(differences)
+    finally:
+        on.free()
+        off.free()

@@ -357,7 +357,130 @@ _NAMES = ("kinematics", "forward_kinematics", "leg_demand", "platform_step", "sa
 _NAMES += ("safety_track", "safety_bounds", "safety_report", "classical_advance")
 _NAMES += ("safety_candidate", "all_finite")
 _NAMES += ("frobenius_distance", "solve6", "ss_step", "motion_sample", "mpc_leg_rows")
-_NAMES += ("mpc_advance",)
+_NAMES += ("mpc_advance", "sigma_min", "safety_regular", "safety_limit")
+
+
+def test_sigma_min_matches_numpy_and_exact_singular_values() -> None:
+    """The one-sided Jacobi ``sigma_min`` against (a) matrices of known singular values
+    ``U diag(s) V^T`` (random orthogonal U, V; the smallest 1 down to 1e-6, the others in [1.5, 3]):
+    relative error <= 1e-12 (measured about 1e-15: one-sided Jacobi is relatively
+    accurate); (b) numpy's LAPACK SVD on the layer's Jacobians over the workspace and
+    along the path into the singular pose of tests/test_safety_properties.py, relative
+    1e-12 where ``sigma >= 1e-3``, else absolute ``1e-15 ||J||_2``-scale 1e-13 (LAPACK's
+    bidiagonal SVD is only backward stable: its small singular values carry an absolute
+    error of order eps ||J||); (c) a non-finite entry gives NaN."""
+    rng = np.random.default_rng(31)
+    for k in range(200):
+        U, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+        V, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+        s = np.sort(rng.uniform(1.5, 3.0, 6))[::-1]
+        s[-1] = 10.0 ** -(k % 7)
+        A = np.ascontiguousarray(U @ np.diag(s) @ V.T)
+        assert compiled.sigma_min(A) == pytest.approx(s[-1], rel=1e-12)
+    poses = np.vstack(
+        [_poses(300, seed=32)]
+        + [[-0.2754, 0.0, h, 0.0, 0.0905, 0.0] for h in np.linspace(-0.110, -0.135, 251)]
+    )
+    smallest = np.inf
+    for q in poses:
+        J = np.ascontiguousarray(HEX.jacobian(q))
+        ref = float(np.linalg.svd(J, compute_uv=False)[-1])
+        smallest = min(smallest, ref)
+        assert reference.sigma_min(J) == ref
+        tol = 1e-12 * ref if ref >= 1e-3 else 1e-13
+        assert abs(compiled.sigma_min(J) - ref) <= tol, (q, ref)
+    assert smallest < 5e-5  # the path crossed the singular pose
+    J = np.ascontiguousarray(HEX.jacobian(np.zeros(6)))
+    J[2, 3] = np.nan
+    assert np.isnan(compiled.sigma_min(J)) and np.isnan(reference.sigma_min(J))
+
+
+def _limiting_demands() -> list[tuple[str, list]]:
+    """Demands that make the layer limit in every way: an aggressive consistent multi-axis
+    demand beyond the leg limits (intervals, scaling, back-offs, brakes), the same
+    inconsistent (tracking), and the smooth demand into the singular pose of
+    tests/test_safety_properties.py (the singularity constraint, stop-pose checks)."""
+    from cueing.algorithms.base import PlatformDemand
+    from cueing.hexapod import hexapod_from_parameters
+
+    dt, n = 1e-3, 500
+    t = np.arange(1, n + 1) * dt
+    amp = np.array([9.0, 7.0, 6.0, 5.0, 6.0, 4.0])
+    freq = np.array([1.1, 0.7, 1.9, 1.3, 0.9, 1.7])
+    acc = amp * np.sin(2.0 * np.pi * freq * t[:, None])
+    vel = np.cumsum(acc, axis=0) * dt
+    pose = np.cumsum(vel, axis=0) * dt
+    aggressive = [
+        PlatformDemand(pose=p, velocity=v, acceleration=a)
+        for p, v, a in zip(pose, vel, acc, strict=True)
+    ]
+    jumpy = [
+        PlatformDemand(pose=p + 0.02 * np.sin(37.0 * k * dt), velocity=v, acceleration=a)
+        for k, (p, v, a) in enumerate(zip(pose, vel, acc, strict=True))
+    ]
+    target = np.array([-0.2754, 0.0, -0.135, 0.0, 0.0905, 0.0])
+    m = 1000
+    ts = np.arange(1, m + 1) * dt
+    P = np.vstack(
+        [0.5 * (1 - np.cos(np.pi * ts / 1.0))[:, None] * target, np.tile(target, (100, 1))]
+    )
+    V = np.diff(np.vstack([np.zeros(6), P]), axis=0) / dt
+    A = np.diff(np.vstack([np.zeros(6), V]), axis=0) / dt
+    singular = [
+        PlatformDemand(pose=p, velocity=v, acceleration=a) for p, v, a in zip(P, V, A, strict=True)
+    ]
+    fast = hexapod_from_parameters({"max_velocity": 0.5})
+    return [(HEX, aggressive), (HEX, jumpy), (fast, singular)]
+
+
+def test_safety_limit_and_regular_match_reference_on_limited_runs(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The layer's limiting branch (safety_limit) and its singularity constraint
+    (safety_regular) compiled against their numpy twins, the Python code of
+    SafetyLayer._limit / _regular they replace: at every call of a layer run on demands
+    that limit in every way (_limiting_demands), both get copies of the same inputs;
+    status, limit hits, back-offs and flags equal, every output array and the returned
+    floats to 1e-12 (relative for the accelerations, up to ~100 m/s^2). Every branch is
+    seen: within, scaled, backed off (to the brake too), the singularity constraint hit."""
+    seen: dict[str, int] = {}
+
+    def both(name: str, n_out: list[int]):
+        c_fn, py_fn = getattr(compiled, name), getattr(reference, name)
+
+        def call(*args):
+            a_c = [np.array(x) if isinstance(x, np.ndarray) else x for x in args]
+            a_py = [np.array(x) if isinstance(x, np.ndarray) else x for x in args]
+            r_c, r_py = c_fn(*a_c), py_fn(*a_py)
+            assert r_c[:5] == r_py[:5] if name == "safety_limit" else r_c[0] == r_py[0]
+            np.testing.assert_allclose(r_c[-1], r_py[-1], rtol=1e-12, atol=1e-15)  # sig_ref
+            if name == "safety_limit":
+                assert r_c[5] == pytest.approx(r_py[5], rel=1e-12, abs=1e-15)  # scale
+                assert r_c[6] == pytest.approx(r_py[6], rel=1e-12, abs=TOL)  # largest
+                status, _, within, backoffs, flags = r_c[:5]
+                key = {1: "fault", 2: "breach"}.get(status, "within" if within else "scaled")
+                if status == 0 and backoffs:
+                    key = "backed_off"  # to a smaller scale, to the anchor or to the brake
+                seen[key] = seen.get(key, 0) + 1
+                if flags & 2:
+                    seen["sing_hit"] = seen.get("sing_hit", 0) + 1
+            for i in n_out:
+                np.testing.assert_allclose(a_c[i], a_py[i], rtol=1e-12, atol=TOL)
+            for i, x in enumerate(args):  # the caller's arrays get the compiled outputs
+                if isinstance(x, np.ndarray) and x.flags.writeable:
+                    x[...] = a_c[i]
+            return r_c
+
+        return call
+
+    monkeypatch.setattr(kernels, "safety_limit", both("safety_limit", [10, 12, 13, 14, 15]))
+    monkeypatch.setattr(kernels, "safety_regular", both("safety_regular", [9]))
+    for hx, demands in _limiting_demands():
+        layer = SafetyLayer(hx, 1e-3)
+        for d in demands:
+            layer.step(d)
+        assert layer.n_guarantee_breaches == 0
+    assert {"within", "scaled", "backed_off", "sing_hit"} <= set(seen), seen
 
 
 def test_every_kernel_has_its_reference_twin() -> None:

@@ -8,7 +8,10 @@ safety layer's consistency test and tracking reference (:func:`safety_track`), a
 leg-acceleration intervals (:func:`safety_bounds`), its candidates
 (:func:`safety_candidate`), exact checks of a candidate
 (:func:`safety_evaluate`) and report of its corrections (:func:`safety_report`), with
-:func:`frobenius_distance` for its singular-value bound and :func:`solve6`), and the
+:func:`frobenius_distance` for its singular-value bound and :func:`solve6`; its whole
+limiting branch, candidates, back-offs and brake (:func:`safety_limit`), and its
+singularity-distance constraint (:func:`safety_regular`, with :func:`sigma_min`, a Jacobi
+SVD)), and the
 discrete state-space updates of the vestibular and classical washout filters
 (:func:`ss_step`) and the washout's tilt coordination and Euler-rate integration
 (:func:`classical_advance`), the Vehicle's sample of its motion table
@@ -60,8 +63,11 @@ __all__ = [
     "safety_bounds",
     "safety_candidate",
     "safety_evaluate",
+    "safety_limit",
+    "safety_regular",
     "safety_report",
     "safety_track",
+    "sigma_min",
     "solve6",
     "ss_step",
 ]
@@ -103,6 +109,9 @@ safety_evaluate = _impl.safety_evaluate
 safety_track = _impl.safety_track
 safety_bounds = _impl.safety_bounds
 safety_candidate = _impl.safety_candidate
+safety_regular = _impl.safety_regular
+safety_limit = _impl.safety_limit
+sigma_min = _impl.sigma_min
 all_finite = _impl.all_finite
 safety_report = _impl.safety_report
 frobenius_distance = _impl.frobenius_distance

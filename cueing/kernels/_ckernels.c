@@ -894,6 +894,356 @@ static PyObject *py_motion_sample(PyObject *self, PyObject *const *args, Py_ssiz
     Py_RETURN_NONE;
 }
 
+/* ------------------------------------------------------------------------ the layer's limiting */
+
+/* Smallest singular value of a 6x6 matrix: one-sided (Hestenes) Jacobi on a copy, column
+ * pairs rotated until every pair is orthogonal to 1e-15 relative (at most 60 sweeps), the
+ * singular values are then the column norms. One-sided Jacobi computes small singular
+ * values to high relative accuracy (LAPACK's bidiagonal SVD, numpy's, to eps * sigma_max
+ * absolute): tests/test_kernels.py compares both. A non-finite entry gives NaN. */
+static double sigma_min_core(const double *J)
+{
+    double A[36];
+    for (int i = 0; i < 36; i++) {
+        if (!isfinite(J[i])) return NAN;
+        A[i] = J[i];
+    }
+    for (int sweep = 0; sweep < 60; sweep++) {
+        int rotated = 0;
+        for (int p = 0; p < 5; p++)
+            for (int q = p + 1; q < 6; q++) {
+                double a = 0.0, b = 0.0, g = 0.0;
+                for (int i = 0; i < 6; i++) {
+                    double x = A[6 * i + p], y = A[6 * i + q];
+                    a += x * x; b += y * y; g += x * y;
+                }
+                if (g == 0.0 || !(fabs(g) > 1e-15 * sqrt(a * b))) continue;
+                rotated = 1;
+                double zeta = (b - a) / (2.0 * g);
+                double t = (zeta >= 0.0 ? 1.0 : -1.0) / (fabs(zeta) + sqrt(1.0 + zeta * zeta));
+                double cs = 1.0 / sqrt(1.0 + t * t), sn = cs * t;
+                for (int i = 0; i < 6; i++) {
+                    double x = A[6 * i + p], y = A[6 * i + q];
+                    A[6 * i + p] = cs * x - sn * y;
+                    A[6 * i + q] = sn * x + cs * y;
+                }
+            }
+        if (!rotated) break;
+    }
+    double m = INFINITY;
+    for (int j = 0; j < 6; j++) {
+        double s = 0.0;
+        for (int i = 0; i < 6; i++) s += A[6 * i + j] * A[6 * i + j];
+        s = sqrt(s);
+        if (s < m) m = s;
+    }
+    return m;
+}
+
+/* sigma_min(J) -> float */
+static PyObject *py_sigma_min(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    static const char FN[] = "sigma_min";
+    if (check_nargs(nargs, 1, FN)) return NULL;
+    Buffers bufs = {.n = 0};
+    ARR(J, 0, 36, 0)
+    double s = sigma_min_core(J);
+    release(&bufs);
+    return PyFloat_FromDouble(s);
+}
+
+/* The singularity-distance constraint of one candidate (SafetyLayer._regular, _sigma,
+ * _stop_regular; numpy twin reference.safety_regular): rp = (dt, a_brake, sigma_min,
+ * sigma_brake, sigma_check_stop, fk_tol, fk_max_iter). sref_J/sref (the last exactly
+ * decomposed J and its sigma_min) are updated in place when an SVD runs; *hit is set
+ * when an ordinary candidate fails. Returns 1 (regular) or 0. */
+static int regular_core(const double *q, const double *legs, const double *w, const double *J,
+                        int brake, int check_stop, const double *b, const double *hma,
+                        const double *rp, double *sref_J, double *sref, int *hit)
+{
+    double dt = rp[0], abrake = rp[1], smin = rp[2], sbrake = rp[3], scheck = rp[4];
+    double level = brake ? sbrake : scheck;
+    /* _sigma: Weyl's bound against the reference, the SVD only below the level */
+    double sig = *sref - frobenius_core(J, sref_J);
+    if (!(sig >= level)) {
+        sig = sigma_min_core(J);
+        memcpy(sref_J, J, 36 * sizeof(double));
+        *sref = sig;
+    }
+    if (brake) return sig >= sbrake;
+    int moving = 0;
+    for (int i = 0; i < 6; i++) moving = moving || w[i] != 0.0;
+    if (sig >= scheck && !(check_stop && moving)) return 1;
+    int ok = 0;
+    if (sig >= smin) {
+        /* _stop_regular: the leg brake's stop lengths, Newton from q (the branch of q) */
+        double a_dt = abrake * dt, target[6], res[6], x[6], Jx[36], lx[6];
+        for (int i = 0; i < 6; i++) {
+            double speed = fabs(w[i]), n = floor(speed / a_dt);
+            target[i] = legs[i] + (np_sign(w[i]) * dt) * (n * speed - ((a_dt * n) * (n + 1.0)) * 0.5);
+            res[i] = legs[i] - target[i];
+        }
+        memcpy(x, q, sizeof x);
+        memcpy(Jx, J, sizeof Jx);
+        int iters = (int)rp[6];
+        for (int it = 0; it < iters; it++) {
+            double step[6];
+            if (solve_n(6, Jx, res, step) != 0) break;
+            for (int i = 0; i < 6; i++) x[i] = x[i] - step[i];
+            kin(x, NULL, b, hma, lx, Jx, NULL);
+            double err = 0.0;
+            for (int i = 0; i < 6; i++) {
+                res[i] = lx[i] - target[i];
+                double v = fabs(res[i]);
+                if (v > err || v != v) err = v;
+            }
+            if (err <= rp[5]) {
+                ok = sigma_min_core(Jx) >= smin;
+                break;
+            }
+        }
+    }
+    if (!ok) *hit = 1;
+    return ok;
+}
+
+/* safety_regular(q, legs, w, J, brake, check_stop, b, hma, params[7], sig_ref_J, sig_ref)
+ *   -> (flags, sig_ref): flags bit 0 regular, bit 1 an ordinary candidate failed;
+ * sig_ref_J updated in place when an SVD ran (sig_ref returned either way). */
+static PyObject *py_safety_regular(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    static const char FN[] = "safety_regular";
+    if (check_nargs(nargs, 11, FN)) return NULL;
+    long brake = PyLong_AsLong(args[4]), check_stop = PyLong_AsLong(args[5]);
+    double sref = PyFloat_AsDouble(args[10]);
+    if (PyErr_Occurred()) return NULL;
+    Buffers bufs = {.n = 0};
+    ARR(q, 0, 6, 0) ARR(legs, 1, 6, 0) ARR(w, 2, 6, 0) ARR(J, 3, 36, 0) ARR(b, 6, 18, 0)
+    ARR(hma, 7, 18, 0) ARR(rp, 8, 7, 0) ARR(sref_J, 9, 36, 1)
+    int hit = 0;
+    int ok = regular_core(q, legs, w, J, brake != 0, check_stop != 0, b, hma, rp, sref_J, &sref,
+                          &hit);
+    release(&bufs);
+    return Py_BuildValue("(id)", ok | (hit << 1), sref);
+}
+
+/* reach(p, q): the largest t in [0, 1] with p + t (q - p) inside [lo, hi] (SafetyLayer.
+ * _limit's helper; numpy's NaN-propagating min, then Python's min and isfinite). */
+static double reach_core(const double *p, const double *q, const double *lo, const double *hi)
+{
+    double mh = INFINITY, ml = INFINITY;
+    int nan_h = 0, nan_l = 0;
+    for (int i = 0; i < 6; i++) {
+        double dq = q[i] - p[i];
+        double th = q[i] > hi[i] ? (hi[i] - p[i]) / dq : 1.0;
+        double tl = q[i] < lo[i] ? (lo[i] - p[i]) / dq : 1.0;
+        if (th != th) nan_h = 1; else if (th < mh) mh = th;
+        if (tl != tl) nan_l = 1; else if (tl < ml) ml = tl;
+    }
+    if (nan_h) mh = NAN;
+    if (nan_l) ml = NAN;
+    double t = mh; /* Python's min(mh, ml, 1.0) */
+    if (ml < t) t = ml;
+    if (1.0 < t) t = 1.0;
+    return isfinite(t) ? (t > 0.0 ? t : 0.0) : 0.0;
+}
+
+/* SafetyLayer._pose_brake_rate: the smallest kappa in [0, 1/dt] with c - kappa v inside
+ * [lo, hi] for every leg; returns 0 and *kappa, or -1 (None). */
+static int pose_brake_rate_core(const double *v, const double *c, const double *lo,
+                                const double *hi, double dt, double *kappa)
+{
+    double k_lo = 0.0, k_hi = 1.0 / dt;
+    double min_b1p = INFINITY, max_b2p = -INFINITY, min_b2n = INFINITY, max_b1n = -INFINITY;
+    int any_p = 0, any_n = 0, nan_b1p = 0, nan_b2p = 0, nan_b2n = 0, nan_b1n = 0;
+    for (int i = 0; i < 6; i++) {
+        int pos = v[i] > 0.0, neg = v[i] < 0.0;
+        if (!pos && !neg) {
+            if (c[i] < lo[i] || c[i] > hi[i]) return -1;
+            continue;
+        }
+        double b1 = (c[i] - lo[i]) / v[i], b2 = (c[i] - hi[i]) / v[i];
+        if (pos) {
+            any_p = 1;
+            if (b1 != b1) nan_b1p = 1; else if (b1 < min_b1p) min_b1p = b1;
+            if (b2 != b2) nan_b2p = 1; else if (b2 > max_b2p) max_b2p = b2;
+        } else {
+            any_n = 1;
+            if (b2 != b2) nan_b2n = 1; else if (b2 < min_b2n) min_b2n = b2;
+            if (b1 != b1) nan_b1n = 1; else if (b1 > max_b1n) max_b1n = b1;
+        }
+    }
+    /* Python's min/max of a float and numpy's NaN-propagating reduction: a NaN is ignored */
+    if (any_p) {
+        if (!nan_b1p && min_b1p < k_hi) k_hi = min_b1p;
+        if (!nan_b2p && max_b2p > k_lo) k_lo = max_b2p;
+    }
+    if (any_n) {
+        if (!nan_b2n && min_b2n < k_hi) k_hi = min_b2n;
+        if (!nan_b1n && max_b1n > k_lo) k_lo = max_b1n;
+    }
+    if (!(k_lo <= k_hi)) return -1;
+    *kappa = k_lo;
+    return 0;
+}
+
+/* What safety_limit_core produces: the emitted sample and its exact parts, the report,
+ * the updated maxima and singularity reference, and the step's flags. */
+typedef struct {
+    double q[6], qd[6], qdd[6], legs[6], v[6], w[6], J[36], c[6];
+    double corr[6], lcorr[6], dev[6], mcorr[6], mdev[6], sref_J[36], sref, scale, largest;
+    long hits;
+    int within, backoffs, sing_hit, active;
+} LimitOut;
+
+/* SafetyLayer._limit (numpy twin reference.safety_limit): the per-leg intervals, the
+ * candidates (pose-space anchor, leg anchor, back-offs), each verified with the exact
+ * checks and the singularity-distance constraint, else the brake at a_brake, then a_max;
+ * the report of the chosen sample. st = the tracked state (q, qd, l, v, w, c: 6 x 6),
+ * J its Jacobian. Returns 0 (o filled), 1 the brake's pose acceleration is singular (a
+ * fault), 2 no candidate and neither brake verified (a guarantee breach): on 1 and 2 o
+ * holds nothing to commit (the caller's Python path decides). */
+static int safety_limit_core(const double *aref, const double *qdes, const double *add,
+                             const double *st, const double *J, const double *b,
+                             const double *hma, const double *bpar, const double *epar,
+                             const double *rpar, const double *sref_J, double sref,
+                             const double *mcorr, const double *mdev, LimitOut *o)
+{
+    const double *q = st, *qd = st + 6, *l = st + 12, *v = st + 18, *w = st + 24, *c = st + 30;
+    double dt = bpar[0], lref[6], lo[6], hi[6], lb[6], rhs[6], ab[6];
+    o->within = safety_bounds_core(l, w, J, c, aref, bpar, lref, lo, hi, lb, &o->hits);
+    for (int i = 0; i < 6; i++) rhs[i] = lb[i] - c[i];
+    if (solve_n(6, J, rhs, ab) != 0) return 1; /* _pose_acc of the leg brake */
+    memcpy(o->sref_J, sref_J, sizeof o->sref_J);
+    o->sref = sref;
+    o->backoffs = 0;
+    o->sing_hit = 0;
+    o->active = !o->within;
+    /* candidates (s, anchor): at most 3 pose-anchored + 3 leg-anchored + 1 */
+    double cs[7], ca[7][6];
+    int nc = 0;
+    if (o->within) {
+        cs[0] = 1.0;
+        memset(ca[0], 0, sizeof ca[0]);
+        nc = 1;
+    } else {
+        double kappa, lam_p[6], a_p[6], lam_a[6];
+        if (pose_brake_rate_core(v, c, lo, hi, dt, &kappa) == 0) {
+            for (int i = 0; i < 6; i++) {
+                lam_p[i] = c[i] - kappa * v[i];
+                a_p[i] = -kappa * qd[i];
+            }
+            double s_p = reach_core(lam_p, lref, lo, hi);
+            cs[nc] = s_p; memcpy(ca[nc++], a_p, sizeof a_p);
+            if (s_p > 0.0) { cs[nc] = 0.5 * s_p; memcpy(ca[nc++], a_p, sizeof a_p); }
+            cs[nc] = 0.0; memcpy(ca[nc++], a_p, sizeof a_p);
+        }
+        double t = reach_core(lb, c, lo, hi);
+        for (int i = 0; i < 6; i++) lam_a[i] = lb[i] + t * (c[i] - lb[i]);
+        double s = reach_core(lam_a, lref, lo, hi);
+        double anchor[6];
+        for (int i = 0; i < 6; i++) anchor[i] = (1.0 - t) * ab[i];
+        cs[nc] = s; memcpy(ca[nc++], anchor, sizeof anchor);
+        if (s > 0.0) {
+            cs[nc] = 0.5 * s; memcpy(ca[nc++], anchor, sizeof anchor);
+            cs[nc] = 0.0; memcpy(ca[nc++], anchor, sizeof anchor);
+        }
+        if (t > 0.0) {
+            cs[nc] = 0.0;
+            for (int i = 0; i < 6; i++) ca[nc][i] = (1.0 - 0.5 * t) * ab[i];
+            nc++;
+        }
+    }
+    int sing_on = rpar[2] > 0.0, chosen = 0;
+    for (int k = 0; k < nc && !chosen; k++) {
+        safety_candidate_core(ca[k], cs[k], aref, q, qd, dt, o->qdd, o->q, o->qd);
+        int ok = safety_evaluate_core(o->q, o->qd, o->qdd, l, w, b, hma, epar, o->legs, o->v,
+                                      o->w, o->J, o->c) == 1;
+        if (ok && sing_on)
+            ok = regular_core(o->q, o->legs, o->w, o->J, 0, !o->within, b, hma, rpar, o->sref_J,
+                              &o->sref, &o->sing_hit);
+        if (ok) {
+            if (k > 0) o->active = 1;
+            o->scale = cs[k];
+            chosen = 1;
+        } else {
+            o->backoffs++;
+        }
+    }
+    if (!chosen) { /* _emit_brake: the leg brake at a_brake, then at a_max */
+        o->active = 1;
+        o->scale = 0.0;
+        const double decel[2] = {bpar[7], epar[4]}; /* a_brake, a_max */
+        for (int k = 0; k < 2 && !chosen; k++) {
+            double lam[6];
+            for (int i = 0; i < 6; i++) {
+                lam[i] = -np_sign(w[i]) * np_min(decel[k], fabs(w[i]) / dt);
+                rhs[i] = lam[i] - c[i];
+            }
+            if (solve_n(6, J, rhs, o->qdd) != 0) continue;
+            for (int i = 0; i < 6; i++) {
+                o->qd[i] = qd[i] + o->qdd[i] * dt;
+                o->q[i] = q[i] + o->qd[i] * dt;
+            }
+            int ok = safety_evaluate_core(o->q, o->qd, o->qdd, l, w, b, hma, epar, o->legs,
+                                          o->v, o->w, o->J, o->c) == 1;
+            if (ok && sing_on)
+                ok = regular_core(o->q, o->legs, o->w, o->J, 1, 0, b, hma, rpar, o->sref_J,
+                                  &o->sref, &o->sing_hit);
+            if (ok) chosen = 1;
+            else o->backoffs++;
+        }
+        if (!chosen) {
+            o->backoffs = nc; /* the caller's brake counts its own back-offs */
+            return 2;
+        }
+    }
+    memcpy(o->mcorr, mcorr, sizeof o->mcorr);
+    memcpy(o->mdev, mdev, sizeof o->mdev);
+    o->largest = safety_report_core(o->qdd, o->q, add, qdes, J, c, lref, o->corr, o->lcorr,
+                                    o->dev, o->mcorr, o->mdev);
+    return 0;
+}
+
+/* safety_limit(a_ref, q_d, qdd_d, state[36], J, b, hma, bounds_params[8],
+ *              evaluate_params[6], regular_params[7], sig_ref_J, sig_ref, max_corr,
+ *              max_dev, out[60], out_J)
+ *   -> (status, hits, within, backoffs, flags, scale, largest, sig_ref)
+ * state rows (q, qd, l, v, w, c) of the tracked state, J its Jacobian; out rows (q, qd,
+ * qdd, legs, v, w, c, corr, leg_corr, dev) of the emitted sample and out_J its Jacobian;
+ * flags bit 0 active, bit 1 a singularity-constraint hit. status 0: out, out_J, sig_ref_J,
+ * max_corr, max_dev written; 1 (fault) or 2 (breach): nothing written but the counts. */
+static PyObject *py_safety_limit(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    static const char FN[] = "safety_limit";
+    if (check_nargs(nargs, 16, FN)) return NULL;
+    double sref = PyFloat_AsDouble(args[11]);
+    if (PyErr_Occurred()) return NULL;
+    Buffers bufs = {.n = 0};
+    ARR(aref, 0, 6, 0) ARR(qdes, 1, 6, 0) ARR(add, 2, 6, 0) ARR(st, 3, 36, 0) ARR(J, 4, 36, 0)
+    ARR(b, 5, 18, 0) ARR(hma, 6, 18, 0) ARR(bpar, 7, 8, 0) ARR(epar, 8, 6, 0) ARR(rpar, 9, 7, 0)
+    ARR(sref_J, 10, 36, 1) ARR(mcorr, 12, 6, 1) ARR(mdev, 13, 6, 1) ARR(out, 14, 60, 1)
+    ARR(out_J, 15, 36, 1)
+    LimitOut o;
+    int status = safety_limit_core(aref, qdes, add, st, J, b, hma, bpar, epar, rpar, sref_J,
+                                   sref, mcorr, mdev, &o);
+    if (status == 0) {
+        const double *rows[10] = {o.q, o.qd, o.qdd, o.legs, o.v, o.w, o.c, o.corr, o.lcorr, o.dev};
+        for (int k = 0; k < 10; k++) memcpy(out + 6 * k, rows[k], 6 * sizeof(double));
+        memcpy(out_J, o.J, sizeof o.J);
+        memcpy(sref_J, o.sref_J, sizeof o.sref_J);
+        memcpy(mcorr, o.mcorr, sizeof o.mcorr);
+        memcpy(mdev, o.mdev, sizeof o.mdev);
+        sref = o.sref;
+    }
+    release(&bufs);
+    if (status == 1)
+        return Py_BuildValue("(iliiiddd)", 1, o.hits, o.within, 0, 0, 0.0, 0.0, sref);
+    return Py_BuildValue("(iliiiddd)", status, o.hits, o.within, o.backoffs,
+                         o.active | (o.sing_hit << 1), status == 0 ? o.scale : 0.0,
+                         status == 0 ? o.largest : 0.0, sref);
+}
+
 /* ------------------------------------------------------------------------ coupled MPC rows */
 
 /* A C-contiguous buffer of any length: float64 (ints = 0) or int64 (ints = 1); its number
@@ -1221,30 +1571,33 @@ static int direct_platform(const uint64_t *ctx, double step_size)
 }
 
 /* Cueing FMU (fmu_src/cueing_slave.py, cueing.safety.SafeCueing.step) with the classical
- * washout or the (unswitched, tilt-free) LQG, the usual samples: a finite, plausible car input well inside the fault bounds;
- * the washout (cueing.algorithms.classical: ss_step, classical_advance); a finite demand
- * that the layer (SafetyLayer.step) either passes unchanged (consistent with its tracked
- * state and passing its exact checks) or tracks (inconsistent: _limit with the reference
- * inside every leg interval, its one candidate passing the exact checks); in both the
- * singularity distance certified by the Weyl bound (_sigma without an SVD, no stop-pose
- * check). The slave arms it only with the phase rule "none" outside the fault mode.
- * Anything else (a fault, the layer limiting or braking, an SVD, a stop-pose check) is
- * left to the Python path, before anything is written. ctx[8...]:
+ * washout or the (unswitched, tilt-free) LQG: a finite, plausible car input well inside
+ * the fault bounds; the washout (cueing.algorithms.classical: ss_step, classical_advance)
+ * or the LQG's filter; a finite demand; the layer (SafetyLayer.step) passing it unchanged
+ * (consistent and passing its exact checks and the singularity constraint, regular_core)
+ * or limiting it (safety_limit_core: tracking, candidates, back-offs, the brake, SVDs and
+ * stop-pose checks), all in locals. Left to the Python path, before anything is written:
+ * a fault (bad input, non-finite demand, a singular Jacobian) and a guarantee breach (no
+ * candidate and no brake verified). The slave arms it only with the phase rule "none"
+ * outside the fault mode. ctx[8...]:
  *   8 car specific force[3], 9 angular velocity[3];
  *   10 the algorithm's M, 11 its number of states nz, 12 its state z[nz]; classical:
  *   13 state[10], 14 parameters[14]; LQG: 13 reference gain[6], 14 initial pose[6];
  *   15-22 the layer's q, qd, qdd, l, v, w, J, c; 23 b, 24 h_minus_a, 25 track parameters[4],
- *   26 evaluate parameters[6], 27 the singularity reference J, 28-30 last_correction,
- *   last_leg_correction, last_deviation;
+ *   26 evaluate parameters[6], 27 the singularity reference J (written), 28-30
+ *   last_correction, last_leg_correction, last_deviation;
  *   31-33 the demand out (pose, velocity, acceleration);
- *   34 checks[7] = (singularity constraint on, its reference sigma, sigma_check_stop,
- *   check_stop, max_specific_force, max_angular_velocity, g);
+ *   34 checks[7] = (unused here: singularity constraint on, reference sigma at arming,
+ *   sigma_check_stop; then check_stop, max_specific_force, max_angular_velocity, g);
  *   35 the slave's int64 mirror of the Python scalars (layer.n_steps, chain.n_steps,
  *   layer.active, layer.fault, layer.consistent, layer._sing_hit,
- *   layer.n_inconsistent_steps), 36 its float64 one (layer.last_scale,
- *   layer.max_leg_correction);
+ *   layer.n_inconsistent_steps, layer.n_active_steps, layer.n_singularity_steps,
+ *   layer.n_backoffs), 36 its float64 one (layer.last_scale, layer.max_leg_correction,
+ *   layer._sig_ref);
  *   37 max_correction[6], 38 max_deviation[6], 39 bounds parameters[8];
- *   40 the algorithm: 0 classical, 1 LQG. */
+ *   40 the algorithm: 0 classical, 1 LQG;
+ *   41-43 layer.limit_counts (int64[6]: acceleration, velocity, stroke), 44 the regular
+ *   parameters[7]. */
 static int direct_cueing(const uint64_t *ctx, double step_size)
 {
     int64_t n;
@@ -1265,14 +1618,14 @@ static int direct_cueing(const uint64_t *ctx, double step_size)
     Py_ssize_t nz = (Py_ssize_t)ctx[11];
     if (nz > 256) return 1;
     double raw[6] = {f[0], f[1], f[2] - chk[6], om[0], om[1], om[2]};
-    double zn[256], y[18], st[10], pose[6], vel[6], acc[6];
+    double zn[256], y[18], st_wash[10], pose[6], vel[6], acc[6];
     const double *M = CTX_PTR(const double, 10), *z = CTX_PTR(const double, 12);
     if (ctx[40] == 0) {
         /* classical washout: [z'; y] = M [z; u], then the tilt coordination and Euler
          * rates (ClassicalWashout._advance) */
         ss_step_core(M, nz, 6, 17, z, raw, zn, y);
         if (classical_advance_core(y, CTX_PTR(const double, 13), CTX_PTR(const double, 14),
-                                   st, pose, vel, acc) != 0)
+                                   st_wash, pose, vel, acc) != 0)
             return 1;
     } else {
         /* LQG, unswitched and without a tilt limiter (LQGCueing._advance): u = gain raw,
@@ -1289,83 +1642,90 @@ static int direct_cueing(const uint64_t *ctx, double step_size)
     }
     for (int i = 0; i < 6; i++)
         if (!isfinite(pose[i]) || !isfinite(vel[i]) || !isfinite(acc[i])) return 1;
-    /* the layer */
-    const double *lq = CTX_PTR(const double, 15), *lqd = CTX_PTR(const double, 16);
-    const double *lJ = CTX_PTR(const double, 21), *lc = CTX_PTR(const double, 22);
-    const double *tpar = CTX_PTR(const double, 25);
-    double aref[6], legs[6], lv[6], lw[6], J[36], c[6];
-    double qn[6], qdn[6], qddn[6], corr[6], lcorr[6], dev[6], mcorr[6], mdev[6];
-    double largest = 0.0;
-    int track = safety_track_core(pose, vel, acc, lq, lqd, tpar, aref);
-    int check_stop = chk[3] != 0.0;
+    /* the layer (SafetyLayer.step): pass-through, else _limit, in locals until decided */
+    const double *tpar = CTX_PTR(const double, 25), *epar = CTX_PTR(const double, 26);
+    const double *bpar = CTX_PTR(const double, 39), *rpar = CTX_PTR(const double, 44);
+    const double *b = CTX_PTR(const double, 23), *hma = CTX_PTR(const double, 24);
+    const double *lJ = CTX_PTR(const double, 21);
+    double *mf = CTX_PTR(double, 36);
+    double st[36], aref[6], sref_J[36], sref = mf[2];
+    for (int k = 0; k < 6; k++) /* the tracked state: q, qd, l, v, w, c */
+        memcpy(st + 6 * k, CTX_PTR(const double, (k < 2 ? 15 + k : (k < 5 ? 16 + k : 22))),
+               6 * sizeof(double));
+    memcpy(sref_J, CTX_PTR(const double, 27), sizeof sref_J);
+    int track = safety_track_core(pose, vel, acc, st, st + 6, tpar, aref);
     if (track < 0) return 1;
-    if (track == 1) { /* consistent: emitted unchanged if it passes */
-        memcpy(qn, pose, sizeof qn);
-        memcpy(qdn, vel, sizeof qdn);
-        memcpy(qddn, acc, sizeof qddn);
-        memset(corr, 0, sizeof corr);
-        memset(lcorr, 0, sizeof lcorr);
-        memset(dev, 0, sizeof dev);
-    } else { /* inconsistent: _limit's tracking reference, if inside every leg interval */
-        double lref[6], lo[6], hi[6], lb[6], rhs[6], ab[6];
-        long hits;
-        if (safety_bounds_core(CTX_PTR(const double, 18), CTX_PTR(const double, 20), lJ, lc,
-                               aref, CTX_PTR(const double, 39), lref, lo, hi, lb, &hits) != 1)
+    int sing_on = rpar[2] > 0.0, sing_hit = 0, active = 0, limited = 1;
+    LimitOut o;
+    o.backoffs = 0;
+    o.within = 1;
+    o.hits = 0;
+    if (track == 1) { /* consistent: emitted unchanged if it passes its own checks */
+        int ok = safety_evaluate_core(pose, vel, acc, st + 12, st + 24, b, hma, epar, o.legs,
+                                      o.v, o.w, o.J, o.c) == 1;
+        if (ok && sing_on)
+            ok = regular_core(pose, o.legs, o.w, o.J, 0, chk[3] != 0.0, b, hma, rpar, sref_J,
+                              &sref, &sing_hit);
+        if (ok) {
+            limited = 0;
+            memcpy(o.q, pose, sizeof o.q);
+            memcpy(o.qd, vel, sizeof o.qd);
+            memcpy(o.qdd, acc, sizeof o.qdd);
+            memset(o.corr, 0, sizeof o.corr);
+            memset(o.lcorr, 0, sizeof o.lcorr);
+            memset(o.dev, 0, sizeof o.dev);
+            o.scale = 1.0;
+        }
+    }
+    if (limited) { /* _limit: a fault or a guarantee breach is left to Python */
+        if (safety_limit_core(aref, pose, acc, st, lJ, b, hma, bpar, epar, rpar, sref_J, sref,
+                              CTX_PTR(const double, 37), CTX_PTR(const double, 38), &o) != 0)
             return 1;
-        for (int i = 0; i < 6; i++) rhs[i] = lb[i] - lc[i];
-        if (solve_n(6, lJ, rhs, ab) != 0) return 1; /* _pose_acc of the brake: a fault */
-        const double zero[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
-        safety_candidate_core(zero, 1.0, aref, lq, lqd, tpar[0], qddn, qn, qdn);
-        check_stop = 0; /* _limit: R2 at every sigma only while limiting */
-        /* safety_report with the tracked state's J and c (into copies of the maxima) */
-        memcpy(mcorr, CTX_PTR(const double, 37), sizeof mcorr);
-        memcpy(mdev, CTX_PTR(const double, 38), sizeof mdev);
-        largest = safety_report_core(qddn, qn, acc, pose, lJ, lc, lref, corr, lcorr, dev,
-                                     mcorr, mdev);
+        sing_hit = sing_hit || o.sing_hit;
+        active = o.active || track == 1 || sing_hit;
+        memcpy(sref_J, o.sref_J, sizeof sref_J);
+        sref = o.sref;
     }
-    if (safety_evaluate_core(qn, qdn, qddn, CTX_PTR(const double, 18),
-                             CTX_PTR(const double, 20), CTX_PTR(const double, 23),
-                             CTX_PTR(const double, 24), CTX_PTR(const double, 26), legs, lv, lw,
-                             J, c) != 1)
-        return 1;
-    if (chk[0] != 0.0) { /* SafetyLayer._regular without the SVD and the stop-pose check */
-        double bound = chk[1] - frobenius_core(J, CTX_PTR(const double, 27));
-        if (!(bound >= chk[2])) return 1;
-        if (check_stop)
-            for (int i = 0; i < 6; i++)
-                if (lw[i] != 0.0) return 1;
-    }
-    if (track != 1) {
-        memcpy(CTX_PTR(double, 37), mcorr, sizeof mcorr);
-        memcpy(CTX_PTR(double, 38), mdev, sizeof mdev);
-    }
-    /* the washout's state, the layer's state, the demand, the scalars */
+    /* decided: the washout's state, the layer's state, the demand, the counters */
     memcpy(CTX_PTR(double, 12), zn, sizeof(double) * (size_t)nz);
-    if (ctx[40] == 0) memcpy(CTX_PTR(double, 13), st, sizeof st);
-    const double *dem[3] = {qn, qdn, qddn};
+    if (ctx[40] == 0) memcpy(CTX_PTR(double, 13), st_wash, sizeof st_wash);
+    const double *dem[3] = {o.q, o.qd, o.qdd};
     for (int k = 0; k < 3; k++) {
         memcpy(CTX_PTR(double, 15 + k), dem[k], 6 * sizeof(double));
         memcpy(CTX_PTR(double, 31 + k), dem[k], 6 * sizeof(double));
     }
-    memcpy(CTX_PTR(double, 18), legs, sizeof legs);
-    memcpy(CTX_PTR(double, 19), lv, sizeof lv);
-    memcpy(CTX_PTR(double, 20), lw, sizeof lw);
-    memcpy(CTX_PTR(double, 21), J, sizeof J);
-    memcpy(CTX_PTR(double, 22), c, sizeof c);
-    memcpy(CTX_PTR(double, 28), corr, sizeof corr);
-    memcpy(CTX_PTR(double, 29), lcorr, sizeof lcorr);
-    memcpy(CTX_PTR(double, 30), dev, sizeof dev);
+    memcpy(CTX_PTR(double, 18), o.legs, sizeof o.legs);
+    memcpy(CTX_PTR(double, 19), o.v, sizeof o.v);
+    memcpy(CTX_PTR(double, 20), o.w, sizeof o.w);
+    memcpy(CTX_PTR(double, 21), o.J, sizeof o.J);
+    memcpy(CTX_PTR(double, 22), o.c, sizeof o.c);
+    memcpy(CTX_PTR(double, 27), sref_J, sizeof sref_J);
+    memcpy(CTX_PTR(double, 28), o.corr, sizeof o.corr);
+    memcpy(CTX_PTR(double, 29), o.lcorr, sizeof o.lcorr);
+    memcpy(CTX_PTR(double, 30), o.dev, sizeof o.dev);
+    if (limited) {
+        memcpy(CTX_PTR(double, 37), o.mcorr, sizeof o.mcorr);
+        memcpy(CTX_PTR(double, 38), o.mdev, sizeof o.mdev);
+        if (!o.within)
+            for (int k = 0; k < 3; k++) { /* limit_counts: acceleration, velocity, stroke */
+                int64_t *counts = CTX_PTR(int64_t, 41 + k);
+                for (int i = 0; i < 6; i++) counts[i] += (o.hits >> (6 * k + i)) & 1;
+            }
+    }
     int64_t *mi = CTX_PTR(int64_t, 35);
-    double *mf = CTX_PTR(double, 36);
     mi[0] += 1; /* layer.n_steps */
     mi[1] += 1; /* chain.n_steps */
-    mi[2] = 0;  /* layer.active */
+    mi[2] = active; /* layer.active */
     mi[3] = 0;  /* layer.fault */
     mi[4] = track == 1; /* layer.consistent */
-    mi[5] = 0;  /* layer._sing_hit */
+    mi[5] = sing_hit;  /* layer._sing_hit */
     mi[6] += track != 1; /* layer.n_inconsistent_steps */
-    mf[0] = 1.0; /* layer.last_scale */
-    if (track != 1 && largest > mf[1]) mf[1] = largest; /* max(max_leg_correction, .) */
+    mi[7] += active; /* layer.n_active_steps */
+    mi[8] += sing_hit; /* layer.n_singularity_steps */
+    mi[9] += o.backoffs; /* layer.n_backoffs */
+    mf[0] = o.scale; /* layer.last_scale */
+    if (limited && o.largest > mf[1]) mf[1] = o.largest; /* max(max_leg_correction, .) */
+    mf[2] = sref; /* layer._sig_ref */
     direct_commit(ctx, n, t);
     return 0;
 }
@@ -1406,6 +1766,9 @@ static PyMethodDef methods[] = {
     {"frobenius_distance", (PyCFunction)(void (*)(void))py_frobenius_distance, METH_FASTCALL, NULL},
     {"solve6", (PyCFunction)(void (*)(void))py_solve6, METH_FASTCALL, NULL},
     {"motion_sample", (PyCFunction)(void (*)(void))py_motion_sample, METH_FASTCALL, NULL},
+    {"sigma_min", (PyCFunction)(void (*)(void))py_sigma_min, METH_FASTCALL, NULL},
+    {"safety_regular", (PyCFunction)(void (*)(void))py_safety_regular, METH_FASTCALL, NULL},
+    {"safety_limit", (PyCFunction)(void (*)(void))py_safety_limit, METH_FASTCALL, NULL},
     {"mpc_leg_rows", (PyCFunction)(void (*)(void))py_mpc_leg_rows, METH_FASTCALL, NULL},
     {"mpc_advance", (PyCFunction)(void (*)(void))py_mpc_advance, METH_FASTCALL, NULL},
     {"direct_step_address", py_direct_step_address, METH_O, NULL},

@@ -43,8 +43,11 @@ __all__ = [
     "safety_bounds",
     "safety_candidate",
     "safety_evaluate",
+    "safety_limit",
+    "safety_regular",
     "safety_report",
     "safety_track",
+    "sigma_min",
     "solve6",
     "ss_step",
 ]
@@ -561,6 +564,8 @@ def motion_sample(
     t_i = time[i]
     w = (t - t_i) / (time[i + 1] - t_i)
     out[:] = table[i] + w * (table[i + 1] - table[i])
+
+
 def mpc_leg_rows(
     pose: FloatArray,
     rate: FloatArray,
@@ -667,3 +672,262 @@ def mpc_advance(
     acc[free] = u
     q[:] = q + qd * dt + 0.5 * u * dt * dt
     qd[:] = qd + u * dt
+
+
+# ---------------------------------------------------------------------------- the layer's limiting
+# The limiting branch of cueing.safety.SafetyLayer (its _limit, _regular, _sigma,
+# _stop_regular, _pose_brake_rate and the success part of _emit_brake, as they were
+# written there), on arrays: the readable version of safety_limit / safety_regular.
+
+
+def sigma_min(J: FloatArray) -> float:
+    """Smallest singular value of a (6, 6) ``J`` (LAPACK's SVD; NaN for a non-finite J)."""
+    if not np.isfinite(J).all():
+        return math.nan
+    return float(np.linalg.svd(J, compute_uv=False)[-1])
+
+
+def safety_regular(
+    q: FloatArray,
+    legs: FloatArray,
+    w: FloatArray,
+    J: FloatArray,
+    brake: int,
+    check_stop: int,
+    b: FloatArray,
+    hma: FloatArray,
+    params: FloatArray,
+    sig_ref_J: FloatArray,
+    sig_ref: float,
+) -> tuple[int, float]:
+    """The singularity-distance constraint of one candidate sample (see "Singular poses"
+    in :mod:`cueing.safety`).
+
+    ``params = (dt, a_brake, sigma_min, sigma_brake, sigma_check_stop, fk_tol,
+    fk_max_iter)``. ``sigma_min(J)`` from Weyl's bound ``sig_ref - ||J - sig_ref_J||_F``
+    against the last exactly decomposed ``sig_ref_J`` when that is above the level, else
+    by an SVD (then ``sig_ref_J`` is overwritten with ``J``). A brake sample (``brake``)
+    needs ``sigma >= sigma_brake``; any other ``sigma >= sigma_min`` and, when ``sigma <
+    sigma_check_stop`` or (``check_stop`` and a leg moves), the same at the exact stop pose
+    of its leg brake (Newton forward kinematics from ``q`` of the leg model's stop lengths,
+    ``fk_max_iter`` iterations to ``fk_tol``; no convergence counts as singular). Returns
+    ``(flags, sig_ref)``: bit 0 regular, bit 1 an ordinary sample failed.
+    """
+    dt, a_brake, s_min, s_brake, s_check, fk_tol = (float(x) for x in params[:6])
+    fk_iter = int(params[6])
+
+    def sigma(level: float) -> float:
+        nonlocal sig_ref
+        bound = sig_ref - frobenius_distance(J, sig_ref_J)
+        if bound >= level:
+            return bound
+        sig = sigma_min(J)
+        sig_ref_J[:] = J
+        sig_ref = sig
+        return sig
+
+    if brake:
+        return int(sigma(s_brake) >= s_brake), sig_ref
+    sig = sigma(s_check)
+    if sig >= s_check and not (check_stop and w.any()):
+        return 1, sig_ref
+    ok = sig >= s_min and _stop_regular(q, legs, w, J, b, hma, dt, a_brake, s_min, fk_tol, fk_iter)
+    return (1 if ok else 2), sig_ref
+
+
+def _stop_regular(
+    q: FloatArray,
+    legs: FloatArray,
+    w: FloatArray,
+    J: FloatArray,
+    b: FloatArray,
+    hma: FloatArray,
+    dt: float,
+    a_brake: float,
+    s_min: float,
+    fk_tol: float,
+    fk_iter: int,
+) -> bool:
+    """Exact stop pose of the leg brake from ``(legs, w)`` regular (sigma >= s_min): the
+    leg-model brake stops after ``n = floor(|w| / (a_b dt))`` steps of ``-a_b dt`` and one
+    to zero, having moved ``dt (n |w| - a_b dt n (n + 1) / 2)``."""
+    a_dt = a_brake * dt
+    speed = np.abs(w)
+    n = np.floor(speed / a_dt)
+    target = legs + np.sign(w) * dt * (n * speed - a_dt * n * (n + 1.0) * 0.5)
+    zero = np.zeros(6)
+    res = legs - target
+    x = q
+    Jx = J
+    for _ in range(fk_iter):
+        try:
+            x = x - np.linalg.solve(Jx, res)
+        except np.linalg.LinAlgError:
+            return False
+        lx, Jx, c = np.empty(6), np.empty((6, 6)), np.empty(6)
+        kinematics(x, zero, b, hma, lx, Jx, c)
+        res = lx - target
+        if float(np.abs(res).max()) <= fk_tol:
+            return sigma_min(Jx) >= s_min
+    return False
+
+
+def _reach(p: FloatArray, q: FloatArray, lo: FloatArray, hi: FloatArray) -> float:
+    """Largest t in [0, 1] with p + t (q - p) inside [lo, hi] (p inside)."""
+    dq = q - p
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        t_hi = np.where(q > hi, (hi - p) / dq, 1.0)
+        t_lo = np.where(q < lo, (lo - p) / dq, 1.0)
+    t = float(min(np.min(t_hi), np.min(t_lo), 1.0))
+    return max(t, 0.0) if math.isfinite(t) else 0.0
+
+
+def _pose_brake_rate(
+    v: FloatArray, c: FloatArray, lo: FloatArray, hi: FloatArray, dt: float
+) -> float | None:
+    """Smallest ``kappa`` in [0, 1/dt] with ``c - kappa v`` inside [lo, hi], or None."""
+    k_lo, k_hi = 0.0, 1.0 / dt
+    with np.errstate(divide="ignore", invalid="ignore"):
+        b1 = (c - lo) / v  # v > 0: kappa <= b1 ; v < 0: kappa >= b1
+        b2 = (c - hi) / v  # v > 0: kappa >= b2 ; v < 0: kappa <= b2
+    pos, neg = v > 0.0, v < 0.0
+    zero = ~(pos | neg)
+    if np.any(zero & ((c < lo) | (c > hi))):
+        return None
+    if pos.any():
+        k_hi = min(k_hi, float(b1[pos].min()))
+        k_lo = max(k_lo, float(b2[pos].max()))
+    if neg.any():
+        k_hi = min(k_hi, float(b2[neg].min()))
+        k_lo = max(k_lo, float(b1[neg].max()))
+    return k_lo if k_lo <= k_hi else None
+
+
+def safety_limit(
+    a_ref: FloatArray,
+    q_d: FloatArray,
+    qdd_d: FloatArray,
+    state: FloatArray,
+    J: FloatArray,
+    b: FloatArray,
+    hma: FloatArray,
+    bounds_params: FloatArray,
+    evaluate_params: FloatArray,
+    regular_params: FloatArray,
+    sig_ref_J: FloatArray,
+    sig_ref: float,
+    max_corr: FloatArray,
+    max_dev: FloatArray,
+    out: FloatArray,
+    out_J: FloatArray,
+) -> tuple[int, int, int, int, int, float, float, float]:
+    """The limiting branch of :meth:`cueing.safety.SafetyLayer.step` (its ``_limit``; see
+    "Limiting" in :mod:`cueing.safety`).
+
+    ``state`` (6, 6): rows ``q, qd, l, v, w, c`` of the tracked state, ``J`` its Jacobian;
+    ``a_ref`` the tracking reference, ``q_d``, ``qdd_d`` the demand (for the report); the
+    parameters of :func:`safety_bounds`, :func:`safety_evaluate` and
+    :func:`safety_regular`. The per-leg intervals, then the candidates (the pose-space
+    brake anchor scaled towards the reference, ``s/2``, ``0``; the leg anchor ``s``,
+    ``s/2``, ``0``, ``t/2``; or the reference alone when it is inside every interval), each
+    verified with the exact checks and the singularity-distance constraint, else the leg
+    brake at ``a_brake`` then at ``a_max``. Returns ``(status, hits, within, backoffs,
+    flags, scale, largest, sig_ref)``: status 0 the emitted sample in ``out`` (rows ``q,
+    qd, qdd, legs, v, w, c, corr, leg_corr, dev``) and ``out_J``, ``max_corr``,
+    ``max_dev`` and ``sig_ref_J`` updated; 1 the brake's pose acceleration is singular (a
+    fault); 2 neither a candidate nor a brake verified (a guarantee breach, ``backoffs``
+    the candidates'); on 1 and 2 no array is written. ``flags``: bit 0 the reference was
+    changed (``active``), bit 1 the singularity constraint rejected a candidate.
+    """
+    q, qd, legs, v, w, c = (np.array(r) for r in np.reshape(state, (6, 6)))
+    dt = float(bounds_params[0])
+    a_max = float(evaluate_params[4])
+    lam_ref, lo, hi, lam_b = np.empty(6), np.empty(6), np.empty(6), np.empty(6)
+    inside, hits = safety_bounds(legs, w, J, c, a_ref, bounds_params, lam_ref, lo, hi, lam_b)
+    within = inside == 1
+    a_b = np.empty(6)
+    if solve6(J, lam_b - c, a_b) != 0:
+        return 1, hits, int(within), 0, 0, 0.0, 0.0, sig_ref
+    ref_J = np.array(sig_ref_J)
+    sig_ref_in = sig_ref
+    sing_hit = False
+    candidates: list[tuple[float, FloatArray]] = []
+    if within:
+        candidates.append((1.0, np.zeros(6)))
+    else:
+        kappa = _pose_brake_rate(v, c, lo, hi, dt)
+        if kappa is not None:
+            # pose-space anchor: decelerate along the pose's own rate
+            lam_p = c - kappa * v
+            a_p = -kappa * qd
+            s_p = _reach(lam_p, lam_ref, lo, hi)
+            candidates.append((s_p, a_p))
+            if s_p > 0.0:
+                candidates.append((0.5 * s_p, a_p))
+            candidates.append((0.0, a_p))
+        t = _reach(lam_b, c, lo, hi)
+        lam_a = lam_b + t * (c - lam_b)
+        s = _reach(lam_a, lam_ref, lo, hi)
+        a_anchor = (1.0 - t) * a_b
+        candidates.append((s, a_anchor))
+        if s > 0.0:
+            candidates += [(0.5 * s, a_anchor), (0.0, a_anchor)]
+        if t > 0.0:
+            candidates += [(0.0, (1.0 - 0.5 * t) * a_b)]
+    active = not within
+    backoffs = 0
+
+    def verify(qn: FloatArray, qdn: FloatArray, qddn: FloatArray, brake: bool) -> tuple:
+        nonlocal sig_ref, sing_hit
+        parts = np.empty(6), np.empty(6), np.empty(6), np.empty((6, 6)), np.empty(6)
+        status = safety_evaluate(qn, qdn, qddn, legs, w, b, hma, evaluate_params, *parts)
+        ok = status == 1
+        if ok and regular_params[2] > 0.0:
+            flags, sig_ref = safety_regular(
+                qn, parts[0], parts[2], parts[3], int(brake), int(not within), b, hma,
+                regular_params, ref_J, sig_ref,
+            )  # fmt: skip
+            ok = bool(flags & 1)
+            sing_hit = sing_hit or bool(flags & 2)
+        return ok, parts
+
+    chosen = None
+    scale = 0.0
+    for k, (sk, anchor) in enumerate(candidates):
+        qddn, qn, qdn = np.empty(6), np.empty(6), np.empty(6)
+        safety_candidate(anchor, sk, a_ref, q, qd, dt, qddn, qn, qdn)
+        ok, parts = verify(qn, qdn, qddn, False)
+        if ok:
+            active = active or k > 0
+            chosen, scale = (qn, qdn, qddn, parts), sk
+            break
+        backoffs += 1
+    if chosen is None:
+        active = True
+        for decel in (float(bounds_params[7]), a_max):  # the brake at a_brake, then a_max
+            lam = -np.sign(w) * np.minimum(decel, np.abs(w) / dt)
+            qddn = np.empty(6)
+            if solve6(J, lam - c, qddn) != 0:
+                continue
+            qdn = qd + qddn * dt
+            qn = q + qdn * dt
+            ok, parts = verify(qn, qdn, qddn, True)
+            if ok:
+                chosen = (qn, qdn, qddn, parts)
+                break
+            backoffs += 1
+        if chosen is None:
+            flags = int(active) | (int(sing_hit) << 1)
+            return 2, hits, int(within), len(candidates), flags, 0.0, 0.0, sig_ref_in
+    qn, qdn, qddn, (ln, vn, wn, Jn, cn) = chosen
+    corr, leg_corr, dev = np.empty(6), np.empty(6), np.empty(6)
+    largest = safety_report(
+        qddn, qn, qdd_d, q_d, J, c, lam_ref, corr, leg_corr, dev, max_corr, max_dev
+    )
+    out_rows = np.reshape(out, (10, 6))
+    for k, row in enumerate((qn, qdn, qddn, ln, vn, wn, cn, corr, leg_corr, dev)):
+        out_rows[k] = row
+    np.reshape(out_J, (6, 6))[:] = Jn
+    sig_ref_J[:] = ref_J
+    flags = int(active) | (int(sing_hit) << 1)
+    return 0, hits, int(within), backoffs, flags, scale, largest, sig_ref
