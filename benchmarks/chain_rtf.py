@@ -41,6 +41,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -82,7 +83,16 @@ def main() -> None:
         "Cueing FMU's Python samples ran in Python (timers around every call: --json is "
         "refused)",
     )
+    ap.add_argument(
+        "--breakdown-json",
+        type=Path,
+        default=None,
+        help="with --breakdown: also write its figures here (e.g. "
+        "benchmarks/results/chain_breakdown.json)",
+    )
     args = ap.parse_args()
+    if args.breakdown_json is not None and not args.breakdown:
+        ap.error("--breakdown-json: needs --breakdown")
     if args.python_steps and args.json is not None:
         ap.error("--python-steps: the timings of a profiled run are not written (--json)")
     if args.breakdown and args.json is not None:
@@ -98,7 +108,7 @@ def main() -> None:
     algorithms = args.algorithm or [default]
     fmus = ensure_fmus(args.fmu_dir, quiet=True)
     fmu_dir = next(iter(fmus.values())).parent
-    runs: dict[str, list[dict[str, float]]] = {a: [] for a in algorithms}
+    runs: dict[str, list[dict[str, Any]]] = {a: [] for a in algorithms}
     for _ in range(args.repeats):
         for algorithm in algorithms:
             params = {k: dict(v) for k, v in base.parameters.items()}
@@ -107,6 +117,16 @@ def main() -> None:
             runs[algorithm].append(
                 _run(scenario, algorithm, fmu_dir, args.python_steps, args.breakdown)
             )
+    if args.breakdown_json is not None:
+        split: dict[str, object] = {
+            "scenario": base.name,
+            "simulated_s": runs[algorithms[0]][0]["simulated_s"],
+            "step_size_s": base.step_size,
+            "repeats": args.repeats,
+        }
+        for algorithm, rows in runs.items():
+            split[algorithm] = {"runs": [r["breakdown"] for r in rows]}
+        write_results(args.breakdown_json, split, load_before)
     if args.json is not None:
         figures: dict[str, object] = {
             "scenario": base.name,
@@ -125,7 +145,7 @@ def main() -> None:
 
 def _run(
     scenario, algorithm: str, fmu_dir: Path, count: bool = False, breakdown: bool = False
-) -> dict[str, float]:
+) -> dict[str, Any]:
     """One run of ``scenario`` through the chain; prints and returns its figures (with
     ``count``, also how many doSteps each FMU ran in Python, not in its direct step; with
     ``breakdown``, where the CPU time went, :class:`_Breakdown`)."""
@@ -152,8 +172,9 @@ def _run(
         cpu, wall = time.process_time() - c0, time.perf_counter() - w0
     if count:
         print(f"  Python do_step calls: {calls}")
+    extra: dict[str, object] = {}
     if split is not None:
-        split.report(run.metrics["timing"]["cpu_time_s"])
+        extra["breakdown"] = split.report(run.metrics["timing"]["cpu_time_s"])
     tm = run.metrics["timing"]
     sim_time = run.metrics["scenario"]["stop_time"] - scenario.start_time
     h = scenario.step_size
@@ -174,7 +195,7 @@ def _run(
     )
     rest = wall - tm["wall_time_s"]
     print(f"  outside the stepping (FMU loading, metrics, file): {rest:.2f} s")
-    return {
+    figures: dict[str, Any] = {
         "simulated_s": sim_time,
         "rtf": tm["real_time_factor"],
         "rtf_cpu": tm["real_time_factor_cpu"],
@@ -183,7 +204,9 @@ def _run(
         "step_p99_ms": st["p99"] * 1e3,
         "step_max_ms": st["max"] * 1e3,
         "outside_stepping_s": rest,
+        **extra,
     }
+    return figures
 
 
 class _Breakdown:
@@ -209,7 +232,7 @@ class _Breakdown:
         self.reasons: dict[str, int] = dict.fromkeys(self.REASONS, 0)
         self.reason_cpu: dict[str, float] = dict.fromkeys(self.REASONS, 0.0)
         self._undo: list[tuple[object, str, object]] = []
-        self._patched: set[type] = set()
+        self._patched: set[Any] = set()
 
     def install(self) -> None:
         import gc
@@ -240,9 +263,9 @@ class _Breakdown:
                     me._patch_slave(cls, acc)
 
         self._undo.append((plan_cls, "__init__", orig_init))
-        plan_cls.__init__ = init
+        setattr(plan_cls, "__init__", init)  # noqa: B010
 
-    def _patch_slave(self, cls: type, acc: list[float]) -> None:
+    def _patch_slave(self, cls: Any, acc: list[float]) -> None:
         if cls in self._patched:
             return
         self._patched.add(cls)
@@ -300,7 +323,8 @@ class _Breakdown:
             setattr(owner, name, value)
         self._undo.clear()
 
-    def report(self, stepping_cpu: float) -> None:
+    def report(self, stepping_cpu: float) -> dict[str, object]:
+        """Print the breakdown; return it (CPU seconds, counts) for ``--breakdown-json``."""
         total = sum(v[0] for v in self.fmu.values())
         print(f"  CPU breakdown of the stepping ({stepping_cpu:.2f} s CPU):")
         for name, (cpu, py, n, n_py) in self.fmu.items():
@@ -316,6 +340,24 @@ class _Breakdown:
         for r in self.REASONS:
             if self.reasons[r]:
                 print(f"    {r:10s} {self.reasons[r]:6d}  {self.reason_cpu[r]:7.2f} s")
+        fmus: dict[str, object] = {
+            name: {
+                "dostep_cpu_s": cpu,
+                "python_cpu_s": py,
+                "steps": n,
+                "python_steps": n_py,
+                "share": cpu / stepping_cpu,
+                "compiled_us_per_step": 1e6 * (cpu - py) / max(n - n_py, 1),
+            }
+            for name, (cpu, py, n, n_py) in self.fmu.items()
+        }
+        return {
+            "stepping_cpu_s": stepping_cpu,
+            "fmus": fmus,
+            "master_cpu_s": rest,
+            "master_share": rest / stepping_cpu,
+            "cueing_python_reasons": {r: self.reasons[r] for r in self.REASONS},
+        }
 
 
 if __name__ == "__main__":

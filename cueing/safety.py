@@ -77,7 +77,8 @@ the distance to the (end stop - 1 um) (it implies the stroke at the next sample,
 
 The anchor is first the *pose-space brake* ``a_p = -kappa qd`` (leg acceleration ``c -
 kappa J qd``, affine in ``kappa``) with the smallest ``kappa`` in ``[0, 1/dt]`` that is
-admissible for every leg (an interval intersection, :meth:`SafetyLayer._pose_brake_rate`):
+admissible for every leg (an interval intersection, ``_pose_brake_rate`` of
+:mod:`cueing.kernels.reference`):
 the pose decelerates along its own rate, so limiting adds no pose motion in a freedom
 that is not already moving. Only if no such ``kappa`` exists (or its candidates fail the
 verification) is the anchor the point farthest from the leg brake towards the coast that
@@ -94,7 +95,9 @@ contrast, would rotate it. The candidate is integrated in pose space and verifie
 the exact checks listed at the top and the singularity-distance constraint below; if it
 fails, the layer backs off along the same path (pose anchor ``s/2``, ``0``; leg anchor
 ``s``, ``s/2``, ``0``, ``t/2``; brake, then a brake at ``a_max``) and emits the first candidate
-that passes. ``margin`` reserves ``margin/2 * a_max`` of acceleration headroom for the
+that passes (all of it one call of the compiled :func:`cueing.kernels.safety_limit`; its
+numpy twin :func:`cueing.kernels.reference.safety_limit` is the readable version, the
+Python code this module ran before). ``margin`` reserves ``margin/2 * a_max`` of acceleration headroom for the
 difference between this one-step linear leg model (``J``, ``c`` frozen at the previous
 sample) and the exact kinematics (the ``J_dot q_dot`` / coupling change over one step and
 the finite-difference leg acceleration differ from the model by ``O(dt)``, about 1 % of
@@ -166,7 +169,8 @@ brake's model error near ``s_c`` exceeds the ``margin/2`` slack), hence 0.2.
 
 Cost: R1 uses Weyl's ``sigma(J) >= sigma(J_ref) - ||J - J_ref||_F`` against the last
 exactly decomposed ``J_ref`` (one 6x6 difference; the SVD only when the bound falls below
-the level needed, then ``J`` becomes ``J_ref``). R2 needs the forward kinematics (a few
+the level needed, then ``J`` becomes ``J_ref``; the SVD is a one-sided Jacobi iteration,
+:func:`cueing.kernels.sigma_min`, relatively accurate where LAPACK's is absolutely). R2 needs the forward kinematics (a few
 Newton steps of the layer's kinematics) and is evaluated only where it can matter: while
 limiting (every ordinary candidate of :meth:`SafetyLayer._limit`, legs moving) and on
 pass-through only when ``sigma(q_k) < sigma_check_stop = 2.5 s_c`` (0.37 on the default
@@ -623,7 +627,7 @@ class SafetyLayer:
 
         Besides the leg limits: ``sigma_min(J) >= sigma_brake`` for a brake sample, and for
         any other sample ``sigma_min(J) >= sigma_min`` and, when ``sigma_min(J) <
-        sigma_check_stop``, the same at the stop pose of its leg brake (``_stop_regular``).
+        sigma_check_stop``, the same at the stop pose of its leg brake (:meth:`_regular`).
         """
         legs, v, w, J, c = np.empty(6), np.empty(6), np.empty(6), np.empty((6, 6)), np.empty(6)
         # the leg-limit checks, compiled (readable twin: cueing.kernels.reference)
