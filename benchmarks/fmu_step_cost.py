@@ -233,7 +233,11 @@ class Driven:
 
     def free(self) -> None:
         self.slave.terminate()
-        self.slave.freeInstance()
+        # fmi2FreeInstance only, no dlclose (fmpy's freeInstance also unloads the library):
+        # unloading a pythonfmu binary runs its destructor, which tears down interpreter
+        # state while this interpreter lives on, and can corrupt the heap ("corrupted
+        # double-linked list" at exit; cueing.cosim frees its FMUs the same way).
+        self.slave.fmi2FreeInstance(self.slave.component)
 
 
 def main() -> int:
