@@ -78,31 +78,30 @@ the distance to the (end stop - 1 um) (it implies the stroke at the next sample,
 The anchor is first the *pose-space brake* ``a_p = -kappa qd`` (leg acceleration ``c -
 kappa J qd``, affine in ``kappa``) with the smallest ``kappa`` in ``[0, 1/dt]`` that is
 admissible for every leg (an interval intersection, ``_pose_brake_rate`` of
-:mod:`cueing.kernels.reference`):
-the pose decelerates along its own rate, so limiting adds no pose motion in a freedom
-that is not already moving. Only if no such ``kappa`` exists (or its candidates fail the
-verification) is the anchor the point farthest from the leg brake towards the coast that
-is admissible, ``lam_a = lam_b + t (lam_c - lam_b)``. (The leg brake decelerates every
-leg at the same rate, so the legs stop at different times and the pose turns: riding the
-stroke boundary with it drifted the pose in heave and pitch into the singular pose of
-(iii) -- the former breach, ``tests/test_safety_properties.py::
-test_fixed_breach_at_twice_the_default_leg_speed``.) The emitted one is ``lam = lam_a + s (lam_ref -
-lam_a)`` with the largest admissible common factor ``s`` in [0, 1]. All three are affine
-images of pose accelerations, so in pose space ``a = (1 - t) a_b + s (a_ref - (1 - t)
-a_b)``: when coasting is admissible (``t = 1``) the emitted pose acceleration is the
+:mod:`cueing.kernels.reference`): the pose decelerates along its own rate, so limiting adds
+no pose motion in a freedom that is not already moving. Only if no such ``kappa`` exists
+(or its candidates fail the verification) is the anchor the point farthest from the leg
+brake towards the coast that is admissible, ``lam_a = lam_b + t (lam_c - lam_b)``. (The leg
+brake decelerates every leg at the same rate, so the legs stop at different times and the
+pose turns: riding the stroke boundary with it drifted the pose in heave and pitch into the
+singular pose of (iii) -- the former breach, ``tests/test_safety_properties.py::
+test_fixed_breach_at_twice_the_default_leg_speed``.) The emitted one is ``lam = lam_a + s
+(lam_ref - lam_a)`` with the largest admissible common factor ``s`` in [0, 1]. All three
+are affine images of pose accelerations, so in pose space ``a = (1 - t) a_b + s (a_ref - (1
+- t) a_b)``: when coasting is admissible (``t = 1``) the emitted pose acceleration is the
 demanded one *scaled* (``s a_ref``, cue direction kept in 6-DOF); per-leg clipping, by
-contrast, would rotate it. The candidate is integrated in pose space and verified with
-the exact checks listed at the top and the singularity-distance constraint below; if it
-fails, the layer backs off along the same path (pose anchor ``s/2``, ``0``; leg anchor
-``s``, ``s/2``, ``0``, ``t/2``; brake, then a brake at ``a_max``) and emits the first candidate
+contrast, would rotate it. The candidate is integrated in pose space and verified with the
+exact checks listed at the top and the singularity-distance constraint below; if it fails,
+the layer backs off along the same path (pose anchor ``s/2``, ``0``; leg anchor ``s``,
+``s/2``, ``0``, ``t/2``; brake, then a brake at ``a_max``) and emits the first candidate
 that passes (all of it one call of the compiled :func:`cueing.kernels.safety_limit`; its
 numpy twin :func:`cueing.kernels.reference.safety_limit` is the readable version, the
-Python code this module ran before). ``margin`` reserves ``margin/2 * a_max`` of acceleration headroom for the
-difference between this one-step linear leg model (``J``, ``c`` frozen at the previous
-sample) and the exact kinematics (the ``J_dot q_dot`` / coupling change over one step and
-the finite-difference leg acceleration differ from the model by ``O(dt)``, about 1 % of
-``a_max`` for 10 g demands at 1 kHz on the default platform) and ``margin/2 * a_max`` of
-extra braking over ``a_stop`` (see below).
+Python code this module ran before). ``margin`` reserves ``margin/2 * a_max`` of
+acceleration headroom for the difference between this one-step linear leg model (``J``,
+``c`` frozen at the previous sample) and the exact kinematics (the ``J_dot q_dot`` /
+coupling change over one step and the finite-difference leg acceleration differ from the
+model by ``O(dt)``, about 1 % of ``a_max`` for 10 g demands at 1 kHz on the default
+platform) and ``margin/2 * a_max`` of extra braking over ``a_stop`` (see below).
 
 Why the brake always exists (argument)
 --------------------------------------
@@ -170,15 +169,16 @@ brake's model error near ``s_c`` exceeds the ``margin/2`` slack), hence 0.2.
 Cost: R1 uses Weyl's ``sigma(J) >= sigma(J_ref) - ||J - J_ref||_F`` against the last
 exactly decomposed ``J_ref`` (one 6x6 difference; the SVD only when the bound falls below
 the level needed, then ``J`` becomes ``J_ref``; the SVD is a one-sided Jacobi iteration,
-:func:`cueing.kernels.sigma_min`, relatively accurate where LAPACK's is absolutely). R2 needs the forward kinematics (a few
-Newton steps of the layer's kinematics) and is evaluated only where it can matter: while
-limiting (every ordinary candidate of :meth:`SafetyLayer._limit`, legs moving) and on
-pass-through only when ``sigma(q_k) < sigma_check_stop = 2.5 s_c`` (0.37 on the default
-platform; the normal braking runs stay at ``sigma >= 0.36`` at the deepest surge, so
-the FK runs there only for a few samples). Skipping R2 on pass-through above
-``sigma_check_stop`` is part of the numerical margin: measured, a demand from neutral
-into the singular pose in 1 s at 0.5 m/s is stopped without breach with the gate at 2.5
-``s_c`` (at 0.1 of neutral a gate of 4 ``s_c`` was too late at that speed).
+:func:`cueing.kernels.sigma_min`, relatively accurate where LAPACK's is absolutely). R2
+needs the forward kinematics (a few Newton steps of the layer's kinematics) and is
+evaluated only where it can matter: while limiting (every ordinary candidate of
+:meth:`SafetyLayer._limit`, legs moving) and on pass-through only when ``sigma(q_k) <
+sigma_check_stop = 2.5 s_c`` (0.37 on the default platform; the normal braking runs stay at
+``sigma >= 0.36`` at the deepest surge, so the FK runs there only for a few samples).
+Skipping R2 on pass-through above ``sigma_check_stop`` is part of the numerical margin:
+measured, a demand from neutral into the singular pose in 1 s at 0.5 m/s is stopped without
+breach with the gate at 2.5 ``s_c`` (at 0.1 of neutral a gate of 4 ``s_c`` was too late at
+that speed).
 
 Non-finite demands
 ------------------
