@@ -87,8 +87,8 @@ pose turns: riding the stroke boundary with it drifted the pose in heave and pit
 singular pose of (iii) -- the former breach, ``tests/test_safety_properties.py::
 test_fixed_breach_at_twice_the_default_leg_speed``.) The emitted one is ``lam = lam_a + s
 (lam_ref - lam_a)`` with the largest admissible common factor ``s`` in [0, 1]. All three
-are affine images of pose accelerations, so in pose space ``a = (1 - t) a_b + s (a_ref - (1
-- t) a_b)``: when coasting is admissible (``t = 1``) the emitted pose acceleration is the
+are affine images of pose accelerations, so in pose space ``a = (1 - t) a_b + s (a_ref -
+(1 - t) a_b)``: when coasting is admissible (``t = 1``) the emitted pose acceleration is the
 demanded one *scaled* (``s a_ref``, cue direction kept in 6-DOF); per-leg clipping, by
 contrast, would rotate it. The candidate is integrated in pose space and verified with the
 exact checks listed at the top and the singularity-distance constraint below; if it fails,
