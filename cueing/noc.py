@@ -1885,6 +1885,10 @@ def _solve_span(span: _Span, report: Any = None, callback: Any = None) -> _SpanO
         u_all[a:b] = u_win  # committed part, and the warm start of the overlap
         if last:
             break
+        # the next window's primal start: this plan over the overlap, then at rest (it ends
+        # at rest): a feasible start, whatever the initial guess held beyond this window
+        # (a guess solved from another state, e.g. the next chunk's controls, is not)
+        u_all[b:] = 0.0
         x_a = _simulate(model, x_a, u_win[:commit])[:, -1]
         a += commit
     return _SpanOutcome(
@@ -1959,7 +1963,12 @@ def _solve_spans_parallel(
                         bar.window_done(t_end, its)
                     drain()
 
-                results[local] = _solve_span(spans[local], report=report)
+                try:
+                    results[local] = _solve_span(spans[local], report=report)
+                except BaseException:
+                    # surface the error now: stop the workers instead of waiting for them
+                    _stop_pool(pool)
+                    raise
             pending = set(futures.values())
             while pending:
                 _, pending = concurrent.futures.wait(pending, timeout=0.2)
@@ -1978,6 +1987,18 @@ def _solve_spans_parallel(
                         f"without a result ({exc}); solve with chunks = 1 or workers = 1",
                     ) from exc
             return [results[i] for i in range(len(spans))]
+
+
+def _stop_pool(pool: Any) -> None:
+    """Cancel the pending futures of a ``ProcessPoolExecutor`` and terminate its running
+    worker processes (their results are not wanted)."""
+    processes = list(getattr(pool, "_processes", {}).values())  # CPython's executor
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in processes:
+        if proc.is_alive():
+            proc.terminate()
+    for proc in processes:
+        proc.join(timeout=10.0)
 
 
 def _chunk_cuts(span: _Span) -> list[int]:
@@ -2037,14 +2058,41 @@ def _chunks_of(span: _Span) -> tuple[list[int], list[_Span]]:
     return starts, out
 
 
+def _reach(model: _Model, x_a: FloatArray, u: FloatArray, x_b: FloatArray) -> FloatArray:
+    """`u` (m, nf) plus the smallest correction (least squares over the intervals, per
+    freedom) that takes the platform from the pose and rate of `x_a` exactly to those of
+    `x_b` in m intervals (the exact double-integrator ZOH): a primal start of a join window
+    that meets its fixed end state."""
+    nz, nf, T = model.nz, model.nf, model.T
+    m = u.shape[0]
+    q, v = x_a[nz + nf :].copy(), x_a[nz : nz + nf].copy()
+    k = np.arange(m)
+    G = np.vstack([np.full(m, T), T * T * (m - k - 0.5)])  # d(v_m, q_m) / d u_k
+    v_m = v + T * np.sum(u, axis=0)
+    q_m = q + m * T * v + G[1] @ u
+    e = np.vstack([v_m - x_b[nz : nz + nf], q_m - x_b[nz + nf :]])  # (2, nf)
+    return np.asarray(u - G.T @ np.linalg.solve(G @ G.T, e), dtype=np.float64)
+
+
+#: Join windows tried at each cut of a chunked solve (:func:`_join_chunks`): after a failed
+#: join one receding window is committed from the true state and the join is tried again
+#: from there (the two plans approach each other); after the last, the rest of the chunk is
+#: solved as one chain of windows.
+JOIN_ATTEMPTS = 3
+
+
 def _join_chunks(
     span: _Span, starts: list[int], outcomes: list[_SpanOutcome], report: Any = None
 ) -> _SpanOutcome:
     """Stitch the solved chunks of `span` (:func:`_chunks_of`) with one join window per cut:
     from the true state (re-simulated from the stitched controls) at ``c - commit`` to the
-    next chunk's platform pose and rate at ``c + overlap`` (exactly: a fixed end state); the
-    next chunk's controls follow. A failed join solves that chunk again from the true state
-    by receding windows."""
+    next chunk's platform pose and rate one window later (exactly: a fixed end state;
+    primal start :func:`_reach`); the next chunk's controls follow. A failed join commits
+    one receding window from the true state and tries again from there, up to
+    :data:`JOIN_ATTEMPTS` times; then the rest of that chunk is solved as one chain of
+    receding windows from the true state. Every window starts from a feasible primal
+    guess (a plan that reaches rest). A chunk after the first that IPOPT did not solve
+    (``ok`` False) is not joined: it is solved as that chain at once."""
     model = _model_for(span.hexapod, span.vestibular, span.params)
     nz, nf = model.nz, model.nf
     free = list(model.free)
@@ -2055,6 +2103,8 @@ def _join_chunks(
     u = np.array(outcomes[0].u, dtype=np.float64)
     u_all = np.zeros((n_int, nf))
     u_all[: u.shape[0]] = u
+    if not outcomes[0].ok:
+        raise ValueError("_join_chunks: the first chunk was not solved")
     windows = list(outcomes[0].windows)
     ipopt_time = sum(o.ipopt_time for o in outcomes)
     iterations = sum(o.iterations for o in outcomes)
@@ -2063,41 +2113,69 @@ def _join_chunks(
     n_w = max(o.n_variables for o in outcomes)
     n_g = max(o.n_constraints for o in outcomes)
     status = outcomes[-1].status
-    for j in range(1, len(starts)):
-        c = ends[j - 1]  # the cut
-        a, b = c - commit, c + ov
-        right = outcomes[j].u
-        s_j = starts[j]
-        x_true = _simulate(model, span.x_start, u_all[:a])[:, -1]
-        x_target = _simulate(model, span.x_start, right[: b - s_j])[:, -1]
-        pose6, rate6 = np.zeros(6), np.zeros(6)
-        pose6[free] = x_target[nz + nf :]
-        rate6[free] = x_target[nz : nz + nf]
-        guess = np.vstack([u_all[a:c], right[c - s_j : b - s_j]])
-        join = _sub_span(span, a, b, x_true, "state", guess, pose6, rate6)
-        res = _solve_span(join)
+
+    def run(sub: _Span, tag: str, rep: Any = None) -> _SpanOutcome:
+        nonlocal ipopt_time, iterations
+        res = _solve_span(sub, report=rep)
         ipopt_time += res.ipopt_time
         iterations += res.iterations
-        windows.extend({**w, "join": True} for w in res.windows)
-        if report is not None:
-            report(float(span.time[b]), res.iterations)
+        windows.extend({**w, tag: True} for w in res.windows)
+        return res
+
+    for j in range(1, len(starts)):
+        c = ends[j - 1]  # the cut: the previous chunk ends at rest here
+        right = outcomes[j].u
+        s_j = starts[j]
         e_chunk = ends[j]
-        if res.ok:
-            u_all[a:b] = res.u
-            u_all[b:e_chunk] = right[b - s_j : e_chunk - s_j]
-        else:  # solve the chunk again from the true state
-            cond = span.end_condition if j == len(starts) - 1 else "at_rest"
-            redo = _sub_span(span, a, e_chunk, x_true, cond, right[a - s_j : e_chunk - s_j])
-            res = _solve_span(redo, report=report)
-            ipopt_time += res.ipopt_time
-            iterations += res.iterations
-            windows.extend({**w, "rejoin": True} for w in res.windows)
-            if not res.ok:
+        cond = span.end_condition if j == len(starts) - 1 else "at_rest"
+        a = c - commit
+        x_cur = _simulate(model, span.x_start, u_all[:a])[:, -1]
+        u_rest = np.array(u_all[a:c])  # from x_cur to rest: the feasible continuation
+        joined = False
+        for _ in range(JOIN_ATTEMPTS if outcomes[j].ok else 0):
+            b = a + n_win
+            if b > e_chunk:
+                break
+            x_target = _simulate(model, span.x_start, right[: b - s_j])[:, -1]
+            pose6, rate6 = np.zeros(6), np.zeros(6)
+            pose6[free] = x_target[nz + nf :]
+            rate6[free] = x_target[nz : nz + nf]
+            guess = _reach(model, x_cur, right[a - s_j : b - s_j], x_target)
+            res = run(_sub_span(span, a, b, x_cur, "state", guess, pose6, rate6), "join")
+            if report is not None:
+                report(float(span.time[b]), res.iterations)
+            if res.ok:
+                u_all[a:b] = res.u
+                u_all[b:e_chunk] = right[b - s_j : e_chunk - s_j]
+                joined = True
+                status = res.status
+                break
+            if a + commit + n_win > e_chunk:
+                break
+            # one receding window from the true state, then the join again from its commit
+            guess = np.zeros((n_win, nf))
+            guess[: u_rest.shape[0]] = u_rest
+            step = run(_sub_span(span, a, a + n_win, x_cur, "at_rest", guess), "rejoin", report)
+            if not step.ok:
                 return _SpanOutcome(
-                    u_all, windows, ipopt_time, iterations, res.status, False, res.message,
+                    u_all, windows, ipopt_time, iterations, step.status, False, step.message,
                     n_w, n_g,
                 )  # fmt: skip
-            u_all[a:e_chunk] = res.u
+            u_all[a : a + commit] = step.u[:commit]
+            x_cur = _simulate(model, x_cur, step.u[:commit])[:, -1]
+            u_rest = np.array(step.u[commit:])
+            a += commit
+        if joined:
+            continue
+        # the rest of the chunk as one chain of windows from the true state
+        guess = np.zeros((e_chunk - a, nf))
+        guess[: u_rest.shape[0]] = u_rest
+        res = run(_sub_span(span, a, e_chunk, x_cur, cond, guess), "rejoin", report)
+        if not res.ok:
+            return _SpanOutcome(
+                u_all, windows, ipopt_time, iterations, res.status, False, res.message, n_w, n_g
+            )  # fmt: skip
+        u_all[a:e_chunk] = res.u
         status = res.status
     return _SpanOutcome(u_all, windows, ipopt_time, iterations, status, True, "", n_w, n_g)
 
@@ -2289,7 +2367,7 @@ def solve_noc(
             for span, (starts, cs) in zip(spans, chunked, strict=True):
                 part = flat_out[i : i + len(cs)]
                 i += len(cs)
-                if not all(o.ok for o in part):  # a chunk failed: one chain of windows
+                if not part[0].ok and len(cs) > 1:  # the first chunk failed: one chain
                     outcome = _solve_span(span, report=bar.window_done if bar else None)
                     outcomes.append(outcome)
                     if not outcome.ok:

@@ -155,31 +155,37 @@ def test_chunks_are_joined_exactly_and_parallel_equals_serial() -> None:
         NOCParameters(chunks=0)
 
 
-def test_a_failed_chunk_falls_back_to_one_chain_of_windows(monkeypatch: pytest.MonkeyPatch) -> None:
-    """A chunk that IPOPT does not solve (forced here: the second chunk's solve reports a
-    failure) does not fail the solve: its piece is solved again as one chain of windows, so
-    the result is bit for bit the unchunked one."""
+def test_a_failed_chunk_falls_back_to_a_chain_from_the_true_state(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A chunk after the first that IPOPT does not solve (forced here: the second chunk's
+    own solve reports a failure) does not fail the solve and is not solved again from the
+    start: the first chunk is kept, and from its true state one commit before the cut the
+    rest is one chain of receding windows (windows marked ``rejoin``, no join); the cost is
+    within 1 % of one chain of windows of the whole manoeuvre."""
     import cueing.noc as noc
 
     m = two_brakings()
     base = NOCParameters(end_condition="at_rest", sample_time=0.05, window=2.0, overlap=0.5)
     chain = solve_noc(m, params=base)
     real = noc._solve_span
-    failed: list[int] = []
+    calls: list[tuple[int, int]] = []
 
     def flaky(span, report=None, callback=None):  # type: ignore[no-untyped-def]
         out = real(span, report=report, callback=callback)
-        if span.offset > 0:
-            failed.append(span.offset)
+        calls.append((span.offset, span.time.size))
+        if span.offset > 0 and len(calls) == 2:  # the second chunk, solved second
             return dataclasses.replace(out, ok=False, status="Maximum_Iterations_Exceeded")
         return out
 
     monkeypatch.setattr(noc, "_solve_span", flaky)
     res = solve_noc(m, params=dataclasses.replace(base, chunks=2))
-    assert failed, "the chunked path was not taken"
+    assert len(calls) == 3, calls  # chunk 1, chunk 2 (failed), the chain from the cut
+    assert calls[2][0] > 0 and calls[2][0] + calls[2][1] == res.time.size  # not from 0
     assert res.succeeded
-    np.testing.assert_array_equal(res.acceleration, chain.acceleration)
-    assert res.cost == chain.cost
+    w = res.metadata["windows"]
+    assert not any(x.get("join") for x in w) and any(x.get("rejoin") for x in w)
+    assert abs(res.cost / chain.cost - 1.0) <= 0.01, (res.cost, chain.cost)
 
 
 def test_warm_started_windows_reach_the_cold_optimum() -> None:
