@@ -152,27 +152,66 @@ def window_loss(duration: float, start: float, pieces: bool) -> None:
     print(f"segment [{start}, {start + duration}] s: loss of the lap settings {100 * loss:+.3f} %")
 
 
-def chunk_loss(duration: float, start: float, chunks: int) -> None:
-    """The lap settings with one chain of windows against `chunks` chunks on two workers."""
+def chunk_loss(duration: float, start: float, chunks: int, json_path: Path | None) -> None:
+    """The lap settings with one chain of windows against `chunks` chunks on two workers,
+    on the same segment in the same run (the chain first, then the chunks)."""
     motion = _lap(duration, start)
     seq = dataclasses.replace(lap_noc_parameters(), chunks=1, workers=1)
     par = dataclasses.replace(seq, chunks=chunks, workers=2)
-    rows = []
-    for name, p in (("one chain of windows", seq), (f"{chunks} chunks, 2 workers", par)):
+    rows: dict[str, dict[str, object]] = {}
+    load_first = os.getloadavg()
+    for key, name, p in (
+        ("chain", "one chain of windows", seq),
+        ("chunks", f"{chunks} chunks, 2 workers", par),
+    ):
         load0 = os.getloadavg()[0]
         t0 = time.perf_counter()
-        c0 = sum(_cpu())
+        (me0, ch0) = _cpu()
         res = solve_noc(motion, default_hexapod(), p, progress=True)
-        wall, cpu = time.perf_counter() - t0, sum(_cpu()) - c0
-        rows.append(res.cost)
+        wall = time.perf_counter() - t0
+        me1, ch1 = _cpu()
+        windows = res.metadata["windows"]
+        rows[key] = {
+            "cost": float(res.cost),
+            "wall_s": wall,
+            "cpu_s": (me1 - me0) + (ch1 - ch0),
+            "cpu_this_process_s": me1 - me0,
+            "cpu_workers_s": ch1 - ch0,
+            "iterations": int(res.iterations),
+            "windows": len(windows),
+            "join_windows": sum(1 for w in windows if w.get("join")),
+            "rejoin_windows": sum(1 for w in windows if w.get("rejoin")),
+            "load_before": load0,
+            "load_after": os.getloadavg()[0],
+        }
+        r = rows[key]
         print(
-            f"{name}: cost {res.cost:.8g}, wall {wall:.1f} s, CPU {cpu:.1f} s, "
-            f"{res.iterations} iterations in {len(res.metadata['windows'])} windows, load "
-            f"{load0:.1f} -> {os.getloadavg()[0]:.1f}",
+            f"{name}: cost {res.cost:.8g}, wall {wall:.1f} s, CPU {r['cpu_s']:.1f} s "
+            f"(this process {r['cpu_this_process_s']:.1f}), {res.iterations} iterations in "
+            f"{len(windows)} windows ({r['join_windows']} joins, {r['rejoin_windows']} rejoin), "
+            f"load {load0:.1f} -> {r['load_after']:.1f}",
             flush=True,
         )
-    loss = rows[1] / rows[0] - 1.0
-    print(f"segment [{start}, {start + duration}] s: loss of {chunks} chunks {100 * loss:+.3f} %")
+    c, k = rows["chain"], rows["chunks"]
+    fig = {
+        "segment_s": [start, start + duration],
+        "chunks": chunks,
+        "chain": c,
+        "chunked": k,
+        "cost_ratio": float(k["cost"]) / float(c["cost"]),  # type: ignore[arg-type]
+        "loss_percent": 100.0 * (float(k["cost"]) / float(c["cost"]) - 1.0),  # type: ignore[arg-type]
+        "wall_ratio": float(k["wall_s"]) / float(c["wall_s"]),  # type: ignore[arg-type]
+        "cpu_ratio": float(k["cpu_s"]) / float(c["cpu_s"]),  # type: ignore[arg-type]
+    }
+    print(
+        f"segment [{start}, {start + duration}] s: {chunks} chunks against one chain: cost "
+        f"{100 * (fig['cost_ratio'] - 1):+.3f} %, wall x{fig['wall_ratio']:.2f}, CPU "
+        f"x{fig['cpu_ratio']:.2f}"
+    )
+    if json_path is not None:
+        from results_json import write_results
+
+        print(f"  wrote {write_results(json_path, fig, load_first)}")
 
 
 def main() -> None:
@@ -193,6 +232,7 @@ def main() -> None:
         "--scenario", type=Path, default=None, help="with --lap: the problem of `cueing noc`"
     )
     parser.add_argument("--start", type=float, default=10.0, help="segment start [s]")
+    parser.add_argument("--json", type=Path, default=None, help="with --chunk-loss: figures")
     args = parser.parse_args()
     args.start_given = any(a.startswith("--start") for a in sys.argv[1:])
     if args.lap:
@@ -204,7 +244,7 @@ def main() -> None:
         )
         return
     if args.chunk_loss:
-        chunk_loss(args.duration or 12.0, args.start, args.chunk_loss)
+        chunk_loss(args.duration or 12.0, args.start, args.chunk_loss, args.json)
         return
     if args.window_loss:
         window_loss(args.duration or 20.0, args.start, args.pieces)
