@@ -110,6 +110,7 @@ __all__ = [
     "END_CONDITIONS",
     "FILE_FORMAT",
     "FILE_VERSION",
+    "JOIN_ATTEMPTS",
     "MIN_PIECE",
     "ROTATION_WEIGHT",
     "SINGULARITY_CHECK_TOLERANCE",
@@ -315,7 +316,8 @@ class NOCParameters:
     window : float or None
         ``None`` (default): one solve over the whole manoeuvre. Otherwise the length of the
         receding windows [s]: each window is solved from the state at its first node,
-        ends at rest (so that the next window is always feasible) and commits its first
+        ends at rest (so that the next window is always feasible: the previous plan to
+        rest, then at rest, which is also its primal start) and commits its first
         ``window - overlap`` seconds; the next starts at the last committed node from the
         exactly re-integrated state. The last window (up to 1.5 ``window`` - ``overlap``/2
         long) has the end condition.
@@ -350,15 +352,16 @@ class NOCParameters:
         at each cut ``c`` one join window of length :attr:`window`, from the true state at
         ``c - (window - overlap)``, ends exactly at the next chunk's platform pose and rate
         at ``c + overlap``; the next chunk's controls follow (the perception is re-simulated
-        over the whole manoeuvre). A join that fails falls back to solving that chunk again
-        from the true state. Chunks shorter than three windows are merged. Default 1 (one
+        over the whole manoeuvre). A join that fails is tried again after one receding
+        window from the true state (:data:`JOIN_ATTEMPTS` in all); then, as for a chunk that
+        failed, the rest of that chunk is one chain of windows from the true state. Chunks
+        shorter than three windows are merged. Default 1 (one
         chain of windows; the loss of two chunks against it is measured in docs/noc6.md).
     warm_start : bool
         Start each window after the first from the previous window's multipliers over the
         overlap (zero elsewhere), with :data:`WARM_START_OPTIONS`; the primal warm start
-        over the overlap is always used. Default False (measured on the 4.5 s sweeper
-        segment: 201 instead of 249 iterations, one window 133 -> 65 but two 43 -> 53, cost
-        +0.004 %; docs/noc6.md).
+        over the overlap is always used. Default False (fewer iterations in some windows,
+        more in others on the lap segments tried; no benchmark record, see docs/noc6.md).
     ipopt_options : dict
         Further IPOPT options (names without the ``ipopt.`` prefix, e.g.
         ``{"mu_strategy": "adaptive"}``), applied after the ones :func:`solve_noc` sets.
@@ -1412,6 +1415,8 @@ class _WindowSolver:
         opts.update({f"ipopt.{k}": v for k, v in params.ipopt_options.items()})
         if callback is not None:
             opts["iteration_callback"] = callback(self.n_w, self.n_g)
+        #: ``(w, p) -> g``: the window's constraints (for checks of a primal start)
+        self.constraints = ca.Function("noc_g", [w, p], [g])
         jac_g, hess_lag = _derivatives(model, n, w, p, g, scale, switched, params.compiled)
         opts["jac_g"] = jac_g
         opts["hess_lag"] = hess_lag

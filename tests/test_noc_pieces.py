@@ -178,8 +178,27 @@ def test_a_failed_chunk_falls_back_to_a_chain_from_the_true_state(
             return dataclasses.replace(out, ok=False, status="Maximum_Iterations_Exceeded")
         return out
 
+    # every window of that chain starts from a feasible primal guess (within its bounds
+    # and constraints: the previous plan to rest, then at rest); the lap's failed window
+    # (issue 11, [46.8, 48.3] s) started from the next chunk's controls, which from another
+    # state do not end at rest
+    real_solve = noc._WindowSolver.solve
+    starts: list[float] = []
+
+    def checked(self, w0, p, lbx, ubx, lam=None):  # type: ignore[no-untyped-def]
+        g = np.asarray(self.constraints(w0, p)).ravel()
+        viol = max(
+            float(np.max(lbx - w0)), float(np.max(w0 - ubx)),
+            float(np.max(self.lbg - g)), float(np.max(g - self.ubg)),
+        )  # fmt: skip
+        if len(calls) == 2:  # solving the chain from the cut
+            starts.append(viol)
+        return real_solve(self, w0, p, lbx, ubx, lam)
+
     monkeypatch.setattr(noc, "_solve_span", flaky)
+    monkeypatch.setattr(noc._WindowSolver, "solve", checked)
     res = solve_noc(m, params=dataclasses.replace(base, chunks=2))
+    assert len(starts) >= 3 and max(starts) <= 1e-5, starts
     assert len(calls) == 3, calls  # chunk 1, chunk 2 (failed), the chain from the cut
     assert calls[2][0] > 0 and calls[2][0] + calls[2][1] == res.time.size  # not from 0
     assert res.succeeded
@@ -202,3 +221,57 @@ def test_warm_started_windows_reach_the_cold_optimum() -> None:
     assert warm.iterations != cold.iterations  # the warm start reached IPOPT
     with pytest.raises(ValueError, match="warm_start: got"):
         NOCParameters(warm_start=1)  # type: ignore[arg-type]
+
+
+def test_the_join_guess_meets_the_fixed_end_state_exactly() -> None:
+    """``_reach``: the join window's primal start (the next chunk's controls plus the
+    least-squares correction) takes the platform from the true state exactly to the next
+    chunk's pose and rate (the exact ZOH dynamics), and leaves controls that already do so
+    unchanged."""
+    import cueing.noc as noc
+    from cueing.vestibular import REID_NAHON_1985
+
+    params = NOCParameters(freedoms=("surge", "pitch"), sample_time=0.05)
+    model = noc._model_for(default_hexapod(), REID_NAHON_1985, params)
+    rng = np.random.default_rng(7)
+    x_a = rng.normal(0.0, 0.1, model.nx)
+    u = rng.normal(0.0, 1.0, (30, model.nf))
+    x_b = noc._simulate(model, rng.normal(0.0, 0.1, model.nx), rng.normal(0.0, 1.0, (30, 2)))
+    x_b = x_b[:, -1]
+    guess = noc._reach(model, x_a, u, x_b)
+    end = noc._simulate(model, x_a, guess)[:, -1]
+    nz = model.nz
+    np.testing.assert_allclose(end[nz:], x_b[nz:], rtol=0, atol=1e-12)
+    x_u = noc._simulate(model, x_a, u)[:, -1]
+    np.testing.assert_allclose(noc._reach(model, x_a, u, x_u), u, rtol=0, atol=1e-12)
+
+
+def test_a_raising_local_chunk_stops_the_workers_at_once(monkeypatch: pytest.MonkeyPatch) -> None:
+    """An exception in the chunk solved in this process surfaces at once: the worker
+    processes still solving the other chunks are terminated (exit by SIGTERM), not waited
+    for."""
+    import signal
+
+    import cueing.noc as noc
+
+    m = two_brakings()
+    params = NOCParameters(
+        end_condition="at_rest", sample_time=0.05, window=2.0, overlap=0.5, chunks=2, workers=2
+    )
+
+    def boom(span, report=None, callback=None):  # type: ignore[no-untyped-def]
+        raise RuntimeError("local chunk failed")
+
+    real_stop = noc._stop_pool
+    exits: list[int | None] = []
+
+    def spy(pool):  # type: ignore[no-untyped-def]
+        procs = list(pool._processes.values())
+        real_stop(pool)
+        exits.extend(p.exitcode for p in procs)
+
+    monkeypatch.setattr(noc, "_solve_span", boom)  # this process only (workers are spawned)
+    monkeypatch.setattr(noc, "_stop_pool", spy)
+    with pytest.raises(RuntimeError, match="local chunk failed"):
+        solve_noc(m, params=params)
+    assert exits and all(e == -signal.SIGTERM for e in exits), exits
