@@ -169,10 +169,13 @@ SWITCHED_SETTINGS: dict[str, dict[str, Any]] = {
 LAP_NOC_WINDOW = 1.5
 LAP_NOC_OVERLAP = 0.5
 #: Chunks of the lap NOC solved in parallel, one process each (``NOCParameters.chunks``,
-#: ``workers``; the machine's two cores): only manoeuvres of at least three windows per
-#: chunk (9 s) are cut, so the lap segments (<= 6 s) are solved as before. Loss against one
-#: chain of windows: docs/noc6.md.
-LAP_NOC_CHUNKS = 2
+#: ``workers``): 1, one chain of windows. Measured (docs/noc6.md, benchmarks/results/
+#: noc_chunk_loss.json): on a 12 s segment two chunks gain wall time for a small loss, but
+#: on the whole lap the join at the cut (41.8 s) fails on every attempt (the two plans'
+#: tilts differ by more than the tilt-rate limit allows in a window), so the second chunk's
+#: work is wasted and the rest is one chain anyway. Only manoeuvres of at least three
+#: windows per chunk (9 s) are cut, so the lap segments (<= 6 s) never are.
+LAP_NOC_CHUNKS = 1
 #: IPOPT optimality tolerance of the lap NOC (scaled per window): 1e-6 instead of the
 #: braking study's 1e-8 cut the iterations of a 2 s lap segment from 114 to 28 for +0.013 %
 #: of its six-channel cost (docs/noc6.md).
