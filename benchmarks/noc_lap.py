@@ -33,7 +33,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from results_json import write_results  # noqa: E402
+from results_json import commit, write_results  # noqa: E402
 
 from cueing.noc import NOCResult, channel_costs  # noqa: E402
 
@@ -51,6 +51,7 @@ def main() -> int:
         ]  # fmt: skip
         shown = f"cueing noc {os.path.relpath(args.scenario, ROOT)} --out noc.npz"
         started = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+        source = commit()  # the code that runs (meta.commit is taken when the file is written)
         load0 = os.getloadavg()
         r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
@@ -64,6 +65,7 @@ def main() -> int:
             "benchmark": "benchmarks/noc_lap.py",
             "measured_command": shown,
             "started_utc": started,
+            "commit_at_start": source,
             "load_average_before": list(load0),
             "load_average_after": list(load1),
             "exit_code": proc.returncode,
