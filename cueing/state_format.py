@@ -124,13 +124,19 @@ class Declared:
     by horizon); every other dictionary has the running instance's keys, no more, no
     fewer. ``free_sizes``: every array of the class may have other sizes (its dtype and
     number of dimensions fixed): a class whose arrays all scale with a horizon (the MPC's
-    condensed QP, one per horizon in its cache), robust to an attribute added later."""
+    condensed QP, one per horizon in its cache), robust to an attribute added later; its
+    owner's ``check`` then checks them in full. ``check``: the name of a method of the
+    class, called on the restored object after the structural check with the running
+    instance's object of the same setup (or None where there is none, or the setup
+    differs); it raises ValueError naming what is inconsistent (the MPC: every cached QP
+    against the one built for its horizons, before the solver sees it)."""
 
     optional: AbstractSet[str] = frozenset()
     sentinel: AbstractSet[str] = frozenset()
     shapes: Mapping[str, tuple[Any, ...]] = dataclasses.field(default_factory=dict)
     variable_keys: AbstractSet[str] = frozenset()
     free_sizes: bool = False
+    check: str = ""
 
     def __post_init__(self) -> None:
         for name in ("optional", "sentinel", "variable_keys"):
@@ -163,11 +169,13 @@ STATE_DECLARATIONS: dict[tuple[str, str], Declared] = {
     ("algorithms.lqg", "LQGParameters"): Declared(),
     ("algorithms.lqg_coupled", "CoupledLQGDesign"): Declared(),
     # the plan (None before the first solve) has the horizon of the phase it was made in;
-    # the QP, reference-map and time-vector caches are keyed by horizon
+    # the QP, reference-map and time-vector caches are keyed by horizon (checked in full
+    # by MPCCueing.check_restored)
     ("algorithms.mpc.coupled", "MPCCueing"): Declared(
         optional={"_plan", "_plan_q", "_plan_qd", "last_solution", "_preview6", "lap_preview"},
         shapes=_plan_of("_plan", "_plan_q", "_plan_qd", "last_solution", columns=(_N,)),
         variable_keys={"_qp_cache", "_ref_maps6", "_taus"},
+        check="check_restored",
     ),
     ("algorithms.mpc.coupled", "_CoupledQP"): Declared(optional={"sense"}, free_sizes=True),
     ("algorithms.mpc.preview", "LapPreview"): Declared(),
@@ -825,6 +833,7 @@ class _Checker:
                 table = declared(type(cur))
                 for k, v in vars(new).items():
                     self.like(_attribute(where, k), v, vars(cur)[k], _field(table, k))
+                self.consistent(where, new, cur)
             elif _is_library_object(new, classes):
                 self.data(where, new)  # another class where one was (another algorithm)
             else:
@@ -897,6 +906,17 @@ class _Checker:
             decl = declared(type(x))
             for k, v in vars(x).items():
                 check_kind(f"{where} ({name}.{k})", v, table.kinds[k], classes, _field(decl, k))
+            self.consistent(f"{where} ({name})", x, None)
+
+    def consistent(self, where: str, new: Any, running: Any) -> None:
+        """The class's own check of a restored object (:class:`Declared` ``check``)."""
+        method = declared(type(new)).check
+        if not method:
+            return
+        try:
+            getattr(type(new), method)(new, running)  # the class's method, never the blob's
+        except (ValueError, TypeError, AttributeError, KeyError, IndexError) as exc:
+            raise StateError(f"{where or type(new).__qualname__}: {exc}") from exc
 
 
 def _attribute(where: str, name: str) -> str:

@@ -549,3 +549,107 @@ def test_the_declarations_cover_what_runs_hold() -> None:
                 scan(chain)
                 scan(sf.load_state(sf.dump_state(chain)), track=False)  # what a state holds
     assert not undeclared, sorted(undeclared)
+
+
+class _StoppedError(Exception):
+    """Raised by the stand-in for ``daqp.solve``: the real call is never made."""
+
+
+def test_a_cached_qp_of_a_horizon_the_instance_does_not_hold_is_checked_in_full(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A saved MPC state in the miscue phase holds the QP of the miscue horizon (25), which
+    an instance still in the onset (horizon 10) does not hold: that QP is checked against
+    the one the instance builds for those horizons (``MPCCueing.check_restored``): every
+    array's shape, dtype, layout and values, the integer row indices, the horizons, the
+    DAQP warm start; a key that is no phase's horizon is refused. Without that check (the
+    class's declared ``check`` off) a Hessian of another size passes the structural check
+    (a QP's sizes are free: dtype and number of dimensions) and reaches ``daqp.solve``,
+    which takes the number of variables from the constraint matrix and reads ``n * n``
+    values of the Hessian with no size check (daqp.pyx: ``H_ptr = &H[0, 0]``): 49 values
+    from an array of 1, out of bounds (a stand-in records the call and stops it)."""
+    from cueing.algorithms.mpc import coupled
+
+    saved, running = _mpc_chain(120), _mpc_chain(20)
+    key = (25, 25, "perception")
+    assert key in saved.algorithm._qp_cache and key not in running.algorithm._qp_cache
+    state = {"chain": running}
+    schema = sf.schema_of(state)
+    nvar = saved.algorithm._qp_cache[key].nvar
+    n_rows = saved.algorithm._qp_cache[key].n_rows
+    assert nvar == 7  # 25 samples in blocks of 4, the surge
+
+    def crafted(edit: Any) -> Any:
+        restored = sf.load_state(sf.dump_state({"chain": saved}))
+        edit(restored["chain"].algorithm._qp_cache[key])
+        return restored
+
+    def truncated(name: str, rows: int = 1) -> Any:
+        return lambda qp: setattr(qp, name, getattr(qp, name)[:rows].copy())
+
+    sf.check_types(crafted(lambda qp: None), state, schema)  # the genuine one: admitted
+    where = "chain.algorithm: _qp_cache[(25, 25, 'perception')]: "
+    cases: list[tuple[Any, str]] = [
+        (lambda qp: setattr(qp, "hessian", qp.hessian[:1, :1].copy()), "hessian / g_r not of"),
+        (truncated("g_x"), "g_x: shape (1, 17), expected (7, 17)"),
+        (truncated("phi_qv", 5), "phi_qv: shape (5, 17), expected (50, 17)"),
+        (truncated("stroke_k", 3), "stroke_k: shape (3,), expected (25,)"),
+        (lambda qp: qp.acc_k.__setitem__(0, 10**6), "acc_k: other values than"),
+        (lambda qp: setattr(qp, "hessian", -qp.hessian), "hessian: other values than"),
+        (lambda qp: setattr(qp, "n_rows", qp.n_rows + 1), f"n_rows: {n_rows + 1}, expected"),
+        (lambda qp: setattr(qp, "sense", np.zeros(3, np.intc)), "sense (DAQP warm start)"),
+        (lambda qp: setattr(qp, "sense", np.full(n_rows, 16, np.intc)), "sense (DAQP warm"),
+    ]
+    for edit, reason in cases:
+        found = _check_refused(crafted(edit), state, schema)
+        assert found.startswith(where) and reason in found, found
+    # a float warm start: refused by the structure check already (dtype)
+    found = _check_refused(
+        crafted(lambda qp: setattr(qp, "sense", np.zeros(n_rows))), state, schema
+    )
+    assert "(_CoupledQP.sense): holds a array <f8 ndim 1, expected a array <i4" in found
+    # the Hessian's values in Fortran order (DAQP reads it as C order)
+    found = _check_refused(
+        crafted(lambda qp: setattr(qp, "hessian", np.asfortranarray(qp.hessian))), state, schema
+    )
+    assert "hessian: not C-contiguous" in found, found
+    # a warm start that DAQP wrote is admitted (flags 0, 1, 3)
+    flags = np.zeros(n_rows, np.intc)
+    flags[:2] = (1, 3)
+    sf.check_types(crafted(lambda qp: setattr(qp, "sense", flags)), state, schema)
+    # a QP of horizons that are no phase's
+    restored = sf.load_state(sf.dump_state({"chain": saved}))
+    cache = restored["chain"].algorithm._qp_cache
+    cache[(50, 50, "perception")] = cache.pop(key)
+    assert "a QP of (50, 50, 'perception'), not a phase's" in _check_refused(
+        restored, state, schema
+    )
+    # the horizons in use no phase's (the next solve would build their QP)
+    restored = sf.load_state(sf.dump_state({"chain": saved}))
+    restored["chain"].algorithm.n_prediction = 10**6
+    assert "horizons and cost in use (1000000, 25, 'perception')" in _check_refused(
+        restored, state, schema
+    )
+    # the preview times and the reference maps of the horizon
+    restored = sf.load_state(sf.dump_state({"chain": saved}))
+    restored["chain"].algorithm._taus[25] = restored["chain"].algorithm._taus[25][:3].copy()
+    assert "_taus[25]: not the preview times" in _check_refused(restored, state, schema)
+
+    # Without the check: admitted, and the crafted Hessian reaches the solver.
+    decl_key = ("algorithms.mpc.coupled", "MPCCueing")
+    off = dataclasses.replace(sf.STATE_DECLARATIONS[decl_key], check="")
+    monkeypatch.setitem(sf.STATE_DECLARATIONS, decl_key, off)
+    restored = crafted(lambda qp: setattr(qp, "hessian", qp.hessian[:1, :1].copy()))
+    sf.check_types(restored, state, schema)  # admitted: sizes are free, dtype and ndim match
+    calls: list[tuple[tuple[int, ...], ...]] = []
+
+    def stand_in(h: Any, f: Any, a: Any, *args: Any, **kwargs: Any) -> Any:
+        calls.append((h.shape, f.shape, a.shape))
+        raise _StoppedError
+
+    monkeypatch.setattr(coupled.daqp, "solve", stand_in)
+    chain = restored["chain"]
+    with pytest.raises(_StoppedError):
+        for k in range(120, 140):  # the next MPC sample solves with the miscue QP
+            chain.step(np.array([-6.0, 0.0, 9.81]), np.zeros(3), k * DT)
+    assert calls == [((1, 1), (nvar,), (n_rows, nvar))]

@@ -199,5 +199,45 @@ def test_crafted_none_missing_keys_and_shapes_are_refused(slave, cases) -> None:
     np.testing.assert_array_equal(a.run(case.inputs, case.k0, case.k0 + 30), reference)
 
 
+def test_a_crafted_qp_of_a_horizon_the_instance_does_not_hold_is_refused(slave, cases) -> None:
+    """The MPC state saved in the miscue phase holds the QP of the miscue horizon (25); an
+    instance still in the onset (horizon 10) does not hold one. A Hessian of another size
+    in that QP (which DAQP would read with the size of the constraint matrix, out of
+    bounds: tests/test_state_format.py::test_a_cached_qp_of_a_horizon_the_instance_does_
+    not_hold_is_checked_in_full), other values, or a warm start of another length: each
+    fmi2Error with the reason logged before any solve; the genuine state restores and
+    repeats the saved run bit for bit."""
+    case = cases["cueing-mpc-limits"]
+    a = slave("Cueing", "a")
+    a.init(case.params)
+    a.run(case.inputs, 0, case.k0)
+    genuine = bytes(a.fmu.serializeFMUstate(a.fmu.getFMUstate()))
+    reference = a.run(case.inputs, case.k0, case.k0 + 30)
+    header, payload = _split(genuine)
+    key = (25, 25, "perception")
+    b = slave("Cueing", "b")
+    b.init(case.params)
+    b.run(case.inputs, 0, FRESH["cueing-mpc-limits"])  # in the onset: no QP of 25
+
+    def crafted(edit: Any) -> str:
+        state = pickle.loads(payload)  # the FMU's modules are this interpreter's (fmpy)
+        qp = state["chain"].algorithm._qp_cache[key]
+        edit(qp)
+        return _refused(b, _join(header, pickle.dumps(state, protocol=4)))
+
+    nvar = pickle.loads(payload)["chain"].algorithm._qp_cache[key].nvar
+    where = "chain.algorithm: _qp_cache[(25, 25, 'perception')]: "
+    reason = crafted(lambda qp: setattr(qp, "hessian", qp.hessian[:1, :1].copy()))
+    assert where + f"hessian / g_r not of shapes {(nvar, nvar)}" in reason
+    reason = crafted(lambda qp: setattr(qp, "hessian", 2.0 * qp.hessian))
+    assert where + "hessian: other values than this FMU's QP of these horizons" in reason
+    reason = crafted(lambda qp: setattr(qp, "sense", np.zeros(4, np.intc)))
+    assert where + "sense (DAQP warm start)" in reason
+    state = b.fmu.deSerializeFMUstate(genuine)
+    b.fmu.setFMUstate(state)
+    b.fmu.freeFMUstate(state)
+    np.testing.assert_array_equal(b.run(case.inputs, case.k0, case.k0 + 30), reference)
+
+
 if __name__ == "__main__":  # the fresh process of the tests above
     sys.exit(_child(json.loads(Path(sys.argv[1]).read_text())))

@@ -7,6 +7,7 @@ Windows: UNTESTED there (docs/fmu-vendor.md, "Windows")."""
 
 from __future__ import annotations
 
+import os
 import shutil
 import struct
 import subprocess
@@ -59,6 +60,8 @@ def test_win64_binary_is_the_shim(fmus: dict[str, Path], model: str, tmp_path: P
     with zipfile.ZipFile(fmus[model]) as z:
         names = set(z.namelist())
         if f"binaries/win64/{model}.pythonfmu.dll" not in names:
+            if os.environ.get("CUEING_REQUIRE_WIN64_SHIM") == "1":  # .ci/run installs mingw
+                pytest.fail("CUEING_REQUIRE_WIN64_SHIM=1 but the FMU has no win64 shim")
             pytest.skip("built without the mingw-w64 cross compiler: pythonfmu's own win64 dll")
         dll = z.read(f"binaries/win64/{model}.dll")
         real = z.read(f"binaries/win64/{model}.pythonfmu.dll")
@@ -70,6 +73,8 @@ def test_win64_binary_is_the_shim(fmus: dict[str, Path], model: str, tmp_path: P
     assert b"cannot load pythonfmu's binary" in dll and b"python3.dll" in dll
     assert b"python3.dll" in real  # pythonfmu's binary imports the stable-ABI forwarder
     if OBJDUMP is None:
+        if os.environ.get("CUEING_REQUIRE_WIN64_SHIM") == "1":
+            pytest.fail("CUEING_REQUIRE_WIN64_SHIM=1 but no x86_64-w64-mingw32-objdump")
         pytest.skip("no x86_64-w64-mingw32-objdump to read the export table")
     path = tmp_path / f"{model}.dll"
     path.write_bytes(dll)

@@ -240,6 +240,45 @@ def _rate_share(pose: FloatArray, rate: FloatArray, e0: FloatArray) -> FloatArra
     return out
 
 
+def _preview_times(hp: int, T: float) -> FloatArray:
+    """``(k + 0.5) T``, k = 0..hp-1 (:meth:`MPCCueing._tau`)."""
+    tau = np.arange(hp, dtype=float) + 0.5
+    tau *= T
+    return tau
+
+
+def _reference_maps_of(
+    a: FloatArray, b: FloatArray, c: FloatArray, hp: int
+) -> tuple[FloatArray, FloatArray]:
+    """``phi``, ``gam`` of ``r = phi x + gam u`` over hp samples for the model (a, b, c)
+    (:meth:`MPCCueing._reference_maps`)."""
+    n = a.shape[0]
+    phi = np.empty((hp * 6, n))
+    gam = np.zeros((hp * 6, hp * 6))
+    ak = np.eye(n)
+    markov = []
+    for k in range(hp):
+        markov.append(c @ ak @ b)  # C A^k B
+        ak = a @ ak
+        phi[k * 6 : (k + 1) * 6] = c @ ak  # C A^(k+1)
+    for k in range(hp):
+        for j in range(k + 1):
+            gam[k * 6 : (k + 1) * 6, j * 6 : (j + 1) * 6] = markov[k - j]
+    return phi, gam
+
+
+def _close(have: Any, want: FloatArray) -> bool:
+    """``have`` is a float array of ``want``'s shape within 1e-9 of its largest magnitude."""
+    return (
+        isinstance(have, np.ndarray)
+        and have.dtype == want.dtype
+        and have.shape == want.shape
+        and bool(
+            np.all(np.abs(have - want) <= 1e-9 * max(1.0, float(np.max(np.abs(want), initial=0.0))))
+        )
+    )
+
+
 class _CoupledQP:
     """Condensed cost matrices for one horizon pair and cost (constant between solves)."""
 
@@ -338,6 +377,51 @@ class _CoupledQP:
         self.n_rows = self.n_leg_rows + self.n_tilt_rows + self.perc_rows.shape[0]
         self.phi_qv = np.concatenate((self.phi_q, self.phi_v)).reshape(2 * hp * nf, -1)
         self.sense: NDArray[np.intc] | None = None  # DAQP warm start (active set)
+
+    def mismatch(self, reference: _CoupledQP) -> str | None:
+        """What in this QP (read from a saved state) differs from ``reference``, the one
+        built for the same horizons and cost, or None. Every array: the same shape, dtype
+        and layout, integers equal, floats within 1e-9 of the array's largest magnitude
+        (the same build on another machine may round differently); every other value
+        equal; the DAQP warm start ``sense``: None or one flag per constraint row, 0
+        (inactive), 1 (active at the upper bound) or 3 (at the lower). DAQP takes the
+        number of variables from the constraint matrix and reads the Hessian and the cost
+        vector by it unchecked: a Hessian or cost map of another size would make it read
+        out of bounds."""
+        mine, ref = vars(self), vars(reference)
+        if set(mine) != set(ref):
+            return f"attributes {sorted(set(mine) ^ set(ref))} differ from this FMU's QP"
+        for name, want in ref.items():
+            have = mine[name]
+            if name == "sense":
+                continue
+            if isinstance(want, np.ndarray):
+                if not (isinstance(have, np.ndarray) and have.dtype == want.dtype):
+                    return f"{name}: not a {want.dtype} array"
+                if have.shape != want.shape:
+                    return f"{name}: shape {have.shape}, expected {want.shape}"
+                if want.flags.c_contiguous and not have.flags.c_contiguous:
+                    return f"{name}: not C-contiguous"
+                if want.dtype.kind == "f":
+                    scale = max(1.0, float(np.max(np.abs(want), initial=0.0)))
+                    if not np.all(np.abs(have - want) <= 1e-9 * scale):
+                        return f"{name}: other values than this FMU's QP of these horizons"
+                elif not np.array_equal(have, want):
+                    return f"{name}: other values than this FMU's QP of these horizons"
+            elif type(have) is not type(want) or have != want:
+                return f"{name}: {have!r}, expected {want!r}"
+        sense = mine["sense"]
+        if sense is not None and not (
+            isinstance(sense, np.ndarray)
+            and sense.dtype == np.intc
+            and sense.shape == (self.n_rows,)
+            and np.all((sense == 0) | (sense == 1) | (sense == 3))
+        ):
+            return (
+                f"sense (DAQP warm start): expected None or {self.n_rows} flags 0, 1 or 3 "
+                "(int32)"
+            )
+        return None
 
 
 class MPCCueing(MPCBase):
@@ -630,6 +714,73 @@ class MPCCueing(MPCBase):
     def __getstate__(self) -> dict[str, Any]:
         return self.__dict__.copy()  # no solver objects are kept between solves
 
+    def check_restored(self, running: MPCCueing | None = None) -> None:
+        """Check this instance, read from a saved state, before it solves: raise
+        ValueError naming what is wrong (:mod:`cueing.state_format` calls it).
+
+        The horizons in use and the key of every cached QP, preview-time vector and
+        reference map are one of the two phases' (``params``: onset, miscue); every
+        cached QP equals the one built for its key (:meth:`_CoupledQP.mismatch`) by
+        ``running`` (the instance the state replaces, set up with the same parameters:
+        its own QP of that key if it holds one) or, without it, by this instance's own
+        model; the preview times and reference maps equal theirs to the same tolerance;
+        the plan has one column per freedom. The cache of a horizon the running
+        instance does not hold is checked as fully as one it does."""
+        ref = self if running is None else running
+        p = ref.params
+        nf = len(ref.freedoms)
+        phases = {
+            (p.n_prediction, p.n_control, "perception"),
+            (p.n_prediction_miscue, p.n_control_miscue, p.miscue_cost),
+        }
+        now = (self.n_prediction, self.n_control, self._cost)
+        if now not in phases:
+            raise ValueError(
+                f"horizons and cost in use {now!r}, expected one of the phases' "
+                f"{sorted(phases)!r}"
+            )
+        for key, qp in self._qp_cache.items():
+            if key not in phases:
+                raise ValueError(f"_qp_cache: a QP of {key!r}, not a phase's {sorted(phases)!r}")
+            if not isinstance(qp, _CoupledQP):
+                raise ValueError(f"_qp_cache[{key!r}]: a {type(qp).__name__}, expected a QP")
+            hp, hu, cost = key
+            nvar = -(-hu // p.n_move_block) * nf
+            h, g_r = getattr(qp, "hessian", None), getattr(qp, "g_r", None)
+            if not (
+                isinstance(h, np.ndarray)
+                and h.shape == (nvar, nvar)
+                and isinstance(g_r, np.ndarray)
+                and g_r.shape == (nvar, 6 * hp)
+            ):
+                raise ValueError(
+                    f"_qp_cache[{key!r}]: hessian / g_r not of shapes {(nvar, nvar)} / "
+                    f"{(nvar, 6 * hp)} ({nf} freedoms, blocks of {p.n_move_block})"
+                )
+            reference = (running._qp_cache.get(key) if running is not None else None) or (
+                _CoupledQP(ref, hp, hu, cost)
+            )
+            problem = qp.mismatch(reference)
+            if problem is not None:
+                raise ValueError(f"_qp_cache[{key!r}]: {problem}")
+        horizons = {hp for hp, _hu, _cost in phases}
+        for hp, tau in self._taus.items():
+            want = _preview_times(hp, ref._T) if hp in horizons else None
+            if want is None or not _close(tau, want):
+                raise ValueError(f"_taus[{hp!r}]: not the preview times of a phase's horizon")
+        for hp, maps in self._ref_maps6.items():
+            if hp not in horizons or not (isinstance(maps, tuple) and len(maps) == 2):
+                raise ValueError(f"_ref_maps6[{hp!r}]: not the maps of a phase's horizon")
+            want_maps = (
+                running._ref_maps6.get(hp) if running is not None else None
+            ) or _reference_maps_of(ref._AvT, ref._BvT, ref._Cv, hp)
+            if not all(_close(a, b) for a, b in zip(maps, want_maps, strict=True)):
+                raise ValueError(f"_ref_maps6[{hp!r}]: other maps than this FMU's")
+        for name in ("_plan", "_plan_q", "_plan_qd", "last_solution"):
+            plan = getattr(self, name)
+            if plan is not None and not (plan.ndim == 2 and plan.shape[1] == nf):
+                raise ValueError(f"{name}: shape {plan.shape}, expected (n, {nf})")
+
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
 
@@ -668,8 +819,7 @@ class MPCCueing(MPCBase):
         """Preview times ahead, mid-sample: ``(k + 0.5) T``, k = 0..hp-1 (cached per hp)."""
         tau = self._taus.get(hp)
         if tau is None:
-            tau = np.arange(hp, dtype=float) + 0.5
-            tau *= self._T
+            tau = _preview_times(hp, self._T)
             self._taus[hp] = tau
         return tau
 
@@ -677,20 +827,7 @@ class MPCCueing(MPCBase):
         """Condensed car vestibular response at T: ``r = phi x + gam u`` (cached per hp)."""
         maps = self._ref_maps6.get(hp)
         if maps is None:
-            a, b, c = self._AvT, self._BvT, self._Cv
-            n = a.shape[0]
-            phi = np.empty((hp * 6, n))
-            gam = np.zeros((hp * 6, hp * 6))
-            ak = np.eye(n)
-            markov = []
-            for k in range(hp):
-                markov.append(c @ ak @ b)  # C A^k B
-                ak = a @ ak
-                phi[k * 6 : (k + 1) * 6] = c @ ak  # C A^(k+1)
-            for k in range(hp):
-                for j in range(k + 1):
-                    gam[k * 6 : (k + 1) * 6, j * 6 : (j + 1) * 6] = markov[k - j]
-            maps = (phi, gam)
+            maps = _reference_maps_of(self._AvT, self._BvT, self._Cv, hp)
             self._ref_maps6[hp] = maps
         return maps
 
