@@ -287,35 +287,64 @@ def _cmd_lap(args: argparse.Namespace) -> int:
     return 0
 
 
-#: Import names of the FMUs' runtime requirements (``resources/requirements.txt``) checked
-#: by ``cueing fmu-env`` (the FMUs import these at instantiation).
-_FMU_IMPORTS = {"numpy": "numpy", "scipy": "scipy", "control": "control"}
+#: Distributions checked by ``cueing fmu-env --check`` when no FMU file is at hand (an FMU's
+#: own ``resources/requirements.txt`` otherwise).
+_FMU_REQUIREMENTS = ("numpy", "scipy", "control")
+
+
+def _fmu_runtime(fmu: Path) -> tuple[list[str], str]:
+    """The requirement lines of an FMU file and the Python version (``X.Y``) it is built
+    for (``resources/requirements.txt``, ``resources/python_env.json``); raise OSError,
+    KeyError, ValueError or zipfile.BadZipFile."""
+    import json
+    import zipfile
+
+    with zipfile.ZipFile(fmu) as z:
+        lines = z.read("resources/requirements.txt").decode().splitlines()
+        python = str(json.loads(z.read("resources/python_env.json"))["python"])
+    return [ln.strip() for ln in lines if ln.strip() and not ln.lstrip().startswith("#")], python
 
 
 def _cmd_fmu_env(args: argparse.Namespace) -> int:
     """Prepare (``python -m venv`` + ``pip install -r``) or check (``--check``) a Python
-    environment for the FMUs on this machine; prints the variable that selects it."""
+    environment for the FMUs on this machine; prints the variable that selects it. The
+    environment must have the Python version the FMU is built for (its
+    ``resources/python_env.json``) and every distribution of its requirements."""
+    import json
+    import re
+    import shutil
     import subprocess
     import zipfile
 
     env = Path(args.dir).resolve()
     fmu = args.fmu or REPO_ROOT / "build" / "fmu" / "Cueing.fmu"
     python = env / ("Scripts/python.exe" if os.name == "nt" else "bin/python")  # venv layout
-    if not args.check:
-        try:
-            with zipfile.ZipFile(fmu) as z:
-                requirements = z.read("resources/requirements.txt").decode()
-        except (OSError, KeyError, zipfile.BadZipFile) as exc:
+    running = f"{sys.version_info.major}.{sys.version_info.minor}"
+    try:
+        requirements, built_for = _fmu_runtime(fmu)
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile) as exc:
+        if not args.check:
             print(
-                f"error: {fmu}: no resources/requirements.txt ({exc}); build the FMUs "
-                "(cueing build) or name one with --fmu",
+                f"error: {fmu}: no resources/requirements.txt and python_env.json ({exc}); "
+                "build the FMUs (cueing build) or name one with --fmu",
                 file=sys.stderr,
             )
             return 2
+        requirements, built_for = list(_FMU_REQUIREMENTS), running  # no FMU: the basics
+    if not args.check:
         if not python.is_file():
-            subprocess.run([sys.executable, "-m", "venv", str(env)], check=True)
+            base = sys.executable if built_for == running else shutil.which(f"python{built_for}")
+            if base is None:
+                print(
+                    f"error: {fmu} is built for Python {built_for}, this is {running} and "
+                    f"there is no python{built_for} on PATH: create {env} with a Python "
+                    f"{built_for} (`python{built_for} -m venv {env}`) and run this again",
+                    file=sys.stderr,
+                )
+                return 2
+            subprocess.run([base, "-m", "venv", str(env)], check=True)
         req = env / "fmu-requirements.txt"
-        req.write_text(requirements, encoding="utf-8")
+        req.write_text("\n".join(requirements) + "\n", encoding="utf-8")
         done = subprocess.run([str(python), "-m", "pip", "install", "-q", "-r", str(req)])
         if done.returncode != 0:
             print(f"error: pip install -r {req} failed in {env}", file=sys.stderr)
@@ -323,28 +352,35 @@ def _cmd_fmu_env(args: argparse.Namespace) -> int:
     if not python.is_file():
         print(f"error: {env}: not a Python environment (no bin/python)", file=sys.stderr)
         return 2
+    names = [re.split(r"[<>=!~;\[ ]", r, maxsplit=1)[0] for r in requirements]
     probe = (
-        "import importlib.util, sys; "
-        f"print(sys.version_info[:2], [m for m in {list(_FMU_IMPORTS)!r} "
-        "if importlib.util.find_spec(m) is None])"
+        "import importlib.metadata as m, json, sys\n"
+        "def have(n):\n"
+        "    try:\n        m.version(n)\n        return True\n"
+        "    except m.PackageNotFoundError:\n        return False\n"
+        f"print(json.dumps(['%d.%d' % sys.version_info[:2], [n for n in {names!r} "
+        "if not have(n)]]))"
     )
     out = subprocess.run([str(python), "-c", probe], capture_output=True, text=True)
-    version, _, missing_text = out.stdout.strip().partition(") ")
-    missing = [m.strip(" '") for m in missing_text.strip("[]").split(",") if m.strip(" '")]
-    running = str(sys.version_info[:2])
-    if out.returncode != 0 or missing or version + ")" != running:
+    try:
+        version, missing = json.loads(out.stdout.strip().splitlines()[-1])
+    except (ValueError, IndexError):
+        print(f"error: {env}: its Python does not run ({out.stderr.strip()[-300:]})",
+              file=sys.stderr)  # fmt: skip
+        return 2
+    if missing or version != built_for:
         what = (
-            f"missing {', '.join(_FMU_IMPORTS[m] for m in missing)}"
+            f"missing {', '.join(missing)}"
             if missing
-            else f"Python {version}), the FMUs are built for {running}"
+            else f"Python {version}, the FMUs are built for {built_for}"
         )
         print(
             f"error: {env}: {what}; prepare it with `cueing fmu-env {args.dir}` "
-            f"(pip install -r the FMU's resources/requirements.txt)",
+            f"(pip install -r the FMU's resources/requirements.txt, in a Python {built_for})",
             file=sys.stderr,
         )
         return 2
-    print(f"{env}: the FMUs' requirements are installed; use it with")
+    print(f"{env}: the FMUs' requirements are installed (Python {version}); use it with")
     print(f"  CUEING_FMU_PYTHON_ENV={env}")
     return 0
 
