@@ -60,7 +60,7 @@ def prepared(fmus: dict[str, Path], tmp_path_factory: pytest.TempPathFactory) ->
         pytest.skip(f"no private mount namespace here: {probe.stderr.strip()}")
     env = tmp_path_factory.mktemp("fmu-env") / "env"
     assert main(["fmu-env", str(env), "--fmu", str(fmus["Cueing"])]) == 0
-    assert main(["fmu-env", str(env), "--check"]) == 0
+    assert main(["fmu-env", str(env), "--check", "--fmu", str(fmus["Cueing"])]) == 0
     from importlib.metadata import version
 
     fmpy = subprocess.run(
