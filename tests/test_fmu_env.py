@@ -12,8 +12,9 @@ from pathlib import Path
 from cueing.cli import main
 
 
-def test_check_passes_for_the_environment_running_the_tests(capsys) -> None:
-    assert main(["fmu-env", sys.prefix, "--check"]) == 0
+def test_check_passes_for_the_environment_running_the_tests(tmp_path: Path, capsys) -> None:
+    # no FMU file (a repository's build/fmu may hold FMUs of another Python): the basics
+    assert main(["fmu-env", sys.prefix, "--check", "--fmu", str(tmp_path / "none.fmu")]) == 0
     out = capsys.readouterr().out
     assert f"CUEING_FMU_PYTHON_ENV={Path(sys.prefix).resolve()}" in out
 
@@ -21,7 +22,7 @@ def test_check_passes_for_the_environment_running_the_tests(capsys) -> None:
 def test_check_names_the_missing_packages_and_the_command(tmp_path: Path, capsys) -> None:
     env = tmp_path / "empty"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(env)], check=True)
-    assert main(["fmu-env", str(env), "--check"]) == 2
+    assert main(["fmu-env", str(env), "--check", "--fmu", str(tmp_path / "none.fmu")]) == 2
     err = capsys.readouterr().err
     assert "missing numpy, scipy, control" in err and f"cueing fmu-env {env}" in err
 
