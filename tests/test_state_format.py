@@ -552,7 +552,7 @@ def test_the_declarations_cover_what_runs_hold() -> None:
 
 
 class _StoppedError(Exception):
-    """Raised by the stand-in for ``daqp.solve``: the real call is never made."""
+    """Raised by the stand-in for DAQP's ``Model.setup``: the real call is never made."""
 
 
 def test_a_cached_qp_of_a_horizon_the_instance_does_not_hold_is_checked_in_full(
@@ -564,10 +564,11 @@ def test_a_cached_qp_of_a_horizon_the_instance_does_not_hold_is_checked_in_full(
     array's shape, dtype, layout and values, the integer row indices, the horizons, the
     DAQP warm start; a key that is no phase's horizon is refused. Without that check (the
     class's declared ``check`` off) a Hessian of another size passes the structural check
-    (a QP's sizes are free: dtype and number of dimensions) and reaches ``daqp.solve``,
-    which takes the number of variables from the constraint matrix and reads ``n * n``
-    values of the Hessian with no size check (daqp.pyx: ``H_ptr = &H[0, 0]``): 49 values
-    from an array of 1, out of bounds (a stand-in records the call and stops it)."""
+    (a QP's sizes are free: dtype and number of dimensions) and reaches DAQP's
+    ``Model.setup`` (as ``daqp.solve``), which takes the number of variables from the
+    constraint matrix and reads ``n * n`` values of the Hessian with no size check
+    (daqp.pyx: ``H_ptr = &H[0, 0]``): 49 values from an array of 1, out of bounds (a
+    stand-in records the call and stops it)."""
     from cueing.algorithms.mpc import coupled
 
     saved, running = _mpc_chain(120), _mpc_chain(20)
@@ -643,11 +644,18 @@ def test_a_cached_qp_of_a_horizon_the_instance_does_not_hold_is_checked_in_full(
     sf.check_types(restored, state, schema)  # admitted: sizes are free, dtype and ndim match
     calls: list[tuple[tuple[int, ...], ...]] = []
 
-    def stand_in(h: Any, f: Any, a: Any, *args: Any, **kwargs: Any) -> Any:
-        calls.append((h.shape, f.shape, a.shape))
-        raise _StoppedError
+    class StandIn:
+        """In place of this thread's DAQP workspace (``coupled._daqp_model``): records the
+        arrays ``setup`` is given and stops the step before DAQP reads them."""
 
-    monkeypatch.setattr(coupled.daqp, "solve", stand_in)
+        def __init__(self) -> None:
+            self.settings: dict[str, Any] = {}
+
+        def setup(self, h: Any, f: Any, a: Any, *args: Any, **kwargs: Any) -> Any:
+            calls.append((h.shape, f.shape, a.shape))
+            raise _StoppedError
+
+    monkeypatch.setattr(coupled, "_daqp_model", lambda: (StandIn(), [None, None, None]))
     chain = restored["chain"]
     with pytest.raises(_StoppedError):
         for k in range(120, 140):  # the next MPC sample solves with the miscue QP

@@ -1039,10 +1039,12 @@ class MPCCueing(MPCBase):
                 flag = int(model.update(bupper=upper, blower=lower, sense=sense))
             else:
                 model.settings = {"iter_limit": int(self.params.n_max_solver_iterations)}
+                last[:] = [None, None, None]  # a setup that raises leaves no stale match
                 flag, _t = model.setup(qp.hessian, g, a_mat, upper, lower, sense)
                 flag = int(flag)
-                last[:] = [qp.hessian, g, a_mat]
                 same = flag >= 0
+                if same:
+                    last[:] = [qp.hessian, g, a_mat]
             if flag >= 0:
                 x, _fval, flag, info = model.solve()
                 flag = int(flag)
