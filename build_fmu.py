@@ -467,15 +467,18 @@ def build_all(
             f"unknown FMU(s) {sorted(unknown)}, expected any of {[s.model for s in FMUS]}"
         )
     paths = []
+    current = []
     for spec in specs:
         path = out / f"{spec.model}.fmu"
         if force or not is_up_to_date(spec, out):
             if not quiet:
                 print(f"building {path} ...", flush=True)
             build_one(spec, out)
-        elif not quiet:
-            print(f"{path} is up to date", flush=True)
+        else:
+            current.append(spec.model)
         paths.append(path)
+    if current and not quiet:  # one line for all the FMUs that needed nothing
+        print(f"FMUs up to date in {out}: {', '.join(current)}", flush=True)
     return paths
 
 

@@ -15,7 +15,8 @@
 ``cueing compare [SCENARIO] [--out DIR]``
     Classical, LQG, MPC and NOC on one scenario through the FMU chain (default
     ``results/<name>/``): ``comparison.csv``, ``comparison.md``, the figures,
-    ``report.html`` and one subfolder per run; a compact summary on the terminal. Exit 2
+    ``comparison.html`` and one subfolder per run (no name shared with ``cueing run``'s
+    files, so both can use ``results/<name>/``); a compact summary on the terminal. Exit 2
     on an error.
 ``cueing ssp [SCENARIO] [--out FILE] [--stop-time T]``
     Write the scenario's FMU chain as an SSP 1.0 archive for other masters (fmpy's SSP
@@ -603,7 +604,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--format",
         choices=RESULT_FORMATS,
         default="parquet",
-        help="results file format: results.parquet or results.csv (default parquet)",
+        help="results file format: results.parquet or results.csv (default: parquet)",
     )
     run.add_argument(
         "--output-interval",
@@ -611,7 +612,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=DEFAULT_OUTPUT_INTERVAL,
         metavar="S",
         help=f"time between the results file's rows [s], rounded up to a multiple of the step "
-        f"(default {DEFAULT_OUTPUT_INTERVAL:g}; 0: every step); the metrics use every step",
+        f"(default: {DEFAULT_OUTPUT_INTERVAL:g}; 0: every step); the metrics use every step",
     )
     run.add_argument(
         "--realtime",
@@ -707,7 +708,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="track CSV: edit the database line to another season's layout "
         "(cueing.io.layouts: '2023' removes Catalunya's turn-14/15 chicane)",
     )
-    lp.add_argument("--csv", action="store_true", help="also write it as a telemetry CSV")
+    lp.add_argument("--csv", action="store_true", help="also write it as a telemetry CSV (lap_telemetry.csv)")
     lp.add_argument(
         "--onset-duration",
         type=float,
@@ -724,7 +725,7 @@ def build_parser() -> argparse.ArgumentParser:
     fenv.add_argument("dir", type=Path, help="the environment (created if missing)")
     fenv.add_argument("--check", action="store_true", help="only check, install nothing")
     fenv.add_argument(
-        "--fmu", type=Path, help="FMU whose requirements to install (default build/fmu/Cueing.fmu)"
+        "--fmu", type=Path, help="FMU whose requirements to install (default: build/fmu/Cueing.fmu)"
     )
     fenv.set_defaults(func=_cmd_fmu_env)
 

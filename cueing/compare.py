@@ -108,7 +108,7 @@ COMPARISON_FILES: tuple[str, ...] = (
     "comparison_switched.png",
     "comparison_channels.png",
     "comparison_legs.png",
-    "report.html",
+    "comparison.html",
 )
 #: ``strategy`` choices of :func:`run_comparison`.
 STRATEGIES: tuple[str, ...] = ("baseline", "switched", "both")
@@ -619,6 +619,14 @@ def _staged(out: Path) -> Iterator[tuple[Path, list[str]]]:
             shutil.rmtree(stage)
 
 
+def _checked_fmu_dir(fmu_dir: Path | None, progress: bool) -> Path:
+    """The FMUs' folder for every run of a comparison, built or checked once here (at most
+    one line of output), so that each run only checks that the files are present."""
+    from .runner import ensure_fmus
+
+    return ensure_fmus(fmu_dir, quiet=not progress)["Cueing"].parent
+
+
 def _run_one(
     scenario: Scenario,
     algorithm: str,
@@ -657,7 +665,7 @@ def _channels_legs_report(
     report_title: str,
 ) -> list[str]:
     """The files every comparison writes into ``stage`` (braking and lap alike): the
-    per-channel figure, the leg-space figure and ``report.html``; returns their names."""
+    per-channel figure, the leg-space figure and ``comparison.html``; returns their names."""
     from .report import channels_figure, leg_figure
     from .report_html import comparison_report
     from .runner import ensure_fmus
@@ -671,14 +679,14 @@ def _channels_legs_report(
         title=legs_title,
     )
     comparison_report(
-        stage / "report.html",
+        stage / "comparison.html",
         report_title,
         rows,
         runs,
         fmus=ensure_fmus(fmu_dir, quiet=True),
         scenario_file=str(scenario.path) if scenario.path else None,
     )
-    return ["comparison_channels.png", "comparison_legs.png", "report.html"]
+    return ["comparison_channels.png", "comparison_legs.png", "comparison.html"]
 
 
 def run_comparison(
@@ -737,6 +745,7 @@ def run_comparison(
     out.mkdir(parents=True, exist_ok=True)
     for name in COMPARISON_FILES:
         (out / name).unlink(missing_ok=True)
+    fmu_dir = _checked_fmu_dir(fmu_dir, progress)
     try:
         hexapod = hexapod_from_parameters(scenario.hexapod_parameters)
     except ValueError as exc:
@@ -905,7 +914,7 @@ LAP_COMPARISON_FILES: tuple[str, ...] = (
     "comparison_lap.png",
     "comparison_channels.png",
     "comparison_legs.png",
-    "report.html",
+    "comparison.html",
 )
 
 
@@ -1048,7 +1057,7 @@ def run_lap_comparison(
     ``noc_trajectory.npz``, ``comparison.csv`` and ``comparison.md`` (moved into place only
     when every run has succeeded), with the figures ``comparison_lap.png`` (each channel:
     the car driver's perceived cue against every run's, and the error),
-    ``comparison_channels.png``, ``comparison_legs.png`` and ``report.html``
+    ``comparison_channels.png``, ``comparison_legs.png`` and ``comparison.html``
     (:data:`LAP_COMPARISON_FILES`)."""
     from .report import lap_comparison_figure
 
@@ -1060,6 +1069,7 @@ def run_lap_comparison(
     out.mkdir(parents=True, exist_ok=True)
     for name in (*COMPARISON_FILES, *LAP_COMPARISON_FILES):
         (out / name).unlink(missing_ok=True)
+    fmu_dir = _checked_fmu_dir(fmu_dir, progress)
     noc = None
     if "noc" in runs:
         say("solving the six-DOF lap NOC problem ...")

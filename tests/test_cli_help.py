@@ -4,6 +4,8 @@ default of every argument that has one is shown."""
 from __future__ import annotations
 
 import argparse
+import re
+from pathlib import Path
 
 import pytest
 
@@ -28,6 +30,7 @@ def test_every_argument_has_help_and_shows_its_default(command: str) -> None:
         if d not in (None, False, argparse.SUPPRESS):
             assert "(default" in p._get_formatter()._get_help_string(action), action.dest
     assert "(default: None)" not in text and "(default: False)" not in text
+    assert not re.search(r"\(default(?!:)", text), f"cueing {command}: write '(default: X)'"
 
 
 def test_out_defaults_to_results_of_the_scenario() -> None:
@@ -41,6 +44,22 @@ def test_out_defaults_to_results_of_the_scenario() -> None:
         assert "results/<scenario name>" in (outs[0].help or ""), command
 
 
+def test_run_and_compare_share_the_default_folder_without_clobbering() -> None:
+    """``cueing run`` and ``cueing compare`` of one scenario both default to
+    results/<scenario name>/: no file name of a comparison (which it deletes before it
+    starts and then writes) is one of a run's, and a comparison's runs are in subfolders
+    named after the run, none of which is a run's file."""
+    from cueing.compare import COMPARISON_ALGORITHMS, COMPARISON_FILES, LAP_COMPARISON_FILES, LAP_RUNS
+    from cueing.runner import OUTPUT_FILES, RESULT_FILES
+
+    run_files = {*OUTPUT_FILES, *RESULT_FILES}
+    compare_files = {*COMPARISON_FILES, *LAP_COMPARISON_FILES}
+    assert "report.html" in run_files and "comparison.html" in compare_files
+    assert run_files.isdisjoint(compare_files)
+    subfolders = {*COMPARISON_ALGORITHMS, *(f"{a}-switched" for a in COMPARISON_ALGORITHMS)}
+    assert run_files.isdisjoint({*subfolders, *LAP_RUNS})
+
+
 def test_compare_prints_a_compact_summary_not_the_markdown_table(capsys, tmp_path) -> None:
     """``cueing compare`` prints one short line per run (rich table, no markdown pipes, at
     most 8 columns, each line within 110 characters); the full table is only in
@@ -52,7 +71,7 @@ def test_compare_prints_a_compact_summary_not_the_markdown_table(capsys, tmp_pat
             {"algorithm": a, **extra, **{c: (3 if f == "d" else 0.123456) for c, _h, f in cols}}
             for a in ("classical", "lqg", "mpc", "noc")
         ]
-        print_comparison_summary(rows, [tmp_path / "report.html"], tmp_path / "comparison.md")
+        print_comparison_summary(rows, [tmp_path / "comparison.html"], tmp_path / "comparison.md")
         out = capsys.readouterr().out
         lines = out.splitlines()
         assert "|" not in out, out
@@ -88,3 +107,13 @@ def test_summaries_keep_the_units_and_print_round_off_as_zero(capsys, tmp_path) 
     y = next(line for line in out.splitlines() if line.startswith("y "))
     assert y.split()[1] == "0", y
     assert "not found" in next(line for line in out.splitlines() if line.startswith("x "))
+
+
+def test_fmus_up_to_date_is_one_line(build_module, fmu_dir: Path, capsys) -> None:
+    """With every FMU current, the build check that every run and comparison does prints
+    one line, not one per FMU (a comparison does it once for all its runs,
+    cueing.compare._checked_fmu_dir)."""
+    build_module.build_all(fmu_dir)
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("FMUs up to date in "), lines
+    assert all(s.model in lines[0] for s in build_module.FMUS)

@@ -162,12 +162,12 @@ def test_lap_outputs(sweeper: Path) -> None:
         for ch in ("x", "y", "yaw"):  # roll/pitch: the lap car does not roll or pitch
             assert math.isfinite(float(r[f"correlation_{ch}"])), (label, ch)
         assert math.isfinite(float(r["noc_cost"]))
-    html = (out / "report.html").read_text()
+    html = (out / "comparison.html").read_text()
     for label in LAP_RUNS:
         assert label in html
     # the segment is the scenario's time span, not the lap's start
     t0 = LAP_SEGMENTS["sweeper"].start
-    assert f"{t0:.2f}" in (out / "report.html").read_text()
+    assert f"{t0:.2f}" in (out / "comparison.html").read_text()
 
 
 def _check_findings(name: str, out: Path) -> None:
