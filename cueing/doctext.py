@@ -1032,12 +1032,24 @@ def doc_facts() -> dict[str, float | int]:
     (:func:`cueing.platform.servo_tracking_margin` of the default servo and hexapod), the
     six-channel cost's rotation weight (:data:`cueing.noc.ROTATION_WEIGHT`), the number of
     classes a saved state may hold (:data:`cueing.state_format.STATE_TYPES`), the LQG
-    ``LAP_TUNING`` values the text names."""
+    ``LAP_TUNING`` values the text names; for docs/noc6.md and docs/mpc-6dof.md the lap
+    NOC's settings (:data:`cueing.compare.LAP_NOC_WINDOW` ...), the default safety layer's
+    singularity floor and leg brake and the leg travel of that brake from 0.25 m/s, the
+    tilt-rate threshold and the MPC's lap decay time."""
     from .algorithms.lqg import LAP_TUNING
+    from .algorithms.mpc import LAP_TUNING as MPC_LAP_TUNING
+    from .compare import (
+        LAP_NOC_OVERLAP,
+        LAP_NOC_SINGULARITY_FACTOR,
+        LAP_NOC_TOLERANCE,
+        LAP_NOC_WINDOW,
+    )
     from .hexapod import default_hexapod
-    from .noc import ROTATION_WEIGHT
+    from .noc import JOIN_ATTEMPTS, ROTATION_WEIGHT, SINGULARITY_STOP_GAIN
     from .platform import ServoParameters, servo_tracking_margin
+    from .safety import SINGULARITY_MARGIN, SafetyLayer
     from .state_format import STATE_TYPES
+    from .vestibular import TILT_RATE_THRESHOLD
 
     servo = ServoParameters()
     v_max = float(default_hexapod().limits.max_velocity)
@@ -1048,6 +1060,21 @@ def doc_facts() -> dict[str, float | int]:
         "max_leg_velocity": v_max,
         "rotation_weight": float(ROTATION_WEIGHT),
         "state_types": len(STATE_TYPES),
+    }
+    layer = SafetyLayer(default_hexapod(), 1e-3)
+    out |= {
+        "noc_lap_window_s": float(LAP_NOC_WINDOW),
+        "noc_lap_overlap_s": float(LAP_NOC_OVERLAP),
+        "noc_lap_tolerance": float(LAP_NOC_TOLERANCE),
+        "noc_lap_singularity_factor": float(LAP_NOC_SINGULARITY_FACTOR),
+        "noc_join_attempts": int(JOIN_ATTEMPTS),
+        "singularity_stop_gain": float(SINGULARITY_STOP_GAIN),
+        "safety_singularity_margin": float(SINGULARITY_MARGIN),
+        "safety_sigma_floor": float(layer.sigma_min),
+        "safety_a_brake": float(layer.a_brake),
+        "stop_travel_mm_at_0p25": 1e3 * 0.25**2 / (2 * float(layer.a_brake)),
+        "tilt_rate_threshold_deg_s": math.degrees(float(TILT_RATE_THRESHOLD)),
+        "mpc_lap_reference_decay_time_s": float(MPC_LAP_TUNING["reference_decay_time"]),
     }
     for k, v in LAP_TUNING.items():
         if isinstance(v, int | float) and not isinstance(v, bool):
