@@ -131,6 +131,8 @@ def test_blocks_of_committed_benchmark_outputs() -> None:
         assert replace_blocks(text, new, keep_unknown=True) == text, (
             f"{path.name}: differs from benchmarks/results/; run `python -m cueing.doctext --speed`"
         )
+
+
 def test_inline_figures_are_written_from_their_results_file(tmp_path: Path) -> None:
     """An inline figure's text is the value at its key path, formatted by its spec; a missing
     file, key or index is an error naming the figure."""
@@ -184,3 +186,28 @@ def test_inline_figures_match_the_committed_results_files() -> None:
         assert isinstance(meta, dict), name
         for key in ("date_utc", "commit", "command"):
             assert meta.get(key), f"benchmarks/results/{name}.json: meta.{key} missing"
+
+
+def test_mpc_lap_decay_time_is_the_one_the_sweep_supports() -> None:
+    """docs/mpc-6dof.md, "Lap tuning": of the decay times swept
+    (benchmarks/results/mpc_decay_sweep.json), the lap tuning's is the only one at which the
+    MPC's lateral RMS error is below the classical washout's on every segment with the
+    Cueing FMU's safety layer idle."""
+    from cueing.algorithms.mpc import LAP_TUNING
+
+    d = json.loads(
+        (
+            Path(__file__).parent.parent / "benchmarks" / "results" / "mpc_decay_sweep.json"
+        ).read_text(encoding="utf-8")
+    )
+    keys = {k for seg in d["segments"].values() for k in seg}
+    ok = {
+        k
+        for k in keys
+        if all(
+            seg[k]["rms_y_vs_classical_pct"] < 0 and seg[k]["safety_active_samples"] == 0
+            for seg in d["segments"].values()
+        )
+    }
+    chosen = "decay_" + f"{LAP_TUNING['reference_decay_time']:g}".replace(".", "p")
+    assert chosen in keys and ok == {chosen}, (ok, chosen)
