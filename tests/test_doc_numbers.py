@@ -200,7 +200,7 @@ def test_mpc_lap_decay_time_is_the_one_the_sweep_supports() -> None:
             Path(__file__).parent.parent / "benchmarks" / "results" / "mpc_decay_sweep.json"
         ).read_text(encoding="utf-8")
     )
-    keys = {k for seg in d["segments"].values() for k in seg}
+    keys = {k for seg in d["segments"].values() for k in seg if k.startswith("decay_")}
     ok = {
         k
         for k in keys
