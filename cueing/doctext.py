@@ -1035,7 +1035,8 @@ def doc_facts() -> dict[str, float | int]:
     ``LAP_TUNING`` values the text names; for docs/noc6.md and docs/mpc-6dof.md the lap
     NOC's settings (:data:`cueing.compare.LAP_NOC_WINDOW` ...), the default safety layer's
     singularity floor and leg brake and the leg travel of that brake from 0.25 m/s, the
-    tilt-rate threshold and the MPC's lap decay time."""
+    tilt-rate threshold and the MPC's lap decay time; for the README the default braking's
+    speeds and peak deceleration."""
     from .algorithms.lqg import LAP_TUNING
     from .algorithms.mpc import LAP_TUNING as MPC_LAP_TUNING
     from .compare import (
@@ -1075,6 +1076,15 @@ def doc_facts() -> dict[str, float | int]:
         "stop_travel_mm_at_0p25": 1e3 * 0.25**2 / (2 * float(layer.a_brake)),
         "tilt_rate_threshold_deg_s": math.degrees(float(TILT_RATE_THRESHOLD)),
         "mpc_lap_reference_decay_time_s": float(MPC_LAP_TUNING["reference_decay_time"]),
+    }
+    from .vehicle import BrakingManoeuvre, braking_manoeuvre
+
+    braking = BrakingManoeuvre()
+    out |= {  # the default braking's figures of the README (as docs/models.md's block)
+        "braking_peak_g": float(-np.min(braking_manoeuvre(braking).specific_force[:, 0]))
+        / 9.80665,
+        "braking_initial_kmh": 3.6 * float(braking.initial_speed),
+        "braking_final_kmh": 3.6 * float(braking.final_speed),
     }
     for k, v in LAP_TUNING.items():
         if isinstance(v, int | float) and not isinstance(v, bool):

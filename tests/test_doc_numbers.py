@@ -211,3 +211,20 @@ def test_mpc_lap_decay_time_is_the_one_the_sweep_supports() -> None:
     }
     chosen = "decay_" + f"{LAP_TUNING['reference_decay_time']:g}".replace(".", "p")
     assert chosen in keys and ok == {chosen}, (ok, chosen)
+
+
+def test_achieved_motion_criterion_holds_in_every_run_of_the_file() -> None:
+    """docs/fmu-vendor.md, "Achieved motion": the criterion (no end-stop hit, achieved leg
+    acceleration at most 1.05x the limit) is met in every run of
+    benchmarks/results/achieved_motion_laps.json, as the text says."""
+    d = json.loads(
+        (
+            Path(__file__).parent.parent / "benchmarks" / "results" / "achieved_motion_laps.json"
+        ).read_text(encoding="utf-8")
+    )
+    assert "1.05x" in d["criterion"]
+    runs = [
+        r for k, v in d.items() if k not in ("meta", "benchmark", "criterion") for r in v.values()
+    ]
+    assert len(runs) >= 16
+    assert all(r["end_stop_hits"] == 0 and r["acc_ratio"] <= 1.05 for r in runs)
