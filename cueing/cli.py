@@ -708,7 +708,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="track CSV: edit the database line to another season's layout "
         "(cueing.io.layouts: '2023' removes Catalunya's turn-14/15 chicane)",
     )
-    lp.add_argument("--csv", action="store_true", help="also write it as a telemetry CSV (lap_telemetry.csv)")
+    lp.add_argument(
+        "--csv", action="store_true", help="also write it as a telemetry CSV (lap_telemetry.csv)"
+    )
     lp.add_argument(
         "--onset-duration",
         type=float,

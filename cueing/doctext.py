@@ -22,6 +22,7 @@ Usage::
     python -m cueing.doctext --facts        # benchmarks/results/doc_facts.json: constants
                                             # the library gives, quoted inline (before --bench)
     python -m cueing.doctext --models --speed --bench --check   # tests/test_doc_numbers.py
+    python -m cueing.doctext --check        # the same, and --facts: all that needs no run
 
 Inline figures: ``<!--b:NAME:key.path:FMT-->text<!--/b-->`` in the README or any page of
 ``docs/`` stands for the value at ``key.path`` (dot-separated; integers index lists) of
@@ -1156,8 +1157,17 @@ def main(argv: list[str] | None = None) -> int:
         help="the inline figures <!--b:NAME:key:FMT-->...<!--/b--> of README.md and docs/*.md, "
         "from benchmarks/results/NAME.json",
     )
-    parser.add_argument("--check", action="store_true", help="exit 1 if a file differs")
+    parser.add_argument(
+        "--check",
+        action="store_true",
+        help="exit 1 if a file differs, rewrite nothing (alone: --models --speed --bench --facts)",
+    )
     args = parser.parse_args(argv)
+    nothing = args.folder is None and args.laps is None
+    if args.check and nothing and not (args.models or args.speed or args.bench or args.facts):
+        # --check alone: everything that needs no run (the models, the committed benchmark
+        # outputs and the library's facts), as tests/test_doc_numbers.py checks it
+        args.models = args.speed = args.bench = args.facts = True
     facts_stale = write_facts(check=args.check) if args.facts else False
     if args.folder is None and args.laps is None and not (args.models or args.speed or args.bench):
         if args.facts:

@@ -49,7 +49,12 @@ def test_run_and_compare_share_the_default_folder_without_clobbering() -> None:
     results/<scenario name>/: no file name of a comparison (which it deletes before it
     starts and then writes) is one of a run's, and a comparison's runs are in subfolders
     named after the run, none of which is a run's file."""
-    from cueing.compare import COMPARISON_ALGORITHMS, COMPARISON_FILES, LAP_COMPARISON_FILES, LAP_RUNS
+    from cueing.compare import (
+        COMPARISON_ALGORITHMS,
+        COMPARISON_FILES,
+        LAP_COMPARISON_FILES,
+        LAP_RUNS,
+    )
     from cueing.runner import OUTPUT_FILES, RESULT_FILES
 
     run_files = {*OUTPUT_FILES, *RESULT_FILES}

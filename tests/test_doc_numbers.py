@@ -228,3 +228,14 @@ def test_achieved_motion_criterion_holds_in_every_run_of_the_file() -> None:
     ]
     assert len(runs) >= 16
     assert all(r["end_stop_hits"] == 0 and r["acc_ratio"] <= 1.05 for r in runs)
+
+
+def test_check_alone_checks_everything_that_needs_no_run(capsys) -> None:
+    """``python -m cueing.doctext --check`` (no folder, no flag) checks the model blocks, the
+    blocks and inline figures of the committed benchmark outputs and the facts file, and
+    rewrites nothing: it passes on the committed docs."""
+    from cueing.doctext import main
+
+    before = {p: p.read_text(encoding="utf-8") for p in inline_files()}
+    assert main(["--check"]) == 0, capsys.readouterr().out
+    assert {p: p.read_text(encoding="utf-8") for p in inline_files()} == before
