@@ -13,7 +13,8 @@ LAP_TUNING` and each ``--decay`` value [s] instead of its ``reference_decay_time
 as the lap comparison runs it (``cueing.compare``, the Cueing FMU in the chain, into
 ``OUT/<segment>/<run>/``). Per run: the lateral perceived-error RMS [m/s^2] and
 correlation, the MPC's RMS against the classical one [%] and its correlation minus the
-classical one, and the samples at which the Cueing FMU's safety layer acted. ``--json``
+classical one, the six-channel cost (``cost6``, :func:`cueing.compare.lap_noc_cost`), and
+the samples at which the Cueing FMU's safety layer acted. ``--json``
 writes them (``segments.<segment>.<classical | decay_<value>>.<figure>``, the decay values
 under ``decays``) with their provenance (``benchmarks/results_json.py``), for the docs'
 inline figures (docs/mpc-6dof.md, "Lap tuning"). Not a timed benchmark: about 0.5-2 min
@@ -44,6 +45,7 @@ def _figures(row: dict[str, Any]) -> dict[str, Any]:
     return {
         "rms_y": float(row["rms_perceived_error_y"]),
         "corr_y": float(row["correlation_y"]),
+        "cost6": float(row["noc_cost"]),
         "safety_active_samples": int(row["safety_active_samples"]),
         "n_limit_violations": int(row["n_limit_violations"]),
     }

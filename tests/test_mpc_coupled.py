@@ -485,9 +485,64 @@ def _monza_braking(n: int) -> tuple[np.ndarray, np.ndarray]:
     return m.specific_force[k0 : k0 + n], m.angular_velocity[k0 : k0 + n]
 
 
-#: The lap tuning with the reference decaying with 0.5 s: relaxed retries on Monza.
+#: The lap tuning with the reference decaying with 0.5 s and without the tail's trust region
+#: (``plan_change_margin = 0``, the formulation before 2026-12-17): relaxed retries on Monza.
 _RELAXING = {"freedoms": "surge,sway,roll,pitch,yaw", "tilt_perceived_rate_bound": True,
-             "reference_decay_time": 0.5}  # fmt: skip
+             "reference_decay_time": 0.5, "plan_change_margin": 0.0}  # fmt: skip
+
+
+def test_tail_trust_region_keeps_the_plan_inside_the_stroke_on_monza() -> None:
+    """The lap tuning with the reference decaying with 0.6 s, Monza from 8 s (2.5 s), the
+    Cueing FMU's composition (the MPC planning inside the safety layer's envelope, the layer
+    behind it). Without the trust region of the plan's tail (``plan_change_margin = 0``)
+    the tail (samples Hu..Hp, coasting) swings from one side to the other between solves
+    (sway +-0.5 m, surge -0.6 m: from 8.48 s, at every decay time 0.5-1 s), where the stroke
+    rows linearised at the last plan do not hold (the accepted plans' legs 0.6 m beyond the
+    stroke, exact kinematics), until relaxed retries from 9.6 s and the layer acting on a
+    third of the samples (measured 828 of 2500; 3334 of the 5000 of the lap segment through
+    the chain, docs/mpc-6dof.md). With it (the default 10 mm): every accepted plan inside
+    the layer's envelope (the MPC's stroke bound plus its 3 mm ``leg_length_margin``;
+    measured at most 1 mm beyond the bound), no relaxed retry, the layer idle (measured 0;
+    asserted <= 1 % of the samples)."""
+    from cueing.algorithms.mpc import LAP_TUNING
+    from cueing.safety import SafeCueing, resolve_stroke_margin
+
+    f, w = _monza_braking(2500)
+    hx = default_hexapod()
+    margin = resolve_stroke_margin(None, hx)
+    got = {}
+    for trust in (0.01, 0.0):
+        params = MPCParameters(**{**LAP_TUNING, "reference_decay_time": 0.6,
+                                  "plan_change_margin": trust})  # fmt: skip
+        alg = MPCCueing(DT, params, hexapod=hx.with_stroke_margin(margin))
+        layer = SafetyLayer(hx, DT, initial_pose=alg.initial_pose, stroke_margin=margin)
+        chain = SafeCueing(alg, layer)
+        lim = alg.hexapod.limits
+        lo = lim.min_length + params.leg_length_margin
+        hi = lim.max_length - params.leg_length_margin
+        excess = [0.0]
+        solve = alg.solve_qp
+
+        def checked(*args, _solve=solve, _alg=alg, _excess=excess, _lo=lo, _hi=hi, **kw):  # type: ignore[no-untyped-def]
+            res = _solve(*args, **kw)
+            if res["accepted"]:
+                pose = np.tile(_alg.initial_pose, (res["q"].shape[0], 1))
+                pose[:, list(_alg.freedoms)] += res["q"]
+                legs = hx.leg_lengths(pose)
+                _excess[0] = max(_excess[0], float(np.max(np.maximum(_lo - legs, legs - _hi))))
+            return res
+
+        alg.solve_qp = checked  # type: ignore[method-assign]
+        active = 0
+        for k in range(len(f)):
+            chain.step(f[k], w[k])
+            active += layer.active
+        got[trust] = (active, excess[0], alg.relaxed_solves)
+    active, excess, relaxed = got[0.01]
+    assert active <= 0.01 * len(f) and relaxed == 0, got
+    assert excess <= params.leg_length_margin, got
+    active, excess, relaxed = got[0.0]  # the formulation before
+    assert active > 0.1 * len(f) and excess > 0.1 and relaxed > 0, got
 
 
 def test_daqp_workspace_gives_the_solution_of_a_fresh_solve() -> None:

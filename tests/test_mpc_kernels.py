@@ -53,6 +53,16 @@ def _reference_rows(alg, qp, x0):
           (-amax - base_a).ravel()]  # fmt: skip
     hi = [(lim.max_length - mlen - base).ravel(), (vmax - base_v).ravel(),
           (amax - base_a).ravel()]  # fmt: skip
+    if p.plan_change_margin > 0.0 and len(idx) > 1 and alg._plan_q is not None:
+        # the tail's trust region: the linearised length (base + row z) at samples Hu and
+        # Hp within the margin of the length at the linearisation pose, where that meets
+        # the stroke interval
+        s_lo, s_hi = lo[0].reshape(-1, 6), hi[0].reshape(-1, 6)
+        for i in np.flatnonzero(np.isin(ks, [qp.hu, qp.hp])):
+            t_lo = np.maximum(s_lo[i], lengths[ks[i]] - p.plan_change_margin - base[i])
+            t_hi = np.minimum(s_hi[i], lengths[ks[i]] + p.plan_change_margin - base[i])
+            meet = t_lo <= t_hi
+            s_lo[i, meet], s_hi[i, meet] = t_lo[meet], t_hi[meet]
     kt = qp.tilt_k
     for j in alg._tilt_rows:
         rows.append(qp.gam_v[kt - 1, j, :])

@@ -64,11 +64,35 @@ layer stayed idle, ``benchmarks/mpc_decay_sweep.py``), ``c_i = (J' q')_i``, the
 velocity-product term (:meth:`~cueing.hexapod.Hexapod.leg_accelerations` at zero pose
 acceleration). ``q_bar_k, q'_bar_k`` are the poses and rates the last plan predicted
 (shifted by one sample; at the first solve, the current state held): a real-time-iteration
-sequential QP, as the surge problem's velocity and acceleration rows. The stroke is
+sequential QP, as the surge problem's velocity and acceleration rows; beyond the last
+plan's end (its sample Hp, one sample short of the new Hp) the trajectory coasts on at
+its last rate, as the shifted plan does with the input zero. The stroke is
 linearised too (no exact interval exists for several freedoms): ``l_i`` is convex, so the
 linearised row errs by ``0.5 dq^T H_i dq`` with ``dq = q_k - q_bar_k`` the change of plan
 between solves, covered by ``leg_length_margin`` at the plan's slow changes; the safety
 layer downstream (:mod:`cueing.safety`) is the guarantee, as for every algorithm.
+
+Trust region of the tail (``plan_change_margin``, with more than one freedom)
+    The plan's changes are slow where the input acts (the leg acceleration rows and the
+    perceived error bind them), not in the tail: after ``Hu`` the pose coasts, and the
+    cost there is nearly flat in the translations (only the small washout weights). Without
+    a bound the tail swung between solves from one side of the workspace to the other
+    (Monza from 8 s, lap tuning, at every decay time 0.5-1 s: sway +-0.5 m, surge -0.6 m
+    at ``Hp``, period two, from 8.48 s), where the rows linearised at the last plan's
+    tail no longer describe the legs: the accepted plans' legs went up to 0.69 m beyond
+    the stroke (exact kinematics), and from there the linearised rows of the next state
+    failed (relaxed retries) and the safety layer acted on two thirds of the segment's
+    samples at 0.6-0.8 and 1 s (at 0.9 s, by chance, on none). The stroke rows at ``Hu``
+    and ``Hp`` are therefore narrowed to the trust region ``|J_i(q_bar_k) (q_k - q_bar_k)|
+    <= plan_change_margin`` (the rows' bounds only, no new row; a leg whose trust interval
+    misses the stroke keeps the stroke's): with 10 mm the linearisation error there stays
+    below ``leg_length_margin`` (measured on that segment: every plan within 1 mm of the
+    stroke bound, no relaxed retry, the layer idle;
+    ``tests/test_mpc_coupled.py::test_tail_trust_region_keeps_the_plan_inside_the_stroke_on_monza``).
+    A tail that has to move further (a new corner) takes several solves, 10 mm of leg
+    length per 40 ms. The paper's surge problem (one freedom) does not use it: there every
+    leg's row bounds the one freedom, and with it the default braking planned another
+    stopping point (0.77 of the rear excursion instead of 0.60).
 
 Perceived tilt rate (``tilt_perceived_rate_bound``)
     The rate rows above bound the *demanded* roll and pitch (Euler) rates. The simulator
@@ -375,6 +399,8 @@ class _CoupledQP:
         self.tilt_k = np.array(sorted({min((b + 1) * blk, hu) for b in range(nb)}), np.intp)
         self.rate_k = np.arange(1, hp + 1, dtype=np.intp)
         self.stroke_k = np.array(sorted(set(range(1, hu + 1)) | {hp}), dtype=np.intp)
+        # positions in stroke_k of the tail's trust-region samples Hu and Hp
+        self.trust_idx = np.searchsorted(self.stroke_k, sorted({hu, hp})).astype(np.intp)
         self.acc_sel = sel[np.array(acc_b, dtype=np.intp)]
         self.hp, self.hu, self.nvar, self.cost = hp, hu, nvar, cost
         # constant parts of the constraint rows (:meth:`CoupledMPCCueing._constraints`):
@@ -646,6 +672,7 @@ class MPCCueing(MPCBase):
             [lim.min_length, lim.max_length, lim.max_velocity, lim.max_acceleration]
         )
         self._eos_buf = (*(np.zeros(6) for _ in range(7)), np.empty((3, 6)))
+        self._trust_buf = (np.empty(6), np.empty((6, 6)), np.empty(6))
         self._joints = np.ascontiguousarray(geo.platform_joints, dtype=float)
         self._h_minus_a = np.ascontiguousarray(
             np.array([0.0, 0.0, geo.neutral_height]) - geo.base_joints, dtype=float
@@ -896,7 +923,9 @@ class MPCCueing(MPCBase):
             pq, pv = self._plan_q[1:], self._plan_qd[1:]
             m = min(hp, pq.shape[0])
             q[1 : m + 1], qd[1 : m + 1] = pq[:m], pv[:m]
-            q[m + 1 :], qd[m + 1 :] = q[m], qd[m]
+            # beyond the last plan's end: its coast (zero input), as the shifted plan goes on
+            qd[m + 1 :] = qd[m]
+            q[m + 1 :] = q[m] + np.arange(1, hp - m + 1)[:, None] * self._T * qd[m]
         q += self.initial_pose[sel]  # initial_pose + deviation
         if not isinstance(sel, slice):
             pose[:, sel], rate[:, sel] = q, qd
@@ -923,6 +952,8 @@ class MPCCueing(MPCBase):
             fq, fv, qp.stroke_k, qp.gam_stroke, qp.rate_k, qp.gam_rate, qp.acc_k, qp.acc_compact,
             self._row_bounds, a_mat[:nl], lower[:nl], upper[:nl],
         )  # fmt: skip
+        if p.plan_change_margin > 0.0 and nf > 1 and self._plan_q is not None:
+            self._trust_tail(qp, pose, rate, lower, upper)
         lim = p.tilt_rate_limit
         nt = nl + qp.n_tilt_rows
         if nl < nt:
@@ -946,6 +977,29 @@ class MPCCueing(MPCBase):
             lower[nt:] = np.minimum(-lim - fp, ab)
             upper[nt:] = np.maximum(lim - fp, ab)
         return a_mat, lower, upper, fq, fv
+
+    def _trust_tail(
+        self, qp: _CoupledQP, pose: FloatArray, rate: FloatArray, lower: FloatArray,
+        upper: FloatArray,
+    ) -> None:  # fmt: skip
+        """Narrow the stroke rows at samples Hu and Hp, in place, to the trust region of the
+        plan's tail (``plan_change_margin``; module notes, "Constraints"): each leg's
+        linearised length within the margin of its length at the linearisation pose. A leg
+        whose interval does not meet the stroke's (a linearisation pose beyond the stroke by
+        more than the margin) keeps the stroke's."""
+        m = self.params.plan_change_margin
+        lmax = self._row_bounds[1]
+        legs, jac, cen = self._trust_buf
+        for j in qp.trust_idx:
+            k = qp.stroke_k[j]
+            kernels.kinematics(pose[k], rate[k], self._joints, self._h_minus_a, legs, jac, cen)
+            rows = slice(6 * j, 6 * j + 6)
+            lo, hi = lower[rows], upper[rows]  # views
+            base = lmax - hi  # the linearised length is base + (row) z
+            new_lo = np.maximum(lo, legs - m - base)
+            new_hi = np.minimum(hi, legs + m - base)
+            ok = new_lo <= new_hi
+            lo[ok], hi[ok] = new_lo[ok], new_hi[ok]
 
     def solve_qp(self, raise_on_failure: bool = False) -> dict[str, Any]:
         """Set up and solve the QP for the current state (no state change besides stats).

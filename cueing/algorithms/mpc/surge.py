@@ -261,6 +261,13 @@ class MPCParameters:
         to decay exponentially to rest with this time constant, through the car driver's
         vestibular model (module notes of :mod:`cueing.algorithms.mpc.coupled`,
         "Reference").
+    plan_change_margin : float
+        Coupled problem: trust region of the plan's tail [m], >= 0 (0 switches it off): at
+        the end of the control horizon ``Hu`` and of the prediction horizon ``Hp``, every
+        leg's linearised length stays within this of its length at the linearisation
+        trajectory (the last plan, shifted), so that the linearised stroke rows hold where
+        the plan goes (module notes of :mod:`cueing.algorithms.mpc.coupled`,
+        "Constraints"). Not used with one freedom (the paper's surge problem).
     preview : str
         Coupled problem: reference over the horizon, ``"none"`` (default) or ``"lap"``
         (the flying lap of ``preview_track_file`` looked up by ``car.lap_distance``).
@@ -311,6 +318,7 @@ class MPCParameters:
     n_move_block: int = 4
     tilt_perceived_rate_bound: bool = False
     reference_decay_time: float = 0.0
+    plan_change_margin: float = 0.01
     preview: str = "none"
     preview_track_file: str = ""
     preview_car: str = ""
