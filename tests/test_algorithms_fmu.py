@@ -79,6 +79,7 @@ def test_units_of_the_new_parameters() -> None:
         "angular_velocity_error_weight": "1", "rotation_velocity_weight": "1/s2",
         "rotation_displacement_weight": "1/s4", "tilt_rate_limit": "rad/s",
         "n_move_block": "1", "reference_decay_time": "s", "tilt_perceived_rate_bound": "1",
+        "plan_change_margin": "m",
         "preview": "", "preview_track_file": "", "preview_car": "",
     }  # fmt: skip
 

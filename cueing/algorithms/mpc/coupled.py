@@ -233,9 +233,10 @@ __all__ = ["LAP_TUNING", "CoupledMPCCueing", "MPCCueing"]
 #: "Perceived tilt rate"); without a preview, the reference decays with a 0.9 s time constant
 #: (module notes, "Reference"; chosen among the hold and 0.5-1.0 s by the segments' lateral
 #: RMS error and correlation against the classical washout and the safety layer's activity,
-#: ``benchmarks/mpc_decay_sweep.py``, docs/mpc-6dof.md "Lap tuning": 0.9 s beats the
+#: ``benchmarks/mpc_decay_sweep.py``, docs/mpc-6dof.md "Lap tuning": 0.9 s beat the
 #: classical lateral RMS on all five segments with the layer idle; 0.6-0.8 s and 1 s made
-#: the layer act on Monza).
+#: the layer act on Monza, through the plan's tail leaving the workspace at every decay
+#: time, which the tail's trust region, ``plan_change_margin``, removed on 2026-12-17).
 LAP_TUNING: dict[str, Any] = {
     "freedoms": "surge,sway,roll,pitch,yaw",
     "tilt_perceived_rate_bound": True,
