@@ -65,8 +65,9 @@ velocity-product term (:meth:`~cueing.hexapod.Hexapod.leg_accelerations` at zero
 acceleration). ``q_bar_k, q'_bar_k`` are the poses and rates the last plan predicted
 (shifted by one sample; at the first solve, the current state held): a real-time-iteration
 sequential QP, as the surge problem's velocity and acceleration rows; beyond the last
-plan's end (its sample Hp, one sample short of the new Hp) the trajectory coasts on at
-its last rate, as the shifted plan does with the input zero. The stroke is
+plan's end (its sample Hp, one sample short of the new Hp) the trajectory holds the last
+pose or, with the tail's trust region below, coasts on at its last rate, as the shifted
+plan does with the input zero. The stroke is
 linearised too (no exact interval exists for several freedoms): ``l_i`` is convex, so the
 linearised row errs by ``0.5 dq^T H_i dq`` with ``dq = q_k - q_bar_k`` the change of plan
 between solves, covered by ``leg_length_margin`` at the plan's slow changes; the safety
@@ -674,6 +675,8 @@ class MPCCueing(MPCBase):
         )
         self._eos_buf = (*(np.zeros(6) for _ in range(7)), np.empty((3, 6)))
         self._trust_buf = (np.empty(6), np.empty((6, 6)), np.empty(6))
+        # the tail's trust region (plan_change_margin), with more than one freedom
+        self._trust = p.plan_change_margin > 0.0 and nf > 1
         self._joints = np.ascontiguousarray(geo.platform_joints, dtype=float)
         self._h_minus_a = np.ascontiguousarray(
             np.array([0.0, 0.0, geo.neutral_height]) - geo.base_joints, dtype=float
@@ -924,9 +927,13 @@ class MPCCueing(MPCBase):
             pq, pv = self._plan_q[1:], self._plan_qd[1:]
             m = min(hp, pq.shape[0])
             q[1 : m + 1], qd[1 : m + 1] = pq[:m], pv[:m]
-            # beyond the last plan's end: its coast (zero input), as the shifted plan goes on
             qd[m + 1 :] = qd[m]
-            q[m + 1 :] = q[m] + np.arange(1, hp - m + 1)[:, None] * self._T * qd[m]
+            if self._trust:
+                # beyond the last plan's end: its coast (zero input), as the shifted plan
+                # goes on (the trust region's centre at Hp; module notes, "Constraints")
+                q[m + 1 :] = q[m] + np.arange(1, hp - m + 1)[:, None] * self._T * qd[m]
+            else:
+                q[m + 1 :] = q[m]
         q += self.initial_pose[sel]  # initial_pose + deviation
         if not isinstance(sel, slice):
             pose[:, sel], rate[:, sel] = q, qd
@@ -953,7 +960,7 @@ class MPCCueing(MPCBase):
             fq, fv, qp.stroke_k, qp.gam_stroke, qp.rate_k, qp.gam_rate, qp.acc_k, qp.acc_compact,
             self._row_bounds, a_mat[:nl], lower[:nl], upper[:nl],
         )  # fmt: skip
-        if p.plan_change_margin > 0.0 and nf > 1 and self._plan_q is not None:
+        if self._trust and self._plan_q is not None:
             self._trust_tail(qp, pose, rate, lower, upper)
         lim = p.tilt_rate_limit
         nt = nl + qp.n_tilt_rows
