@@ -499,8 +499,8 @@ def test_tail_trust_region_keeps_the_plan_inside_the_stroke_on_monza() -> None:
     (sway +-0.5 m, surge -0.6 m: from 8.48 s, at every decay time 0.5-1 s), where the stroke
     rows linearised at the last plan do not hold (the accepted plans' legs up to 0.62 m
     beyond the stroke, exact kinematics), until relaxed retries from 9.6 s and the layer
-    acting on a third of the samples (measured 833 of 2500; 3334 of the 5000 of the lap segment through
-    the chain, docs/mpc-6dof.md). With it (the default 10 mm): every accepted plan inside
+    acting on a third of the samples (measured 833 of 2500; 3334 of the 5000 of the lap
+    segment through the chain, docs/mpc-6dof.md). With it (the default 10 mm): every accepted plan inside
     the layer's envelope (the MPC's stroke bound plus its 3 mm ``leg_length_margin``;
     measured at most 0.7 mm beyond the bound), no relaxed retry, the layer idle (measured 0;
     asserted <= 1 % of the samples)."""
