@@ -500,10 +500,10 @@ def test_tail_trust_region_keeps_the_plan_inside_the_stroke_on_monza() -> None:
     rows linearised at the last plan do not hold (the accepted plans' legs up to 0.62 m
     beyond the stroke, exact kinematics), until relaxed retries from 9.6 s and the layer
     acting on a third of the samples (measured 833 of 2500; 3334 of the 5000 of the lap
-    segment through the chain, docs/mpc-6dof.md). With it (the default 10 mm): every accepted plan inside
-    the layer's envelope (the MPC's stroke bound plus its 3 mm ``leg_length_margin``;
-    measured at most 0.7 mm beyond the bound), no relaxed retry, the layer idle (measured 0;
-    asserted <= 1 % of the samples)."""
+    segment through the chain, docs/mpc-6dof.md). With it (the default 10 mm): every
+    accepted plan inside the layer's envelope (the MPC's stroke bound plus its 3 mm
+    ``leg_length_margin``; measured at most 0.7 mm beyond the bound), no relaxed retry, the
+    layer idle (measured 0; asserted <= 1 % of the samples)."""
     from cueing.algorithms.mpc import LAP_TUNING
     from cueing.safety import SafeCueing, resolve_stroke_margin
 
