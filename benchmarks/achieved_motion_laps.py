@@ -84,7 +84,8 @@ def _track(name: str) -> tuple[Track, LapCar]:
 
 
 def run(track: Track, car: LapCar, label: str, segment: tuple[float, float] | None,
-        margin: float | None) -> dict[str, float]:  # fmt: skip
+        margin: float | None,
+        overrides: dict[str, Any] | None = None) -> dict[str, float]:  # fmt: skip
     hx = default_hexapod()
     lim = hx.limits
     m = lap_motion(track, car, dt=DT)
@@ -93,9 +94,8 @@ def run(track: Track, car: LapCar, label: str, segment: tuple[float, float] | No
         k0, k1 = round(segment[0] / DT), min(m.time.size, round(segment[1] / DT))
     # as the Cueing FMU composes them: the algorithm plans inside the layer's envelope
     stroke_margin = resolve_stroke_margin(margin, hx)
-    alg = make_algorithm(
-        RUNS[label][0], DT, _settings(label), hexapod=hx.with_stroke_margin(stroke_margin)
-    )
+    settings = {**_settings(label), **(overrides or {})}
+    alg = make_algorithm(RUNS[label][0], DT, settings, hexapod=hx.with_stroke_margin(stroke_margin))
     layer = SafetyLayer(hx, DT, initial_pose=alg.initial_pose, stroke_margin=stroke_margin)
     chain = SafeCueing(alg, layer)
     platform = MotionSystem(hx, DT)
@@ -137,6 +137,8 @@ def run(track: Track, car: LapCar, label: str, segment: tuple[float, float] | No
         "velocity": peak[1],
         "acceleration": peak[2],
         "margin_mm": 1e3 * layer.stroke_margin,
+        "layer_active": layer.n_active_steps,
+        "layer_singularity": layer.n_singularity_steps,
         "wall": time.perf_counter() - t0,
         "cpu": time.process_time() - c0,
     }
@@ -163,6 +165,9 @@ def record(path: Path, track: str, label: str, r: dict[str, Any], meta: dict[str
         "demand_velocity_ratio": r["demand_velocity"],
         "demand_acc_ratio": r["demand_acceleration"],
         "lap_time_s": r["duration"],
+        "safety_active_samples": int(r["layer_active"]),
+        "safety_active_fraction": r["layer_active"] / max(1, round(r["duration"] / DT)),
+        "safety_singularity_samples": int(r["layer_singularity"]),
         "stroke_margin_mm": r["margin_mm"],
         "wall_s": r["wall"],
         "cpu_s": r["cpu"],
@@ -195,10 +200,21 @@ def main(argv: list[str] | None = None) -> int:
         help=f"results file (default for whole laps at the default margin: {JSON})",
     )
     ap.add_argument("--no-json", action="store_true", help="write no results file")
+    ap.add_argument("--set", nargs="*", default=[], metavar="NAME=VALUE",
+                    help="algorithm parameters over the lap settings, e.g. "
+                    "reference_decay_time=0.5 (numbers as float; default: none; no results "
+                    "file unless --json)")  # fmt: skip
     args = ap.parse_args(argv)
+    overrides: dict[str, Any] = {}
+    for item in args.set:
+        name, _, value = item.partition("=")
+        try:
+            overrides[name] = float(value)
+        except ValueError:
+            overrides[name] = value
     seg = tuple(args.segment) if args.segment else None
     out = args.json
-    if out is None and seg is None and args.margin is None and not args.no_json:
+    if out is None and seg is None and args.margin is None and not overrides and not args.no_json:
         out = JSON
     if args.no_json:
         out = None
@@ -207,10 +223,10 @@ def main(argv: list[str] | None = None) -> int:
     commit = results_json.commit()
     print(
         "| track | algorithm | simulated [s] | margin [mm] | end-stop hits | demand stroke "
-        "| achieved stroke | achieved velocity | achieved acceleration | verdict | wall [s] "
-        "| CPU [s] |"
+        "| achieved stroke | achieved velocity | achieved acceleration | verdict "
+        "| layer active [samples] | wall [s] | CPU [s] |"
     )
-    print("|---" * 12 + "|")
+    print("|---" * 13 + "|")
     failed = 0
     for name in args.tracks:
         track, car = _track(name)
@@ -224,13 +240,14 @@ def main(argv: list[str] | None = None) -> int:
                 "command": command,
                 "segment_s": list(seg) if seg else None,
             }
-            r = run(track, car, label, seg, args.margin)  # type: ignore[arg-type]
+            r = run(track, car, label, seg, args.margin, overrides)  # type: ignore[arg-type]
             ok = r["end_stop_hits"] == 0 and r["acceleration"] <= 1.05
             failed += not ok
             print(f"| {name} | {label} | {r['duration']:.1f} | {r['margin_mm']:.2f} "
                   f"| {r['end_stop_hits']} | {r['demand_stroke']:.3f} | {r['stroke']:.3f} "
                   f"| {r['velocity']:.3f} | {r['acceleration']:.3f} "
-                  f"| {'pass' if ok else 'FAIL'} | {r['wall']:.0f} | {r['cpu']:.0f} |",
+                  f"| {'pass' if ok else 'FAIL'} | {r['layer_active']} "
+                  f"| {r['wall']:.0f} | {r['cpu']:.0f} |",
                   flush=True)  # fmt: skip
             if out is not None:
                 record(out, name, label, r, meta)

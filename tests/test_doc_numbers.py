@@ -188,11 +188,12 @@ def test_inline_figures_match_the_committed_results_files() -> None:
             assert meta.get(key), f"benchmarks/results/{name}.json: meta.{key} missing"
 
 
-def test_mpc_lap_decay_time_is_the_one_the_sweep_supports() -> None:
+def test_mpc_lap_decay_time_is_one_the_sweep_supports() -> None:
     """docs/mpc-6dof.md, "Lap tuning": of the decay times swept
-    (benchmarks/results/mpc_decay_sweep.json), the lap tuning's is the only one at which the
-    MPC's lateral RMS error is below the classical washout's on every segment with the
-    Cueing FMU's safety layer idle."""
+    (benchmarks/results/mpc_decay_sweep.json), the lap tuning's is one at which the MPC's
+    lateral RMS error is below the classical washout's and its correlation above it on
+    every segment with the Cueing FMU's safety layer idle (since the tail's trust region,
+    every swept value is; the lap tuning's is then chosen on whole laps)."""
     from cueing.algorithms.mpc import LAP_TUNING
 
     d = json.loads(
@@ -205,12 +206,14 @@ def test_mpc_lap_decay_time_is_the_one_the_sweep_supports() -> None:
         k
         for k in keys
         if all(
-            seg[k]["rms_y_vs_classical_pct"] < 0 and seg[k]["safety_active_samples"] == 0
+            seg[k]["rms_y_vs_classical_pct"] < 0
+            and seg[k]["corr_y_minus_classical"] > 0
+            and seg[k]["safety_active_samples"] == 0
             for seg in d["segments"].values()
         )
     }
     chosen = "decay_" + f"{LAP_TUNING['reference_decay_time']:g}".replace(".", "p")
-    assert chosen in keys and ok == {chosen}, (ok, chosen)
+    assert chosen in keys and chosen in ok, (ok, chosen)
 
 
 def test_achieved_motion_criterion_holds_in_every_run_of_the_file() -> None:
