@@ -231,17 +231,20 @@ __all__ = ["LAP_TUNING", "CoupledMPCCueing", "MPCCueing"]
 #: 0.1 of the small ``f_z - g`` of a flat track) gains little from heave. Measured through
 #: the FMU chain on the five lap segments: docs/mpc-6dof.md, "Lap tuning". The perceived
 #: tilt-rate rows keep the canals' roll/pitch rates at the 3 deg/s threshold (module notes,
-#: "Perceived tilt rate"); without a preview, the reference decays with a 0.9 s time constant
-#: (module notes, "Reference"; chosen among the hold and 0.5-1.0 s by the segments' lateral
-#: RMS error and correlation against the classical washout and the safety layer's activity,
-#: ``benchmarks/mpc_decay_sweep.py``, docs/mpc-6dof.md "Lap tuning": 0.9 s beat the
-#: classical lateral RMS on all five segments with the layer idle; 0.6-0.8 s and 1 s made
-#: the layer act on Monza, through the plan's tail leaving the workspace at every decay
-#: time, which the tail's trust region, ``plan_change_margin``, removed on 2026-12-17).
+#: "Perceived tilt rate"); without a preview, the reference decays with a 0.5 s time constant
+#: (module notes, "Reference"). Chosen in two steps (docs/mpc-6dof.md "Lap tuning"): on the
+#: five lap segments through the FMU chain (``benchmarks/mpc_decay_sweep.py``) every value
+#: of 0.5-1.0 s beats the classical washout's lateral RMS error and correlation with the
+#: safety layer idle since the tail's trust region (``plan_change_margin``; before it the
+#: plan's tail left the workspace at every decay time and 0.6-0.8 s and 1 s made the layer
+#: act on Monza); on whole laps (``benchmarks/achieved_motion_laps.py --set
+#: reference_decay_time=...``) 0.5 s gives the fewest samples with the layer acting on each
+#: of the four laps of 0.5 and 0.9 s (near-singular poses the MPC has no row for, see the
+#: docs). 0.9 s was the choice before the trust region.
 LAP_TUNING: dict[str, Any] = {
     "freedoms": "surge,sway,roll,pitch,yaw",
     "tilt_perceived_rate_bound": True,
-    "reference_decay_time": 0.9,
+    "reference_decay_time": 0.5,
 }
 
 FloatArray = NDArray[np.float64]
