@@ -96,6 +96,9 @@ class Cueing(CueingSlave):
         "_mirror_i",
         "_mirror_f",
         "_direct_checks",
+        "_mirror_mpc_i",
+        "_mirror_mpc_f",
+        "_mpc_ctx",
         "_k_active",
         "_k_fault",
         "_k_active_count",
@@ -109,6 +112,10 @@ class Cueing(CueingSlave):
         self._mirror_i = np.zeros(10, dtype=np.int64)
         self._mirror_f = np.zeros(3)
         self._direct_checks = np.zeros(7)
+        # the MPC's (MPCCueing._k and lap_distance) and its part of the context
+        self._mirror_mpc_i = np.zeros(1, dtype=np.int64)
+        self._mirror_mpc_f = np.zeros(1)
+        self._mpc_ctx = np.zeros(11, dtype=np.uint64)
         self.add_string_parameter(
             "algorithm", f"Cueing algorithm: one of {sorted(algorithms.ALGORITHMS)}", "classical"
         )
@@ -439,7 +446,8 @@ class Cueing(CueingSlave):
     # ------------------------------------------------------------------ direct doStep
     # While the direct step is on, the scalars it changes (the layer's and the chain's
     # sample counts, the layer's flags and counters, last_scale, max_leg_correction and
-    # the singular-value reference _sig_ref) are kept in _mirror_i/_mirror_f
+    # the singular-value reference _sig_ref; the MPC's sample count _k and lap_distance in
+    # _mirror_mpc_i/_mirror_mpc_f) are kept in _mirror_i/_mirror_f
     # like the clock in _clock_n/_clock_t: the arrays are the truth between calls, read
     # into the objects whenever Python runs (do_step, fmi2GetFMUstate) and written back
     # after Python changed them (do_step, initialisation, fmi2SetFMUstate). The arrays
@@ -464,6 +472,10 @@ class Cueing(CueingSlave):
         layer.n_inconsistent_steps = mi[6]
         layer.n_active_steps, layer.n_singularity_steps, layer.n_backoffs = mi[7:10]
         layer.last_scale, layer.max_leg_correction, layer._sig_ref = self._mirror_f.tolist()
+        alg = self.algorithm
+        if type(alg) is algorithms.MPCCueing:
+            alg._k = int(self._mirror_mpc_i[0])
+            alg.lap_distance = float(self._mirror_mpc_f[0])
 
     def _mirror_out(self) -> None:
         layer, chain = self.layer, self.chain
@@ -475,10 +487,15 @@ class Cueing(CueingSlave):
             layer.n_singularity_steps, layer.n_backoffs,
         )  # fmt: skip
         self._mirror_f[:] = (layer.last_scale, layer.max_leg_correction, layer._sig_ref)
+        alg = self.algorithm
+        if type(alg) is algorithms.MPCCueing:
+            self._mirror_mpc_i[0] = alg._k
+            self._mirror_mpc_f[0] = alg.lap_distance
 
     def _direct_addresses(self) -> list[int | None] | None:
         """Context of the direct step (cueing/kernels/_ckernels.c, direct_cueing): only
-        the classical washout or the unswitched LQG without its tilt limiter, outside the
+        the classical washout, the unswitched LQG without its tilt limiter or the MPC (the
+        samples between its solves; a solve sample is left to Python), outside the
         fault mode, phase rule "none" (no switch can come), the layer not latched, every
         array the step writes distinct from every other it uses; the step itself leaves
         to the Python path only the samples that enter the fault mode (a bad input or
@@ -492,6 +509,11 @@ class Cueing(CueingSlave):
         elif type(alg) is algorithms.LQGCueing and not alg._switched and not alg._tilts:
             kind, n_out = 1, 18  # its reference gain and initial pose
             own = [(alg._reference_gain, 6, False), (alg.initial_pose, 6, False)]
+        elif type(alg) is algorithms.MPCCueing:
+            kind, n_out = 2, 0  # M_car1 is (nx, nx + 7); its context and [f; w; 1]
+            own = self._mpc_own(alg)
+            if own is None:
+                return None
         else:
             return None
         if (
@@ -515,11 +537,12 @@ class Cueing(CueingSlave):
             STANDARD_GRAVITY,
         )  # fmt: skip
         out = self.out
-        nz = alg._z.shape[0]
+        M, z = (alg._M_car1, alg._x_car) if kind == 2 else (alg._M, alg._z)
+        nz = z.shape[0]
         w = True  # written by the step
         arrays = [
             (self.f, 3, False), (self.w, 3, False),
-            (alg._M, None, False), (alg._z, nz, w), *own,
+            (M, None, False), (z, nz, w), *own,
             (layer._q, 6, w), (layer._qd, 6, w), (layer._qdd, 6, w), (layer._l, 6, w),
             (layer._v, 6, w), (layer._w, 6, w), (layer._J, 36, w), (layer._c, 6, w),
             (layer._b, 18, False), (layer._h_minus_a, 18, False),
@@ -532,10 +555,19 @@ class Cueing(CueingSlave):
             (c, 7, False), *((layer.limit_counts[k], 6, w) for k in LIMIT_KINDS),
             (layer._regular_params, 7, False),
         ]  # fmt: skip
-        if alg._M.shape != (nz + n_out, nz + 6) or not _disjoint_written(arrays):
+        if kind == 2:  # the arrays the MPC's context points to (q and qd are written)
+            arrays += [
+                (alg._q, None, w), (alg._qd, None, w), (alg._u, None, False),
+                (alg._free, None, False), (alg.initial_pose, 6, False),
+                (self._mirror_mpc_i, 1, w), (self.lap_distance, 1, False),
+                (self._mirror_mpc_f, 1, w),
+            ]  # fmt: skip
+        shape = (nz, nz + 7) if kind == 2 else (nz + n_out, nz + 6)
+        if M.shape != shape or not _disjoint_written(arrays):
             return None
         words: list[int | None] = [
-            direct_address(a, size, writable=writable) for a, size, writable in arrays[:25]
+            direct_address(a, size, a.dtype if a is self._mpc_ctx else None, writable=writable)
+            for a, size, writable in arrays[:25]
         ]
         words[3:3] = [nz]
         words += [
@@ -553,6 +585,29 @@ class Cueing(CueingSlave):
             direct_address(layer._regular_params, 7),
         ]
         return words
+
+    def _mpc_own(self, alg: algorithms.MPCCueing) -> list[tuple[np.ndarray, int, bool]] | None:
+        """The MPC's part of the direct step's context (words 13 and 14): _mpc_ctx filled
+        with the addresses of its plan state (q, qd, u, free, initial pose), dt, the solve
+        period and the mirrors; None if an array is not in the expected form."""
+        nf = alg._q.size
+        words = [
+            direct_address(alg._q, nf, writable=True),
+            direct_address(alg._qd, nf, writable=True),
+            direct_address(alg._u, nf),
+            nf,
+            direct_address(alg._free, nf, np.int64),
+            direct_address(alg.initial_pose, 6),
+            int(np.array(alg.dt, dtype=np.float64).view(np.uint64)),
+            int(alg.n_substeps),
+            direct_address(self._mirror_mpc_i, 1, np.int64, writable=True),
+            direct_address(self.lap_distance, 1),
+            direct_address(self._mirror_mpc_f, 1, writable=True),
+        ]
+        if None in words or not 1 <= nf <= 6 or alg.n_substeps < 1:
+            return None
+        self._mpc_ctx[:] = words
+        return [(self._mpc_ctx, 11, False), (alg._fw1, 7, True)]
 
     def _direct_publish_program(self) -> np.ndarray | None:
         """The outputs a direct step changes: the demand (out.*), safety.active,

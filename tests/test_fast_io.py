@@ -373,17 +373,19 @@ def test_direct_step_falls_back_on_faults_and_step_changes(fmus: dict[str, Path]
         off.free()
 
 
-@pytest.mark.parametrize("algorithm", ["classical", "lqg"])
+@pytest.mark.parametrize("algorithm", ["classical", "lqg", "mpc"])
 def test_cueing_direct_step_falls_back_where_python_must_decide(
     fmus: dict[str, Path], algorithm: str
 ) -> None:
-    """Cueing FMU (classical washout; the default LQG) with car inputs that make the safety
+    """Cueing FMU (classical washout; the default LQG; the default MPC, with a lap distance
+    that changes every sample) with car inputs that make the safety
     layer limit (+-3 g surge steps), a 2 ms step, a restored state and a non-finite input
     (fault mode):
     every output equal bit for bit with the direct step off; a sample that entered or ran
     in the fault mode and a 2 ms step always ran in Python, the direct step did most of
     the rest, also most samples the layer limited (safety.active: its candidates,
-    back-offs and brake are compiled, cueing.kernels.safety_limit)."""
+    back-offs and brake are compiled, cueing.kernels.safety_limit); the MPC's solve
+    samples (every n_substeps = 40th of its samples) always ran in Python."""
     with direct_step(True):
         on = Instance(fmus["Cueing"], "cue_direct_on")
     with direct_step(False):
@@ -404,6 +406,8 @@ def test_cueing_direct_step_falls_back_where_python_must_decide(
         values |= {w + "x": 0.0, w + "y": 0.0, w + "z": 0.3 * np.sin(0.004 * k)}
         if k == 760:
             values[f + "y"] = math.nan
+        if algorithm == "mpc":
+            values["car.lap_distance"] = 0.07 * k
         return values
 
     def run(inst: Instance, steps: list[tuple[int, float]]) -> tuple[list[list[float]], list[int]]:
@@ -440,9 +444,15 @@ def test_cueing_direct_step_falls_back_where_python_must_decide(
         ran = np.array(python) == 1
         # the layer limited (the classical washout; the LQG's demand stays inside the
         # layer's envelope with these inputs), the fault came
-        assert (acted.sum() > 50 or algorithm == "lqg") and faulted.sum() > 10
+        assert (acted.sum() > 50 or algorithm != "classical") and faulted.sum() > 10
         assert ran[faulted].all()
         assert ran[[i for i, (_, h) in enumerate(steps) if h == 2e-3]].all()
+        if algorithm == "mpc":  # its samples 0 (initialisation), 40, 80, ... solve
+            ends = 1 + np.cumsum([round(h / 1e-3) for _, h in steps])  # a 2 ms step: two
+            starts = ends - [round(h / 1e-3) for _, h in steps]
+            solves = np.array([any(j % 40 == 0 for j in range(*s)) for s in zip(starts, ends)])
+            assert solves.sum() == 20
+            assert ran[solves].all()
         # the usual samples and the layer's limiting (safety.active): in C
         assert (~ran).sum() > 0.9 * (~faulted).sum()
         assert (~ran[acted & ~faulted]).sum() >= 0.9 * (acted & ~faulted).sum()
@@ -563,7 +573,7 @@ def _count_values(x: object) -> int:
     return 1
 
 
-@pytest.mark.parametrize("algorithm", ["classical", "lqg"])
+@pytest.mark.parametrize("algorithm", ["classical", "lqg", "mpc"])
 def test_saved_states_with_the_direct_step_on_and_off_hold_equal_values(
     fmus: dict[str, Path], algorithm: str
 ) -> None:
@@ -589,17 +599,23 @@ def test_saved_states_with_the_direct_step_on_and_off_hold_equal_values(
                     f, w = "car.specific_force.", "car.angular_velocity."
                     values = {f + "x": surge, f + "y": 4.0 * np.sin(0.01 * k), f + "z": g}
                     values[w + "z"] = 0.3 * np.sin(0.004 * k)
+                    if algorithm == "mpc":
+                        values["car.lap_distance"] = 0.07 * k
                     inst.fmu.setReal([inst.vr[n] for n in values], list(values.values()))
                     assert inst.step(k * 1e-3, 2e-3 if k == 600 else 1e-3) == 0
             python.append(len(calls))
-        assert python[0] < 30 and python[1] == 700, python
+        # (the MPC: its 18 solve samples too)
+        assert python[0] < 30 + (18 if algorithm == "mpc" else 0) and python[1] == 700, python
         (active_count,) = on.fmu.getInteger([on.vr["safety.active_count"]])
-        assert active_count > 50 or algorithm == "lqg"
+        assert active_count > 50 or algorithm != "classical"
         states = [
             _state_values(bytes(i.fmu.serializeFMUstate(i.fmu.getFMUstate()))) for i in (on, off)
         ]
         assert _count_values(states[0]) > 500
         differences = list(_differences(*states))
+        # the MPC's solve_times are wall-clock measurements of its solves (their number
+        # must agree: a length difference is reported without the index)
+        differences = [d for d in differences if "['solve_times'][" not in d]
         assert differences == [], "\n".join(differences)
     finally:
         on.free()

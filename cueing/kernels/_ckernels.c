@@ -1571,9 +1571,11 @@ static int direct_platform(const uint64_t *ctx, double step_size)
 }
 
 /* Cueing FMU (fmu_src/cueing_slave.py, cueing.safety.SafeCueing.step) with the classical
- * washout or the (unswitched, tilt-free) LQG: a finite, plausible car input well inside
- * the fault bounds; the washout (cueing.algorithms.classical: ss_step, classical_advance)
- * or the LQG's filter; a finite demand; the layer (SafetyLayer.step) passing it unchanged
+ * washout, the (unswitched, tilt-free) LQG or the MPC between its solves: a finite,
+ * plausible car input well inside the fault bounds; the washout
+ * (cueing.algorithms.classical: ss_step, classical_advance), the LQG's filter or the MPC's
+ * driver model and held plan (MPCCueing.step without a solve: ss_step, mpc_advance; its
+ * solve samples run in Python); a finite demand; the layer (SafetyLayer.step) passing it unchanged
  * (consistent and passing its exact checks and the singularity constraint, regular_core)
  * or limiting it (safety_limit_core: tracking, candidates, back-offs, the brake, SVDs and
  * stop-pose checks), all in locals. Left to the Python path, before anything is written:
@@ -1583,6 +1585,12 @@ static int direct_platform(const uint64_t *ctx, double step_size)
  *   8 car specific force[3], 9 angular velocity[3];
  *   10 the algorithm's M, 11 its number of states nz, 12 its state z[nz]; classical:
  *   13 state[10], 14 parameters[14]; LQG: 13 reference gain[6], 14 initial pose[6];
+ *   MPC: 10-12 the car driver's vestibular model M_car1 [A, B diag(gains), c], its number
+ *   of states, its state x_car; 13 the MPC's own context (uint64[11]: q[nf], qd[nf],
+ *   u[nf] (written: q, qd), nf, free (int64[nf]), initial pose[6], dt (bits),
+ *   n_substeps, int64 *k (the slave's mirror of MPCCueing._k, written), double *the lap
+ *   distance input, double *the mirror of MPCCueing.lap_distance (written)); 14 its
+ *   [f; w; 1] (written);
  *   15-22 the layer's q, qd, qdd, l, v, w, J, c; 23 b, 24 h_minus_a, 25 track parameters[4],
  *   26 evaluate parameters[6], 27 the singularity reference J (written), 28-30
  *   last_correction, last_leg_correction, last_deviation;
@@ -1595,7 +1603,7 @@ static int direct_platform(const uint64_t *ctx, double step_size)
  *   layer.n_backoffs), 36 its float64 one (layer.last_scale, layer.max_leg_correction,
  *   layer._sig_ref);
  *   37 max_correction[6], 38 max_deviation[6], 39 bounds parameters[8];
- *   40 the algorithm: 0 classical, 1 LQG;
+ *   40 the algorithm: 0 classical, 1 LQG, 2 MPC (between its solves);
  *   41-43 layer.limit_counts (int64[6]: acceleration, velocity, stroke), 44 the regular
  *   parameters[7]. */
 static int direct_cueing(const uint64_t *ctx, double step_size)
@@ -1619,6 +1627,7 @@ static int direct_cueing(const uint64_t *ctx, double step_size)
     if (nz > 256) return 1;
     double raw[6] = {f[0], f[1], f[2] - chk[6], om[0], om[1], om[2]};
     double zn[256], y[18], st_wash[10], pose[6], vel[6], acc[6];
+    double mpc_q[6], mpc_qd[6], fw1_new[7]; /* the MPC's, written when decided */
     const double *M = CTX_PTR(const double, 10), *z = CTX_PTR(const double, 12);
     if (ctx[40] == 0) {
         /* classical washout: [z'; y] = M [z; u], then the tilt coordination and Euler
@@ -1627,6 +1636,36 @@ static int direct_cueing(const uint64_t *ctx, double step_size)
         if (classical_advance_core(y, CTX_PTR(const double, 13), CTX_PTR(const double, 14),
                                    st_wash, pose, vel, acc) != 0)
             return 1;
+    } else if (ctx[40] == 2) {
+        /* the MPC between its solves (MPCCueing.step with no _mpc_update): the car driver's
+         * vestibular state x <- M [x; f; w; 1] (ss_step), the held accelerations applied
+         * (mpc_advance); a solve sample (k % n_substeps == 0) or a non-finite lap distance
+         * (set_lap_distance raises) is left to Python */
+        const uint64_t *m = CTX_PTR(const uint64_t, 13);
+        const int64_t *k_mirror = (const int64_t *)(uintptr_t)m[8];
+        int64_t nsub = (int64_t)m[7];
+        Py_ssize_t nf = (Py_ssize_t)m[3];
+        double lap = *(const double *)(uintptr_t)m[9];
+        if (nsub < 1 || *k_mirror < 0 || *k_mirror % nsub == 0 || !isfinite(lap) || nf < 1 ||
+            nf > 6)
+            return 1;
+        const int64_t *fr = (const int64_t *)(uintptr_t)m[4];
+        for (Py_ssize_t i = 0; i < nf; i++)
+            if (fr[i] < 0 || fr[i] > 5) return 1;
+        double *fw1 = CTX_PTR(double, 14);
+        double fwn[7] = {f[0], f[1], f[2], om[0], om[1], om[2], fw1[6]};
+        ss_step_core(M, nz, 7, 0, z, fwn, zn, y);
+        const double *q = (const double *)(uintptr_t)m[0], *qd = (const double *)(uintptr_t)m[1];
+        const double *u = (const double *)(uintptr_t)m[2], *p0 = (const double *)(uintptr_t)m[5];
+        double dt = bits_double(m[6]);
+        for (int j = 0; j < 6; j++) { pose[j] = p0[j]; vel[j] = 0.0; acc[j] = 0.0; }
+        for (Py_ssize_t i = 0; i < nf; i++) { /* mpc_advance, into locals */
+            int64_t j = fr[i];
+            pose[j] += q[i]; vel[j] = qd[i]; acc[j] = u[i];
+            mpc_q[i] = q[i] + qd[i] * dt + 0.5 * u[i] * dt * dt;
+            mpc_qd[i] = qd[i] + u[i] * dt;
+        }
+        memcpy(fw1_new, fwn, sizeof fwn);
     } else {
         /* LQG, unswitched and without a tilt limiter (LQGCueing._advance): u = gain raw,
          * [z'; y] = M [z; u], pose = initial_pose + y[0::3], rate y[1::3], acc y[2::3] */
@@ -1689,6 +1728,15 @@ static int direct_cueing(const uint64_t *ctx, double step_size)
     /* decided: the washout's state, the layer's state, the demand, the counters */
     memcpy(CTX_PTR(double, 12), zn, sizeof(double) * (size_t)nz);
     if (ctx[40] == 0) memcpy(CTX_PTR(double, 13), st_wash, sizeof st_wash);
+    if (ctx[40] == 2) { /* the MPC: q, qd, [f; w; 1], k += 1, the lap distance it was given */
+        const uint64_t *m = CTX_PTR(const uint64_t, 13);
+        size_t nf = (size_t)m[3];
+        memcpy((double *)(uintptr_t)m[0], mpc_q, sizeof(double) * nf);
+        memcpy((double *)(uintptr_t)m[1], mpc_qd, sizeof(double) * nf);
+        memcpy(CTX_PTR(double, 14), fw1_new, sizeof fw1_new);
+        *(int64_t *)(uintptr_t)m[8] += 1;
+        *(double *)(uintptr_t)m[10] = *(const double *)(uintptr_t)m[9];
+    }
     const double *dem[3] = {o.q, o.qd, o.qdd};
     for (int k = 0; k < 3; k++) {
         memcpy(CTX_PTR(double, 15 + k), dem[k], 6 * sizeof(double));
