@@ -448,9 +448,10 @@ def test_cueing_direct_step_falls_back_where_python_must_decide(
         assert ran[faulted].all()
         assert ran[[i for i, (_, h) in enumerate(steps) if h == 2e-3]].all()
         if algorithm == "mpc":  # its samples 0 (initialisation), 40, 80, ... solve
-            ends = 1 + np.cumsum([round(h / 1e-3) for _, h in steps])  # a 2 ms step: two
-            starts = ends - [round(h / 1e-3) for _, h in steps]
-            solves = np.array([any(j % 40 == 0 for j in range(*s)) for s in zip(starts, ends)])
+            n = [round(h / 1e-3) for _, h in steps]  # samples per step (2 ms: two)
+            ends = 1 + np.cumsum(n)
+            span = zip(ends - n, ends, strict=True)
+            solves = np.array([any(j % 40 == 0 for j in range(a, b)) for a, b in span])
             assert solves.sum() == 20
             assert ran[solves].all()
         # the usual samples and the layer's limiting (safety.active): in C
