@@ -38,6 +38,13 @@ ratios to the empty FMU, target, met; the date, the load average before and afte
 machine, the calls, the steps), e.g. ``benchmarks/results/fmu_step_cost_fmpy.json``: the
 README's speed table is written from those files by ``python -m cueing.doctext --speed``.
 
+With ``--calls fmpy`` a last row ``floor/Hexapod`` times fmpy's own ``setReal``,
+``doStep`` and ``getReal`` code with the Hexapod FMU's value references (18 Real inputs, 36
+Real outputs) on no-op Python callables in place of the FMU's C functions: fmpy's wrappers
+and their ctypes array conversions without the foreign calls, a lower bound of what any FMU
+with that interface costs through fmpy (the Hexapod's own row minus it is at most what the
+FMU, the shim and the three foreign calls add).
+
 ``--baseline-fmu-dir DIR``: FMUs of another build (e.g. the previous commit's, built with
 its ``build_fmu.py``) stepped in the same loop, printed as ``old <name>``: old and new
 measured in the same run.
@@ -240,6 +247,42 @@ class Driven:
         self.slave.fmi2FreeInstance(self.slave.component)
 
 
+class Floor:
+    """fmpy's setReal/doStep/getReal bodies on no-op callables, with the value references
+    of ``like`` (a :class:`Driven` with ``--calls fmpy``): the cost of fmpy's wrappers and
+    their ctypes conversions alone (see the module notes)."""
+
+    def __init__(self, like: Driven) -> None:
+        self.name = f"floor/{like.name}"
+        self.in_vr, self.out_vr, self.values = like.in_vr, like.out_vr, like.values
+        self.instantiate_time = 0.0
+        self.cpu: list[float] = []
+        self.component = ctypes.c_void_p(0)
+
+    @staticmethod
+    def fmi2SetReal(*args: object) -> None:  # noqa: N802 (fmpy's attribute names)
+        return None
+
+    fmi2GetReal = fmi2SetReal  # noqa: N815
+    fmi2DoStep = fmi2SetReal  # noqa: N815
+
+    def step(self, k: int) -> float:
+        row = None if self.values is None else self.values[min(k + 1, len(self.values) - 1)]
+        rowlist = None if row is None else row.tolist()
+        c0 = time.process_time()
+        t0 = time.perf_counter()
+        if rowlist is not None:
+            FMU2Slave.setReal(self, self.in_vr, rowlist)
+        FMU2Slave.doStep(self, k * 1e-3, 1e-3)
+        FMU2Slave.getReal(self, self.out_vr)
+        wall = time.perf_counter() - t0
+        self.cpu.append(time.process_time() - c0)
+        return wall
+
+    def free(self) -> None:
+        pass
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--steps", type=int, default=3000)
@@ -276,7 +319,7 @@ def main() -> int:
         empty = build_empty_fmu(Path(tmp))
         n_steps = min(args.steps, recorded.size - 1)
         c = args.calls
-        driven = [Driven(empty, None, "empty", {}, c)]
+        driven: list[Driven | Floor] = [Driven(empty, None, "empty", {}, c)]
         sets = [("", fmus)]
         if args.baseline_fmu_dir is not None:
             sets.append(("old ", ensure_fmus(args.baseline_fmu_dir)))
@@ -292,6 +335,10 @@ def main() -> int:
             driven += [
                 Driven(paths[n], recorded, prefix + n, {}, c) for n in ("Hexapod", "Platform")
             ]
+        if c == "fmpy":
+            driven.append(
+                Floor(next(d for d in driven if isinstance(d, Driven) and d.name == "Hexapod"))
+            )
         cost = np.empty((len(driven), n_steps))
         for k in range(n_steps):
             for j, d in enumerate(driven):

@@ -469,6 +469,15 @@ def speed_block(files: Sequence[tuple[str, Path]] = SPEED_FILES) -> str:
         for c, r in runs.items()
     )
     chain = runs[calls[-1]]["chain_median_sum_us"]
+    floor = runs[calls[0]]["fmus"].get("floor/Hexapod")
+    floor_text = (
+        ""
+        if floor is None
+        else f" fmpy's own wrappers with the Hexapod's 18 Real inputs and 36 Real outputs, "
+        f"on no-op functions in place of the FMU's (row `floor/Hexapod`), cost "
+        f"{floor['median_ratio']:.2f}x the empty FMU in the same run: a lower bound of any "
+        f"FMU with that interface through fmpy."
+    )
     lines += [
         "",
         f"Measured ({when}) by `python benchmarks/fmu_step_cost.py --no-scenario "
@@ -477,7 +486,7 @@ def speed_block(files: Sequence[tuple[str, Path]] = SPEED_FILES) -> str:
         + (f"Not met: {', '.join(unmet)}. " if unmet else "Every target met. ")
         + f"The four FMUs' median step costs ({calls[-1]} calls) sum to {chain:.0f} µs per "
         f"1 ms step: at most {1000.0 / chain:.1f}x real time before the master's own work "
-        "(chain runs: docs/realtime.md).",
+        "(chain runs: docs/realtime.md)." + floor_text,
     ]
     return "\n".join(lines) + "\n"
 
