@@ -2216,6 +2216,9 @@ def solve_noc(
     initial_guess : NOCResult, optional
         Primal warm start: a previous result on the same time grid (e.g. of a neighbouring
         parameter set). Default: a cosine transfer from the start to the end position.
+        With windows (:attr:`NOCParameters.window`) it seeds the first window only: every
+        later window starts from the previous window's plan over the overlap, then at rest
+        (a start that is feasible by construction).
 
     Returns
     -------

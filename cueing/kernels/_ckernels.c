@@ -985,7 +985,9 @@ static int regular_core(const double *q, const double *legs, const double *w, co
         }
         memcpy(x, q, sizeof x);
         memcpy(Jx, J, sizeof Jx);
-        int iters = (int)rp[6];
+        /* rp[6] comes from the layer's parameters (a saved state checks shape and
+           finiteness only): a count outside [0, 1000] is not one the layer sets. */
+        int iters = (rp[6] >= 0.0 && rp[6] <= 1000.0) ? (int)rp[6] : 0;
         for (int it = 0; it < iters; it++) {
             double step[6];
             if (solve_n(6, Jx, res, step) != 0) break;

@@ -714,7 +714,7 @@ def safety_regular(
     ``(flags, sig_ref)``: bit 0 regular, bit 1 an ordinary sample failed.
     """
     dt, a_brake, s_min, s_brake, s_check, fk_tol = (float(x) for x in params[:6])
-    fk_iter = int(params[6])
+    fk_iter = int(params[6]) if 0.0 <= params[6] <= 1000.0 else 0  # as the C kernel
 
     def sigma(level: float) -> float:
         nonlocal sig_ref

@@ -126,7 +126,7 @@ Reference (no preview)
     driver's vestibular model over the horizon (the preview's maps): a prediction from the
     current motion only, not a lap preview. A held corner makes the MPC keep tilting past
     the corner's peak (the 3 deg/s tilt needs seconds to unwind); a decaying one plans the
-    exit of every corner. ``tau_r`` of the lap tuning (0.9 s) is chosen by measurement
+    exit of every corner. ``tau_r`` of the lap tuning (``LAP_TUNING``) is chosen by measurement
     (docs/mpc-6dof.md, "Lap tuning").
 
 Solver
