@@ -60,14 +60,12 @@ TILT_RATE_TOLERANCE = 0.01
 #: every causal run, MPC + preview within 1.2x of the NOC, MPC beats the classical lateral
 #: RMS, MPC beats its lateral correlation, same for the LQG.
 #: The MPC rows are those of its ``LAP_TUNING`` (heave held, perceived tilt-rate rows,
-#: reference decaying with 0.9 s without preview; docs/mpc-6dof.md, "Lap tuning"), planned
-#: inside the Cueing FMU's stroke envelope. With the held reference (eq. 5) the MPC beat
-#: the classical washout in both only on Catalunya (sweeper RMS -0.047 %, too close;
-#: Suzuka and the sweeper correlation only); with the reference decaying with 0.5 s it
-#: failed the RMS on Suzuka (+0.08 %) and was too close to call on the sweeper (-0.033 % /
-#: +0.008); with 0.9 s (benchmarks/mpc_decay_sweep.py, 2026-12-17, through the chain)
-#: sweeper -0.16 % / +0.081, chicane -0.84 % / +0.385, Monza -1.64 % / +0.520, Catalunya
-#: -1.08 % / +0.406, Suzuka -0.09 % / +0.226, the safety layer idle on all five.
+#: reference decaying without preview, the tail's trust region; docs/mpc-6dof.md, "Lap
+#: tuning"), planned inside the Cueing FMU's stroke envelope. With the held reference
+#: (eq. 5) the MPC beat the classical washout in both only on Catalunya; before the tail's
+#: trust region only a decay of 0.9 s beat it on every segment with the layer idle; with
+#: the trust region every decay time of 0.5-1 s does (benchmarks/results/
+#: mpc_decay_sweep.json), the margins are in the README block.
 #: ``noc_lowest`` was None (not reproducible) before the NOC's singularity constraint: its
 #: plan passed near-singular poses and the safety layer's holds of two solves' replays
 #: differed (sweeper: 2630.0 and 2721.2 through the chain). With the constraint (six

@@ -677,7 +677,8 @@ class MPCCueing(MPCBase):
             [lim.min_length, lim.max_length, lim.max_velocity, lim.max_acceleration]
         )
         self._eos_buf = (*(np.zeros(6) for _ in range(7)), np.empty((3, 6)))
-        self._trust_buf = (np.empty(6), np.empty((6, 6)), np.empty(6))
+        # zeros, not empty: the buffers are in saved states, which stay deterministic
+        self._trust_buf = (np.zeros(6), np.zeros((6, 6)), np.zeros(6))
         # the tail's trust region (plan_change_margin), with more than one freedom
         self._trust = p.plan_change_margin > 0.0 and nf > 1
         self._joints = np.ascontiguousarray(geo.platform_joints, dtype=float)
