@@ -240,11 +240,19 @@ __all__ = ["LAP_TUNING", "CoupledMPCCueing", "MPCCueing"]
 #: act on Monza); on whole laps (``benchmarks/achieved_motion_laps.py --set
 #: reference_decay_time=...``) 0.5 s gives the fewest samples with the layer acting on each
 #: of the four laps of 0.5 and 0.9 s (near-singular poses the MPC has no row for, see the
-#: docs). 0.9 s was the choice before the trust region.
+#: docs). 0.9 s was the choice before the trust region. The stroke rows keep 20 mm off each
+#: end (``leg_length_margin``; default 3 mm): the MPC has no row on the distance to a
+#: singular pose, and the default platform's come with legs at full length and a tilt of
+#: more than ten degrees in a long corner, where the safety layer then holds the demand;
+#: with 20 mm the layer acted on fewer whole-lap samples on each of the four laps, with and
+#: without preview (``achieved_motion_laps.py --set leg_length_margin=0.02``), at a cost of
+#: at most a few tenths of a percent on the five segments
+#: (``mpc_decay_library.py --set leg_length_margin=0.02``; session 9, issue 11 note).
 LAP_TUNING: dict[str, Any] = {
     "freedoms": "surge,sway,roll,pitch,yaw",
     "tilt_perceived_rate_bound": True,
     "reference_decay_time": 0.5,
+    "leg_length_margin": 0.02,
 }
 
 FloatArray = NDArray[np.float64]
