@@ -512,7 +512,10 @@ def test_tail_trust_region_keeps_the_plan_inside_the_stroke_on_monza() -> None:
     margin = resolve_stroke_margin(None, hx)
     got = {}
     for trust in (0.01, 0.0):
+        # the tuning the failure was found in: the 3 mm stroke margin of the library
+        # default (the lap tuning's 20 mm keeps this segment's plan off the stroke end)
         params = MPCParameters(**{**LAP_TUNING, "reference_decay_time": 0.6,
+                                  "leg_length_margin": 0.003,
                                   "plan_change_margin": trust})  # fmt: skip
         alg = MPCCueing(DT, params, hexapod=hx.with_stroke_margin(margin))
         layer = SafetyLayer(hx, DT, initial_pose=alg.initial_pose, stroke_margin=margin)
