@@ -600,3 +600,23 @@ def test_interleaved_mpcs_sharing_the_daqp_workspace_are_bit_identical() -> None
         b.step(f[len(f) - 1 - k], w[len(f) - 1 - k])  # another state, other QPs
     assert a.relaxed_solves > 0
     np.testing.assert_array_equal(out_a, alone[2])
+
+
+def test_horizons_are_bounded_in_parameters_and_in_a_restored_state() -> None:
+    """A prediction horizon above cueing.algorithms.mpc.surge.MAX_HORIZON is refused by
+    MPCParameters, and by MPCCueing.check_restored when a (crafted) saved state carries it,
+    before any QP is built from it (a dense (6 Hp)^2 build could exhaust the host's
+    memory; review of session 9)."""
+    from cueing.algorithms.mpc.surge import MAX_HORIZON
+
+    with pytest.raises(ValueError, match="n_prediction_miscue: got 1001"):
+        MPCParameters(n_prediction_miscue=MAX_HORIZON + 1, n_control_miscue=40)
+    alg = MPCCueing(DT, MPCParameters(freedoms="surge,sway"))
+    alg.check_restored()  # the instance as built passes
+    crafted = copy.copy(alg)
+    params = copy.copy(alg.params)
+    object.__setattr__(params, "n_prediction_miscue", 10**6)
+    crafted.params = params
+    assert dataclasses.asdict(crafted.params)["n_prediction_miscue"] == 10**6
+    with pytest.raises(ValueError, match="prediction horizons"):
+        crafted.check_restored()

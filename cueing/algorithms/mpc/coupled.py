@@ -209,6 +209,7 @@ from .constraints import leg_rows
 from .preview import LapPreview
 from .surge import (
     DAQP_STATUS,
+    MAX_HORIZON,
     MPCBase,
     MPCParameters,
     MPCSolverError,
@@ -823,6 +824,11 @@ class MPCCueing(MPCBase):
             (p.n_prediction, p.n_control, "perception"),
             (p.n_prediction_miscue, p.n_control_miscue, p.miscue_cost),
         }
+        if max(hp for hp, _hu, _cost in phases) > MAX_HORIZON:
+            raise ValueError(
+                f"params: prediction horizons {sorted(hp for hp, _, _ in phases)!r}, "
+                f"expected <= {MAX_HORIZON} MPC samples"
+            )
         now = (self.n_prediction, self.n_control, self._cost)
         if now not in phases:
             raise ValueError(

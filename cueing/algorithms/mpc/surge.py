@@ -146,6 +146,12 @@ class MPCSolverError(RuntimeError):
         self.status = status
 
 
+#: Largest prediction horizon [MPC samples] of either phase: far beyond a real-time QP
+#: (the default is 30), and a bound a saved state's horizons are checked against before
+#: anything is built from them (:meth:`cueing.algorithms.mpc.MPCCueing.check_restored`).
+MAX_HORIZON = 1000
+
+
 @dataclass(frozen=True)
 class MPCParameters:
     """Parameters of the MPC cueing algorithm, validated on construction.
@@ -163,7 +169,8 @@ class MPCParameters:
     sample_time : float
         MPC sample time ``T`` [s], > 0; must be a multiple of the loop step ``dt``.
     n_prediction : int
-        Prediction horizon ``Hp`` in MPC samples [-], >= 1 (horizon ``Hp * T`` seconds).
+        Prediction horizon ``Hp`` in MPC samples [-], 1 <= ``Hp`` <= 1000 (``MAX_HORIZON``)
+        (horizon ``Hp * T`` seconds).
     n_control : int
         Control horizon ``Hu`` in MPC samples [-], 1 <= ``Hu`` <= ``Hp``; the input is zero
         beyond it (eq. 9).
@@ -372,6 +379,10 @@ class MPCParameters:
             if not ok:
                 raise ValueError(f"{name}: got {value!r}, expected {expected}")
         for hu, hp in (("n_control", "n_prediction"), ("n_control_miscue", "n_prediction_miscue")):
+            if getattr(self, hp) > MAX_HORIZON:
+                raise ValueError(
+                    f"{hp}: got {getattr(self, hp)!r}, expected <= {MAX_HORIZON} MPC samples"
+                )
             if getattr(self, hu) > getattr(self, hp):
                 raise ValueError(
                     f"{hu}: got {getattr(self, hu)!r}, expected <= {hp} ({getattr(self, hp)!r})"
