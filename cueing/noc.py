@@ -2004,6 +2004,9 @@ def _stop_pool(pool: Any) -> None:
             proc.terminate()
     for proc in processes:
         proc.join(timeout=10.0)
+        if proc.is_alive():  # still running 10 s after its SIGTERM
+            proc.kill()
+            proc.join(timeout=10.0)
 
 
 def _chunk_cuts(span: _Span) -> list[int]:

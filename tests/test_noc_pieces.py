@@ -9,6 +9,7 @@ runs in seconds; the lap-scale figures are in docs/noc6.md (benchmarks/noc_solve
 from __future__ import annotations
 
 import dataclasses
+import os
 
 import numpy as np
 import pytest
@@ -248,8 +249,8 @@ def test_the_join_guess_meets_the_fixed_end_state_exactly() -> None:
 
 def test_a_raising_local_chunk_stops_the_workers_at_once(monkeypatch: pytest.MonkeyPatch) -> None:
     """An exception in the chunk solved in this process surfaces at once: the worker
-    processes still solving the other chunks are terminated (exit by SIGTERM), not waited
-    for."""
+    processes still solving the other chunks are terminated (exit by SIGTERM, or SIGKILL
+    if one is still running 10 s later), not waited for."""
     import signal
 
     import cueing.noc as noc
@@ -263,15 +264,23 @@ def test_a_raising_local_chunk_stops_the_workers_at_once(monkeypatch: pytest.Mon
         raise RuntimeError("local chunk failed")
 
     real_stop = noc._stop_pool
-    exits: list[int | None] = []
+    stopped: list[tuple[int, int | None]] = []
 
     def spy(pool):  # type: ignore[no-untyped-def]
         procs = list(pool._processes.values())
         real_stop(pool)
-        exits.extend(p.exitcode for p in procs)
+        stopped.extend((p.pid, p.exitcode) for p in procs)
 
     monkeypatch.setattr(noc, "_solve_span", boom)  # this process only (workers are spawned)
     monkeypatch.setattr(noc, "_stop_pool", spy)
     with pytest.raises(RuntimeError, match="local chunk failed"):
         solve_noc(m, params=params)
-    assert exits and all(e == -signal.SIGTERM for e in exits), exits
+    assert stopped
+    for pid, code in stopped:
+        if code is None:
+            # reaped first by the executor's own manager thread (its waitpid won the race,
+            # so this Process object never saw the status; 1 run in 4 here): gone all the same
+            with pytest.raises(ProcessLookupError):
+                os.kill(pid, 0)
+        else:
+            assert code in (-signal.SIGTERM, -signal.SIGKILL), stopped
